@@ -1,0 +1,1 @@
+"""cooptrack gcs package."""

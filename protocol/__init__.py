@@ -1,0 +1,1 @@
+"""cooptrack protocol package."""

@@ -1,0 +1,96 @@
+"""Frames and camera model against independently computed answers."""
+
+import math
+
+import numpy as np
+import pytest
+
+from vehicle_sim import frames
+
+
+def _rx(a):
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+
+
+def _ry(a):
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
+
+
+def _rz(a):
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+
+
+@pytest.mark.parametrize("roll,pitch,yaw", [(0, 0, 0), (0.3, -0.2, 1.1), (-0.5, 0.1, -2.8)])
+def test_body_to_ned_is_zyx_euler(roll, pitch, yaw):
+    # Aerospace 3-2-1 sequence, composed independently of eq. (6).
+    expected = _rz(yaw) @ _ry(pitch) @ _rx(roll)
+    np.testing.assert_allclose(frames.rot_ned_from_body(roll, pitch, yaw), expected, atol=1e-12)
+
+
+def test_optical_axis_directions():
+    # Straight ahead, looking right, looking down.
+    axis = lambda az, el: frames.rot_body_from_gimbal(az, el)[:, 0]
+    np.testing.assert_allclose(axis(0, 0), [1, 0, 0], atol=1e-12)
+    np.testing.assert_allclose(axis(math.pi / 2, 0), [0, 1, 0], atol=1e-12)
+    np.testing.assert_allclose(axis(0, -math.pi / 2), [0, 0, 1], atol=1e-12)
+
+
+def test_camera_axes_follow_eq2():
+    # Level UAV heading north, gimbal straight down: camera z is down, camera x (right) is east,
+    # camera y (down in the image) is south.
+    rot = frames.rot_ned_from_camera(0, 0, 0, 0, -math.pi / 2)
+    np.testing.assert_allclose(rot @ [0, 0, 1], [0, 0, 1], atol=1e-12)
+    np.testing.assert_allclose(rot @ [1, 0, 0], [0, 1, 0], atol=1e-12)
+    np.testing.assert_allclose(rot @ [0, 1, 0], [-1, 0, 0], atol=1e-12)
+
+
+def test_focal_length():
+    assert frames.focal_length_px(1280, math.radians(90)) == pytest.approx(640.0)
+    with pytest.raises(ValueError):
+        frames.focal_length_px(1280, 0.0)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_project_then_back_project_hits_same_ground_point(seed):
+    rng = np.random.default_rng(seed)
+    p_uav = np.array([rng.uniform(-300, 300), rng.uniform(-300, 300), -100.0])
+    roll, pitch, yaw = rng.uniform(-0.4, 0.4), rng.uniform(-0.1, 0.1), rng.uniform(-math.pi, math.pi)
+    target = p_uav + np.array([rng.uniform(-80, 80), rng.uniform(-80, 80), 0.0])
+    target[2] = 0.0
+    az, el = frames.gimbal_angles_for_target(target + [5, -3, 0], p_uav, roll, pitch, yaw)
+    f_px = frames.focal_length_px(1280, math.radians(40))
+    x_px, y_px, depth = frames.project_to_pixel(target, p_uav, f_px, roll, pitch, yaw, az, el)
+    los = frames.los_ned_from_pixel(x_px, y_px, f_px, roll, pitch, yaw, az, el)
+    ground = frames.ground_intersection(p_uav, los)
+    np.testing.assert_allclose(ground, target, atol=1e-6)
+    assert depth > 0
+
+
+def test_point_behind_camera_is_not_projected():
+    assert frames.project_to_pixel([0, 0, 0], [0, 0, -100], 1000, 0, 0, 0, 0, 0.5) is None
+
+
+def test_centred_target_projects_to_image_centre():
+    p_uav = np.array([0.0, 0.0, -100.0])
+    target = np.array([120.0, 40.0, 0.0])
+    az, el = frames.gimbal_angles_for_target(target, p_uav, 0.2, 0.05, 0.7)
+    x_px, y_px, _ = frames.project_to_pixel(target, p_uav, 1000.0, 0.2, 0.05, 0.7, az, el)
+    assert abs(x_px) < 1e-9 and abs(y_px) < 1e-9
+
+
+@pytest.mark.parametrize("roll,pitch", [(0.0, 0.0), (0.4, -0.1), (-0.6, 0.2)])
+def test_mount_angles_round_trip(roll, pitch):
+    mount_pitch, mount_yaw = math.radians(-60), math.radians(35)
+    az, el = frames.mount_to_body_angles(mount_pitch, mount_yaw, roll, pitch)
+    back = frames.body_to_mount_angles(az, el, roll, pitch)
+    assert back == pytest.approx((mount_pitch, mount_yaw), abs=1e-9)
+
+
+def test_mount_pitch_is_earth_frame():
+    # A rolled UAV with the mount at -90 deg earth pitch still looks straight down.
+    az, el = frames.mount_to_body_angles(-math.pi / 2, 0.0, 0.5, 0.0)
+    axis_ned = frames.rot_ned_from_body(0.5, 0.0, 1.0) @ frames.rot_body_from_gimbal(az, el)[:, 0]
+    np.testing.assert_allclose(axis_ned, [0, 0, 1], atol=1e-9)

@@ -1,0 +1,1 @@
+"""cooptrack tools package."""

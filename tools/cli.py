@@ -1,0 +1,57 @@
+"""The ``cooptrack`` command line: one sub-command per module in :mod:`tools`.
+
+Each sub-command module exposes ``add_arguments(parser)`` and ``run(args) -> int``; this file only
+wires them into argparse.  ``main(argv) -> int`` is what the console script and the tests call.
+
+Exit codes: 0 success, 1 the job ran but failed (a check did not pass, a child process died),
+2 bad usage or bad input (a broken scenario, a missing key file, a corrupt tlog).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import sys
+from collections.abc import Sequence
+
+EXIT_OK = 0
+EXIT_FAILED = 1
+EXIT_USAGE = 2
+
+# sub-command name -> (module, one-line help). Modules are imported only when their command runs.
+_COMMANDS: dict[str, tuple[str, str]] = {
+
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="cooptrack",
+        description="Cooperative multi-UAV target tracking over MAVLink.",
+    )
+    parser.add_argument(
+        "-v", "--verbose", action="count", default=0, help="more log output (-v info, -vv debug)"
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name, (module_name, help_text) in _COMMANDS.items():
+        command_parser = sub.add_parser(name, help=help_text, description=help_text)
+        command_parser.set_defaults(_module=module_name)
+        importlib.import_module(module_name).add_arguments(command_parser)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return EXIT_USAGE
+    level = logging.WARNING - 10 * min(args.verbose, 2)
+    logging.basicConfig(level=level, format="%(asctime)s %(name)s %(levelname)s: %(message)s")
+    module = importlib.import_module(args._module)
+    return int(module.run(args))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""cooptrack vehicle_sim package."""

@@ -1,0 +1,176 @@
+"""Coordinate frames and the pinhole camera of the paper (section II-A, eqs. 1-6).
+
+Frames (DESIGN.md section 3):
+
+* inertial ``i``: local NED metres about the scenario origin; ground is ``down = 0``.
+* body ``b``: x forward, y right, z down; attitude (roll phi, pitch theta, yaw psi), eq. (6).
+* gimbal ``g``: azimuth ``az`` about body z, then elevation ``el`` about the new y axis; the gimbal
+  x axis is the optical axis. ``el < 0`` points below the body's horizon (MAVLink's mount pitch sign).
+* camera ``c``: x right, y down, z along the optical axis, eq. (2). Pixels are measured from the
+  image centre; the focal length in pixels is ``f = (W/2) / tan(FOV/2)``.
+
+The rotation names read right to left: ``rot_ned_from_body @ v_body`` gives ``v_ned``.  The paper's
+eq. (6) prints the inertial-to-body matrix (Beard & McLain's R_v^b) under the name R_b^i and uses its
+transpose in eq. (5); here every matrix is named by what it maps, so eq. (5) reads
+``p_k = p_u + L * rot_ned_from_body @ rot_body_from_gimbal @ ROT_GIMBAL_FROM_CAMERA @ l_c``.
+
+All functions are pure and take angles in radians.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+# eq. (2): R_g^c maps gimbal to camera axes; its transpose maps camera to gimbal.
+_ROT_CAMERA_FROM_GIMBAL = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])
+_ROT_CAMERA_FROM_GIMBAL.setflags(write=False)
+ROT_GIMBAL_FROM_CAMERA = _ROT_CAMERA_FROM_GIMBAL.T
+"""R_c^g: camera axes to gimbal axes (transpose of eq. 2). Read-only."""
+
+
+def rot_ned_from_body(roll_rad: float, pitch_rad: float, yaw_rad: float) -> np.ndarray:
+    """R_b^i: body to NED, the transpose of the matrix printed as eq. (6)."""
+    cph, sph = math.cos(roll_rad), math.sin(roll_rad)
+    cth, sth = math.cos(pitch_rad), math.sin(pitch_rad)
+    cps, sps = math.cos(yaw_rad), math.sin(yaw_rad)
+    # eq. (6), inertial to body; rows are the body axes in NED.
+    body_from_ned = np.array(
+        [
+            [cth * cps, cth * sps, -sth],
+            [sph * sth * cps - cph * sps, sph * sth * sps + cph * cps, sph * cth],
+            [cph * sth * cps + sph * sps, cph * sth * sps - sph * cps, cph * cth],
+        ]
+    )
+    return body_from_ned.T
+
+
+def rot_body_from_gimbal(az_rad: float, el_rad: float) -> np.ndarray:
+    """R_g^b: gimbal to body (Beard & McLain eq. 13.8, transposed).
+
+    R_b^g = R_y(el) R_z(az) with the el sign chosen so that ``el < 0`` looks down.
+    """
+    caz, saz = math.cos(az_rad), math.sin(az_rad)
+    cel, sel = math.cos(el_rad), math.sin(el_rad)
+    rot_z = np.array([[caz, saz, 0.0], [-saz, caz, 0.0], [0.0, 0.0, 1.0]])
+    rot_y = np.array([[cel, 0.0, -sel], [0.0, 1.0, 0.0], [sel, 0.0, cel]])
+    return (rot_y @ rot_z).T
+
+
+def rot_ned_from_camera(
+    roll_rad: float, pitch_rad: float, yaw_rad: float, az_rad: float, el_rad: float
+) -> np.ndarray:
+    """R_b^i R_g^b R_c^g: camera axes to NED (the chain of eq. 5)."""
+    return (
+        rot_ned_from_body(roll_rad, pitch_rad, yaw_rad)
+        @ rot_body_from_gimbal(az_rad, el_rad)
+        @ ROT_GIMBAL_FROM_CAMERA
+    )
+
+
+def focal_length_px(image_width_px: float, fov_rad: float) -> float:
+    """Focal length in pixels of a pinhole camera: f = (W/2) / tan(FOV/2)."""
+    if not 0.0 < fov_rad < math.pi:
+        raise ValueError(f"field of view must be in (0, pi) rad, got {fov_rad}")
+    return 0.5 * image_width_px / math.tan(0.5 * fov_rad)
+
+
+def los_camera_from_pixel(x_px: float, y_px: float, f_px: float) -> np.ndarray:
+    """Unit line of sight in the camera frame, eqs. (3)-(4): (eps_x, eps_y, f) / F."""
+    big_f = math.sqrt(x_px * x_px + y_px * y_px + f_px * f_px)  # eq. (4)
+    return np.array([x_px, y_px, f_px]) / big_f  # eq. (3)
+
+
+def los_ned_from_pixel(
+    x_px: float,
+    y_px: float,
+    f_px: float,
+    roll_rad: float,
+    pitch_rad: float,
+    yaw_rad: float,
+    az_rad: float,
+    el_rad: float,
+) -> np.ndarray:
+    """Unit line of sight l_i in NED for a pixel: R_b^i R_g^b R_c^g l_c (eq. 5)."""
+    rot = rot_ned_from_camera(roll_rad, pitch_rad, yaw_rad, az_rad, el_rad)
+    return rot @ los_camera_from_pixel(x_px, y_px, f_px)
+
+
+def project_to_pixel(
+    p_target_ned_m: np.ndarray,
+    p_uav_ned_m: np.ndarray,
+    f_px: float,
+    roll_rad: float,
+    pitch_rad: float,
+    yaw_rad: float,
+    az_rad: float,
+    el_rad: float,
+) -> tuple[float, float, float] | None:
+    """Pinhole projection of a 3-D point: (x_px, y_px, depth_m), or None behind the camera.
+
+    ``depth_m`` is the distance along the optical axis; the inverse of :func:`los_ned_from_pixel`.
+    """
+    rot = rot_ned_from_camera(roll_rad, pitch_rad, yaw_rad, az_rad, el_rad)
+    rel_camera = rot.T @ (np.asarray(p_target_ned_m, float) - np.asarray(p_uav_ned_m, float))
+    depth_m = float(rel_camera[2])
+    if depth_m <= 1e-9:
+        return None
+    return f_px * rel_camera[0] / depth_m, f_px * rel_camera[1] / depth_m, depth_m
+
+
+def ground_intersection(p_uav_ned_m: np.ndarray, los_ned: np.ndarray) -> np.ndarray | None:
+    """Where a ray from the UAV meets flat ground (down = 0); None if it points at or above the horizon."""
+    p = np.asarray(p_uav_ned_m, float)
+    if los_ned[2] <= 1e-9:
+        return None
+    range_m = -p[2] / los_ned[2]
+    return p + range_m * np.asarray(los_ned, float)
+
+
+def gimbal_angles_for_direction(direction_body: np.ndarray) -> tuple[float, float]:
+    """(az, el) in radians that put the optical axis along a body-frame direction."""
+    d = np.asarray(direction_body, float)
+    az = math.atan2(d[1], d[0])
+    el = math.atan2(-d[2], math.hypot(d[0], d[1]))
+    return az, el
+
+
+def gimbal_angles_for_target(
+    p_target_ned_m: np.ndarray,
+    p_uav_ned_m: np.ndarray,
+    roll_rad: float,
+    pitch_rad: float,
+    yaw_rad: float,
+) -> tuple[float, float]:
+    """Body-relative (az, el) that centre a NED point in the image (eq. 1 for eps = 0)."""
+    rel_ned = np.asarray(p_target_ned_m, float) - np.asarray(p_uav_ned_m, float)
+    rel_body = rot_ned_from_body(roll_rad, pitch_rad, yaw_rad).T @ rel_ned
+    return gimbal_angles_for_direction(rel_body)
+
+
+def mount_to_body_angles(
+    mount_pitch_rad: float, mount_yaw_rad: float, roll_rad: float, pitch_rad: float
+) -> tuple[float, float]:
+    """Body-relative gimbal (az, el) for an ArduPilot-style mount command.
+
+    MAV_CMD_DO_MOUNT_CONTROL gives pitch in the earth frame (about the horizon) and yaw in the body
+    frame (DESIGN.md section 5). The optical axis is therefore, in the heading-aligned level frame,
+    (cos p cos y, cos p sin y, -sin p); it is rotated into the body by the roll and pitch of the UAV.
+    """
+    cp, sp = math.cos(mount_pitch_rad), math.sin(mount_pitch_rad)
+    direction_level = np.array([cp * math.cos(mount_yaw_rad), cp * math.sin(mount_yaw_rad), -sp])
+    # level frame -> body: the attitude with zero yaw.
+    direction_body = rot_ned_from_body(roll_rad, pitch_rad, 0.0).T @ direction_level
+    return gimbal_angles_for_direction(direction_body)
+
+
+def body_to_mount_angles(
+    az_rad: float, el_rad: float, roll_rad: float, pitch_rad: float
+) -> tuple[float, float]:
+    """Inverse of :func:`mount_to_body_angles`: (earth-frame pitch, body-frame yaw) of the optical axis."""
+    axis_body = rot_body_from_gimbal(az_rad, el_rad)[:, 0]
+    axis_level = rot_ned_from_body(roll_rad, pitch_rad, 0.0) @ axis_body
+    mount_pitch = math.atan2(-axis_level[2], math.hypot(axis_level[0], axis_level[1]))
+    mount_yaw = math.atan2(axis_level[1], axis_level[0])
+    return mount_pitch, mount_yaw
