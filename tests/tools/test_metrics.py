@@ -1,0 +1,79 @@
+"""Experiment metrics against hand-computed answers."""
+
+import numpy as np
+import pytest
+
+from tools import metrics
+
+
+def _record(method, own, team, nees, gimbal=(), path=()):
+    own = np.asarray(own, float)
+    return metrics.RunRecord(
+        method=method,
+        seed=0,
+        times_s=np.arange(own.shape[1], dtype=float),
+        own_abs_error_m=own,
+        team_abs_error_m=np.asarray(team, float),
+        own_nees=np.asarray(nees, float),
+        gimbal_conflicts=tuple(gimbal),
+        path_conflicts=tuple(path),
+    )
+
+
+def test_nees_bounds_match_design_reference():
+    assert metrics.nees_bounds(2, 100) == pytest.approx((1.63, 2.41), abs=0.01)
+
+
+def test_improvement_pct_matches_paper_table_ii():
+    assert metrics.improvement_pct(63.01, 12.78) == pytest.approx(79.7, abs=0.05)
+    assert metrics.improvement_pct(0.0, 1.0) == 0.0
+
+
+def test_table_one_and_two_means():
+    # 1 UAV, 2 time steps, 2 targets. Target 1: north 1 and 3 -> 2; east 2 and 2 -> 2.
+    # Target 2: north 10 and 20 -> 15; east 0 and 4 -> 2. Average total north = (2 + 15) / 2.
+    own = [[[[1, 2], [10, 0]], [[3, 2], [20, 4]]]]
+    team = [[[1, 1], [1, 1]], [[1, 1], [3, 3]]]
+    nees = [[[2.0, 2.0], [1.0, 3.0]]]
+    rec = _record("independent", own, team, nees)
+    m = metrics.summarize_method([rec])
+    assert m["per_target"][0]["mean_abs_north_m"] == pytest.approx(2.0)
+    assert m["per_target"][1]["mean_abs_north_m"] == pytest.approx(15.0)
+    assert m["mean_abs_north_m"] == pytest.approx(8.5)
+    assert m["mean_abs_east_m"] == pytest.approx(2.0)
+    assert m["team_mean_abs_north_m"] == pytest.approx((1 + 1 + 1 + 3) / 4)
+    assert m["anees"] == pytest.approx(2.0)
+
+
+def test_conflict_fractions_and_histogram():
+    own = np.ones((1, 1, 3, 2))
+    rec = _record(
+        "cooperative",
+        own,
+        np.ones((1, 3, 2)),
+        np.ones((1, 1, 3)),
+        gimbal=[metrics.ConflictCounts(10, 7, (3, 0, 4), 2)],
+        path=[metrics.ConflictCounts(100, 37, (30, 7, 0), 0)],
+    )
+    m = metrics.summarize_method([rec])
+    assert m["gimbal_conflict_fraction"] == pytest.approx(0.7)
+    assert m["path_conflict_fraction"] == pytest.approx(0.37)
+    assert m["gimbal_conflict_histogram"] == {"per_target": [3, 0, 4], "multi_target": 2}
+
+
+def test_summary_has_contract_keys():
+    rec_i = _record("independent", np.full((2, 3, 5, 2), 50.0), np.ones((3, 5, 2)), np.ones((2, 3, 5)))
+    rec_c = _record("cooperative", np.full((2, 3, 5, 2), 10.0), np.ones((3, 5, 2)), np.ones((2, 3, 5)))
+    s = metrics.summarize({"independent": [rec_i], "cooperative": [rec_c]}, "default", 100.0, 7)
+    assert set(s) >= {"scenario", "runs", "duration_s", "seed", "methods", "improvement_pct"}
+    assert s["improvement_pct"]["north"] == pytest.approx(80.0)
+    for key in (
+        "mean_abs_north_m", "mean_abs_east_m", "per_target", "team_mean_abs_north_m",
+        "team_mean_abs_east_m", "anees", "gimbal_conflict_fraction", "path_conflict_fraction",
+    ):
+        assert key in s["methods"]["cooperative"]
+
+
+def test_empty_method_is_refused():
+    with pytest.raises(ValueError):
+        metrics.summarize_method([])

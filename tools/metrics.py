@@ -1,0 +1,160 @@
+"""How we judge the tracker (DESIGN.md section 6): errors, NEES and conflict statistics.
+
+One lockstep run of one method gives a :class:`RunRecord`; :func:`summarize` turns the records of
+an experiment into the ``summary.json`` contract of the experiment command.
+
+* Per target and time step, the absolute north and east error of an estimate against truth.
+  Table I is the mean per target over time, UAVs and runs; Table II's "average total" is the mean
+  of the per-target means.
+* ``mean_abs_*`` use each UAV's own estimate (what that UAV knows, after fusion when it
+  cooperates); ``team_*`` use the team's best estimate (the smallest covariance determinant among
+  the UAVs' estimates at that instant).
+* Consistency: the position NEES e^T P^-1 e (2 dof); ANEES is its mean over UAVs, targets, time
+  steps and runs, to be compared with the 95% chi-square interval of a mean of N samples.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import stats
+
+
+@dataclass(frozen=True)
+class ConflictCounts:
+    """Conflicts met by one UAV's decisions in one run (the paper's Figs. 6 and 7)."""
+
+    decisions: int = 0
+    decisions_with_conflict: int = 0
+    per_target: tuple[int, ...] = ()
+    """Decisions in which target k (index k) was contested."""
+    multi_target: int = 0
+    """Decisions in which two or more targets were contested (Fig. 6, last column)."""
+
+
+@dataclass(frozen=True)
+class RunRecord:
+    """What one run of one method measured. Shapes: U UAVs, T samples, K targets."""
+
+    method: str
+    seed: int
+    times_s: np.ndarray  # (T,)
+    own_abs_error_m: np.ndarray  # (U, T, K, 2): |north error|, |east error| of each UAV's estimate
+    team_abs_error_m: np.ndarray  # (T, K, 2): the team's best estimate
+    own_nees: np.ndarray  # (U, T, K): position NEES of each UAV's estimate
+    gimbal_conflicts: tuple[ConflictCounts, ...] = ()  # one per UAV
+    path_conflicts: tuple[ConflictCounts, ...] = ()  # one per UAV
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def target_count(self) -> int:
+        return int(self.own_abs_error_m.shape[2])
+
+
+def nees_bounds(dof: int, samples: int, confidence: float = 0.95) -> tuple[float, float]:
+    """Two-sided chi-square interval for the mean of ``samples`` NEES values of ``dof`` each."""
+    tail = 0.5 * (1.0 - confidence)
+    lower, upper = stats.chi2.ppf([tail, 1.0 - tail], dof * samples) / samples
+    return float(lower), float(upper)
+
+
+def improvement_pct(baseline: float, improved: float) -> float:
+    """Percentage by which ``improved`` is below ``baseline`` (the paper's "Difference (%)")."""
+    return 100.0 * (baseline - improved) / baseline if baseline > 0 else 0.0
+
+
+def _conflict_fraction(counts: Iterable[ConflictCounts]) -> float:
+    counts = list(counts)
+    decisions = sum(c.decisions for c in counts)
+    with_conflict = sum(c.decisions_with_conflict for c in counts)
+    return with_conflict / decisions if decisions else 0.0
+
+
+def _conflict_histogram(counts: Iterable[ConflictCounts], target_count: int) -> dict:
+    per_target = np.zeros(target_count, dtype=int)
+    multi = 0
+    for c in counts:
+        if c.per_target:
+            per_target[: len(c.per_target)] += np.asarray(c.per_target, dtype=int)
+        multi += c.multi_target
+    return {"per_target": per_target.tolist(), "multi_target": int(multi)}
+
+
+def summarize_method(records: Sequence[RunRecord]) -> dict:
+    """The ``M`` object of summary.json for the runs of one method."""
+    if not records:
+        raise ValueError("no runs to summarize")
+    own = np.stack([r.own_abs_error_m for r in records])  # (R, U, T, K, 2)
+    team = np.stack([r.team_abs_error_m for r in records])  # (R, T, K, 2)
+    nees = np.stack([r.own_nees for r in records])  # (R, U, T, K)
+    own_per_target = own.mean(axis=(0, 1, 2))  # (K, 2)   Table I
+    team_per_target = team.mean(axis=(0, 1))  # (K, 2)
+    per_target = [
+        {
+            "target": k + 1,
+            "mean_abs_north_m": float(own_per_target[k, 0]),
+            "mean_abs_east_m": float(own_per_target[k, 1]),
+            "team_mean_abs_north_m": float(team_per_target[k, 0]),
+            "team_mean_abs_east_m": float(team_per_target[k, 1]),
+        }
+        for k in range(own_per_target.shape[0])
+    ]
+    finite_nees = nees[np.isfinite(nees)]
+    gimbal = [c for r in records for c in r.gimbal_conflicts]
+    path = [c for r in records for c in r.path_conflicts]
+    target_count = records[0].target_count
+    # NEES averaged over runs at each (UAV, time, target), compared with the bounds for R runs.
+    lower, upper = nees_bounds(2, len(records))
+    run_mean_nees = nees.mean(axis=0)
+    return {
+        # Table II: the mean of the per-target means.
+        "mean_abs_north_m": float(own_per_target[:, 0].mean()),
+        "mean_abs_east_m": float(own_per_target[:, 1].mean()),
+        "per_target": per_target,
+        "team_mean_abs_north_m": float(team_per_target[:, 0].mean()),
+        "team_mean_abs_east_m": float(team_per_target[:, 1].mean()),
+        "anees": float(finite_nees.mean()) if finite_nees.size else float("nan"),
+        "nees_bounds": [lower, upper],
+        "nees_fraction_in_bounds": float(
+            np.mean((run_mean_nees >= lower) & (run_mean_nees <= upper))
+        ),
+        "gimbal_conflict_fraction": _conflict_fraction(gimbal),
+        "path_conflict_fraction": _conflict_fraction(path),
+        "gimbal_conflict_histogram": _conflict_histogram(gimbal, target_count),
+        "path_conflict_histogram": _conflict_histogram(path, target_count),
+        "summed_error_vs_time_m": {
+            "north": own.sum(axis=3)[..., 0].mean(axis=(0, 1)).tolist(),
+            "east": own.sum(axis=3)[..., 1].mean(axis=(0, 1)).tolist(),
+        },
+    }
+
+
+def summarize(
+    records_by_method: dict[str, Sequence[RunRecord]],
+    scenario_name: str,
+    duration_s: float,
+    seed: int,
+) -> dict:
+    """The whole ``summary.json`` of an experiment (keys are a contract; see tools/experiment.py)."""
+    methods = {name: summarize_method(recs) for name, recs in records_by_method.items()}
+    runs = {len(recs) for recs in records_by_method.values()}
+    summary = {
+        "scenario": scenario_name,
+        "runs": int(max(runs)) if runs else 0,
+        "duration_s": float(duration_s),
+        "seed": int(seed),
+        "methods": methods,
+    }
+    if "independent" in methods and "cooperative" in methods:
+        ind, coop = methods["independent"], methods["cooperative"]
+        summary["improvement_pct"] = {
+            "north": improvement_pct(ind["mean_abs_north_m"], coop["mean_abs_north_m"]),
+            "east": improvement_pct(ind["mean_abs_east_m"], coop["mean_abs_east_m"]),
+        }
+        summary["team_improvement_pct"] = {
+            "north": improvement_pct(ind["team_mean_abs_north_m"], coop["team_mean_abs_north_m"]),
+            "east": improvement_pct(ind["team_mean_abs_east_m"], coop["team_mean_abs_east_m"]),
+        }
+    return summary
