@@ -94,3 +94,30 @@ def test_mount_pitch_is_earth_frame():
     az, el = frames.mount_to_body_angles(-math.pi / 2, 0.0, 0.5, 0.0)
     axis_ned = frames.rot_ned_from_body(0.5, 0.0, 1.0) @ frames.rot_body_from_gimbal(az, el)[:, 0]
     np.testing.assert_allclose(axis_ned, [0, 0, 1], atol=1e-9)
+
+
+@pytest.mark.parametrize("roll,pitch,yaw", [(0, 0, 0), (0.3, -0.7, 2.5), (-1.0, 1.2, -3.0)])
+def test_quaternion_matches_rotation_matrix(roll, pitch, yaw):
+    w, x, y, z = frames.euler_to_quaternion(roll, pitch, yaw)
+    # Rotation matrix of a unit quaternion, written out independently.
+    rot = np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+    np.testing.assert_allclose(rot, frames.rot_ned_from_body(roll, pitch, yaw), atol=1e-12)
+    assert frames.quaternion_to_euler((w, x, y, z)) == pytest.approx((roll, pitch, yaw), abs=1e-12)
+
+
+def test_bad_quaternion_is_refused():
+    with pytest.raises(ValueError):
+        frames.quaternion_to_euler((0.0, 0.0, 0.0, 0.0))
+    with pytest.raises(ValueError):
+        frames.quaternion_to_euler((float("nan"), 0.0, 0.0, 0.0))
+
+
+def test_wrap_pi():
+    assert frames.wrap_pi(3 * math.pi / 2) == pytest.approx(-math.pi / 2)
+    assert frames.wrap_pi(-3 * math.pi / 2) == pytest.approx(math.pi / 2)

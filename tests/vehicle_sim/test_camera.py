@@ -1,0 +1,144 @@
+"""Camera projection and detection: FOV, range, occlusion, detector statistics."""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from vehicle_sim import frames
+from vehicle_sim.camera import Camera
+from vehicle_sim.pose import Pose
+from vehicle_sim.scenario import load_scenario
+from vehicle_sim.world import City
+
+DOWN = -math.pi / 2
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    return load_scenario()
+
+
+@pytest.fixture(scope="module")
+def camera(scenario):
+    return Camera(scenario.camera)
+
+
+def _nadir_pose(p=(0.0, 0.0, -100.0)):
+    return Pose(np.array(p), 0.0, 0.0, 0.0, 0.0, DOWN)  # level, heading north, looking down
+
+
+def _pose_at(p_uav, p_target):
+    az, el = frames.gimbal_angles_for_target(np.array(p_target), np.array(p_uav), 0.0, 0.0, 0.0)
+    return Pose(np.array(p_uav, float), 0.0, 0.0, 0.0, az, el)
+
+
+def test_focal_length_and_fov(camera):
+    assert camera.f_px == pytest.approx(320.0 / math.tan(math.radians(20.0)))
+    expected = 2 * math.atan(0.75 * math.tan(math.radians(20)))
+    assert camera.vertical_fov_rad == pytest.approx(expected)
+
+
+def test_projection_nadir_independent_answer(camera):
+    # looking straight down from 100 m, heading north: image x is east, image y is south
+    x, y, depth = camera.project(_nadir_pose(), np.array([[10.0, 20.0, 0.0], [0.0, 0.0, 0.0]]))
+    f = camera.f_px
+    np.testing.assert_allclose(x, [f * 20.0 / 100.0, 0.0], atol=1e-9)
+    np.testing.assert_allclose(y, [-f * 10.0 / 100.0, 0.0], atol=1e-9)
+    np.testing.assert_allclose(depth, [100.0, 100.0])
+
+
+def test_projection_forward_looking_independent_answer(camera):
+    # heading east, gimbal at the horizon looking ahead: a point 200 m east, 30 m south, 40 m below
+    pose = Pose(np.array([0.0, 0.0, -100.0]), 0.0, 0.0, math.pi / 2, 0.0, 0.0)
+    x, y, depth = camera.project(pose, np.array([[-30.0, 200.0, -60.0]]))
+    f = camera.f_px
+    np.testing.assert_allclose(x, [f * 30.0 / 200.0])  # south is to the right when facing east
+    np.testing.assert_allclose(y, [f * 40.0 / 200.0])  # below is down in the image
+    np.testing.assert_allclose(depth, [200.0])
+
+
+def test_projection_matches_scalar_frames_function(camera):
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        pose = Pose(rng.uniform(-100, 100, 3) - [0, 0, 100], *rng.uniform(-0.4, 0.4, 2), rng.uniform(-3, 3),
+                    rng.uniform(-3, 3), rng.uniform(-1.5, -0.2))
+        p = rng.uniform(-150, 150, (4, 3)) * [1, 1, 0]
+        x, y, d = camera.project(pose, p)
+        for k in range(4):
+            ref = frames.project_to_pixel(p[k], pose.p_ned_m, camera.f_px, pose.roll_rad, pose.pitch_rad,
+                                          pose.yaw_rad, pose.gimbal_az_rad, pose.gimbal_el_rad)
+            if ref is None:
+                assert np.isnan(x[k])
+            else:
+                np.testing.assert_allclose([x[k], y[k], d[k]], ref, rtol=1e-9, atol=1e-9)
+
+
+def test_fov_edges(camera):
+    east_edge = 100.0 * math.tan(math.radians(20.0))
+    north_edge = 100.0 * camera.half_height_px / camera.f_px
+    targets = np.array(
+        [
+            [0, east_edge - 0.1, 0],
+            [0, east_edge + 0.1, 0],
+            [north_edge - 0.1, 0, 0],
+            [-north_edge - 0.1, 0, 0],
+        ]
+    )
+    vis = camera.visibility(_nadir_pose(), targets, city=None)
+    assert vis.in_image.tolist() == [True, False, True, False]
+    assert vis.visible.tolist() == [True, False, True, False]
+
+
+def test_behind_camera_not_visible(camera):
+    vis = camera.visibility(_nadir_pose(), np.array([[0.0, 0.0, -200.0]]), city=None)
+    assert not vis.in_image[0] and not vis.visible[0]
+
+
+def test_range_limit(camera):
+    uav = np.array([0.0, 0.0, -100.0])
+    near, far = np.array([220.0, 0.0, 0.0]), np.array([240.0, 0.0, 0.0])  # slant 241.7 and 260 m
+    assert camera.visibility(_pose_at(uav, near), near[None], None).visible[0]
+    vis = camera.visibility(_pose_at(uav, far), far[None], None)
+    assert vis.in_image[0] and not vis.in_range[0] and not vis.visible[0]
+    assert vis.range_m[0] == pytest.approx(260.0)
+
+
+def test_building_occludes(scenario, camera):
+    # 2 x 2 blocks, every block built: block (0, 0) spans north/east [-110, -15] and is >= 10 m tall
+    cfg = dataclasses.replace(scenario.city, size_m=250.0, open_block_fraction=0.0)
+    city = City(cfg)
+    target = np.array([-62.5, -125.0, 0.0])  # on the west boundary street
+    behind = np.array([-62.5, 60.0, -100.0])  # east of the building: the ray crosses it low
+    vis = camera.visibility(_pose_at(behind, target), target[None], city)
+    assert vis.in_image[0] and vis.in_range[0]
+    assert not vis.in_sight[0] and not vis.visible[0]
+    above = np.array([-62.5, -130.0, -100.0])  # nearly overhead: clear view down the street
+    assert camera.visibility(_pose_at(above, target), target[None], city).visible[0]
+    assert camera.detect(_pose_at(behind, target), target[None], city, np.random.default_rng(0), 0.0, 0) == ()
+
+
+def test_detection_statistics(camera):
+    rng = np.random.default_rng(11)
+    target = np.array([[5.0, -8.0, 0.0]])
+    pose = _nadir_pose()
+    x0, y0, _ = camera.project(pose, target)
+    dets = [camera.detect(pose, target, None, rng, n * 0.1, n) for n in range(4000)]
+    found = [d[0] for d in dets if d]
+    assert len(found) / 4000 == pytest.approx(camera.config.detection_probability, abs=0.015)
+    ex = np.array([d.x_px for d in found]) - x0[0]
+    ey = np.array([d.y_px for d in found]) - y0[0]
+    assert abs(ex.mean()) < 0.05 and abs(ey.mean()) < 0.05
+    assert ex.std() == pytest.approx(camera.config.pixel_noise_px, rel=0.05)
+    assert ey.std() == pytest.approx(camera.config.pixel_noise_px, rel=0.05)
+    d = found[0]
+    assert d.target_id == 0 and d.frame_number == round(d.capture_time_s * 10)
+
+
+def test_draw_count_independent_of_visibility(camera):
+    targets = np.array([[0.0, 0.0, 0.0], [1000.0, 0.0, 0.0]])
+    a, b = np.random.default_rng(4), np.random.default_rng(4)
+    camera.detect(_nadir_pose(), targets, None, a, 0.0, 0)
+    camera.detect(_nadir_pose((5000.0, 0.0, -100.0)), targets, None, b, 0.0, 0)  # sees nothing
+    assert a.random() == b.random()

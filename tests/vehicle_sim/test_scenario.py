@@ -1,0 +1,152 @@
+"""Scenario loading: the default file, and every kind of broken file."""
+
+import dataclasses
+import re
+
+import numpy as np
+import pytest
+
+from vehicle_sim.initial import initial_conditions
+from vehicle_sim.scenario import (
+    Scenario,
+    ScenarioError,
+    default_scenario_path,
+    load_scenario,
+    parse_scenario,
+)
+
+
+@pytest.fixture(scope="module")
+def default_text():
+    return default_scenario_path().read_text()
+
+
+def test_default_matches_paper_section_iv():
+    s = load_scenario()
+    assert isinstance(s, Scenario)
+    assert (s.uavs.count, s.uavs.altitude_m, s.uavs.airspeed_mps) == (2, 100.0, 13.0)
+    assert (s.camera.range_m, s.camera.fov_deg) == (250.0, 40.0)
+    assert (s.targets.count, s.targets.speed_mps) == (5, 5.0)
+    assert (s.sim.duration_s, s.tracker.gimbal_hold_s, s.tracker.plan_period_s) == (100.0, 2.0, 0.1)
+    assert s.tracker.gimbal_share_rate_hz == 0.5
+    assert 0 < s.camera.detection_probability < 1 and s.camera.pixel_noise_px >= 1
+    assert s.sim.telemetry_rate_hz >= 10
+    assert s.navigation.attitude_bias_sigma_deg >= 0.5
+
+
+def test_load_from_path_equals_default(tmp_path, default_text):
+    p = tmp_path / "copy.toml"
+    p.write_text(default_text)
+    assert load_scenario(p) == load_scenario(None)
+    assert load_scenario(str(p)).source == str(p)
+
+
+def test_every_default_value_is_commented(default_text):
+    for line in default_text.splitlines():
+        if re.match(r"^\s*\w+\s*=", line):
+            assert "#" in line, f"undocumented value: {line}"
+
+
+def _broken(tmp_path, text):
+    p = tmp_path / "broken.toml"
+    p.write_text(text)
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(p)
+    msg = str(info.value)
+    assert str(p) in msg
+    return msg
+
+
+def _replace(text, key_line_start, new_line):
+    lines = text.splitlines()
+    hits = [i for i, line in enumerate(lines) if line.startswith(key_line_start)]
+    assert len(hits) == 1, key_line_start
+    lines[hits[0]] = new_line
+    return "\n".join(lines) + "\n"
+
+
+def test_syntax_error(tmp_path, default_text):
+    msg = _broken(tmp_path, default_text + "\nthis is = = not toml\n")
+    assert "syntax" in msg
+
+
+def test_missing_key(tmp_path, default_text):
+    text = _replace(default_text, "range_m =", "")
+    assert "camera.range_m: missing key" in _broken(tmp_path, text)
+
+
+def test_missing_section(tmp_path, default_text):
+    text = default_text.replace("[targets]", "[not_targets]")
+    msg = _broken(tmp_path, text)
+    assert "not_targets" in msg and "unknown key" in msg
+
+
+def test_unknown_key(tmp_path, default_text):
+    text = default_text.replace("[camera]\n", "[camera]\nzoom = 3\n")
+    assert "camera.zoom: unknown key" in _broken(tmp_path, text)
+
+
+@pytest.mark.parametrize(
+    "start,line,expect",
+    [
+        ("count = 5", 'count = "five"', "targets.count: expected int, got str"),
+        ("count = 5", "count = 5.5", "targets.count: expected int, got float"),
+        ("speed_mps = 5.0", "speed_mps = true", "targets.speed_mps: expected float, got bool"),
+        ("fusion =", 'fusion = "average"', "tracker.fusion: must be one of"),
+    ],
+)
+def test_wrong_type(tmp_path, default_text, start, line, expect):
+    assert expect in _broken(tmp_path, _replace(default_text, start, line))
+
+
+@pytest.mark.parametrize(
+    "start,line,expect",
+    [
+        (
+            "detection_probability =",
+            "detection_probability = 1.5",
+            "camera.detection_probability: 1.5 is out of range",
+        ),
+        ("airspeed_mps =", "airspeed_mps = 0", "uavs.airspeed_mps: 0.0 is out of range (0.0, inf]"),
+        ("lat_deg =", "lat_deg = 91", "origin.lat_deg"),
+        ("pixel_noise_px =", "pixel_noise_px = -1", "camera.pixel_noise_px"),
+        ("loiter_radius_m =", "loiter_radius_m = 20.0", "uavs.loiter_radius_m: must be at least"),
+        ("block_pitch_m =", "block_pitch_m = 130.0", "city.block_pitch_m: city.size_m"),
+        ("building_height_min_m =", "building_height_min_m = 70.0", "city.building_height_min_m"),
+        ("el_max_deg =", "el_max_deg = -95.0", "gimbal.el_max_deg"),
+        ("physics_step_s =", "physics_step_s = 0.5", "sim.physics_step_s"),
+    ],
+)
+def test_out_of_range(tmp_path, default_text, start, line, expect):
+    assert expect in _broken(tmp_path, _replace(default_text, start, line))
+
+
+def test_unreadable_file(tmp_path):
+    with pytest.raises(ScenarioError, match="cannot read"):
+        load_scenario(tmp_path / "nope.toml")
+
+
+def test_parse_scenario_names_source(default_text):
+    with pytest.raises(ScenarioError, match="^mine: "):
+        parse_scenario(default_text.replace("count = 2", "count = 0"), source="mine")
+
+
+def test_configs_are_frozen():
+    s = load_scenario()
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        s.uavs.count = 3
+
+
+def test_initial_conditions_deterministic_and_random():
+    s = load_scenario()
+    a, b, c = initial_conditions(s, 11), initial_conditions(s, 11), initial_conditions(s, 12)
+    np.testing.assert_array_equal(a.target_p_ne_m, b.target_p_ne_m)
+    for ua, ub in zip(a.uav_states, b.uav_states):
+        np.testing.assert_array_equal(ua.p_ned_m, ub.p_ned_m)
+        assert ua.yaw_rad == ub.yaw_rad
+    assert not np.allclose(a.target_p_ne_m, c.target_p_ne_m)
+    assert len(a.uav_states) == 2 and a.target_p_ne_m.shape == (5, 2)
+    for u in a.uav_states:
+        assert u.p_ned_m[2] == -100.0 and u.airspeed_mps == 13.0
+        assert np.all(np.abs(u.p_ned_m[:2]) <= 500.0)
+    np.testing.assert_allclose(np.linalg.norm(a.target_v_ne_mps, axis=1), 5.0)

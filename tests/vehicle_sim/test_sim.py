@@ -1,0 +1,111 @@
+"""The composed pure vehicle: time grid, events, truth vs reported, reproducibility."""
+
+import math
+
+import numpy as np
+import pytest
+
+from vehicle_sim.airframe import GuidanceMode
+from vehicle_sim.initial import initial_conditions, vehicle_rng
+from vehicle_sim.scenario import load_scenario
+from vehicle_sim.sim import VehicleSim, mount_angles_for_point
+from vehicle_sim.targets import TargetTruth
+from vehicle_sim.world import City
+
+SEED = 7
+
+
+@pytest.fixture(scope="module")
+def world():
+    s = load_scenario()
+    city = City(s.city)
+    return s, city, TargetTruth(city, s.targets, SEED), initial_conditions(s, SEED, city)
+
+
+def _vehicle(world, uav=0):
+    s, city, truth, ic = world
+    return VehicleSim(s, city, truth, ic.uav_states[uav], vehicle_rng(SEED, uav))
+
+
+def _chase(v, truth, t_end, dt, target=0, events=None):
+    t = 0.0
+    events = [] if events is None else events
+    while t < t_end - 1e-9:
+        t = min(t + dt, t_end)
+        p = np.append(truth.state_at(t)[0][target], 0.0)
+        v.command_waypoint(p)
+        v.command_mount(*mount_angles_for_point(v.state, p))
+        events.append(v.step(t))
+    return events
+
+
+def _flatten(events):
+    tel = [x for e in events for x in e.telemetry]
+    frames = [x for e in events for x in e.frames]
+    return tel, frames
+
+
+def test_rates_and_grid(world):
+    v = _vehicle(world)
+    tel, frames = _flatten([v.step(10.0)])
+    assert len(tel) == 101 and len(frames) == 101  # t = 0, 0.1, ..., 10
+    np.testing.assert_allclose([x.time_s for x in tel], np.arange(101) / 10.0)
+    assert [f.frame_number for f in frames] == list(range(101))
+    assert v.t_s == pytest.approx(10.0)
+    assert v.step(10.005).telemetry == ()  # no grid instant passed
+    assert tel[-1].mode is GuidanceMode.FAILSAFE_LOITER
+
+
+def test_step_pattern_does_not_matter(world):
+    s, city, truth, ic = world
+    a, b = _vehicle(world), _vehicle(world)
+    tel_a, fr_a = _flatten([a.step(t) for t in np.arange(0.0, 20.0001, 0.1)])
+    tel_b, fr_b = _flatten([b.step(t) for t in np.arange(0.0, 20.0001, 0.7)] + [b.step(20.0)])
+    assert len(tel_a) == len(tel_b)
+    for x, y in zip(tel_a, tel_b):
+        np.testing.assert_allclose(x.true_pose.p_ned_m, y.true_pose.p_ned_m, atol=1e-9)
+        np.testing.assert_array_equal(x.reported_pose.p_ned_m, y.reported_pose.p_ned_m)
+    assert [d for f in fr_a for d in f.detections] == [d for f in fr_b for d in f.detections]
+
+
+def test_chasing_a_target_sees_it_with_true_pose(world):
+    s, city, truth, ic = world
+    v = _vehicle(world)
+    tel, frames = _flatten(_chase(v, truth, 60.0, 0.1))
+    dets = [(f, d) for f in frames for d in f.detections]
+    assert len(dets) > 50
+    for f, d in dets:
+        pos = np.append(truth.state_at(d.capture_time_s)[0][d.target_id], 0.0)
+        x, y, _ = v.camera.project(f.true_pose, pos[None])
+        assert math.hypot(d.x_px - x[0], d.y_px - y[0]) < 6.0 * s.camera.pixel_noise_px
+    # reported pose differs from truth by the navigation errors, metres not kilometres
+    err = np.array([t.reported_pose.p_ned_m - t.true_pose.p_ned_m for t in tel])
+    assert 0.01 < np.abs(err).mean() < 20.0
+    for t in tel:  # altitude held, speed constant
+        assert t.true_pose.p_ned_m[2] == -100.0
+        assert np.linalg.norm(t.true_velocity_ned_mps) == pytest.approx(13.0)
+
+
+def test_nav_errors_do_not_depend_on_commands(world):
+    s, city, truth, ic = world
+    chased, idle = _vehicle(world), _vehicle(world)
+    tel_a, _ = _flatten(_chase(chased, truth, 10.0, 0.1, target=1))
+    tel_b, _ = _flatten([idle.step(10.0)])
+    for x, y in zip(tel_a, tel_b):
+        np.testing.assert_allclose(
+            x.reported_pose.p_ned_m - x.true_pose.p_ned_m,
+            y.reported_pose.p_ned_m - y.true_pose.p_ned_m,
+            atol=1e-12,
+        )
+
+
+def test_gimbal_follows_mount_command(world):
+    v = _vehicle(world)
+    v.command_mount(math.radians(-45.0), math.radians(90.0))
+    tel, _ = _flatten([v.step(5.0)])
+    from vehicle_sim.frames import body_to_mount_angles
+
+    p = tel[-1].true_pose
+    pitch, yaw = body_to_mount_angles(p.gimbal_az_rad, p.gimbal_el_rad, p.roll_rad, p.pitch_rad)
+    assert math.degrees(pitch) == pytest.approx(-45.0, abs=0.5)
+    assert math.degrees(yaw) == pytest.approx(90.0, abs=0.5)

@@ -1,0 +1,112 @@
+"""City geometry and line of sight against hand-built cases and a brute-force sampler."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from vehicle_sim.scenario import load_scenario
+from vehicle_sim.world import City, segments_hit_boxes
+
+
+@pytest.fixture(scope="module")
+def city():
+    return City(load_scenario().city)
+
+
+def test_layout(city):
+    cfg = city.config
+    assert city.street_coords_m.size == 9
+    assert city.bounds_ne_m == (-500.0, 500.0, -500.0, 500.0)
+    assert 0 < city.n_buildings <= 64
+    h = city.building_heights_m
+    assert h.min() >= cfg.building_height_min_m and h.max() <= cfg.building_height_max_m
+    assert h.std() > 5.0  # varied heights
+    # buildings stay off the streets
+    corners = np.concatenate([city.box_min_ned_m[:, :2], city.box_max_ned_m[:, :2]])
+    assert not np.any(city.is_on_road(corners))
+    assert np.all(city.box_max_ned_m[:, 2] == 0.0) and np.all(city.box_min_ned_m[:, 2] < 0.0)
+
+
+def test_deterministic_from_map_seed(city):
+    again = City(city.config)
+    np.testing.assert_array_equal(again.box_min_ned_m, city.box_min_ned_m)
+    other = City(dataclasses.replace(city.config, map_seed=city.config.map_seed + 1))
+    assert not np.array_equal(other.building_heights_m, city.building_heights_m[: other.n_buildings])
+
+
+def test_road_graph(city):
+    g = city.roads
+    assert g.node_ne_m.shape == (81, 2)
+    degrees = sorted({len(n) for n in g.neighbors})
+    assert degrees == [2, 3, 4]
+    assert len(g.edges) == 2 * 9 * 8
+    for a, b in g.edges:  # neighbours are one block apart along one axis
+        d = np.abs(g.node_ne_m[a] - g.node_ne_m[b])
+        assert sorted(d.tolist()) == [0.0, 125.0]
+
+
+def test_is_on_road(city):
+    assert city.is_on_road(np.array([0.0, 37.0]))
+    assert city.is_on_road(np.array([-500.0, 499.0]))
+    assert city.is_on_road(np.array([9.9, 60.0]))
+    assert not city.is_on_road(np.array([62.5, 62.5]))
+    assert not city.is_on_road(np.array([0.0, 520.0]))
+    assert city.is_on_road(np.zeros((4, 2))).shape == (4,)
+
+
+def _one_box(lo, hi):
+    return np.array([lo], float), np.array([hi], float)
+
+
+@pytest.mark.parametrize(
+    "p0,p1,blocked",
+    [
+        ([5, -5, -5], [5, 15, -5], True),  # straight through
+        ([0, -5, -15], [0, 15, -15], False),  # above the roof
+        ([-5, -5, -5], [-5, 15, -5], False),  # beside it
+        ([0, -5, -10], [0, 15, -10], False),  # grazing the roof plane
+        ([-1, 0, -20], [-1, 0, 5], False),  # axis-parallel, vertical beside it
+        ([5, 5, -20], [5, 5, 5], True),  # axis-parallel, vertical through it
+        ([5, 5, -20], [5, 5, -12], False),  # stops above the roof
+        ([-10, -10, -30], [10, 10, 0], True),  # diagonal down through the roof
+        ([-10, -10, -30], [-1, -1, 0], False),  # lands in front of it
+    ],
+)
+def test_slab_cases(p0, p1, blocked):
+    lo, hi = _one_box([0, 0, -10], [10, 10, 0])
+    got = segments_hit_boxes(np.array([p0], float), np.array([p1], float), lo, hi)
+    assert bool(got[0]) is blocked
+
+
+def test_slab_matches_dense_sampling():
+    rng = np.random.default_rng(5)
+    lo = rng.uniform(-50, 30, (20, 3)) * [1, 1, 0] + [0, 0, -40]
+    lo[:, 2] = -rng.uniform(5, 40, 20)
+    hi = lo + rng.uniform(5, 20, (20, 3))
+    hi[:, 2] = 0.0
+    p0 = rng.uniform(-80, 80, (300, 3))
+    p0[:, 2] = -rng.uniform(0, 60, 300)
+    p1 = rng.uniform(-80, 80, (300, 3))
+    p1[:, 2] = -rng.uniform(0, 60, 300)
+    got = segments_hit_boxes(p0, p1, lo, hi)
+    s = np.linspace(0, 1, 4001)[None, :, None]
+    pts = p0[:, None, :] + s * (p1 - p0)[:, None, :]  # (K, S, 3)
+    inside = ((pts[:, :, None, :] > lo) & (pts[:, :, None, :] < hi)).all(-1).any(-1).any(-1)
+    # sampling can only miss thin crossings: where it sees a hit, so must the slab test
+    assert np.all(got[inside])
+    assert np.mean(got == inside) > 0.98
+
+
+def test_city_line_of_sight(city):
+    b = 0  # a building: look across it at ground level and from high above
+    lo, hi = city.box_min_ned_m[b], city.box_max_ned_m[b]
+    mid_n = 0.5 * (lo[0] + hi[0])
+    west = np.array([mid_n, lo[1] - 10.0, -1.0])
+    east = np.array([mid_n, hi[1] + 10.0, 0.0])
+    assert not city.line_of_sight(west, east)
+    above = np.array([mid_n, lo[1] - 10.0, -200.0])
+    assert city.line_of_sight(above, east + [0.0, 0.0, -150.0])  # both ends above the roofs
+    many = city.line_of_sight_many(above, np.stack([east, west]))
+    assert many.shape == (2,) and many.dtype == bool
+    assert many[1]  # straight down next to the wall

@@ -1,0 +1,121 @@
+"""Camera and target detector (paper section II-A, eqs. 1-4).
+
+A target k at NED point p_k is *visible* from a pose when
+
+* it projects in front of the camera inside the image: |x| <= W/2 and |y| <= H/2, with the pinhole
+  projection of :func:`vehicle_sim.frames.project_to_pixel` (pixels from the image centre,
+  f = (W/2) / tan(FOV/2), FOV horizontal);
+* its slant range ||p_k - p_u|| is at most ``range_m``;
+* the segment from the camera to the target passes through no building (:class:`~vehicle_sim.world.City`).
+
+Each frame, every visible target is detected independently with ``detection_probability`` and its
+pixel coordinates get independent Gaussian noise of ``pixel_noise_px`` per axis; a noisy pixel that
+falls off the image is dropped.  Detections use the TRUE pose; navigation errors belong in the
+reported telemetry.  Every frame draws the same number of random numbers whatever is visible, so two
+methods run with the same seed see the same detector luck.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from vehicle_sim import frames
+from vehicle_sim.pose import Pose
+from vehicle_sim.scenario import CameraConfig
+from vehicle_sim.world import City
+
+
+@dataclass(frozen=True)
+class Detection:
+    """One detected target in one frame: capture_time_s (s), frame_number, target_id (index into
+    the truth), x_px / y_px (pixels from the image centre, x right, y down)."""
+
+    capture_time_s: float
+    frame_number: int
+    target_id: int
+    x_px: float
+    y_px: float
+
+
+@dataclass(frozen=True, eq=False)
+class Visibility:
+    """Noise-free visibility of K targets: pixel coordinates (K,) (NaN behind the camera), slant
+    range_m (K,), and (K,) bool masks in_image, in_range, in_sight, visible (all three)."""
+
+    x_px: np.ndarray
+    y_px: np.ndarray
+    range_m: np.ndarray
+    in_image: np.ndarray
+    in_range: np.ndarray
+    in_sight: np.ndarray
+    visible: np.ndarray
+
+
+class Camera:
+    """Pinhole camera with the detector of the module docstring."""
+
+    def __init__(self, config: CameraConfig) -> None:
+        self.config = config
+        self.f_px = frames.focal_length_px(config.image_width_px, math.radians(config.fov_deg))
+        self.half_width_px = 0.5 * config.image_width_px
+        self.half_height_px = 0.5 * config.image_height_px
+
+    @property
+    def vertical_fov_rad(self) -> float:
+        return 2.0 * math.atan(self.half_height_px / self.f_px)
+
+    def frame_time_s(self, frame_number: int) -> float:
+        """Capture time of frame n: n / frame_rate (frame 0 at t = 0)."""
+        return frame_number / self.config.frame_rate_hz
+
+    def project(self, pose: Pose, p_targets_ned_m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Vectorized pinhole projection: (x_px, y_px, depth_m), each (K,); NaN pixels behind."""
+        rel_ned = np.atleast_2d(np.asarray(p_targets_ned_m, float)) - pose.p_ned_m
+        rel_cam = rel_ned @ pose.rot_ned_from_camera()  # rows: R^T (p_k - p_u)
+        depth = rel_cam[:, 2]
+        ahead = depth > 1e-9
+        safe = np.where(ahead, depth, 1.0)
+        x = np.where(ahead, self.f_px * rel_cam[:, 0] / safe, np.nan)
+        y = np.where(ahead, self.f_px * rel_cam[:, 1] / safe, np.nan)
+        return x, y, depth
+
+    def in_image(self, x_px: np.ndarray, y_px: np.ndarray) -> np.ndarray:
+        with np.errstate(invalid="ignore"):
+            return (np.abs(x_px) <= self.half_width_px) & (np.abs(y_px) <= self.half_height_px)
+
+    def visibility(self, pose: Pose, p_targets_ned_m: np.ndarray, city: City | None) -> Visibility:
+        """Which targets the pose would see (no noise, no detection luck). ``city=None``: no buildings."""
+        p = np.atleast_2d(np.asarray(p_targets_ned_m, float))
+        x, y, _ = self.project(pose, p)
+        range_m = np.linalg.norm(p - pose.p_ned_m, axis=1)
+        in_image = self.in_image(x, y)
+        in_range = range_m <= self.config.range_m
+        in_sight = np.ones(p.shape[0], dtype=bool)
+        candidates = in_image & in_range
+        if city is not None and candidates.any():
+            in_sight[candidates] = city.line_of_sight_many(pose.p_ned_m, p[candidates])
+        return Visibility(x, y, range_m, in_image, in_range, in_sight, in_image & in_range & in_sight)
+
+    def detect(
+        self,
+        pose: Pose,
+        p_targets_ned_m: np.ndarray,
+        city: City | None,
+        rng: np.random.Generator,
+        capture_time_s: float,
+        frame_number: int,
+    ) -> tuple[Detection, ...]:
+        """Detections of one frame taken from the TRUE ``pose`` at ``capture_time_s``."""
+        vis = self.visibility(pose, p_targets_ned_m, city)
+        k = vis.visible.size
+        luck = rng.random(k)  # fixed draw count per frame (common random numbers)
+        noise = rng.normal(0.0, 1.0, (k, 2)) * self.config.pixel_noise_px
+        x_noisy, y_noisy = vis.x_px + noise[:, 0], vis.y_px + noise[:, 1]
+        kept = vis.visible & (luck < self.config.detection_probability) & self.in_image(x_noisy, y_noisy)
+        return tuple(
+            Detection(float(capture_time_s), int(frame_number), int(i), float(x_noisy[i]), float(y_noisy[i]))
+            for i in np.flatnonzero(kept)
+        )

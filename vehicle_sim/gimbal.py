@@ -1,0 +1,89 @@
+"""Two-axis gimbal: body-relative azimuth/elevation with angle and rate limits.
+
+The gimbal slews each axis toward its target at no more than ``max_rate_dps`` and never leaves
+``[az_min, az_max]`` x ``[el_min, el_max]`` (targets outside are clipped).  An azimuth range of a full
+turn (360 deg) is continuous: the azimuth slews the short way round and is wrapped to [-pi, pi).
+
+Command modes (:class:`MountMode`):
+
+* ``BODY``: the target angles are body-relative (az, el) as given;
+* ``STABILIZED``: MAV_CMD_DO_MOUNT_CONTROL semantics, earth-frame pitch and body-frame yaw; the
+  body-relative target is recomputed every step from the current roll and pitch with
+  :func:`vehicle_sim.frames.mount_to_body_angles`.
+
+The angles reported are the true ones; encoder errors are added in :mod:`vehicle_sim.navigation`.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+
+from vehicle_sim import frames
+from vehicle_sim.frames import wrap_pi
+from vehicle_sim.scenario import GimbalConfig
+
+
+class MountMode(enum.Enum):
+    BODY = "body"
+    STABILIZED = "stabilized"
+
+
+def _slew(current: float, target: float, max_step: float) -> float:
+    return current + min(max(target - current, -max_step), max_step)
+
+
+class Gimbal:
+    """Gimbal state (az_rad, el_rad: true body-relative angles) and its commanded target."""
+
+    def __init__(self, config: GimbalConfig, az_rad: float = 0.0, el_rad: float | None = None) -> None:
+        self.config = config
+        self.az_min_rad = math.radians(config.az_min_deg)
+        self.az_max_rad = math.radians(config.az_max_deg)
+        self.el_min_rad = math.radians(config.el_min_deg)
+        self.el_max_rad = math.radians(config.el_max_deg)
+        self.continuous_az = config.az_max_deg - config.az_min_deg >= 360.0 - 1e-9
+        self.max_rate_rps = math.radians(config.max_rate_dps)
+        self.az_rad = self._clip_az(az_rad)
+        self.el_rad = self._clip_el(self.el_min_rad if el_rad is None else el_rad)
+        self.mode = MountMode.BODY
+        self._cmd_a = self.az_rad  # BODY: az; STABILIZED: earth-frame pitch
+        self._cmd_b = self.el_rad  # BODY: el; STABILIZED: body-frame yaw
+
+    def _clip_az(self, az: float) -> float:
+        if self.continuous_az:
+            return wrap_pi(az)
+        return min(max(az, self.az_min_rad), self.az_max_rad)
+
+    def _clip_el(self, el: float) -> float:
+        return min(max(el, self.el_min_rad), self.el_max_rad)
+
+    def command_body(self, az_rad: float, el_rad: float) -> None:
+        """Point at body-relative (az, el)."""
+        self.mode = MountMode.BODY
+        self._cmd_a, self._cmd_b = float(az_rad), float(el_rad)
+
+    def command_mount(self, pitch_rad: float, yaw_rad: float) -> None:
+        """Point at earth-frame pitch (below the horizon is negative) and body-frame yaw."""
+        self.mode = MountMode.STABILIZED
+        self._cmd_a, self._cmd_b = float(pitch_rad), float(yaw_rad)
+
+    def target_angles_rad(self, roll_rad: float, pitch_rad: float) -> tuple[float, float]:
+        """Body-relative (az, el) the gimbal is slewing to, after the angle limits."""
+        if self.mode is MountMode.STABILIZED:
+            az, el = frames.mount_to_body_angles(self._cmd_a, self._cmd_b, roll_rad, pitch_rad)
+        else:
+            az, el = self._cmd_a, self._cmd_b
+        return self._clip_az(az), self._clip_el(el)
+
+    def step(self, dt_s: float, roll_rad: float = 0.0, pitch_rad: float = 0.0) -> tuple[float, float]:
+        """Slew for ``dt_s`` seconds given the body roll and pitch; returns true (az, el) in rad."""
+        az_target, el_target = self.target_angles_rad(roll_rad, pitch_rad)
+        max_step = self.max_rate_rps * dt_s
+        if self.continuous_az:
+            short_way = wrap_pi(az_target - self.az_rad)
+            self.az_rad = wrap_pi(self.az_rad + min(max(short_way, -max_step), max_step))
+        else:
+            self.az_rad = self._clip_az(_slew(self.az_rad, az_target, max_step))
+        self.el_rad = self._clip_el(_slew(self.el_rad, el_target, max_step))
+        return self.az_rad, self.el_rad

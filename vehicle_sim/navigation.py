@@ -1,0 +1,94 @@
+"""Navigation-sensor error models: what the telemetry reports instead of the truth.
+
+Every error channel is a first-order Gauss-Markov bias b plus white noise w (Beard & McLain 2012,
+section 7.5 for GPS; the same form for the AHRS and the gimbal encoders)::
+
+    b[k+1] = a b[k] + sigma_b sqrt(1 - a^2) n[k],  a = exp(-dt / tau),  n ~ N(0, 1)
+    reported = true + b + w,                       w ~ N(0, sigma_w^2), redrawn every step
+
+This is the exact discretization of db/dt = -b/tau + noise, so ``sigma_b`` is the steady-state
+standard deviation for any dt; the bias starts from its steady-state distribution.  Channels:
+GPS north/east/down position, GPS velocity (white only), roll, pitch, yaw, gimbal azimuth and
+elevation.  Truth is never modified: :meth:`NavErrors.reported_pose` returns a new pose.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from vehicle_sim.frames import wrap_pi
+from vehicle_sim.pose import Pose
+from vehicle_sim.scenario import NavigationConfig
+
+# channel order of the bias / white vectors
+_GPS = slice(0, 3)
+_ATT = slice(3, 6)
+_GIM = slice(6, 8)
+N_CHANNELS = 8
+
+
+class NavErrors:
+    """Error state of one vehicle's navigation sensors."""
+
+    def __init__(self, config: NavigationConfig, rng: np.random.Generator) -> None:
+        self.config = config
+        deg = math.radians
+        c = config
+        self.bias_sigma = np.array(
+            [c.gps_markov_sigma_ne_m, c.gps_markov_sigma_ne_m, c.gps_markov_sigma_d_m,
+             deg(c.attitude_bias_sigma_deg), deg(c.attitude_bias_sigma_deg), deg(c.heading_bias_sigma_deg),
+             deg(c.gimbal_bias_sigma_deg), deg(c.gimbal_bias_sigma_deg)]
+        )
+        self.white_sigma = np.array(
+            [c.gps_white_sigma_ne_m, c.gps_white_sigma_ne_m, c.gps_white_sigma_d_m,
+             deg(c.attitude_white_sigma_deg), deg(c.attitude_white_sigma_deg), deg(c.heading_white_sigma_deg),
+             deg(c.gimbal_white_sigma_deg), deg(c.gimbal_white_sigma_deg)]
+        )
+        self.time_constant_s = np.array(
+            [c.gps_time_constant_s] * 3 + [c.attitude_time_constant_s] * 3 + [c.gimbal_time_constant_s] * 2
+        )
+        self.bias = self.bias_sigma * rng.normal(size=N_CHANNELS)
+        self.white = self.white_sigma * rng.normal(size=N_CHANNELS)
+        self.velocity_white_mps = c.gps_velocity_sigma_mps * rng.normal(size=3)
+
+    def step(self, dt_s: float, rng: np.random.Generator) -> None:
+        """Advance the biases by ``dt_s`` and redraw the white noise (fixed draw count)."""
+        a = np.exp(-dt_s / self.time_constant_s)
+        self.bias = a * self.bias + self.bias_sigma * np.sqrt(1.0 - a * a) * rng.normal(size=N_CHANNELS)
+        self.white = self.white_sigma * rng.normal(size=N_CHANNELS)
+        self.velocity_white_mps = self.config.gps_velocity_sigma_mps * rng.normal(size=3)
+
+    @property
+    def total(self) -> np.ndarray:
+        """(8,) current error: north, east, down (m), roll, pitch, yaw, gimbal az, el (rad)."""
+        return self.bias + self.white
+
+    @property
+    def position_error_ned_m(self) -> np.ndarray:
+        return self.total[_GPS]
+
+    @property
+    def attitude_error_rad(self) -> np.ndarray:
+        return self.total[_ATT]
+
+    @property
+    def gimbal_error_rad(self) -> np.ndarray:
+        return self.total[_GIM]
+
+    def reported_pose(self, true_pose: Pose) -> Pose:
+        """The pose the telemetry reports: truth plus the current errors (truth untouched)."""
+        e = self.total
+        return Pose(
+            p_ned_m=true_pose.p_ned_m + e[_GPS],
+            roll_rad=float(true_pose.roll_rad + e[3]),
+            pitch_rad=float(true_pose.pitch_rad + e[4]),
+            yaw_rad=wrap_pi(float(true_pose.yaw_rad + e[5])),
+            gimbal_az_rad=wrap_pi(float(true_pose.gimbal_az_rad + e[6])),
+            gimbal_el_rad=float(true_pose.gimbal_el_rad + e[7]),
+        )
+
+    def reported_velocity_ned_mps(self, true_velocity_ned_mps: np.ndarray) -> np.ndarray:
+        """GPS velocity: truth plus white noise."""
+        return np.asarray(true_velocity_ned_mps, float) + self.velocity_white_mps

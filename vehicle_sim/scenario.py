@@ -1,0 +1,306 @@
+"""Scenario configuration: typed, validated, loaded from TOML.
+
+A scenario is everything that is fixed for an experiment: the place, the city, the airframes,
+the camera and gimbal, the targets, the navigation-sensor error models, the tracker's parameters and
+the simulation timing. Values and their sources are documented in ``scenarios/default.toml``; the
+paper (section IV) fixes altitude (100 m), airspeed (13 m/s), camera range (250 m) and field of view
+(40 deg), five targets at 5 m/s, two UAVs, 100 s runs, a 2 s gimbal hold, and the sharing periods
+(0.1 s, 0.1 s, 2 s).
+
+Each TOML table maps to one frozen dataclass below. Field metadata carries the admissible range;
+:func:`load_scenario` rejects syntax errors, missing keys, unknown keys, wrong types and values out
+of range with a :class:`ScenarioError` that names the file, the dotted key and the problem.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+import typing
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any, Literal
+
+GRAVITY_MPS2 = 9.80665
+"""Standard gravity, used by the coordinated-turn relation."""
+
+
+class ScenarioError(ValueError):
+    """A scenario file is unreadable or holds a value the simulation cannot use."""
+
+
+def _rng(lo: float | None = None, hi: float | None = None, *, lo_open: bool = False,
+         hi_open: bool = False) -> dict[str, Any]:
+    """Field metadata: admissible closed (or open) interval [lo, hi]."""
+    return {"lo": lo, "hi": hi, "lo_open": lo_open, "hi_open": hi_open}
+
+
+def _f(lo: float | None = None, hi: float | None = None, **kw: bool) -> Any:
+    return field(metadata=_rng(lo, hi, **kw))
+
+
+@dataclass(frozen=True)
+class OriginConfig:
+    """Geodetic origin of the local NED frame (WGS-84)."""
+
+    lat_deg: float = _f(-90.0, 90.0)
+    lon_deg: float = _f(-180.0, 180.0)
+    alt_m: float = _f(-500.0, 9000.0)
+
+
+@dataclass(frozen=True)
+class CityConfig:
+    """A square grid city centred on the origin (see :mod:`vehicle_sim.world`)."""
+
+    size_m: float = _f(0.0, 20000.0, lo_open=True)
+    block_pitch_m: float = _f(0.0, None, lo_open=True)
+    street_width_m: float = _f(0.0, None, lo_open=True)
+    building_setback_m: float = _f(0.0)
+    building_height_min_m: float = _f(0.0)
+    building_height_max_m: float = _f(0.0)
+    open_block_fraction: float = _f(0.0, 1.0)
+    map_seed: int = _f(0)
+
+
+@dataclass(frozen=True)
+class UavConfig:
+    """Airframe and guidance of every UAV (eq. 7 plus a coordinated turn)."""
+
+    count: int = _f(1, 64)
+    altitude_m: float = _f(0.0, None, lo_open=True)
+    airspeed_mps: float = _f(0.0, None, lo_open=True)
+    max_bank_deg: float = _f(0.0, 80.0, lo_open=True)
+    roll_time_constant_s: float = _f(0.0, None, lo_open=True)
+    course_gain: float = _f(0.0, None, lo_open=True)
+    orbit_gain: float = _f(0.0, None, lo_open=True)
+    loiter_radius_m: float = _f(0.0, None, lo_open=True)
+    command_timeout_s: float = _f(0.0, None, lo_open=True)
+
+    @property
+    def min_turn_radius_m(self) -> float:
+        """Turn radius at the bank limit: Va^2 / (g tan(phi_max))."""
+        return self.airspeed_mps**2 / (GRAVITY_MPS2 * math.tan(math.radians(self.max_bank_deg)))
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    """Pinhole camera and detector."""
+
+    range_m: float = _f(0.0, None, lo_open=True)
+    fov_deg: float = _f(0.0, 180.0, lo_open=True, hi_open=True)
+    image_width_px: int = _f(1)
+    image_height_px: int = _f(1)
+    frame_rate_hz: float = _f(0.0, None, lo_open=True)
+    detection_probability: float = _f(0.0, 1.0, lo_open=True)
+    pixel_noise_px: float = _f(0.0)
+
+
+@dataclass(frozen=True)
+class GimbalConfig:
+    """Two-axis (azimuth, elevation) gimbal mechanics, body-relative angles."""
+
+    az_min_deg: float = _f(-360.0, 360.0)
+    az_max_deg: float = _f(-360.0, 360.0)
+    el_min_deg: float = _f(-90.0, 90.0)
+    el_max_deg: float = _f(-90.0, 90.0)
+    max_rate_dps: float = _f(0.0, None, lo_open=True)
+
+
+@dataclass(frozen=True)
+class TargetConfig:
+    """Ground targets driving on the road grid."""
+
+    count: int = _f(0, 1000)
+    speed_mps: float = _f(0.0, None, lo_open=True)
+
+
+@dataclass(frozen=True)
+class NavigationConfig:
+    """Navigation-sensor error models; every error is a Gauss-Markov bias plus white noise."""
+
+    gps_markov_sigma_ne_m: float = _f(0.0)
+    gps_markov_sigma_d_m: float = _f(0.0)
+    gps_time_constant_s: float = _f(0.0, None, lo_open=True)
+    gps_white_sigma_ne_m: float = _f(0.0)
+    gps_white_sigma_d_m: float = _f(0.0)
+    gps_velocity_sigma_mps: float = _f(0.0)
+    attitude_bias_sigma_deg: float = _f(0.0)
+    attitude_time_constant_s: float = _f(0.0, None, lo_open=True)
+    attitude_white_sigma_deg: float = _f(0.0)
+    heading_bias_sigma_deg: float = _f(0.0)
+    heading_white_sigma_deg: float = _f(0.0)
+    gimbal_bias_sigma_deg: float = _f(0.0)
+    gimbal_time_constant_s: float = _f(0.0, None, lo_open=True)
+    gimbal_white_sigma_deg: float = _f(0.0)
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    """Tracker parameters (section II-C, II-D, III); consumed by gcs/."""
+
+    plan_period_s: float = _f(0.0, None, lo_open=True)
+    w1: float = _f(0.0)
+    w2: float = _f(0.0)
+    w3: float = _f(0.0)
+    beta_per_s: float = _f(0.0)
+    gimbal_candidates: int = _f(1)
+    gimbal_hold_s: float = _f(0.0)
+    cue_position_sigma_m: float = _f(0.0, None, lo_open=True)
+    process_accel_sigma_mps2: float = _f(0.0, None, lo_open=True)
+    estimate_share_rate_hz: float = _f(0.0, None, lo_open=True)
+    path_share_rate_hz: float = _f(0.0, None, lo_open=True)
+    gimbal_share_rate_hz: float = _f(0.0, None, lo_open=True)
+    status_rate_hz: float = _f(0.0, None, lo_open=True)
+    fusion: Literal["min_det", "covariance_intersection"] = field(default="min_det")
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Simulation timing."""
+
+    duration_s: float = _f(0.0, None, lo_open=True)
+    physics_step_s: float = _f(0.0, 1.0, lo_open=True)
+    telemetry_rate_hz: float = _f(0.0, None, lo_open=True)
+    monte_carlo_runs: int = _f(1)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A whole scenario; ``source`` is the file it came from (for messages)."""
+
+    origin: OriginConfig
+    city: CityConfig
+    uavs: UavConfig
+    camera: CameraConfig
+    gimbal: GimbalConfig
+    targets: TargetConfig
+    navigation: NavigationConfig
+    tracker: TrackerConfig
+    sim: SimConfig
+    source: str = field(default="<memory>", compare=False)
+
+
+def default_scenario_path() -> Path:
+    """Path of the shipped default scenario (package data)."""
+    return Path(str(resources.files("vehicle_sim") / "scenarios" / "default.toml"))
+
+
+def load_scenario(path: str | Path | None = None) -> Scenario:
+    """Read and validate a scenario TOML file; ``None`` loads the shipped default."""
+    file = Path(path) if path is not None else default_scenario_path()
+    try:
+        text = file.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ScenarioError(f"{file}: cannot read scenario: {exc}") from exc
+    return parse_scenario(text, source=str(file))
+
+
+def parse_scenario(text: str, source: str = "<string>") -> Scenario:
+    """Validate scenario TOML text; ``source`` names it in error messages."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{source}: TOML syntax error: {exc}") from exc
+    sections = {f.name: f for f in dataclasses.fields(Scenario) if f.name != "source"}
+    hints = typing.get_type_hints(Scenario)
+    _check_keys(data, sections, "", source)
+    built = {name: _build(hints[name], data[name], name, source) for name in sections}
+    scenario = Scenario(**built, source=source)
+    _check_consistency(scenario, source)
+    return scenario
+
+
+def _check_keys(table: Any, expected: dict[str, Any], prefix: str, source: str) -> None:
+    where = prefix or "top level"
+    if not isinstance(table, dict):
+        raise ScenarioError(f"{source}: {prefix}: expected a table, got {type(table).__name__}")
+    for key in table:
+        if key not in expected:
+            dotted = f"{prefix}.{key}" if prefix else key
+            raise ScenarioError(
+                f"{source}: {dotted}: unknown key in {where} (expected one of {sorted(expected)})"
+            )
+    for key in expected:
+        if key not in table:
+            dotted = f"{prefix}.{key}" if prefix else key
+            raise ScenarioError(f"{source}: {dotted}: missing key")
+
+
+def _build(cls: type, table: Any, prefix: str, source: str) -> Any:
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    _check_keys(table, fields, prefix, source)
+    hints = typing.get_type_hints(cls)
+    values = {}
+    for name, fld in fields.items():
+        dotted = f"{prefix}.{name}"
+        values[name] = _convert(table[name], hints[name], dotted, source)
+        _check_range(values[name], fld.metadata, dotted, source)
+    return cls(**values)
+
+
+def _convert(value: Any, hint: Any, dotted: str, source: str) -> Any:
+    if typing.get_origin(hint) is Literal:
+        choices = typing.get_args(hint)
+        if value not in choices:
+            raise ScenarioError(f"{source}: {dotted}: must be one of {list(choices)}, got {value!r}")
+        return value
+    ok = {
+        float: isinstance(value, (int, float)) and not isinstance(value, bool),
+        int: isinstance(value, int) and not isinstance(value, bool),
+        str: isinstance(value, str),
+        bool: isinstance(value, bool),
+    }[hint]
+    if not ok:
+        raise ScenarioError(
+            f"{source}: {dotted}: expected {hint.__name__}, got {type(value).__name__} {value!r}"
+        )
+    if hint is float:
+        value = float(value)
+        if not math.isfinite(value):
+            raise ScenarioError(f"{source}: {dotted}: must be finite, got {value!r}")
+    return value
+
+
+def _check_range(value: Any, meta: Any, dotted: str, source: str) -> None:
+    if "lo" not in meta:
+        return
+    lo, hi = meta["lo"], meta["hi"]
+    bad_lo = lo is not None and (value <= lo if meta["lo_open"] else value < lo)
+    bad_hi = hi is not None and (value >= hi if meta["hi_open"] else value > hi)
+    if bad_lo or bad_hi:
+        left = "(" if meta["lo_open"] else "["
+        right = ")" if meta["hi_open"] else "]"
+        span = f"{left}{'-inf' if lo is None else lo}, {'inf' if hi is None else hi}{right}"
+        raise ScenarioError(f"{source}: {dotted}: {value!r} is out of range {span}")
+
+
+def _check_consistency(s: Scenario, source: str) -> None:
+    """Rules that tie several values together."""
+
+    def fail(dotted: str, what: str) -> None:
+        raise ScenarioError(f"{source}: {dotted}: {what}")
+
+    city = s.city
+    blocks = city.size_m / city.block_pitch_m
+    if abs(blocks - round(blocks)) > 1e-9 or round(blocks) < 1:
+        fail("city.block_pitch_m", f"city.size_m ({city.size_m}) must be a whole number of blocks")
+    if city.street_width_m + 2.0 * city.building_setback_m >= city.block_pitch_m:
+        fail("city.street_width_m", "street width plus two setbacks leaves no room for buildings")
+    if city.building_height_min_m > city.building_height_max_m:
+        fail("city.building_height_min_m", "must not exceed city.building_height_max_m")
+    if s.uavs.loiter_radius_m < 1.2 * s.uavs.min_turn_radius_m:
+        fail(
+            "uavs.loiter_radius_m",
+            f"must be at least 1.2 x the minimum turn radius ({s.uavs.min_turn_radius_m:.1f} m) "
+            "so the orbit guidance keeps bank authority",
+        )
+    if s.gimbal.az_min_deg >= s.gimbal.az_max_deg:
+        fail("gimbal.az_min_deg", "must be less than gimbal.az_max_deg")
+    if s.gimbal.az_max_deg - s.gimbal.az_min_deg > 360.0:
+        fail("gimbal.az_max_deg", "azimuth span must not exceed 360 deg")
+    if s.gimbal.el_min_deg >= s.gimbal.el_max_deg:
+        fail("gimbal.el_min_deg", "must be less than gimbal.el_max_deg")
+    if s.sim.physics_step_s > 1.0 / s.sim.telemetry_rate_hz:
+        fail("sim.physics_step_s", "must not exceed the telemetry period 1/sim.telemetry_rate_hz")

@@ -1,0 +1,170 @@
+"""One simulated vehicle, pure: airframe + guidance, gimbal, camera and navigation errors.
+
+:class:`VehicleSim` owns no clock.  ``step(t_s)`` advances the vehicle on a fixed time grid that is
+the union of the physics steps (k * physics_step_s), the camera frames (n / frame_rate_hz) and the
+telemetry samples (m / telemetry_rate_hz), up to the last grid instant <= t_s, and returns what
+happened: telemetry samples and camera frames.  Because the grid does not depend on how ``step`` is
+called, the trajectory and every random draw are the same whether the runner steps by 1 ms or 1 s.
+
+Random numbers come from one generator per vehicle (:func:`vehicle_sim.initial.vehicle_rng`), split
+into a navigation-error stream and a detector stream; both draw a fixed count per grid instant or
+frame, so Method 1 and Method 2 runs with the same seed see the same sensor errors.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from vehicle_sim.airframe import Airframe, AirframeState, GuidanceMode
+from vehicle_sim.camera import Camera, Detection
+from vehicle_sim.frames import wrap_pi
+from vehicle_sim.gimbal import Gimbal
+from vehicle_sim.navigation import NavErrors
+from vehicle_sim.pose import Pose
+from vehicle_sim.scenario import Scenario
+from vehicle_sim.targets import TargetTruth
+from vehicle_sim.world import City
+
+_EPS_S = 1e-9
+
+
+@dataclass(frozen=True, eq=False)
+class TelemetrySample:
+    """time_s; true_pose / reported_pose; true / reported NED velocity (m/s); airspeed_mps; mode."""
+
+    time_s: float
+    true_pose: Pose
+    reported_pose: Pose
+    true_velocity_ned_mps: np.ndarray
+    reported_velocity_ned_mps: np.ndarray
+    airspeed_mps: float
+    mode: GuidanceMode
+
+
+@dataclass(frozen=True, eq=False)
+class CameraFrame:
+    """One camera frame: capture_time_s, frame_number, the true and the reported pose at capture
+    (like ArduPilot's CAMERA_FEEDBACK), and its detections (possibly none)."""
+
+    capture_time_s: float
+    frame_number: int
+    true_pose: Pose
+    reported_pose: Pose
+    detections: tuple[Detection, ...]
+
+
+@dataclass(frozen=True, eq=False)
+class StepEvents:
+    telemetry: tuple[TelemetrySample, ...]
+    frames: tuple[CameraFrame, ...]
+
+
+class VehicleSim:
+    """A whole simulated vehicle; see the module docstring."""
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        city: City,
+        truth: TargetTruth,
+        initial: AirframeState,
+        rng: np.random.Generator,
+    ) -> None:
+        self.scenario = scenario
+        self.city = city
+        self.truth = truth
+        self.airframe = Airframe(scenario.uavs, initial)
+        self.gimbal = Gimbal(scenario.gimbal)
+        self.camera = Camera(scenario.camera)
+        self._nav_rng, self._camera_rng = rng.spawn(2)
+        self.nav = NavErrors(scenario.navigation, self._nav_rng)
+        self.t_s = 0.0
+        self._k_phys = self._n_frame = self._m_tel = 0  # next grid indices
+
+    # ---- commands (take effect from the next grid instant) ----
+    def command_waypoint(self, p_ned_m: np.ndarray, loiter_radius_m: float | None = None) -> None:
+        self.airframe.command_waypoint(p_ned_m, loiter_radius_m)
+
+    def command_mount(self, pitch_rad: float, yaw_rad: float) -> None:
+        """Earth-frame pitch, body-frame yaw (MAV_CMD_DO_MOUNT_CONTROL semantics)."""
+        self.gimbal.command_mount(pitch_rad, yaw_rad)
+
+    # ---- state ----
+    @property
+    def state(self) -> AirframeState:
+        return self.airframe.state
+
+    def true_pose(self) -> Pose:
+        s = self.airframe.state
+        return Pose(s.p_ned_m, s.roll_rad, s.pitch_rad, s.yaw_rad, self.gimbal.az_rad, self.gimbal.el_rad)
+
+    # ---- time ----
+    def _grid(self) -> tuple[float, float, float]:
+        sim = self.scenario.sim
+        return (
+            self._k_phys * sim.physics_step_s,
+            self.camera.frame_time_s(self._n_frame),
+            self._m_tel / sim.telemetry_rate_hz,
+        )
+
+    def _advance_to(self, t_s: float) -> None:
+        dt = t_s - self.t_s
+        if dt <= 0.0:
+            return
+        s = self.airframe.state
+        self.gimbal.step(dt, s.roll_rad, s.pitch_rad)
+        self.airframe.step(dt)
+        self.nav.step(dt, self._nav_rng)
+        self.t_s = t_s
+
+    def step(self, t_s: float) -> StepEvents:
+        """Advance to the last grid instant <= ``t_s``; return the telemetry and frames on the way."""
+        telemetry: list[TelemetrySample] = []
+        camera_frames: list[CameraFrame] = []
+        while True:
+            t_phys, t_frame, t_tel = self._grid()
+            t_next = min(t_phys, t_frame, t_tel)
+            if t_next > t_s + _EPS_S:
+                break
+            self._advance_to(t_next)
+            if t_phys <= t_next + _EPS_S:
+                self._k_phys += 1
+            if t_frame <= t_next + _EPS_S:
+                camera_frames.append(self._capture(t_next))
+                self._n_frame += 1
+            if t_tel <= t_next + _EPS_S:
+                telemetry.append(self._sample(t_next))
+                self._m_tel += 1
+        return StepEvents(tuple(telemetry), tuple(camera_frames))
+
+    def _capture(self, t_s: float) -> CameraFrame:
+        pose = self.true_pose()
+        detections = self.camera.detect(
+            pose, self.truth.positions_ned_at(t_s), self.city, self._camera_rng, t_s, self._n_frame
+        )
+        return CameraFrame(t_s, self._n_frame, pose, self.nav.reported_pose(pose), detections)
+
+    def _sample(self, t_s: float) -> TelemetrySample:
+        pose = self.true_pose()
+        s = self.airframe.state
+        v = s.velocity_ned_mps
+        return TelemetrySample(
+            time_s=t_s,
+            true_pose=pose,
+            reported_pose=self.nav.reported_pose(pose),
+            true_velocity_ned_mps=v,
+            reported_velocity_ned_mps=self.nav.reported_velocity_ned_mps(v),
+            airspeed_mps=s.airspeed_mps,
+            mode=self.airframe.mode,
+        )
+
+
+def mount_angles_for_point(state: AirframeState, p_ned_m: np.ndarray) -> tuple[float, float]:
+    """Earth-frame pitch and body-frame yaw (rad) that point the camera at a NED point."""
+    rel = np.asarray(p_ned_m, float) - state.p_ned_m
+    pitch = math.atan2(-rel[2], math.hypot(rel[0], rel[1]))
+    yaw = math.atan2(rel[1], rel[0]) - state.yaw_rad
+    return pitch, wrap_pi(yaw)
