@@ -1,0 +1,307 @@
+"""Two-step path planner of one UAV (paper section II-D, eqs. 13-17).
+
+Source: the paper's section II-D (after its ref. [9]). The UAV is "target 0" with
+``P_0 = dP_0/dt = 0``; a path is a first target i and a second target j != i, and its value is
+eq. (13) with two horizon steps, ``f1(i) + f2(i, j)``:
+
+    f1(i)    = w1 |P_i| + w2 / d_ui + w3 int_0^t_ui  Pdot_in(t) Pdot_ie(t) dt        eq. (14)
+    t_ui     = d_ui / V_c                                                             eq. (15)
+    f2(i, j) = exp(-beta t_uj) (w1 |P_j| + w2 / d_ij + w3 int_0^t_uj Pdot_jn Pdot_je dt)  eq. (16)
+    t_uj     = (d_ui + d_ij) / V_a                                                    eq. (17)
+
+``|P|`` is the determinant of the 2x2 north/east position covariance (m^4); ``Pdot_n``,
+``Pdot_e`` are the rates of growth of the north and east position variances (m^2/s) that the
+motion model predicts while the target is not observed. The chosen path maximizes f1 + f2.
+
+**The integral.** Each rate is a polynomial in the look-ahead time t (caller-given coefficients,
+:func:`variance_rate_coefficients` builds them for a constant-velocity model with white-noise
+acceleration, where ``Pdot(t) = 2 P_pv + 2 P_vv t + q t^2``). The product of two polynomials is a
+polynomial, integrated exactly in closed form. A constant rate (one coefficient) gives
+``Pdot_n Pdot_e t``. The second-step integral runs from 0 to ``t_uj`` as eq. (16) prints it.
+
+**Normalisation.** "We normalize each term in (14)": each of the three terms (``|P|``, ``1/d``,
+the integral) is divided by the largest magnitude that term takes over every candidate of this
+decision, first and second step together (``TermNormalization.MAX``), so each lies in [-1, 1]
+(in [0, 1] unless a rate is negative), ratios are kept and the two steps share one scale, so
+``exp(-beta t)`` alone discounts the second. Max-normalised values depend on the candidate set, so
+values of different UAVs are only roughly comparable in Algorithm 2's auction;
+``TermNormalization.FIXED`` divides by fixed reference scales instead, which makes values
+comparable across the team.
+
+**Aim point.** ``AimPoint.ARRIVAL`` (default) flies at the target's constant-velocity prediction
+at ``t_ui``; ``AimPoint.CURRENT`` at its current estimate. Distances use the current (predicted to
+now) positions, as the paper's "estimated distance".
+
+Distances below ``min_distance_m`` are raised to it (1/d would blow up over a target). Positions are
+north/east metres, times seconds. Everything is pure.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from collections.abc import Collection, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+
+class TermNormalization(enum.Enum):
+    """How each term of eqs. (14) and (16) is made dimensionless."""
+
+    MAX = "max"
+    """Divide by the largest magnitude over the decision's candidates (scale-free)."""
+    FIXED = "fixed"
+    """Divide by the reference scales of :class:`PathPlannerConfig` (comparable across UAVs)."""
+
+
+class AimPoint(enum.Enum):
+    """Where the planned waypoint is put on the chosen target."""
+
+    ARRIVAL = "arrival"
+    """The constant-velocity prediction of the target at the arrival time t_ui."""
+    CURRENT = "current"
+    """The target's current estimate."""
+
+
+@dataclass(frozen=True)
+class PathPlannerConfig:
+    """Parameters of eqs. (13)-(17).
+
+    Fields:
+        w_uncertainty: w1, weight of |P| (dimensionless).
+        w_proximity: w2, weight of 1/d (dimensionless).
+        w_growth: w3, weight of the integral of the variance rates (dimensionless).
+        beta_per_s: beta of eq. (16), 1/s.
+        cruise_speed_mps: V_c of eq. (15), m/s.
+        airspeed_mps: V_a of eq. (17), m/s.
+        min_distance_m: floor on every distance, m.
+        normalization: see :class:`TermNormalization`.
+        reference_det_m4, reference_distance_m, reference_growth_m4_per_s: the FIXED scales:
+            |P| / reference_det, reference_distance / d, integral / reference_growth.
+        aim: see :class:`AimPoint`.
+    """
+
+    w_uncertainty: float = 1.0
+    w_proximity: float = 1.0
+    w_growth: float = 1.0
+    beta_per_s: float = 0.05
+    cruise_speed_mps: float = 13.0
+    airspeed_mps: float = 13.0
+    min_distance_m: float = 10.0
+    normalization: TermNormalization = TermNormalization.MAX
+    reference_det_m4: float = 1e4
+    reference_distance_m: float = 100.0
+    reference_growth_m4_per_s: float = 1e3
+    aim: AimPoint = AimPoint.ARRIVAL
+
+    def __post_init__(self) -> None:
+        for name in ("cruise_speed_mps", "airspeed_mps", "min_distance_m", "reference_det_m4",
+                     "reference_distance_m", "reference_growth_m4_per_s"):
+            if not getattr(self, name) > 0.0:
+                raise ValueError(f"PathPlannerConfig.{name} must be > 0, got {getattr(self, name)}")
+        if self.beta_per_s < 0.0:
+            raise ValueError(f"beta_per_s must be >= 0 1/s, got {self.beta_per_s}")
+
+
+@dataclass(frozen=True)
+class PathOption:
+    """The best two-step path that starts with one first target.
+
+    Fields:
+        target_id: first target i.
+        second_target_id: its best second target j, None if i is the only candidate.
+        value: f1 + f2 (normalised, dimensionless, larger is better).
+        first_step_value, second_step_value: f1(i) and f2(i, j).
+        arrival_time_s: t_ui, s.
+        aim_point_ne_m: (north, east) waypoint, m.
+    """
+
+    target_id: int
+    second_target_id: int | None
+    value: float
+    first_step_value: float
+    second_step_value: float
+    arrival_time_s: float
+    aim_point_ne_m: tuple[float, float]
+
+
+@dataclass(frozen=True)
+class PathPlan:
+    """Result of :func:`plan_path`: first targets ranked by best value (Algorithm 2's list)."""
+
+    ranked: tuple[PathOption, ...]
+
+    @property
+    def chosen(self) -> PathOption:
+        return self.ranked[0]
+
+    @property
+    def target_id(self) -> int:
+        return self.chosen.target_id
+
+    @property
+    def second_target_id(self) -> int | None:
+        return self.chosen.second_target_id
+
+    @property
+    def value(self) -> float:
+        return self.chosen.value
+
+    @property
+    def aim_point_ne_m(self) -> tuple[float, float]:
+        return self.chosen.aim_point_ne_m
+
+    def option_for(self, target_id: int) -> PathOption | None:
+        """The option whose first target is ``target_id`` (after an auction moved the UAV)."""
+        return next((o for o in self.ranked if o.target_id == target_id), None)
+
+
+def variance_rate_coefficients(cov_pos_vel: np.ndarray, accel_psd_m2_per_s3: float) -> np.ndarray:
+    """Polynomial coefficients of the north/east variance rates of a constant-velocity model.
+
+    For a state [n, e, vn, ve] with white-noise acceleration of spectral density q per axis, the
+    open-loop variance is ``P_nn(t) = P_nn + 2 t P_n,vn + t^2 P_vn,vn + q t^3 / 3``, so
+    ``Pdot_n(t) = 2 P_n,vn + 2 P_vn,vn t + q t^2`` (and likewise east).
+
+    Args:
+        cov_pos_vel: (K, 4, 4) covariance of [north, east, vn, ve], SI units.
+        accel_psd_m2_per_s3: q, m^2/s^3.
+
+    Returns:
+        (K, 2, 3): [axis, power of t] coefficients, m^2/s, m^2/s^2, m^2/s^3.
+    """
+    cov = np.asarray(cov_pos_vel, float).reshape(-1, 4, 4)
+    coeffs = np.empty((cov.shape[0], 2, 3))
+    for axis in (0, 1):
+        coeffs[:, axis, 0] = 2.0 * cov[:, axis, axis + 2]
+        coeffs[:, axis, 1] = 2.0 * cov[:, axis + 2, axis + 2]
+        coeffs[:, axis, 2] = accel_psd_m2_per_s3
+    return coeffs
+
+
+def growth_integral(rate_coeffs: np.ndarray, horizon_s: np.ndarray) -> np.ndarray:
+    """int_0^T Pdot_n(t) Pdot_e(t) dt per target, in closed form (the integrals of eqs. 14, 16).
+
+    Args:
+        rate_coeffs: (K, 2, M) coefficients of Pdot_n and Pdot_e in ascending powers of t.
+        horizon_s: (..., K) upper limits T, s; the last axis indexes the targets.
+
+    Returns:
+        (..., K), m^4/s.
+    """
+    coeffs = np.asarray(rate_coeffs, float)
+    product = np.array([np.convolve(c[0], c[1]) for c in coeffs]).reshape(coeffs.shape[0], -1)
+    powers = np.arange(1, product.shape[1] + 1)  # int t^k dt = T^(k+1) / (k+1)
+    horizon = np.asarray(horizon_s, float)[..., None]
+    return np.sum(product * horizon**powers / powers, axis=-1)
+
+
+def plan_path(
+    p_uav_ne_m: np.ndarray,
+    target_ids: Sequence[int],
+    p_ne_m: np.ndarray,
+    v_ne_mps: np.ndarray,
+    cov_ne_m2: np.ndarray,
+    rate_coeffs: np.ndarray,
+    config: PathPlannerConfig = PathPlannerConfig(),
+    excluded_ids: Collection[int] = frozenset(),
+) -> PathPlan | None:
+    """Rank first targets by the best two-step value of eq. (13).
+
+    Args:
+        p_uav_ne_m: (2,) UAV north/east position, m.
+        target_ids: (K,) target ids, shared across the team.
+        p_ne_m: (K, 2) target positions predicted to now, m.
+        v_ne_mps: (K, 2) target velocities, m/s.
+        cov_ne_m2: (K, 2, 2) north/east position covariances, m^2.
+        rate_coeffs: (K, 2, M) variance-rate polynomials (see :func:`growth_integral`); a (K, 2)
+            array is a constant rate per target, m^2/s.
+        config: weights, speeds and normalisation.
+        excluded_ids: targets that may be neither first nor second target (e.g. held by peers).
+
+    Returns:
+        The plan, or None when no target is eligible.
+    """
+    ids = [int(i) for i in target_ids]
+    excluded = {int(i) for i in excluded_ids}
+    keep = [k for k, i in enumerate(ids) if i not in excluded]
+    if not keep:
+        return None
+    ids_kept = [ids[k] for k in keep]
+    p = np.asarray(p_ne_m, float).reshape(len(ids), 2)[keep]
+    v = np.asarray(v_ne_mps, float).reshape(len(ids), 2)[keep]
+    cov = np.asarray(cov_ne_m2, float).reshape(len(ids), 2, 2)[keep]
+    rates = np.asarray(rate_coeffs, float)
+    rates = (rates[..., None] if rates.ndim == 2 else rates)[keep]
+    count = len(keep)
+
+    d_first = np.maximum(np.linalg.norm(p - np.asarray(p_uav_ne_m, float).reshape(2), axis=1),
+                         config.min_distance_m)
+    t_first = d_first / config.cruise_speed_mps  # eq. (15)
+    d_pair = np.maximum(np.linalg.norm(p[:, None, :] - p[None, :, :], axis=-1),
+                        config.min_distance_m)
+    t_second = (d_first[:, None] + d_pair) / config.airspeed_mps  # eq. (17), [i, j]
+    det = np.linalg.det(cov)
+    growth_first = growth_integral(rates, t_first)
+    growth_second = growth_integral(rates, t_second)  # [i, j]: target j's integral to t_uj
+
+    off_diagonal = ~np.eye(count, dtype=bool)
+    det_scale, inv_distance_scale, growth_scale = _term_scales(
+        config, det, 1.0 / d_first, (1.0 / d_pair)[off_diagonal],
+        growth_first, growth_second[off_diagonal],
+    )
+    w1, w2, w3 = config.w_uncertainty, config.w_proximity, config.w_growth
+    # eq. (14), each term normalised
+    f1 = w1 * det / det_scale + w2 / d_first / inv_distance_scale + w3 * growth_first / growth_scale
+    # eq. (16)
+    f2 = np.exp(-config.beta_per_s * t_second) * (
+        w1 * det[None, :] / det_scale + w2 / d_pair / inv_distance_scale
+        + w3 * growth_second / growth_scale
+    )
+
+    options = []
+    for i in range(count):
+        if count > 1:
+            # eq. (13): f1 + f2 maximised over j != i; ties keep the lower id (ids are sorted below)
+            candidates = sorted((j for j in range(count) if j != i),
+                                key=lambda j: (-f2[i, j], ids_kept[j]))
+            best_j = candidates[0]
+            second_id, second_value = ids_kept[best_j], float(f2[i, best_j])
+        else:
+            second_id, second_value = None, 0.0
+        aim = p[i] + v[i] * t_first[i] if config.aim is AimPoint.ARRIVAL else p[i]
+        options.append(
+            PathOption(
+                target_id=ids_kept[i],
+                second_target_id=second_id,
+                value=float(f1[i]) + second_value,
+                first_step_value=float(f1[i]),
+                second_step_value=second_value,
+                arrival_time_s=float(t_first[i]),
+                aim_point_ne_m=(float(aim[0]), float(aim[1])),
+            )
+        )
+    options.sort(key=lambda o: (-o.value, o.target_id))
+    return PathPlan(ranked=tuple(options))
+
+
+def _term_scales(
+    config: PathPlannerConfig,
+    det: np.ndarray,
+    inv_distance_first: np.ndarray,
+    inv_distance_pairs: np.ndarray,
+    growth_first: np.ndarray,
+    growth_pairs: np.ndarray,
+) -> tuple[float, float, float]:
+    """Divisors of the |P|, 1/d and integral terms (see the module docstring)."""
+    if config.normalization is TermNormalization.FIXED:
+        return (config.reference_det_m4, 1.0 / config.reference_distance_m,
+                config.reference_growth_m4_per_s)
+
+    def largest(*arrays: np.ndarray) -> float:
+        biggest = max((float(np.max(np.abs(a))) for a in arrays if a.size), default=0.0)
+        return biggest if biggest > 0.0 and math.isfinite(biggest) else 1.0  # all-zero term stays 0
+
+    return (largest(det), largest(inv_distance_first, inv_distance_pairs),
+            largest(growth_first, growth_pairs))

@@ -1,0 +1,316 @@
+"""Sans-IO MAVLink 2 codec for the cooptrack dialect: bytes in, messages out; messages in, bytes out.
+
+No sockets and no clocks: runners feed it whatever bytes arrived and send whatever
+:meth:`Codec.encode` returns. With signing, the only time it uses is the
+``SigningConfig.timestamp_source`` callable the runner supplies.
+
+Encoding: always MAVLink 2 (first byte 0xFD), sequence number per codec (mod 256), signed when a
+:class:`~protocol.signing.SigningConfig` is given. pymavlink's generated classes serialise the
+payload; the frame (header, CRC, signature) is built here.
+
+Decoding (:meth:`Codec.feed`) scans for a start byte and checks each candidate frame in turn::
+
+    0xFD header -> incompat flags known? -> frame complete? -> msg id known? -> CRC (with
+    CRC_EXTRA) ok? -> signature policy (verify HMAC, then replay check) -> decode payload
+
+A candidate that fails before its CRC has been verified is not trusted to have a valid length,
+so the parser skips a single byte and resynchronises on the next start byte: a corrupt or
+truncated frame can never swallow a good frame behind it. Once the CRC matches, the whole frame
+is consumed (and then accepted or rejected by the signing policy). Every outcome is counted in
+:class:`CodecStats`; ``feed`` never raises on input. Note that counters are per *candidate*:
+random garbage containing 0xFD bytes counts once per such byte (mostly as ``unknown_id``).
+
+MAVLink 1 frames (0xFE) are never decoded: they cannot be signed, so accepting them would bypass
+signing. A complete v1 frame with a valid CRC is consumed and counted as ``mavlink1_dropped``.
+
+Received messages are the generated pymavlink ``MAVLink_*_message`` objects; use
+:func:`raw_bytes`, :func:`sender` and :func:`is_signed` on them.
+"""
+
+from __future__ import annotations
+
+import logging
+import struct
+from dataclasses import asdict, dataclass
+from types import ModuleType
+from typing import Any
+
+from protocol import signing as sig
+from protocol.dialect import mavlink_module
+
+logger = logging.getLogger(__name__)
+
+MAGIC_V2 = 0xFD
+MAGIC_V1 = 0xFE
+HEADER_LEN_V2 = 10
+HEADER_LEN_V1 = 6
+CRC_LEN = 2
+IFLAG_SIGNED = 0x01
+#: Largest possible MAVLink 2 frame: header + 255 payload + CRC + signature block.
+MAX_FRAME_LEN = HEADER_LEN_V2 + 255 + CRC_LEN + sig.SIGNATURE_BLOCK_LEN
+_HEADER_V2 = struct.Struct("<BBBBBBBHB")
+
+
+class EncodeError(ValueError):
+    """The local caller asked to encode something that is not a valid message of this dialect."""
+
+
+@dataclass
+class CodecStats:
+    """Counters of everything a :class:`Codec` sent, accepted and rejected."""
+
+    packets_sent: int = 0
+    packets_ok: int = 0  #: frames decoded and returned by ``feed``
+    bad_crc: int = 0
+    unknown_id: int = 0  #: candidate frames whose message id is not in the dialect
+    malformed: int = 0  #: unknown incompat flags, truncated frames, undecodable payloads
+    bytes_skipped: int = 0  #: bytes discarded while resynchronising
+    mavlink1_dropped: int = 0
+    rejected_signature: int = 0  #: signature did not verify (wrong key or forged)
+    rejected_unsigned: int = 0  #: unsigned while signing is required
+    rejected_replay: int = 0  #: timestamp not newer than the stream's last, or too old
+    accepted_unsigned: int = 0  #: unsigned frames accepted (signing optional or allow-listed)
+    signed_unverified: int = 0  #: signed frames accepted without a key to check them
+
+    def as_dict(self) -> dict[str, int]:
+        """The counters as a plain dict (for logs and status messages)."""
+        return asdict(self)
+
+
+def raw_bytes(msg: Any) -> bytes:
+    """The exact bytes of a message on the wire (received or encoded by a Codec)."""
+    return bytes(msg.get_msgbuf())
+
+
+def sender(msg: Any) -> tuple[int, int]:
+    """``(system_id, component_id)`` of the message's sender."""
+    return msg.get_srcSystem(), msg.get_srcComponent()
+
+
+def is_signed(msg: Any) -> bool:
+    """True if the message carried a signature that this codec verified (or that it signed)."""
+    return bool(msg.get_signed())
+
+
+class Codec:
+    """Encode and decode MAVLink 2 frames for one local MAVLink component.
+
+    Args:
+        system_id: our MAVLink system id (1-255) put in every encoded header.
+        component_id: our component id (0-255).
+        signing: sign outgoing frames and verify incoming ones; ``None`` disables signing
+            (signed incoming frames are then accepted unverified, as ``signed_unverified``).
+    """
+
+    def __init__(self, system_id: int, component_id: int, signing: sig.SigningConfig | None = None):
+        if not 1 <= int(system_id) <= 255:
+            raise ValueError(f"system_id must be in 1..255, got {system_id}")
+        if not 0 <= int(component_id) <= 255:
+            raise ValueError(f"component_id must be in 0..255, got {component_id}")
+        self.system_id = int(system_id)
+        self.component_id = int(component_id)
+        self.signing = signing
+        self.stats = CodecStats()
+        self.module: ModuleType = mavlink_module()
+        #: pymavlink MAVLink object: use its ``*_encode`` builders, e.g.
+        #: ``codec.encode(codec.mav.heartbeat_encode(...))``. Never used for I/O.
+        self.mav = self.module.MAVLink(None, srcSystem=self.system_id, srcComponent=self.component_id)
+        self._seq = 0
+        self._last_tx_timestamp = -1
+        self._streams = sig.StreamTimestamps()
+        self._buf = bytearray()
+
+    # ------------------------------------------------------------------ encoding
+    def encode(self, msg: Any) -> bytes:
+        """Serialise ``msg`` as one MAVLink 2 frame (signed if configured); advances ``seq``.
+
+        Raises :class:`EncodeError` if the message is not part of this dialect or a field does
+        not fit its wire type.
+        """
+        msg_id = getattr(msg, "id", None)
+        cls = self.module.mavlink_map.get(msg_id) if isinstance(msg_id, int) else None
+        if cls is None or getattr(msg, "crc_extra", None) != cls.crc_extra:
+            raise EncodeError(f"{type(msg).__name__} is not a message of the cooptrack dialect")
+        self.mav.seq = self._seq
+        try:
+            frame = bytearray(msg.pack(self.mav))
+        except (struct.error, TypeError, ValueError, IndexError, OverflowError) as exc:
+            raise EncodeError(f"cannot encode {msg.get_type()}: {exc}") from exc
+        if self.signing is not None:
+            frame = bytearray(self._sign(frame, cls.crc_extra))
+            msg._signed = True
+            msg._link_id = self.signing.link_id
+        msg._msgbuf = frame
+        self._seq = (self._seq + 1) % 256
+        self.stats.packets_sent += 1
+        return bytes(frame)
+
+    def _sign(self, frame: bytearray, crc_extra: int) -> bytes:
+        """Set the signed flag, recompute the CRC and append the signature block."""
+        assert self.signing is not None
+        frame[2] |= IFLAG_SIGNED
+        crc = self.module.x25crc(bytes(frame[1:-CRC_LEN]))
+        crc.accumulate(bytes([crc_extra]))
+        frame[-CRC_LEN:] = struct.pack("<H", crc.crc)
+        timestamp = max(self._last_tx_timestamp + 1, int(self.signing.timestamp_source()))
+        timestamp = min(timestamp, sig.MAX_TIMESTAMP)
+        self._last_tx_timestamp = timestamp
+        return sig.append_signature(self.signing.key, bytes(frame), self.signing.link_id, timestamp)
+
+    # ------------------------------------------------------------------ decoding
+    def feed(self, data: bytes, *, end_of_packet: bool = False) -> list[Any]:
+        """Parse ``data`` (appended to any partial frame kept from earlier calls).
+
+        Returns the messages decoded, in order. Never raises on bad input. With
+        ``end_of_packet=True`` the data ends at a packet boundary (a UDP datagram, a tlog
+        record, a bus packet): an incomplete frame at the end is counted as malformed and
+        skipped instead of awaited, so the internal buffer is empty afterwards.
+        """
+        self._buf += data
+        out: list[Any] = []
+        pos = 0
+        buf = self._buf
+        while pos < len(buf):
+            start = self._find_start(buf, pos)
+            if start < 0:
+                self.stats.bytes_skipped += len(buf) - pos
+                pos = len(buf)
+                break
+            self.stats.bytes_skipped += start - pos
+            pos = start
+            result = self._try_frame(buf, pos, end_of_packet)
+            if result is None:  # wait for more data
+                break
+            consumed, msg = result
+            if consumed == 0:  # not a frame here: resynchronise one byte on
+                self.stats.bytes_skipped += 1
+                pos += 1
+                continue
+            pos += consumed
+            if msg is not None:
+                out.append(msg)
+        del buf[:pos]
+        return out
+
+    @staticmethod
+    def _find_start(buf: bytearray, pos: int) -> int:
+        v2 = buf.find(MAGIC_V2, pos)
+        v1 = buf.find(MAGIC_V1, pos)
+        if v1 < 0 or (0 <= v2 < v1):
+            return v2
+        return v1
+
+    def _try_frame(self, buf: bytearray, pos: int, final: bool) -> tuple[int, Any] | None:
+        """Examine the candidate frame at ``pos``.
+
+        Returns ``None`` to wait for more bytes, ``(0, None)`` if there is no valid frame here,
+        ``(n, None)`` to consume a valid but rejected frame and ``(n, msg)`` to deliver one.
+        """
+        available = len(buf) - pos
+        if buf[pos] == MAGIC_V1:
+            return self._try_v1(buf, pos, final)
+        if available < HEADER_LEN_V2:
+            return self._incomplete(final)
+        payload_len, incompat = buf[pos + 1], buf[pos + 2]
+        if incompat & ~IFLAG_SIGNED:
+            self.stats.malformed += 1
+            return 0, None
+        signed = bool(incompat & IFLAG_SIGNED)
+        length = HEADER_LEN_V2 + payload_len + CRC_LEN + (sig.SIGNATURE_BLOCK_LEN if signed else 0)
+        if available < length:
+            return self._incomplete(final)
+        msg_id = buf[pos + 7] | (buf[pos + 8] << 8) | (buf[pos + 9] << 16)
+        cls = self.module.mavlink_map.get(msg_id)
+        if cls is None:
+            self.stats.unknown_id += 1
+            return 0, None
+        frame = bytes(buf[pos : pos + length])
+        crc_end = HEADER_LEN_V2 + payload_len
+        if not self._crc_ok(frame[1:crc_end], frame[crc_end : crc_end + CRC_LEN], cls.crc_extra):
+            self.stats.bad_crc += 1
+            return 0, None
+        sysid, compid = frame[5], frame[6]
+        verified = self._admit(frame, signed, msg_id, sysid, compid)
+        if verified is None:
+            return length, None
+        msg = self._decode(frame)
+        if msg is None:
+            return length, None
+        msg._signed = verified
+        msg._link_id = frame[-sig.SIGNATURE_BLOCK_LEN] if verified else None
+        self.stats.packets_ok += 1
+        return length, msg
+
+    def _incomplete(self, final: bool) -> tuple[int, Any] | None:
+        if not final:
+            return None
+        self.stats.malformed += 1
+        return 0, None
+
+    def _try_v1(self, buf: bytearray, pos: int, final: bool) -> tuple[int, Any] | None:
+        """Consume and count a valid MAVLink 1 frame; never decode it."""
+        available = len(buf) - pos
+        if available < HEADER_LEN_V1:
+            return self._incomplete(final)
+        length = HEADER_LEN_V1 + buf[pos + 1] + CRC_LEN
+        if available < length:
+            return self._incomplete(final)
+        cls = self.module.mavlink_map.get(buf[pos + 5])
+        crc_end = length - CRC_LEN
+        if cls is None or not self._crc_ok(
+            bytes(buf[pos + 1 : pos + crc_end]), bytes(buf[pos + crc_end : pos + length]), cls.crc_extra
+        ):
+            return 0, None
+        self.stats.mavlink1_dropped += 1
+        logger.debug("dropped a MAVLink 1 frame (msg id %d)", buf[pos + 5])
+        return length, None
+
+    def _crc_ok(self, covered: bytes, crc_bytes: bytes, crc_extra: int) -> bool:
+        crc = self.module.x25crc(covered)
+        crc.accumulate(bytes([crc_extra]))
+        return crc.crc == int.from_bytes(crc_bytes, "little")
+
+    def _admit(self, frame: bytes, signed: bool, msg_id: int, sysid: int, compid: int) -> bool | None:
+        """Apply the signing policy. Returns None to reject, else whether it was verified."""
+        config = self.signing
+        if not signed:
+            if config is not None and config.require_signed:
+                if config.allow_unsigned is None or not config.allow_unsigned(msg_id):
+                    self.stats.rejected_unsigned += 1
+                    return None
+            self.stats.accepted_unsigned += 1
+            return False
+        if config is None:
+            self.stats.signed_unverified += 1
+            return False
+        # Verify the signature first; only then look at (and advance) the stream timestamp.
+        if not sig.signature_valid(config.key, frame):
+            self.stats.rejected_signature += 1
+            return None
+        link_id, timestamp, _ = sig.split_signature(frame)
+        stream = (sysid, compid, link_id)
+        local_now = int(config.timestamp_source())
+        if not self._streams.is_fresh(stream, timestamp, local_now, config.new_stream_window_ticks):
+            self.stats.rejected_replay += 1
+            return None
+        self._streams.accept(stream, timestamp)
+        return True
+
+    def _decode(self, frame: bytes) -> Any | None:
+        """Unpack the payload with pymavlink's generated code (signature already handled)."""
+        try:
+            return self.mav.decode(bytearray(frame))
+        except Exception as exc:  # generated code raises MAVError, struct.error, ...
+            self.stats.malformed += 1
+            logger.debug("undecodable frame: %s", exc)
+            return None
+
+    def reset(self) -> None:
+        """Drop any partial frame held from earlier ``feed`` calls (counted as skipped bytes)."""
+        self.stats.bytes_skipped += len(self._buf)
+        self._buf.clear()
+
+    @property
+    def buffered(self) -> int:
+        """Bytes currently held waiting for the rest of a frame."""
+        return len(self._buf)

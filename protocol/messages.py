@@ -1,0 +1,349 @@
+"""Typed, validated views of the cooptrack messages, in local NED metres and seconds.
+
+Each class is a frozen dataclass that validates on construction (finite values, ranges,
+covariance shape and symmetry) and converts to and from the generated pymavlink message::
+
+    est = TargetEstimate(time_s=12.5, target_id=3, p_ne_m=[10, -4], v_ne_mps=[1, 0], cov=P)
+    frame = codec.encode(est.to_mavlink(origin))
+    same = TargetEstimate.from_mavlink(received_msg, origin)     # or from_mavlink(msg, origin)
+
+Errors follow the h11 split: constructing an invalid message locally raises
+:class:`MessageError`; a received message with implausible content makes ``from_mavlink`` raise
+:class:`RemoteMessageError` (a subclass), which the tracker counts and drops. Positions cross
+the wire as WGS-84 degE7 (1 cm resolution) about the :class:`~protocol.units.GeoOrigin`;
+floats cross as float32. Array fields are read-only numpy arrays; compare with numpy, not ``==``.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, fields
+from typing import Any, ClassVar
+
+import numpy as np
+
+from protocol import units
+from protocol.dialect import mavlink_module
+from protocol.units import GeoOrigin
+from protocol.validation import (
+    MessageError,
+    RemoteMessageError,
+    check_covariance,
+    check_float,
+    check_int,
+    check_time,
+    check_vector,
+    cov_to_upper,
+    upper_to_cov,
+)
+
+NO_TARGET = 65535  #: "no target" in target id fields
+MAX_TARGET_ID = 65534
+MAX_GIMBAL_TARGETS = 16
+
+
+class CooptrackMode(enum.IntEnum):
+    """COOPTRACK_MODE: the paper's Method 1 (independent) and Method 2 (cooperative)."""
+
+    INDEPENDENT = 0
+    COOPERATIVE = 1
+
+
+class EstimateFlags(enum.IntFlag):
+    """COOPTRACK_ESTIMATE_FLAGS bitmask of a TARGET_ESTIMATE."""
+
+    NONE = 0
+    OWN_OBSERVATION = 1
+    FUSED = 2
+    COASTING = 4
+
+
+class _Typed:
+    """Shared from_mavlink plumbing: convert MessageError on decode to RemoteMessageError."""
+
+    MSG_ID: ClassVar[int]
+
+    @classmethod
+    def from_mavlink(cls, msg: Any, origin: GeoOrigin | None = None) -> Any:
+        """Typed message from a received pymavlink message; raises RemoteMessageError."""
+        if msg.get_msgId() != cls.MSG_ID:
+            raise RemoteMessageError(f"{msg.get_type()} is not a {cls.__name__}")
+        try:
+            return cls._from_fields(msg, origin)
+        except RemoteMessageError:
+            raise
+        except (MessageError, ValueError, TypeError) as exc:
+            raise RemoteMessageError(f"implausible {msg.get_type()}: {exc}") from exc
+
+    @classmethod
+    def _from_fields(cls, msg: Any, origin: GeoOrigin | None) -> Any:
+        raise NotImplementedError
+
+
+def _need(origin: GeoOrigin | None) -> GeoOrigin:
+    if origin is None:
+        raise MessageError("this message carries WGS-84 positions: pass the scenario GeoOrigin")
+    return origin
+
+
+def _target(value: Any, name: str, allow_none: bool = False) -> int:
+    return check_int(value, name, 0, NO_TARGET if allow_none else MAX_TARGET_ID)
+
+
+# ------------------------------------------------------------------ messages
+@dataclass(frozen=True, eq=False)
+class TargetDetection(_Typed):
+    """TARGET_DETECTION: one target in one camera frame; pixels from the image centre."""
+
+    MSG_ID: ClassVar[int] = 61000
+    time_s: float  #: capture time, vehicle time since boot (s)
+    frame_number: int
+    target_id: int
+    x_px: float  #: camera x (right)
+    y_px: float  #: camera y (down)
+    camera_id: int = 0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "time_s", check_time(self.time_s, "time_s"))
+        object.__setattr__(self, "frame_number", check_int(self.frame_number, "frame_number", 0, 2**32 - 1))
+        object.__setattr__(self, "target_id", _target(self.target_id, "target_id"))
+        object.__setattr__(self, "x_px", check_float(self.x_px, "x_px"))
+        object.__setattr__(self, "y_px", check_float(self.y_px, "y_px"))
+        object.__setattr__(self, "camera_id", check_int(self.camera_id, "camera_id", 0, 255))
+
+    def to_mavlink(self, origin: GeoOrigin | None = None) -> Any:
+        return mavlink_module().MAVLink_target_detection_message(
+            units.s_to_us(self.time_s), self.frame_number, self.target_id, self.x_px, self.y_px, self.camera_id
+        )
+
+    @classmethod
+    def _from_fields(cls, m: Any, origin: GeoOrigin | None) -> TargetDetection:
+        return cls(units.us_to_s(m.time_usec), m.frame_number, m.target_id, m.x_px, m.y_px, m.camera_id)
+
+
+@dataclass(frozen=True, eq=False)
+class TargetEstimate(_Typed):
+    """TARGET_ESTIMATE: position/velocity estimate and covariance of [n, e, vn, ve].
+
+    ``last_observed_s`` is None if the sender never observed the target itself (0 on the wire;
+    an observation at exactly t = 0 is sent as 1 us so it stays "observed").
+    """
+
+    MSG_ID: ClassVar[int] = 61001
+    time_s: float
+    target_id: int
+    p_ne_m: np.ndarray  #: (2,) north, east about the origin, ground level
+    v_ne_mps: np.ndarray  #: (2,) velocity north, east
+    cov: np.ndarray  #: (4, 4) covariance of [n, e, vn, ve]: m^2, m^2/s, m^2/s^2
+    last_observed_s: float | None = None
+    flags: EstimateFlags = EstimateFlags.NONE
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "time_s", check_time(self.time_s, "time_s"))
+        object.__setattr__(self, "target_id", _target(self.target_id, "target_id"))
+        object.__setattr__(self, "p_ne_m", check_vector(self.p_ne_m, "p_ne_m", 2))
+        object.__setattr__(self, "v_ne_mps", check_vector(self.v_ne_mps, "v_ne_mps", 2))
+        object.__setattr__(self, "cov", check_covariance(self.cov))
+        if self.last_observed_s is not None:
+            object.__setattr__(self, "last_observed_s", check_time(self.last_observed_s, "last_observed_s"))
+        object.__setattr__(self, "flags", EstimateFlags(check_int(int(self.flags), "flags", 0, 7)))
+
+    def to_mavlink(self, origin: GeoOrigin | None = None) -> Any:
+        lat, lon = _need(origin).ne_to_e7(self.p_ne_m)
+        last = 0 if self.last_observed_s is None else max(1, units.s_to_us(self.last_observed_s))
+        return mavlink_module().MAVLink_target_estimate_message(
+            units.s_to_us(self.time_s), last, self.target_id, lat, lon,
+            float(self.v_ne_mps[0]), float(self.v_ne_mps[1]), cov_to_upper(self.cov), int(self.flags),
+        )
+
+    @classmethod
+    def _from_fields(cls, m: Any, origin: GeoOrigin | None) -> TargetEstimate:
+        last = None if m.last_observed_usec == 0 else units.us_to_s(m.last_observed_usec)
+        return cls(
+            units.us_to_s(m.time_usec), m.target_id, _need(origin).e7_to_ne(m.lat, m.lon),
+            [m.vn, m.ve], upper_to_cov(m.covariance), last, EstimateFlags(m.flags & 7),
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class PathClaim(_Typed):
+    """PATH_CLAIM: ranked path target choice for one decision epoch (eq. 13 value)."""
+
+    MSG_ID: ClassVar[int] = 61002
+    time_s: float
+    epoch: int
+    target_id: int  #: NO_TARGET for none
+    cost: float  #: eq. (13) path value, larger is better
+    rank: int  #: 0 = sender's best choice
+    second_target_id: int
+    waypoint_ne_m: np.ndarray  #: (2,) planned waypoint, north/east about the origin
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "time_s", check_time(self.time_s, "time_s"))
+        object.__setattr__(self, "epoch", check_int(self.epoch, "epoch", 0, 2**32 - 1))
+        object.__setattr__(self, "target_id", _target(self.target_id, "target_id", True))
+        object.__setattr__(self, "cost", check_float(self.cost, "cost"))
+        object.__setattr__(self, "rank", check_int(self.rank, "rank", 0, 255))
+        object.__setattr__(self, "second_target_id", _target(self.second_target_id, "second_target_id", True))
+        object.__setattr__(self, "waypoint_ne_m", check_vector(self.waypoint_ne_m, "waypoint_ne_m", 2))
+
+    def to_mavlink(self, origin: GeoOrigin | None = None) -> Any:
+        lat, lon = _need(origin).ne_to_e7(self.waypoint_ne_m)
+        return mavlink_module().MAVLink_path_claim_message(
+            units.s_to_us(self.time_s), self.epoch, self.target_id, self.cost, self.rank,
+            self.second_target_id, lat, lon,
+        )
+
+    @classmethod
+    def _from_fields(cls, m: Any, origin: GeoOrigin | None) -> PathClaim:
+        return cls(
+            units.us_to_s(m.time_usec), m.epoch, m.target_id, m.cost, m.rank, m.second_target_id,
+            _need(origin).e7_to_ne(m.waypoint_lat, m.waypoint_lon),
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class GimbalClaim(_Typed):
+    """GIMBAL_CLAIM: chosen gimbal pose (eq. 12 cost) and the targets it covers."""
+
+    MSG_ID: ClassVar[int] = 61003
+    time_s: float
+    epoch: int
+    cost: float  #: eq. (12) cost, smaller is better
+    centre_target_id: int  #: NO_TARGET for none
+    pitch_deg: float  #: earth frame, -90..90
+    yaw_deg: float  #: body frame, -360..360
+    target_ids: tuple[int, ...] = ()
+    distances_m: tuple[float, ...] = ()  #: sender's distance to each of target_ids
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "time_s", check_time(self.time_s, "time_s"))
+        object.__setattr__(self, "epoch", check_int(self.epoch, "epoch", 0, 2**32 - 1))
+        object.__setattr__(self, "cost", check_float(self.cost, "cost"))
+        object.__setattr__(self, "centre_target_id", _target(self.centre_target_id, "centre_target_id", True))
+        object.__setattr__(self, "pitch_deg", check_float(self.pitch_deg, "pitch_deg", -90.0, 90.0))
+        object.__setattr__(self, "yaw_deg", check_float(self.yaw_deg, "yaw_deg", -360.0, 360.0))
+        ids = tuple(_target(t, "target_ids[]") for t in self.target_ids)
+        dists = tuple(check_float(d, "distances_m[]", 0.0) for d in self.distances_m)
+        if len(ids) != len(dists) or len(ids) > MAX_GIMBAL_TARGETS:
+            raise MessageError(f"target_ids and distances_m need equal length <= {MAX_GIMBAL_TARGETS}")
+        object.__setattr__(self, "target_ids", ids)
+        object.__setattr__(self, "distances_m", dists)
+
+    def to_mavlink(self, origin: GeoOrigin | None = None) -> Any:
+        pad = MAX_GIMBAL_TARGETS - len(self.target_ids)
+        return mavlink_module().MAVLink_gimbal_claim_message(
+            units.s_to_us(self.time_s), self.epoch, self.cost, self.centre_target_id,
+            self.pitch_deg, self.yaw_deg, len(self.target_ids),
+            list(self.target_ids) + [NO_TARGET] * pad, list(self.distances_m) + [0.0] * pad,
+        )
+
+    @classmethod
+    def _from_fields(cls, m: Any, origin: GeoOrigin | None) -> GimbalClaim:
+        n = m.target_count
+        if n > MAX_GIMBAL_TARGETS:
+            raise RemoteMessageError(f"target_count {n} > {MAX_GIMBAL_TARGETS}")
+        return cls(
+            units.us_to_s(m.time_usec), m.epoch, m.cost, m.centre_target_id, m.pitch_deg, m.yaw_deg,
+            tuple(m.target_ids[:n]), tuple(m.distances_m[:n]),
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class TrackerStatus(_Typed):
+    """TRACKER_STATUS: tracker mode, health and link counters."""
+
+    MSG_ID: ClassVar[int] = 61004
+    time_s: float
+    mode: CooptrackMode
+    packets_received: int = 0
+    rejected_signature: int = 0
+    rejected_malformed: int = 0
+    rejected_implausible: int = 0
+    estimates_fused: int = 0
+    path_conflicts: int = 0
+    gimbal_conflicts: int = 0
+    targets_tracked: int = 0
+    path_target_id: int = NO_TARGET
+    vehicle_ok: bool = False
+
+    _COUNTERS: ClassVar[tuple[str, ...]] = (
+        "packets_received", "rejected_signature", "rejected_malformed", "rejected_implausible",
+        "estimates_fused", "path_conflicts", "gimbal_conflicts",
+    )
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "time_s", check_time(self.time_s, "time_s"))
+        try:
+            object.__setattr__(self, "mode", CooptrackMode(self.mode))
+        except ValueError as exc:
+            raise MessageError(f"mode must be a CooptrackMode, got {self.mode!r}") from exc
+        for name in self._COUNTERS:  # counters saturate at the uint32 limit rather than wrap
+            object.__setattr__(self, name, min(check_int(getattr(self, name), name, 0, 2**63), 2**32 - 1))
+        object.__setattr__(self, "targets_tracked", check_int(self.targets_tracked, "targets_tracked", 0, 65535))
+        object.__setattr__(self, "path_target_id", _target(self.path_target_id, "path_target_id", True))
+        object.__setattr__(self, "vehicle_ok", bool(self.vehicle_ok))
+
+    def to_mavlink(self, origin: GeoOrigin | None = None) -> Any:
+        return mavlink_module().MAVLink_tracker_status_message(
+            units.s_to_us(self.time_s), int(self.mode), *(getattr(self, n) for n in self._COUNTERS),
+            self.targets_tracked, self.path_target_id, int(self.vehicle_ok),
+        )
+
+    @classmethod
+    def _from_fields(cls, m: Any, origin: GeoOrigin | None) -> TrackerStatus:
+        if m.vehicle_ok > 1:
+            raise RemoteMessageError(f"vehicle_ok must be 0 or 1, got {m.vehicle_ok}")
+        return cls(
+            units.us_to_s(m.time_usec), m.mode, *(getattr(m, n) for n in cls._COUNTERS),
+            m.targets_tracked, m.path_target_id, bool(m.vehicle_ok),
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class TargetTruth(_Typed):
+    """TARGET_TRUTH: true target state from the simulator (evaluation logs only)."""
+
+    MSG_ID: ClassVar[int] = 61005
+    time_s: float
+    target_id: int
+    p_ne_m: np.ndarray  #: (2,) north, east about the origin
+    v_ne_mps: np.ndarray  #: (2,)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "time_s", check_time(self.time_s, "time_s"))
+        object.__setattr__(self, "target_id", _target(self.target_id, "target_id"))
+        object.__setattr__(self, "p_ne_m", check_vector(self.p_ne_m, "p_ne_m", 2))
+        object.__setattr__(self, "v_ne_mps", check_vector(self.v_ne_mps, "v_ne_mps", 2))
+
+    def to_mavlink(self, origin: GeoOrigin | None = None) -> Any:
+        lat, lon = _need(origin).ne_to_e7(self.p_ne_m)
+        return mavlink_module().MAVLink_target_truth_message(
+            units.s_to_us(self.time_s), self.target_id, lat, lon, float(self.p_ne_m[0]),
+            float(self.p_ne_m[1]), float(self.v_ne_mps[0]), float(self.v_ne_mps[1]),
+        )
+
+    @classmethod
+    def _from_fields(cls, m: Any, origin: GeoOrigin | None) -> TargetTruth:
+        # north_m/east_m are authoritative (no dependence on the receiver's origin).
+        return cls(units.us_to_s(m.time_usec), m.target_id, [m.north_m, m.east_m], [m.vn, m.ve])
+
+
+TYPED_MESSAGES: dict[int, type] = {
+    cls.MSG_ID: cls
+    for cls in (TargetDetection, TargetEstimate, PathClaim, GimbalClaim, TrackerStatus, TargetTruth)
+}
+
+
+def from_mavlink(msg: Any, origin: GeoOrigin | None = None) -> Any | None:
+    """Typed view of a received cooptrack message, or None for any other message.
+
+    Raises :class:`RemoteMessageError` if the content is implausible.
+    """
+    cls = TYPED_MESSAGES.get(msg.get_msgId())
+    return None if cls is None else cls.from_mavlink(msg, origin)
+
+
+def field_names(cls: type) -> list[str]:
+    """Dataclass field names of a typed message (for generic logging and tests)."""
+    return [f.name for f in fields(cls)]

@@ -1,0 +1,158 @@
+"""Two-step path planner (eqs. 13-17) in constructed cases and against hand computation."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy import integrate
+
+from gcs import path_planner as pp
+
+ORIGIN = np.zeros(2)
+
+
+def _plan(p, dets_or_covs, rates=None, velocities=None, excluded=frozenset(), ids=None, **config):
+    p = np.asarray(p, float)
+    covs = np.array([np.diag([d, 1.0]) if np.isscalar(d) else d for d in dets_or_covs], float)
+    rates = np.zeros((len(p), 2)) if rates is None else np.asarray(rates, float)
+    velocities = np.zeros_like(p) if velocities is None else np.asarray(velocities, float)
+    ids = list(range(len(p))) if ids is None else ids
+    return pp.plan_path(ORIGIN, ids, p, velocities, covs, rates, pp.PathPlannerConfig(**config),
+                        excluded)
+
+
+def test_very_uncertain_target_wins_when_w1_dominates():
+    plan = _plan([[50.0, 0.0], [600.0, 0.0]], [1.0, 400.0], w_uncertainty=1.0, w_proximity=0.01,
+                 w_growth=0.0)
+    assert plan.target_id == 1
+    assert [o.target_id for o in plan.ranked] == [1, 0]
+
+
+def test_close_target_wins_when_w2_dominates():
+    plan = _plan([[50.0, 0.0], [600.0, 0.0]], [1.0, 400.0], w_uncertainty=0.01, w_proximity=1.0,
+                 w_growth=0.0)
+    assert plan.target_id == 0
+
+
+def test_fast_growing_uncertainty_wins_when_w3_dominates():
+    plan = _plan([[200.0, 0.0], [-200.0, 0.0]], [1.0, 1.0], rates=[[0.1, 0.1], [2.0, 3.0]],
+                 w_uncertainty=0.0, w_proximity=0.0, w_growth=1.0)
+    assert plan.target_id == 1
+
+
+@pytest.mark.parametrize("beta, expected", [(0.0, 1), (0.01, 1), (1.0, 0)])
+def test_second_step_decides_through_beta(beta, expected):
+    # Proximity only. A (id 0) is the closest target; B (id 1) is a little farther but C (id 2) is
+    # 10 m beyond it, so B's second step is worth a lot. Small beta: B wins through f2. Large
+    # beta: the second step is discounted away and the closest first target, A, wins.
+    p = [[100.0, 0.0], [-110.0, 0.0], [-120.0, 0.0]]
+    plan = _plan(p, [1.0, 1.0, 1.0], w_uncertainty=0.0, w_proximity=1.0, w_growth=0.0,
+                 beta_per_s=beta, cruise_speed_mps=13.0, airspeed_mps=13.0)
+    assert plan.target_id == expected
+    by_id = {o.target_id: o for o in plan.ranked}
+    assert by_id[1].second_target_id == 2
+    t_b_c = (110.0 + 10.0) / 13.0  # eq. (17)
+    # 1/d normalised by its largest value over the decision, 1/10 m
+    assert by_id[1].value == pytest.approx((1 / 110 + math.exp(-beta * t_b_c) / 10) * 10)
+
+
+def test_value_matches_hand_computation_with_all_terms():
+    p = [[30.0, 40.0], [0.0, -100.0]]
+    covs = [np.diag([4.0, 9.0]), np.diag([16.0, 1.0])]
+    rates = [[1.0, 2.0], [3.0, 1.0]]
+    w1, w2, w3, beta, speed = 1.0, 2.0, 3.0, 0.1, 10.0
+    plan = _plan(p, covs, rates=rates, w_uncertainty=w1, w_proximity=w2, w_growth=w3,
+                 beta_per_s=beta, cruise_speed_mps=speed, airspeed_mps=speed, min_distance_m=1.0)
+    d_u = [50.0, 100.0]
+    d_01 = math.hypot(30.0, 140.0)
+    det = [36.0, 16.0]
+    t_u = [d / speed for d in d_u]  # eq. (15)
+    growth_1 = [1.0 * 2.0 * t_u[0], 3.0 * 1.0 * t_u[1]]  # constant rates: Pdot_n Pdot_e t
+    t_uj = {0: (d_u[0] + d_01) / speed, 1: (d_u[1] + d_01) / speed}  # eq. (17), keyed by i
+    growth_2 = {0: 3.0 * t_uj[0], 1: 2.0 * t_uj[1]}  # integral of the *second* target
+    det_scale, inv_scale = 36.0, 1.0 / 50.0
+    growth_scale = max(growth_1 + list(growth_2.values()))
+    for i, j in ((0, 1), (1, 0)):
+        f1 = w1 * det[i] / det_scale + w2 / d_u[i] / inv_scale + w3 * growth_1[i] / growth_scale
+        f2 = math.exp(-beta * t_uj[i]) * (
+            w1 * det[j] / det_scale + w2 / d_01 / inv_scale + w3 * growth_2[i] / growth_scale
+        )
+        option = plan.option_for(i)
+        assert option.second_target_id == j
+        assert option.first_step_value == pytest.approx(f1, rel=1e-12)
+        assert option.second_step_value == pytest.approx(f2, rel=1e-12)
+        assert option.value == pytest.approx(f1 + f2, rel=1e-12)
+
+
+def test_max_normalisation_is_scale_free():
+    p = [[100.0, 20.0], [-50.0, 300.0], [200.0, -200.0]]
+    rates = [[0.5, 1.0], [2.0, 0.1], [1.0, 1.0]]
+    base = _plan(p, [2.0, 5.0, 3.0], rates=rates)
+    scaled = _plan(p, [20.0, 50.0, 30.0], rates=np.asarray(rates) * 7.0)
+    assert [o.value for o in base.ranked] == pytest.approx([o.value for o in scaled.ranked])
+    fixed = _plan(p, [2.0, 5.0, 3.0], rates=rates, normalization=pp.TermNormalization.FIXED)
+    fixed_scaled = _plan(p, [20.0, 50.0, 30.0], rates=rates,
+                         normalization=pp.TermNormalization.FIXED)
+    assert fixed_scaled.value > fixed.value  # fixed scales keep absolute magnitudes
+
+
+def test_growth_integral_matches_quadrature():
+    coeffs = np.array([[[1.0, -0.2, 0.05], [0.5, 0.3, 0.0]], [[2.0, 0.0, 0.0], [3.0, 0.0, 0.0]]])
+    horizon = np.array([7.0, 4.0])
+    for k in range(2):
+        rate_n = np.polynomial.Polynomial(coeffs[k, 0])
+        rate_e = np.polynomial.Polynomial(coeffs[k, 1])
+        expected, _ = integrate.quad(lambda t: rate_n(t) * rate_e(t), 0.0, horizon[k])
+        assert pp.growth_integral(coeffs, horizon)[k] == pytest.approx(expected, rel=1e-10)
+    assert pp.growth_integral(coeffs[1:, :, :1], np.array([4.0]))[0] == pytest.approx(24.0)
+
+
+def test_variance_rate_coefficients_match_propagated_covariance():
+    rng = np.random.default_rng(3)
+    a = rng.normal(size=(4, 4))
+    cov = a @ a.T + np.eye(4)
+    q = 0.7
+
+    def propagated(t):  # constant velocity, continuous white-noise acceleration
+        f = np.eye(4) + t * np.eye(4, k=2)
+        block = np.array([[t**3 / 3, t**2 / 2], [t**2 / 2, t]]) * q
+        qd = np.zeros((4, 4))
+        qd[np.ix_([0, 2], [0, 2])] = block
+        qd[np.ix_([1, 3], [1, 3])] = block
+        return f @ cov @ f.T + qd
+
+    coeffs = pp.variance_rate_coefficients(cov[None], q)[0]
+    for t in (0.0, 1.5, 4.0):
+        h = 1e-5
+        rate = (np.diag(propagated(t + h)) - np.diag(propagated(t - h)))[:2] / (2 * h)
+        np.testing.assert_allclose([np.polyval(c[::-1], t) for c in coeffs], rate, rtol=1e-6)
+
+
+def test_excluded_targets_and_edge_cases():
+    p = [[100.0, 0.0], [200.0, 0.0], [300.0, 0.0]]
+    plan = _plan(p, [1.0, 50.0, 2.0], excluded={8}, ids=[7, 8, 9])
+    assert {o.target_id for o in plan.ranked} == {7, 9}
+    assert all(o.second_target_id != 8 for o in plan.ranked)
+    single = _plan(p, [1.0, 50.0, 2.0], excluded={7, 8}, ids=[7, 8, 9])
+    assert single.target_id == 9 and single.second_target_id is None
+    assert single.chosen.second_step_value == 0.0
+    assert _plan(p, [1.0, 1.0, 1.0], excluded={0, 1, 2}) is None
+
+
+@pytest.mark.parametrize("aim, expected", [(pp.AimPoint.ARRIVAL, (130.0, 40.0)),
+                                           (pp.AimPoint.CURRENT, (130.0, 0.0))])
+def test_aim_point(aim, expected):
+    plan = _plan([[130.0, 0.0]], [1.0], velocities=[[0.0, 4.0]], aim=aim, cruise_speed_mps=13.0)
+    assert plan.aim_point_ne_m == pytest.approx(expected)  # t_ui = 130 / 13 = 10 s
+
+
+def test_ties_rank_by_lower_id():
+    plan = _plan([[100.0, 0.0], [-100.0, 0.0]], [1.0, 1.0], ids=[5, 3])
+    assert [o.target_id for o in plan.ranked] == [3, 5]
+
+
+@pytest.mark.parametrize("kwargs", [{"cruise_speed_mps": 0.0}, {"beta_per_s": -0.1},
+                                    {"min_distance_m": 0.0}])
+def test_config_rejects_bad_values(kwargs):
+    with pytest.raises(ValueError):
+        pp.PathPlannerConfig(**kwargs)

@@ -1,0 +1,151 @@
+"""Sensor management (eqs. 11-12) against hand-computed answers."""
+
+import math
+
+import numpy as np
+import pytest
+
+from gcs import sensor_manager as sm
+
+CAMERA = sm.CameraGeometry(fov_horizontal_rad=math.radians(40), image_width_px=640,
+                           image_height_px=480, max_range_m=250.0)
+UAV = np.array([0.0, 0.0, -100.0])
+LEVEL_NORTH = (0.0, 0.0, 0.0)
+
+
+def _always_visible(p_from, p_to):
+    return True
+
+
+def _constant_information(info):
+    return lambda p_target_ne, p_uav_ned: np.asarray(info, float)
+
+
+@pytest.mark.parametrize("scale_m", [1.0, 10.0])
+def test_target_graph_matches_hand_computation(scale_m):
+    p = np.array([[0.0, 0.0], [3.0, 4.0], [0.0, 10.0]])
+    var = np.array([[1.0, 2.0], [3.0, 1.0], [2.0, 2.0]])
+    g01 = math.exp(-5.0 / scale_m) / math.sqrt(4**2 + 3**2)  # = exp(-5/s) / 5
+    g02 = math.exp(-10.0 / scale_m) / math.sqrt(3**2 + 4**2)
+    g12 = math.exp(-math.sqrt(45.0) / scale_m) / math.sqrt(5**2 + 3**2)
+    expected = np.array([[0, g01, g02], [g01, 0, g12], [g02, g12, 0]])
+    np.testing.assert_allclose(sm.target_graph(p, var, scale_m), expected, rtol=1e-12)
+
+
+def test_paper_scale_underflows_where_the_length_scale_does_not():
+    p = np.array([[0.0, 0.0], [800.0, 0.0]])
+    var = np.ones((2, 2))
+    assert sm.target_graph(p, var, 1.0)[0, 1] == 0.0
+    assert sm.target_graph(p, var, 100.0)[0, 1] == pytest.approx(math.exp(-8.0) / math.sqrt(8.0))
+
+
+def test_candidate_centres_are_largest_column_sums_with_stable_ties():
+    graph = np.array([[0, 1, 2, 0], [1, 0, 3, 0], [2, 3, 0, 0], [0, 0, 0, 0]], float)
+    np.testing.assert_array_equal(sm.candidate_centres(graph, 2), [2, 1])
+    np.testing.assert_array_equal(sm.candidate_centres(np.zeros((3, 3)), 5), [0, 1, 2])
+
+
+def test_posterior_trace_is_eq12_factor():
+    cov = np.array([np.diag([4.0, 9.0]), [[2.0, 1.0], [1.0, 3.0]]])
+    info = np.array([np.diag([1.0, 1.0 / 9.0]), np.zeros((2, 2))])
+    expected = [math.log(1 / (1 / 4 + 1) + 1 / (1 / 9 + 1 / 9)), math.log(5.0)]  # 0.8 + 4.5; tr P
+    np.testing.assert_allclose(sm.posterior_trace_logs(cov, info), expected, rtol=1e-12)
+
+
+@pytest.mark.parametrize("frames, expected_trace_a", [(1, 0.8 + 4.5), (2, 1 / 2.25 + 3.0)])
+def test_eq12_cost_for_two_targets(frames, expected_trace_a):
+    # A ahead within range; B far right (out of range, and out of the image when pointing at A).
+    p = np.array([[100.0, 0.0], [100.0, 400.0]])
+    cov = np.array([np.diag([4.0, 9.0]), 2.0 * np.eye(2)])
+    decision = sm.decide_gimbal_pose(
+        [10, 11], p, cov, UAV, LEVEL_NORTH, CAMERA, sm.GimbalLimits(), _always_visible,
+        _constant_information(np.diag([1.0, 1.0 / 9.0])),
+        sm.SensorManagerConfig(candidate_count=2, frames_per_hold=frames),
+    )
+    chosen = decision.chosen
+    assert chosen.centre_target_id == 10
+    assert chosen.target_ids == (10,)
+    # eq. (12): prod_i tr((P_i^-1 + a_i H'R^-1H)^-1) with a_A = 1, a_B = 0 (tr P_B = 4)
+    assert math.exp(chosen.log_cost) == pytest.approx(expected_trace_a * 4.0, rel=1e-12)
+    assert chosen.distances_m == pytest.approx((math.hypot(100.0, 100.0),))
+    other = decision.ranked[1]
+    assert other.target_ids == ()
+    assert math.exp(other.log_cost) == pytest.approx(13.0 * 4.0)  # baseline: nothing seen
+    assert decision.baseline_log_cost == pytest.approx(math.log(52.0))
+    assert chosen.log_cost == pytest.approx(decision.baseline_log_cost - sum(chosen.log_gains))
+
+
+def test_fov_range_and_line_of_sight_membership():
+    targets = {
+        0: (150.0, 0.0),    # centre
+        1: (150.0, 20.0),   # in the image
+        2: (160.0, -20.0),  # in the image but occluded
+        3: (150.0, 200.0),  # outside the image (about 53 deg to the right)
+        4: (230.0, 0.0),    # in the image but slant range 250.8 m > 250 m
+    }
+    ids = list(targets)
+    p = np.array([targets[i] for i in ids])
+    cov = np.array([np.eye(2) * 100.0] * len(ids))
+    cov[0] *= 50.0  # make the centre the most valuable target
+
+    def los(p_from, p_to):
+        return not np.allclose(p_to[:2], targets[2])
+
+    decision = sm.decide_gimbal_pose(
+        ids, p, cov, UAV, LEVEL_NORTH, CAMERA, sm.GimbalLimits(), los,
+        _constant_information(np.eye(2)), sm.SensorManagerConfig(candidate_count=5),
+    )
+    centred_on_0 = next(c for c in decision.ranked if c.centre_target_id == 0)
+    assert centred_on_0.target_ids == (0, 1)
+    assert centred_on_0.az_body_rad == pytest.approx(0.0, abs=1e-12)
+    assert centred_on_0.el_body_rad == pytest.approx(-math.atan2(100.0, 150.0))
+    # Level UAV: mount pitch is the elevation and mount yaw the azimuth.
+    assert centred_on_0.mount_pitch_rad == pytest.approx(centred_on_0.el_body_rad)
+    assert centred_on_0.mount_yaw_rad == pytest.approx(0.0, abs=1e-12)
+    # Independent check of the image test: with LOS and range ignored, 2 and 4 are in the image.
+    wide = sm.decide_gimbal_pose(
+        ids, p, cov, UAV, LEVEL_NORTH,
+        sm.CameraGeometry(CAMERA.fov_horizontal_rad, 640, 480, 1e6), sm.GimbalLimits(),
+        _always_visible, _constant_information(np.eye(2)),
+        sm.SensorManagerConfig(candidate_count=5),
+    )
+    assert next(c for c in wide.ranked if c.centre_target_id == 0).target_ids == (0, 1, 2, 4)
+    costs = [c.log_cost for c in decision.ranked]
+    assert costs == sorted(costs)
+
+
+def test_gimbal_limits_clip_elevation_and_wrap_azimuth():
+    limits = sm.GimbalLimits(az_min_rad=-math.pi, az_max_rad=math.pi,
+                             el_min_rad=math.radians(-60), el_max_rad=0.0)
+    az, el = limits.clip(3 * math.pi / 2, math.radians(-90))
+    assert az == pytest.approx(-math.pi / 2)
+    assert el == pytest.approx(math.radians(-60))
+    wrapped_az = sm.GimbalLimits(0.0, 2 * math.pi).clip(-math.pi / 2, 0.0)[0]
+    assert wrapped_az == pytest.approx(3 * math.pi / 2)
+    # A target straight below cannot be centred with these limits: the pose keeps the clipped angle.
+    decision = sm.decide_gimbal_pose(
+        [0], np.array([[0.0, 0.0]]), np.eye(2)[None], UAV, LEVEL_NORTH, CAMERA, limits,
+        _always_visible, _constant_information(np.eye(2)),
+    )
+    assert decision.chosen.el_body_rad == pytest.approx(math.radians(-60))
+    assert decision.chosen.target_ids == ()  # 30 deg off axis > 15.3 deg vertical half-FOV
+
+
+def test_no_targets_gives_no_decision_and_hold_timing():
+    assert sm.decide_gimbal_pose([], np.zeros((0, 2)), np.zeros((0, 2, 2)), UAV, LEVEL_NORTH,
+                                 CAMERA, sm.GimbalLimits(), _always_visible,
+                                 _constant_information(np.eye(2))) is None
+    decision = sm.decide_gimbal_pose(
+        [4], np.array([[150.0, 0.0]]), np.eye(2)[None], UAV, LEVEL_NORTH, CAMERA, sm.GimbalLimits(),
+        _always_visible, _constant_information(np.eye(2)),
+    )
+    hold = sm.GimbalHold(decision.chosen, decided_at_s=10.0, hold_s=2.0)
+    assert not hold.is_due(11.9)
+    assert hold.is_due(12.0)
+
+
+@pytest.mark.parametrize("kwargs", [{"candidate_count": 0}, {"graph_length_scale_m": 0.0},
+                                    {"frames_per_hold": 0}, {"hold_s": -1.0}])
+def test_config_rejects_bad_values(kwargs):
+    with pytest.raises(ValueError):
+        sm.SensorManagerConfig(**kwargs)

@@ -1,0 +1,333 @@
+"""Codec: exact round trips, golden bytes, MAVLink 2 only, sequence numbers, bad input."""
+
+from __future__ import annotations
+
+import math
+import struct
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from protocol.codec import MAX_FRAME_LEN, Codec, EncodeError, is_signed, raw_bytes, sender
+from protocol.dialect import mavlink_module
+
+MOD = mavlink_module()
+F32_MAX = float(np.finfo(np.float32).max)
+F32_TINY = float(np.finfo(np.float32).smallest_subnormal)
+U64 = 2**64 - 1
+U32 = 2**32 - 1
+I32_MIN, I32_MAX = -(2**31), 2**31 - 1
+
+
+def _detection(v):  # v = "max", "min" or "zero"
+    return {
+        "max": MOD.MAVLink_target_detection_message(U64, U32, 65534, F32_MAX, -F32_MAX, 255),
+        "min": MOD.MAVLink_target_detection_message(1, 1, 0, -F32_TINY, math.inf, 1),
+        "zero": MOD.MAVLink_target_detection_message(0, 0, 0, 0.0, -0.0, 0),
+    }[v]
+
+
+def _estimate(v):
+    cov = {"max": [F32_MAX] * 10, "min": [-F32_MAX, F32_TINY] * 5, "zero": [0.0] * 10}[v]
+    return {
+        "max": MOD.MAVLink_target_estimate_message(U64, U64, 65534, I32_MAX, I32_MAX, F32_MAX, F32_MAX, cov, 255),
+        "min": MOD.MAVLink_target_estimate_message(1, 1, 0, I32_MIN, I32_MIN, -F32_MAX, -math.inf, cov, 1),
+        "zero": MOD.MAVLink_target_estimate_message(0, 0, 0, 0, 0, 0.0, 0.0, cov, 0),
+    }[v]
+
+
+def _path(v):
+    return {
+        "max": MOD.MAVLink_path_claim_message(U64, U32, 65535, F32_MAX, 255, 65535, I32_MAX, I32_MAX),
+        "min": MOD.MAVLink_path_claim_message(1, 1, 0, -F32_MAX, 1, 0, I32_MIN, I32_MIN),
+        "zero": MOD.MAVLink_path_claim_message(0, 0, 0, 0.0, 0, 0, 0, 0),
+    }[v]
+
+
+def _gimbal(v):
+    return {
+        "max": MOD.MAVLink_gimbal_claim_message(U64, U32, F32_MAX, 65535, 90.0, 360.0, 16, [65534] * 16, [F32_MAX] * 16),
+        "min": MOD.MAVLink_gimbal_claim_message(1, 1, -F32_MAX, 0, -90.0, -360.0, 1, [0] * 16, [F32_TINY] * 16),
+        "zero": MOD.MAVLink_gimbal_claim_message(0, 0, 0.0, 0, 0.0, 0.0, 0, [0] * 16, [0.0] * 16),
+    }[v]
+
+
+def _status(v):
+    n = {"max": U32, "min": 1, "zero": 0}[v]
+    b = {"max": 255, "min": 1, "zero": 0}[v]
+    h = {"max": 65535, "min": 1, "zero": 0}[v]
+    t = {"max": U64, "min": 1, "zero": 0}[v]
+    return MOD.MAVLink_tracker_status_message(t, b, n, n, n, n, n, n, n, h, h, b)
+
+
+def _truth(v):
+    return {
+        "max": MOD.MAVLink_target_truth_message(U64, 65534, I32_MAX, I32_MAX, F32_MAX, F32_MAX, F32_MAX, F32_MAX),
+        "min": MOD.MAVLink_target_truth_message(1, 0, I32_MIN, I32_MIN, -F32_MAX, -F32_MAX, -math.inf, F32_TINY),
+        "zero": MOD.MAVLink_target_truth_message(0, 0, 0, 0, 0.0, 0.0, 0.0, 0.0),
+    }[v]
+
+
+BUILDERS = {"TARGET_DETECTION": _detection, "TARGET_ESTIMATE": _estimate, "PATH_CLAIM": _path,
+            "GIMBAL_CLAIM": _gimbal, "TRACKER_STATUS": _status, "TARGET_TRUTH": _truth}
+
+# Wire bytes of one typical message of each type, sysid 7, compid 1, seq 0, unsigned. If one of
+# these fails, a field changed type, order, name or CRC_EXTRA: that breaks every peer and log.
+GOLDEN_VALUES = {
+    "TARGET_DETECTION": lambda: MOD.MAVLink_target_detection_message(123456789, 42, 7, -12.5, 300.25, 1),
+    "TARGET_ESTIMATE": lambda: MOD.MAVLink_target_estimate_message(
+        20_000_000, 19_500_000, 3, 473977420, 85455940, 1.5, -2.25,
+        [4.0, 0.5, 0.1, 0.0, 3.0, 0.0, 0.2, 1.0, 0.0, 0.75], 3),
+    "PATH_CLAIM": lambda: MOD.MAVLink_path_claim_message(21_000_000, 17, 4, 123.5, 1, 9, 473987420, 85465940),
+    "GIMBAL_CLAIM": lambda: MOD.MAVLink_gimbal_claim_message(
+        22_000_000, 18, 0.625, 4, -45.0, 30.0, 2, [4, 9] + [65535] * 14, [250.0, 310.5] + [0.0] * 14),
+    "TRACKER_STATUS": lambda: MOD.MAVLink_tracker_status_message(
+        23_000_000, 1, 1000, 2, 3, 4, 500, 6, 7, 5, 4, 1),
+    "TARGET_TRUTH": lambda: MOD.MAVLink_target_truth_message(24_000_000, 3, 473977420, 85455940, 10.5, -20.25, 1.0, -0.5),
+}
+GOLDEN_HEX = {
+    "TARGET_DETECTION": "fd17000000070148ee0015cd5b07000000002a000000000048c100209643070001df1e",
+    "TARGET_ESTIMATE": (
+        "fd4b000000070149ee00002d310100000000e08b2901000000004c52401c44f417050000c03f0000"
+        "10c0000080400000003fcdcccc3d000000000000404000000000cdcc4c3e0000803f000000000000"
+        "403f0300037526"
+    ),
+    "PATH_CLAIM": (
+        "fd1d00000007014aee00406f400100000000110000000000f7425c79401c541b18050400090001c9"
+        "d4"
+    ),
+    "GIMBAL_CLAIM": (
+        "fd7b00000007014bee0080b14f0100000000120000000000203f000034c20000f04100007a430040"
+        "9b430000000000000000000000000000000000000000000000000000000000000000000000000000"
+        "000000000000000000000000000000000000040004000900ffffffffffffffffffffffffffffffff"
+        "ffffffffffffffffffffffff026f37"
+    ),
+    "TRACKER_STATUS": (
+        "fd2a00000007014cee00c0f35e0100000000e8030000020000000300000004000000f40100000600"
+        "0000070000000500040001010d04"
+    ),
+    "TARGET_TRUTH": (
+        "fd2100000007014dee0000366e01000000004c52401c44f41705000028410000a2c10000803f0000"
+        "00bf038662"
+    ),
+}
+
+
+def _roundtrip(msg):
+    """bytes -> message -> bytes through two independent codecs with the same identity."""
+    first = Codec(7, 1).encode(msg)
+    rx = Codec(9, 1)
+    decoded = rx.feed(first)
+    assert len(decoded) == 1 and rx.stats.packets_ok == 1
+    again = Codec(7, 1).encode(decoded[0])
+    return first, decoded[0], again
+
+
+@pytest.mark.parametrize("variant", ["max", "min", "zero"])
+@pytest.mark.parametrize("name", sorted(BUILDERS))
+def test_custom_messages_round_trip_bytes_exactly(name, variant):
+    msg = BUILDERS[name](variant)
+    first, decoded, again = _roundtrip(msg)
+    assert decoded.get_type() == name
+    assert again == first
+    assert raw_bytes(decoded) == first
+    assert sender(decoded) == (7, 1)
+    for field in msg.get_fieldnames():
+        assert _same(getattr(msg, field), getattr(decoded, field)), field
+
+
+def _same(sent, got) -> bool:
+    """Equal after the float32 rounding of the wire (NaN-aware)."""
+    sent_arr, got_arr = np.asarray(sent), np.asarray(got)
+    if sent_arr.dtype.kind == "f":
+        return np.array_equal(sent_arr.astype(np.float32), got_arr.astype(np.float32), equal_nan=True)
+    return np.array_equal(sent_arr, got_arr)
+
+
+@pytest.mark.parametrize("name", sorted(GOLDEN_VALUES))
+def test_golden_bytes(name):
+    frame = Codec(7, 1).encode(GOLDEN_VALUES[name]())
+    assert frame.hex() == GOLDEN_HEX[name]
+
+
+def test_nan_survives_the_wire_bit_for_bit():
+    msg = MOD.MAVLink_target_detection_message(1, 2, 3, math.nan, 1.0, 0)
+    first, decoded, again = _roundtrip(msg)
+    assert math.isnan(decoded.x_px) and again == first
+
+
+def test_everything_is_emitted_as_mavlink2_including_standard_messages():
+    codec = Codec(1, 1)
+    msgs = [codec.mav.heartbeat_encode(MOD.MAV_TYPE_FIXED_WING, MOD.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 0, 0),
+            codec.mav.command_long_encode(1, 1, 205, 0, -45, 0, 30, 0, 0, 0, 2),
+            codec.mav.global_position_int_encode(1, 2, 3, 4, 5, 6, 7, 8, 9)]
+    msgs += [BUILDERS[n]("zero") for n in BUILDERS]
+    for msg in msgs:
+        frame = codec.encode(msg)
+        assert frame[0] == 0xFD and frame[2] == 0  # MAVLink 2, unsigned
+        assert len(frame) == 10 + frame[1] + 2
+
+
+def test_sequence_numbers_are_per_codec_and_wrap():
+    a, b = Codec(1, 1), Codec(2, 1)
+    hb = a.mav.heartbeat_encode(1, 3, 0, 0, 0)
+    seqs = [a.encode(hb)[4] for _ in range(300)]
+    assert seqs[:3] == [0, 1, 2] and seqs[255] == 255 and seqs[256] == 0
+    assert b.encode(hb)[4] == 0
+    assert a.stats.packets_sent == 300
+
+
+def test_encode_rejects_foreign_and_unencodable_messages():
+    codec = Codec(1, 1)
+    with pytest.raises(EncodeError, match="not a message"):
+        codec.encode(object())
+    with pytest.raises(EncodeError, match="TARGET_DETECTION"):
+        codec.encode(MOD.MAVLink_target_detection_message(-1, 0, 0, 0.0, 0.0, 0))
+    with pytest.raises(EncodeError):
+        codec.encode(MOD.MAVLink_target_detection_message(0, 0, 70000, 0.0, 0.0, 0))
+
+
+@pytest.mark.parametrize("sysid,compid", [(0, 1), (256, 1), (1, -1), (1, 256)])
+def test_codec_rejects_bad_identity(sysid, compid):
+    with pytest.raises(ValueError):
+        Codec(sysid, compid)
+
+
+def test_feed_accepts_frames_split_at_every_byte():
+    tx, rx = Codec(1, 1), Codec(2, 1)
+    frames = b"".join(tx.encode(BUILDERS[n]("max")) for n in sorted(BUILDERS))
+    got = []
+    for i in range(len(frames)):
+        got += rx.feed(frames[i : i + 1])
+    assert [m.get_type() for m in got] == sorted(BUILDERS)
+    assert rx.buffered == 0 and rx.stats.bytes_skipped == 0
+
+
+def _valid_frame(i=0):
+    return Codec(3, 1).encode(MOD.MAVLink_target_detection_message(i, i, 5, 1.0, 2.0, 0))
+
+
+def test_bad_crc_is_counted_and_next_frame_decoded():
+    rx = Codec(2, 1)
+    bad = bytearray(_valid_frame())
+    bad[-1] ^= 0xFF
+    got = rx.feed(bytes(bad) + _valid_frame(1))
+    assert [m.time_usec for m in got] == [1]
+    assert rx.stats.bad_crc == 1
+
+
+def test_unknown_id_truncated_and_bad_flags_are_counted():
+    rx = Codec(2, 1)
+    unknown = bytearray(_valid_frame())
+    unknown[7:10] = (123456).to_bytes(3, "little")
+    flags = bytearray(_valid_frame())
+    flags[2] = 0x80
+    got = rx.feed(bytes(unknown) + bytes(flags) + _valid_frame(1) + _valid_frame(2)[:15], end_of_packet=True)
+    assert [m.time_usec for m in got] == [1]
+    assert rx.stats.unknown_id >= 1 and rx.stats.malformed >= 2 and rx.buffered == 0
+
+
+def test_incomplete_frame_waits_for_more_data_in_stream_mode():
+    rx = Codec(2, 1)
+    frame = _valid_frame()
+    assert rx.feed(frame[:-3]) == [] and rx.buffered == len(frame) - 3
+    assert len(rx.feed(frame[-3:])) == 1
+
+
+def test_oversized_length_garbage_does_not_swallow_the_next_datagram():
+    rx = Codec(2, 1)
+    assert rx.feed(bytes([0xFD, 0xFF, 0x00, 0x00]), end_of_packet=True) == []
+    assert len(rx.feed(_valid_frame(), end_of_packet=True)) == 1
+
+
+def test_mavlink1_frames_are_counted_and_dropped_never_decoded():
+    mav = MOD.MAVLink(None, 5, 1)
+    v1 = mav.heartbeat_encode(1, 3, 0, 0, 0).pack(mav, force_mavlink1=True)
+    assert v1[0] == 0xFE
+    rx = Codec(2, 1)
+    got = rx.feed(v1 + _valid_frame(4))
+    assert [m.get_type() for m in got] == ["TARGET_DETECTION"]
+    assert rx.stats.mavlink1_dropped == 1 and rx.stats.bytes_skipped == 0
+
+
+def test_received_helpers():
+    msg = Codec(2, 1).feed(Codec(42, 190).encode(_detection("zero")))[0]
+    assert sender(msg) == (42, 190) and not is_signed(msg)
+
+
+def test_reset_drops_partial_frame():
+    rx = Codec(2, 1)
+    rx.feed(_valid_frame()[:5])
+    rx.reset()
+    assert rx.buffered == 0 and rx.stats.bytes_skipped == 5
+    assert len(rx.feed(_valid_frame())) == 1
+
+
+FUZZ = settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+
+
+# Random bytes, and bytes rich in start markers and extreme lengths (hypothesis rarely draws 0xFD).
+GARBAGE = st.binary(max_size=600) | st.lists(
+    st.sampled_from([0xFD, 0xFE, 0x00, 0x01, 0xFF, 0x4B, 0xEE]) | st.integers(0, 255), max_size=400
+).map(bytes)
+
+
+@FUZZ
+@given(GARBAGE, st.booleans())
+def test_random_bytes_never_raise_and_a_valid_frame_after_is_decoded(garbage, end_of_packet):
+    rx = Codec(2, 1)
+    rx.feed(garbage, end_of_packet=end_of_packet)
+    assert rx.buffered < MAX_FRAME_LEN
+    rx.reset()
+    assert [m.time_usec for m in rx.feed(_valid_frame(77))] == [77]
+
+
+@FUZZ
+@given(st.data())
+def test_mutated_valid_frames_never_raise_and_resync(data):
+    rx = Codec(2, 1)
+    frame = bytearray(Codec(3, 1).encode(BUILDERS[data.draw(st.sampled_from(sorted(BUILDERS)))]("max")))
+    for _ in range(data.draw(st.integers(1, 6))):
+        op = data.draw(st.sampled_from(["flip", "cut", "insert"]))
+        pos = data.draw(st.integers(0, max(0, len(frame) - 1)))
+        if op == "flip" and frame:
+            frame[pos] ^= data.draw(st.integers(1, 255))
+        elif op == "cut":
+            del frame[pos : pos + data.draw(st.integers(1, 20))]
+        else:
+            frame[pos:pos] = data.draw(st.binary(min_size=1, max_size=8))
+    tail = _valid_frame(99)
+    got = rx.feed(bytes(frame) + tail, end_of_packet=True)
+    assert got and got[-1].time_usec == 99 and raw_bytes(got[-1]) == tail
+    assert rx.buffered == 0
+
+
+def test_payload_decode_failure_is_counted_not_raised(monkeypatch):
+    rx = Codec(2, 1)
+
+    def boom(_buf):
+        raise struct.error("synthetic")
+
+    monkeypatch.setattr(rx.mav, "decode", boom)
+    assert rx.feed(_valid_frame()) == [] and rx.stats.malformed == 1
+
+
+@pytest.mark.parametrize("name", sorted(GOLDEN_VALUES))
+def test_unsigned_framing_matches_pymavlinks_own_packer(name):
+    mav = MOD.MAVLink(None, 7, 1)  # independent implementation of header and CRC
+    assert Codec(7, 1).encode(GOLDEN_VALUES[name]()) == GOLDEN_VALUES[name]().pack(mav)
+
+
+@FUZZ
+@given(st.lists(GARBAGE, min_size=1, max_size=4))
+def test_valid_frames_interleaved_with_garbage_are_all_decoded(garbages):
+    rx = Codec(2, 1)
+    tx = Codec(3, 1)
+    stream = b""
+    for i, garbage in enumerate(garbages):
+        stream += garbage + tx.encode(_detection("max") if i % 2 else _estimate("min"))
+    got = rx.feed(stream, end_of_packet=True)
+    assert len(got) == len(garbages) == rx.stats.packets_ok
+    assert rx.buffered == 0

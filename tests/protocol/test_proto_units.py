@@ -1,0 +1,66 @@
+"""Unit conversions and geodetic <-> NED about the scenario origin."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from protocol import units
+from protocol.units import GeoOrigin
+
+
+def test_scaled_integer_conversions():
+    assert units.deg_to_e7(47.3977421) == 473977421
+    assert units.e7_to_deg(-1800000000) == -180.0
+    assert units.m_to_mm(1.2345) == 1234 and units.mm_to_m(-1500) == -1.5
+    assert units.deg_to_cdeg(-45.005) == -4500 and units.cdeg_to_deg(9000) == 90.0
+    assert units.s_to_us(1.0000005) == 1000000 or units.s_to_us(1.0000005) == 1000001
+    assert units.us_to_s(2_500_000) == 2.5
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, 300.0])
+def test_deg_to_e7_rejects_non_finite_and_overflow(bad):
+    with pytest.raises(ValueError):
+        units.deg_to_e7(bad)
+
+
+def test_negative_time_rejected():
+    with pytest.raises(ValueError):
+        units.s_to_us(-1.0)
+
+
+def test_ned_against_an_independent_spherical_approximation(origin):
+    lat, lon = origin.lat_deg + 0.001, origin.lon_deg + 0.002
+    ned = origin.to_ned(lat, lon, origin.alt_m)
+    r = 6_371_000.0  # small offsets: equirectangular approximation within 0.5 %
+    n_approx = math.radians(0.001) * r
+    e_approx = math.radians(0.002) * r * math.cos(math.radians(origin.lat_deg))
+    assert ned[0] == pytest.approx(n_approx, rel=5e-3)
+    assert ned[1] == pytest.approx(e_approx, rel=5e-3)
+    assert abs(ned[2]) < 0.1  # the curvature drop over ~200 m is a few mm
+
+
+def test_geodetic_round_trip(origin, rng):
+    for ned in rng.uniform([-3000, -3000, -150], [3000, 3000, 0], size=(20, 3)):
+        back = origin.to_ned(*origin.to_geodetic(ned))
+        np.testing.assert_allclose(back, ned, atol=1e-6)
+
+
+def test_ne_degE7_round_trip_is_centimetre_accurate(origin):
+    ne = np.array([1234.567, -987.654])
+    lat_e7, lon_e7 = origin.ne_to_e7(ne)
+    assert isinstance(lat_e7, int)
+    np.testing.assert_allclose(origin.e7_to_ne(lat_e7, lon_e7), ne, atol=0.01)
+
+
+def test_origin_validation():
+    with pytest.raises(ValueError):
+        GeoOrigin(91.0, 0.0)
+    with pytest.raises(ValueError):
+        GeoOrigin(0.0, math.nan)
+    with pytest.raises(ValueError):
+        GeoOrigin(0.0, 0.0).to_geodetic([1.0, 2.0, 3.0, 4.0])
+    assert GeoOrigin(1, 2, 3) == GeoOrigin(1.0, 2.0, 3.0)  # frozen, comparable, hashable
+    assert hash(GeoOrigin(1, 2, 3)) == hash(GeoOrigin(1.0, 2.0, 3.0))
