@@ -22,7 +22,7 @@ $(STAMP_TEST): pyproject.toml | $(BIN)/python
 venv: $(STAMP_TEST)
 
 demo: $(STAMP_RUN)
-	$(BIN)/cooptrack demo
+	$(BIN)/cooptrack selfcheck
 
 test: $(STAMP_TEST)
 	$(BIN)/python -m pytest -q

@@ -21,7 +21,8 @@ EXIT_USAGE = 2
 
 # sub-command name -> (module, one-line help). Modules are imported only when their command runs.
 _COMMANDS: dict[str, tuple[str, str]] = {
-
+    "selfcheck": ("tools.selfcheck", "encode and decode every cooptrack message (codec round trip)"),
+    "dialect": ("tools.dialect_cmd", "install the cooptrack dialect where pymavlink tools look for it"),
 }
 
 
