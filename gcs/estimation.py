@@ -1,0 +1,386 @@
+"""One geolocation EKF per target (paper section II-B, eqs. 8-10; Algorithm 1's adoption).
+
+Source: the paper's eqs. (8)-(10); Beard & McLain ch. 13 (DESIGN.md section 4). The model (state
+``x = [pn, pe, vn, ve, L]``, motion, Jacobians, discretisation) is in :mod:`gcs.target_model`;
+this module adds time keeping, gating, re-initialisation and the peer-adoption path.
+
+How a :class:`TargetFilter` moves through time:
+
+* ``predict(t, p_uav, v_uav)`` advances to ``t`` (no-op for ``t <=`` the filter time). The UAV
+  pose is the one at ``t``; the filter keeps it for the range rate L' of later steps. After a
+  gap longer than ``FilterConfig.range_reset_gap_s`` the constant-velocity UAV assumption behind
+  the L prediction no longer holds (a loitering UAV turns), so L is reset to ||p_t - p_u|| with
+  covariance consistent with the position (:func:`gcs.target_model.range_from_position`).
+* ``update(m)`` first predicts to the capture time ``m.t_s``. **Out of sequence**: a measurement
+  older than the filter time by at most ``max_lag_s`` is applied at the current time, with a
+  first-order correction of the motion over the lag ``tau``: the target was ``v tau`` back and
+  the range ``L' tau`` shorter, so ``z`` is shifted by ``tau ([v, 0] - L' l)``, and ``R`` gains
+  ``tau^2 P_vv`` for the uncertainty of that shift. Older measurements are dropped and counted.
+* Gating: the normalised innovation squared NIS = y^T S^-1 y is compared with the chi-square
+  quantile ``gate_probability`` for 3 dof; a measurement beyond it is rejected and counted.
+* Lost target: if the position's 1-sigma major axis exceeds ``lost_sigma_m``, or
+  ``max_consecutive_rejections`` measurements in a row were gated out (the filter has diverged
+  from a target that is clearly being seen), the next measurement re-initialises the filter from
+  its flat-ground intersection (:func:`gcs.measurement.ground_fix`), velocity unknown.
+"""
+
+from __future__ import annotations
+
+import enum
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from scipy.stats import chi2
+
+from gcs.measurement import GeometryError, LosMeasurement, ground_fix
+from gcs.target_model import (
+    DIM_X,
+    IDX_L,
+    IDX_POS,
+    IDX_PV,
+    IDX_VEL,
+    GeolocationEKF,
+    measurement_function,
+    measurement_jacobian,
+    range_from_position,
+    range_rate,
+)
+
+
+@dataclass(frozen=True)
+class FilterConfig:
+    """Tuning of a :class:`TargetFilter` (units in the names).
+
+    sigma_accel_mps2: white-noise acceleration of the target per axis (Q), m/s^2.
+    sigma_range_rate_mps: random-walk noise on L (Q[4, 4] = sigma^2 dt), m/s.
+    max_substep_s: longest prediction sub-step, s.
+    gate_probability: chi-square probability of the NIS gate (3 dof).
+    max_lag_s: oldest out-of-sequence measurement still applied, s behind the filter time.
+    lost_sigma_m: position 1-sigma major axis beyond which the target counts as lost, m.
+    max_consecutive_rejections: gated-out measurements in a row that count the target as lost.
+    range_reset_gap_s: prediction gap after which L is re-derived from the position, s.
+    initial_speed_sigma_mps: velocity 1-sigma per axis when the velocity is unknown, m/s.
+    range_sigma_floor_m: extra 1-sigma on L whenever L is derived from the position, m.
+    """
+
+    sigma_accel_mps2: float = 0.5
+    sigma_range_rate_mps: float = 0.5
+    max_substep_s: float = 0.1
+    gate_probability: float = 0.9999
+    max_lag_s: float = 0.5
+    lost_sigma_m: float = 150.0
+    max_consecutive_rejections: int = 5
+    range_reset_gap_s: float = 1.0
+    initial_speed_sigma_mps: float = 5.0
+    range_sigma_floor_m: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.gate_probability < 1.0:
+            raise ValueError(f"gate_probability must be in (0, 1), got {self.gate_probability}")
+        for name in ("sigma_accel_mps2", "sigma_range_rate_mps", "max_lag_s"):
+            if not getattr(self, name) >= 0.0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+        for name in ("max_substep_s", "lost_sigma_m", "initial_speed_sigma_mps"):
+            if not getattr(self, name) > 0.0:
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+        if self.max_consecutive_rejections < 1:
+            raise ValueError("max_consecutive_rejections must be >= 1")
+
+    @property
+    def gate_nis(self) -> float:
+        """NIS threshold: chi2.ppf(gate_probability, 3)."""
+        return float(chi2.ppf(self.gate_probability, 3))
+
+
+class UpdateOutcome(enum.Enum):
+    """What :meth:`TargetFilter.update` did with a measurement."""
+
+    ACCEPTED = "accepted"
+    REJECTED_GATE = "rejected_gate"
+    REINITIALISED = "reinitialised"
+    DROPPED_STALE = "dropped_stale"
+    DROPPED_GEOMETRY = "dropped_geometry"
+
+
+def _check(a, shape: tuple[int, ...], name: str) -> np.ndarray:
+    arr = np.array(a, dtype=float)
+    if arr.shape != shape or not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be a finite array of shape {shape}, got {arr.shape}")
+    return arr
+
+
+class TargetFilter:
+    """Geolocation EKF of one target; see the module docstring for the time and gating policy.
+
+    Args:
+        target_id: the target's id.
+        x0: initial state [pn, pe, vn, ve, L] (5,), m and m/s.
+        P0: initial covariance (5, 5).
+        t_s: time of x0, s.
+        p_uav_ned, v_uav_ned: UAV position (3,) m and velocity (3,) m/s at ``t_s``.
+        config: tuning.
+    """
+
+    def __init__(
+        self,
+        target_id: int,
+        x0: np.ndarray,
+        P0: np.ndarray,
+        t_s: float,
+        p_uav_ned: np.ndarray,
+        v_uav_ned: np.ndarray,
+        config: FilterConfig = FilterConfig(),
+    ):
+        P0 = _check(P0, (DIM_X, DIM_X), "P0")
+        if not np.allclose(P0, P0.T) or np.linalg.eigvalsh(P0)[0] <= 0.0:
+            raise ValueError("P0 must be symmetric positive definite")
+        self.target_id = target_id
+        self.config = config
+        self._ekf = GeolocationEKF(_check(x0, (DIM_X,), "x0"), P0)
+        self._t_s = float(t_s)
+        self._p_uav = _check(p_uav_ned, (3,), "p_uav_ned")
+        self._v_uav = _check(v_uav_ned, (3,), "v_uav_ned")
+        self._gate_nis = config.gate_nis
+        self._last_observed_s: float | None = None
+        self._consecutive_rejections = 0
+        self.last_nis: float | None = None
+        self.n_accepted = 0
+        self.n_rejected = 0
+        self.n_reinitialised = 0
+        self.n_dropped = 0
+
+    # ----------------------------------------------------------------- construction
+    @classmethod
+    def from_cue(
+        cls,
+        target_id: int,
+        t_s: float,
+        p_ne: np.ndarray,
+        sigma_m: float,
+        p_uav_ned: np.ndarray,
+        v_uav_ned: np.ndarray,
+        config: FilterConfig = FilterConfig(),
+    ) -> TargetFilter:
+        """A filter from a rough cue: position ``p_ne`` (2,) m with 1-sigma ``sigma_m`` per axis.
+
+        Velocity is unknown: zero with 1-sigma ``config.initial_speed_sigma_mps`` per axis. L is
+        ||p_t - p_u|| with its covariance derived from the position's.
+        """
+        x = np.zeros(DIM_X)
+        x[IDX_POS] = _check(p_ne, (2,), "p_ne")
+        P = np.diag([sigma_m**2] * 2 + [config.initial_speed_sigma_mps**2] * 2 + [0.0])
+        x, P = range_from_position(x, P, p_uav_ned, config.range_sigma_floor_m)
+        return cls(target_id, x, P, t_s, p_uav_ned, v_uav_ned, config)
+
+    @classmethod
+    def from_measurement(
+        cls, target_id: int, m: LosMeasurement, config: FilterConfig = FilterConfig()
+    ) -> TargetFilter:
+        """A filter from one detection's flat-ground fix (velocity unknown).
+
+        Raises GeometryError if the line of sight misses the ground.
+        """
+        p_ne, cov = ground_fix(m)
+        x = np.zeros(DIM_X)
+        x[IDX_POS] = p_ne
+        P = np.zeros((DIM_X, DIM_X))
+        P[IDX_POS, IDX_POS] = cov
+        P[IDX_VEL, IDX_VEL] = np.eye(2) * config.initial_speed_sigma_mps**2
+        x, P = range_from_position(x, P, m.p_uav_ned_m, config.range_sigma_floor_m)
+        filt = cls(target_id, x, P, m.t_s, m.p_uav_ned_m, m.v_uav_ned_mps, config)
+        filt._last_observed_s = m.t_s
+        return filt
+
+    # ----------------------------------------------------------------- accessors
+    @property
+    def t_s(self) -> float:
+        """Time of the current estimate, s."""
+        return self._t_s
+
+    @property
+    def x(self) -> np.ndarray:
+        """State [pn, pe, vn, ve, L] (5,) (a copy)."""
+        return self._ekf.x.copy()
+
+    @property
+    def P(self) -> np.ndarray:
+        """State covariance (5, 5) (a copy)."""
+        return self._ekf.P.copy()
+
+    @property
+    def position_ne(self) -> np.ndarray:
+        """Target [pn, pe] (2,) m."""
+        return self._ekf.x[IDX_POS].copy()
+
+    @property
+    def velocity_ne(self) -> np.ndarray:
+        """Target [vn, ve] (2,) m/s."""
+        return self._ekf.x[IDX_VEL].copy()
+
+    @property
+    def range_m(self) -> float:
+        """The range state L, m."""
+        return float(self._ekf.x[IDX_L])
+
+    @property
+    def cov_pos_vel(self) -> np.ndarray:
+        """Covariance (4, 4) of [pn, pe, vn, ve]."""
+        return self._ekf.P[IDX_PV, IDX_PV].copy()
+
+    @property
+    def last_observed_s(self) -> float | None:
+        """Capture time of the latest own measurement used, s (None if never observed)."""
+        return self._last_observed_s
+
+    @property
+    def is_lost(self) -> bool:
+        """True when the next measurement would re-initialise the filter (module docstring)."""
+        (a, b), (_, d) = self._ekf.P[IDX_POS, IDX_POS]
+        major_var = 0.5 * (a + d) + float(np.hypot(0.5 * (a - d), b))  # 2x2 largest eigenvalue
+        return (
+            major_var > self.config.lost_sigma_m**2
+            or self._consecutive_rejections >= self.config.max_consecutive_rejections
+        )
+
+    def nees(self, true_p_ne: np.ndarray) -> float:
+        """Position NEES e^T P_pp^-1 e (chi-square, 2 dof, if consistent)."""
+        e = self.position_ne - _check(true_p_ne, (2,), "true_p_ne")
+        return float(e @ np.linalg.solve(self._ekf.P[IDX_POS, IDX_POS], e))
+
+    def nees_pos_vel(self, true_p_ne: np.ndarray, true_v_ne: np.ndarray) -> float:
+        """Position-velocity NEES (chi-square, 4 dof, if consistent)."""
+        e = self._ekf.x[IDX_PV] - np.concatenate(
+            [_check(true_p_ne, (2,), "true_p_ne"), _check(true_v_ne, (2,), "true_v_ne")]
+        )
+        return float(e @ np.linalg.solve(self._ekf.P[IDX_PV, IDX_PV], e))
+
+    # ----------------------------------------------------------------- time update
+    def predict(self, t_s: float, p_uav_ned: np.ndarray, v_uav_ned: np.ndarray) -> None:
+        """Advance to ``t_s`` (eq. 9, sub-stepped); no-op if ``t_s`` <= the filter time.
+
+        ``p_uav_ned`` (3,) m and ``v_uav_ned`` (3,) m/s are the UAV's state at ``t_s``.
+        """
+        dt = float(t_s) - self._t_s
+        if dt <= 0.0:
+            return
+        p_uav = _check(p_uav_ned, (3,), "p_uav_ned")
+        v_uav = _check(v_uav_ned, (3,), "v_uav_ned")
+        cfg = self.config
+        self._ekf.predict_interval(
+            dt, p_uav, v_uav, cfg.max_substep_s, cfg.sigma_accel_mps2, cfg.sigma_range_rate_mps
+        )
+        if dt > cfg.range_reset_gap_s:
+            x, P = range_from_position(self._ekf.x, self._ekf.P, p_uav, cfg.range_sigma_floor_m)
+            self._set_state(x, P)
+        self._t_s = float(t_s)
+        self._p_uav, self._v_uav = p_uav, v_uav
+
+    def predicted_pos_vel(
+        self, t_s: float, p_uav_ned: np.ndarray, v_uav_ned: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """([pn, pe, vn, ve] (4,), cov (4, 4)) predicted to ``t_s`` without changing the filter."""
+        twin = TargetFilter(self.target_id, self._ekf.x, self._ekf.P, self._t_s,
+                            self._p_uav, self._v_uav, self.config)
+        twin.predict(t_s, p_uav_ned, v_uav_ned)
+        return twin.x[IDX_PV], twin.cov_pos_vel
+
+    # ----------------------------------------------------------------- measurement update
+    def update(self, m: LosMeasurement) -> UpdateOutcome:
+        """Apply one line-of-sight measurement (eq. 10, Joseph form); see the module docstring."""
+        cfg = self.config
+        lag = self._t_s - m.t_s
+        if lag > cfg.max_lag_s:
+            self.n_dropped += 1
+            return UpdateOutcome.DROPPED_STALE
+        if lag < 0.0:
+            self.predict(m.t_s, m.p_uav_ned_m, m.v_uav_ned_mps)
+            lag = 0.0
+        if self.is_lost:
+            return self._reinitialise(m)
+
+        x, P, l = self._ekf.x, self._ekf.P, m.los_ned
+        z, R = m.p_uav_ned_m.copy(), m.R.copy()
+        if lag > 0.0:
+            # out of sequence: z <- z + tau ([v, 0] - L' l);  R <- R + tau^2 P_vv
+            v_t = np.array([x[2], x[3], 0.0])
+            z = z + lag * (v_t - range_rate(x, self._p_uav, self._v_uav) * l)
+            R[:2, :2] += lag**2 * P[IDX_VEL, IDX_VEL]
+        H = measurement_jacobian(x, l)
+        # S = H P H' + R ;  NIS = y' S^-1 y
+        S = H @ P @ H.T + R
+        y = z - measurement_function(x, l)
+        nis = float(y @ np.linalg.solve(S, y))
+        self.last_nis = nis
+        if nis > self._gate_nis:
+            self.n_rejected += 1
+            self._consecutive_rejections += 1
+            return UpdateOutcome.REJECTED_GATE
+        # eq. (10), Joseph form in filterpy: P+ = (I - K H) P (I - K H)' + K R K'
+        self._ekf.update(
+            z, measurement_jacobian, measurement_function, R=R, args=(l,), hx_args=(l,)
+        )
+        self._ekf.P = 0.5 * (self._ekf.P + self._ekf.P.T)
+        self._consecutive_rejections = 0
+        self._observed(m.t_s)
+        self.n_accepted += 1
+        return UpdateOutcome.ACCEPTED
+
+    def _reinitialise(self, m: LosMeasurement) -> UpdateOutcome:
+        try:
+            fresh = TargetFilter.from_measurement(self.target_id, m, self.config)
+        except GeometryError:
+            self.n_dropped += 1
+            return UpdateOutcome.DROPPED_GEOMETRY
+        self._set_state(fresh._ekf.x, fresh._ekf.P)
+        self._t_s = max(self._t_s, m.t_s)
+        self._p_uav, self._v_uav = m.p_uav_ned_m.copy(), m.v_uav_ned_mps.copy()
+        self._consecutive_rejections = 0
+        self._observed(m.t_s)
+        self.n_reinitialised += 1
+        return UpdateOutcome.REINITIALISED
+
+    # ----------------------------------------------------------------- peers (Algorithm 1)
+    def adopt(
+        self,
+        p_ne: np.ndarray,
+        v_ne: np.ndarray,
+        cov4: np.ndarray,
+        p_uav_ned: np.ndarray,
+        t_s: float | None = None,
+        v_uav_ned: np.ndarray | None = None,
+    ) -> None:
+        """Replace the estimate by a fused one (Algorithm 1): position, velocity, covariance.
+
+        ``p_ne`` (2,) m, ``v_ne`` (2,) m/s, ``cov4`` (4, 4) of [pn, pe, vn, ve]; ``p_uav_ned``
+        (3,) is this UAV's position at the estimate's time ``t_s`` (default: the filter time).
+        L is re-derived as ||p_t - p_u||, with variance and cross-covariances J P J^T and J P
+        from the adopted position covariance (:func:`gcs.target_model.range_from_position`).
+        """
+        cov4 = _check(cov4, (4, 4), "cov4")
+        if not np.allclose(cov4, cov4.T) or np.linalg.eigvalsh(cov4)[0] <= 0.0:
+            raise ValueError("cov4 must be symmetric positive definite")
+        x = np.zeros(DIM_X)
+        x[IDX_POS] = _check(p_ne, (2,), "p_ne")
+        x[IDX_VEL] = _check(v_ne, (2,), "v_ne")
+        P = np.zeros((DIM_X, DIM_X))
+        P[IDX_PV, IDX_PV] = cov4
+        p_uav = _check(p_uav_ned, (3,), "p_uav_ned")
+        self._set_state(*range_from_position(x, P, p_uav, self.config.range_sigma_floor_m))
+        if t_s is not None:
+            self._t_s = float(t_s)
+        self._p_uav = p_uav
+        if v_uav_ned is not None:
+            self._v_uav = _check(v_uav_ned, (3,), "v_uav_ned")
+        self._consecutive_rejections = 0
+
+    # ----------------------------------------------------------------- internals
+    def _set_state(self, x: np.ndarray, P: np.ndarray) -> None:
+        self._ekf.x = np.array(x, float)
+        self._ekf.P = np.array(P, float)
+
+    def _observed(self, t_s: float) -> None:
+        last = self._last_observed_s
+        self._last_observed_s = t_s if last is None else max(last, t_s)
+

@@ -1,0 +1,217 @@
+"""Decentralised fusion of one target's estimates from this UAV and its peers (Algorithm 1).
+
+Source: the paper's section III, Algorithm 1; covariance intersection from S. J. Julier and
+J. K. Uhlmann, "A non-divergent estimation algorithm in the presence of unknown correlations",
+Proc. American Control Conference, 1997 (DESIGN.md section 4).
+
+Every estimate is of the shared state s = [pn, pe, vn, ve] (m, m/s) with covariance P (4, 4); the
+range L of each UAV's filter is private to that UAV and never shared. Before fusing, each estimate
+is predicted to a common time with the constant-velocity model (F = [[I, dt I], [0, I]],
+white-noise acceleration Q), since peers' estimates arrive with different ages.
+
+Two fusers with the same interface (:class:`Fuser`):
+
+* :class:`MinDetFuser`, Algorithm 1: the estimate with the smallest |P| is the fused one. We
+  take |P| of the full shared 4x4 covariance: it is the paper's |P_ij| restricted to the shared
+  state, and the chosen estimate is adopted whole (position *and* velocity), so a fresh single
+  fix with unknown velocity (small position block, huge velocity block) should not win over an
+  established track. ``block="pos"`` uses the 2x2 position block instead.
+* :class:`CovarianceIntersectionFuser`: P^-1 = w P_a^-1 + (1 - w) P_b^-1,
+  x = P (w P_a^-1 x_a + (1 - w) P_b^-1 x_b), consistent for any unknown cross-correlation.
+  N estimates are fused pairwise, starting from the min-det one, in increasing |P|; each w in
+  [0, 1] minimises |P| (or tr P) by ``scipy.optimize.minimize_scalar`` and is compared with the
+  end points w = 0, 1. Since w = 1 keeps the running result, |P_CI| <= min |P| always: min-det is
+  CI restricted to w in {0, 1}.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Literal, Protocol
+
+import numpy as np
+
+from scipy.optimize import minimize_scalar
+
+Criterion = Literal["det", "trace"]
+Block = Literal["pos_vel", "pos"]
+
+
+def _frozen(a, shape: tuple[int, ...], name: str) -> np.ndarray:
+    arr = np.array(a, dtype=float)
+    if arr.shape != shape or not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be a finite array of shape {shape}, got {arr.shape}")
+    arr.setflags(write=False)
+    return arr
+
+
+@dataclass(frozen=True)
+class TrackEstimate:
+    """One UAV's estimate of one target at time ``t_s``.
+
+    p_ne (2,) m, v_ne (2,) m/s, cov4 (4, 4) of [pn, pe, vn, ve], t_s s, source_sysid: MAVLink
+    system id of the UAV whose filter produced it. Arrays are copied and made read-only.
+    """
+
+    target_id: int
+    p_ne: np.ndarray
+    v_ne: np.ndarray
+    cov4: np.ndarray
+    t_s: float
+    source_sysid: int
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "p_ne", _frozen(self.p_ne, (2,), "p_ne"))
+        object.__setattr__(self, "v_ne", _frozen(self.v_ne, (2,), "v_ne"))
+        cov = _frozen(self.cov4, (4, 4), "cov4")
+        if np.abs(cov - cov.T).max() > 1e-9 * max(1.0, np.abs(cov).max()):
+            raise ValueError("cov4 must be symmetric")
+        try:
+            np.linalg.cholesky(cov)
+        except np.linalg.LinAlgError:
+            raise ValueError("cov4 must be positive definite") from None
+        object.__setattr__(self, "cov4", cov)
+
+    @property
+    def state(self) -> np.ndarray:
+        """[pn, pe, vn, ve] (4,)."""
+        return np.concatenate([self.p_ne, self.v_ne])
+
+
+@dataclass(frozen=True)
+class FusedEstimate:
+    """The fused estimate of one target at ``t_s``.
+
+    p_ne (2,) m, v_ne (2,) m/s, cov4 (4, 4); ``sources`` are the sysids that contributed and
+    ``weights`` their CI weights (sum 1; min-det: a single source with weight 1).
+    """
+
+    target_id: int
+    p_ne: np.ndarray
+    v_ne: np.ndarray
+    cov4: np.ndarray
+    t_s: float
+    sources: tuple[int, ...]
+    weights: tuple[float, ...] = field(default=(1.0,))
+
+
+class Fuser(Protocol):
+    """Fuses one target's estimates (own and peers') into one, at a common time."""
+
+    def fuse(self, estimates: Sequence[TrackEstimate], t_s: float | None = None) -> FusedEstimate:
+        """Fuse at ``t_s`` (default: the newest estimate's time). Raises ValueError if empty."""
+        ...
+
+
+def predict_cv(
+    estimate: TrackEstimate, t_s: float, sigma_accel_mps2: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Constant-velocity prediction of an estimate to ``t_s``: (s (4,), P (4, 4)).
+
+    s <- F s, P <- F P F^T + Q(|dt|), Q white-noise acceleration (the same model as the EKF's).
+    Going back in time (dt < 0) is allowed; the noise is still added.
+    """
+    dt = float(t_s) - estimate.t_s
+    F = np.eye(4)
+    F[0, 2] = F[1, 3] = dt
+    a = abs(dt)
+    q = sigma_accel_mps2**2
+    Q = np.zeros((4, 4))
+    for i in range(2):
+        Q[i, i] = q * a**3 / 3.0
+        Q[i, i + 2] = Q[i + 2, i] = q * dt * a / 2.0
+        Q[i + 2, i + 2] = q * a
+    # s- = F s ;  P- = F P F' + Q
+    return F @ estimate.state, F @ estimate.cov4 @ F.T + Q
+
+
+def _common(
+    estimates: Sequence[TrackEstimate], t_s: float | None, sigma_accel_mps2: float
+) -> tuple[float, list[tuple[np.ndarray, np.ndarray]]]:
+    if not estimates:
+        raise ValueError("no estimates to fuse")
+    ids = {e.target_id for e in estimates}
+    if len(ids) != 1:
+        raise ValueError(f"estimates of different targets cannot be fused: {sorted(ids)}")
+    t = max(e.t_s for e in estimates) if t_s is None else float(t_s)
+    return t, [predict_cv(e, t, sigma_accel_mps2) for e in estimates]
+
+
+def _logdet(P: np.ndarray, block: Block) -> float:
+    sub = P if block == "pos_vel" else P[:2, :2]
+    return float(np.linalg.slogdet(sub)[1])
+
+
+def _fused(target_id: int, s: np.ndarray, P: np.ndarray, t: float, sources, weights):
+    P = 0.5 * (P + P.T)
+    return FusedEstimate(target_id, s[:2].copy(), s[2:].copy(), P, t, tuple(sources),
+                         tuple(float(w) for w in weights))
+
+
+@dataclass(frozen=True)
+class MinDetFuser:
+    """Algorithm 1: the estimate with the smallest |P| (after prediction to the common time)."""
+
+    sigma_accel_mps2: float = 0.5
+    block: Block = "pos_vel"
+
+    def fuse(self, estimates: Sequence[TrackEstimate], t_s: float | None = None) -> FusedEstimate:
+        t, predicted = _common(estimates, t_s, self.sigma_accel_mps2)
+        # Algorithm 1: PP(j) = |P_ij| ; P_fuse(i) = min(PP)
+        best = min(range(len(predicted)), key=lambda j: _logdet(predicted[j][1], self.block))
+        s, P = predicted[best]
+        return _fused(estimates[0].target_id, s, P, t, [estimates[best].source_sysid], [1.0])
+
+
+def ci_pair(
+    s_a: np.ndarray, P_a: np.ndarray, s_b: np.ndarray, P_b: np.ndarray, omega: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Covariance intersection of two estimates with weight ``omega`` on ``a``: (s, P)."""
+    I_a, I_b = np.linalg.inv(P_a), np.linalg.inv(P_b)
+    # P^-1 = w P_a^-1 + (1 - w) P_b^-1
+    P = np.linalg.inv(omega * I_a + (1.0 - omega) * I_b)
+    # s = P (w P_a^-1 s_a + (1 - w) P_b^-1 s_b)
+    s = P @ (omega * I_a @ s_a + (1.0 - omega) * I_b @ s_b)
+    return s, 0.5 * (P + P.T)
+
+
+@dataclass(frozen=True)
+class CovarianceIntersectionFuser:
+    """Covariance intersection (Julier & Uhlmann), pairwise, weights minimising |P| or tr P."""
+
+    sigma_accel_mps2: float = 0.5
+    criterion: Criterion = "det"
+    block: Block = "pos_vel"
+
+    def _cost(self, P: np.ndarray) -> float:
+        if self.criterion == "trace":
+            return float(np.trace(P if self.block == "pos_vel" else P[:2, :2]))
+        return _logdet(P, self.block)
+
+    def _best_omega(self, s_a, P_a, s_b, P_b) -> float:
+        def cost(w: float) -> float:
+            return self._cost(ci_pair(s_a, P_a, s_b, P_b, w)[1])
+
+        res = minimize_scalar(cost, bounds=(0.0, 1.0), method="bounded",
+                              options={"xatol": 1e-6})
+        # the end points are the min-det choices; keep them if the search did no better
+        candidates = [(cost(1.0), 1.0), (cost(0.0), 0.0)]
+        if res.success:
+            candidates.append((float(res.fun), float(res.x)))
+        return min(candidates)[1]
+
+    def fuse(self, estimates: Sequence[TrackEstimate], t_s: float | None = None) -> FusedEstimate:
+        t, predicted = _common(estimates, t_s, self.sigma_accel_mps2)
+        order = sorted(range(len(predicted)), key=lambda j: self._cost(predicted[j][1]))
+        s, P = predicted[order[0]]
+        weights = {order[0]: 1.0}
+        for j in order[1:]:
+            s_j, P_j = predicted[j]
+            w = self._best_omega(s, P, s_j, P_j)
+            s, P = ci_pair(s, P, s_j, P_j, w)
+            weights = {k: v * w for k, v in weights.items()}
+            weights[j] = 1.0 - w
+        used = [j for j in order if weights[j] > 1e-9]
+        return _fused(estimates[0].target_id, s, P, t,
+                      [estimates[j].source_sysid for j in used], [weights[j] for j in used])

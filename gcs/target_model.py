@@ -1,0 +1,205 @@
+"""Motion and measurement model of the geolocation EKF (paper eqs. 8-10), as pure functions.
+
+Source: the paper's section II-B; Beard & McLain, *Small Unmanned Aircraft*, ch. 13 (DESIGN.md
+section 4). :mod:`gcs.estimation` wraps these in a stateful per-target filter.
+
+State (eq. 8), shape (5,):
+
+    x = [pn, pe, vn, ve, L]
+
+target north/east position (m) and velocity (m/s) on flat ground (down = 0), and the slant range
+L (m) from the UAV to the target. The UAV position p_u (3,) and velocity v_u (3,) in NED are
+inputs ``u``.
+
+Motion (eq. 8), continuous time, x' = y(x, u) + q(t):
+
+    y = [vn, ve, 0, 0, L'],   L' = (p_t - p_u) . (v_t - v_u) / L,
+    p_t = [pn, pe, 0],  v_t = [vn, ve, 0].
+
+Jacobian A = dy/dx (5, 5): rows 0-1 pick vn, ve; row 4 is
+
+    dL'/dpn = (v_t - v_u)_n / L      dL'/dvn = (p_t - p_u)_n / L
+    dL'/dpe = (v_t - v_u)_e / L      dL'/dve = (p_t - p_u)_e / L
+    dL'/dL  = -L' / L
+
+Discretisation. Eq. (9) is one Euler step, P- = P + Ts (A P + P A^T + Q). It drops the
+Ts^2 A P A^T term, which for a constant-velocity target is the position growth Ts^2 P_vv: after a
+revisit gap of seconds this under-states the position covariance badly, and P can lose definiteness.
+Here a step of any length is split into sub-steps of at most ``max_substep_s``; each applies
+
+    x <- x + dt y(x, u)                       (eq. 9, first line)
+    F = I + dt A                              (exact for the constant-velocity block)
+    P <- F P F^T + Q_d(dt)                    (eq. 9 plus its second-order term)
+
+with Q_d the exact discretisation of white-noise acceleration of spectral density sigma_a^2 per
+axis, plus ``sigma_range_rate^2 dt`` on L (L' noise from the UAV's velocity and the model).
+
+Measurement (eq. 10): the UAV position, z = p_u (3,), predicted by
+
+    h(x) = [pn, pe, 0] - L l_i,        H = dh/dx = [[1, 0, 0, 0, -l_n],
+                                                    [0, 1, 0, 0, -l_e],
+                                                    [0, 0, 0, 0, -l_d]]      (3, 5)
+
+(minus sign on the L column; the down row carries the flat-ground range information).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from filterpy.kalman import ExtendedKalmanFilter
+
+DIM_X = 5
+DIM_Z = 3
+IDX_POS = slice(0, 2)
+IDX_VEL = slice(2, 4)
+IDX_PV = slice(0, 4)
+IDX_L = 4
+MIN_RANGE_M = 1.0
+"""Floor on L in the L' denominator (the model is singular at L = 0)."""
+
+
+def _rel(x: np.ndarray, p_uav_ned: np.ndarray, v_uav_ned: np.ndarray):
+    p_t = np.array([x[0], x[1], 0.0])
+    v_t = np.array([x[2], x[3], 0.0])
+    return p_t - np.asarray(p_uav_ned, float), v_t - np.asarray(v_uav_ned, float)
+
+
+def range_rate(x: np.ndarray, p_uav_ned: np.ndarray, v_uav_ned: np.ndarray) -> float:
+    """L' = (p_t - p_u) . (v_t - v_u) / L (m/s), with the state's L."""
+    dp, dv = _rel(x, p_uav_ned, v_uav_ned)
+    return float(dp @ dv) / max(float(x[IDX_L]), MIN_RANGE_M)
+
+
+def motion_derivative(x: np.ndarray, p_uav_ned: np.ndarray, v_uav_ned: np.ndarray) -> np.ndarray:
+    """y(x, u) of eq. (8), (5,)."""
+    # eq. (8): y = (vn, ve, 0, 0, L')
+    return np.array([x[2], x[3], 0.0, 0.0, range_rate(x, p_uav_ned, v_uav_ned)])
+
+
+def motion_jacobian(x: np.ndarray, p_uav_ned: np.ndarray, v_uav_ned: np.ndarray) -> np.ndarray:
+    """A = dy/dx at x (5, 5), the system Jacobian of eq. (9)."""
+    dp, dv = _rel(x, p_uav_ned, v_uav_ned)
+    L = max(float(x[IDX_L]), MIN_RANGE_M)
+    A = np.zeros((DIM_X, DIM_X))
+    A[0, 2] = A[1, 3] = 1.0
+    # dL'/d[pn, pe] = (v_t - v_u)_ne / L ;  dL'/d[vn, ve] = (p_t - p_u)_ne / L
+    A[4, 0:2] = dv[:2] / L
+    A[4, 2:4] = dp[:2] / L
+    # dL'/dL = -(p_t - p_u).(v_t - v_u) / L^2
+    A[4, 4] = -float(dp @ dv) / L**2
+    return A
+
+
+def process_noise(dt_s: float, sigma_accel_mps2: float, sigma_range_rate_mps: float) -> np.ndarray:
+    """Q_d (5, 5) over ``dt_s``: white-noise acceleration on [p, v] per axis, random walk on L.
+
+    Per axis: q [[dt^3/3, dt^2/2], [dt^2/2, dt]] with q = sigma_a^2; on L: sigma_Ldot^2 dt.
+    """
+    q = sigma_accel_mps2**2
+    Q = np.zeros((DIM_X, DIM_X))
+    for i in range(2):
+        Q[i, i] = q * dt_s**3 / 3.0
+        Q[i, i + 2] = Q[i + 2, i] = q * dt_s**2 / 2.0
+        Q[i + 2, i + 2] = q * dt_s
+    Q[4, 4] = sigma_range_rate_mps**2 * dt_s
+    return Q
+
+
+def measurement_function(x: np.ndarray, los_ned: np.ndarray) -> np.ndarray:
+    """h(x) = [pn, pe, 0] - L l_i (3,): the UAV position the state predicts (eq. 10)."""
+    # h(x) = p_k - L l_i
+    return np.array([x[0], x[1], 0.0]) - x[IDX_L] * np.asarray(los_ned, float)
+
+
+def measurement_jacobian(x: np.ndarray, los_ned: np.ndarray) -> np.ndarray:
+    """H = dh/dx (3, 5) (eq. 10); independent of x, h is linear in the state given l_i."""
+    l = np.asarray(los_ned, float)
+    H = np.zeros((DIM_Z, DIM_X))
+    H[0, 0] = H[1, 1] = 1.0
+    H[:, 4] = -l
+    return H
+
+
+def range_from_position(
+    x: np.ndarray, P: np.ndarray, p_uav_ned: np.ndarray, sigma_floor_m: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Reset L to ||p_t - p_u|| and its covariance rows to match the position covariance.
+
+    L = ||p_t - p_u|| with p_t = [pn, pe, 0]; J = dL/dx = [dp_n / L, dp_e / L, 0, 0, 0];
+    P_Lx = J P, P_LL = J P J^T + sigma_floor^2. Returns new (x (5,), P (5, 5)).
+    """
+    x = np.array(x, float)
+    P = np.array(P, float)
+    dp = np.array([x[0], x[1], 0.0]) - np.asarray(p_uav_ned, float)
+    L = max(float(np.linalg.norm(dp)), MIN_RANGE_M)
+    J = np.zeros(DIM_X)
+    J[0:2] = dp[:2] / L
+    P4 = P[IDX_PV, IDX_PV]
+    cross = J[:4] @ P4  # (4,)
+    x[IDX_L] = L
+    P[IDX_L, :4] = P[:4, IDX_L] = cross
+    P[IDX_L, IDX_L] = float(J[:4] @ P4 @ J[:4]) + sigma_floor_m**2
+    return x, P
+
+
+class GeolocationEKF(ExtendedKalmanFilter):
+    """filterpy EKF with the nonlinear motion model of eq. (8) in ``predict_x`` / ``predict``.
+
+    ``x`` is kept 1-D, shape (5,). The UAV inputs of the current step are set by
+    :meth:`predict_interval`; ``update`` is filterpy's (Joseph form, eq. 10) with the
+    ``measurement_jacobian`` / ``measurement_function`` callables.
+    """
+
+    def __init__(self, x0: np.ndarray, P0: np.ndarray):
+        super().__init__(dim_x=DIM_X, dim_z=DIM_Z)
+        self.x = np.array(x0, float).reshape(DIM_X)
+        self.P = np.array(P0, float).reshape(DIM_X, DIM_X)
+        self.x_prior = self.x.copy()
+        self.P_prior = self.P.copy()
+        self.x_post = self.x.copy()
+        self.P_post = self.P.copy()
+        self._p_uav = np.zeros(3)
+        self._v_uav = np.zeros(3)
+        self._dt = 0.0
+
+    def predict_x(self, u=0) -> None:
+        """x <- x + dt y(x, u) (eq. 9, first line) for the current sub-step."""
+        # eq. (9): x_k = x_{k-1} + Ts y(x_{k-1}, u_k)
+        self.x = self.x + self._dt * motion_derivative(self.x, self._p_uav, self._v_uav)
+
+    def predict(self, u=0) -> None:
+        """One sub-step: F = I + dt A at the prior x, then x and P <- F P F^T + Q."""
+        self.F = np.eye(DIM_X) + self._dt * motion_jacobian(self.x, self._p_uav, self._v_uav)
+        self.predict_x(u)
+        # eq. (9) with the dt^2 A P A' term: P- = F P F' + Q_d
+        self.P = self.F @ self.P @ self.F.T + self.Q
+        self.x_prior = self.x.copy()
+        self.P_prior = self.P.copy()
+
+    def predict_interval(
+        self,
+        dt_s: float,
+        p_uav_end_ned: np.ndarray,
+        v_uav_ned: np.ndarray,
+        max_substep_s: float,
+        sigma_accel_mps2: float,
+        sigma_range_rate_mps: float,
+    ) -> None:
+        """Advance by ``dt_s`` in sub-steps of at most ``max_substep_s``.
+
+        The UAV is at ``p_uav_end_ned`` at the end of the interval, moving at constant
+        ``v_uav_ned``; its position during the interval is extrapolated backwards from the end.
+        """
+        if dt_s <= 0.0:
+            return
+        n = max(1, int(np.ceil(dt_s / max_substep_s - 1e-9)))
+        self._dt = dt_s / n
+        self.Q = process_noise(self._dt, sigma_accel_mps2, sigma_range_rate_mps)
+        p_end = np.asarray(p_uav_end_ned, float)
+        self._v_uav = np.asarray(v_uav_ned, float)
+        for k in range(n):
+            # UAV position at the start of sub-step k.
+            self._p_uav = p_end - self._v_uav * (dt_s - k * self._dt)
+            self.predict()
+        self._p_uav = p_end

@@ -1,0 +1,340 @@
+"""The per-target geolocation EKF: geometry, convergence and NEES, gating, adoption.
+
+NEES tuning (what was tuned and why). The simulated telemetry has the default scenario's error
+levels (vehicle_sim/scenarios/default.toml [navigation]): GPS bias 2.1 m N/E and 4 m D, attitude
+bias 0.7/0.7/1.5 deg roll/pitch/yaw, gimbal bias 0.3 deg, all constant over a run, plus small
+white noise and 1 px pixel noise. With the physical R (bias variances as if white) the filter
+averages the biases "away" and its position NEES is about 21 (95 % band for 50 runs:
+[1.48, 2.59]). Tuned: the bias variances in R are inflated by k = 2 tau / dt
+(:meth:`AngleNoise.for_correlation_time`), tau = TUNED_BIAS_TAU_S = 2.5 s, found by a sweep of
+tau in {1, 1.5, 2, 2.5} s at 5 and 10 Hz with sigma_accel = 0.5 m/s^2 (the target's white-noise
+acceleration, Q): mean NEES about 3.3, 2.6, 2.1-2.4 and 1.7-2.1 (over seeds), the same at both
+rates, so the inflation is rate invariant when expressed as a correlation time.
+"""
+
+import math
+
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+from scipy.stats import chi2
+
+from gcs.estimation import FilterConfig, TargetFilter, UpdateOutcome
+from gcs.measurement import (
+    TUNED_BIAS_TAU_S,
+    AngleNoise,
+    LosMeasurement,
+    los_measurement,
+    measurement_covariance,
+)
+from gcs.pose_history import ReportedPose
+from gcs.target_model import measurement_function
+from vehicle_sim import frames
+
+F_PX = frames.focal_length_px(640, math.radians(40.0))
+RATE_HZ = 5.0
+R_MODEL = AngleNoise.for_correlation_time(TUNED_BIAS_TAU_S, 1.0 / RATE_HZ)
+N_RUNS = 50
+
+
+# ---------------------------------------------------------------------------------------------
+# Independent truth + noisy-telemetry simulation of one UAV loitering over one ground target. The
+# truth is built with vehicle_sim.frames only (gimbal pointing, pinhole projection); the noise goes
+# into the *reported* pose, never into the truth (DESIGN.md section 4).
+
+GRAVITY_MPS2 = 9.80665
+
+
+@dataclass(frozen=True)
+class TelemetryNoise:
+    """1-sigma errors of the simulated telemetry: biases are drawn once per run."""
+
+    pixel_px: float = 1.0
+    attitude_bias_deg: tuple[float, float, float] = (0.7, 0.7, 1.5)  # roll, pitch, yaw
+    attitude_white_deg: tuple[float, float, float] = (0.2, 0.2, 0.3)
+    gimbal_bias_deg: float = 0.3
+    gimbal_white_deg: float = 0.1
+    gps_bias_m: tuple[float, float, float] = (2.1, 2.1, 4.0)
+    gps_white_m: tuple[float, float, float] = (0.21, 0.21, 0.4)
+    velocity_white_mps: float = 0.1
+
+
+@dataclass(frozen=True)
+class Geometry:
+    """Target motion and the loiter: the UAV circles a fixed point that the target crosses.
+
+    The loiter centre is the target's position at mid-run: a moving target drives straight
+    through the orbit, so range and depression angle vary (50-250 m horizontal for +/-100 m).
+    """
+
+    target_speed_mps: float = 5.0
+    loiter_radius_m: float = 150.0
+    airspeed_mps: float = 13.0
+    altitude_m: float = 100.0
+    frame_rate_hz: float = 10.0
+    duration_s: float = 60.0
+    pointing_error_m: float = 5.0  # the gimbal points near (not at) the target
+
+
+@dataclass
+class RunResult:
+    times_s: np.ndarray  # (K,)
+    err_ne_m: np.ndarray  # (K, 2) estimate - truth
+    err_v_ne_mps: np.ndarray  # (K, 2) velocity estimate - truth
+    nees_pos: np.ndarray  # (K,)
+    nees_pos_vel: np.ndarray  # (K,)
+    filter: TargetFilter
+
+
+def truth(t_s: float, geo: Geometry, p0_ne: np.ndarray, heading: float, phase0: float):
+    """Target (p (3,), v (3,)) and UAV (p, v, roll, pitch, yaw) at ``t_s``."""
+    v_t = geo.target_speed_mps * np.array([math.cos(heading), math.sin(heading), 0.0])
+    p_t = np.array([p0_ne[0], p0_ne[1], 0.0]) + v_t * t_s
+    centre = np.array([p0_ne[0], p0_ne[1], -geo.altitude_m]) + v_t * (0.5 * geo.duration_s)
+    omega = geo.airspeed_mps / geo.loiter_radius_m
+    phase = phase0 + omega * t_s
+    radial = np.array([math.cos(phase), math.sin(phase), 0.0])
+    tangent = np.array([-math.sin(phase), math.cos(phase), 0.0])
+    p_u = centre + geo.loiter_radius_m * radial
+    v_u = geo.airspeed_mps * tangent
+    yaw = math.atan2(tangent[1], tangent[0])
+    roll = math.atan(geo.airspeed_mps * omega / GRAVITY_MPS2)  # coordinated right turn
+    return p_t, v_t, p_u, v_u, roll, 0.0, yaw
+
+
+def simulate(
+    rng: np.random.Generator,
+    geo: Geometry = Geometry(),
+    noise: TelemetryNoise = TelemetryNoise(),
+    r_model: AngleNoise = AngleNoise(),
+    config: FilterConfig = FilterConfig(),
+) -> RunResult:
+    """One run: first detection initialises the filter, then predict + update every frame."""
+    deg = math.radians
+    att_bias = rng.normal(0.0, [deg(s) for s in noise.attitude_bias_deg])
+    gim_bias = rng.normal(0.0, deg(noise.gimbal_bias_deg), 2)
+    gps_bias = rng.normal(0.0, noise.gps_bias_m)
+    p0 = rng.uniform(-200.0, 200.0, 2)
+    heading = rng.uniform(-math.pi, math.pi)
+    phase0 = rng.uniform(-math.pi, math.pi)
+    n = int(round(geo.duration_s * geo.frame_rate_hz))
+    times = np.arange(n) / geo.frame_rate_hz
+    err = np.zeros((n, 2))
+    err_v = np.zeros((n, 2))
+    nees = np.zeros(n)
+    nees4 = np.zeros(n)
+    filt = None
+    for k, t in enumerate(times):
+        p_t, v_t, p_u, v_u, roll, pitch, yaw = truth(t, geo, p0, heading, phase0)
+        aim = p_t + np.append(rng.normal(0.0, geo.pointing_error_m, 2), 0.0)
+        az, el = frames.gimbal_angles_for_target(aim, p_u, roll, pitch, yaw)
+        pix = frames.project_to_pixel(p_t, p_u, F_PX, roll, pitch, yaw, az, el)
+        assert pix is not None
+        x_px = pix[0] + rng.normal(0.0, noise.pixel_px)
+        y_px = pix[1] + rng.normal(0.0, noise.pixel_px)
+        att = np.array([roll, pitch, yaw]) + att_bias
+        att = att + rng.normal(0.0, [deg(s) for s in noise.attitude_white_deg])
+        gim = np.array([az, el]) + gim_bias + rng.normal(0.0, deg(noise.gimbal_white_deg), 2)
+        reported = ReportedPose(
+            time_s=t,
+            p_ned_m=p_u + gps_bias + rng.normal(0.0, noise.gps_white_m),
+            v_ned_mps=v_u + rng.normal(0.0, noise.velocity_white_mps, 3),
+            roll_rad=att[0],
+            pitch_rad=att[1],
+            yaw_rad=att[2],
+            gimbal_az_rad=gim[0],
+            gimbal_el_rad=gim[1],
+        )
+        m = los_measurement(t, x_px, y_px, F_PX, reported, r_model)
+        if filt is None:
+            filt = TargetFilter.from_measurement(1, m, config)
+        else:
+            filt.update(m)
+        err[k] = filt.position_ne - p_t[:2]
+        err_v[k] = filt.velocity_ne - v_t[:2]
+        nees[k] = filt.nees(p_t[:2])
+        nees4[k] = filt.nees_pos_vel(p_t[:2], v_t[:2])
+    return RunResult(times, err, err_v, nees, nees4, filt)
+
+
+# ---------------------------------------------------------------------------------------------
+
+
+def _exact_measurement(t, p_target, p_uav, v_uav=(13.0, 0.0, 0.0), roll=0.1, pitch=0.03, yaw=0.4,
+                       offset=(6.0, -4.0, 0.0), sigma=(0.01, 2.0)):
+    """A noise-free detection built with vehicle_sim.frames (gimbal near, not at, the target)."""
+    p_target, p_uav = np.asarray(p_target, float), np.asarray(p_uav, float)
+    az, el = frames.gimbal_angles_for_target(p_target + np.asarray(offset), p_uav, roll, pitch, yaw)
+    x_px, y_px, _ = frames.project_to_pixel(p_target, p_uav, F_PX, roll, pitch, yaw, az, el)
+    pose = ReportedPose(t, p_uav, np.asarray(v_uav, float), roll, pitch, yaw, az, el)
+    m = los_measurement(t, x_px, y_px, F_PX, pose, AngleNoise())
+    L = float(np.linalg.norm(p_target - p_uav))
+    R = measurement_covariance(m.los_ned, L, *sigma)
+    return LosMeasurement(t, m.los_ned, m.p_uav_ned_m, m.v_uav_ned_mps, R)
+
+
+def test_h_at_true_state_equals_uav_position():
+    p_target = np.array([80.0, -30.0, 0.0])
+    p_uav = np.array([-60.0, 45.0, -100.0])
+    m = _exact_measurement(0.0, p_target, p_uav)
+    x_true = np.array([80.0, -30.0, 4.0, -3.0, np.linalg.norm(p_target - p_uav)])
+    np.testing.assert_allclose(measurement_function(x_true, m.los_ned), p_uav, atol=1e-9)
+
+
+def _nees_band(n_runs, dof=2):
+    return chi2.ppf([0.025, 0.975], dof * n_runs) / n_runs
+
+
+@pytest.mark.parametrize("speed_mps", [0.0, 5.0])
+def test_converges_and_is_consistent_monte_carlo(speed_mps):
+    geo = Geometry(target_speed_mps=speed_mps, frame_rate_hz=RATE_HZ, duration_s=40.0)
+    rng = np.random.default_rng(20260 + int(speed_mps))
+    runs = [simulate(rng, geo, r_model=R_MODEL) for _ in range(N_RUNS)]
+    k0 = int(20.0 * RATE_HZ)  # steady state: the last 20 s
+    nees = np.mean([r.nees_pos[k0:] for r in runs], axis=0)  # (K,) average over runs
+    err = np.concatenate([r.err_ne_m[k0:] for r in runs])
+    lo, hi = _nees_band(N_RUNS)
+    rms = float(np.sqrt(np.mean(err**2)))
+    # Figures for the report: print with pytest -s.
+    print(f"speed {speed_mps}: NEES mean {nees.mean():.2f} band [{lo:.2f}, {hi:.2f}] "
+          f"in band {np.mean((nees > lo) & (nees < hi)):.2f}; rms error/axis {rms:.2f} m, "
+          f"mean |error| {np.mean(np.abs(err)):.2f} m")
+    assert lo < nees.mean() < hi
+    assert np.mean((nees > lo) & (nees < hi)) >= 0.8
+    assert rms < 10.0  # biases of ~1 deg at ~200 m and 2-4 m GPS: a few metres per axis
+    assert all(r.filter.n_rejected == 0 for r in runs)
+    v_rms = float(np.sqrt(np.mean(np.concatenate([r.err_v_ne_mps[k0:] for r in runs]) ** 2)))
+    print(f"  velocity rms error/axis {v_rms:.2f} m/s")
+    assert v_rms < 1.0
+
+
+def test_white_noise_only_filter_is_accurate():
+    # Without biases (pixel + white attitude noise only) the estimate reaches about a metre.
+    noise = TelemetryNoise(attitude_bias_deg=(0.0, 0.0, 0.0), gimbal_bias_deg=0.0,
+                           gps_bias_m=(0.0, 0.0, 0.0))
+    r_model = AngleNoise(sigma_attitude_bias_rad=0.0, sigma_gimbal_bias_rad=0.0,
+                         sigma_gps_bias_ne_m=0.0, sigma_gps_bias_d_m=0.0)
+    geo = Geometry(frame_rate_hz=RATE_HZ, duration_s=30.0)
+    rng = np.random.default_rng(5)
+    runs = [simulate(rng, geo, noise, r_model) for _ in range(10)]
+    err = np.concatenate([r.err_ne_m[-50:] for r in runs])
+    assert np.sqrt(np.mean(err**2)) < 1.5
+
+
+def _tracking_filter(t_s=0.0):
+    """A filter on a static target at (100, 50) seen from the UAV at (-50, 0, -100)."""
+    p_uav = np.array([-50.0, 0.0, -100.0])
+    f = TargetFilter.from_cue(3, t_s, np.array([110.0, 40.0]), 20.0, p_uav, np.zeros(3))
+    return f, p_uav
+
+
+def test_from_cue_then_exact_updates_converge():
+    f, _ = _tracking_filter()
+    p_target = np.array([100.0, 50.0, 0.0])
+    for k in range(1, 80):
+        t = 0.2 * k
+        a = 13.0 * t / 150.0
+        p_uav = np.array([100 + 150 * math.cos(a), 50 + 150 * math.sin(a), -100.0])
+        v_uav = 13.0 * np.array([-math.sin(a), math.cos(a), 0.0])
+        assert f.update(_exact_measurement(t, p_target, p_uav, v_uav)) is UpdateOutcome.ACCEPTED
+    np.testing.assert_allclose(f.position_ne, p_target[:2], atol=0.5)
+    assert f.last_observed_s == pytest.approx(0.2 * 79)
+    assert f.t_s == pytest.approx(0.2 * 79)
+    assert f.cov_pos_vel.shape == (4, 4)
+
+
+def test_predict_is_noop_backwards_and_grows_covariance_forwards():
+    f, p_uav = _tracking_filter(t_s=10.0)
+    x, P = f.x, f.P
+    f.predict(9.0, p_uav, np.zeros(3))
+    np.testing.assert_array_equal(f.x, x)
+    f.predict(12.0, p_uav, np.zeros(3))
+    assert f.t_s == 12.0 and np.trace(f.cov_pos_vel) > np.trace(P[:4, :4])
+    p_pred, cov = f.predicted_pos_vel(20.0, p_uav, np.zeros(3))
+    assert f.t_s == 12.0 and np.trace(cov[:2, :2]) > np.trace(f.cov_pos_vel[:2, :2])
+
+
+def test_gating_rejects_an_outlier_and_counts_it():
+    f, p_uav = _tracking_filter()
+    p_target = np.array([100.0, 50.0, 0.0])
+    for k in range(1, 30):
+        f.update(_exact_measurement(0.2 * k, p_target, p_uav, v_uav=(0, 0, 0)))
+    predicted, _ = f.predicted_pos_vel(6.0, p_uav, np.zeros(3))
+    bad = _exact_measurement(6.0, p_target + np.array([60.0, -40.0, 0.0]), p_uav, v_uav=(0, 0, 0))
+    assert f.update(bad) is UpdateOutcome.REJECTED_GATE
+    assert f.n_rejected == 1 and f.last_nis > f.config.gate_nis
+    np.testing.assert_allclose(f.x[:4], predicted, atol=1e-9)  # predicted only, not pulled
+    assert f.update(_exact_measurement(6.2, p_target, p_uav, (0, 0, 0))) is UpdateOutcome.ACCEPTED
+
+
+def test_reinitialises_when_the_target_moved_away():
+    f, p_uav = _tracking_filter()
+    p_target = np.array([100.0, 50.0, 0.0])
+    for k in range(1, 30):
+        f.update(_exact_measurement(0.2 * k, p_target, p_uav, v_uav=(0, 0, 0)))
+    jumped = p_target + np.array([80.0, 30.0, 0.0])
+    outcomes = [f.update(_exact_measurement(6.0 + 0.2 * k, jumped, p_uav, (0, 0, 0)))
+                for k in range(f.config.max_consecutive_rejections + 1)]
+    assert outcomes[-1] is UpdateOutcome.REINITIALISED
+    assert f.n_reinitialised == 1
+    np.testing.assert_allclose(f.position_ne, jumped[:2], atol=1e-6)
+    # lost by covariance: a long gap
+    f.predict(400.0, p_uav, np.zeros(3))
+    assert f.is_lost
+    assert f.update(_exact_measurement(400.1, p_target, p_uav, (0, 0, 0))) is \
+        UpdateOutcome.REINITIALISED
+
+
+def test_out_of_sequence_policy():
+    f, p_uav = _tracking_filter()
+    p_target = np.array([100.0, 50.0, 0.0])
+    for k in range(1, 20):
+        f.update(_exact_measurement(0.2 * k, p_target, p_uav, (0, 0, 0)))
+    f.predict(4.2, p_uav, np.zeros(3))
+    assert f.update(_exact_measurement(4.0, p_target, p_uav, (0, 0, 0))) is UpdateOutcome.ACCEPTED
+    assert f.t_s == pytest.approx(4.2) and f.last_observed_s == pytest.approx(4.0)
+    assert f.update(_exact_measurement(1.0, p_target, p_uav, (0, 0, 0))) is \
+        UpdateOutcome.DROPPED_STALE
+    assert f.n_dropped == 1
+
+
+def test_adopt_then_update():
+    f, p_uav = _tracking_filter()
+    p_peer = np.array([101.0, 49.0])
+    cov4 = np.diag([4.0, 9.0, 0.5, 0.5])
+    cov4[0, 1] = cov4[1, 0] = 1.0
+    f.adopt(p_peer, np.array([0.2, -0.1]), cov4, p_uav, t_s=3.0)
+    assert f.t_s == 3.0
+    np.testing.assert_allclose(f.cov_pos_vel, cov4)
+    rel = np.append(p_peer, 0.0) - p_uav
+    assert f.range_m == pytest.approx(np.linalg.norm(rel))
+    J = rel[:2] / np.linalg.norm(rel)
+    assert f.P[4, 4] == pytest.approx(J @ cov4[:2, :2] @ J + f.config.range_sigma_floor_m**2)
+    np.testing.assert_allclose(f.P[4, :4], J @ cov4[:2, :])
+    assert np.linalg.eigvalsh(f.P)[0] > 0
+    p_target = np.array([100.0, 50.0, 0.0])
+    assert f.update(_exact_measurement(3.2, p_target, p_uav, (0, 0, 0))) is UpdateOutcome.ACCEPTED
+    assert np.linalg.norm(f.position_ne - p_target[:2]) < np.linalg.norm(p_peer - p_target[:2])
+
+
+def test_nees_helpers():
+    f, _ = _tracking_filter()
+    P = f.cov_pos_vel
+    e = np.array([3.0, -2.0])
+    assert f.nees(f.position_ne - e) == pytest.approx(e @ np.linalg.solve(P[:2, :2], e))
+    e4 = np.array([3.0, -2.0, 1.0, 0.5])
+    x4 = np.concatenate([f.position_ne, f.velocity_ne])
+    assert f.nees_pos_vel(x4[:2] - e4[:2], x4[2:] - e4[2:]) == pytest.approx(
+        e4 @ np.linalg.solve(P, e4))
+
+
+def test_config_and_inputs_are_validated():
+    with pytest.raises(ValueError):
+        FilterConfig(gate_probability=1.5)
+    with pytest.raises(ValueError, match="P0"):
+        TargetFilter(1, np.zeros(5), -np.eye(5), 0.0, np.zeros(3), np.zeros(3))
+    f, p_uav = _tracking_filter()
+    with pytest.raises(ValueError, match="cov4"):
+        f.adopt(np.zeros(2), np.zeros(2), np.zeros((4, 4)), p_uav)

@@ -1,0 +1,124 @@
+"""Algorithm 1 (min-det) and covariance intersection behind the same Fuser interface."""
+
+import numpy as np
+import pytest
+
+from gcs.fusion import (
+    CovarianceIntersectionFuser,
+    FusedEstimate,
+    Fuser,
+    MinDetFuser,
+    TrackEstimate,
+    ci_pair,
+    predict_cv,
+)
+
+FUSERS = [
+    MinDetFuser(),
+    CovarianceIntersectionFuser(),
+    CovarianceIntersectionFuser(criterion="trace"),
+]
+
+
+def _random_spd(rng, scale=10.0):
+    a = rng.normal(size=(4, 4))
+    return scale * (a @ a.T) / 4 + 0.1 * np.eye(4)
+
+
+def _estimate(rng, sysid, t=5.0, cov=None):
+    return TrackEstimate(7, rng.normal(0, 10, 2), rng.normal(0, 2, 2),
+                         _random_spd(rng) if cov is None else cov, t, sysid)
+
+
+def test_min_det_picks_the_smallest_determinant():
+    rng = np.random.default_rng(1)
+    base = _random_spd(rng)
+    ests = [_estimate(rng, 1, cov=base * 3.0), _estimate(rng, 2, cov=base * 0.5),
+            _estimate(rng, 3, cov=base)]
+    fused = MinDetFuser().fuse(ests)
+    assert fused.sources == (2,) and fused.weights == (1.0,)
+    np.testing.assert_allclose(fused.p_ne, ests[1].p_ne)
+    np.testing.assert_allclose(fused.cov4, ests[1].cov4)
+
+
+def test_min_det_position_block_option():
+    # a fresh fix: small position, unknown velocity; an old track: larger position, good velocity
+    fresh = TrackEstimate(1, [0, 0], [0, 0], np.diag([4.0, 4.0, 100.0, 100.0]), 1.0, 1)
+    track = TrackEstimate(1, [1, 1], [1, 0], np.diag([9.0, 9.0, 0.25, 0.25]), 1.0, 2)
+    assert MinDetFuser().fuse([fresh, track]).sources == (2,)
+    assert MinDetFuser(block="pos").fuse([fresh, track]).sources == (1,)
+
+
+@pytest.mark.parametrize("seed", range(25))
+def test_ci_never_worse_than_min_det(seed):
+    rng = np.random.default_rng(100 + seed)
+    ests = [_estimate(rng, j, t=5.0 - 0.1 * j) for j in range(int(rng.integers(2, 5)))]
+    md = MinDetFuser().fuse(ests)
+    ci = CovarianceIntersectionFuser().fuse(ests)
+    assert np.linalg.det(ci.cov4) <= np.linalg.det(md.cov4) * (1 + 1e-9)
+    assert ci.t_s == md.t_s == 5.0
+    assert sum(ci.weights) == pytest.approx(1.0)
+    assert np.all(np.linalg.eigvalsh(ci.cov4) > 0)
+
+
+def test_ci_of_identical_inputs_is_that_input():
+    rng = np.random.default_rng(3)
+    e = _estimate(rng, 1)
+    twin = TrackEstimate(e.target_id, e.p_ne, e.v_ne, e.cov4, e.t_s, 2)
+    fused = CovarianceIntersectionFuser().fuse([e, twin])
+    np.testing.assert_allclose(fused.p_ne, e.p_ne, atol=1e-9)
+    np.testing.assert_allclose(fused.v_ne, e.v_ne, atol=1e-9)
+    np.testing.assert_allclose(fused.cov4, e.cov4, rtol=1e-9)
+
+
+def test_ci_pair_matches_the_formula():
+    rng = np.random.default_rng(4)
+    Pa, Pb = _random_spd(rng), _random_spd(rng)
+    sa, sb = rng.normal(size=4), rng.normal(size=4)
+    s, P = ci_pair(sa, Pa, sb, Pb, 0.3)
+    info = 0.3 * np.linalg.inv(Pa) + 0.7 * np.linalg.inv(Pb)
+    np.testing.assert_allclose(P, np.linalg.inv(info))
+    np.testing.assert_allclose(s, np.linalg.solve(info, 0.3 * np.linalg.solve(Pa, sa)
+                                                  + 0.7 * np.linalg.solve(Pb, sb)))
+
+
+def test_two_complementary_estimates_ci_is_strictly_better():
+    a = TrackEstimate(1, [0, 0], [0, 0], np.diag([1.0, 100.0, 1.0, 1.0]), 2.0, 1)
+    b = TrackEstimate(1, [0, 0], [0, 0], np.diag([100.0, 1.0, 1.0, 1.0]), 2.0, 2)
+    ci = CovarianceIntersectionFuser().fuse([a, b])
+    assert np.linalg.det(ci.cov4) < 0.5 * np.linalg.det(a.cov4)
+    assert set(ci.sources) == {1, 2}
+
+
+def test_estimates_are_predicted_to_a_common_time():
+    old = TrackEstimate(1, [0.0, 0.0], [5.0, 0.0], np.eye(4), 1.0, 1)
+    s, P = predict_cv(old, 3.0, 0.5)
+    np.testing.assert_allclose(s, [10.0, 0.0, 5.0, 0.0])
+    assert P[0, 0] == pytest.approx(1 + 4 * 1 + 0.25 * 8 / 3)
+    new = TrackEstimate(1, [10.0, 0.0], [5.0, 0.0], 0.5 * np.eye(4), 3.0, 2)
+    fused = MinDetFuser().fuse([old, new])
+    assert fused.t_s == 3.0 and fused.sources == (2,)
+    # at an explicit later time both are predicted
+    assert MinDetFuser().fuse([old, new], t_s=4.0).p_ne[0] == pytest.approx(15.0)
+
+
+@pytest.mark.parametrize("fuser", FUSERS, ids=["min_det", "ci_det", "ci_trace"])
+def test_same_interface(fuser):
+    rng = np.random.default_rng(9)
+    ests = [_estimate(rng, 1), _estimate(rng, 2, t=4.5)]
+    f: Fuser = fuser
+    out = f.fuse(ests)
+    assert isinstance(out, FusedEstimate)
+    assert out.target_id == 7 and out.p_ne.shape == (2,) and out.cov4.shape == (4, 4)
+    assert f.fuse(ests[:1]).sources == (1,)
+    with pytest.raises(ValueError):
+        f.fuse([])
+    with pytest.raises(ValueError, match="different targets"):
+        f.fuse([ests[0], TrackEstimate(8, [0, 0], [0, 0], np.eye(4), 5.0, 3)])
+
+
+def test_track_estimate_validates():
+    with pytest.raises(ValueError, match="positive definite"):
+        TrackEstimate(1, [0, 0], [0, 0], -np.eye(4), 0.0, 1)
+    with pytest.raises(ValueError, match="shape"):
+        TrackEstimate(1, [0, 0, 0], [0, 0], np.eye(4), 0.0, 1)
