@@ -26,6 +26,8 @@ How a :class:`TargetFilter` moves through time:
 
 from __future__ import annotations
 
+import math
+
 import enum
 
 from dataclasses import dataclass
@@ -63,6 +65,8 @@ class FilterConfig:
     range_reset_gap_s: prediction gap after which L is re-derived from the position, s.
     initial_speed_sigma_mps: velocity 1-sigma per axis when the velocity is unknown, m/s.
     range_sigma_floor_m: extra 1-sigma on L whenever L is derived from the position, m.
+    velocity_tau_s: correlation time of the target velocity, s (inf: the paper's constant
+        velocity; see :mod:`gcs.target_model`).
     """
 
     sigma_accel_mps2: float = 0.5
@@ -75,6 +79,7 @@ class FilterConfig:
     range_reset_gap_s: float = 1.0
     initial_speed_sigma_mps: float = 5.0
     range_sigma_floor_m: float = 1.0
+    velocity_tau_s: float = math.inf
 
     def __post_init__(self) -> None:
         if not 0.0 < self.gate_probability < 1.0:
@@ -139,6 +144,7 @@ class TargetFilter:
         self.target_id = target_id
         self.config = config
         self._ekf = GeolocationEKF(_check(x0, (DIM_X,), "x0"), P0)
+        self._ekf.velocity_tau_s = config.velocity_tau_s
         self._t_s = float(t_s)
         self._p_uav = _check(p_uav_ned, (3,), "p_uav_ned")
         self._v_uav = _check(v_uav_ned, (3,), "v_uav_ned")

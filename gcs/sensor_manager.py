@@ -125,6 +125,8 @@ class SensorManagerConfig:
         frames_per_hold: frames whose information is summed in eq. (12); 1 = a single frame, the
             paper's form; ``round(hold_s * frame_rate_hz)`` accumulates over the hold.
         target_down_m: down coordinate of the ground targets, m (flat ground: 0).
+        reachable_centres_only: rank column sums only among targets within camera range and in
+            line of sight (when there are any); False is the paper's plain top-n of eq. (11).
     """
 
     candidate_count: int = 3
@@ -133,6 +135,7 @@ class SensorManagerConfig:
     hold_s: float = 2.0
     frames_per_hold: int = 1
     target_down_m: float = 0.0
+    reachable_centres_only: bool = True
 
     def __post_init__(self) -> None:
         if self.candidate_count < 1:
@@ -310,8 +313,17 @@ def decide_gimbal_pose(
                      for k in range(len(ids))])
     log_gains_all = prior_logs - posterior_trace_logs(cov, config.frames_per_hold * info)
 
+    # Candidates: the n largest column sums among the targets the camera can reach from here (in
+    # range and line of sight); a pose centred on a target out of range sees nothing. Only when no
+    # target is reachable do all targets compete (the pose then just anticipates).
+    reachable = np.flatnonzero(visible) if config.reachable_centres_only else np.array([], int)
+    if reachable.size:
+        sub = candidate_centres(graph[np.ix_(reachable, reachable)], config.candidate_count)
+        centres = reachable[sub]
+    else:
+        centres = candidate_centres(graph, config.candidate_count)
     poses = []
-    for centre in candidate_centres(graph, config.candidate_count):
+    for centre in centres:
         az, el = limits.clip(
             *gimbal_angles_for_target(p_targets_ned[centre], p_uav, roll, pitch, yaw)
         )

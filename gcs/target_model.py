@@ -22,6 +22,12 @@ Jacobian A = dy/dx (5, 5): rows 0-1 pick vn, ve; row 4 is
     dL'/dpe = (v_t - v_u)_e / L      dL'/dve = (p_t - p_u)_e / L
     dL'/dL  = -L' / L
 
+Velocity reversion (an addition to the paper). With ``velocity_tau_s`` finite the velocity rows
+are -v / tau (an integrated Ornstein-Uhlenbeck, "Singer", model): a target on a street grid turns
+every block, so the constant-velocity extrapolation of a target nobody sees runs off the map at
+the last known speed; with reversion the prediction stops about v tau further on and the
+covariance keeps growing. tau = inf is the paper's model.
+
 Discretisation. Eq. (9) is one Euler step, P- = P + Ts (A P + P A^T + Q). It drops the
 Ts^2 A P A^T term, which for a constant-velocity target is the position growth Ts^2 P_vv: after a
 revisit gap of seconds this under-states the position covariance badly, and P can lose definiteness.
@@ -44,6 +50,8 @@ Measurement (eq. 10): the UAV position, z = p_u (3,), predicted by
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -71,18 +79,25 @@ def range_rate(x: np.ndarray, p_uav_ned: np.ndarray, v_uav_ned: np.ndarray) -> f
     return float(dp @ dv) / max(float(x[IDX_L]), MIN_RANGE_M)
 
 
-def motion_derivative(x: np.ndarray, p_uav_ned: np.ndarray, v_uav_ned: np.ndarray) -> np.ndarray:
-    """y(x, u) of eq. (8), (5,)."""
-    # eq. (8): y = (vn, ve, 0, 0, L')
-    return np.array([x[2], x[3], 0.0, 0.0, range_rate(x, p_uav_ned, v_uav_ned)])
+def motion_derivative(
+    x: np.ndarray, p_uav_ned: np.ndarray, v_uav_ned: np.ndarray, velocity_tau_s: float = math.inf
+) -> np.ndarray:
+    """y(x, u) of eq. (8), (5,); with a finite ``velocity_tau_s`` the velocity reverts to zero."""
+    # eq. (8): y = (vn, ve, 0, 0, L'); the velocity rows are -v / tau (0 for the paper's tau = inf)
+    decay = 0.0 if math.isinf(velocity_tau_s) else -1.0 / velocity_tau_s
+    return np.array([x[2], x[3], decay * x[2], decay * x[3], range_rate(x, p_uav_ned, v_uav_ned)])
 
 
-def motion_jacobian(x: np.ndarray, p_uav_ned: np.ndarray, v_uav_ned: np.ndarray) -> np.ndarray:
+def motion_jacobian(
+    x: np.ndarray, p_uav_ned: np.ndarray, v_uav_ned: np.ndarray, velocity_tau_s: float = math.inf
+) -> np.ndarray:
     """A = dy/dx at x (5, 5), the system Jacobian of eq. (9)."""
     dp, dv = _rel(x, p_uav_ned, v_uav_ned)
     L = max(float(x[IDX_L]), MIN_RANGE_M)
     A = np.zeros((DIM_X, DIM_X))
     A[0, 2] = A[1, 3] = 1.0
+    if not math.isinf(velocity_tau_s):
+        A[2, 2] = A[3, 3] = -1.0 / velocity_tau_s
     # dL'/d[pn, pe] = (v_t - v_u)_ne / L ;  dL'/d[vn, ve] = (p_t - p_u)_ne / L
     A[4, 0:2] = dv[:2] / L
     A[4, 2:4] = dp[:2] / L
@@ -162,15 +177,16 @@ class GeolocationEKF(ExtendedKalmanFilter):
         self._p_uav = np.zeros(3)
         self._v_uav = np.zeros(3)
         self._dt = 0.0
+        self.velocity_tau_s = math.inf
 
     def predict_x(self, u=0) -> None:
         """x <- x + dt y(x, u) (eq. 9, first line) for the current sub-step."""
         # eq. (9): x_k = x_{k-1} + Ts y(x_{k-1}, u_k)
-        self.x = self.x + self._dt * motion_derivative(self.x, self._p_uav, self._v_uav)
+        self.x = self.x + self._dt * motion_derivative(self.x, self._p_uav, self._v_uav, self.velocity_tau_s)
 
     def predict(self, u=0) -> None:
         """One sub-step: F = I + dt A at the prior x, then x and P <- F P F^T + Q."""
-        self.F = np.eye(DIM_X) + self._dt * motion_jacobian(self.x, self._p_uav, self._v_uav)
+        self.F = np.eye(DIM_X) + self._dt * motion_jacobian(self.x, self._p_uav, self._v_uav, self.velocity_tau_s)
         self.predict_x(u)
         # eq. (9) with the dt^2 A P A' term: P- = F P F' + Q_d
         self.P = self.F @ self.P @ self.F.T + self.Q

@@ -127,7 +127,10 @@ class Codec:
         Raises :class:`EncodeError` if the message is not part of this dialect or a field does
         not fit its wire type.
         """
-        msg_id = getattr(msg, "id", None)
+        # get_msgId(), not msg.id: STATUSTEXT, BATTERY_STATUS, ... have a payload field named "id"
+        # that shadows the class's message id on the instance.
+        get_id = getattr(msg, "get_msgId", None)
+        msg_id = get_id() if callable(get_id) else None
         cls = self.module.mavlink_map.get(msg_id) if isinstance(msg_id, int) else None
         if cls is None or getattr(msg, "crc_extra", None) != cls.crc_extra:
             raise EncodeError(f"{type(msg).__name__} is not a message of the cooptrack dialect")

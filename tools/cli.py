@@ -21,8 +21,12 @@ EXIT_USAGE = 2
 
 # sub-command name -> (module, one-line help). Modules are imported only when their command runs.
 _COMMANDS: dict[str, tuple[str, str]] = {
+    "vehicle": ("tools.vehicle_cmd", "run one simulated ArduPlane (MAVLink over UDP, like SITL)"),
+    "tracker": ("tools.tracker_cmd", "run the tracker of one UAV live over UDP (ground-station style)"),
     "selfcheck": ("tools.selfcheck", "encode and decode every cooptrack message (codec round trip)"),
     "dialect": ("tools.dialect_cmd", "install the cooptrack dialect where pymavlink tools look for it"),
+    "experiment": ("tools.experiment", "lockstep Monte Carlo of the paper's section IV (Tables I-II, Figs. 4-7)"),
+    "report": ("tools.report", "re-render the tables and figures of a finished experiment"),
 }
 
 

@@ -124,10 +124,14 @@ def summarize_method(records: Sequence[RunRecord]) -> dict:
         "path_conflict_fraction": _conflict_fraction(path),
         "gimbal_conflict_histogram": _conflict_histogram(gimbal, target_count),
         "path_conflict_histogram": _conflict_histogram(path, target_count),
+        "times_s": np.asarray(records[0].times_s, float).tolist(),
+        # Fig. 5: the sum over targets of the absolute error, averaged over runs and UAVs.
         "summed_error_vs_time_m": {
             "north": own.sum(axis=3)[..., 0].mean(axis=(0, 1)).tolist(),
             "east": own.sum(axis=3)[..., 1].mean(axis=(0, 1)).tolist(),
         },
+        "nees_vs_time": nees.mean(axis=(0, 1, 3)).tolist(),
+        "nees_vs_time_bounds": list(nees_bounds(2, nees.shape[0] * nees.shape[1] * nees.shape[3])),
     }
 
 

@@ -147,6 +147,35 @@ class Airframe:
         self.clockwise = clockwise
         self.last_command_s = self.t_s
 
+    def keep_alive(self) -> None:
+        """A sign of life from the ground station (its heartbeat): postpones the failsafe."""
+        self.last_command_s = self.t_s
+
+    def enter_loiter(self) -> None:
+        """Loiter about the current position at the default radius (as the failsafe does)."""
+        self.mode = GuidanceMode.FAILSAFE_LOITER
+        self.center_ned_m = np.array(self.state.p_ned_m, float)
+        self.radius_m = self.config.loiter_radius_m
+        self.clockwise = True
+
+    def set_airspeed(self, airspeed_mps: float) -> None:
+        """Change the (constant) airspeed from now on; the minimum turn radius follows it."""
+        if not airspeed_mps > 0.0:
+            raise ValueError(f"airspeed must be > 0 m/s, got {airspeed_mps}")
+        self.config = replace(self.config, airspeed_mps=float(airspeed_mps))
+        self.state = replace(self.state, airspeed_mps=float(airspeed_mps))
+
+    def set_default_loiter_radius(self, radius_m: float) -> None:
+        """Change the default orbit radius; a loiter in progress (not a commanded orbit) follows."""
+        if not radius_m >= self.config.min_turn_radius_m:
+            raise ValueError(
+                f"loiter radius {radius_m} m is below the minimum turn radius "
+                f"{self.config.min_turn_radius_m:.1f} m"
+            )
+        self.config = replace(self.config, loiter_radius_m=float(radius_m))
+        if self.mode is GuidanceMode.FAILSAFE_LOITER:
+            self.radius_m = float(radius_m)
+
     def roll_command_rad(self) -> float:
         """The current guidance bank command (rad, before the bank limit)."""
         return orbit_roll_command(self.state, self.center_ned_m, self.radius_m, self.clockwise, self.config)

@@ -58,6 +58,12 @@ class Gimbal:
     def _clip_el(self, el: float) -> float:
         return min(max(el, self.el_min_rad), self.el_max_rad)
 
+    def set_max_rate_dps(self, rate_dps: float) -> None:
+        """Change the per-axis slew rate limit (deg/s, > 0)."""
+        if not rate_dps > 0.0:
+            raise ValueError(f"gimbal rate must be > 0 deg/s, got {rate_dps}")
+        self.max_rate_rps = math.radians(rate_dps)
+
     def command_body(self, az_rad: float, el_rad: float) -> None:
         """Point at body-relative (az, el)."""
         self.mode = MountMode.BODY

@@ -60,7 +60,7 @@ def test_eq12_cost_for_two_targets(frames, expected_trace_a):
     decision = sm.decide_gimbal_pose(
         [10, 11], p, cov, UAV, LEVEL_NORTH, CAMERA, sm.GimbalLimits(), _always_visible,
         _constant_information(np.diag([1.0, 1.0 / 9.0])),
-        sm.SensorManagerConfig(candidate_count=2, frames_per_hold=frames),
+        sm.SensorManagerConfig(candidate_count=2, frames_per_hold=frames, reachable_centres_only=False),
     )
     chosen = decision.chosen
     assert chosen.centre_target_id == 10
@@ -149,3 +149,17 @@ def test_no_targets_gives_no_decision_and_hold_timing():
 def test_config_rejects_bad_values(kwargs):
     with pytest.raises(ValueError):
         sm.SensorManagerConfig(**kwargs)
+
+
+def test_candidates_come_from_reachable_targets_first():
+    # Three targets bunched far away (large column sums) and one alone within camera range: the
+    # paper's plain top-n would only offer the far cluster, which the camera cannot reach.
+    p = np.array([[100.0, 0.0], [900.0, 900.0], [905.0, 900.0], [900.0, 905.0]])
+    cov = np.array([4.0 * np.eye(2)] * 4)
+    args = ([1, 2, 3, 4], p, cov, UAV, LEVEL_NORTH, CAMERA, sm.GimbalLimits(), _always_visible,
+            _constant_information(np.eye(2)))
+    reachable = sm.decide_gimbal_pose(*args, sm.SensorManagerConfig(candidate_count=1))
+    assert reachable.chosen.centre_target_id == 1 and reachable.chosen.target_ids == (1,)
+    plain = sm.decide_gimbal_pose(
+        *args, sm.SensorManagerConfig(candidate_count=1, reachable_centres_only=False))
+    assert plain.chosen.centre_target_id in (2, 3, 4) and plain.chosen.target_ids == ()

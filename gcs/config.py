@@ -1,0 +1,143 @@
+"""Everything a tracker node needs, built once from a scenario: :class:`TrackerSetup`.
+
+The tracker knows what a real team would know before take-off: the map (buildings, for line of
+sight), its camera and gimbal, the navigation-error levels its vehicle suffers (for R), the planner
+weights, and the mission's target cues. It never sees the truth.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import numpy as np
+
+from gcs.estimation import FilterConfig
+from gcs.fusion import CovarianceIntersectionFuser, Fuser, MinDetFuser
+from gcs.measurement import TUNED_BIAS_TAU_S, AngleNoise, ground_fix_covariance
+from gcs.path_planner import PathPlannerConfig, TermNormalization
+from gcs.sensor_manager import CameraGeometry, GimbalLimits, SensorManagerConfig
+from gcs.team import Plausibility
+from gcs.tracks import angle_noise_from_navigation, target_cues
+from protocol.messages import CooptrackMode
+from protocol.units import GeoOrigin
+from vehicle_sim.frames import focal_length_px
+from vehicle_sim.initial import initial_conditions
+from vehicle_sim.scenario import Scenario
+from vehicle_sim.world import City
+
+VELOCITY_TAU_S = 25.0
+"""Correlation time of a target's velocity in the tracker's motion model, s: the time a 5 m/s
+target takes to drive one 125 m block of the default city, after which it may have turned."""
+
+CUE_VELOCITY_SIGMA_MPS = 1.0
+"""1-sigma error of the cue's target velocity per axis, m/s (the briefing says where each target
+was heading; a 5 m/s target's heading known to about 15 degrees)."""
+
+
+@dataclass(frozen=True, eq=False)
+class TrackerSetup:
+    """A tracker's fixed configuration. Units in the names; see :func:`tracker_setup`."""
+
+    sysid: int
+    mode: CooptrackMode
+    mavlink: Any
+    origin: GeoOrigin
+    team_size: int
+    target_ids: tuple[int, ...]
+    cues_p_ne_m: np.ndarray
+    cues_v_ne_mps: np.ndarray
+    cue_sigma_m: float
+    cue_velocity_sigma_mps: float
+    f_px: float
+    angle_noise: AngleNoise
+    filter_config: FilterConfig
+    fuser: Fuser
+    planner: PathPlannerConfig
+    sensor_manager: SensorManagerConfig
+    camera: CameraGeometry
+    gimbal_limits: GimbalLimits
+    line_of_sight: Callable[[np.ndarray, np.ndarray], bool]
+    measurement_information: Callable[[np.ndarray, np.ndarray], np.ndarray]
+    plausibility: Plausibility
+    plan_period_s: float
+    gimbal_hold_s: float
+    status_rate_hz: float
+    altitude_m: float
+    loiter_radius_m: float
+    peer_estimate_max_age_s: float = 2.0
+    path_commitment: float = 0.2
+    waypoint_deadband_m: float = 15.0
+    waypoint_refresh_s: float = 2.0
+    mount_deadband_deg: float = 2.0
+    mount_refresh_s: float = 0.5
+
+
+def tracker_setup(
+    scenario: Scenario,
+    seed: int,
+    sysid: int,
+    mode: CooptrackMode,
+    mavlink: Any,
+    city: City | None = None,
+) -> TrackerSetup:
+    """The tracker of UAV ``sysid`` (1-based) for run ``seed`` of ``scenario``."""
+    city = City(scenario.city) if city is None else city
+    tr, cam, nav = scenario.tracker, scenario.camera, scenario.navigation
+    f_px = focal_length_px(cam.image_width_px, math.radians(cam.fov_deg))
+    noise = angle_noise_from_navigation(nav, cam.pixel_noise_px, 1.0 / cam.frame_rate_hz, TUNED_BIAS_TAU_S)
+    sigma_theta = noise.sigma_theta_rad(f_px)
+    sigma_gps = math.hypot(nav.gps_white_sigma_ne_m, nav.gps_markov_sigma_ne_m)
+    filter_config = FilterConfig(sigma_accel_mps2=tr.process_accel_sigma_mps2,
+                                 velocity_tau_s=VELOCITY_TAU_S)
+    fuser: Fuser = (
+        CovarianceIntersectionFuser(tr.process_accel_sigma_mps2)
+        if tr.fusion == "covariance_intersection"
+        else MinDetFuser(tr.process_accel_sigma_mps2)
+    )
+    start = initial_conditions(scenario, seed, city)
+    cues_p, cues_v = target_cues(start.target_p_ne_m, start.target_v_ne_mps,
+                                 tr.cue_position_sigma_m, CUE_VELOCITY_SIGMA_MPS, seed)
+
+    def measurement_information(p_target_ne: np.ndarray, p_uav_ned: np.ndarray) -> np.ndarray:
+        p_target = np.array([p_target_ne[0], p_target_ne[1], 0.0])
+        return np.linalg.inv(ground_fix_covariance(p_target, p_uav_ned, sigma_theta, sigma_gps))
+
+    g = scenario.gimbal
+    return TrackerSetup(
+        sysid=sysid,
+        mode=mode,
+        mavlink=mavlink,
+        origin=GeoOrigin(scenario.origin.lat_deg, scenario.origin.lon_deg, scenario.origin.alt_m),
+        team_size=scenario.uavs.count,
+        target_ids=tuple(range(1, scenario.targets.count + 1)),
+        cues_p_ne_m=cues_p,
+        cues_v_ne_mps=cues_v,
+        cue_sigma_m=tr.cue_position_sigma_m,
+        cue_velocity_sigma_mps=CUE_VELOCITY_SIGMA_MPS,
+        f_px=f_px,
+        angle_noise=noise,
+        filter_config=filter_config,
+        fuser=fuser,
+        planner=PathPlannerConfig(
+            w_uncertainty=tr.w1, w_proximity=tr.w2, w_growth=tr.w3, beta_per_s=tr.beta_per_s,
+            cruise_speed_mps=scenario.uavs.airspeed_mps, airspeed_mps=scenario.uavs.airspeed_mps,
+            normalization=TermNormalization.MAX,
+        ),
+        sensor_manager=SensorManagerConfig(
+            candidate_count=tr.gimbal_candidates, hold_s=tr.gimbal_hold_s,
+        ),
+        camera=CameraGeometry(math.radians(cam.fov_deg), cam.image_width_px, cam.image_height_px,
+                              cam.range_m),
+        gimbal_limits=GimbalLimits(math.radians(g.az_min_deg), math.radians(g.az_max_deg),
+                                   math.radians(g.el_min_deg), math.radians(g.el_max_deg)),
+        line_of_sight=city.line_of_sight,
+        measurement_information=measurement_information,
+        plausibility=Plausibility(map_half_size_m=scenario.city.size_m / 2.0),
+        plan_period_s=tr.plan_period_s,
+        gimbal_hold_s=tr.gimbal_hold_s,
+        status_rate_hz=tr.status_rate_hz,
+        altitude_m=scenario.uavs.altitude_m,
+        loiter_radius_m=scenario.uavs.loiter_radius_m,
+    )

@@ -1,0 +1,144 @@
+"""The tracker's two decisions, over its current knowledge: where to fly and where to look.
+
+* Path (every plan period, 0.1 s): eqs. (13)-(17) rank the first targets (:mod:`gcs.path_planner`);
+  with peers, Algorithm 2 (:func:`gcs.deconfliction.resolve_paths`) makes the team's choices
+  differ.
+* Gimbal (every hold period, 2 s): eqs. (11)-(12) rank candidate poses
+  (:mod:`gcs.sensor_manager`); with peers, Algorithm 3 (:func:`gcs.deconfliction.resolve_gimbals`)
+  keeps two cameras off the same target.
+
+Both return the outcome and the conflicts met, for the paper's Figs. 6 and 7. Pure: the tracker
+node wires time, messages and the vehicle.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from gcs import deconfliction as dc
+from gcs.claims import GimbalClaim, GimbalOption, PathClaim
+from gcs.path_planner import PathOption, PathPlannerConfig, plan_path, variance_rate_coefficients
+from gcs.sensor_manager import (
+    CameraGeometry,
+    GimbalLimits,
+    GimbalPose,
+    SensorManagerConfig,
+    decide_gimbal_pose,
+)
+from gcs.tracks import Knowledge
+
+MAX_SHARED_PATH_OPTIONS = 8
+"""Ranked path targets shared per decision (one PATH_CLAIM each): enough for Algorithm 2 to find
+a next-best target for every UAV of a small team without flooding the link with many targets."""
+
+
+@dataclass(frozen=True)
+class PathDecision:
+    """The path target after deconfliction, the options shared, and the conflicts met."""
+
+    option: PathOption
+    shared_options: tuple[PathOption, ...]
+    contested_targets: frozenset[int]
+
+
+@dataclass(frozen=True)
+class GimbalDecisionResult:
+    """The pose after deconfliction, the candidates shared, and the conflicts met."""
+
+    pose: GimbalPose
+    claimed_target_ids: frozenset[int]
+    shared_options: tuple[GimbalPose, ...]
+    overlap_targets: frozenset[int]
+
+
+def decide_path(
+    own_sysid: int,
+    p_uav_ne_m: np.ndarray,
+    knowledge: Knowledge,
+    accel_psd_m2_per_s3: float,
+    config: PathPlannerConfig,
+    peer_claims: Mapping[int, PathClaim] | None,
+    now_s: float,
+    deconfliction: dc.PathDeconflictionConfig = dc.PathDeconflictionConfig(),
+    current_target_id: int | None = None,
+    commitment: float = 0.0,
+) -> PathDecision | None:
+    """Plan (eqs. 13-17) and, with peers, deconflict (Algorithm 2).
+
+    ``commitment`` (>= 0) raises the value of the current target by that fraction before ranking
+    and bidding. Re-planned every 0.1 s, eq. (13) alone flips between targets of nearly equal
+    value that lie in opposite directions, and the UAV reaches neither; a small commitment is the
+    usual hysteresis. It is part of the bid, so peers see it (a UAV that is on its way to a target
+    values it more).
+    """
+    rates = variance_rate_coefficients(knowledge.cov_pos_vel, accel_psd_m2_per_s3)
+    plan = plan_path(p_uav_ne_m, knowledge.target_ids, knowledge.p_ne_m, knowledge.v_ne_mps,
+                     knowledge.cov_ne_m2, rates, config)
+    if plan is None:
+        return None
+    ranked = plan.ranked
+    if current_target_id is not None and commitment > 0.0:
+        ranked = tuple(sorted(
+            (replace(o, value=o.value * (1.0 + commitment)) if o.target_id == current_target_id else o
+             for o in ranked),
+            key=lambda o: (-o.value, o.target_id),
+        ))
+    shared = tuple(ranked[:MAX_SHARED_PATH_OPTIONS])
+    if not peer_claims:
+        return PathDecision(ranked[0], shared, frozenset())
+    # Resolve from exactly what goes on the wire: values as float32.
+    wire_bids = [dc.PathBid(o.target_id, float(np.float32(o.value))) for o in shared]
+    assignment = dc.resolve_paths(own_sysid, wire_bids, peer_claims, now_s, deconfliction)
+    target = assignment.own_target_id
+    option = next((o for o in ranked if o.target_id == target), None)
+    if option is None:  # nothing left for us: keep our best
+        option = ranked[0]
+    return PathDecision(option, shared, assignment.own_contested_targets)
+
+
+def decide_gimbal(
+    own_sysid: int,
+    p_uav_ned_m: np.ndarray,
+    attitude_rad: tuple[float, float, float],
+    knowledge: Knowledge,
+    camera: CameraGeometry,
+    limits: GimbalLimits,
+    line_of_sight: Callable[[np.ndarray, np.ndarray], bool],
+    measurement_information: Callable[[np.ndarray, np.ndarray], np.ndarray],
+    config: SensorManagerConfig,
+    peer_claims: Mapping[int, GimbalClaim] | None,
+    now_s: float,
+    deconfliction: dc.GimbalDeconflictionConfig = dc.GimbalDeconflictionConfig(),
+) -> GimbalDecisionResult | None:
+    """Choose a pose (eqs. 11-12) and, with peers, deconflict (Algorithm 3)."""
+    decision = decide_gimbal_pose(
+        knowledge.target_ids, knowledge.p_ne_m, knowledge.cov_ne_m2, p_uav_ned_m, attitude_rad,
+        camera, limits, line_of_sight, measurement_information, config,
+    )
+    if decision is None:
+        return None
+    ranked = decision.ranked
+    if not peer_claims:
+        best = ranked[0]
+        return GimbalDecisionResult(best, frozenset(best.target_ids), ranked, frozenset())
+    wire_options = [wire_gimbal_option(p) for p in ranked]
+    assignment = dc.resolve_gimbals(own_sysid, wire_options, peer_claims, now_s, deconfliction)
+    choice = assignment.own_choice
+    return GimbalDecisionResult(
+        ranked[choice.option_index], frozenset(choice.claimed_target_ids), ranked,
+        frozenset(assignment.initial_overlap_targets),
+    )
+
+
+def wire_gimbal_option(pose: GimbalPose) -> GimbalOption:
+    """A candidate pose as a peer receives it in GIMBAL_CLAIM (float32 fields, no gains)."""
+    return GimbalOption(
+        tuple(int(t) for t in pose.target_ids[:16]),
+        tuple(float(np.float32(d)) for d in pose.distances_m[:16]),
+        float(np.float32(pose.log_cost)),
+        (),
+        pose.centre_target_id,
+    )

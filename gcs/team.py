@@ -1,0 +1,175 @@
+"""What a tracker knows of its peers: their latest estimates and claims, checked on arrival.
+
+The team link carries TARGET_ESTIMATE (Algorithm 1), PATH_CLAIM (Algorithm 2), GIMBAL_CLAIM
+(Algorithm 3) and TRACKER_STATUS. :class:`TeamState` turns received messages into the plain types
+of :mod:`gcs.fusion` and :mod:`gcs.claims`, and drops - counting them - messages that are
+implausible: non-finite values, a covariance that is not symmetric positive definite (both refused
+by :mod:`protocol.messages`), an unknown target, a position far outside the map, a time far from
+ours, or a message that claims to come from our own system id.
+
+Claims are shared *whole*: a tracker sends one PATH_CLAIM per ranked path target and one
+GIMBAL_CLAIM per candidate pose, all with the same decision ``epoch``. A receiver groups them by
+(sender, epoch); a newer epoch replaces the older one. Every tracker then runs the same
+deterministic resolution over the same ranked lists (see :mod:`gcs.deconfliction`), which is what
+makes the outcome agree across the team. On the wire, GIMBAL_CLAIM's ``cost`` is the natural log
+of the eq. (12) cost (the product of traces overflows a float for a few dozen targets).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from gcs.claims import GimbalClaim, GimbalOption, PathBid, PathClaim
+from gcs.fusion import TrackEstimate
+from protocol import messages
+from protocol.units import GeoOrigin
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass
+class TeamCounters:
+    """The TRACKER_STATUS counters that concern the team link."""
+
+    packets_received: int = 0
+    rejected_signature: int = 0
+    rejected_malformed: int = 0
+    rejected_implausible: int = 0
+    estimates_fused: int = 0
+    path_conflicts: int = 0
+    gimbal_conflicts: int = 0
+
+
+@dataclass(frozen=True)
+class Plausibility:
+    """Limits on received content. Distances in metres about the scenario origin, times in s."""
+
+    map_half_size_m: float
+    map_margin_m: float = 1000.0
+    max_time_offset_s: float = 10.0
+    max_speed_mps: float = 60.0
+
+
+class TeamState:
+    """Latest estimates and claims of every peer, with the counters of what was dropped."""
+
+    def __init__(
+        self,
+        own_sysid: int,
+        origin: GeoOrigin,
+        target_ids: tuple[int, ...],
+        plausibility: Plausibility,
+        counters: TeamCounters | None = None,
+    ) -> None:
+        self.own_sysid = own_sysid
+        self.origin = origin
+        self.target_ids = frozenset(target_ids)
+        self.limits = plausibility
+        self.counters = counters or TeamCounters()
+        self._estimates: dict[tuple[int, int], TrackEstimate] = {}
+        self._path: dict[int, tuple[int, float, list[PathBid]]] = {}  # sysid -> (epoch, t, bids)
+        self._gimbal: dict[int, tuple[int, float, list[GimbalOption]]] = {}
+        self.peer_status: dict[int, messages.TrackerStatus] = {}
+        self.peer_last_heard_s: dict[int, float] = {}
+
+    # ------------------------------------------------------------------ receiving
+    def on_message(self, msg: Any, sysid: int, now_s: float) -> None:
+        """Take one decoded team message from ``sysid``; implausible ones are counted and dropped."""
+        self.counters.packets_received += 1
+        if sysid == self.own_sysid:
+            self._reject(f"a message claiming our own system id {sysid}")
+            return
+        try:
+            typed = messages.from_mavlink(msg, self.origin)
+        except messages.MessageError as exc:  # RemoteMessageError included
+            self._reject(f"{msg.get_type()} from {sysid}: {exc}")
+            return
+        if typed is None or isinstance(typed, (messages.TargetDetection, messages.TargetTruth)):
+            return  # a standard message, or one that has no business on the team link
+        if abs(typed.time_s - now_s) > self.limits.max_time_offset_s:
+            self._reject(f"{msg.get_type()} from {sysid}: time {typed.time_s:.1f} s, ours {now_s:.1f} s")
+            return
+        self.peer_last_heard_s[sysid] = now_s
+        if isinstance(typed, messages.TargetEstimate):
+            self._on_estimate(typed, sysid)
+        elif isinstance(typed, messages.PathClaim):
+            self._on_path_claim(typed, sysid)
+        elif isinstance(typed, messages.GimbalClaim):
+            self._on_gimbal_claim(typed, sysid)
+        elif isinstance(typed, messages.TrackerStatus):
+            self.peer_status[sysid] = typed
+
+    def _reject(self, why: str) -> None:
+        self.counters.rejected_implausible += 1
+        logger.info("dropped implausible team message: %s", why)
+
+    def _on_estimate(self, est: messages.TargetEstimate, sysid: int) -> None:
+        limit = self.limits.map_half_size_m + self.limits.map_margin_m
+        if est.target_id not in self.target_ids:
+            self._reject(f"TARGET_ESTIMATE from {sysid}: unknown target {est.target_id}")
+        elif np.max(np.abs(est.p_ne_m)) > limit:
+            self._reject(f"TARGET_ESTIMATE from {sysid}: position {est.p_ne_m} outside the map")
+        elif np.hypot(*est.v_ne_mps) > self.limits.max_speed_mps:
+            self._reject(f"TARGET_ESTIMATE from {sysid}: speed {np.hypot(*est.v_ne_mps):.0f} m/s")
+        else:
+            try:
+                track = TrackEstimate(est.target_id, est.p_ne_m, est.v_ne_mps, est.cov, est.time_s, sysid)
+            except ValueError as exc:
+                self._reject(f"TARGET_ESTIMATE from {sysid}: {exc}")
+                return
+            previous = self._estimates.get((sysid, est.target_id))
+            if previous is None or previous.t_s <= track.t_s:
+                self._estimates[(sysid, est.target_id)] = track
+
+    def _on_path_claim(self, claim: messages.PathClaim, sysid: int) -> None:
+        if claim.target_id == messages.NO_TARGET:
+            return
+        if claim.target_id not in self.target_ids:
+            self._reject(f"PATH_CLAIM from {sysid}: unknown target {claim.target_id}")
+            return
+        self._group(self._path, sysid, claim.epoch, claim.time_s, PathBid(claim.target_id, claim.cost))
+
+    def _on_gimbal_claim(self, claim: messages.GimbalClaim, sysid: int) -> None:
+        if any(t not in self.target_ids for t in claim.target_ids):
+            self._reject(f"GIMBAL_CLAIM from {sysid}: unknown target in {claim.target_ids}")
+            return
+        centre = None if claim.centre_target_id == messages.NO_TARGET else claim.centre_target_id
+        option = GimbalOption(claim.target_ids, claim.distances_m, claim.cost, (), centre)
+        self._group(self._gimbal, sysid, claim.epoch, claim.time_s, option)
+
+    @staticmethod
+    def _group(store: dict, sysid: int, epoch: int, time_s: float, item: Any) -> None:
+        held = store.get(sysid)
+        if held is None or epoch > held[0] or time_s > held[1] + 60.0:  # newer epoch or a restart
+            store[sysid] = (epoch, time_s, [item])
+        elif epoch == held[0] and item not in held[2]:
+            held[2].append(item)
+
+    # ------------------------------------------------------------------ queries
+    def peer_estimates(self, target_id: int, now_s: float, max_age_s: float) -> list[TrackEstimate]:
+        """Peers' latest estimates of one target, at most ``max_age_s`` old, by sysid."""
+        return [
+            est for (sysid, tid), est in sorted(self._estimates.items())
+            if tid == target_id and now_s - est.t_s <= max_age_s
+        ]
+
+    def path_claims(self) -> dict[int, PathClaim]:
+        return {s: PathClaim(s, tuple(bids), t) for s, (_, t, bids) in self._path.items()}
+
+    def gimbal_claims(self) -> dict[int, GimbalClaim]:
+        # Candidates arrive in any order; rank them by cost, best first, as the sender did.
+        return {
+            s: GimbalClaim(s, tuple(sorted(opts, key=lambda o: o.log_cost)), t)
+            for s, (_, t, opts) in self._gimbal.items()
+        }
+
+    def forget_peer(self, sysid: int) -> None:
+        """Drop everything heard from a peer (e.g. after its vehicle was reported lost)."""
+        self._path.pop(sysid, None)
+        self._gimbal.pop(sysid, None)
+        for key in [k for k in self._estimates if k[0] == sysid]:
+            del self._estimates[key]

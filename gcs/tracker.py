@@ -1,0 +1,330 @@
+"""The tracker node: one per vehicle, sans-IO (paper Fig. 2, DESIGN.md section 1).
+
+``handle(msg, link, t_s)`` takes one decoded MAVLink message from the vehicle link or the team
+link; ``tick(t_s)`` runs whatever is due. Both return :class:`Outgoing` messages for the runner to
+encode and send; the node never reads a clock or touches a socket. ``t_s`` is the vehicle's
+simulated time (the runner extrapolates it from the telemetry while the vehicle is silent).
+
+Each tick:
+
+1. detections whose capture time the telemetry now covers update the filters with the pose
+   reported at that instant (:mod:`gcs.pose_history`, :mod:`gcs.tracks`);
+2. every plan period (0.1 s): all filters are predicted to now; in cooperative mode each target's
+   estimate is fused with the peers' (Algorithm 1); the path is planned and deconflicted
+   (eqs. 13-17, Algorithm 2) and a guided waypoint is sent when it changes; the estimates and
+   the ranked path options go to the team;
+3. every hold period (2 s, staggered by system id so the team decides in turn): the gimbal pose is
+   chosen and deconflicted (eqs. 11-12, Algorithm 3) and held; in between the mount is re-aimed
+   at the pose's centre target as the UAV moves;
+4. once a second: TRACKER_STATUS.
+
+Method 1 (independent) is the same node with the team link off: nothing is sent to or taken from
+the team. The tracker speaks as its vehicle's sysid with component 191 (onboard computer).
+"""
+
+from __future__ import annotations
+
+import enum
+import logging
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from gcs import decisions
+from gcs.config import TrackerSetup
+from gcs.pose_history import PoseHistory, ReportedPose
+from gcs.team import TeamCounters, TeamState
+from gcs.tracks import TrackBank
+from gcs.vehicle_client import VehicleClient
+from protocol import messages
+from vehicle_sim.frames import wrap_pi
+
+logger = logging.getLogger(__name__)
+
+MAV_COMP_ID_ONBOARD_COMPUTER = 191
+MAV_COMP_ID_AUTOPILOT1 = 1
+MAV_TYPE_ONBOARD_CONTROLLER = 18
+MAV_AUTOPILOT_INVALID = 8
+LOG_ESTIMATE_RATE_HZ = 2.0
+"""Rate (Hz) of the estimates Method 1 writes to its tlog and monitor (it has no team link)."""
+
+
+class Link(enum.Enum):
+    VEHICLE = "vehicle"
+    TEAM = "team"
+    LOG = "log"  # recorded in the tracker's tlog only
+
+
+@dataclass(frozen=True)
+class Outgoing:
+    link: Link
+    message: Any
+
+
+@dataclass
+class ConflictTally:
+    """Decisions and conflicts of one kind (Fig. 6 gimbal, Fig. 7 path)."""
+
+    decisions: int = 0
+    decisions_with_conflict: int = 0
+    per_target: dict[int, int] = field(default_factory=dict)
+    multi_target: int = 0
+
+    def add(self, contested: frozenset[int]) -> None:
+        self.decisions += 1
+        if contested:
+            self.decisions_with_conflict += 1
+            for t in contested:
+                self.per_target[t] = self.per_target.get(t, 0) + 1
+            self.multi_target += len(contested) >= 2
+
+
+class TrackerNode:
+    """The cooperative tracker of one UAV; see the module docstring."""
+
+    def __init__(self, setup: TrackerSetup) -> None:
+        self.setup = setup
+        self.sysid = setup.sysid
+        self.cooperative = setup.mode is messages.CooptrackMode.COOPERATIVE
+        self.mav = setup.mavlink
+        self.poses = PoseHistory()
+        self.client = VehicleClient(self.mav, self.sysid, setup.origin)
+        self.counters = TeamCounters()
+        self.team = TeamState(self.sysid, setup.origin, setup.target_ids, setup.plausibility,
+                              self.counters)
+        self.tracks = TrackBank(self.sysid, setup.target_ids, setup.cues_p_ne_m, setup.cues_v_ne_mps,
+                                setup.cue_sigma_m, setup.cue_velocity_sigma_mps,
+                                setup.f_px, setup.angle_noise, setup.filter_config,
+                                setup.camera.max_range_m)
+        self.path_tally = ConflictTally()
+        self.gimbal_tally = ConflictTally()
+        self.path_target_id: int | None = None
+        self.gimbal_pose = None
+        self._pending_detections: list[messages.TargetDetection] = []
+        self._dropped_detections = 0
+        self._next_plan_s = 0.0
+        self._next_gimbal_s = setup.gimbal_hold_s * (self.sysid - 1) / max(1, setup.team_size)
+        self._next_status_s = 0.0
+        self._next_log_estimates_s = 0.0
+        self._next_heartbeat_s = 0.0
+        self._epoch = 0
+        self._last_waypoint: tuple[np.ndarray, float] | None = None  # (aim point, time sent)
+        self._last_mount: tuple[float, float, float] | None = None  # (pitch, yaw, time)
+        self.now_s = 0.0
+
+    # ------------------------------------------------------------------ input
+    def handle(self, msg: Any, link: Link, t_s: float) -> list[Outgoing]:
+        """Take one decoded message. Never raises on bad content: it is counted and dropped."""
+        self.now_s = max(self.now_s, t_s)
+        if link is Link.TEAM:
+            if self.cooperative:
+                self.team.on_message(msg, msg.get_srcSystem(), self.now_s)
+            return []
+        if msg.get_srcSystem() != self.sysid or msg.get_srcComponent() != MAV_COMP_ID_AUTOPILOT1:
+            return []  # another system on the vehicle link (a ground station, another vehicle)
+        try:
+            self._on_vehicle_message(msg)
+        except (ValueError, messages.MessageError) as exc:
+            self.counters.rejected_malformed += 1
+            logger.info("dropped %s from the vehicle: %s", msg.get_type(), exc)
+        return []
+
+    def _on_vehicle_message(self, msg: Any) -> None:
+        kind = msg.get_type()
+        if kind == "HEARTBEAT":
+            self.client.on_heartbeat(self.now_s)
+        elif kind == "GLOBAL_POSITION_INT":
+            p = self.setup.origin.to_ned(msg.lat * 1e-7, msg.lon * 1e-7,
+                                         self.setup.origin.alt_m + msg.relative_alt * 1e-3)
+            v = np.array([msg.vx, msg.vy, msg.vz]) * 1e-2
+            self.poses.add_position(msg.time_boot_ms * 1e-3, p, v)
+        elif kind == "ATTITUDE":
+            self.poses.add_attitude(msg.time_boot_ms * 1e-3, msg.roll, msg.pitch, msg.yaw)
+        elif kind == "GIMBAL_DEVICE_ATTITUDE_STATUS":
+            from vehicle_sim.frames import quaternion_to_euler
+
+            _, pitch, yaw = quaternion_to_euler(tuple(msg.q))
+            self.poses.add_mount(msg.time_boot_ms * 1e-3, pitch, yaw)
+        elif kind == "TARGET_DETECTION":
+            self._pending_detections.append(messages.TargetDetection.from_mavlink(msg))
+        elif kind == "COMMAND_ACK":
+            self.client.on_command_ack(msg)
+
+    # ------------------------------------------------------------------ time
+    def tick(self, t_s: float) -> list[Outgoing]:
+        """Run what is due at ``t_s``; return the messages to send."""
+        self.now_s = max(self.now_s, t_s)
+        out: list[Outgoing] = [Outgoing(Link.VEHICLE, m) for m in self.client.tick(self.now_s)]
+        if self.now_s >= self._next_heartbeat_s:
+            self._next_heartbeat_s = self.now_s + 1.0
+            out.append(Outgoing(Link.VEHICLE, self.mav.MAVLink_heartbeat_message(
+                MAV_TYPE_ONBOARD_CONTROLLER, MAV_AUTOPILOT_INVALID, 0, 0, 4, 3)))
+        pose = self.poses.latest()
+        if pose is not None and not self.tracks.started:
+            self.tracks.start(pose)
+        if self.tracks.started:
+            self._process_detections()
+        if pose is not None and self.now_s >= self._next_plan_s:
+            self._next_plan_s += self.setup.plan_period_s * math.ceil(
+                (self.now_s - self._next_plan_s + 1e-9) / self.setup.plan_period_s)
+            if self.client.vehicle_alive(self.now_s):
+                out += self._plan(pose)
+        if not self.cooperative and self.tracks.started and self.now_s >= self._next_log_estimates_s:
+            # Method 1 shares nothing, but its tlog (and a monitor) still shows what it knows.
+            self._next_log_estimates_s = self.now_s + 1.0 / LOG_ESTIMATE_RATE_HZ
+            out += [Outgoing(Link.LOG, self._estimate_message(t)) for t in self.setup.target_ids]
+        if self.now_s >= self._next_status_s:
+            self._next_status_s = self.now_s + 1.0 / self.setup.status_rate_hz
+            out.append(Outgoing(Link.TEAM if self.cooperative else Link.LOG, self._status()))
+        return out
+
+    def _process_detections(self) -> None:
+        covered = self.poses.latest_time_s
+        keep = []
+        for det in sorted(self._pending_detections, key=lambda d: d.time_s):
+            if covered is not None and det.time_s <= covered + 1e-6:
+                pose = self.poses.pose_at(det.time_s)
+                if pose is None:
+                    self._dropped_detections += 1
+                else:
+                    self.tracks.observe(det.target_id, det.x_px, det.y_px, pose)
+            elif covered is None or det.time_s - covered < 1.0:
+                keep.append(det)  # the telemetry of that instant has not arrived yet
+            else:
+                self._dropped_detections += 1
+        self._pending_detections = keep
+
+    # ------------------------------------------------------------------ decisions
+    def _plan(self, pose: ReportedPose) -> list[Outgoing]:
+        setup = self.setup
+        now = self.now_s
+        self.tracks.predict(self._pose_now(pose))
+        if self.cooperative:
+            for target_id in setup.target_ids:
+                peers = self.team.peer_estimates(target_id, now, setup.peer_estimate_max_age_s)
+                self.counters.estimates_fused += self.tracks.fuse(target_id, peers, setup.fuser, self._pose_now(pose))
+        knowledge = self.tracks.knowledge()
+        out: list[Outgoing] = []
+        self._epoch += 1
+        path = decisions.decide_path(
+            self.sysid, pose.p_ned_m[:2], knowledge, setup.filter_config.sigma_accel_mps2**2,
+            setup.planner, self.team.path_claims() if self.cooperative else None, now,
+            current_target_id=self.path_target_id, commitment=setup.path_commitment,
+        )
+        if path is not None:
+            if self.cooperative:
+                self.path_tally.add(path.contested_targets)
+                self.counters.path_conflicts += bool(path.contested_targets)
+                out += self._path_claims(path)
+            self.path_target_id = path.option.target_id
+            out += self._steer(path.option.aim_point_ne_m)
+        if now >= self._next_gimbal_s:
+            self._next_gimbal_s += setup.gimbal_hold_s
+            out += self._choose_gimbal(pose, knowledge)
+        out += self._aim_mount(pose, knowledge)
+        if self.cooperative:
+            out += [Outgoing(Link.TEAM, self._estimate_message(t)) for t in setup.target_ids]
+        return out
+
+    def _pose_now(self, pose: ReportedPose) -> ReportedPose:
+        if pose.time_s >= self.now_s:
+            return pose
+        dt = self.now_s - pose.time_s  # extrapolate the last report at constant velocity
+        return ReportedPose(self.now_s, pose.p_ned_m + dt * pose.v_ned_mps, pose.v_ned_mps,
+                            pose.roll_rad, pose.pitch_rad, pose.yaw_rad,
+                            pose.gimbal_az_rad, pose.gimbal_el_rad)
+
+    def _steer(self, aim_ne_m: np.ndarray) -> list[Outgoing]:
+        setup = self.setup
+        last = self._last_waypoint
+        moved = last is None or np.hypot(*(aim_ne_m - last[0])) > setup.waypoint_deadband_m
+        if not moved and self.now_s - last[1] < setup.waypoint_refresh_s:
+            return []
+        self._last_waypoint = (np.array(aim_ne_m, float), self.now_s)
+        msgs = self.client.reposition(self.now_s, [aim_ne_m[0], aim_ne_m[1], 0.0],
+                                      setup.altitude_m, setup.loiter_radius_m)
+        return [Outgoing(Link.VEHICLE, m) for m in msgs]
+
+    def _choose_gimbal(self, pose: ReportedPose, knowledge) -> list[Outgoing]:
+        setup = self.setup
+        result = decisions.decide_gimbal(
+            self.sysid, pose.p_ned_m, (pose.roll_rad, pose.pitch_rad, pose.yaw_rad), knowledge,
+            setup.camera, setup.gimbal_limits, setup.line_of_sight, setup.measurement_information,
+            setup.sensor_manager, self.team.gimbal_claims() if self.cooperative else None, self.now_s,
+        )
+        if result is None:
+            return []
+        self.gimbal_pose = result
+        self._last_mount = None  # aim at the new pose now
+        out = []
+        if self.cooperative:
+            self.gimbal_tally.add(result.overlap_targets)
+            self.counters.gimbal_conflicts += bool(result.overlap_targets)
+            for option in result.shared_options:
+                wire = decisions.wire_gimbal_option(option)
+                claim = messages.GimbalClaim(
+                    self.now_s, self._epoch, wire.log_cost, option.centre_target_id,
+                    float(np.clip(math.degrees(option.mount_pitch_rad), -90, 90)),
+                    math.degrees(wrap_pi(option.mount_yaw_rad)), wire.target_ids, wire.distances_m,
+                )
+                out.append(Outgoing(Link.TEAM, claim.to_mavlink(setup.origin)))
+        return out
+
+    def _aim_mount(self, pose: ReportedPose, knowledge) -> list[Outgoing]:
+        """Keep the held pose's centre target in the middle of the image as the UAV moves."""
+        if self.gimbal_pose is None:
+            return []
+        pose_held = self.gimbal_pose.pose
+        centre = pose_held.centre_target_id
+        if not pose_held.target_ids and self.path_target_id is not None:
+            centre = self.path_target_id  # nothing reachable: look ahead at where we fly
+        k = knowledge.target_ids.index(centre)
+        target = np.array([knowledge.p_ne_m[k, 0], knowledge.p_ne_m[k, 1], 0.0])
+        rel = target - pose.p_ned_m
+        pitch = math.degrees(math.atan2(-rel[2], math.hypot(rel[0], rel[1])))
+        yaw = math.degrees(wrap_pi(math.atan2(rel[1], rel[0]) - pose.yaw_rad))
+        last = self._last_mount
+        if last is not None and (
+            self.now_s - last[2] < self.setup.mount_refresh_s
+            and abs(pitch - last[0]) < self.setup.mount_deadband_deg
+            and abs(wrap_pi(math.radians(yaw - last[1]))) < math.radians(self.setup.mount_deadband_deg)
+        ):
+            return []
+        self._last_mount = (pitch, yaw, self.now_s)
+        return [Outgoing(Link.VEHICLE, m) for m in self.client.point_mount(self.now_s, pitch, yaw)]
+
+    # ------------------------------------------------------------------ team messages
+    def _path_claims(self, path: decisions.PathDecision) -> list[Outgoing]:
+        origin = self.setup.origin
+        out = []
+        for rank, option in enumerate(path.shared_options):
+            second = messages.NO_TARGET if option.second_target_id is None else option.second_target_id
+            claim = messages.PathClaim(self.now_s, self._epoch, option.target_id, float(option.value),
+                                       rank, second, option.aim_point_ne_m)
+            out.append(Outgoing(Link.TEAM, claim.to_mavlink(origin)))
+        return out
+
+    def _estimate_message(self, target_id: int) -> Any:
+        filt = self.tracks.filters[target_id]
+        est = self.tracks.own_estimate(target_id)
+        flags = messages.EstimateFlags.NONE
+        if filt.last_observed_s is not None:
+            flags |= messages.EstimateFlags.OWN_OBSERVATION
+        if filt.last_observed_s is None or self.now_s - filt.last_observed_s > 1.0:
+            flags |= messages.EstimateFlags.COASTING
+        typed = messages.TargetEstimate(est.t_s, target_id, est.p_ne, est.v_ne, est.cov4,
+                                        filt.last_observed_s, flags)
+        return typed.to_mavlink(self.setup.origin)
+
+    def _status(self) -> Any:
+        c = self.counters
+        mode = messages.CooptrackMode.COOPERATIVE if self.cooperative else messages.CooptrackMode.INDEPENDENT
+        path_target = messages.NO_TARGET if self.path_target_id is None else self.path_target_id
+        status = messages.TrackerStatus(
+            self.now_s, mode, c.packets_received, c.rejected_signature, c.rejected_malformed,
+            c.rejected_implausible, c.estimates_fused, c.path_conflicts, c.gimbal_conflicts,
+            len(self.tracks.filters), path_target, int(self.client.vehicle_alive(self.now_s)),
+        )
+        return status.to_mavlink(self.setup.origin)

@@ -1,0 +1,187 @@
+"""The tracker's bank of target filters: cues, detections, prediction and fusion (Algorithm 1).
+
+One :class:`gcs.estimation.TargetFilter` per target. Every filter starts from the scenario's cue
+(:func:`target_cues`); detections update it with the vehicle's reported pose at capture time;
+:meth:`TrackBank.fuse` applies Algorithm 1 with the peers' latest estimates and *adopts* the fused
+estimate into the own filter when it is not the own one, so what the planner, the sensor manager
+and the team see is this UAV's current knowledge of the target (paper section III: "a combined
+covariance matrix, P, representing the current knowledge about targets for the UAV is selected").
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from gcs.estimation import FilterConfig, TargetFilter, UpdateOutcome
+from gcs.fusion import Fuser, TrackEstimate
+from gcs.measurement import AngleNoise, GeometryError, los_measurement
+from gcs.pose_history import ReportedPose
+
+logger = logging.getLogger(__name__)
+
+CUE_STREAM = 4
+"""Random stream of the target cues: ``default_rng([seed, CUE_STREAM, k])`` (see vehicle_sim.initial)."""
+
+
+def target_cues(
+    true_start_p_ne_m: np.ndarray,
+    true_start_v_ne_mps: np.ndarray,
+    position_sigma_m: float,
+    velocity_sigma_mps: float,
+    seed: int,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The mission's cue of every target: start position and velocity plus Gaussian errors.
+
+    The cue stands for the report a team is briefed with before take-off (where each target was
+    last seen and where it was heading). It is a pure function of the scenario and seed, so it is
+    the same for both methods and for every tracker. Returns (p (K, 2) m, v (K, 2) m/s).
+    """
+    start_p = np.asarray(true_start_p_ne_m, float).reshape(-1, 2)
+    start_v = np.asarray(true_start_v_ne_mps, float).reshape(-1, 2)
+    cue_p, cue_v = [], []
+    for k in range(len(start_p)):
+        rng = np.random.default_rng([int(seed), CUE_STREAM, k])
+        cue_p.append(start_p[k] + rng.normal(0.0, position_sigma_m, 2))
+        cue_v.append(start_v[k] + rng.normal(0.0, velocity_sigma_mps, 2))
+    return np.array(cue_p), np.array(cue_v)
+
+
+@dataclass(frozen=True)
+class Knowledge:
+    """What a tracker knows of all targets at ``t_s``. Shapes: K targets."""
+
+    t_s: float
+    target_ids: tuple[int, ...]
+    p_ne_m: np.ndarray  # (K, 2)
+    v_ne_mps: np.ndarray  # (K, 2)
+    cov_pos_vel: np.ndarray  # (K, 4, 4) of [n, e, vn, ve]
+
+    @property
+    def cov_ne_m2(self) -> np.ndarray:
+        return self.cov_pos_vel[:, :2, :2]
+
+
+class TrackBank:
+    """Filters of every target of one tracker."""
+
+    def __init__(
+        self,
+        own_sysid: int,
+        target_ids: Sequence[int],
+        cues_p_ne_m: np.ndarray,
+        cues_v_ne_mps: np.ndarray,
+        cue_sigma_m: float,
+        cue_velocity_sigma_mps: float,
+        f_px: float,
+        noise: AngleNoise,
+        filter_config: FilterConfig,
+        max_range_m: float,
+    ) -> None:
+        self.own_sysid = own_sysid
+        self.target_ids = tuple(int(t) for t in target_ids)
+        self._cues = np.asarray(cues_p_ne_m, float)
+        self._cue_velocities = np.asarray(cues_v_ne_mps, float)
+        self._cue_sigma_m = cue_sigma_m
+        self._cue_velocity_sigma_mps = cue_velocity_sigma_mps
+        self._f_px = f_px
+        self._noise = noise
+        self._config = filter_config
+        self._max_range_m = max_range_m
+        self.filters: dict[int, TargetFilter] = {}
+        self.outcomes: dict[str, int] = {}
+
+    @property
+    def started(self) -> bool:
+        return bool(self.filters)
+
+    def start(self, pose: ReportedPose) -> None:
+        """Create every filter from its cue, at the first pose the vehicle reports."""
+        cov4 = np.diag([self._cue_sigma_m**2] * 2 + [self._cue_velocity_sigma_mps**2] * 2)
+        for k, target_id in enumerate(self.target_ids):
+            filt = TargetFilter.from_cue(
+                target_id, pose.time_s, self._cues[k], self._cue_sigma_m,
+                pose.p_ned_m, pose.v_ned_mps, self._config,
+            )
+            filt.adopt(self._cues[k], self._cue_velocities[k], cov4, pose.p_ned_m)
+            self.filters[target_id] = filt
+
+    def observe(self, target_id: int, x_px: float, y_px: float, pose: ReportedPose) -> UpdateOutcome | None:
+        """Update one filter with a detection taken at ``pose.time_s`` from ``pose``."""
+        filt = self.filters.get(target_id)
+        if filt is None:
+            self._count("unknown_target")
+            return None
+        try:
+            m = los_measurement(pose.time_s, x_px, y_px, self._f_px, pose, self._noise,
+                                max_range_m=self._max_range_m * 2.0)
+        except GeometryError:
+            self._count(UpdateOutcome.DROPPED_GEOMETRY.name)
+            return UpdateOutcome.DROPPED_GEOMETRY
+        filt.predict(pose.time_s, pose.p_ned_m, pose.v_ned_mps)
+        outcome = filt.update(m)
+        self._count(outcome.name)
+        return outcome
+
+    def predict(self, pose: ReportedPose) -> None:
+        for filt in self.filters.values():
+            filt.predict(pose.time_s, pose.p_ned_m, pose.v_ned_mps)
+
+    def own_estimate(self, target_id: int) -> TrackEstimate:
+        filt = self.filters[target_id]
+        cov = filt.cov_pos_vel
+        return TrackEstimate(target_id, filt.position_ne, filt.velocity_ne, 0.5 * (cov + cov.T),
+                             filt.t_s, self.own_sysid)
+
+    def fuse(self, target_id: int, peers: Sequence[TrackEstimate], fuser: Fuser, pose: ReportedPose) -> bool:
+        """Algorithm 1 for one target; adopt the result if it is not the own estimate."""
+        if not peers:
+            return False
+        own = self.own_estimate(target_id)
+        fused = fuser.fuse([own, *peers], t_s=pose.time_s)
+        if fused.sources == (self.own_sysid,):
+            return False
+        self.filters[target_id].adopt(fused.p_ne, fused.v_ne, fused.cov4, pose.p_ned_m,
+                                      t_s=pose.time_s, v_uav_ned=pose.v_ned_mps)
+        return True
+
+    def knowledge(self) -> Knowledge:
+        filters = [self.filters[t] for t in self.target_ids]
+        cov = np.array([f.cov_pos_vel for f in filters])
+        return Knowledge(
+            t_s=max(f.t_s for f in filters),
+            target_ids=self.target_ids,
+            p_ne_m=np.array([f.position_ne for f in filters]),
+            v_ne_mps=np.array([f.velocity_ne for f in filters]),
+            cov_pos_vel=0.5 * (cov + np.transpose(cov, (0, 2, 1))),
+        )
+
+    def _count(self, outcome: str) -> None:
+        self.outcomes[outcome] = self.outcomes.get(outcome, 0) + 1
+
+
+def angle_noise_from_navigation(nav, pixel_noise_px: float, frame_interval_s: float, tau_s: float) -> AngleNoise:
+    """The EKF's noise model from the scenario's [navigation] errors (what the vehicle suffers)."""
+    attitude_bias = math.sqrt(
+        (2 * nav.attitude_bias_sigma_deg**2 + nav.heading_bias_sigma_deg**2) / 3.0
+    )
+    attitude_white = math.sqrt(
+        (2 * nav.attitude_white_sigma_deg**2 + nav.heading_white_sigma_deg**2) / 3.0
+    )
+    return AngleNoise.for_correlation_time(
+        tau_s,
+        frame_interval_s,
+        sigma_px=pixel_noise_px,
+        sigma_attitude_white_rad=math.radians(attitude_white),
+        sigma_attitude_bias_rad=math.radians(attitude_bias),
+        sigma_gimbal_white_rad=math.radians(nav.gimbal_white_sigma_deg),
+        sigma_gimbal_bias_rad=math.radians(nav.gimbal_bias_sigma_deg),
+        sigma_gps_white_ne_m=nav.gps_white_sigma_ne_m,
+        sigma_gps_white_d_m=nav.gps_white_sigma_d_m,
+        sigma_gps_bias_ne_m=nav.gps_markov_sigma_ne_m,
+        sigma_gps_bias_d_m=nav.gps_markov_sigma_d_m,
+    )

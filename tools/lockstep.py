@@ -1,0 +1,225 @@
+"""Lockstep runs: every vehicle and tracker in one process on a simulated clock.
+
+The same node classes as the live run (:class:`vehicle_sim.node.VehicleNode`,
+:class:`gcs.tracker.TrackerNode`), wired through in-memory buses
+(:class:`protocol.bus.Bus`) that carry real encoded MAVLink 2 bytes, so the wire format, the codec
+and the tlogs are exercised exactly as over UDP. Fully deterministic for a seed.
+
+Each step of ``step_s`` (the plan period, 0.1 s): every vehicle takes the packets addressed to it
+and advances its simulation to t (telemetry, detections); every tracker takes its vehicle's and
+its team's packets and ticks. A packet sent at t arrives at t + latency (0 by default: the
+vehicle's telemetry reaches its tracker in the same step; a command reaches the vehicle in the
+next). The team bus applies the channel model (loss, latency) given to :func:`run_once`.
+
+At every sample instant the run measures, against the truth, each UAV's own estimate of every
+target and the team's best (smallest covariance determinant), giving a
+:class:`tools.metrics.RunRecord`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from gcs.config import tracker_setup
+from gcs.tracker import Link, TrackerNode
+from protocol.bus import BROADCAST, Bus, ChannelModel
+from protocol.codec import Codec
+from protocol.dialect import mavlink_module
+from protocol.messages import CooptrackMode
+from protocol.tlog import TlogWriter
+from tools.metrics import ConflictCounts, RunRecord
+from vehicle_sim.node import VehicleNode
+from vehicle_sim.scenario import Scenario
+from vehicle_sim.targets import TargetTruth
+from vehicle_sim.world import City
+
+TLOG_EPOCH_US = 1_767_225_600_000_000
+"""Unix time (us) written for simulated t = 0 in lockstep tlogs: 2026-01-01 00:00 UTC, fixed so
+that a lockstep tlog is byte-for-byte reproducible."""
+
+METHODS = {"independent": CooptrackMode.INDEPENDENT, "cooperative": CooptrackMode.COOPERATIVE}
+
+
+@dataclass
+class _Uav:
+    vehicle: VehicleNode
+    tracker: TrackerNode
+    vehicle_codec: Codec  # the vehicle's end of its link
+    tracker_codec: Codec  # the tracker's end of the vehicle link
+    team_codec: Codec  # the tracker's end of the team link
+    tlog: TlogWriter | None = None
+
+
+def _record(uav: _Uav, t_s: float, packet: bytes) -> None:
+    if uav.tlog is not None:
+        uav.tlog.write(TLOG_EPOCH_US + int(round(t_s * 1e6)), packet)
+
+
+class LockstepRun:
+    """One run of one method; :meth:`run` returns its :class:`RunRecord`."""
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        seed: int,
+        method: str,
+        *,
+        team_channel: ChannelModel | None = None,
+        tlog_dir: Path | None = None,
+        truth_log: Path | None = None,
+    ) -> None:
+        if method not in METHODS:
+            raise ValueError(f"method must be one of {sorted(METHODS)}, got {method!r}")
+        self.scenario, self.seed, self.method = scenario, int(seed), method
+        mav = mavlink_module()
+        self.city = City(scenario.city)
+        self.truth = TargetTruth(self.city, scenario.targets, seed)
+        self.vehicle_bus, self.team_bus = Bus(), Bus(team_channel)
+        self.uavs: list[_Uav] = []
+        for sysid in range(1, scenario.uavs.count + 1):
+            setup = tracker_setup(scenario, seed, sysid, METHODS[method], mav, self.city)
+            uav = _Uav(
+                vehicle=VehicleNode(sysid, scenario, seed, mav, self.city, self.truth),
+                tracker=TrackerNode(setup),
+                vehicle_codec=Codec(sysid, 1),
+                tracker_codec=Codec(sysid, 191),
+                team_codec=Codec(sysid, 191),
+            )
+            if tlog_dir is not None:
+                uav.tlog = TlogWriter(Path(tlog_dir) / f"tracker{sysid}.tlog")
+            self.vehicle_bus.add_endpoint(f"v{sysid}")
+            self.vehicle_bus.add_endpoint(f"t{sysid}")
+            self.team_bus.add_endpoint(f"t{sysid}")
+            self.uavs.append(uav)
+        self._truth_tlog = TlogWriter(truth_log) if truth_log is not None else None
+        self._truth_codec = Codec(1, 1)  # its own sequence numbers: the truth log is not on the wire
+
+    # ------------------------------------------------------------------ stepping
+    def step(self, t_s: float) -> None:
+        for uav in self.uavs:
+            self._step_vehicle(uav, t_s)
+        for uav in self.uavs:
+            self._step_tracker(uav, t_s)
+
+    def _step_vehicle(self, uav: _Uav, t_s: float) -> None:
+        name = f"v{uav.vehicle.sysid}"
+        replies = []
+        for delivery in self.vehicle_bus.receive(name, t_s):
+            for msg in uav.vehicle_codec.feed(delivery.packet, end_of_packet=True):
+                replies += uav.vehicle.handle(msg, t_s)
+        for msg in replies + uav.vehicle.step(t_s):
+            self.vehicle_bus.send(name, f"t{uav.vehicle.sysid}", uav.vehicle_codec.encode(msg), t_s)
+        if self._truth_tlog is not None and uav is self.uavs[0]:
+            for msg in uav.vehicle.truth_messages(t_s):
+                self._truth_tlog.write(TLOG_EPOCH_US + int(round(t_s * 1e6)), self._truth_codec.encode(msg))
+
+    def _step_tracker(self, uav: _Uav, t_s: float) -> None:
+        sysid = uav.tracker.sysid
+        tracker = uav.tracker
+        for delivery in self.vehicle_bus.receive(f"t{sysid}", t_s):
+            _record(uav, t_s, delivery.packet)
+            for msg in uav.tracker_codec.feed(delivery.packet, end_of_packet=True):
+                tracker.handle(msg, Link.VEHICLE, t_s)
+        for delivery in self.team_bus.receive(f"t{sysid}", t_s):
+            _record(uav, t_s, delivery.packet)
+            for msg in uav.team_codec.feed(delivery.packet, end_of_packet=True):
+                tracker.handle(msg, Link.TEAM, t_s)
+        for out in tracker.tick(t_s):
+            if out.link is Link.VEHICLE:
+                packet = uav.tracker_codec.encode(out.message)
+                self.vehicle_bus.send(f"t{sysid}", f"v{sysid}", packet, t_s)
+            else:
+                packet = uav.team_codec.encode(out.message)
+                if out.link is Link.TEAM:
+                    self.team_bus.send(f"t{sysid}", BROADCAST, packet, t_s)
+            _record(uav, t_s, packet)
+
+    # ------------------------------------------------------------------ measuring
+    def sample(self, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(own |error| (U, K, 2), team-best |error| (K, 2), own NEES (U, K)) at ``t_s``."""
+        true_p, _ = self.truth.state_at(t_s)
+        errors, nees, logdets = [], [], []
+        for uav in self.uavs:
+            if not uav.tracker.tracks.started:
+                raise RuntimeError(f"tracker {uav.tracker.sysid} has no telemetry at {t_s:.1f} s")
+            k = uav.tracker.tracks.knowledge()
+            err = k.p_ne_m - true_p
+            errors.append(np.abs(err))
+            cov2 = k.cov_ne_m2
+            nees.append(np.einsum("ki,kij,kj->k", err, np.linalg.inv(cov2), err))
+            logdets.append(np.linalg.slogdet(k.cov_pos_vel)[1])
+        errors_a, logdets_a = np.array(errors), np.array(logdets)
+        best = np.argmin(logdets_a, axis=0)  # per target: the UAV with the smallest |P|
+        team = errors_a[best, np.arange(errors_a.shape[1])]
+        return errors_a, team, np.array(nees)
+
+    def run(self, duration_s: float, sample_period_s: float = 0.5,
+            record_trajectories: bool = False) -> RunRecord:
+        step_s = self.scenario.tracker.plan_period_s
+        n_steps = int(round(duration_s / step_s))
+        sample_every = max(1, int(round(sample_period_s / step_s)))
+        times, own, team, nees, uav_ne, target_ne = [], [], [], [], [], []
+        try:
+            for i in range(n_steps + 1):
+                t_s = i * step_s
+                self.step(t_s)
+                if i % sample_every == 0 and i > 0:
+                    e, tb, n = self.sample(t_s)
+                    times.append(t_s)
+                    own.append(e)
+                    team.append(tb)
+                    nees.append(n)
+                    if record_trajectories:
+                        uav_ne.append([u.vehicle.sim.state.p_ned_m[:2].tolist() for u in self.uavs])
+                        target_ne.append(self.truth.state_at(t_s)[0].tolist())
+        finally:
+            self.close()
+        extra = {"filter_outcomes": [dict(u.tracker.tracks.outcomes) for u in self.uavs],
+                 "commands": [vars(u.tracker.client.stats).copy() for u in self.uavs]}
+        if record_trajectories:
+            extra["trajectories"] = {"times_s": times, "uav_ne_m": uav_ne, "target_ne_m": target_ne}
+        return RunRecord(
+            method=self.method,
+            seed=self.seed,
+            times_s=np.array(times),
+            own_abs_error_m=np.transpose(np.array(own), (1, 0, 2, 3)),
+            team_abs_error_m=np.array(team),
+            own_nees=np.transpose(np.array(nees), (1, 0, 2)),
+            gimbal_conflicts=tuple(self._counts(u.tracker.gimbal_tally) for u in self.uavs),
+            path_conflicts=tuple(self._counts(u.tracker.path_tally) for u in self.uavs),
+            extra=extra,
+        )
+
+    def _counts(self, tally) -> ConflictCounts:
+        k = self.scenario.targets.count
+        return ConflictCounts(
+            tally.decisions, tally.decisions_with_conflict,
+            tuple(tally.per_target.get(t, 0) for t in range(1, k + 1)), tally.multi_target,
+        )
+
+    def close(self) -> None:
+        for uav in self.uavs:
+            if uav.tlog is not None:
+                with contextlib.suppress(Exception):
+                    uav.tlog.close()
+        if self._truth_tlog is not None:
+            self._truth_tlog.close()
+
+
+def run_once(
+    scenario: Scenario,
+    seed: int,
+    method: str,
+    duration_s: float,
+    *,
+    sample_period_s: float = 0.5,
+    record_trajectories: bool = False,
+    **kwargs,
+) -> RunRecord:
+    """One lockstep run (see :class:`LockstepRun`; ``kwargs`` go to its constructor)."""
+    run = LockstepRun(scenario, seed, method, **kwargs)
+    return run.run(duration_s, sample_period_s, record_trajectories)

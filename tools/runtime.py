@@ -1,0 +1,93 @@
+"""Pieces shared by the live runners (vehicle, tracker, run): addresses, stop signals, keys."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import signal
+import stat
+from pathlib import Path
+
+from protocol.signing import KEY_LEN
+
+
+class KeyFileError(ValueError):
+    """A signing key file that is missing, unreadable or not exactly 32 bytes."""
+
+
+def parse_address(text: str) -> tuple[str, int]:
+    """argparse type for HOST:PORT (port 0 = let the OS choose)."""
+    host, sep, port = text.rpartition(":")
+    try:
+        port_number = int(port)
+    except ValueError:
+        port_number = -1
+    if not sep or not host or not 0 <= port_number <= 65535:
+        raise argparse.ArgumentTypeError(f"expected HOST:PORT, got {text!r}")
+    return host, port_number
+
+
+def positive_float(text: str) -> float:
+    """argparse type for a finite number > 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value > 0.0):
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
+    return value
+
+
+def sysid(text: str) -> int:
+    """argparse type for a MAVLink system id, 1..255."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if not 1 <= value <= 255:
+        raise argparse.ArgumentTypeError(f"sysid must be in 1..255, got {text!r}")
+    return value
+
+
+def load_key_file(path: Path) -> bytes:
+    """The 32-byte MAVLink 2 signing key stored raw in ``path``."""
+    try:
+        key = Path(path).read_bytes()
+    except OSError as exc:
+        raise KeyFileError(f"{path}: cannot read the key file: {exc.strerror}") from None
+    if len(key) != KEY_LEN:
+        raise KeyFileError(f"{path}: a signing key file holds exactly {KEY_LEN} raw bytes, "
+                           f"this one has {len(key)} (make one with 'cooptrack keygen {path}')")
+    return key
+
+
+def write_key_file(path: Path, key: bytes) -> None:
+    """Write a key readable by its owner only (mode 0600), refusing to overwrite a file."""
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, stat.S_IRUSR | stat.S_IWUSR)
+    with os.fdopen(fd, "wb") as f:
+        f.write(key)
+
+
+class StopSignal:
+    """SIGINT/SIGTERM set a flag and write to a pipe a runner's select() can watch."""
+
+    def __init__(self) -> None:
+        self.requested = False
+        self.read_fd, self.write_fd = os.pipe()
+        os.set_blocking(self.read_fd, False)
+        os.set_blocking(self.write_fd, False)
+        self._old = {sig: signal.signal(sig, self._on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
+
+    def _on_signal(self, signum: int, frame: object) -> None:
+        self.requested = True
+        try:
+            os.write(self.write_fd, b"x")
+        except OSError:
+            pass
+
+    def close(self) -> None:
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+        os.close(self.read_fd)
+        os.close(self.write_fd)

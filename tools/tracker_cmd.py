@@ -1,0 +1,191 @@
+"""``cooptrack tracker``: the tracker of one UAV, live over UDP (ground-station style).
+
+The behaviour is :class:`gcs.tracker.TrackerNode`; this runner owns the sockets, the clock and the
+tlog. It connects to its vehicle (``--vehicle``: the vehicle's listen address; the vehicle streams
+to whoever sends it packets, like SITL), binds its team port and sends team traffic to every
+``--team-peer`` (and to every team address it has heard from). Everything sent and received on
+both links goes to ``--tlog``. ``--monitor`` receives a copy of what the tracker shares (and, for
+Method 1, of what it would share), for a status display.
+
+Clock: the tracker's time is its vehicle's simulated time: the latest telemetry timestamp
+extrapolated by the wall clock times ``--speedup`` until the next one, so a silent vehicle does
+not stop the tracker's clock (its loss is then noticed and reported).
+
+The first line of stdout is ``team listening on HOST:PORT``. Exit codes: 0 on SIGINT/SIGTERM or
+after ``--duration``; 2 for a broken scenario, a bad address or a bad key file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import select
+import sys
+import time
+from pathlib import Path
+
+from tools.cli import EXIT_OK, EXIT_USAGE
+from tools.runtime import KeyFileError, StopSignal, load_key_file, parse_address, positive_float, sysid
+
+logger = logging.getLogger(__name__)
+
+TIMESTAMPED = ("GLOBAL_POSITION_INT", "ATTITUDE", "GIMBAL_DEVICE_ATTITUDE_STATUS")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--sysid", type=sysid, required=True, metavar="N",
+                        help="the system id of this tracker's vehicle (the tracker is component 191 of it)")
+    parser.add_argument("--vehicle", type=parse_address, required=True, metavar="HOST:PORT",
+                        help="UDP address the vehicle listens on")
+    parser.add_argument("--scenario", type=Path, default=None, metavar="FILE",
+                        help="scenario TOML file (default: the shipped default scenario)")
+    parser.add_argument("--seed", type=int, default=0, metavar="K",
+                        help="run seed (the target cues come from it; use the vehicles' seed)")
+    parser.add_argument("--team-listen", type=parse_address, default=("127.0.0.1", 0), metavar="HOST:PORT",
+                        help="UDP address of the team link (default 127.0.0.1:0: the OS chooses; "
+                             "the first line of stdout says which)")
+    parser.add_argument("--team-peer", type=parse_address, action="append", default=[], metavar="HOST:PORT",
+                        help="another tracker's (or the radio relay's) team address (repeatable)")
+    parser.add_argument("--method", choices=("cooperative", "independent"), default="cooperative",
+                        help="cooperative (Method 2, share and deconflict) or independent (Method 1, "
+                             "team link off); default cooperative")
+    parser.add_argument("--tlog", type=Path, default=None, metavar="PATH",
+                        help="record every packet sent and received on both links (MAVProxy tlog format)")
+    parser.add_argument("--key-file", type=Path, default=None, metavar="PATH",
+                        help="32-byte MAVLink 2 signing key: sign everything sent and accept only "
+                             "correctly signed team traffic")
+    parser.add_argument("--monitor", type=parse_address, default=None, metavar="HOST:PORT",
+                        help="also send a copy of the shared messages (estimates, claims, status) here")
+    parser.add_argument("--speedup", type=positive_float, default=1.0, metavar="X",
+                        help="simulated seconds per wall second of the vehicle (default 1): used to "
+                             "extrapolate the vehicle's clock between telemetry messages")
+    parser.add_argument("--duration", type=positive_float, default=None, metavar="S",
+                        help="stop after this many simulated seconds (default: until SIGINT/SIGTERM)")
+
+
+class VehicleClock:
+    """The vehicle's simulated time, extrapolated between its timestamped messages."""
+
+    def __init__(self, speedup: float) -> None:
+        self.speedup = speedup
+        self._anchor_s = 0.0
+        self._anchor_wall = time.monotonic()
+
+    def observe(self, msg) -> None:
+        if msg.get_type() in TIMESTAMPED:
+            t_s = msg.time_boot_ms * 1e-3
+            if t_s >= self.now() - 1.0:  # a restarted vehicle (time back to 0) is not followed back
+                self._anchor_s, self._anchor_wall = t_s, time.monotonic()
+
+    def now(self) -> float:
+        return self._anchor_s + (time.monotonic() - self._anchor_wall) * self.speedup
+
+
+def _signing(key: bytes | None, link_id: int):
+    if key is None:
+        return None
+    from protocol.signing import SigningConfig, wall_clock_timestamp
+
+    return SigningConfig(key=key, link_id=link_id, timestamp_source=wall_clock_timestamp)
+
+
+def run(args: argparse.Namespace) -> int:
+    from gcs.config import tracker_setup
+    from gcs.tracker import MAV_COMP_ID_ONBOARD_COMPUTER, TrackerNode
+    from protocol.codec import Codec
+    from protocol.dialect import mavlink_module
+    from protocol.messages import CooptrackMode
+    from protocol.tlog import TlogWriter
+    from protocol.udp_link import UdpLink
+    from vehicle_sim.scenario import ScenarioError, load_scenario
+
+    try:
+        scenario = load_scenario(args.scenario)
+        key = load_key_file(args.key_file) if args.key_file is not None else None
+    except (ScenarioError, KeyFileError) as exc:
+        print(f"cooptrack tracker: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    mode = CooptrackMode.COOPERATIVE if args.method == "cooperative" else CooptrackMode.INDEPENDENT
+    setup = tracker_setup(scenario, args.seed, args.sysid, mode, mavlink_module())
+    node = TrackerNode(setup)
+    tlog = TlogWriter(args.tlog) if args.tlog is not None else None
+    vehicle_codec = Codec(args.sysid, MAV_COMP_ID_ONBOARD_COMPUTER, _signing(key, 0))
+    team_codec = Codec(args.sysid, MAV_COMP_ID_ONBOARD_COMPUTER, _signing(key, 1))
+    try:
+        vehicle_link = UdpLink(vehicle_codec, bind=("127.0.0.1", 0), tlog=tlog)
+        team_link = UdpLink(team_codec, bind=args.team_listen, tlog=tlog)
+    except (OSError, OverflowError) as exc:
+        print(f"cooptrack tracker: error: cannot bind UDP: {exc}", file=sys.stderr)
+        if tlog is not None:
+            tlog.close()
+        return EXIT_USAGE
+    stop = StopSignal()
+    try:
+        for peer in args.team_peer:
+            team_link.add_peer(peer)
+        print(f"team listening on {team_link.address[0]}:{team_link.address[1]}", flush=True)
+        monitor_link = UdpLink(Codec(args.sysid, MAV_COMP_ID_ONBOARD_COMPUTER)) if args.monitor else None
+        try:
+            _loop(node, vehicle_link, team_link, monitor_link, args, tlog, stop, team_codec)
+        finally:
+            if monitor_link is not None:
+                monitor_link.close()
+        logger.info("tracker %d stopped: %s; team codec %s", args.sysid, vars(node.counters),
+                    team_codec.stats.as_dict())
+    finally:
+        vehicle_link.close()
+        team_link.close()
+        if tlog is not None:
+            tlog.close()
+        stop.close()
+    return EXIT_OK
+
+
+def _loop(node, vehicle_link, team_link, monitor_link, args, tlog, stop, team_codec) -> None:
+    from gcs.tracker import Link
+    from protocol.udp_link import wall_clock_us
+
+    clock = VehicleClock(args.speedup)
+    period_wall = node.setup.plan_period_s / args.speedup
+    next_tick = time.monotonic()
+    fds = [vehicle_link.fileno(), team_link.fileno(), stop.read_fd]
+    while not stop.requested:
+        timeout = max(0.0, next_tick - time.monotonic())
+        readable, _, _ = select.select(fds, [], [], timeout)
+        if vehicle_link.fileno() in readable:
+            for msg, _ in vehicle_link.poll(0.0):
+                clock.observe(msg)
+                node.handle(msg, Link.VEHICLE, clock.now())
+        if team_link.fileno() in readable:
+            for msg, _ in team_link.poll(0.0):
+                node.handle(msg, Link.TEAM, clock.now())
+        node.counters.rejected_signature = team_codec.stats.rejected_signature + \
+            team_codec.stats.rejected_unsigned + team_codec.stats.rejected_replay
+        node.counters.rejected_malformed = team_codec.stats.bad_crc + team_codec.stats.malformed + \
+            team_codec.stats.unknown_id
+        now = time.monotonic()
+        if now < next_tick:
+            continue
+        next_tick = max(next_tick + period_wall, now)
+        t_s = clock.now()
+        for out in node.tick(t_s):
+            if out.link is Link.VEHICLE:
+                vehicle_link.send(out.message, args.vehicle)
+            elif out.link is Link.TEAM:
+                frame = team_link.broadcast(out.message)
+                if monitor_link is not None:
+                    monitor_link.send(frame, args.monitor)
+            else:  # LOG: the tlog and the monitor only
+                frame = team_codec.encode(out.message)
+                if tlog is not None:
+                    tlog.write(wall_clock_us(), frame)
+                if monitor_link is not None:
+                    monitor_link.send(frame, args.monitor)
+        if args.duration is not None and t_s >= args.duration:
+            return
+
+
+if __name__ == "__main__":  # pragma: no cover
+    from tools.cli import main
+
+    sys.exit(main(["tracker", *sys.argv[1:]]))

@@ -1,0 +1,191 @@
+"""``cooptrack vehicle``: one simulated ArduPlane on UDP, like a SITL instance.
+
+The runner owns the I/O and the clock; the behaviour is :class:`vehicle_sim.node.VehicleNode`.
+Simulated time is ``speedup * (monotonic() - start)``. The loop steps the node on the grid of
+telemetry samples and camera frames (deadlines computed from the start time, so nothing drifts)
+and, in between, waits in ``select`` on the UDP socket and a signal wake-up pipe: no busy spin.
+Like SITL, everything is sent to every address that has sent us a valid packet, plus each
+``--out`` address. The first line of stdout is ``listening on HOST:PORT`` (the port the OS chose
+when ``--listen`` has port 0).
+
+Exit codes: 0 after ``--duration`` simulated seconds or on SIGINT/SIGTERM; 2 for a broken scenario
+or a bad address.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import math
+import os
+import select
+import signal
+import sys
+import time
+from pathlib import Path
+
+from protocol.codec import Codec, EncodeError
+from protocol.dialect import mavlink_module
+from protocol.tlog import TlogWriter
+from protocol.udp_link import UdpLink, wall_clock_us
+from vehicle_sim.node import COMPONENT_ID, VehicleNode
+from vehicle_sim.scenario import ScenarioError, load_scenario
+
+logger = logging.getLogger(__name__)
+
+EXIT_OK, EXIT_USAGE = 0, 2
+BASE_PORT = 14560  #: vehicle N listens on 14560 + 10 * (N - 1) by default (SITL's spacing)
+
+
+def _address(text: str) -> tuple[str, int]:
+    host, sep, port = text.rpartition(":")
+    try:
+        port_number = int(port)
+    except ValueError:
+        port_number = -1
+    if not sep or not host or not 0 <= port_number <= 65535:
+        raise argparse.ArgumentTypeError(f"expected HOST:PORT, got {text!r}")
+    return host, port_number
+
+
+def _positive(text: str) -> float:
+    value = float(text)
+    if not (math.isfinite(value) and value > 0.0):
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
+    return value
+
+
+def _sysid(text: str) -> int:
+    value = int(text)
+    if not 1 <= value <= 255:
+        raise argparse.ArgumentTypeError(f"sysid must be in 1..255, got {text!r}")
+    return value
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--sysid", type=_sysid, required=True, metavar="N",
+                        help="MAVLink system id of this vehicle, 1..255; UAV index = sysid - 1")
+    parser.add_argument("--scenario", type=Path, default=None, metavar="FILE",
+                        help="scenario TOML file (default: the shipped default scenario)")
+    parser.add_argument("--seed", type=int, default=0, metavar="K",
+                        help="run seed: start positions, target routes, sensor noise (integer, default 0)")
+    parser.add_argument("--listen", type=_address, default=None, metavar="HOST:PORT",
+                        help="UDP address to bind (default 127.0.0.1:14560+10*(sysid-1); "
+                             "port 0 lets the OS choose, printed on the first line of stdout)")
+    parser.add_argument("--out", type=_address, action="append", default=[], metavar="HOST:PORT",
+                        help="also send everything to this UDP address (repeatable)")
+    parser.add_argument("--speedup", type=_positive, default=1.0, metavar="X",
+                        help="simulated seconds per wall-clock second (default 1)")
+    parser.add_argument("--duration", type=_positive, default=None, metavar="S",
+                        help="stop after this many simulated seconds (default: run until SIGINT/SIGTERM)")
+    parser.add_argument("--truth-log", type=Path, default=None, metavar="PATH",
+                        help="write a truth tlog here: TARGET_TRUTH, SIM_STATE (true pose) and the true "
+                             "gimbal at every telemetry sample (record times: Unix epoch microseconds)")
+
+
+class _Stop:
+    """SIGINT/SIGTERM set a flag and write to a pipe that the loop's select() watches."""
+
+    def __init__(self) -> None:
+        self.requested = False
+        self.read_fd, self.write_fd = os.pipe()
+        os.set_blocking(self.read_fd, False)
+        os.set_blocking(self.write_fd, False)
+        self._old = {}
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            self._old[sig] = signal.signal(sig, self._on_signal)
+
+    def _on_signal(self, signum: int, frame: object) -> None:
+        self.requested = True
+        try:
+            os.write(self.write_fd, b"x")
+        except OSError:
+            pass
+
+    def close(self) -> None:
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+        os.close(self.read_fd)
+        os.close(self.write_fd)
+
+
+def run(args: argparse.Namespace) -> int:
+    try:
+        scenario = load_scenario(args.scenario)
+    except ScenarioError as exc:
+        print(f"cooptrack vehicle: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    listen = args.listen or ("127.0.0.1", BASE_PORT + 10 * (args.sysid - 1))
+    codec = Codec(args.sysid, COMPONENT_ID)
+    try:
+        link = UdpLink(codec, bind=listen)
+    except (OSError, OverflowError) as exc:
+        print(f"cooptrack vehicle: error: cannot bind UDP {listen[0]}:{listen[1]}: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    truth_log = None
+    stop = _Stop()
+    try:
+        for out in args.out:
+            link.add_peer(out)
+        if args.truth_log is not None:
+            truth_log = TlogWriter(args.truth_log)
+        node = VehicleNode(args.sysid, scenario, args.seed, mavlink_module(), boot_unix_time_s=time.time())
+        print(f"listening on {link.address[0]}:{link.address[1]}", flush=True)
+        _loop(node, link, truth_log, stop, args.speedup, args.duration)
+        logger.info("vehicle %d stopped at t = %.2f s; node %s; codec %s", args.sysid, node.time_s,
+                    node.stats.as_dict(), codec.stats.as_dict())
+    finally:
+        link.close()
+        if truth_log is not None:
+            truth_log.close()
+        stop.close()
+    return EXIT_OK
+
+
+def _send(link: UdpLink, messages: list) -> None:
+    for msg in messages:
+        try:
+            link.broadcast(msg)
+        except EncodeError as exc:  # a node bug must not kill the vehicle
+            logger.error("cannot send %s: %s", type(msg).__name__, exc)
+
+
+def _loop(node: VehicleNode, link: UdpLink, truth_log: TlogWriter | None, stop: _Stop,
+          speedup: float, duration_s: float | None) -> None:
+    sc = node.scenario
+    tick_s = min(1.0 / sc.sim.telemetry_rate_hz, 1.0 / sc.camera.frame_rate_hz)
+    truth_period_s = 1.0 / sc.sim.telemetry_rate_hz
+    truth_codec = Codec(node.sysid, COMPONENT_ID)  # its own sequence numbers: not on the wire
+    start = time.monotonic()
+    k = 0  # next tick index
+    next_truth = 0
+    end_s = math.inf if duration_s is None else duration_s
+    while not stop.requested:
+        sim_now = (time.monotonic() - start) * speedup
+        tick_t = min(k * tick_s, end_s)
+        if sim_now >= tick_t:  # due (or overdue: one step catches up)
+            target = min(max(tick_t, math.floor(sim_now / tick_s + 1e-9) * tick_s), end_s)
+            _send(link, node.step(target))
+            n_truth = round(node.time_s / truth_period_s)
+            if truth_log is not None and n_truth >= next_truth and abs(n_truth * truth_period_s - node.time_s) < 1e-6:
+                # truth at telemetry instants the loop stepped to (instants skipped while catching
+                # up after an overload are missing rather than wrong)
+                for msg in node.truth_messages(node.time_s):
+                    truth_log.write(wall_clock_us(), truth_codec.encode(msg))
+                next_truth = n_truth + 1
+            if target >= end_s:
+                return
+            k = int(round(target / tick_s)) + 1
+            continue
+        wait_s = (tick_t - sim_now) / speedup
+        readable, _, _ = select.select([link.fileno(), stop.read_fd], [], [], max(0.0, wait_s))
+        if link.fileno() in readable:
+            t_msg = max(node.time_s, (time.monotonic() - start) * speedup)
+            for msg, _addr in link.poll(0.0):
+                _send(link, node.handle(msg, t_msg))
+
+
+if __name__ == "__main__":  # pragma: no cover
+    from tools.cli import main
+
+    sys.exit(main(["vehicle", *sys.argv[1:]]))
