@@ -17,9 +17,7 @@ from __future__ import annotations
 import argparse
 import logging
 import math
-import os
 import select
-import signal
 import sys
 import time
 from pathlib import Path
@@ -30,6 +28,7 @@ from protocol.tlog import TlogWriter
 from protocol.udp_link import UdpLink, wall_clock_us
 from vehicle_sim.node import COMPONENT_ID, VehicleNode
 from vehicle_sim.scenario import ScenarioError, load_scenario
+from tools.runtime import StopSignal, parse_address, positive_float, sysid
 
 logger = logging.getLogger(__name__)
 
@@ -37,76 +36,25 @@ EXIT_OK, EXIT_USAGE = 0, 2
 BASE_PORT = 14560  #: vehicle N listens on 14560 + 10 * (N - 1) by default (SITL's spacing)
 
 
-def _address(text: str) -> tuple[str, int]:
-    host, sep, port = text.rpartition(":")
-    try:
-        port_number = int(port)
-    except ValueError:
-        port_number = -1
-    if not sep or not host or not 0 <= port_number <= 65535:
-        raise argparse.ArgumentTypeError(f"expected HOST:PORT, got {text!r}")
-    return host, port_number
-
-
-def _positive(text: str) -> float:
-    value = float(text)
-    if not (math.isfinite(value) and value > 0.0):
-        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
-    return value
-
-
-def _sysid(text: str) -> int:
-    value = int(text)
-    if not 1 <= value <= 255:
-        raise argparse.ArgumentTypeError(f"sysid must be in 1..255, got {text!r}")
-    return value
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--sysid", type=_sysid, required=True, metavar="N",
+    parser.add_argument("--sysid", type=sysid, required=True, metavar="N",
                         help="MAVLink system id of this vehicle, 1..255; UAV index = sysid - 1")
     parser.add_argument("--scenario", type=Path, default=None, metavar="FILE",
                         help="scenario TOML file (default: the shipped default scenario)")
     parser.add_argument("--seed", type=int, default=0, metavar="K",
                         help="run seed: start positions, target routes, sensor noise (integer, default 0)")
-    parser.add_argument("--listen", type=_address, default=None, metavar="HOST:PORT",
+    parser.add_argument("--listen", type=parse_address, default=None, metavar="HOST:PORT",
                         help="UDP address to bind (default 127.0.0.1:14560+10*(sysid-1); "
                              "port 0 lets the OS choose, printed on the first line of stdout)")
-    parser.add_argument("--out", type=_address, action="append", default=[], metavar="HOST:PORT",
+    parser.add_argument("--out", type=parse_address, action="append", default=[], metavar="HOST:PORT",
                         help="also send everything to this UDP address (repeatable)")
-    parser.add_argument("--speedup", type=_positive, default=1.0, metavar="X",
+    parser.add_argument("--speedup", type=positive_float, default=1.0, metavar="X",
                         help="simulated seconds per wall-clock second (default 1)")
-    parser.add_argument("--duration", type=_positive, default=None, metavar="S",
+    parser.add_argument("--duration", type=positive_float, default=None, metavar="S",
                         help="stop after this many simulated seconds (default: run until SIGINT/SIGTERM)")
     parser.add_argument("--truth-log", type=Path, default=None, metavar="PATH",
                         help="write a truth tlog here: TARGET_TRUTH, SIM_STATE (true pose) and the true "
                              "gimbal at every telemetry sample (record times: Unix epoch microseconds)")
-
-
-class _Stop:
-    """SIGINT/SIGTERM set a flag and write to a pipe that the loop's select() watches."""
-
-    def __init__(self) -> None:
-        self.requested = False
-        self.read_fd, self.write_fd = os.pipe()
-        os.set_blocking(self.read_fd, False)
-        os.set_blocking(self.write_fd, False)
-        self._old = {}
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            self._old[sig] = signal.signal(sig, self._on_signal)
-
-    def _on_signal(self, signum: int, frame: object) -> None:
-        self.requested = True
-        try:
-            os.write(self.write_fd, b"x")
-        except OSError:
-            pass
-
-    def close(self) -> None:
-        for sig, old in self._old.items():
-            signal.signal(sig, old)
-        os.close(self.read_fd)
-        os.close(self.write_fd)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -123,7 +71,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"cooptrack vehicle: error: cannot bind UDP {listen[0]}:{listen[1]}: {exc}", file=sys.stderr)
         return EXIT_USAGE
     truth_log = None
-    stop = _Stop()
+    stop = StopSignal()
     try:
         for out in args.out:
             link.add_peer(out)
@@ -150,7 +98,7 @@ def _send(link: UdpLink, messages: list) -> None:
             logger.error("cannot send %s: %s", type(msg).__name__, exc)
 
 
-def _loop(node: VehicleNode, link: UdpLink, truth_log: TlogWriter | None, stop: _Stop,
+def _loop(node: VehicleNode, link: UdpLink, truth_log: TlogWriter | None, stop: StopSignal,
           speedup: float, duration_s: float | None) -> None:
     sc = node.scenario
     tick_s = min(1.0 / sc.sim.telemetry_rate_hz, 1.0 / sc.camera.frame_rate_hz)
