@@ -22,7 +22,7 @@ $(STAMP_TEST): pyproject.toml | $(BIN)/python
 venv: $(STAMP_TEST)
 
 demo: $(STAMP_RUN)
-	$(BIN)/cooptrack selfcheck
+	$(BIN)/cooptrack run --duration 100 --speedup 2 --out results/demo
 
 test: $(STAMP_TEST)
 	$(BIN)/python -m pytest -q

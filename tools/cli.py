@@ -22,6 +22,7 @@ EXIT_USAGE = 2
 # sub-command name -> (module, one-line help). Modules are imported only when their command runs.
 _COMMANDS: dict[str, tuple[str, str]] = {
     "vehicle": ("tools.vehicle_cmd", "run one simulated ArduPlane (MAVLink over UDP, like SITL)"),
+    "run": ("tools.run_cmd", "run the whole team live over UDP on localhost, with a status table"),
     "tracker": ("tools.tracker_cmd", "run the tracker of one UAV live over UDP (ground-station style)"),
     "selfcheck": ("tools.selfcheck", "encode and decode every cooptrack message (codec round trip)"),
     "dialect": ("tools.dialect_cmd", "install the cooptrack dialect where pymavlink tools look for it"),

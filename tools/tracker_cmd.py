@@ -81,12 +81,13 @@ class VehicleClock:
         return self._anchor_s + (time.monotonic() - self._anchor_wall) * self.speedup
 
 
-def _signing(key: bytes | None, link_id: int):
+def _signing(key: bytes | None, link_id: int, require_signed: bool):
     if key is None:
         return None
     from protocol.signing import SigningConfig, wall_clock_timestamp
 
-    return SigningConfig(key=key, link_id=link_id, timestamp_source=wall_clock_timestamp)
+    return SigningConfig(key=key, link_id=link_id, timestamp_source=wall_clock_timestamp,
+                         require_signed=require_signed)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -109,8 +110,10 @@ def run(args: argparse.Namespace) -> int:
     setup = tracker_setup(scenario, args.seed, args.sysid, mode, mavlink_module())
     node = TrackerNode(setup)
     tlog = TlogWriter(args.tlog) if args.tlog is not None else None
-    vehicle_codec = Codec(args.sysid, MAV_COMP_ID_ONBOARD_COMPUTER, _signing(key, 0))
-    team_codec = Codec(args.sysid, MAV_COMP_ID_ONBOARD_COMPUTER, _signing(key, 1))
+    # Commands to the vehicle are signed; its telemetry is taken signed or not (a vehicle started
+    # without the key streams unsigned). The team link takes signed traffic only.
+    vehicle_codec = Codec(args.sysid, MAV_COMP_ID_ONBOARD_COMPUTER, _signing(key, 0, require_signed=False))
+    team_codec = Codec(args.sysid, MAV_COMP_ID_ONBOARD_COMPUTER, _signing(key, 1, require_signed=True))
     try:
         vehicle_link = UdpLink(vehicle_codec, bind=("127.0.0.1", 0), tlog=tlog)
         team_link = UdpLink(team_codec, bind=args.team_listen, tlog=tlog)

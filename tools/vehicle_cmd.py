@@ -52,6 +52,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="simulated seconds per wall-clock second (default 1)")
     parser.add_argument("--duration", type=positive_float, default=None, metavar="S",
                         help="stop after this many simulated seconds (default: run until SIGINT/SIGTERM)")
+    parser.add_argument("--start-at", type=float, default=None, metavar="UNIX_TIME",
+                        help="start simulated time t = 0 at this wall-clock time (Unix seconds), so "
+                             "that the vehicles of a team share one clock (default: at once)")
     parser.add_argument("--truth-log", type=Path, default=None, metavar="PATH",
                         help="write a truth tlog here: TARGET_TRUTH, SIM_STATE (true pose) and the true "
                              "gimbal at every telemetry sample (record times: Unix epoch microseconds)")
@@ -77,8 +80,10 @@ def run(args: argparse.Namespace) -> int:
             link.add_peer(out)
         if args.truth_log is not None:
             truth_log = TlogWriter(args.truth_log)
-        node = VehicleNode(args.sysid, scenario, args.seed, mavlink_module(), boot_unix_time_s=time.time())
+        boot = args.start_at if args.start_at is not None else time.time()
+        node = VehicleNode(args.sysid, scenario, args.seed, mavlink_module(), boot_unix_time_s=boot)
         print(f"listening on {link.address[0]}:{link.address[1]}", flush=True)
+        _wait_for_start(args.start_at, stop)
         _loop(node, link, truth_log, stop, args.speedup, args.duration)
         logger.info("vehicle %d stopped at t = %.2f s; node %s; codec %s", args.sysid, node.time_s,
                     node.stats.as_dict(), codec.stats.as_dict())
@@ -96,6 +101,15 @@ def _send(link: UdpLink, messages: list) -> None:
             link.broadcast(msg)
         except EncodeError as exc:  # a node bug must not kill the vehicle
             logger.error("cannot send %s: %s", type(msg).__name__, exc)
+
+
+def _wait_for_start(start_at: float | None, stop: StopSignal) -> None:
+    """Sleep (interruptibly) until the wall-clock ``start_at``; answer no packet before it."""
+    while start_at is not None and not stop.requested:
+        remaining = start_at - time.time()
+        if remaining <= 0.0:
+            return
+        select.select([stop.read_fd], [], [], remaining)
 
 
 def _loop(node: VehicleNode, link: UdpLink, truth_log: TlogWriter | None, stop: StopSignal,

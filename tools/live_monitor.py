@@ -1,0 +1,143 @@
+"""What ``cooptrack run`` watches: the trackers' shared messages, scored against the truth.
+
+Trackers send a copy of what they share (``--monitor``) to the run's parent process. The monitor
+keeps each UAV's latest estimate of every target, its status and gimbal claim; it scores each
+estimate against the truth *at the estimate's own time* (target truth is a pure function of the
+scenario and seed, :class:`vehicle_sim.targets.TargetTruth`), renders the live status table and
+turns the samples into a :class:`tools.metrics.RunRecord` at the end.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from protocol import messages
+from protocol.units import GeoOrigin
+from tools.metrics import ConflictCounts, RunRecord
+from vehicle_sim.targets import TargetTruth
+
+
+@dataclass
+class UavView:
+    estimates: dict[int, messages.TargetEstimate] = field(default_factory=dict)
+    status: messages.TrackerStatus | None = None
+    gimbal_targets: tuple[int, ...] = ()
+    gimbal_epoch: int = -1
+
+
+class LiveMonitor:
+    """Latest shared state of every tracker, and error samples against the truth."""
+
+    def __init__(self, truth: TargetTruth, origin: GeoOrigin, uav_count: int, target_count: int,
+                 method: str) -> None:
+        self.truth, self.origin, self.method = truth, origin, method
+        self.uav_ids = tuple(range(1, uav_count + 1))
+        self.target_ids = tuple(range(1, target_count + 1))
+        self.views = {u: UavView() for u in self.uav_ids}
+        self.dropped = 0
+        self._times: list[float] = []
+        self._own: list[np.ndarray] = []
+        self._team: list[np.ndarray] = []
+        self._nees: list[np.ndarray] = []
+
+    def on_message(self, msg) -> None:
+        sysid = msg.get_srcSystem()
+        view = self.views.get(sysid)
+        if view is None:
+            self.dropped += 1
+            return
+        try:
+            typed = messages.from_mavlink(msg, self.origin)
+        except messages.MessageError:
+            self.dropped += 1
+            return
+        if isinstance(typed, messages.TargetEstimate) and typed.target_id in self.target_ids:
+            view.estimates[typed.target_id] = typed
+        elif isinstance(typed, messages.TrackerStatus):
+            view.status = typed
+        elif isinstance(typed, messages.GimbalClaim):
+            # One claim per candidate, best (lowest cost) first on the wire: keep the epoch's first.
+            if typed.epoch != view.gimbal_epoch:
+                view.gimbal_epoch, view.gimbal_targets = typed.epoch, typed.target_ids
+
+    def ready(self) -> bool:
+        return all(len(v.estimates) == len(self.target_ids) for v in self.views.values())
+
+    def errors(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(|error| (U, K, 2), position NEES (U, K), log det P (U, K)) of the latest estimates."""
+        U, K = len(self.uav_ids), len(self.target_ids)
+        err, nees, logdet = np.zeros((U, K, 2)), np.zeros((U, K)), np.zeros((U, K))
+        for i, u in enumerate(self.uav_ids):
+            for k, t in enumerate(self.target_ids):
+                est = self.views[u].estimates[t]
+                true_p, _ = self.truth.state_at(est.time_s)
+                e = est.p_ne_m - true_p[k]
+                err[i, k] = np.abs(e)
+                cov2 = est.cov[:2, :2]
+                nees[i, k] = float(e @ np.linalg.solve(cov2, e))
+                logdet[i, k] = np.linalg.slogdet(est.cov)[1]
+        return err, nees, logdet
+
+    def sample(self, t_s: float) -> None:
+        if not self.ready():
+            return
+        err, nees, logdet = self.errors()
+        best = np.argmin(logdet, axis=0)
+        self._times.append(t_s)
+        self._own.append(err)
+        self._team.append(err[best, np.arange(err.shape[1])])
+        self._nees.append(nees)
+
+    def status_table(self, t_s: float) -> str:
+        lines = [f"cooptrack run: {self.method}, t = {t_s:6.1f} s"]
+        if not self.ready():
+            return lines[0] + "  (waiting for every tracker's estimates)"
+        err, _, logdet = self.errors()
+        best = np.argmin(logdet, axis=0)
+        lines.append("target | team-best error (m) | best UAV | seen by")
+        for k, t in enumerate(self.target_ids):
+            watchers = [str(u) for u in self.uav_ids if self._watching(u, t, t_s)]
+            e = err[best[k], k]
+            lines.append(f"{t:6d} | {math.hypot(*e):19.1f} | {self.uav_ids[best[k]]:8d} | "
+                         f"{','.join(watchers) or '-'}")
+        lines.append("UAV | path target | gimbal targets | vehicle ok | rejected (sig/malf/impl)")
+        for u in self.uav_ids:
+            s = self.views[u].status
+            path = "-" if s is None or s.path_target_id == messages.NO_TARGET else str(s.path_target_id)
+            ok = "?" if s is None else ("yes" if s.vehicle_ok else "NO")
+            rej = "-" if s is None else f"{s.rejected_signature}/{s.rejected_malformed}/{s.rejected_implausible}"
+            gimbal = ",".join(map(str, self.views[u].gimbal_targets)) or "-"
+            lines.append(f"{u:3d} | {path:11s} | {gimbal:14s} | {ok:10s} | {rej}")
+        return "\n".join(lines)
+
+    def _watching(self, uav: int, target: int, t_s: float) -> bool:
+        est = self.views[uav].estimates.get(target)
+        return est is not None and est.last_observed_s is not None and t_s - est.last_observed_s < 2.0
+
+    def record(self, seed: int, plan_period_s: float, gimbal_hold_s: float) -> RunRecord | None:
+        """The run's samples. Conflicts come from each tracker's last TRACKER_STATUS counters
+        (decisions with a conflict) over the number of decisions its periods imply; the
+        per-target split is not on the wire, so live histograms are empty (lockstep has them)."""
+        if not self._times:
+            return None
+        K, end = len(self.target_ids), self._times[-1]
+
+        def counts(attr: str, period_s: float) -> tuple[ConflictCounts, ...]:
+            out = []
+            for u in self.uav_ids:
+                status = self.views[u].status
+                conflicts = getattr(status, attr) if status is not None else 0
+                out.append(ConflictCounts(max(conflicts, int(end / period_s)), conflicts, (0,) * K, 0))
+            return tuple(out)
+
+        return RunRecord(
+            method=self.method, seed=seed, times_s=np.array(self._times),
+            own_abs_error_m=np.transpose(np.array(self._own), (1, 0, 2, 3)),
+            team_abs_error_m=np.array(self._team),
+            own_nees=np.transpose(np.array(self._nees), (1, 0, 2)),
+            gimbal_conflicts=counts("gimbal_conflicts", gimbal_hold_s),
+            path_conflicts=counts("path_conflicts", plan_period_s),
+        )

@@ -1,0 +1,258 @@
+"""``cooptrack run``: the whole team live over UDP on localhost (the main job; ``make demo``).
+
+One ``cooptrack vehicle`` and one ``cooptrack tracker`` process per UAV. This parent process is
+the team's radio relay (every tracker sends its team traffic here and the relay forwards each
+datagram to the other trackers) and the monitor (the trackers send it a copy of what they share;
+:class:`tools.live_monitor.LiveMonitor` scores it against the truth and draws the status table).
+All ports are chosen by the OS, so two runs never collide. Every vehicle starts its clock at the
+same wall-clock instant (``--start-at``), so the team shares one simulated time.
+
+At the end (``--duration`` simulated seconds) or on Ctrl-C, every child is stopped with SIGTERM
+and DIR receives: ``tracker<N>.tlog`` per tracker, ``truth.tlog``, ``summary.json`` (runs = 1),
+the tables and figures, and ``logs/`` with each child's stderr. A child that dies early is
+reported with its exit status and the end of its stderr, and the run exits with status 1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import select
+import socket
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from tools.cli import EXIT_FAILED, EXIT_OK, EXIT_USAGE
+from tools.runtime import KeyFileError, StopSignal, load_key_file, positive_float, write_key_file
+
+START_DELAY_S = 3.0
+"""Wall seconds between spawning the children and t = 0: time for them to import and bind."""
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--scenario", type=Path, default=None, metavar="FILE",
+                        help="scenario TOML file (default: the shipped default scenario)")
+    parser.add_argument("--seed", type=int, default=1, metavar="K", help="run seed (default 1)")
+    parser.add_argument("--method", choices=("cooperative", "independent"), default="cooperative",
+                        help="Method 2 (cooperative, default) or Method 1 (independent)")
+    parser.add_argument("--duration", type=positive_float, default=None, metavar="S",
+                        help="simulated seconds (default: the scenario's, 100 s)")
+    parser.add_argument("--speedup", type=positive_float, default=1.0, metavar="X",
+                        help="simulated seconds per wall second (default 1)")
+    parser.add_argument("--out", type=Path, default=Path("results/run"), metavar="DIR",
+                        help="output folder (default results/run)")
+    parser.add_argument("--key-file", type=Path, default=None, metavar="PATH",
+                        help="32-byte signing key for the team link (default: a fresh key, DIR/team.key)")
+    parser.add_argument("--quiet", action="store_true", help="no live status table")
+
+
+@dataclass
+class Child:
+    name: str
+    process: subprocess.Popen
+    stderr_path: Path
+
+    def stderr_tail(self, lines: int = 12) -> str:
+        try:
+            return "\n".join(self.stderr_path.read_text(errors="replace").splitlines()[-lines:])
+        except OSError:
+            return ""
+
+
+def _spawn(name: str, argv: list[str], logs: Path) -> Child:
+    stderr_path = logs / f"{name}.err"
+    with open(stderr_path, "w") as err:
+        process = subprocess.Popen([sys.executable, "-m", "tools.cli", *argv], stdout=subprocess.PIPE,
+                                   stderr=err, stdin=subprocess.DEVNULL, text=True)
+    return Child(name, process, stderr_path)
+
+
+def _port_from_first_line(child: Child, timeout_s: float = 30.0) -> int:
+    """The port printed on a child's first line ('... listening on HOST:PORT')."""
+    ready, _, _ = select.select([child.process.stdout], [], [], timeout_s)
+    line = child.process.stdout.readline() if ready else ""
+    try:
+        return int(line.strip().rsplit(":", 1)[1])
+    except (IndexError, ValueError):
+        raise ChildFailed(child, f"did not report its port (first line {line.strip()!r})") from None
+
+
+class ChildFailed(RuntimeError):
+    def __init__(self, child: Child, what: str):
+        super().__init__(f"{child.name} {what}")
+        self.child = child
+
+
+def _udp_socket() -> socket.socket:
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    sock.setblocking(False)
+    return sock
+
+
+def run(args: argparse.Namespace) -> int:
+    from vehicle_sim.scenario import ScenarioError, load_scenario
+
+    try:
+        scenario = load_scenario(args.scenario)
+        if args.key_file is not None:
+            load_key_file(args.key_file)
+    except (ScenarioError, KeyFileError) as exc:
+        print(f"cooptrack run: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    out = Path(args.out)
+    logs = out / "logs"
+    logs.mkdir(parents=True, exist_ok=True)
+    key_file = args.key_file
+    if key_file is None:
+        key_file = out / "team.key"
+        key_file.unlink(missing_ok=True)
+        write_key_file(key_file, os.urandom(32))
+    duration_s = args.duration if args.duration is not None else scenario.sim.duration_s
+    children: list[Child] = []
+    relay, monitor = _udp_socket(), _udp_socket()
+    stop = StopSignal()
+    try:
+        return _run_team(args, scenario, duration_s, key_file, out, logs, children, relay, monitor, stop)
+    except ChildFailed as exc:
+        print(f"cooptrack run: {exc}\n--- end of its stderr ---\n{exc.child.stderr_tail()}", file=sys.stderr)
+        return EXIT_FAILED
+    finally:
+        _stop_children(children)
+        relay.close()
+        monitor.close()
+        stop.close()
+
+
+def _run_team(args, scenario, duration_s, key_file, out, logs, children, relay, monitor, stop) -> int:
+    from protocol.units import GeoOrigin
+    from tools.live_monitor import LiveMonitor
+    from vehicle_sim.targets import TargetTruth
+    from vehicle_sim.world import City
+
+    common = ["--seed", str(args.seed), "--speedup", str(args.speedup)]
+    if args.scenario is not None:
+        common += ["--scenario", str(args.scenario)]
+    start_at = time.time() + START_DELAY_S
+    n = scenario.uavs.count
+    vehicle_ports = []
+    for sysid in range(1, n + 1):
+        child = _spawn(f"vehicle{sysid}", ["vehicle", "--sysid", str(sysid), "--listen", "127.0.0.1:0",
+                                           "--duration", str(duration_s + 3.0), "--start-at", str(start_at),
+                                           "--truth-log", str(out / f"truth{sysid}.part.tlog"), *common], logs)
+        children.append(child)
+        vehicle_ports.append(_port_from_first_line(child))
+    relay_port, monitor_port = relay.getsockname()[1], monitor.getsockname()[1]
+    for sysid in range(1, n + 1):
+        child = _spawn(f"tracker{sysid}", [
+            "tracker", "--sysid", str(sysid), "--vehicle", f"127.0.0.1:{vehicle_ports[sysid - 1]}",
+            "--method", args.method, "--tlog", str(out / f"tracker{sysid}.tlog"),
+            "--team-peer", f"127.0.0.1:{relay_port}", "--monitor", f"127.0.0.1:{monitor_port}",
+            "--key-file", str(key_file), "--duration", str(duration_s + 1.5), *common], logs)
+        children.append(child)
+        _port_from_first_line(child)
+    o = scenario.origin
+    origin = GeoOrigin(o.lat_deg, o.lon_deg, o.alt_m)
+    city = City(scenario.city)
+    watcher = LiveMonitor(TargetTruth(city, scenario.targets, args.seed), origin, n,
+                          scenario.targets.count, args.method)
+    interrupted = _loop(args, duration_s, start_at, children, relay, monitor, stop, watcher)
+    _stop_children(children)
+    dead = [c for c in children if c.process.returncode not in (0, None)]
+    _write_results(args, scenario, duration_s, out, watcher, n)
+    for child in dead:
+        print(f"cooptrack run: {child.name} exited with status {child.process.returncode}\n"
+              f"--- end of its stderr ---\n{child.stderr_tail()}", file=sys.stderr)
+    print(f"results in {out}/" + (" (interrupted)" if interrupted else ""))
+    return EXIT_FAILED if dead else EXIT_OK
+
+
+def _loop(args, duration_s, start_at, children, relay, monitor, stop, watcher) -> bool:
+    """Relay, monitor and draw until the end; True if interrupted by a signal."""
+    from protocol.codec import Codec
+
+    codec = Codec(255, 190)  # decodes signed frames without verifying them: a passive monitor
+    trackers: set[tuple[str, int]] = set()
+    next_draw = next_sample = 0.0
+    tty = sys.stdout.isatty() and not args.quiet
+    while not stop.requested:
+        now_s = (time.time() - start_at) * args.speedup
+        if now_s >= duration_s + 0.2:
+            return False
+        for child in children:
+            if child.process.poll() is not None:
+                raise ChildFailed(child, f"died with exit status {child.process.returncode}")
+        readable, _, _ = select.select([relay, monitor, stop.read_fd], [], [], 0.05)
+        if relay in readable:
+            _forward(relay, trackers)
+        if monitor in readable:
+            while True:
+                try:
+                    data, _ = monitor.recvfrom(65535)
+                except BlockingIOError:
+                    break
+                for msg in codec.feed(data, end_of_packet=True):
+                    watcher.on_message(msg)
+        if now_s >= next_sample and now_s > 0:
+            watcher.sample(now_s)
+            next_sample = now_s + 0.5
+        if now_s >= next_draw and not args.quiet:
+            table = watcher.status_table(max(0.0, now_s))
+            print(("\x1b[H\x1b[2J" + table) if tty else table, flush=True)
+            next_draw = now_s + (1.0 * args.speedup if tty else 10.0)
+    return True
+
+
+def _forward(relay: socket.socket, trackers: set) -> None:
+    """The radio relay: every datagram from a tracker goes to every other tracker heard so far."""
+    while True:
+        try:
+            data, addr = relay.recvfrom(65535)
+        except BlockingIOError:
+            return
+        trackers.add(addr)
+        for peer in trackers:
+            if peer != addr:
+                try:
+                    relay.sendto(data, peer)
+                except OSError:
+                    pass
+
+
+def _stop_children(children: list[Child]) -> None:
+    for child in reversed(children):  # trackers first, then vehicles
+        if child.process.poll() is None:
+            child.process.terminate()
+    deadline = time.monotonic() + 10.0
+    for child in children:
+        try:
+            child.process.wait(timeout=max(0.1, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            child.process.kill()
+            child.process.wait()
+        if child.process.stdout is not None:
+            child.process.stdout.close()
+
+
+def _write_results(args, scenario, duration_s, out, watcher, n) -> None:
+    from tools import report
+    from tools.metrics import summarize
+    from tools.truth_log import merge_truth_logs, trajectories_from_truth_log
+
+    parts = [out / f"truth{i}.part.tlog" for i in range(1, n + 1)]
+    merge_truth_logs([p for p in parts if p.exists()], out / "truth.tlog")
+    record = watcher.record(args.seed, scenario.tracker.plan_period_s, scenario.tracker.gimbal_hold_s)
+    if record is None:
+        print("cooptrack run: no estimates were received; no summary written", file=sys.stderr)
+        return
+    summary = summarize({args.method: [record]}, Path(scenario.source).name if scenario.source else "default",
+                        duration_s, args.seed)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    trajectories = {args.method: trajectories_from_truth_log(out / "truth.tlog", scenario)}
+    (out / "trajectories.json").write_text(json.dumps(trajectories))
+    report.write_tables(summary, out)
+    report.write_figures(summary, trajectories, out)
