@@ -72,6 +72,7 @@ class TrackerSetup:
     waypoint_refresh_s: float = 2.0
     mount_deadband_deg: float = 2.0
     mount_refresh_s: float = 0.5
+    search_uncertain_targets: bool = True
 
 
 def tracker_setup(

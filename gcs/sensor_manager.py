@@ -370,3 +370,69 @@ def _in_image(
         return False
     x_px, y_px, _ = pixel
     return abs(x_px) <= 0.5 * camera.image_width_px and abs(y_px) <= 0.5 * camera.image_height_px
+
+
+SEARCH_SPREAD_SIGMA = 2.0
+"""Radius of the search pattern in standard deviations: the 2-sigma ellipse holds 86 % of a
+2-D Gaussian's probability."""
+
+MAX_SEARCH_POINTS = 16
+"""Largest number of aim points in one search pattern (16 x 0.5 s dwell = an 8 s sweep)."""
+
+
+def footprint_half_size_m(slant_range_m: float, camera: CameraGeometry) -> float:
+    """Half the smaller ground extent of the image around its centre at ``slant_range_m``, m.
+
+    The vertical half-FOV is the smaller one; on the ground the image is at least
+    ``slant tan(vfov / 2)`` from its centre to its edge in every direction (oblique views only
+    stretch it), so this is a conservative radius of the disc that one pointing covers.
+    """
+    half_vertical = math.atan(0.5 * camera.image_height_px / camera.focal_length_px)
+    return max(slant_range_m, 1.0) * math.tan(half_vertical)
+
+
+def search_aim_point(
+    p_ne_m: np.ndarray, cov_ne_m2: np.ndarray, footprint_half_m: float, step: int
+) -> np.ndarray:
+    """Where to point the camera at a target whose uncertainty is larger than the image.
+
+    An addition to the paper, whose gimbal always looks at the estimated position (eq. 12 rates a
+    pose by the information it would give *if* the target is where the estimate says). Once the
+    position's 2-sigma ellipse is wider than the image footprint, pointing at the mean finds the
+    target only by luck, and an unseen target's estimate then drifts away for good. Here the aim
+    point walks a Vogel (golden-angle) spiral that fills the 2-sigma ellipse evenly: with
+    ``n = ceil(area of the ellipse / area of the footprint disc)`` points (1 <= n <=
+    ``MAX_SEARCH_POINTS``), point ``k = step mod n`` is
+
+        p + 2 L [r_k cos(k phi), r_k sin(k phi)],   r_k = sqrt((k + 1/2) / n),  phi = 137.5 deg,
+
+    L the Cholesky factor of the north/east covariance. When the target is well known, n = 1 and
+    the aim is the estimate itself.
+
+    Args:
+        p_ne_m: (2,) estimated position, m.
+        cov_ne_m2: (2, 2) its covariance, m^2.
+        footprint_half_m: radius of the ground disc one pointing covers, m.
+        step: index of the dwell (any integer; the pattern repeats).
+
+    Returns:
+        (2,) north/east aim point, m.
+    """
+    p = np.asarray(p_ne_m, float).reshape(2)
+    cov = np.asarray(cov_ne_m2, float).reshape(2, 2)
+    eig = np.linalg.eigvalsh(0.5 * (cov + cov.T))
+    sigma_major, sigma_minor = math.sqrt(max(eig[1], 0.0)), math.sqrt(max(eig[0], 0.0))
+    spread = SEARCH_SPREAD_SIGMA
+    # area(2-sigma ellipse) / area(footprint disc) = (2 s1)(2 s2) / h^2
+    ratio = (spread * sigma_major) * (spread * sigma_minor) / max(footprint_half_m, 1e-6) ** 2
+    n = int(min(MAX_SEARCH_POINTS, max(1, math.ceil(ratio))))
+    if n == 1:
+        return p
+    k = int(step) % n
+    r = math.sqrt((k + 0.5) / n)
+    angle = k * math.pi * (3.0 - math.sqrt(5.0))  # golden angle, 137.5 deg
+    try:
+        L = np.linalg.cholesky(0.5 * (cov + cov.T))
+    except np.linalg.LinAlgError:
+        return p
+    return p + spread * L @ np.array([r * math.cos(angle), r * math.sin(angle)])

@@ -35,6 +35,7 @@ import numpy as np
 from gcs import decisions
 from gcs.config import TrackerSetup
 from gcs.pose_history import PoseHistory, ReportedPose
+from gcs.sensor_manager import footprint_half_size_m, search_aim_point
 from gcs.team import TeamCounters, TeamState
 from gcs.tracks import TrackBank
 from gcs.vehicle_client import VehicleClient
@@ -273,7 +274,11 @@ class TrackerNode:
         return out
 
     def _aim_mount(self, pose: ReportedPose, knowledge) -> list[Outgoing]:
-        """Keep the held pose's centre target in the middle of the image as the UAV moves."""
+        """Keep the held pose's centre target in the middle of the image as the UAV moves.
+
+        When that target's uncertainty is wider than the image, the aim point instead sweeps its
+        2-sigma ellipse, one point per ``mount_refresh_s`` (:func:`gcs.sensor_manager.search_aim_point`).
+        """
         if self.gimbal_pose is None:
             return []
         pose_held = self.gimbal_pose.pose
@@ -281,7 +286,14 @@ class TrackerNode:
         if not pose_held.target_ids and self.path_target_id is not None:
             centre = self.path_target_id  # nothing reachable: look ahead at where we fly
         k = knowledge.target_ids.index(centre)
-        target = np.array([knowledge.p_ne_m[k, 0], knowledge.p_ne_m[k, 1], 0.0])
+        p_ne = knowledge.p_ne_m[k]
+        if self.setup.search_uncertain_targets:
+            # search the 2-sigma ellipse when it is wider than the image (sensor_manager docstring)
+            slant_m = float(np.linalg.norm(np.array([p_ne[0], p_ne[1], 0.0]) - pose.p_ned_m))
+            half_m = footprint_half_size_m(slant_m, self.setup.camera)
+            step = int(self.now_s / self.setup.mount_refresh_s + 1e-6)
+            p_ne = search_aim_point(p_ne, knowledge.cov_ne_m2[k], half_m, step)
+        target = np.array([p_ne[0], p_ne[1], 0.0])
         rel = target - pose.p_ned_m
         pitch = math.degrees(math.atan2(-rel[2], math.hypot(rel[0], rel[1])))
         yaw = math.degrees(wrap_pi(math.atan2(rel[1], rel[0]) - pose.yaw_rad))

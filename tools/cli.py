@@ -27,6 +27,7 @@ _COMMANDS: dict[str, tuple[str, str]] = {
     "selfcheck": ("tools.selfcheck", "encode and decode every cooptrack message (codec round trip)"),
     "dialect": ("tools.dialect_cmd", "install the cooptrack dialect where pymavlink tools look for it"),
     "experiment": ("tools.experiment", "lockstep Monte Carlo of the paper's section IV (Tables I-II, Figs. 4-7)"),
+    "replay": ("tools.replay", "re-run a tracker's tlog into a fresh tracker, or stream it over UDP"),
     "report": ("tools.report", "re-render the tables and figures of a finished experiment"),
 }
 

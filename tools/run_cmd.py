@@ -29,8 +29,8 @@ from pathlib import Path
 from tools.cli import EXIT_FAILED, EXIT_OK, EXIT_USAGE
 from tools.runtime import KeyFileError, StopSignal, load_key_file, positive_float, write_key_file
 
-START_DELAY_S = 3.0
-"""Wall seconds between spawning the children and t = 0: time for them to import and bind."""
+START_DELAY_S = 0.5
+"""Wall seconds between telling the vehicles to start (every child is up) and t = 0."""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -63,11 +63,11 @@ class Child:
             return ""
 
 
-def _spawn(name: str, argv: list[str], logs: Path) -> Child:
+def _spawn(name: str, argv: list[str], logs: Path, stdin=subprocess.DEVNULL) -> Child:
     stderr_path = logs / f"{name}.err"
     with open(stderr_path, "w") as err:
         process = subprocess.Popen([sys.executable, "-m", "tools.cli", *argv], stdout=subprocess.PIPE,
-                                   stderr=err, stdin=subprocess.DEVNULL, text=True)
+                                   stderr=err, stdin=stdin, text=True)
     return Child(name, process, stderr_path)
 
 
@@ -137,13 +137,13 @@ def _run_team(args, scenario, duration_s, key_file, out, logs, children, relay, 
     common = ["--seed", str(args.seed), "--speedup", str(args.speedup)]
     if args.scenario is not None:
         common += ["--scenario", str(args.scenario)]
-    start_at = time.time() + START_DELAY_S
     n = scenario.uavs.count
     vehicle_ports = []
     for sysid in range(1, n + 1):
         child = _spawn(f"vehicle{sysid}", ["vehicle", "--sysid", str(sysid), "--listen", "127.0.0.1:0",
-                                           "--duration", str(duration_s + 3.0), "--start-at", str(start_at),
-                                           "--truth-log", str(out / f"truth{sysid}.part.tlog"), *common], logs)
+                                           "--duration", str(duration_s + 3.0), "--start-on-stdin",
+                                           "--truth-log", str(out / f"truth{sysid}.part.tlog"), *common],
+                       logs, stdin=subprocess.PIPE)
         children.append(child)
         vehicle_ports.append(_port_from_first_line(child))
     relay_port, monitor_port = relay.getsockname()[1], monitor.getsockname()[1]
@@ -155,6 +155,10 @@ def _run_team(args, scenario, duration_s, key_file, out, logs, children, relay, 
             "--key-file", str(key_file), "--duration", str(duration_s + 1.5), *common], logs)
         children.append(child)
         _port_from_first_line(child)
+    start_at = time.time() + START_DELAY_S  # every child is up: start the team's clock together
+    for child in children[:n]:
+        child.process.stdin.write(f"{start_at!r}\n")
+        child.process.stdin.close()
     o = scenario.origin
     origin = GeoOrigin(o.lat_deg, o.lon_deg, o.alt_m)
     city = City(scenario.city)
@@ -163,12 +167,12 @@ def _run_team(args, scenario, duration_s, key_file, out, logs, children, relay, 
     interrupted = _loop(args, duration_s, start_at, children, relay, monitor, stop, watcher)
     _stop_children(children)
     dead = [c for c in children if c.process.returncode not in (0, None)]
-    _write_results(args, scenario, duration_s, out, watcher, n)
+    written = _write_results(args, scenario, duration_s, out, watcher, n)
     for child in dead:
         print(f"cooptrack run: {child.name} exited with status {child.process.returncode}\n"
               f"--- end of its stderr ---\n{child.stderr_tail()}", file=sys.stderr)
     print(f"results in {out}/" + (" (interrupted)" if interrupted else ""))
-    return EXIT_FAILED if dead else EXIT_OK
+    return EXIT_FAILED if dead or not written else EXIT_OK
 
 
 def _loop(args, duration_s, start_at, children, relay, monitor, stop, watcher) -> bool:
@@ -238,7 +242,7 @@ def _stop_children(children: list[Child]) -> None:
             child.process.stdout.close()
 
 
-def _write_results(args, scenario, duration_s, out, watcher, n) -> None:
+def _write_results(args, scenario, duration_s, out, watcher, n) -> bool:
     from tools import report
     from tools.metrics import summarize
     from tools.truth_log import merge_truth_logs, trajectories_from_truth_log
@@ -247,8 +251,9 @@ def _write_results(args, scenario, duration_s, out, watcher, n) -> None:
     merge_truth_logs([p for p in parts if p.exists()], out / "truth.tlog")
     record = watcher.record(args.seed, scenario.tracker.plan_period_s, scenario.tracker.gimbal_hold_s)
     if record is None:
-        print("cooptrack run: no estimates were received; no summary written", file=sys.stderr)
-        return
+        print("cooptrack run: no estimates were received from every tracker; no summary written",
+              file=sys.stderr)
+        return False
     summary = summarize({args.method: [record]}, Path(scenario.source).name if scenario.source else "default",
                         duration_s, args.seed)
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
@@ -256,3 +261,4 @@ def _write_results(args, scenario, duration_s, out, watcher, n) -> None:
     (out / "trajectories.json").write_text(json.dumps(trajectories))
     report.write_tables(summary, out)
     report.write_figures(summary, trajectories, out)
+    return True

@@ -69,7 +69,7 @@ class VehicleClock:
     def __init__(self, speedup: float) -> None:
         self.speedup = speedup
         self._anchor_s = 0.0
-        self._anchor_wall = time.monotonic()
+        self._anchor_wall: float | None = None  # no telemetry yet: the clock stands at 0
 
     def observe(self, msg) -> None:
         if msg.get_type() in TIMESTAMPED:
@@ -78,6 +78,8 @@ class VehicleClock:
                 self._anchor_s, self._anchor_wall = t_s, time.monotonic()
 
     def now(self) -> float:
+        if self._anchor_wall is None:
+            return 0.0
         return self._anchor_s + (time.monotonic() - self._anchor_wall) * self.speedup
 
 

@@ -55,6 +55,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--start-at", type=float, default=None, metavar="UNIX_TIME",
                         help="start simulated time t = 0 at this wall-clock time (Unix seconds), so "
                              "that the vehicles of a team share one clock (default: at once)")
+    parser.add_argument("--start-on-stdin", action="store_true",
+                        help="after printing the port, wait for a line on stdin holding the Unix time "
+                             "at which t = 0 (how 'cooptrack run' starts a team together)")
     parser.add_argument("--truth-log", type=Path, default=None, metavar="PATH",
                         help="write a truth tlog here: TARGET_TRUTH, SIM_STATE (true pose) and the true "
                              "gimbal at every telemetry sample (record times: Unix epoch microseconds)")
@@ -83,7 +86,15 @@ def run(args: argparse.Namespace) -> int:
         boot = args.start_at if args.start_at is not None else time.time()
         node = VehicleNode(args.sysid, scenario, args.seed, mavlink_module(), boot_unix_time_s=boot)
         print(f"listening on {link.address[0]}:{link.address[1]}", flush=True)
-        _wait_for_start(args.start_at, stop)
+        start_at = args.start_at
+        if args.start_on_stdin:
+            line = sys.stdin.readline()
+            try:
+                start_at = float(line)
+            except ValueError:
+                print(f"cooptrack vehicle: error: expected a start time on stdin, got {line!r}", file=sys.stderr)
+                return EXIT_USAGE
+        _wait_for_start(start_at, stop)
         _loop(node, link, truth_log, stop, args.speedup, args.duration)
         logger.info("vehicle %d stopped at t = %.2f s; node %s; codec %s", args.sysid, node.time_s,
                     node.stats.as_dict(), codec.stats.as_dict())

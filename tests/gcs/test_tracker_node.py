@@ -1,0 +1,121 @@
+"""The tracker node through its message interface (sans-IO)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from gcs.config import tracker_setup
+from gcs.tracker import Link, TrackerNode
+from protocol import messages
+from protocol.codec import Codec
+from protocol.dialect import mavlink_module
+from tools.lockstep import LockstepRun, run_once
+from vehicle_sim.scenario import load_scenario
+
+MAV = mavlink_module()
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    return load_scenario()
+
+
+def _node(scenario, mode=messages.CooptrackMode.COOPERATIVE, sysid=1):
+    return TrackerNode(tracker_setup(scenario, 7, sysid, mode, MAV))
+
+
+def _from(msg, sysid, compid):
+    """A message as received: encoded by (sysid, compid) and decoded again."""
+    return Codec(255, 190).feed(Codec(sysid, compid).encode(msg), end_of_packet=True)[0]
+
+
+def _estimate(node, target_id=1, p=(10.0, 20.0), cov=None, time_s=0.0):
+    cov = np.diag([25.0, 25.0, 1.0, 1.0]) if cov is None else cov
+    est = messages.TargetEstimate(time_s, target_id, np.array(p), np.zeros(2), cov, time_s)
+    return est.to_mavlink(node.setup.origin)
+
+
+def test_peer_estimate_is_stored(scenario):
+    node = _node(scenario)
+    node.handle(_from(_estimate(node), 2, 191), Link.TEAM, 0.0)
+    assert node.counters.rejected_implausible == 0
+    assert len(node.team.peer_estimates(1, 0.0, 2.0)) == 1
+
+
+@pytest.mark.parametrize("case", ["unknown_target", "outside_map", "far_future", "own_sysid", "not_spd"])
+def test_implausible_estimates_are_counted_and_dropped(scenario, case):
+    node = _node(scenario)
+    sender = 2
+    if case == "unknown_target":
+        msg = _estimate(node, target_id=999)
+    elif case == "outside_map":
+        msg = _estimate(node, p=(50_000.0, 0.0))
+    elif case == "far_future":
+        msg = _estimate(node, time_s=3600.0)
+    elif case == "own_sysid":
+        msg, sender = _estimate(node), 1
+    else:
+        msg = _estimate(node)
+        msg.covariance = [1.0, 5.0, 0, 0, 1.0, 0, 0, 1.0, 0, 1.0]  # |c01| > sqrt(c00 c11)
+    node.handle(_from(msg, sender, 191), Link.TEAM, 0.0)
+    assert node.counters.rejected_implausible == 1
+    assert node.team.peer_estimates(1, 0.0, 2.0) == []
+
+
+def test_nan_estimate_never_reaches_the_filters(scenario):
+    node = _node(scenario)
+    msg = _estimate(node)
+    msg.vn = math.nan
+    node.handle(_from(msg, 2, 191), Link.TEAM, 0.0)
+    assert node.counters.rejected_implausible == 1
+
+
+def test_independent_tracker_ignores_the_team(scenario):
+    node = _node(scenario, messages.CooptrackMode.INDEPENDENT)
+    node.handle(_from(_estimate(node), 2, 191), Link.TEAM, 0.0)
+    assert node.counters.packets_received == 0
+    assert all(out.link is not Link.TEAM for out in node.tick(0.0))
+
+
+def test_other_systems_on_the_vehicle_link_are_ignored(scenario):
+    node = _node(scenario)
+    heartbeat = MAV.MAVLink_heartbeat_message(1, 3, 0, 0, 4, 3)
+    node.handle(_from(heartbeat, 9, 1), Link.VEHICLE, 0.0)  # another vehicle
+    assert not node.client.vehicle_alive(0.0)
+    node.handle(_from(heartbeat, 1, 1), Link.VEHICLE, 0.0)  # ours
+    assert node.client.vehicle_alive(0.0)
+
+
+def test_lost_vehicle_is_reported_and_not_commanded(scenario):
+    run = LockstepRun(scenario, 7, "cooperative")
+    for i in range(50):
+        run.step(i * 0.1)
+    tracker = run.uavs[0].tracker
+    assert tracker.client.vehicle_alive(4.9)
+    # the vehicle goes silent: only the tracker ticks on
+    commands = []
+    for i in range(50, 120):
+        commands += [(i * 0.1, o) for o in tracker.tick(i * 0.1) if o.link is Link.VEHICLE
+                     and o.message.get_type() in ("COMMAND_LONG", "COMMAND_INT")]
+    assert not tracker.client.vehicle_alive(11.9)
+    status = [o.message for o in tracker.tick(12.0) if o.message.get_type() == "TRACKER_STATUS"]
+    assert status and status[0].vehicle_ok == 0
+    # its last heartbeat was at about 4.9 s: past the 3 s timeout nothing more is commanded
+    assert commands and all(t <= 8.0 for t, _ in commands)
+    run.close()
+
+
+def test_every_cue_starts_a_filter_identical_for_both_methods(scenario):
+    a = _node(scenario, messages.CooptrackMode.COOPERATIVE)
+    b = _node(scenario, messages.CooptrackMode.INDEPENDENT, sysid=2)
+    np.testing.assert_array_equal(a.setup.cues_p_ne_m, b.setup.cues_p_ne_m)
+    assert a.setup.cues_p_ne_m.shape == (scenario.targets.count, 2)
+
+
+def test_cooperation_reduces_error_on_a_short_run(scenario):
+    own = {}
+    for method in ("independent", "cooperative"):
+        recs = [run_once(scenario, seed, method, 40.0) for seed in (1, 2, 3)]
+        own[method] = np.mean([r.own_abs_error_m.mean() for r in recs])
+    assert own["cooperative"] < own["independent"]

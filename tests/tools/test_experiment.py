@@ -1,0 +1,72 @@
+"""`cooptrack experiment` end to end (short), `cooptrack report`, and the Dask path."""
+
+import json
+
+import pytest
+
+from tools import cli
+from tools.experiment import RunSpec, execute
+
+CONTRACT = {"mean_abs_north_m", "mean_abs_east_m", "per_target", "team_mean_abs_north_m",
+            "team_mean_abs_east_m", "anees", "gimbal_conflict_fraction", "path_conflict_fraction"}
+
+
+@pytest.fixture(scope="module")
+def experiment_dir(tmp_path_factory):
+    out = tmp_path_factory.mktemp("experiment")
+    code = cli.main(["experiment", "--runs", "2", "--duration", "20", "--jobs", "2", "--seed", "11",
+                     "--out", str(out)])
+    assert code == 0
+    return out
+
+
+def test_summary_follows_the_contract(experiment_dir):
+    summary = json.loads((experiment_dir / "summary.json").read_text())
+    assert summary["runs"] == 2 and summary["duration_s"] == 20.0 and summary["seed"] == 11
+    assert set(summary["methods"]) == {"independent", "cooperative"}
+    for m in summary["methods"].values():
+        assert CONTRACT <= set(m)
+        assert len(m["per_target"]) == 5
+        assert 0.0 <= m["gimbal_conflict_fraction"] <= 1.0
+    assert set(summary["improvement_pct"]) == {"north", "east"}
+    assert summary["methods"]["independent"]["path_conflict_fraction"] == 0.0
+
+
+def test_tables_and_figures_are_written(experiment_dir):
+    for name in ("runs.csv", "table1.csv", "table2.csv", "tables.md", "fig4_trajectories.png",
+                 "fig5_error_vs_time.png", "fig6_gimbal_conflicts.png", "fig7_path_conflicts.png", "nees.png"):
+        path = experiment_dir / name
+        assert path.is_file() and path.stat().st_size > 0, name
+    assert len((experiment_dir / "runs.csv").read_text().splitlines()) == 1 + 4
+    assert (experiment_dir / "fig4_trajectories.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_report_rerenders_from_saved_results(experiment_dir, capsys):
+    (experiment_dir / "fig5_error_vs_time.png").unlink()
+    assert cli.main(["report", str(experiment_dir)]) == 0
+    assert (experiment_dir / "fig5_error_vs_time.png").is_file()
+    assert "Table II" in capsys.readouterr().out
+
+
+def test_report_of_a_folder_without_results_is_a_usage_error(tmp_path, capsys):
+    assert cli.main(["report", str(tmp_path)]) == 2
+    assert "summary.json" in capsys.readouterr().err
+
+
+def test_runs_are_identical_locally_and_on_dask():
+    from distributed import LocalCluster
+
+    specs = [RunSpec(None, 21, "cooperative", 5.0), RunSpec(None, 21, "independent", 5.0)]
+    local = execute(specs, jobs=1, scheduler=None)
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
+        remote = execute(specs, jobs=None, scheduler=cluster.scheduler_address)
+    for a, b in zip(local, remote):
+        assert a.method == b.method
+        assert (a.own_abs_error_m == b.own_abs_error_m).all()
+
+
+def test_broken_scenario_is_refused(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[city\n")
+    assert cli.main(["experiment", "--scenario", str(bad), "--runs", "1", "--out", str(tmp_path)]) == 2
+    assert "bad.toml" in capsys.readouterr().err

@@ -1,0 +1,65 @@
+"""Lockstep runs: determinism, tlogs, and what cooperation changes."""
+
+import numpy as np
+import pytest
+
+from protocol.dialect import register_with_pymavlink
+from tools.lockstep import LockstepRun, run_once
+from vehicle_sim.scenario import load_scenario
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    return load_scenario()
+
+
+def test_same_seed_same_run(scenario):
+    a = run_once(scenario, 5, "cooperative", 10.0)
+    b = run_once(scenario, 5, "cooperative", 10.0)
+    np.testing.assert_array_equal(a.own_abs_error_m, b.own_abs_error_m)
+    np.testing.assert_array_equal(a.own_nees, b.own_nees)
+
+
+def test_record_shapes(scenario):
+    rec = run_once(scenario, 2, "independent", 5.0, sample_period_s=1.0)
+    uavs, targets = scenario.uavs.count, scenario.targets.count
+    assert rec.own_abs_error_m.shape == (uavs, 5, targets, 2)
+    assert rec.team_abs_error_m.shape == (5, targets, 2)
+    assert rec.own_nees.shape == (uavs, 5, targets)
+    assert np.all(np.isfinite(rec.own_abs_error_m)) and np.all(rec.own_nees >= 0)
+
+
+def test_team_best_is_no_worse_than_both_uavs_on_average(scenario):
+    rec = run_once(scenario, 3, "independent", 20.0)
+    # The team's best is per target the UAV with the smallest covariance: on average it is
+    # closer to the truth than the average UAV.
+    assert rec.team_abs_error_m.mean() <= rec.own_abs_error_m.mean() + 1e-9
+
+
+def test_independent_trackers_share_nothing(scenario, tmp_path):
+    run = LockstepRun(scenario, 4, "independent", tlog_dir=tmp_path)
+    for i in range(30):
+        run.step(i * 0.1)
+    assert run.team_bus.pending() == 0
+    assert all(u.team_codec.stats.packets_ok == 0 for u in run.uavs)
+    run.close()
+
+
+def test_tlogs_hold_both_trackers_estimates_and_commands(scenario, tmp_path):
+    run_once(scenario, 6, "cooperative", 6.0, tlog_dir=tmp_path)
+    mavutil = register_with_pymavlink()
+    seen = set()
+    conn = mavutil.mavlink_connection(str(tmp_path / "tracker1.tlog"))
+    while (msg := conn.recv_match()) is not None:
+        seen.add((msg.get_srcSystem(), msg.get_type()))
+        if msg.get_type() == "COMMAND_LONG":
+            seen.add(("cmd", msg.command))
+    conn.close()
+    assert {(1, "TARGET_ESTIMATE"), (2, "TARGET_ESTIMATE"), (1, "PATH_CLAIM"), (2, "GIMBAL_CLAIM")} <= seen
+    assert ("cmd", 205) in seen  # MAV_CMD_DO_MOUNT_CONTROL
+    assert (1, "COMMAND_INT") in seen  # MAV_CMD_DO_REPOSITION
+
+
+def test_unknown_method_is_refused(scenario):
+    with pytest.raises(ValueError, match="method"):
+        LockstepRun(scenario, 1, "telepathic")

@@ -1,0 +1,98 @@
+"""``cooptrack replay``: play a tracker's tlog back, into a fresh tracker or onto the network.
+
+``--rerun``: the tlog holds everything the tracker received (its vehicle's stream, its team's
+messages) and everything it sent. The received packets are fed into a fresh
+:class:`gcs.tracker.TrackerNode` built from the same scenario and seed, and what it sends is
+compared with what was recorded.
+
+* A lockstep tlog (record times from :data:`tools.lockstep.TLOG_EPOCH_US`) is replayed exactly as
+  the lockstep runner drove the tracker: per time step, the vehicle's packets, the team's, then
+  one ``tick``. Every sent frame must match the recorded bytes; the first difference is printed
+  and the exit status is 1.
+* A live tlog has no record of the tracker's clock (it extrapolated the vehicle's timestamps with
+  the wall clock), so it cannot be reproduced byte for byte. It is replayed with the vehicle's
+  telemetry times as the clock, and the TARGET_ESTIMATE positions are compared with the recorded
+  ones: the command reports their mean and largest difference and fails if the mean exceeds
+  ``--tolerance-m``.
+
+``--to HOST:PORT`` streams the recorded packets as UDP datagrams at the recorded pace (times
+``--speed``), so MAVProxy or QGroundControl can watch a past run.
+
+A truncated tlog is replayed up to the break, which is reported.
+"""
+
+from __future__ import annotations
+
+import argparse
+import socket
+import sys
+import time
+from pathlib import Path
+
+from tools.cli import EXIT_FAILED, EXIT_OK, EXIT_USAGE
+from tools.runtime import parse_address, positive_float
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("tlog", type=Path, help="a tracker's tlog")
+    mode = parser.add_mutually_exclusive_group(required=True)
+    mode.add_argument("--rerun", action="store_true",
+                      help="feed the recorded input into a fresh tracker and compare its output")
+    mode.add_argument("--to", type=parse_address, metavar="HOST:PORT",
+                      help="stream the tlog's packets to this UDP address at the recorded pace")
+    parser.add_argument("--speed", type=positive_float, default=1.0, metavar="X",
+                        help="with --to: playback speed factor (default 1)")
+    parser.add_argument("--scenario", type=Path, default=None, metavar="FILE",
+                        help="with --rerun: the run's scenario (default: the shipped default)")
+    parser.add_argument("--seed", type=int, default=1, metavar="K", help="with --rerun: the run's seed (default 1)")
+    parser.add_argument("--tolerance-m", type=positive_float, default=5.0, metavar="M",
+                        help="live tlogs: largest accepted mean estimate difference, m (default 5)")
+
+
+def run(args: argparse.Namespace) -> int:
+    from protocol.tlog import read_tlog
+
+    if not args.tlog.is_file():
+        print(f"cooptrack replay: {args.tlog}: no such file", file=sys.stderr)
+        return EXIT_USAGE
+    reader = read_tlog(args.tlog)
+    try:
+        records = list(reader)
+    except OSError as exc:
+        print(f"cooptrack replay: {args.tlog}: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    if reader.trailing_bytes:
+        print(f"cooptrack replay: {args.tlog} is truncated: replaying its {len(records)} complete "
+              f"records, {reader.trailing_bytes} trailing bytes ignored", file=sys.stderr)
+    if not records:
+        print(f"cooptrack replay: {args.tlog}: no records", file=sys.stderr)
+        return EXIT_USAGE
+    if args.to is not None:
+        return _stream(records, args.to, args.speed)
+    from tools.rerun import RerunError, rerun
+
+    try:
+        report = rerun(records, args.scenario, args.seed, args.tolerance_m, truncated=bool(reader.trailing_bytes))
+    except RerunError as exc:
+        print(f"cooptrack replay: {args.tlog}: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    print(report.text)
+    return EXIT_OK if report.ok else EXIT_FAILED
+
+
+def _stream(records: list[tuple[int, bytes]], address: tuple[str, int], speed: float) -> int:
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    t0_record, t0_wall = records[0][0], time.monotonic()
+    try:
+        for t_us, raw in records:
+            due = t0_wall + (t_us - t0_record) * 1e-6 / speed
+            delay = due - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+            sock.sendto(raw, address)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        sock.close()
+    print(f"streamed {len(records)} packets to {address[0]}:{address[1]}")
+    return EXIT_OK

@@ -1,0 +1,157 @@
+"""Re-running a tracker on its recorded input (``cooptrack replay --rerun``); see tools.replay."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from itertools import groupby
+from pathlib import Path
+
+import numpy as np
+
+
+class RerunError(ValueError):
+    """The tlog cannot be re-run (not a tracker's tlog, or its scenario does not load)."""
+
+
+@dataclass(frozen=True)
+class RerunReport:
+    ok: bool
+    text: str
+
+
+def _decode(records):
+    from protocol.codec import Codec
+
+    codec = Codec(255, 190)
+    out = []
+    for t_us, raw in records:
+        msgs = codec.feed(raw, end_of_packet=True)
+        out.append((t_us, raw, msgs[0] if msgs else None))
+    return out
+
+
+def _tracker_identity(decoded) -> tuple[int, str]:
+    """(sysid, method) of the tracker that wrote the tlog: its vehicle (component 1) is the only
+    autopilot in it, and the tracker's own TRACKER_STATUS says its mode."""
+    from protocol.messages import CooptrackMode
+
+    sysid = next((m.get_srcSystem() for _, _, m in decoded if m is not None and m.get_srcComponent() == 1), None)
+    if sysid is None:
+        raise RerunError("no vehicle traffic in it: not a cooptrack tracker's tlog")
+    for _, _, msg in decoded:
+        if msg is not None and msg.get_type() == "TRACKER_STATUS" and msg.get_srcSystem() == sysid:
+            mode = "cooperative" if msg.mode == CooptrackMode.COOPERATIVE else "independent"
+            return sysid, mode
+    raise RerunError(f"no TRACKER_STATUS from system {sysid} in it: not a cooptrack tracker's tlog")
+
+
+def rerun(records, scenario_path: Path | None, seed: int, tolerance_m: float,
+          truncated: bool = False) -> RerunReport:
+    from gcs.config import tracker_setup
+    from gcs.tracker import MAV_COMP_ID_ONBOARD_COMPUTER, TrackerNode
+    from protocol.dialect import mavlink_module
+    from protocol.messages import CooptrackMode
+    from tools.lockstep import TLOG_EPOCH_US
+    from vehicle_sim.scenario import ScenarioError, load_scenario
+
+    if truncated:  # the last time step may be cut short: compare up to the step before it
+        last = records[-1][0]
+        records = [r for r in records if r[0] != last]
+    decoded = _decode(records)
+    sysid, method = _tracker_identity(decoded)
+    try:
+        scenario = load_scenario(scenario_path)
+    except ScenarioError as exc:
+        raise RerunError(str(exc)) from None
+    mode = CooptrackMode.COOPERATIVE if method == "cooperative" else CooptrackMode.INDEPENDENT
+    node = TrackerNode(tracker_setup(scenario, seed, sysid, mode, mavlink_module()))
+    own = (sysid, MAV_COMP_ID_ONBOARD_COMPUTER)
+    lockstep = abs(records[0][0] - TLOG_EPOCH_US) < 86_400_000_000
+    if lockstep:
+        return _rerun_lockstep(node, decoded, own, sysid)
+    return _rerun_live(node, decoded, own, sysid, tolerance_m)
+
+
+def _source(msg):
+    return (msg.get_srcSystem(), msg.get_srcComponent())
+
+
+def _rerun_lockstep(node, decoded, own, sysid) -> RerunReport:
+    from gcs.tracker import Link
+    from protocol.codec import Codec
+    from tools.lockstep import TLOG_EPOCH_US
+
+    vehicle_codec, team_codec = Codec(sysid, own[1]), Codec(sysid, own[1])
+    compared = 0
+    for t_us, group in groupby(decoded, key=lambda rec: rec[0]):
+        group = list(group)
+        # the lockstep runner's own clock: step index times the plan period, float for float
+        step_s = node.setup.plan_period_s
+        t_s = round((t_us - TLOG_EPOCH_US) * 1e-6 / step_s) * step_s
+        sent = [raw for _, raw, msg in group if msg is not None and _source(msg) == own]
+        for _, _, msg in group:
+            if msg is None or _source(msg) == own:
+                continue
+            link = Link.VEHICLE if msg.get_srcSystem() == sysid else Link.TEAM
+            node.handle(msg, link, t_s)
+        produced = []
+        for out in node.tick(t_s):
+            codec = vehicle_codec if out.link is Link.VEHICLE else team_codec
+            produced.append((out.message.get_type(), codec.encode(out.message)))
+        for i, (recorded, (kind, frame)) in enumerate(zip(sent, produced)):
+            if recorded != frame:
+                return RerunReport(False, f"first divergence at t = {t_s:.2f} s, message {i} of the "
+                                          f"step ({kind}): recorded {recorded.hex()} but re-run sent {frame.hex()}")
+        if len(sent) != len(produced):
+            return RerunReport(False, f"first divergence at t = {t_s:.2f} s: recorded {len(sent)} "
+                                      f"messages sent, the re-run sent {len(produced)}")
+        compared += len(sent)
+    return RerunReport(True, f"lockstep re-run of tracker {sysid}: all {compared} sent messages "
+                             f"reproduced byte for byte")
+
+
+def _rerun_live(node, decoded, own, sysid, tolerance_m) -> RerunReport:
+    from gcs.tracker import Link
+    from protocol.messages import TargetEstimate
+
+    origin = node.setup.origin
+    t_s = 0.0
+    recorded: dict[int, list] = {}
+    produced: dict[int, list] = {}
+    next_tick = 0.0
+    for _, _, msg in decoded:
+        if msg is None:
+            continue
+        if _source(msg) == own:
+            if msg.get_type() == "TARGET_ESTIMATE":
+                est = TargetEstimate.from_mavlink(msg, origin)
+                recorded.setdefault(est.target_id, []).append(est)
+            continue
+        if msg.get_srcSystem() == sysid and hasattr(msg, "time_boot_ms"):
+            t_s = max(t_s, msg.time_boot_ms * 1e-3)
+        node.handle(msg, Link.VEHICLE if msg.get_srcSystem() == sysid else Link.TEAM, t_s)
+        while t_s >= next_tick:
+            for out in node.tick(next_tick):
+                if out.message.get_type() == "TARGET_ESTIMATE":
+                    est = TargetEstimate.from_mavlink(out.message, origin)
+                    produced.setdefault(est.target_id, []).append(est)
+            next_tick += node.setup.plan_period_s
+    differences = []
+    for target_id, mine in produced.items():
+        theirs = recorded.get(target_id, [])
+        times = np.array([e.time_s for e in theirs])
+        for est in mine:
+            if times.size == 0:
+                break
+            j = int(np.argmin(np.abs(times - est.time_s)))
+            if abs(times[j] - est.time_s) <= 0.2:
+                differences.append(float(np.hypot(*(est.p_ne_m - theirs[j].p_ne_m))))
+    if not differences:
+        return RerunReport(False, "live re-run: no estimates to compare")
+    mean, worst = float(np.mean(differences)), float(np.max(differences))
+    ok = mean <= tolerance_m and math.isfinite(mean)
+    return RerunReport(ok, f"live re-run of tracker {sysid}: {len(differences)} estimates compared, "
+                           f"position difference mean {mean:.2f} m, largest {worst:.2f} m "
+                           f"({'within' if ok else 'beyond'} the {tolerance_m:g} m tolerance; a live "
+                           f"tracker's clock is not recorded, so it is not reproduced exactly)")
