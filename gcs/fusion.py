@@ -40,7 +40,7 @@ Block = Literal["pos_vel", "pos"]
 
 def _frozen(a, shape: tuple[int, ...], name: str) -> np.ndarray:
     arr = np.array(a, dtype=float)
-    if arr.shape != shape or not np.all(np.isfinite(arr)):
+    if arr.shape != shape or not np.isfinite(arr.sum()):  # the sum is NaN or inf if any entry is
         raise ValueError(f"{name} must be a finite array of shape {shape}, got {arr.shape}")
     arr.setflags(write=False)
     return arr

@@ -37,7 +37,8 @@ PROTOCOL_DIR = Path(__file__).resolve().parent
 
 def mavlink_module() -> ModuleType:
     """Return the generated pymavlink module for the cooptrack dialect (MAVLink 2)."""
-    return importlib.import_module(_GENERATED_MODULE)
+    module = sys.modules.get(_GENERATED_MODULE)  # called per message: skip importlib when loaded
+    return module if module is not None else importlib.import_module(_GENERATED_MODULE)
 
 
 def dialect_xml_files() -> list[Path]:

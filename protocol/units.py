@@ -2,8 +2,13 @@
 
 MAVLink carries integers in scaled units (degE7, mm, cdeg, us); the rest of cooptrack uses SI
 floats in a local NED frame about the scenario origin (DESIGN.md section 3). Every conversion at
-the MAVLink boundary goes through these functions. Geodetic conversion uses pymap3d on the
-WGS-84 ellipsoid; altitudes are ellipsoidal heights in metres.
+the MAVLink boundary goes through these functions. Geodetic conversion is on the WGS-84
+ellipsoid; altitudes are ellipsoidal heights in metres.
+
+:class:`GeoOrigin` converts with its own closed-form WGS-84 geodetic <-> ECEF <-> NED arithmetic
+(scalar ``math``, the origin's ECEF position and rotation computed once): it is called for every
+message a tracker sends, and pymap3d's general array code costs about 0.25 ms a call. The tests
+check it against pymap3d to well under a millimetre.
 """
 
 from __future__ import annotations
@@ -12,9 +17,11 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import pymap3d
 
 DEG_E7 = 1e7
+WGS84_A_M = 6378137.0
+WGS84_F = 1.0 / 298.257223563
+WGS84_E2 = WGS84_F * (2.0 - WGS84_F)
 INT32_MIN, INT32_MAX = -(2**31), 2**31 - 1
 
 
@@ -91,23 +98,46 @@ class GeoOrigin:
         if not -180.0 <= self.lon_deg <= 180.0:
             raise ValueError(f"lon_deg must be within [-180, 180], got {self.lon_deg}")
 
+    def _frame(self) -> tuple[tuple[float, float, float], tuple[tuple[float, float, float], ...]]:
+        """The origin's ECEF position (m) and the rows of the ECEF -> NED rotation (cached)."""
+        cached = self.__dict__.get("_frame_cache")
+        if cached is None:
+            lat, lon = math.radians(self.lat_deg), math.radians(self.lon_deg)
+            sl, cl, so, co = math.sin(lat), math.cos(lat), math.sin(lon), math.cos(lon)
+            rows = ((-sl * co, -sl * so, cl), (-so, co, 0.0), (-cl * co, -cl * so, -sl))
+            cached = (_geodetic_to_ecef(lat, lon, self.alt_m), rows)
+            object.__setattr__(self, "_frame_cache", cached)
+        return cached
+
     def to_ned(self, lat_deg: float, lon_deg: float, alt_m: float | None = None) -> np.ndarray:
         """Geodetic point to NED metres ``[north, east, down]`` (alt defaults to the origin's)."""
-        alt = self.alt_m if alt_m is None else _finite(alt_m, "alt_m")
-        if not (-90.0 <= _finite(lat_deg, "lat_deg") <= 90.0 and -180.0 <= _finite(lon_deg, "lon_deg") <= 180.0):
-            raise ValueError(f"not a WGS-84 position: lat {lat_deg} deg, lon {lon_deg} deg")
-        n, e, d = pymap3d.geodetic2ned(lat_deg, lon_deg, alt, self.lat_deg, self.lon_deg, self.alt_m)
-        return np.array([float(n), float(e), float(d)])
+        alt = self.alt_m if alt_m is None else alt_m
+        if not (-90.0 <= lat_deg <= 90.0 and -180.0 <= lon_deg <= 180.0 and math.isfinite(alt)):
+            raise ValueError(f"not a geodetic position: lat {lat_deg} deg, lon {lon_deg} deg, alt {alt} m")
+        (x0, y0, z0), rows = self._frame()
+        x, y, z = _geodetic_to_ecef(math.radians(lat_deg), math.radians(lon_deg), alt)
+        dx, dy, dz = x - x0, y - y0, z - z0
+        return np.array([r[0] * dx + r[1] * dy + r[2] * dz for r in rows])
 
     def to_geodetic(self, ned_m: np.ndarray) -> tuple[float, float, float]:
         """NED metres (``[n, e]`` means ground level, down = 0) to ``(lat_deg, lon_deg, alt_m)``."""
-        ned = np.asarray(ned_m, dtype=float).reshape(-1)
-        if ned.shape == (2,):
-            ned = np.array([ned[0], ned[1], 0.0])
-        if ned.shape != (3,) or not np.all(np.isfinite(ned)):
+        try:
+            values = tuple(float(v) for v in np.ravel(ned_m)) if isinstance(ned_m, np.ndarray) \
+                else tuple(float(v) for v in ned_m)
+        except (TypeError, ValueError):
+            values = ()
+        if len(values) == 2:
+            values = (values[0], values[1], 0.0)
+        if len(values) != 3 or not all(math.isfinite(v) for v in values):
             raise ValueError(f"ned_m must be 2 or 3 finite values, got {ned_m!r}")
-        lat, lon, alt = pymap3d.ned2geodetic(ned[0], ned[1], ned[2], self.lat_deg, self.lon_deg, self.alt_m)
-        return float(lat), float(lon), float(alt)
+        (x0, y0, z0), rows = self._frame()
+        n, e, d = values
+        # the rotation is orthonormal: ECEF offset = R^T [n, e, d]
+        x = x0 + rows[0][0] * n + rows[1][0] * e + rows[2][0] * d
+        y = y0 + rows[0][1] * n + rows[1][1] * e + rows[2][1] * d
+        z = z0 + rows[0][2] * n + rows[1][2] * e + rows[2][2] * d
+        lat, lon, alt = _ecef_to_geodetic(x, y, z)
+        return math.degrees(lat), math.degrees(lon), alt
 
     def ne_to_e7(self, ne_m: np.ndarray) -> tuple[int, int]:
         """Ground-level north/east metres to ``(lat, lon)`` in degE7."""
@@ -117,3 +147,26 @@ class GeoOrigin:
     def e7_to_ne(self, lat_e7: int, lon_e7: int) -> np.ndarray:
         """``(lat, lon)`` degE7 to north/east metres at the origin's altitude, shape (2,)."""
         return self.to_ned(e7_to_deg(lat_e7), e7_to_deg(lon_e7))[:2]
+
+
+def _geodetic_to_ecef(lat_rad: float, lon_rad: float, alt_m: float) -> tuple[float, float, float]:
+    """WGS-84 geodetic to Earth-centred Earth-fixed metres."""
+    sl, cl = math.sin(lat_rad), math.cos(lat_rad)
+    n = WGS84_A_M / math.sqrt(1.0 - WGS84_E2 * sl * sl)  # prime vertical radius of curvature
+    return ((n + alt_m) * cl * math.cos(lon_rad), (n + alt_m) * cl * math.sin(lon_rad),
+            (n * (1.0 - WGS84_E2) + alt_m) * sl)
+
+
+def _ecef_to_geodetic(x: float, y: float, z: float) -> tuple[float, float, float]:
+    """ECEF metres to WGS-84 (lat rad, lon rad, alt m); fixed-point iteration on latitude, which
+    converges to far below a millimetre in five rounds near the Earth's surface."""
+    lon = math.atan2(y, x)
+    p = math.hypot(x, y)
+    lat = math.atan2(z, p * (1.0 - WGS84_E2))
+    alt = 0.0
+    for _ in range(5):
+        sl = math.sin(lat)
+        n = WGS84_A_M / math.sqrt(1.0 - WGS84_E2 * sl * sl)
+        alt = p / math.cos(lat) - n
+        lat = math.atan2(z, p * (1.0 - WGS84_E2 * n / (n + alt)))
+    return lat, lon, alt

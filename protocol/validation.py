@@ -46,7 +46,9 @@ def check_vector(value: Any, name: str, n: int) -> np.ndarray:
         arr = np.array(value, dtype=float).reshape(-1) if np.ndim(value) else np.array([])
     except (TypeError, ValueError) as exc:
         raise MessageError(f"{name} must be {n} numbers, got {value!r}") from exc
-    if arr.shape != (n,) or not np.all(np.isfinite(arr)) or np.any(np.abs(arr) > FLOAT32_MAX):
+    # one reduction checks finiteness and range: max |x| is NaN or inf if any entry is
+    largest = float(np.abs(arr).max()) if arr.size else 0.0
+    if arr.shape != (n,) or not largest <= FLOAT32_MAX:
         raise MessageError(f"{name} must be {n} finite float32-range values, got {value!r}")
     arr.setflags(write=False)
     return arr
@@ -62,9 +64,10 @@ def check_covariance(value: Any) -> np.ndarray:
         cov = np.array(value, dtype=float)
     except (TypeError, ValueError) as exc:
         raise MessageError(f"cov must be a 4x4 matrix of numbers, got {value!r}") from exc
-    if cov.shape != (4, 4) or not np.all(np.isfinite(cov)) or np.any(np.abs(cov) > FLOAT32_MAX):
+    largest = float(np.abs(cov).max()) if cov.size else math.nan  # NaN or inf if any entry is
+    if cov.shape != (4, 4) or not largest <= FLOAT32_MAX:
         raise MessageError(f"cov must be a finite 4x4 matrix, got shape {cov.shape}")
-    scale = max(float(np.max(np.abs(cov))), 1e-30)
+    scale = max(largest, 1e-30)
     if np.max(np.abs(cov - cov.T)) > 1e-6 * scale:
         raise MessageError("cov must be symmetric")
     cov = 0.5 * (cov + cov.T)

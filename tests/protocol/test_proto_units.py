@@ -64,3 +64,18 @@ def test_origin_validation():
         GeoOrigin(0.0, 0.0).to_geodetic([1.0, 2.0, 3.0, 4.0])
     assert GeoOrigin(1, 2, 3) == GeoOrigin(1.0, 2.0, 3.0)  # frozen, comparable, hashable
     assert hash(GeoOrigin(1, 2, 3)) == hash(GeoOrigin(1.0, 2.0, 3.0))
+
+
+def test_geodetic_conversion_matches_pymap3d():
+    import pymap3d
+
+    origin = GeoOrigin(40.7608, -111.8910, 1288.0)
+    rng = np.random.default_rng(3)
+    for _ in range(300):
+        ned = np.array([rng.uniform(-5000, 5000), rng.uniform(-5000, 5000), rng.uniform(-500, 50)])
+        lat, lon, alt = origin.to_geodetic(ned)
+        ref = pymap3d.ned2geodetic(*ned, origin.lat_deg, origin.lon_deg, origin.alt_m)
+        assert lat == pytest.approx(ref[0], abs=1e-10) and lon == pytest.approx(ref[1], abs=1e-10)
+        assert alt == pytest.approx(ref[2], abs=1e-4)
+        back = pymap3d.geodetic2ned(lat, lon, alt, origin.lat_deg, origin.lon_deg, origin.alt_m)
+        np.testing.assert_allclose(origin.to_ned(lat, lon, alt), back, atol=1e-4)

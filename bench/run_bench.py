@@ -1,0 +1,122 @@
+"""cooptrack benchmark (``make bench``): prints figures, asserts nothing.
+
+1. Simulated seconds per wall second per core: one lockstep 100 s run of each method, one core.
+2. Tracker CPU per tick in lockstep (both halves of the work a tracker does every 0.1 s: its
+   messages and its tick), at 2 UAVs x 5 targets, 8 x 32 and 32 x 128, over a short run.
+3. Wall time of the full paper experiment: 2 methods x 100 runs x 100 s on every core
+   (``--quick`` runs 2 x 10 runs and scales).
+
+Usage: python bench/run_bench.py [--quick] [--skip-experiment]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import os
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+
+
+def _scenario(uavs: int | None = None, targets: int | None = None):
+    from vehicle_sim.scenario import load_scenario
+
+    s = load_scenario()
+    if uavs is not None:
+        s = dataclasses.replace(s, uavs=dataclasses.replace(s.uavs, count=uavs))
+    if targets is not None:
+        s = dataclasses.replace(s, targets=dataclasses.replace(s.targets, count=targets))
+    return s
+
+
+def sim_rate() -> None:
+    from tools.lockstep import run_once
+
+    s = _scenario()
+    for method in ("independent", "cooperative"):
+        t0 = time.process_time()
+        run_once(s, 1, method, 100.0)
+        cpu = time.process_time() - t0
+        print(f"  {method:12s} 100 s simulated in {cpu:5.2f} s CPU: {100.0 / cpu:6.1f} sim s per CPU s")
+
+
+def tracker_tick_cost(uavs: int, targets: int, duration_s: float) -> None:
+    from gcs.tracker import TrackerNode
+    from tools.lockstep import LockstepRun
+
+    run = LockstepRun(_scenario(uavs, targets), 1, "cooperative")
+    spent = [0.0]
+    ticks = [0]
+    for uav in run.uavs:
+        node = uav.tracker
+        original_tick, original_handle = node.tick, node.handle
+
+        def tick(t, _orig=original_tick):
+            t0 = time.perf_counter()
+            try:
+                return _orig(t)
+            finally:
+                spent[0] += time.perf_counter() - t0
+                ticks[0] += 1
+
+        def handle(msg, link, t, _orig=original_handle):
+            t0 = time.perf_counter()
+            try:
+                return _orig(msg, link, t)
+            finally:
+                spent[0] += time.perf_counter() - t0
+
+        node.tick, node.handle = tick, handle
+    assert isinstance(run.uavs[0].tracker, TrackerNode)
+    t0 = time.perf_counter()
+    steps = int(round(duration_s / 0.1))
+    for i in range(steps + 1):
+        run.step(i * 0.1)
+    wall = time.perf_counter() - t0
+    run.close()
+    print(f"  {uavs:3d} UAVs x {targets:4d} targets: {1e3 * spent[0] / ticks[0]:8.2f} ms tracker CPU per tick "
+          f"(node only, {ticks[0]} ticks); whole lockstep step {1e3 * wall / (steps + 1):8.1f} ms "
+          f"per 0.1 s simulated")
+
+
+def _one(args):
+    from tools.lockstep import run_once
+
+    seed, method = args
+    run_once(_scenario(), seed, method, 100.0)
+
+
+def experiment_wall_time(runs: int) -> None:
+    jobs = os.cpu_count() or 1
+    specs = [(seed, m) for seed in range(1, runs + 1) for m in ("independent", "cooperative")]
+    t0 = time.perf_counter()
+    with ProcessPoolExecutor(jobs) as pool:
+        list(pool.map(_one, specs))
+    wall = time.perf_counter() - t0
+    scaled = wall * 100 / runs
+    print(f"  2 methods x {runs} runs x 100 s on {jobs} cores: {wall:.1f} s wall"
+          + (f" (x{100 // runs} -> {scaled:.0f} s for 100 runs)" if runs != 100 else ""))
+    print(f"  paper experiment estimate: {scaled:.0f} s (bar 300 s, goal 60 s)")
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="10 runs for the experiment timing, scaled")
+    parser.add_argument("--skip-experiment", action="store_true", help="skip the full experiment timing")
+    args = parser.parse_args(argv)
+    print("cooptrack benchmark")
+    print("simulation rate (one core):")
+    sim_rate()
+    print("tracker CPU per tick (lockstep):")
+    tracker_tick_cost(2, 5, 20.0)
+    tracker_tick_cost(8, 32, 3.0)
+    tracker_tick_cost(32, 128, 0.5)
+    if not args.skip_experiment:
+        print("full paper experiment:")
+        experiment_wall_time(10 if args.quick else 100)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
