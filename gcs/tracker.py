@@ -15,7 +15,8 @@ Each tick:
    the ranked path options go to the team;
 3. every hold period (2 s, staggered by system id so the team decides in turn): the gimbal pose is
    chosen and deconflicted (eqs. 11-12, Algorithm 3) and held; in between the mount is re-aimed
-   at the pose's centre target as the UAV moves;
+   at the pose's centre target as the UAV moves, sweeping the target's 2-sigma ellipse when it is
+   wider than the image (a search; an addition to the paper, see ``_aim_mount``);
 4. once a second: TRACKER_STATUS.
 
 Method 1 (independent) is the same node with the team link off: nothing is sent to or taken from

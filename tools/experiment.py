@@ -7,6 +7,12 @@ Results go to ``--out``: ``summary.json`` (the contract below), ``runs.csv`` (on
 method), Tables I and II (markdown and CSV), the figures (see :mod:`tools.report`) and
 ``trajectories.json`` (the sample run of Fig. 4).
 
+The cooperative method's team link can be made lossy (``--loss``, ``--latency-ms``,
+``--jitter-ms``, ``--range-m``: a :class:`tools.channel.RadioChannel` seeded per run); the
+independent method has no team link. ``--loss-sweep P1,P2,...`` also runs the cooperative method at
+each loss (same seeds, same latency, jitter and range) and writes ``loss_sweep.csv``,
+``loss_sweep.md`` and ``fig_loss_sweep.png`` (see :mod:`tools.loss_sweep`).
+
 summary.json::
 
     {"scenario": str, "runs": int, "duration_s": float, "seed": int,
@@ -14,18 +20,23 @@ summary.json::
      "improvement_pct": {"north": float, "east": float}}
     M = {"mean_abs_north_m", "mean_abs_east_m", "per_target": [...], "team_mean_abs_north_m",
          "team_mean_abs_east_m", "anees", "gimbal_conflict_fraction", "path_conflict_fraction", ...}
+
+plus ``"team_channel": {"loss", "latency_s", "jitter_s", "range_m" (null = unlimited)}`` and, with
+``--loss-sweep``, ``"loss_sweep": [row, ...]`` (rows of :func:`tools.loss_sweep.sweep_rows`).
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import functools
 import json
 import logging
+import math
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from tools.cli import EXIT_OK, EXIT_USAGE
@@ -55,7 +66,8 @@ def run_spec(spec: RunSpec):
     if spec.channel is not None:
         from tools.channel import channel_from_spec
 
-        kwargs["team_channel"] = channel_from_spec(spec.channel, spec.seed)
+        # a factory: LockstepRun hands it the UAVs' true positions for the range cut-off
+        kwargs["team_channel"] = functools.partial(channel_from_spec, spec.channel, spec.seed)
     return run_once(scenario, spec.seed, spec.method, spec.duration_s,
                     record_trajectories=spec.record_trajectories, **kwargs)
 
@@ -75,13 +87,59 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, default=Path("results/experiment"),
                         help="output folder (default results/experiment)")
     parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    radio = parser.add_argument_group("team link of the cooperative method (a lossy radio)")
+    radio.add_argument("--loss", type=float, default=0.0, metavar="P",
+                       help="probability (0 to 1) that each team packet is lost, independently (default 0)")
+    radio.add_argument("--latency-ms", type=float, default=0.0, metavar="MS",
+                       help="fixed team-link delay, simulated milliseconds (default 0)")
+    radio.add_argument("--jitter-ms", type=float, default=0.0, metavar="MS",
+                       help="extra random delay, uniform in [0, MS) simulated milliseconds; packets may "
+                            "reorder (default 0)")
+    radio.add_argument("--range-m", type=float, default=math.inf, metavar="M",
+                       help="radio range, metres: packets between UAVs farther apart are lost (default inf)")
+    radio.add_argument("--loss-sweep", default=None, metavar="P1,P2,...",
+                       help="also run the cooperative method at each of these losses (e.g. 0,0.1,0.3,0.5) "
+                            "and write loss_sweep.csv/.md and fig_loss_sweep.png")
 
 
-def _specs(args, scenario_path, duration_s, methods) -> list[RunSpec]:
+def _specs(args, scenario_path, duration_s, methods, channel=None) -> list[RunSpec]:
     return [
-        RunSpec(scenario_path, args.seed + i, method, duration_s, record_trajectories=(i == 0))
+        RunSpec(scenario_path, args.seed + i, method, duration_s, record_trajectories=(i == 0),
+                channel=channel if method == "cooperative" else None)
         for i in range(args.runs) for method in methods
     ]
+
+
+def _channel_args(args) -> tuple[tuple[float, float, float, float] | None, list[float]]:
+    """(the cooperative team-link spec or None for perfect, the sweep losses); ValueError if bad."""
+    from tools.channel import channel_from_spec, is_perfect
+
+    spec = (args.loss, args.latency_ms / 1e3, args.jitter_ms / 1e3, args.range_m)
+    losses: list[float] = []
+    if args.loss_sweep is not None:
+        try:
+            losses = sorted({float(p) for p in args.loss_sweep.split(",") if p.strip()})
+        except ValueError:
+            raise ValueError(f"--loss-sweep must be comma-separated probabilities, got {args.loss_sweep!r}") from None
+        if not losses:
+            raise ValueError("--loss-sweep needs at least one probability")
+    for loss in [args.loss, *losses]:  # validate every channel the runs will build
+        channel_from_spec((loss, *spec[1:]), 0, position_of=lambda endpoint, t_s: None)
+    return (None if is_perfect(spec) else spec), losses
+
+
+def _sweep_specs(args, scenario_path, duration_s, losses) -> dict[float, list[RunSpec]]:
+    """Extra cooperative runs for each sweep loss other than ``--loss`` (those runs are reused)."""
+    from tools.channel import is_perfect
+
+    out = {}
+    for loss in losses:
+        if loss == args.loss:
+            continue
+        spec = (loss, args.latency_ms / 1e3, args.jitter_ms / 1e3, args.range_m)
+        out[loss] = [replace(s, record_trajectories=False, channel=None if is_perfect(spec) else spec)
+                     for s in _specs(args, scenario_path, duration_s, ["cooperative"])]
+    return out
 
 
 def execute(specs: list[RunSpec], jobs: int | None, scheduler: str | None, progress=None) -> list:
@@ -152,17 +210,45 @@ def run(args: argparse.Namespace) -> int:
     if unknown or not methods or args.runs < 1:
         print(f"cooptrack experiment: bad --methods {args.methods!r} or --runs {args.runs}", file=sys.stderr)
         return EXIT_USAGE
+    try:
+        channel, losses = _channel_args(args)
+    except ValueError as exc:
+        print(f"cooptrack experiment: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    if losses and set(methods) != {"independent", "cooperative"}:
+        print("cooptrack experiment: --loss-sweep compares both methods; keep --methods "
+              "independent,cooperative", file=sys.stderr)
+        return EXIT_USAGE
     duration_s = scenario.sim.duration_s if args.duration is None else args.duration
-    specs = _specs(args, args.scenario, duration_s, methods)
+    specs = _specs(args, args.scenario, duration_s, methods, channel)
+    sweep_specs = _sweep_specs(args, args.scenario, duration_s, losses)
+    all_specs = specs + [s for group in sweep_specs.values() for s in group]
     started = [time.monotonic()]
-    records = execute(specs, args.jobs, args.scheduler, lambda d, n: _progress_bar(d, n, started))
+    all_records = execute(all_specs, args.jobs, args.scheduler, lambda d, n: _progress_bar(d, n, started))
     wall_s = time.monotonic() - started[0]
+    records = all_records[:len(specs)]
     by_method = {m: [r for r in records if r.method == m] for m in methods}
     summary = summarize(by_method, Path(scenario.source).name if scenario.source else "default",
                         duration_s, args.seed)
     summary["wall_time_s"] = wall_s
+    summary["team_channel"] = {"loss": args.loss, "latency_s": args.latency_ms / 1e3,
+                               "jitter_s": args.jitter_ms / 1e3,
+                               "range_m": args.range_m if math.isfinite(args.range_m) else None}
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    sweep_md = ""
+    if losses:
+        from tools import loss_sweep
+
+        rest = iter(all_records[len(specs):])
+        coop_by_loss = {loss: [next(rest) for _ in group] for loss, group in sweep_specs.items()}
+        if args.loss in losses:
+            coop_by_loss[args.loss] = by_method["cooperative"]
+        rows = loss_sweep.sweep_rows(by_method["independent"], coop_by_loss, args.latency_ms / 1e3,
+                                     args.jitter_ms / 1e3, args.range_m)
+        summary["loss_sweep"] = rows
+        loss_sweep.write_outputs(rows, out, figures=not args.no_figures)
+        sweep_md = loss_sweep.markdown(rows)
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     write_runs_csv(out / "runs.csv", records)
     sample = {m: by_method[m][0].extra.get("trajectories") for m in methods}
@@ -171,7 +257,9 @@ def run(args: argparse.Namespace) -> int:
     if not args.no_figures:
         report.write_figures(summary, sample, out)
     print(report.tables_markdown(summary))
-    print(f"{len(records)} runs in {wall_s:.1f} s; results in {out}/")
+    if sweep_md:
+        print(sweep_md)
+    print(f"{len(all_records)} runs in {wall_s:.1f} s; results in {out}/")
     return EXIT_OK
 
 

@@ -9,7 +9,9 @@ Each step of ``step_s`` (the plan period, 0.1 s): every vehicle takes the packet
 and advances its simulation to t (telemetry, detections); every tracker takes its vehicle's and
 its team's packets and ticks. A packet sent at t arrives at t + latency (0 by default: the
 vehicle's telemetry reaches its tracker in the same step; a command reaches the vehicle in the
-next). The team bus applies the channel model (loss, latency) given to :func:`run_once`.
+next). The team bus applies the channel model given as ``team_channel`` (for example
+:class:`tools.channel.RadioChannel`: loss, latency with jitter, range); a packet due between two
+steps is handed over at the next step.
 
 At every sample instant the run measures, against the truth, each UAV's own estimate of every
 target and the team's best (smallest covariance determinant), giving a
@@ -19,6 +21,7 @@ target and the team's best (smallest covariance determinant), giving a
 from __future__ import annotations
 
 import contextlib
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -31,6 +34,7 @@ from protocol.codec import Codec
 from protocol.dialect import mavlink_module
 from protocol.messages import CooptrackMode
 from protocol.tlog import TlogWriter
+from tools.channel import PositionOf
 from tools.metrics import ConflictCounts, RunRecord
 from vehicle_sim.node import VehicleNode
 from vehicle_sim.scenario import Scenario
@@ -59,8 +63,17 @@ def _record(uav: _Uav, t_s: float, packet: bytes) -> None:
         uav.tlog.write(TLOG_EPOCH_US + int(round(t_s * 1e6)), packet)
 
 
+TeamChannel = ChannelModel | Callable[[PositionOf], ChannelModel]
+"""A channel for the team bus, or a factory that builds one from ``position_of(endpoint, t_s)``
+(the true NED position of UAV N for endpoint ``"tN"``), for channels that need the geometry."""
+
+
 class LockstepRun:
-    """One run of one method; :meth:`run` returns its :class:`RunRecord`."""
+    """One run of one method; :meth:`run` returns its :class:`RunRecord`.
+
+    ``team_channel``: a :class:`protocol.bus.ChannelModel` (anything with ``transmit``) for the
+    team bus, or a factory called once with :meth:`position_of` that returns one; None = perfect.
+    """
 
     def __init__(
         self,
@@ -68,7 +81,7 @@ class LockstepRun:
         seed: int,
         method: str,
         *,
-        team_channel: ChannelModel | None = None,
+        team_channel: TeamChannel | None = None,
         tlog_dir: Path | None = None,
         truth_log: Path | None = None,
     ) -> None:
@@ -78,6 +91,8 @@ class LockstepRun:
         mav = mavlink_module()
         self.city = City(scenario.city)
         self.truth = TargetTruth(self.city, scenario.targets, seed)
+        if team_channel is not None and not hasattr(team_channel, "transmit"):
+            team_channel = team_channel(self.position_of)
         self.vehicle_bus, self.team_bus = Bus(), Bus(team_channel)
         self.uavs: list[_Uav] = []
         for sysid in range(1, scenario.uavs.count + 1):
@@ -97,6 +112,13 @@ class LockstepRun:
             self.uavs.append(uav)
         self._truth_tlog = TlogWriter(truth_log) if truth_log is not None else None
         self._truth_codec = Codec(1, 1)  # its own sequence numbers: the truth log is not on the wire
+
+    def position_of(self, endpoint: str, t_s: float) -> np.ndarray | None:
+        """True NED position (m) of the UAV behind team endpoint ``"tN"`` (its state at the last
+        step, which is ``t_s`` during a step), or None for an unknown endpoint."""
+        if endpoint.startswith("t") and endpoint[1:].isdigit() and 1 <= int(endpoint[1:]) <= len(self.uavs):
+            return np.array(self.uavs[int(endpoint[1:]) - 1].vehicle.sim.state.p_ned_m, dtype=float)
+        return None
 
     # ------------------------------------------------------------------ stepping
     def step(self, t_s: float) -> None:
@@ -179,7 +201,9 @@ class LockstepRun:
         finally:
             self.close()
         extra = {"filter_outcomes": [dict(u.tracker.tracks.outcomes) for u in self.uavs],
-                 "commands": [vars(u.tracker.client.stats).copy() for u in self.uavs]}
+                 "commands": [vars(u.tracker.client.stats).copy() for u in self.uavs],
+                 "team_link": {"sent": self.team_bus.sent, "lost": self.team_bus.lost,
+                               "delivered": self.team_bus.delivered}}
         if record_trajectories:
             extra["trajectories"] = {"times_s": times, "uav_ne_m": uav_ne, "target_ne_m": target_ne}
         return RunRecord(

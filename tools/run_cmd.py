@@ -11,12 +11,20 @@ At the end (``--duration`` simulated seconds) or on Ctrl-C, every child is stopp
 and DIR receives: ``tracker<N>.tlog`` per tracker, ``truth.tlog``, ``summary.json`` (runs = 1),
 the tables and figures, and ``logs/`` with each child's stderr. A child that dies early is
 reported with its exit status and the end of its stderr, and the run exits with status 1.
+
+``--loss``, ``--latency-ms`` and ``--jitter-ms`` make the relay a lossy radio: each forwarded copy
+goes through a :class:`tools.channel.RadioChannel` (the lockstep model), in simulated time; delayed
+copies wait in a :class:`tools.channel.DelayLine` that the loop drains (its select timeout is cut
+to the next due copy). There is no ``--range-m`` live: the relay sees only the trackers' datagrams,
+and no team message carries the sender's position, so it cannot know how far apart the UAVs are
+(``cooptrack experiment --range-m`` models the range in lockstep with the true positions).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import select
 import socket
@@ -25,9 +33,13 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from tools.cli import EXIT_FAILED, EXIT_OK, EXIT_USAGE
 from tools.runtime import KeyFileError, StopSignal, load_key_file, positive_float, write_key_file
+
+if TYPE_CHECKING:
+    from tools.channel import DelayLine, RadioChannel
 
 START_DELAY_S = 0.5
 """Wall seconds between telling the vehicles to start (every child is up) and t = 0."""
@@ -48,6 +60,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--key-file", type=Path, default=None, metavar="PATH",
                         help="32-byte signing key for the team link (default: a fresh key, DIR/team.key)")
     parser.add_argument("--quiet", action="store_true", help="no live status table")
+    radio = parser.add_argument_group("team radio (applied by the relay; no range limit live, "
+                                      "see cooptrack experiment --range-m)")
+    radio.add_argument("--loss", type=float, default=0.0, metavar="P",
+                       help="probability (0 to 1) that the relay drops each team packet copy (default 0)")
+    radio.add_argument("--latency-ms", type=float, default=0.0, metavar="MS",
+                       help="fixed team-link delay, simulated milliseconds (default 0)")
+    radio.add_argument("--jitter-ms", type=float, default=0.0, metavar="MS",
+                       help="extra random delay, uniform in [0, MS) simulated ms; may reorder (default 0)")
 
 
 @dataclass
@@ -95,13 +115,16 @@ def _udp_socket() -> socket.socket:
 
 
 def run(args: argparse.Namespace) -> int:
+    from tools.channel import ChannelConfigError, channel_from_spec, is_perfect
     from vehicle_sim.scenario import ScenarioError, load_scenario
 
     try:
         scenario = load_scenario(args.scenario)
         if args.key_file is not None:
             load_key_file(args.key_file)
-    except (ScenarioError, KeyFileError) as exc:
+        radio_spec = (args.loss, args.latency_ms / 1e3, args.jitter_ms / 1e3, math.inf)
+        radio = None if is_perfect(radio_spec) else channel_from_spec(radio_spec, args.seed)
+    except (ScenarioError, KeyFileError, ChannelConfigError) as exc:
         print(f"cooptrack run: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     out = Path(args.out)
@@ -117,7 +140,7 @@ def run(args: argparse.Namespace) -> int:
     relay, monitor = _udp_socket(), _udp_socket()
     stop = StopSignal()
     try:
-        return _run_team(args, scenario, duration_s, key_file, out, logs, children, relay, monitor, stop)
+        return _run_team(args, scenario, duration_s, key_file, out, logs, children, relay, monitor, stop, radio)
     except ChildFailed as exc:
         print(f"cooptrack run: {exc}\n--- end of its stderr ---\n{exc.child.stderr_tail()}", file=sys.stderr)
         return EXIT_FAILED
@@ -128,7 +151,7 @@ def run(args: argparse.Namespace) -> int:
         stop.close()
 
 
-def _run_team(args, scenario, duration_s, key_file, out, logs, children, relay, monitor, stop) -> int:
+def _run_team(args, scenario, duration_s, key_file, out, logs, children, relay, monitor, stop, radio) -> int:
     from protocol.units import GeoOrigin
     from tools.live_monitor import LiveMonitor
     from vehicle_sim.targets import TargetTruth
@@ -164,7 +187,7 @@ def _run_team(args, scenario, duration_s, key_file, out, logs, children, relay, 
     city = City(scenario.city)
     watcher = LiveMonitor(TargetTruth(city, scenario.targets, args.seed), origin, n,
                           scenario.targets.count, args.method)
-    interrupted = _loop(args, duration_s, start_at, children, relay, monitor, stop, watcher)
+    interrupted = _loop(args, duration_s, start_at, children, relay, monitor, stop, watcher, radio)
     _stop_children(children)
     dead = [c for c in children if c.process.returncode not in (0, None)]
     written = _write_results(args, scenario, duration_s, out, watcher, n)
@@ -175,24 +198,32 @@ def _run_team(args, scenario, duration_s, key_file, out, logs, children, relay, 
     return EXIT_FAILED if dead or not written else EXIT_OK
 
 
-def _loop(args, duration_s, start_at, children, relay, monitor, stop, watcher) -> bool:
-    """Relay, monitor and draw until the end; True if interrupted by a signal."""
+def _loop(args, duration_s, start_at, children, relay, monitor, stop, watcher, radio=None) -> bool:
+    """Relay (through ``radio``, None = perfect), monitor and draw until the end; True if interrupted."""
     from protocol.codec import Codec
+    from tools.channel import DelayLine
 
     codec = Codec(255, 190)  # decodes signed frames without verifying them: a passive monitor
     trackers: set[tuple[str, int]] = set()
+    delayed = DelayLine()
     next_draw = next_sample = 0.0
     tty = sys.stdout.isatty() and not args.quiet
     while not stop.requested:
         now_s = (time.time() - start_at) * args.speedup
+        _flush(relay, delayed, now_s)
         if now_s >= duration_s + 0.2:
             return False
         for child in children:
             if child.process.poll() is not None:
                 raise ChildFailed(child, f"died with exit status {child.process.returncode}")
-        readable, _, _ = select.select([relay, monitor, stop.read_fd], [], [], 0.05)
+        timeout_s = 0.05
+        if (due_s := delayed.next_due()) is not None:  # wake up for the next delayed team packet
+            timeout_s = min(timeout_s, max(0.0, (due_s - now_s) / args.speedup))
+        readable, _, _ = select.select([relay, monitor, stop.read_fd], [], [], timeout_s)
+        now_s = (time.time() - start_at) * args.speedup
         if relay in readable:
-            _forward(relay, trackers)
+            _forward(relay, trackers, radio, delayed, now_s)
+        _flush(relay, delayed, now_s)
         if monitor in readable:
             while True:
                 try:
@@ -211,8 +242,13 @@ def _loop(args, duration_s, start_at, children, relay, monitor, stop, watcher) -
     return True
 
 
-def _forward(relay: socket.socket, trackers: set) -> None:
-    """The radio relay: every datagram from a tracker goes to every other tracker heard so far."""
+def _forward(relay: socket.socket, trackers: set, channel: RadioChannel | None = None,
+             delayed: DelayLine | None = None, now_s: float = 0.0) -> None:
+    """The radio relay: every datagram from a tracker goes to every other tracker heard so far.
+
+    With a ``channel``, each copy's fate comes from ``channel.transmit`` at simulated ``now_s``:
+    lost, sent now, or pushed on ``delayed`` (needed then) to be sent by :func:`_flush`.
+    """
     while True:
         try:
             data, addr = relay.recvfrom(65535)
@@ -220,11 +256,29 @@ def _forward(relay: socket.socket, trackers: set) -> None:
             return
         trackers.add(addr)
         for peer in trackers:
-            if peer != addr:
-                try:
-                    relay.sendto(data, peer)
-                except OSError:
-                    pass
+            if peer == addr:
+                continue
+            if channel is None:
+                _send(relay, data, peer)
+                continue
+            for due_s in channel.transmit(f"{addr[0]}:{addr[1]}", f"{peer[0]}:{peer[1]}", now_s, data):
+                if due_s <= now_s:
+                    _send(relay, data, peer)
+                else:
+                    delayed.push(due_s, (data, peer))
+
+
+def _flush(relay: socket.socket, delayed: DelayLine, now_s: float) -> None:
+    """Send every delayed copy due by ``now_s``."""
+    for data, peer in delayed.pop_due(now_s):
+        _send(relay, data, peer)
+
+
+def _send(relay: socket.socket, data: bytes, peer: tuple[str, int]) -> None:
+    try:
+        relay.sendto(data, peer)
+    except OSError:
+        pass  # a tracker that went away: the radio does not care
 
 
 def _stop_children(children: list[Child]) -> None:

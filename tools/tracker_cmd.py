@@ -11,6 +11,12 @@ Clock: the tracker's time is its vehicle's simulated time: the latest telemetry 
 extrapolated by the wall clock times ``--speedup`` until the next one, so a silent vehicle does
 not stop the tracker's clock (its loss is then noticed and reported).
 
+Signing (``--key-file``): everything sent on both links is signed. The team link accepts only
+correctly signed, fresh traffic; what it drops (unsigned, bad signature, replayed timestamp) is
+counted in TRACKER_STATUS ``rejected_signature``. The vehicle link accepts unsigned telemetry (a
+vehicle started without the key) unless ``--vehicle-signed`` is given, for a vehicle started with
+the same ``--key-file``.
+
 The first line of stdout is ``team listening on HOST:PORT``. Exit codes: 0 on SIGINT/SIGTERM or
 after ``--duration``; 2 for a broken scenario, a bad address or a bad key file.
 """
@@ -54,6 +60,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--key-file", type=Path, default=None, metavar="PATH",
                         help="32-byte MAVLink 2 signing key: sign everything sent and accept only "
                              "correctly signed team traffic")
+    parser.add_argument("--vehicle-signed", action="store_true",
+                        help="with --key-file: also require the vehicle's telemetry to be signed (start "
+                             "the vehicle with the same --key-file); default: accept it unsigned")
     parser.add_argument("--monitor", type=parse_address, default=None, metavar="HOST:PORT",
                         help="also send a copy of the shared messages (estimates, claims, status) here")
     parser.add_argument("--speedup", type=positive_float, default=1.0, metavar="X",
@@ -63,19 +72,33 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="stop after this many simulated seconds (default: until SIGINT/SIGTERM)")
 
 
-class VehicleClock:
-    """The vehicle's simulated time, extrapolated between its timestamped messages."""
+MAX_CLOCK_JUMP_S = 30.0
+"""A vehicle timestamp this far (simulated s) ahead of the extrapolated clock is not followed."""
 
-    def __init__(self, speedup: float) -> None:
+
+class VehicleClock:
+    """The vehicle's simulated time, extrapolated between its timestamped messages.
+
+    Only the vehicle's own messages (``sysid``, component 1) move it; a restarted vehicle (time
+    back to 0) is not followed back, and a timestamp more than :data:`MAX_CLOCK_JUMP_S` ahead
+    (a forged or corrupt packet) is not followed forward.
+    """
+
+    def __init__(self, speedup: float, sysid: int | None = None) -> None:
         self.speedup = speedup
+        self.sysid = sysid
         self._anchor_s = 0.0
         self._anchor_wall: float | None = None  # no telemetry yet: the clock stands at 0
 
     def observe(self, msg) -> None:
-        if msg.get_type() in TIMESTAMPED:
-            t_s = msg.time_boot_ms * 1e-3
-            if t_s >= self.now() - 1.0:  # a restarted vehicle (time back to 0) is not followed back
-                self._anchor_s, self._anchor_wall = t_s, time.monotonic()
+        if msg.get_type() not in TIMESTAMPED:
+            return
+        if self.sysid is not None and (msg.get_srcSystem(), msg.get_srcComponent()) != (self.sysid, 1):
+            return
+        t_s = msg.time_boot_ms * 1e-3
+        now = self.now()
+        if self._anchor_wall is None or now - 1.0 <= t_s <= now + MAX_CLOCK_JUMP_S:
+            self._anchor_s, self._anchor_wall = t_s, time.monotonic()
 
     def now(self) -> float:
         if self._anchor_wall is None:
@@ -108,13 +131,17 @@ def run(args: argparse.Namespace) -> int:
     except (ScenarioError, KeyFileError) as exc:
         print(f"cooptrack tracker: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
+    if args.vehicle_signed and key is None:
+        print("cooptrack tracker: error: --vehicle-signed needs --key-file", file=sys.stderr)
+        return EXIT_USAGE
     mode = CooptrackMode.COOPERATIVE if args.method == "cooperative" else CooptrackMode.INDEPENDENT
     setup = tracker_setup(scenario, args.seed, args.sysid, mode, mavlink_module())
     node = TrackerNode(setup)
     tlog = TlogWriter(args.tlog) if args.tlog is not None else None
     # Commands to the vehicle are signed; its telemetry is taken signed or not (a vehicle started
-    # without the key streams unsigned). The team link takes signed traffic only.
-    vehicle_codec = Codec(args.sysid, MAV_COMP_ID_ONBOARD_COMPUTER, _signing(key, 0, require_signed=False))
+    # without the key streams unsigned) unless --vehicle-signed. The team link takes signed traffic only.
+    vehicle_codec = Codec(args.sysid, MAV_COMP_ID_ONBOARD_COMPUTER,
+                          _signing(key, 0, require_signed=args.vehicle_signed))
     team_codec = Codec(args.sysid, MAV_COMP_ID_ONBOARD_COMPUTER, _signing(key, 1, require_signed=True))
     try:
         vehicle_link = UdpLink(vehicle_codec, bind=("127.0.0.1", 0), tlog=tlog)
@@ -135,8 +162,8 @@ def run(args: argparse.Namespace) -> int:
         finally:
             if monitor_link is not None:
                 monitor_link.close()
-        logger.info("tracker %d stopped: %s; team codec %s", args.sysid, vars(node.counters),
-                    team_codec.stats.as_dict())
+        logger.info("tracker %d stopped: %s; team codec %s; vehicle codec %s", args.sysid,
+                    vars(node.counters), team_codec.stats.as_dict(), vehicle_codec.stats.as_dict())
     finally:
         vehicle_link.close()
         team_link.close()
@@ -150,7 +177,7 @@ def _loop(node, vehicle_link, team_link, monitor_link, args, tlog, stop, team_co
     from gcs.tracker import Link
     from protocol.udp_link import wall_clock_us
 
-    clock = VehicleClock(args.speedup)
+    clock = VehicleClock(args.speedup, args.sysid)
     period_wall = node.setup.plan_period_s / args.speedup
     next_tick = time.monotonic()
     fds = [vehicle_link.fileno(), team_link.fileno(), stop.read_fd]

@@ -8,8 +8,15 @@ Like SITL, everything is sent to every address that has sent us a valid packet, 
 ``--out`` address. The first line of stdout is ``listening on HOST:PORT`` (the port the OS chose
 when ``--listen`` has port 0).
 
-Exit codes: 0 after ``--duration`` simulated seconds or on SIGINT/SIGTERM; 2 for a broken scenario
-or a bad address.
+With ``--key-file`` every frame sent is MAVLink 2 signed (link id 0, wall-clock timestamps) and
+only correctly signed commands are obeyed: frames with a bad signature or a replayed timestamp are
+dropped by the codec, unsigned commands get no effect (``COMMAND_ACK`` DENIED); read-only requests
+and unsigned ground-station heartbeats are still served, so a ground station without the key can
+watch (see :mod:`vehicle_sim.signed_commands`). Everything dropped is counted in SYS_STATUS
+``errors_comm`` and logged at exit (``-v``).
+
+Exit codes: 0 after ``--duration`` simulated seconds or on SIGINT/SIGTERM; 2 for a broken scenario,
+a missing or malformed key file or a bad address.
 """
 
 from __future__ import annotations
@@ -28,7 +35,8 @@ from protocol.tlog import TlogWriter
 from protocol.udp_link import UdpLink, wall_clock_us
 from vehicle_sim.node import COMPONENT_ID, VehicleNode
 from vehicle_sim.scenario import ScenarioError, load_scenario
-from tools.runtime import StopSignal, parse_address, positive_float, sysid
+from protocol.signing import SigningConfig, wall_clock_timestamp
+from tools.runtime import KeyFileError, StopSignal, load_key_file, parse_address, positive_float, sysid
 
 logger = logging.getLogger(__name__)
 
@@ -61,16 +69,25 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--truth-log", type=Path, default=None, metavar="PATH",
                         help="write a truth tlog here: TARGET_TRUTH, SIM_STATE (true pose) and the true "
                              "gimbal at every telemetry sample (record times: Unix epoch microseconds)")
+    parser.add_argument("--key-file", type=Path, default=None, metavar="PATH",
+                        help="32-byte MAVLink 2 signing key (cooptrack keygen): sign everything sent and "
+                             "obey only correctly signed commands; read-only requests (parameters, "
+                             "mission list) are still answered unsigned")
 
 
 def run(args: argparse.Namespace) -> int:
     try:
         scenario = load_scenario(args.scenario)
-    except ScenarioError as exc:
+        key = load_key_file(args.key_file) if args.key_file is not None else None
+    except (ScenarioError, KeyFileError) as exc:
         print(f"cooptrack vehicle: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     listen = args.listen or ("127.0.0.1", BASE_PORT + 10 * (args.sysid - 1))
-    codec = Codec(args.sysid, COMPONENT_ID)
+    # Unsigned frames pass the codec (a watcher's heartbeat registers it as a peer); the node
+    # decides what they may do. Bad signatures and replays are dropped here.
+    signing = None if key is None else SigningConfig(
+        key=key, link_id=0, timestamp_source=wall_clock_timestamp, require_signed=False)
+    codec = Codec(args.sysid, COMPONENT_ID, signing)
     try:
         link = UdpLink(codec, bind=listen)
     except (OSError, OverflowError) as exc:
@@ -84,7 +101,8 @@ def run(args: argparse.Namespace) -> int:
         if args.truth_log is not None:
             truth_log = TlogWriter(args.truth_log)
         boot = args.start_at if args.start_at is not None else time.time()
-        node = VehicleNode(args.sysid, scenario, args.seed, mavlink_module(), boot_unix_time_s=boot)
+        node = VehicleNode(args.sysid, scenario, args.seed, mavlink_module(), boot_unix_time_s=boot,
+                           require_signed_commands=key is not None)
         print(f"listening on {link.address[0]}:{link.address[1]}", flush=True)
         start_at = args.start_at
         if args.start_on_stdin:
@@ -156,6 +174,14 @@ def _loop(node: VehicleNode, link: UdpLink, truth_log: TlogWriter | None, stop: 
             t_msg = max(node.time_s, (time.monotonic() - start) * speedup)
             for msg, _addr in link.poll(0.0):
                 _send(link, node.handle(msg, t_msg))
+            _count_link_drops(node, link.codec)
+
+
+def _count_link_drops(node: VehicleNode, codec: Codec) -> None:
+    """Copy what the codec dropped into the node's counters (SYS_STATUS errors_comm)."""
+    s = codec.stats
+    node.stats.link_rejected_signature = s.rejected_signature + s.rejected_unsigned + s.rejected_replay
+    node.stats.link_malformed = s.bad_crc + s.malformed + s.unknown_id + s.mavlink1_dropped
 
 
 if __name__ == "__main__":  # pragma: no cover

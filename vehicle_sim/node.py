@@ -34,6 +34,11 @@ telemetry comes first, then the TARGET_DETECTION of a camera frame captured at t
 (``time_usec`` = capture time, ``target_id`` = truth index + 1), so a tracker always has the
 reported pose of the capture instant before the detections.
 
+Signed commands (``require_signed_commands=True``, what ``cooptrack vehicle --key-file`` sets):
+only messages whose MAVLink 2 signature the runner's codec verified are obeyed; read-only requests
+are answered unsigned, so a ground station without the key can watch but not command. The policy
+(which messages, what a refused sender hears back) is in :mod:`vehicle_sim.signed_commands`.
+
 Anything malformed or hostile (non-message objects, NaN or absurd fields, a handler error) is
 counted in :attr:`VehicleNode.stats` and dropped: ``handle`` and ``step`` never raise.
 """
@@ -51,7 +56,7 @@ import numpy as np
 
 from protocol import messages
 from protocol.units import GeoOrigin
-from vehicle_sim import commands, services
+from vehicle_sim import commands, services, signed_commands
 from vehicle_sim.commands import Command
 from vehicle_sim.initial import uav_start_state, vehicle_rng
 from vehicle_sim.node_info import NodeInfo, build_params
@@ -89,6 +94,16 @@ class NodeStats:
     gcs_heartbeats: int = 0  #: each one postpones the lost-link failsafe
     data_stream_requests_ignored: int = 0
     bad_step_times: int = 0  #: step() with a time that is not a number or goes backwards
+    unsigned_refused: int = 0  #: commands without a verified signature, given no effect
+    gcs_heartbeats_unsigned: int = 0  #: unsigned GCS heartbeats while signing is required
+    link_rejected_signature: int = 0  #: set by the runner: frames its codec refused (signature, replay)
+    link_malformed: int = 0  #: set by the runner: frames its codec could not decode (CRC, unknown id...)
+
+    @property
+    def comm_errors(self) -> int:
+        """Everything dropped on reception, for SYS_STATUS ``errors_comm``."""
+        return (self.malformed + self.handler_errors + self.unsigned_refused
+                + self.link_rejected_signature + self.link_malformed)
 
     def as_dict(self) -> dict[str, int]:
         return asdict(self)
@@ -106,6 +121,8 @@ class VehicleNode:
         city, truth: shared world objects (built from the scenario and seed if None).
         boot_unix_time_s: Unix time of t = 0 for SYSTEM_TIME (None: 0, "unknown"; live runners
             pass the wall clock at start so lockstep runs stay deterministic).
+        require_signed_commands: obey only messages whose MAVLink 2 signature was verified by
+            the runner's codec (see the module docstring for what stays answered unsigned).
     """
 
     def __init__(
@@ -117,6 +134,7 @@ class VehicleNode:
         city: City | None = None,
         truth: TargetTruth | None = None,
         boot_unix_time_s: float | None = None,
+        require_signed_commands: bool = False,
     ) -> None:
         if not 1 <= int(sysid) <= 255:
             raise ValueError(f"sysid must be in 1..255, got {sysid}")
@@ -125,6 +143,8 @@ class VehicleNode:
         self.scenario = scenario
         self.seed = int(seed)
         self.boot_unix_time_s = boot_unix_time_s
+        self.require_signed_commands = bool(require_signed_commands)
+        self.warned_unsigned: set[int] = set()  # senders already told that commands must be signed
         self.city = City(scenario.city) if city is None else city
         self.truth = TargetTruth(self.city, scenario.targets, seed) if truth is None else truth
         o = scenario.origin
@@ -159,6 +179,7 @@ class VehicleNode:
             m.MAVLINK_MSG_ID_REQUEST_DATA_STREAM: self._on_request_data_stream,
             m.MAVLINK_MSG_ID_HEARTBEAT: self._on_heartbeat,
         }
+        self._read_only = signed_commands.read_only_ids(m)  # answered without a signature
 
     # ------------------------------------------------------------------ state
     @property
@@ -211,6 +232,8 @@ class VehicleNode:
             if not self._for_us(msg):
                 self.stats.not_for_us += 1
                 return self._flush([])
+            if self.require_signed_commands and not msg.get_signed() and msg_id not in self._read_only:
+                return self._flush(signed_commands.refuse_unsigned(self, msg, msg_id))
             out = handler(msg, float(t_s))
             self.stats.messages_handled += 1
         except (TypeError, ValueError, AttributeError, OverflowError) as exc:
@@ -250,14 +273,15 @@ class VehicleNode:
         return [ack] + extra
 
     # ---- parameters
-    def _param_value(self, index: int) -> Any:
+    def param_value_message(self, index: int) -> Any:
+        """PARAM_VALUE of parameter ``index`` with the value now in force."""
         return self.m.MAVLink_param_value_message(
             self.params.spec(index).name.encode("ascii"), self.params.value(index), self.m.MAV_PARAM_TYPE_REAL32,
             len(self.params), index,
         )
 
     def _on_param_request_list(self, msg: Any, t_s: float) -> list[Any]:
-        return [self._param_value(i) for i in range(len(self.params))]
+        return [self.param_value_message(i) for i in range(len(self.params))]
 
     def _on_param_request_read(self, msg: Any, t_s: float) -> list[Any]:
         index = int(msg.param_index)
@@ -266,7 +290,7 @@ class VehicleNode:
         if index is None or not 0 <= index < len(self.params):
             self.stats.params_unknown += 1
             return []
-        return [self._param_value(index)]
+        return [self.param_value_message(index)]
 
     def _on_param_set(self, msg: Any, t_s: float) -> list[Any]:
         name = _param_name(msg.param_id)
@@ -280,7 +304,7 @@ class VehicleNode:
         except ParamError as exc:
             self.stats.params_refused += 1
             self.warn(str(exc))
-        return [self._param_value(index)]
+        return [self.param_value_message(index)]
 
     def _on_heartbeat(self, msg: Any, t_s: float) -> list[Any]:
         """A ground station's heartbeat keeps GUIDED alive (the failsafe is a lost GCS link)."""
@@ -306,7 +330,7 @@ class VehicleNode:
         if msg_id == m.MAVLINK_MSG_ID_HEARTBEAT:
             return b.heartbeat(commands.plane_mode(sample.mode))
         if msg_id == m.MAVLINK_MSG_ID_SYS_STATUS:
-            return b.sys_status(self.stats.malformed + self.stats.handler_errors)
+            return b.sys_status(self.stats.comm_errors)
         if msg_id == m.MAVLINK_MSG_ID_SYSTEM_TIME:
             return b.system_time(sample.time_s, self.boot_unix_time_s)
         if msg_id == m.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:

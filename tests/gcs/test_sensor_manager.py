@@ -163,3 +163,48 @@ def test_candidates_come_from_reachable_targets_first():
     plain = sm.decide_gimbal_pose(
         *args, sm.SensorManagerConfig(candidate_count=1, reachable_centres_only=False))
     assert plain.chosen.centre_target_id in (2, 3, 4) and plain.chosen.target_ids == ()
+
+
+# ---------------------------------------------------------------- search pattern (addition)
+def _camera_640x480_40deg():
+    from gcs.sensor_manager import CameraGeometry
+
+    return CameraGeometry(math.radians(40.0), 640, 480, 250.0)
+
+
+def test_footprint_half_size_is_slant_times_tan_half_vertical_fov():
+    from gcs.sensor_manager import footprint_half_size_m
+
+    cam = _camera_640x480_40deg()
+    f_px = 320.0 / math.tan(math.radians(20.0))
+    assert footprint_half_size_m(100.0, cam) == pytest.approx(100.0 * 240.0 / f_px)
+
+
+def test_search_aim_point_is_the_estimate_when_the_image_covers_the_uncertainty():
+    from gcs.sensor_manager import search_aim_point
+
+    p = np.array([10.0, -20.0])
+    cov = np.diag([10.0**2, 5.0**2])  # 2-sigma ellipse 20 x 10 m inside a 30 m footprint
+    for step in range(5):
+        np.testing.assert_array_equal(search_aim_point(p, cov, 30.0, step), p)
+
+
+def test_search_aim_points_fill_the_two_sigma_ellipse():
+    from gcs.sensor_manager import MAX_SEARCH_POINTS, search_aim_point
+
+    p = np.array([100.0, 50.0])
+    sigma_n, sigma_e = 60.0, 30.0
+    cov = np.diag([sigma_n**2, sigma_e**2])
+    half = 30.0
+    n = math.ceil((2 * sigma_n) * (2 * sigma_e) / half**2)  # 8 points
+    assert 1 < n < MAX_SEARCH_POINTS
+    points = np.array([search_aim_point(p, cov, half, k) for k in range(n)])
+    # the pattern repeats with period n and its points are distinct
+    np.testing.assert_allclose(search_aim_point(p, cov, half, n), points[0])
+    assert len({tuple(np.round(q, 6)) for q in points}) == n
+    # every point lies inside the 2-sigma ellipse, and the outermost reaches near its edge
+    m = ((points[:, 0] - p[0]) / sigma_n) ** 2 + ((points[:, 1] - p[1]) / sigma_e) ** 2
+    assert np.all(m <= 4.0 + 1e-9)
+    assert m.max() == pytest.approx(4.0 * (n - 0.5) / n)
+    # and they surround the estimate (mean offset small against the ellipse)
+    assert np.linalg.norm(points.mean(axis=0) - p) < 0.5 * sigma_e
