@@ -17,6 +17,7 @@ from gcs.estimation import FilterConfig
 from gcs.fusion import CovarianceIntersectionFuser, Fuser, MinDetFuser
 from gcs.measurement import TUNED_BIAS_TAU_S, AngleNoise, ground_fix_covariance
 from gcs.path_planner import PathPlannerConfig, TermNormalization
+from gcs.road_search import RoadNetwork, RoadSearchConfig
 from gcs.sensor_manager import CameraGeometry, GimbalLimits, SensorManagerConfig
 from gcs.team import Plausibility
 from gcs.tracks import angle_noise_from_navigation, target_cues
@@ -73,6 +74,11 @@ class TrackerSetup:
     mount_deadband_deg: float = 2.0
     mount_refresh_s: float = 0.5
     search_uncertain_targets: bool = True
+    road_search: RoadSearchConfig | None = None
+    """Road-constrained hypotheses with negative information for unobserved targets
+    (:mod:`gcs.road_search`, an addition to the paper); None: the paper's EKF alone."""
+    road_network: RoadNetwork | None = None
+    line_of_sight_many: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None
 
 
 def tracker_setup(
@@ -106,6 +112,10 @@ def tracker_setup(
         return np.linalg.inv(ground_fix_covariance(p_target, p_uav_ned, sigma_theta, sigma_gps))
 
     g = scenario.gimbal
+    road_search = RoadSearchConfig(
+        detection_probability=cam.detection_probability,
+        misses_per_update=tr.plan_period_s * cam.frame_rate_hz,
+    )
     return TrackerSetup(
         sysid=sysid,
         mode=mode,
@@ -141,4 +151,7 @@ def tracker_setup(
         status_rate_hz=tr.status_rate_hz,
         altitude_m=scenario.uavs.altitude_m,
         loiter_radius_m=scenario.uavs.loiter_radius_m,
+        road_search=road_search,
+        road_network=RoadNetwork.from_graph(city.roads),
+        line_of_sight_many=city.line_of_sight_many,
     )

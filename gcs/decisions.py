@@ -112,11 +112,15 @@ def decide_gimbal(
     peer_claims: Mapping[int, GimbalClaim] | None,
     now_s: float,
     deconfliction: dc.GimbalDeconflictionConfig = dc.GimbalDeconflictionConfig(),
+    detection_probability: np.ndarray | None = None,
 ) -> GimbalDecisionResult | None:
-    """Choose a pose (eqs. 11-12) and, with peers, deconflict (Algorithm 3)."""
+    """Choose a pose (eqs. 11-12) and, with peers, deconflict (Algorithm 3).
+
+    ``detection_probability`` (K,): see :func:`gcs.sensor_manager.decide_gimbal_pose`.
+    """
     decision = decide_gimbal_pose(
         knowledge.target_ids, knowledge.p_ne_m, knowledge.cov_ne_m2, p_uav_ned_m, attitude_rad,
-        camera, limits, line_of_sight, measurement_information, config,
+        camera, limits, line_of_sight, measurement_information, config, detection_probability,
     )
     if decision is None:
         return None

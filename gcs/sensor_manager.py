@@ -269,6 +269,7 @@ def decide_gimbal_pose(
     line_of_sight: LineOfSight,
     measurement_information: MeasurementInformation,
     config: SensorManagerConfig = SensorManagerConfig(),
+    detection_probability: np.ndarray | None = None,
 ) -> GimbalDecision | None:
     """Choose the gimbal pose of one UAV by eqs. (11) and (12).
 
@@ -282,6 +283,11 @@ def decide_gimbal_pose(
         line_of_sight: occlusion test from the UAV to a target.
         measurement_information: one frame's ground-fix information for a target.
         config: eq. (11)-(12) parameters.
+        detection_probability: (K,) optional probability that target i is at ``p_ne_m[i]`` at
+            all (an addition to the paper, for targets being searched for: the weight of the
+            hypotheses around that point, :mod:`gcs.road_search`). Eq. (12)'s a_i becomes a
+            Bernoulli variable and each log gain its expectation, ``q_i (log tr P_i -
+            log tr P_i^+)``. None: all 1, the paper's form.
 
     Returns:
         The ranked candidates, or None if there is no target.
@@ -312,6 +318,8 @@ def decide_gimbal_pose(
     info = np.array([np.asarray(measurement_information(p[k], p_uav), float)
                      for k in range(len(ids))])
     log_gains_all = prior_logs - posterior_trace_logs(cov, config.frames_per_hold * info)
+    if detection_probability is not None:
+        log_gains_all = log_gains_all * np.asarray(detection_probability, float).reshape(len(ids))
 
     # Candidates: the n largest column sums among the targets the camera can reach from here (in
     # range and line of sight); a pose centred on a target out of range sees nothing. Only when no

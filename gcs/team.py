@@ -71,6 +71,7 @@ class TeamState:
         self.limits = plausibility
         self.counters = counters or TeamCounters()
         self._estimates: dict[tuple[int, int], TrackEstimate] = {}
+        self._last_observed_s: dict[tuple[int, int], float | None] = {}
         self._path: dict[int, tuple[int, float, list[PathBid]]] = {}  # sysid -> (epoch, t, bids)
         self._gimbal: dict[int, tuple[int, float, list[GimbalOption]]] = {}
         self.peer_status: dict[int, messages.TrackerStatus] = {}
@@ -124,6 +125,7 @@ class TeamState:
             previous = self._estimates.get((sysid, est.target_id))
             if previous is None or previous.t_s <= track.t_s:
                 self._estimates[(sysid, est.target_id)] = track
+                self._last_observed_s[(sysid, est.target_id)] = est.last_observed_s
 
     def _on_path_claim(self, claim: messages.PathClaim, sysid: int) -> None:
         if claim.target_id == messages.NO_TARGET:
@@ -157,6 +159,10 @@ class TeamState:
             if tid == target_id and now_s - est.t_s <= max_age_s
         ]
 
+    def peer_last_observed_s(self, sysid: int, target_id: int) -> float | None:
+        """When peer ``sysid`` last observed the target itself (its latest estimate says), s."""
+        return self._last_observed_s.get((sysid, target_id))
+
     def path_claims(self) -> dict[int, PathClaim]:
         return {s: PathClaim(s, tuple(bids), t) for s, (_, t, bids) in self._path.items()}
 
@@ -173,3 +179,4 @@ class TeamState:
         self._gimbal.pop(sysid, None)
         for key in [k for k in self._estimates if k[0] == sysid]:
             del self._estimates[key]
+            self._last_observed_s.pop(key, None)

@@ -17,6 +17,9 @@ Each tick:
    chosen and deconflicted (eqs. 11-12, Algorithm 3) and held; in between the mount is re-aimed
    at the pose's centre target as the UAV moves, sweeping the target's 2-sigma ellipse when it is
    wider than the image (a search; an addition to the paper, see ``_aim_mount``);
+   with ``setup.road_search`` (an addition to the paper, :mod:`gcs.target_search`), a target out
+   of view is instead represented by road-constrained hypotheses that learn from every frame in
+   which it is not seen, and the gimbal looks at their heaviest reachable cluster;
 4. once a second: TRACKER_STATUS.
 
 Method 1 (independent) is the same node with the team link off: nothing is sent to or taken from
@@ -37,11 +40,12 @@ from gcs import decisions
 from gcs.config import TrackerSetup
 from gcs.pose_history import PoseHistory, ReportedPose
 from gcs.sensor_manager import footprint_half_size_m, search_aim_point
+from gcs.target_search import TargetSearch
 from gcs.team import TeamCounters, TeamState
 from gcs.tracks import TrackBank
 from gcs.vehicle_client import VehicleClient
 from protocol import messages
-from vehicle_sim.frames import wrap_pi
+from vehicle_sim.frames import quaternion_to_euler, wrap_pi
 
 logger = logging.getLogger(__name__)
 
@@ -50,6 +54,10 @@ MAV_COMP_ID_AUTOPILOT1 = 1
 MAV_TYPE_ONBOARD_CONTROLLER = 18
 MAV_AUTOPILOT_INVALID = 8
 LOG_ESTIMATE_RATE_HZ = 2.0
+MAX_TELEMETRY_LEAD_S = 30.0
+"""Telemetry stamped further than this ahead of the vehicle clock is refused (a hostile or corrupt
+timestamp would otherwise freeze the pose history in the future)."""
+MAX_ALTITUDE_M = 5000.0
 """Rate (Hz) of the estimates Method 1 writes to its tlog and monitor (it has no team link)."""
 
 
@@ -115,6 +123,14 @@ class TrackerNode:
         self._last_waypoint: tuple[np.ndarray, float] | None = None  # (aim point, time sent)
         self._last_mount: tuple[float, float, float] | None = None  # (pitch, yaw, time)
         self.now_s = 0.0
+        self.search: TargetSearch | None = None
+        if setup.road_search is not None and setup.road_network is not None:
+            self.search = TargetSearch(
+                setup.target_ids, np.hypot(*np.asarray(setup.cues_v_ne_mps, float).T),
+                setup.road_network, setup.road_search, setup.camera, setup.line_of_sight_many,
+            )
+        self._detected_since_plan: set[int] = set()
+        self._peer_observed_s: dict[int, float] = {}
 
     # ------------------------------------------------------------------ input
     def handle(self, msg: Any, link: Link, t_s: float) -> list[Outgoing]:
@@ -129,30 +145,57 @@ class TrackerNode:
         try:
             self._on_vehicle_message(msg)
         except (ValueError, messages.MessageError) as exc:
-            self.counters.rejected_malformed += 1
+            self.counters.rejected_implausible += 1
             logger.info("dropped %s from the vehicle: %s", msg.get_type(), exc)
         return []
 
     def _on_vehicle_message(self, msg: Any) -> None:
+        """Vehicle telemetry into the pose history, detections into the queue; implausible values
+        (non-finite, out of range, a time far ahead of the vehicle's clock) raise ValueError."""
         kind = msg.get_type()
         if kind == "HEARTBEAT":
             self.client.on_heartbeat(self.now_s)
         elif kind == "GLOBAL_POSITION_INT":
+            t_s = self._telemetry_time(msg.time_boot_ms)
             p = self.setup.origin.to_ned(msg.lat * 1e-7, msg.lon * 1e-7,
                                          self.setup.origin.alt_m + msg.relative_alt * 1e-3)
             v = np.array([msg.vx, msg.vy, msg.vz]) * 1e-2
-            self.poses.add_position(msg.time_boot_ms * 1e-3, p, v)
+            limit = self.setup.plausibility.map_half_size_m + self.setup.plausibility.map_margin_m
+            if np.max(np.abs(p[:2])) > limit or not -MAX_ALTITUDE_M <= p[2] <= 0.0:
+                raise ValueError(f"vehicle position {p} is outside the mission area")
+            self.poses.add_position(t_s, p, v)
         elif kind == "ATTITUDE":
-            self.poses.add_attitude(msg.time_boot_ms * 1e-3, msg.roll, msg.pitch, msg.yaw)
+            t_s = self._telemetry_time(msg.time_boot_ms)
+            angles = (msg.roll, msg.pitch, msg.yaw)
+            if not all(math.isfinite(a) and abs(a) <= 2.0 * math.pi for a in angles):
+                raise ValueError(f"attitude {angles} is not a set of angles")
+            self.poses.add_attitude(t_s, *angles)
         elif kind == "GIMBAL_DEVICE_ATTITUDE_STATUS":
-            from vehicle_sim.frames import quaternion_to_euler
-
-            _, pitch, yaw = quaternion_to_euler(tuple(msg.q))
-            self.poses.add_mount(msg.time_boot_ms * 1e-3, pitch, yaw)
+            t_s = self._telemetry_time(msg.time_boot_ms)
+            q = tuple(float(c) for c in msg.q)
+            norm = math.sqrt(sum(c * c for c in q)) if all(math.isfinite(c) for c in q) else math.nan
+            if not 0.9 <= norm <= 1.1:
+                raise ValueError(f"gimbal quaternion {q} is not a rotation")
+            _, pitch, yaw = quaternion_to_euler(q)
+            self.poses.add_mount(t_s, pitch, yaw)
         elif kind == "TARGET_DETECTION":
-            self._pending_detections.append(messages.TargetDetection.from_mavlink(msg))
+            det = messages.TargetDetection.from_mavlink(msg)
+            self._telemetry_time(round(det.time_s * 1e3))
+            cam = self.setup.camera
+            if abs(det.x_px) > cam.image_width_px or abs(det.y_px) > cam.image_height_px:
+                raise ValueError(f"detection at ({det.x_px}, {det.y_px}) px is outside the image")
+            self._pending_detections.append(det)
         elif kind == "COMMAND_ACK":
             self.client.on_command_ack(msg)
+
+    def _telemetry_time(self, time_boot_ms: int) -> float:
+        """A telemetry timestamp in seconds, refused when it jumps far ahead of the vehicle clock."""
+        t_s = time_boot_ms * 1e-3
+        latest = self.poses.latest_time_s
+        reference = max(self.now_s, latest if latest is not None else 0.0)
+        if t_s > reference + MAX_TELEMETRY_LEAD_S:
+            raise ValueError(f"telemetry time {t_s:.1f} s is far ahead of the vehicle clock {reference:.1f} s")
+        return t_s
 
     # ------------------------------------------------------------------ time
     def tick(self, t_s: float) -> list[Outgoing]:
@@ -192,6 +235,7 @@ class TrackerNode:
                     self._dropped_detections += 1
                 else:
                     self.tracks.observe(det.target_id, det.x_px, det.y_px, pose)
+                    self._detected_since_plan.add(det.target_id)
             elif covered is None or det.time_s - covered < 1.0:
                 keep.append(det)  # the telemetry of that instant has not arrived yet
             else:
@@ -202,11 +246,21 @@ class TrackerNode:
     def _plan(self, pose: ReportedPose) -> list[Outgoing]:
         setup = self.setup
         now = self.now_s
-        self.tracks.predict(self._pose_now(pose))
+        pose_now = self._pose_now(pose)
+        self.tracks.predict(pose_now)
         if self.cooperative:
             for target_id in setup.target_ids:
                 peers = self.team.peer_estimates(target_id, now, setup.peer_estimate_max_age_s)
-                self.counters.estimates_fused += self.tracks.fuse(target_id, peers, setup.fuser, self._pose_now(pose))
+                if self.search is not None:
+                    peers, seen_s = self._fresh_peers(target_id, peers, now)
+                fused = self.tracks.fuse(target_id, peers, setup.fuser, pose_now)
+                if fused and self.search is not None:
+                    self._peer_observed_s[target_id] = seen_s
+                self.counters.estimates_fused += fused
+        if self.search is not None:
+            self.search.step(now, pose, pose_now, self.tracks, self._detected_since_plan,
+                             self._peer_observed_s)
+        self._detected_since_plan = set()
         knowledge = self.tracks.knowledge()
         out: list[Outgoing] = []
         self._epoch += 1
@@ -221,7 +275,13 @@ class TrackerNode:
                 self.counters.path_conflicts += bool(path.contested_targets)
                 out += self._path_claims(path)
             self.path_target_id = path.option.target_id
-            out += self._steer(path.option.aim_point_ne_m)
+            aim = path.option.aim_point_ne_m
+            if self.search is not None and self.search.is_searching(path.option.target_id):
+                # fly to where the target most probably is, not to the mean of its hypotheses
+                aim = self.search.path_aim_point(
+                    path.option.target_id, setup.road_search.cluster_radius_m,
+                    min(path.option.arrival_time_s, setup.road_search.max_lead_s))
+            out += self._steer(aim)
         if now >= self._next_gimbal_s:
             self._next_gimbal_s += setup.gimbal_hold_s
             out += self._choose_gimbal(pose, knowledge)
@@ -229,6 +289,20 @@ class TrackerNode:
         if self.cooperative:
             out += [Outgoing(Link.TEAM, self._estimate_message(t)) for t in setup.target_ids]
         return out
+
+    def _fresh_peers(self, target_id: int, peers: list, now: float) -> tuple[list, float]:
+        """The peers' estimates of a target that they observed themselves within ``coast_s``,
+        and the latest such observation (s). With road search, a peer's coasting estimate is
+        only a moment-matched image of hypotheses this tracker keeps as well; adopting it would
+        replace the multi-modal set by one Gaussian."""
+        coast_s = self.setup.road_search.coast_s
+        fresh, latest = [], -math.inf
+        for est in peers:
+            seen = self.team.peer_last_observed_s(est.source_sysid, target_id)
+            if seen is not None and now - seen <= coast_s:
+                fresh.append(est)
+                latest = max(latest, seen)
+        return fresh, latest
 
     def _pose_now(self, pose: ReportedPose) -> ReportedPose:
         if pose.time_s >= self.now_s:
@@ -251,10 +325,15 @@ class TrackerNode:
 
     def _choose_gimbal(self, pose: ReportedPose, knowledge) -> list[Outgoing]:
         setup = self.setup
+        detection_probability = None
+        if self.search is not None:
+            # searched targets are looked for where their hypotheses are (gcs.target_search)
+            knowledge, detection_probability = self.search.gimbal_view(knowledge, pose.p_ned_m)
         result = decisions.decide_gimbal(
             self.sysid, pose.p_ned_m, (pose.roll_rad, pose.pitch_rad, pose.yaw_rad), knowledge,
             setup.camera, setup.gimbal_limits, setup.line_of_sight, setup.measurement_information,
             setup.sensor_manager, self.team.gimbal_claims() if self.cooperative else None, self.now_s,
+            detection_probability=detection_probability,
         )
         if result is None:
             return []
@@ -288,7 +367,12 @@ class TrackerNode:
             centre = self.path_target_id  # nothing reachable: look ahead at where we fly
         k = knowledge.target_ids.index(centre)
         p_ne = knowledge.p_ne_m[k]
-        if self.setup.search_uncertain_targets:
+        road_aim = None
+        if self.search is not None and self.search.is_searching(centre):
+            road_aim = self.search.aim_point(centre, pose.p_ned_m)
+        if road_aim is not None:
+            p_ne = road_aim
+        elif self.setup.search_uncertain_targets:
             # search the 2-sigma ellipse when it is wider than the image (sensor_manager docstring)
             slant_m = float(np.linalg.norm(np.array([p_ne[0], p_ne[1], 0.0]) - pose.p_ned_m))
             half_m = footprint_half_size_m(slant_m, self.setup.camera)

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import contextlib
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -34,7 +34,9 @@ from protocol.codec import Codec
 from protocol.dialect import mavlink_module
 from protocol.messages import CooptrackMode
 from protocol.tlog import TlogWriter
+from protocol.units import GeoOrigin
 from tools.channel import PositionOf
+from tools.liar import LyingPeer
 from tools.metrics import ConflictCounts, RunRecord
 from vehicle_sim.node import VehicleNode
 from vehicle_sim.scenario import Scenario
@@ -73,6 +75,9 @@ class LockstepRun:
 
     ``team_channel``: a :class:`protocol.bus.ChannelModel` (anything with ``transmit``) for the
     team bus, or a factory called once with :meth:`position_of` that returns one; None = perfect.
+    ``liars``: hostile peers on the team link (:class:`tools.liar.LyingPeer`, cooperative only).
+    ``setup_overrides``: fields of every tracker's :class:`gcs.config.TrackerSetup` to replace
+    (for experiments such as switching the peer guard off).
     """
 
     def __init__(
@@ -82,6 +87,8 @@ class LockstepRun:
         method: str,
         *,
         team_channel: TeamChannel | None = None,
+        liars: int = 0,
+        setup_overrides: dict | None = None,
         tlog_dir: Path | None = None,
         truth_log: Path | None = None,
     ) -> None:
@@ -97,6 +104,8 @@ class LockstepRun:
         self.uavs: list[_Uav] = []
         for sysid in range(1, scenario.uavs.count + 1):
             setup = tracker_setup(scenario, seed, sysid, METHODS[method], mav, self.city)
+            if setup_overrides:
+                setup = replace(setup, **setup_overrides)
             uav = _Uav(
                 vehicle=VehicleNode(sysid, scenario, seed, mav, self.city, self.truth),
                 tracker=TrackerNode(setup),
@@ -111,6 +120,15 @@ class LockstepRun:
             self.team_bus.add_endpoint(f"t{sysid}")
             self.uavs.append(uav)
         self._truth_tlog = TlogWriter(truth_log) if truth_log is not None else None
+        self.liars: list[tuple[LyingPeer, Codec]] = []
+        if liars and method != "cooperative":
+            raise ValueError("lying peers only make sense on the cooperative team link")
+        for j in range(liars):
+            sysid = scenario.uavs.count + 1 + j
+            self.team_bus.add_endpoint(f"t{sysid}")
+            o = scenario.origin
+            self.liars.append((LyingPeer(sysid, self.truth, GeoOrigin(o.lat_deg, o.lon_deg, o.alt_m)),
+                               Codec(sysid, 191)))
         self._truth_codec = Codec(1, 1)  # its own sequence numbers: the truth log is not on the wire
 
     def position_of(self, endpoint: str, t_s: float) -> np.ndarray | None:
@@ -126,6 +144,9 @@ class LockstepRun:
             self._step_vehicle(uav, t_s)
         for uav in self.uavs:
             self._step_tracker(uav, t_s)
+        for liar, codec in self.liars:
+            for msg in liar.messages(t_s):
+                self.team_bus.send(f"t{liar.sysid}", BROADCAST, codec.encode(msg), t_s)
 
     def _step_vehicle(self, uav: _Uav, t_s: float) -> None:
         name = f"v{uav.vehicle.sysid}"

@@ -18,7 +18,9 @@ compared with what was recorded.
 ``--to HOST:PORT`` streams the recorded packets as UDP datagrams at the recorded pace (times
 ``--speed``), so MAVProxy or QGroundControl can watch a past run.
 
-A truncated tlog is replayed up to the break, which is reported.
+A truncated tlog (its last record cut short, as a crash leaves it) is replayed up to the break,
+which is reported. A corrupt one (a record that is not a valid MAVLink frame, or more than one
+record's worth of unreadable bytes) is refused with exit status 2, naming the first bad record.
 """
 
 from __future__ import annotations
@@ -61,11 +63,16 @@ def run(args: argparse.Namespace) -> int:
     except OSError as exc:
         print(f"cooptrack replay: {args.tlog}: {exc}", file=sys.stderr)
         return EXIT_USAGE
+    problem = _damage(records, reader.trailing_bytes)
+    if problem is not None:
+        print(f"cooptrack replay: error: {args.tlog}: {problem}", file=sys.stderr)
+        return EXIT_USAGE
     if reader.trailing_bytes:
-        print(f"cooptrack replay: {args.tlog} is truncated: replaying its {len(records)} complete "
-              f"records, {reader.trailing_bytes} trailing bytes ignored", file=sys.stderr)
+        print(f"cooptrack replay: {args.tlog} is truncated or corrupt after record {len(records)}: "
+              f"replaying its {len(records)} complete records, {reader.trailing_bytes} trailing bytes "
+              f"ignored", file=sys.stderr)
     if not records:
-        print(f"cooptrack replay: {args.tlog}: no records", file=sys.stderr)
+        print(f"cooptrack replay: error: {args.tlog}: no records", file=sys.stderr)
         return EXIT_USAGE
     if args.to is not None:
         return _stream(records, args.to, args.speed)
@@ -78,6 +85,27 @@ def run(args: argparse.Namespace) -> int:
         return EXIT_USAGE
     print(report.text)
     return EXIT_OK if report.ok else EXIT_FAILED
+
+
+def _damage(records: list[tuple[int, bytes]], trailing_bytes: int) -> str | None:
+    """Why the tlog cannot be trusted, or None. A cut tail (shorter than one record, what a crash
+    leaves) is tolerated; more bytes than one record after the break, or a record that is not a
+    valid MAVLink frame, means the file is corrupt."""
+    from protocol.codec import MAX_FRAME_LEN, Codec
+
+    if trailing_bytes > 8 + MAX_FRAME_LEN:
+        offset = sum(8 + len(raw) for _, raw in records)
+        return (f"corrupt at byte {offset}, after record {len(records)}: the remaining {trailing_bytes} "
+                f"bytes are not tlog records (8-byte time + MAVLink frame)")
+    codec = Codec(255, 190)  # decodes signed frames without a key: only the framing is checked here
+    for index, (t_us, raw) in enumerate(records, 1):
+        before = codec.stats.as_dict()
+        if not codec.feed(raw, end_of_packet=True):
+            after = codec.stats.as_dict()
+            why = ", ".join(k.replace("_", " ") for k in ("bad_crc", "unknown_id", "malformed", "mavlink1_dropped")
+                            if after[k] > before[k]) or "undecodable"
+            return f"record {index} (time {t_us} us) is not a valid MAVLink frame ({why})"
+    return None
 
 
 def _stream(records: list[tuple[int, bytes]], address: tuple[str, int], speed: float) -> int:

@@ -58,7 +58,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, default=Path("results/run"), metavar="DIR",
                         help="output folder (default results/run)")
     parser.add_argument("--key-file", type=Path, default=None, metavar="PATH",
-                        help="32-byte signing key for the team link (default: a fresh key, DIR/team.key)")
+                        help="32-byte MAVLink 2 signing key for every link, team and vehicles (default: "
+                             "a fresh key, DIR/team.key)")
     parser.add_argument("--quiet", action="store_true", help="no live status table")
     radio = parser.add_argument_group("team radio (applied by the relay; no range limit live, "
                                       "see cooptrack experiment --range-m)")
@@ -164,7 +165,7 @@ def _run_team(args, scenario, duration_s, key_file, out, logs, children, relay, 
     vehicle_ports = []
     for sysid in range(1, n + 1):
         child = _spawn(f"vehicle{sysid}", ["vehicle", "--sysid", str(sysid), "--listen", "127.0.0.1:0",
-                                           "--duration", str(duration_s + 3.0), "--start-on-stdin",
+                                           "--duration", str(duration_s + 3.0), "--start-on-stdin", "--key-file", str(key_file),
                                            "--truth-log", str(out / f"truth{sysid}.part.tlog"), *common],
                        logs, stdin=subprocess.PIPE)
         children.append(child)
@@ -175,7 +176,7 @@ def _run_team(args, scenario, duration_s, key_file, out, logs, children, relay, 
             "tracker", "--sysid", str(sysid), "--vehicle", f"127.0.0.1:{vehicle_ports[sysid - 1]}",
             "--method", args.method, "--tlog", str(out / f"tracker{sysid}.tlog"),
             "--team-peer", f"127.0.0.1:{relay_port}", "--monitor", f"127.0.0.1:{monitor_port}",
-            "--key-file", str(key_file), "--duration", str(duration_s + 1.5), *common], logs)
+            "--key-file", str(key_file), "--vehicle-signed", "--duration", str(duration_s + 1.5), *common], logs)
         children.append(child)
         _port_from_first_line(child)
     start_at = time.time() + START_DELAY_S  # every child is up: start the team's clock together

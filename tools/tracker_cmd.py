@@ -178,6 +178,7 @@ def _loop(node, vehicle_link, team_link, monitor_link, args, tlog, stop, team_co
     from protocol.udp_link import wall_clock_us
 
     clock = VehicleClock(args.speedup, args.sysid)
+    guard, drops = NodeGuard(), LinkDrops()
     period_wall = node.setup.plan_period_s / args.speedup
     next_tick = time.monotonic()
     fds = [vehicle_link.fileno(), team_link.fileno(), stop.read_fd]
@@ -187,20 +188,17 @@ def _loop(node, vehicle_link, team_link, monitor_link, args, tlog, stop, team_co
         if vehicle_link.fileno() in readable:
             for msg, _ in vehicle_link.poll(0.0):
                 clock.observe(msg)
-                node.handle(msg, Link.VEHICLE, clock.now())
+                guard.call(node.handle, msg, Link.VEHICLE, clock.now())
         if team_link.fileno() in readable:
             for msg, _ in team_link.poll(0.0):
-                node.handle(msg, Link.TEAM, clock.now())
-        node.counters.rejected_signature = team_codec.stats.rejected_signature + \
-            team_codec.stats.rejected_unsigned + team_codec.stats.rejected_replay
-        node.counters.rejected_malformed = team_codec.stats.bad_crc + team_codec.stats.malformed + \
-            team_codec.stats.unknown_id
+                guard.call(node.handle, msg, Link.TEAM, clock.now())
+        drops.update(node.counters, team_codec.stats)
         now = time.monotonic()
         if now < next_tick:
             continue
         next_tick = max(next_tick + period_wall, now)
         t_s = clock.now()
-        for out in node.tick(t_s):
+        for out in guard.call(node.tick, t_s) or []:
             if out.link is Link.VEHICLE:
                 vehicle_link.send(out.message, args.vehicle)
             elif out.link is Link.TEAM:
@@ -214,7 +212,42 @@ def _loop(node, vehicle_link, team_link, monitor_link, args, tlog, stop, team_co
                 if monitor_link is not None:
                     monitor_link.send(frame, args.monitor)
         if args.duration is not None and t_s >= args.duration:
-            return
+            break
+    if guard.errors:
+        logger.error("tracker %d: %d errors in the tracker node (input dropped, see the first traceback)",
+                     args.sysid, guard.errors)
+
+
+class NodeGuard:
+    """Calls into the node; an exception (a node bug that hostile input found) is logged and counted,
+    and the input or tick it came from is dropped, so the tracker keeps running."""
+
+    def __init__(self) -> None:
+        self.errors = 0
+
+    def call(self, fn, *args):
+        try:
+            return fn(*args)
+        except Exception:
+            self.errors += 1
+            if self.errors == 1:
+                logger.exception("error in the tracker node (dropped; further ones are only counted)")
+            return None
+
+
+class LinkDrops:
+    """Adds what the team codec dropped since the last call to the node's TRACKER_STATUS counters
+    (added, not assigned: the node counts its own rejections in the same fields)."""
+
+    def __init__(self) -> None:
+        self._signature = self._malformed = 0
+
+    def update(self, counters, stats) -> None:
+        signature = stats.rejected_signature + stats.rejected_unsigned + stats.rejected_replay
+        malformed = stats.bad_crc + stats.malformed + stats.unknown_id
+        counters.rejected_signature += signature - self._signature
+        counters.rejected_malformed += malformed - self._malformed
+        self._signature, self._malformed = signature, malformed
 
 
 if __name__ == "__main__":  # pragma: no cover

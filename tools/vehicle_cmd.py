@@ -31,12 +31,12 @@ from pathlib import Path
 
 from protocol.codec import Codec, EncodeError
 from protocol.dialect import mavlink_module
+from protocol.signing import SigningConfig, wall_clock_timestamp
 from protocol.tlog import TlogWriter
 from protocol.udp_link import UdpLink, wall_clock_us
+from tools.runtime import KeyFileError, StopSignal, load_key_file, parse_address, positive_float, sysid
 from vehicle_sim.node import COMPONENT_ID, VehicleNode
 from vehicle_sim.scenario import ScenarioError, load_scenario
-from protocol.signing import SigningConfig, wall_clock_timestamp
-from tools.runtime import KeyFileError, StopSignal, load_key_file, parse_address, positive_float, sysid
 
 logger = logging.getLogger(__name__)
 

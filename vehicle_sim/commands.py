@@ -217,6 +217,8 @@ def _set_message_interval(node: VehicleNode, cmd: Command, t_s: float) -> list[A
 
 def _get_message_interval(node: VehicleNode, cmd: Command, t_s: float) -> list[Any]:
     msg_id = _message_id(node, cmd.params[0])
+    if msg_id > 0xFFFF:  # MESSAGE_INTERVAL.message_id is a uint16
+        raise _denied(node, f"message {msg_id} cannot be reported in MESSAGE_INTERVAL")
     if msg_id in node.streams:
         interval = node.streams.interval_s(msg_id)
         interval_us = -1 if interval is None else int(round(interval * 1e6))

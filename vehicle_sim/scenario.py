@@ -194,6 +194,9 @@ def load_scenario(path: str | Path | None = None) -> Scenario:
         text = file.read_text(encoding="utf-8")
     except OSError as exc:
         raise ScenarioError(f"{file}: cannot read scenario: {exc}") from exc
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"{file}: cannot read scenario: not UTF-8 text ({exc.reason} at byte "
+                            f"{exc.start})") from None
     return parse_scenario(text, source=str(file))
 
 

@@ -208,3 +208,17 @@ def test_search_aim_points_fill_the_two_sigma_ellipse():
     assert m.max() == pytest.approx(4.0 * (n - 0.5) / n)
     # and they surround the estimate (mean offset small against the ellipse)
     assert np.linalg.norm(points.mean(axis=0) - p) < 0.5 * sigma_e
+
+
+def test_detection_probability_scales_each_eq12_gain():
+    # Addition to the paper: a searched target's gain is weighted by the probability it is there.
+    p = np.array([[100.0, 0.0], [100.0, 400.0]])
+    cov = np.array([np.diag([4.0, 9.0]), 2.0 * np.eye(2)])
+    args = ([10, 11], p, cov, UAV, LEVEL_NORTH, CAMERA, sm.GimbalLimits(), _always_visible,
+            _constant_information(np.diag([1.0, 1.0 / 9.0])),
+            sm.SensorManagerConfig(candidate_count=2, reachable_centres_only=False))
+    full = sm.decide_gimbal_pose(*args).chosen
+    quarter = sm.decide_gimbal_pose(*args, detection_probability=np.array([0.25, 1.0])).chosen
+    # log tr P_A = log 13, log tr P_A+ = log (0.8 + 4.5)
+    assert full.log_gains[0] == pytest.approx(math.log(13.0 / 5.3))
+    assert quarter.log_gains[0] == pytest.approx(0.25 * math.log(13.0 / 5.3))

@@ -119,3 +119,33 @@ def test_cooperation_reduces_error_on_a_short_run(scenario):
         recs = [run_once(scenario, seed, method, 40.0) for seed in (1, 2, 3)]
         own[method] = np.mean([r.own_abs_error_m.mean() for r in recs])
     assert own["cooperative"] < own["independent"]
+
+
+def test_road_search_is_behind_a_setup_switch(scenario):
+    import dataclasses
+
+    on = _node(scenario)
+    assert on.search is not None
+    off = TrackerNode(dataclasses.replace(on.setup, road_search=None))
+    assert off.search is None
+
+
+def test_unobserved_targets_are_searched_on_the_roads(scenario):
+    from vehicle_sim.world import City
+
+    run = LockstepRun(scenario, 3, "independent")
+    for i in range(51):
+        run.step(i * 0.1)
+    tracker = run.uavs[0].tracker
+    city = City(scenario.city)
+    for k, target_id in enumerate(tracker.setup.target_ids):
+        filt = tracker.tracks.filters[target_id]
+        seen = filt.last_observed_s is not None and 5.0 - filt.last_observed_s <= 1.0
+        assert tracker.search.is_searching(target_id) != seen
+        if not seen:
+            hyp = tracker.search.hypotheses
+            rows = hyp.rows(k)
+            assert np.all(city.is_on_road(hyp.positions()[rows]))
+            # the filter holds the hypotheses' moment-matched mean
+            np.testing.assert_allclose(filt.position_ne, hyp.w[rows] @ hyp.positions()[rows], atol=1e-6)
+    run.close()

@@ -20,7 +20,6 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -31,7 +30,7 @@ from protocol import signing
 from protocol.codec import Codec
 from protocol.dialect import mavlink_module
 from protocol.messages import CooptrackMode
-from protocol.signing import SigningConfig, wall_clock_timestamp
+from protocol.signing import wall_clock_timestamp
 from vehicle_sim.node import VehicleNode
 from vehicle_sim.scenario import load_scenario
 
@@ -219,7 +218,7 @@ class TrackerHarness:
         self.sent = out
 
 
-def test_tracker_node_survives_hostile_frames(scenario):
+def _tracker_fuzz(scenario, on_team_strategy):
     h = TrackerHarness(scenario)
     for _ in range(30):  # 3 s of normal operation first: tracks started, plans made
         h.step()
@@ -228,7 +227,7 @@ def test_tracker_node_survives_hostile_frames(scenario):
     framer = Framer()
 
     @FUZZ
-    @given(st.booleans(), hostile_datagram(TEAM_INPUT, framer, [(2, 191), (3, 191), (1, 191)]),
+    @given(on_team_strategy, hostile_datagram(TEAM_INPUT, framer, [(2, 191), (3, 191), (1, 191)]),
            hostile_datagram(TELEMETRY_INPUT, framer, [(1, 1)]))
     def feed(on_team, team_datagram, vehicle_datagram):
         tally["datagrams"] += 1
@@ -243,8 +242,6 @@ def test_tracker_node_survives_hostile_frames(scenario):
         h.step()
 
     feed()
-    c = h.node.counters
-    assert c.rejected_implausible > 0 and c.packets_received == tally["team_messages"]
     kinds = set()
     for _ in range(20):  # 2 s more: it keeps ticking, sharing and commanding
         h.step()
@@ -252,8 +249,35 @@ def test_tracker_node_survives_hostile_frames(scenario):
     assert {"TRACKER_STATUS", "TARGET_ESTIMATE", "HEARTBEAT"} <= kinds
     estimates = [o.message for o in h.sent if o.message.get_type() == "TARGET_ESTIMATE"]
     assert all(math.isfinite(e.lat) and all(map(math.isfinite, e.covariance)) for e in estimates)
+    c = h.node.counters
     print(f"\ntracker node: {tally}, counters {_nonzero(vars(c))}, team codec "
           f"{_nonzero(team_rx.stats.as_dict())}, vehicle codec {_nonzero(vehicle_rx.stats.as_dict())}")
+    return h, tally
+
+
+def test_tracker_node_survives_hostile_team_frames(scenario):
+    h, tally = _tracker_fuzz(scenario, st.just(True))
+    c = h.node.counters
+    assert c.packets_received == tally["team_messages"] and c.rejected_implausible > 0
+
+
+def test_tracker_node_survives_hostile_vehicle_frames(scenario):
+    _, tally = _tracker_fuzz(scenario, st.just(False))
+    assert tally["vehicle_messages"] > 50
+
+
+def test_tracker_node_drops_non_finite_vehicle_attitude(scenario):
+    h = TrackerHarness(scenario)
+    for _ in range(30):
+        h.step()
+    bad = MAV.MAVLink_attitude_message(2**32 - 1, math.inf, 0.0, 0.0, 0.0, 0.0, 0.0)
+    (msg,) = Codec(1, 191).feed(Codec(1, 1).encode(bad), end_of_packet=True)
+    h.node.handle(msg, Link.VEHICLE, h.t_s)
+    for _ in range(30):
+        h.step()
+    assert h.node.counters.rejected_implausible >= 1
+    statuses = [o.message for o in h.node.tick(h.t_s + 1.0) if o.message.get_type() == "TRACKER_STATUS"]
+    assert all(s.vehicle_ok for s in statuses)
 
 
 # ---------------------------------------------------------------- real processes, real UDP ports
@@ -384,7 +408,10 @@ def test_tracker_process_survives_hostile_datagrams(tmp_path):
                     MAV.MAVLink_global_position_int_message(ms, round(origin.lat_deg * 1e7),
                                                             round(origin.lon_deg * 1e7), 0, 100_000,
                                                             0, 0, 0, 0),
-                    MAV.MAVLink_attitude_message(ms, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)):
+                    MAV.MAVLink_attitude_message(ms, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+                    MAV.MAVLink_gimbal_device_attitude_status_message(
+                        0, 0, ms, MAV.GIMBAL_DEVICE_FLAGS_YAW_IN_VEHICLE_FRAME, [0.7071068, 0.0, -0.7071068, 0.0],
+                        0.0, 0.0, 0.0, 0, 0.0, 0.0, 1)):
             fake_vehicle.send(telemetry.encode(msg), port)
 
     tally: dict[str, int] = {}
@@ -422,8 +449,10 @@ def test_tracker_process_survives_hostile_datagrams(tmp_path):
         for sock in (fake_vehicle, monitor, team_fuzzer):
             sock.close()
     team_codec, vehicle_codec = tracker.final_stats("team codec"), tracker.final_stats("vehicle codec")
+    node_errors = re.search(r"(\d+) errors in the tracker node", tracker.stderr_path.read_text())
     print(f"\ntracker process: sent {sum(tally.values())} datagrams {dict(sorted(tally.items()))}; "
           f"TRACKER_STATUS received {status.packets_received}, rejected_signature "
           f"{status.rejected_signature}, rejected_malformed {status.rejected_malformed}, "
           f"rejected_implausible {status.rejected_implausible}; team codec {_nonzero(team_codec)}; "
-          f"vehicle codec {_nonzero(vehicle_codec)}")
+          f"vehicle codec {_nonzero(vehicle_codec)}; node errors caught by the runner: "
+          f"{node_errors.group(1) if node_errors else 0}")

@@ -10,7 +10,6 @@ peer (our codec) and its monitor (``--monitor``), where TRACKER_STATUS is read.
 from __future__ import annotations
 
 import math
-import os
 import re
 import select
 import socket
@@ -173,7 +172,7 @@ def keyed_team(tmp_path, key_file):
             procs.append(tracker)
             return tracker
 
-        yield key, start_tracker, monitor, peer_rx
+        yield key_file, start_tracker, monitor, peer_rx
     finally:
         for p in reversed(procs):
             p.stop()
@@ -182,7 +181,8 @@ def keyed_team(tmp_path, key_file):
 
 
 def test_signed_team_link_rejects_and_counts_bad_packets(keyed_team, other_key_file):
-    key, start_tracker, monitor, peer_rx = keyed_team
+    key_file, start_tracker, monitor, peer_rx = keyed_team
+    key = key_file.read_bytes()
     tracker = start_tracker()
     first = monitor.wait_for(lambda m: _status_from(1)(m) and m.vehicle_ok == 1)
     assert first.rejected_signature == 0
@@ -218,7 +218,7 @@ def test_signed_team_link_rejects_and_counts_bad_packets(keyed_team, other_key_f
                   "s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)\n"
                   "for _ in range(4): s.sendto(c.encode(c.mav.heartbeat_encode(18, 8, 0, 0, 4, 3)), "
                   "('127.0.0.1', int(sys.argv[2])))\n")
-        subprocess.run([sys.executable, "-c", script, str(peer_rx_key(key, tracker)), str(tracker.port)],
+        subprocess.run([sys.executable, "-c", script, str(key_file), str(tracker.port)],
                        cwd=REPO, check=True, timeout=30)
         status = monitor.wait_for(lambda m: _status_from(1)(m) and m.packets_received >= 9)
         assert status.packets_received == 9 and status.rejected_signature == 13
@@ -230,18 +230,8 @@ def test_signed_team_link_rejects_and_counts_bad_packets(keyed_team, other_key_f
     assert tracker.stop() == 0
 
 
-_KEY_FILES: dict[bytes, Path] = {}
-
-
-def peer_rx_key(key: bytes, tracker: Process) -> Path:
-    """The key file of this test's team (the file the tracker was started with)."""
-    path = tracker.stderr_path.parent / "team.key"
-    assert path.read_bytes() == key
-    return path
-
-
 def test_restarted_tracker_is_accepted_by_its_peer(keyed_team):
-    _, start_tracker, monitor, peer_rx = keyed_team
+    _, start_tracker, _, peer_rx = keyed_team
     first = start_tracker("tracker_a")
     peer_rx.wait_for(_status_from(1))
     assert first.stop() == 0
@@ -288,12 +278,12 @@ def test_keyed_vehicle_obeys_only_signed_commands(tmp_path, key_file, other_key_
     # the ground station verifies that everything the vehicle sends is signed with the key
     gcs = Peer(_signed(255, 190, key, 0, require_signed=True))
     unsigned, wrong, signed = Codec(255, 190), _signed(255, 190, other_key_file.read_bytes(), 0), gcs.codec
-    from_vehicle = lambda kind: lambda m: m.get_type() == kind and m.get_srcSystem() == 3  # noqa: E731
+    from_vehicle = lambda kind: lambda m: m.get_type() == kind and m.get_srcSystem() == 3
     try:
         gcs.send(unsigned.encode(mav.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3)), vehicle.port)
         assert gcs.wait_for(from_vehicle("HEARTBEAT")).custom_mode == 12  # watched without the key
         lat, lon = 407608000 + 20000, -1118910000  # 220 m north of the scenario origin
-        reposition = lambda: mav.MAVLink_command_int_message(  # noqa: E731
+        reposition = lambda: mav.MAVLink_command_int_message(
             3, 1, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mav.MAV_CMD_DO_REPOSITION, 0, 0, -1.0,
             float(mav.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE), 80.0, math.nan, lat, lon, 100.0)
         gcs.send(unsigned.encode(reposition()), vehicle.port)

@@ -117,7 +117,7 @@ def _params(answers) -> dict:
     return {a.param_id: a for a in answers if a.get_type() == "PARAM_VALUE"}
 
 
-def test_param_list_and_read(wire, mav):
+def test_param_list_and_read(wire, mav, scenario):
     listed = _params(wire.send(mav.MAVLink_param_request_list_message(2, 1)))
     assert {"SYSID_THISMAV", "AIRSPEED_CRUISE", "WP_LOITER_RAD", "SR0_POSITION"} <= set(listed)
     count = len(listed)
@@ -125,7 +125,7 @@ def test_param_list_and_read(wire, mav):
     assert all(p.param_count == count and p.param_type == mav.MAV_PARAM_TYPE_REAL32 for p in listed.values())
     assert listed["SYSID_THISMAV"].param_value == 2.0
     (by_name,) = wire.send(mav.MAVLink_param_request_read_message(2, 1, b"WP_LOITER_RAD", -1))
-    assert by_name.param_value == 100.0
+    assert by_name.param_value == scenario.uavs.loiter_radius_m
     (by_index,) = wire.send(mav.MAVLink_param_request_read_message(2, 1, b"", by_name.param_index))
     assert by_index.param_id == "WP_LOITER_RAD"
     assert wire.send(mav.MAVLink_param_request_read_message(2, 1, b"NO_SUCH_PARAM", -1)) == []

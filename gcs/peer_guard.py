@@ -1,0 +1,93 @@
+"""Defence against a peer whose estimates are confidently wrong (an addition to the paper).
+
+Algorithm 1 takes, per target, the estimate with the smallest covariance determinant. A peer that
+reports a tiny covariance (broken, or hostile) therefore wins every target at once and drags the
+whole team to wherever it says. Two layers stop it:
+
+1. a *covariance floor*: every peer covariance gets at least ``floor_m^2`` of position variance and
+   ``floor_mps^2`` of velocity variance added, so no peer can claim to be better than any real
+   sensor could be;
+2. a *consistency gate* with strikes: when this tracker has seen the target itself recently, a peer
+   estimate whose position disagrees with ours beyond the chi-square gate,
+   ``d' (P_own + P_peer)^-1 d > chi2_2(gate_probability)``, is rejected and the peer gets a strike.
+   After ``max_strikes`` strikes the peer is ignored entirely for ``ban_s`` seconds (its estimates
+   of targets we are not watching are then ignored too). An honest peer fails the gate with
+   probability ``1 - gate_probability`` per comparison, so it collects strikes far too slowly to be
+   banned; each accepted comparison removes a strike.
+
+Pure apart from the strike bookkeeping, which the tracker node owns (one guard per tracker).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from scipy.stats import chi2
+
+from gcs.fusion import TrackEstimate, predict_cv
+
+
+@dataclass(frozen=True)
+class GuardConfig:
+    """Floors (m, m/s), the gate probability, strikes before a ban, ban length (s)."""
+
+    floor_m: float = 2.0
+    floor_mps: float = 0.2
+    gate_probability: float = 0.999
+    max_strikes: int = 5
+    ban_s: float = 30.0
+    recent_observation_s: float = 1.0
+    sigma_accel_mps2: float = 1.0
+    enabled: bool = True
+
+
+@dataclass
+class PeerGuard:
+    """Screens peer estimates before Algorithm 1; counts what it rejected."""
+
+    config: GuardConfig = field(default_factory=GuardConfig)
+    strikes: dict[int, int] = field(default_factory=dict)
+    banned_until_s: dict[int, float] = field(default_factory=dict)
+    rejected: int = 0
+
+    def screen(
+        self,
+        own: TrackEstimate,
+        own_last_observed_s: float | None,
+        peers: list[TrackEstimate],
+        t_s: float,
+    ) -> list[TrackEstimate]:
+        """The peer estimates Algorithm 1 may use, floored; the rest are counted in ``rejected``."""
+        cfg = self.config
+        if not cfg.enabled:
+            return list(peers)
+        floor = np.diag([cfg.floor_m**2] * 2 + [cfg.floor_mps**2] * 2)
+        watching = own_last_observed_s is not None and t_s - own_last_observed_s <= cfg.recent_observation_s
+        gate = chi2.ppf(cfg.gate_probability, 2)
+        accepted = []
+        for peer in peers:
+            sysid = peer.source_sysid
+            if self.banned_until_s.get(sysid, -np.inf) > t_s:
+                self.rejected += 1
+                continue
+            peer = replace(peer, cov4=peer.cov4 + floor)
+            if watching:
+                s_own, p_own = predict_cv(own, t_s, cfg.sigma_accel_mps2)
+                s_peer, p_peer = predict_cv(peer, t_s, cfg.sigma_accel_mps2)
+                d = s_peer[:2] - s_own[:2]
+                # d' (P_own + P_peer)^-1 d on the position block
+                m = float(d @ np.linalg.solve(p_own[:2, :2] + p_peer[:2, :2], d))
+                if m > gate:
+                    self.rejected += 1
+                    self.strikes[sysid] = self.strikes.get(sysid, 0) + 1
+                    if self.strikes[sysid] >= cfg.max_strikes:
+                        self.banned_until_s[sysid] = t_s + cfg.ban_s
+                        self.strikes[sysid] = 0
+                    continue
+                self.strikes[sysid] = max(0, self.strikes.get(sysid, 0) - 1)
+            accepted.append(peer)
+        return accepted
+
+    def is_banned(self, sysid: int, t_s: float) -> bool:
+        return self.banned_until_s.get(sysid, -np.inf) > t_s

@@ -1,0 +1,457 @@
+"""Road-constrained hypotheses of targets that are out of view, with negative information.
+
+An addition to the paper. The paper's EKF (eqs. 8-10) models an unseen target as a Gaussian that
+drifts with its last velocity; on a road grid, where a target turns at random at every
+intersection, that Gaussian soon lies mostly over buildings, and the gimbal (eqs. 11-12) and the
+path planner (eqs. 13-17) then look and fly where no target can be. Looking and *not* seeing the
+target is information too, and the paper uses none of it. This module keeps, per target, a
+bounded set of weighted hypotheses on the road graph while the target is unobserved (in the
+spirit of road-map particle filters, e.g. Ulmke and Koch, "Road-map assisted ground moving target
+tracking", IEEE T-AES 2006, and of the negative-information search of Koch, "On exploiting
+'negative' sensor evidence for target tracking and sensor data fusion", Information Fusion 2007):
+
+* **State.** Hypothesis ``h`` of target ``k``: a directed street segment ``a -> b`` (road-graph
+  nodes), the distance ``s`` (m) travelled from ``a``, a speed ``u`` (m/s, constant, one of a few
+  classes ``c``) and a weight ``w`` (the weights of one target sum to 1). Its position is
+  ``p = n_a + (s / |n_b - n_a|) (n_b - n_a)``, its velocity ``u (n_b - n_a) / |n_b - n_a|``.
+* **Seeding** (:meth:`RoadHypotheses.seed`) from a Gaussian ``N(x, P)`` of ``[pn, pe, vn, ve]``:
+  candidate points every ``seed_spacing_m`` along every directed segment, each with every speed
+  class ``u = f nominal``; the log weight of a candidate is the Gaussian log density of its
+  ``[p, v]`` under ``P`` plus the intrinsic spread (below); ``max_hypotheses`` candidates are then
+  drawn by deterministic systematic selection (duplicates merge).
+* **Propagation** (:meth:`RoadHypotheses.propagate`): ``s += u dt``; a hypothesis that passes
+  ``b`` continues, with the excess distance, on every segment out of ``b`` other than the one it
+  came from (a U-turn only at a dead end), its weight split equally - the targets' own rule
+  (``vehicle_sim.targets``: a uniform choice among the other neighbours).
+* **Merging and pruning**: hypotheses of one target on the same directed segment, in the same
+  ``merge_length_m`` cell and speed class become one (weights summed, ``s`` and ``u``
+  weight-averaged); weights below ``min_relative_weight`` of the target's largest are dropped,
+  and at most ``max_hypotheses`` of the largest are kept; weights are renormalised.
+* **Negative information** (:meth:`RoadHypotheses.apply_miss`): for a frame in which a hypothesis
+  lies in the camera's view (inside the image, within range, in line of sight on the known map)
+  and no detection of its target arrived, ``w <- w (1 - p_D)``; the target's weights are then
+  renormalised and the normaliser (the probability of having missed it, given the set) is
+  accumulated in ``log_mass``. A set whose ``log_mass`` falls below ``log(min_mass)`` no longer
+  explains the misses (the target left it): the caller re-seeds it wider.
+* **Moment matching** (:meth:`RoadHypotheses.moments`): mean ``sum w x_h`` and covariance
+  ``sum w (x_h - mean)(x_h - mean)^T + diag(sigma_p^2, sigma_p^2, sigma_v^2, sigma_v^2)`` of
+  ``x_h = [p_h, v_h]``; the intrinsic part is each hypothesis's own spread (street width, cell
+  size). This Gaussian is what the planner, the sensor manager and the team see.
+* **Search aim** (:func:`search_aim_point`): among the hypotheses within camera range and line of
+  sight, the footprint-sized cluster of largest weight, aimed at its weighted mean.
+
+Positions are north/east metres, speeds m/s, times s. Pure: no clock, no randomness.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from gcs.pose_history import ReportedPose
+from gcs.sensor_manager import CameraGeometry
+from vehicle_sim.frames import rot_ned_from_camera
+
+LineOfSightMany = Callable[[np.ndarray, np.ndarray], np.ndarray]
+"""``los(p_from_ned_m (3,), p_to_ned_m (M, 3)) -> (M,) bool``: True where nothing blocks."""
+
+
+@dataclass(frozen=True)
+class RoadSearchConfig:
+    """Parameters of the road-constrained hypotheses (an addition to the paper).
+
+    Fields:
+        max_hypotheses: most hypotheses kept per target.
+        seed_spacing_m: spacing of the seeding candidates along each street segment, m.
+        speed_factors: speed classes, as multiples of the target's nominal speed.
+        merge_length_m: along-street cell in which hypotheses of one class merge, m.
+        min_relative_weight: hypotheses lighter than this fraction of their target's heaviest
+            are dropped.
+        detection_probability: p_D, probability that a target in view is detected in a frame.
+        misses_per_update: frames per :meth:`RoadHypotheses.apply_miss` call (plan period x frame
+            rate); the factor applied is ``(1 - p_D) ** misses_per_update``.
+        image_margin: fraction of the half image (each axis) counted as "in view" for negative
+            information (< 1 keeps pose and gimbal errors from erasing a target at the edge).
+        coast_s: a target unobserved for longer than this is searched for (the hypotheses take
+            over from the EKF), s.
+        sigma_position_m, sigma_velocity_mps: intrinsic 1-sigma spread of one hypothesis in the
+            moment-matched covariance and in the seeding density, m and m/s.
+        min_mass: a set whose accumulated miss probability falls below this is re-seeded.
+        reseed_inflation: 1-sigma multiplier of the Gaussian a collapsed set is re-seeded from.
+        seed_inflation: 1-sigma multiplier of the EKF's position covariance when a set is seeded
+            (the EKF is over-confident just after a short look: pose errors, a velocity from a
+            few frames).
+        cluster_radius_m: radius of the cluster the UAV flies to for a searched target, m
+            (about the image footprint from the loiter orbit).
+        max_lead_s: longest lead of that cluster's motion when aiming the flight, s.
+    """
+
+    max_hypotheses: int = 128
+    seed_spacing_m: float = 5.0
+    speed_factors: tuple[float, ...] = (0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3)
+    merge_length_m: float = 5.0
+    min_relative_weight: float = 1e-4
+    detection_probability: float = 0.9
+    misses_per_update: float = 1.0
+    image_margin: float = 0.9
+    coast_s: float = 1.0
+    sigma_position_m: float = 5.0
+    sigma_velocity_mps: float = 0.5
+    min_mass: float = 1e-3
+    reseed_inflation: float = 2.0
+    seed_inflation: float = 1.0
+    cluster_radius_m: float = 40.0
+    max_lead_s: float = 10.0
+
+    def __post_init__(self) -> None:
+        if self.max_hypotheses < 1:
+            raise ValueError(f"max_hypotheses must be >= 1, got {self.max_hypotheses}")
+        if not 0.0 <= self.detection_probability < 1.0:
+            raise ValueError("detection_probability must be in [0, 1)")
+        for name in ("seed_spacing_m", "merge_length_m", "sigma_position_m", "sigma_velocity_mps"):
+            if not getattr(self, name) > 0.0:
+                raise ValueError(f"RoadSearchConfig.{name} must be > 0, got {getattr(self, name)}")
+        if not self.speed_factors or min(self.speed_factors) <= 0.0:
+            raise ValueError("speed_factors must be a non-empty tuple of positive multiples")
+
+    @property
+    def miss_factor(self) -> float:
+        """Weight factor of a hypothesis in view for one update: (1 - p_D) ** frames."""
+        return (1.0 - self.detection_probability) ** self.misses_per_update
+
+
+class RoadNetwork:
+    """A road graph as arrays: node positions, padded successor table, segment lengths.
+
+    Args:
+        node_ne_m: (N, 2) north/east of each node (intersection), m.
+        neighbors: ``neighbors[n]`` the nodes one segment away from node ``n``.
+    """
+
+    def __init__(self, node_ne_m: np.ndarray, neighbors) -> None:
+        self.node_ne_m = np.asarray(node_ne_m, float).reshape(-1, 2)
+        n = len(self.node_ne_m)
+        degree = max((len(nb) for nb in neighbors), default=0)
+        table = np.full((n, max(degree, 1)), -1, dtype=np.int64)
+        for k, nbrs in enumerate(neighbors):
+            table[k, : len(nbrs)] = sorted(nbrs)
+        self.next_nodes = table
+        self.directed_edges = np.array([(a, b) for a in range(n) for b in table[a] if b >= 0],
+                                       dtype=np.int64).reshape(-1, 2)
+        self.max_length_m = float(self.length_m(*self.directed_edges.T).max()) if n else 0.0
+
+    @classmethod
+    def from_graph(cls, graph) -> RoadNetwork:
+        """From a :class:`vehicle_sim.world.RoadGraph` (anything with node_ne_m, neighbors)."""
+        return cls(graph.node_ne_m, graph.neighbors)
+
+    def length_m(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """(M,) length of segments a -> b, m."""
+        return np.linalg.norm(self.node_ne_m[b] - self.node_ne_m[a], axis=-1)
+
+    def point_ne(self, a: np.ndarray, b: np.ndarray, s_m: np.ndarray) -> np.ndarray:
+        """(M, 2) the point ``s_m`` along segment a -> b."""
+        delta = self.node_ne_m[b] - self.node_ne_m[a]
+        return self.node_ne_m[a] + (s_m / np.linalg.norm(delta, axis=-1))[:, None] * delta
+
+    def direction(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """(M, 2) unit direction of segments a -> b."""
+        delta = self.node_ne_m[b] - self.node_ne_m[a]
+        return delta / np.linalg.norm(delta, axis=-1, keepdims=True)
+
+    def candidates(self, spacing_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(a, b, s) of points every ``spacing_m`` along every directed segment (cell centres)."""
+        a_all, b_all = self.directed_edges.T
+        length = self.length_m(a_all, b_all)
+        count = np.maximum(1, np.floor(length / spacing_m).astype(int))
+        a = np.repeat(a_all, count)
+        b = np.repeat(b_all, count)
+        first = np.repeat(np.cumsum(count) - count, count)
+        j = np.arange(a.size) - first
+        s = (j + 0.5) * np.repeat(length / count, count)
+        return a, b, s
+
+
+class RoadHypotheses:
+    """Hypotheses of K targets on one road network (module docstring); all targets in one array.
+
+    ``active[k]`` is True while target k is searched for. Rows of every array are hypotheses;
+    ``target`` holds the target index (0..K-1) of each row.
+    """
+
+    def __init__(self, network: RoadNetwork, target_count: int, config: RoadSearchConfig) -> None:
+        self.network = network
+        self.config = config
+        self.target_count = int(target_count)
+        self.active = np.zeros(self.target_count, bool)
+        self.log_mass = np.zeros(self.target_count)
+        self._cand = network.candidates(config.seed_spacing_m)
+        self._cand_p = network.point_ne(*self._cand)
+        self._cand_dir = network.direction(self._cand[0], self._cand[1])
+        empty_i, empty_f = np.zeros(0, np.int64), np.zeros(0)
+        self.target, self.a, self.b, self.cls = empty_i, empty_i, empty_i, empty_i
+        self.s, self.u, self.w = empty_f, empty_f, empty_f
+
+    # ---------------------------------------------------------------- accessors
+    def positions(self) -> np.ndarray:
+        """(M, 2) north/east of every hypothesis, m."""
+        return self.network.point_ne(self.a, self.b, self.s)
+
+    def velocities(self) -> np.ndarray:
+        """(M, 2) north/east velocity of every hypothesis, m/s."""
+        return self.u[:, None] * self.network.direction(self.a, self.b)
+
+    def rows(self, k: int) -> np.ndarray:
+        """Row indices of target k's hypotheses."""
+        return np.flatnonzero(self.target == k)
+
+    # ---------------------------------------------------------------- seeding
+    def seed(
+        self,
+        k: int,
+        mean4: np.ndarray,
+        cov4: np.ndarray,
+        nominal_speed_mps: float,
+        log_weight_adjust: Callable[[np.ndarray], np.ndarray] | None = None,
+    ) -> None:
+        """Replace target k's hypotheses by a road-constrained sample of N(mean4, cov4).
+
+        ``mean4`` (4,) and ``cov4`` (4, 4) are of [pn, pe, vn, ve]. ``log_weight_adjust(p (Q, 2))``
+        adds to the candidates' log weights before the selection (e.g. the misses of a view).
+        """
+        cfg = self.config
+        mean4 = np.asarray(mean4, float)
+        cov = np.asarray(cov4, float) + np.diag([cfg.sigma_position_m**2] * 2
+                                                + [cfg.sigma_velocity_mps**2] * 2)
+        cov = 0.5 * (cov + cov.T)
+        # Position gate first (chi-square 2 dof, 99.99 %), then the speed classes of the survivors.
+        dp = self._cand_p - mean4[:2]
+        d2_pos = np.einsum("qi,ij,qj->q", dp, np.linalg.inv(cov[:2, :2]), dp)
+        gate = np.flatnonzero(d2_pos <= 18.4)
+        if gate.size == 0:
+            gate = np.argsort(d2_pos)[: cfg.max_hypotheses]  # nothing near: the nearest road points
+        speeds = nominal_speed_mps * np.asarray(cfg.speed_factors, float)
+        n_cls = speeds.size
+        q = np.repeat(gate, n_cls)
+        cls = np.tile(np.arange(n_cls), gate.size)
+        u = speeds[cls]
+        x = np.column_stack([self._cand_p[q], u[:, None] * self._cand_dir[q]]) - mean4
+        log_w = -0.5 * np.einsum("qi,ij,qj->q", x, np.linalg.inv(cov), x)
+        if log_weight_adjust is not None:
+            log_w = log_w + log_weight_adjust(self._cand_p[q])
+        w = np.exp(log_w - log_w.max())
+        # Deterministic systematic selection of max_hypotheses draws (offset 1/2).
+        cdf = np.cumsum(w / w.sum())
+        picks = np.searchsorted(cdf, (np.arange(cfg.max_hypotheses) + 0.5) / cfg.max_hypotheses)
+        picks, counts = np.unique(np.minimum(picks, q.size - 1), return_counts=True)
+        self._remove(k)
+        qa, qb, qs = (arr[q[picks]] for arr in self._cand)
+        self._append(np.full(picks.size, k), qa, qb, qs, u[picks], cls[picks],
+                     counts / counts.sum())
+        self.active[k] = True
+        self.log_mass[k] = 0.0
+
+    def deactivate(self, k: int) -> None:
+        """Stop searching for target k (it is observed again: the EKF has it)."""
+        self._remove(k)
+        self.active[k] = False
+        self.log_mass[k] = 0.0
+
+    # ---------------------------------------------------------------- time update
+    def propagate(self, dt_s: float) -> None:
+        """Advance every hypothesis ``dt_s`` along the roads, branching at intersections."""
+        if dt_s <= 0.0 or self.s.size == 0:
+            return
+        net = self.network
+        origin = np.arange(self.s.size)  # row of the hypothesis each row descends from
+        a, b, w = self.a.copy(), self.b.copy(), self.w.copy()
+        s = self.s + self.u * dt_s
+        while True:
+            length = net.length_m(a, b)
+            over = np.flatnonzero(s >= length)
+            if over.size == 0:
+                break
+            nxt = net.next_nodes[b[over]]  # (m, D)
+            came_from = a[over][:, None]
+            ok = (nxt >= 0) & (nxt != came_from)
+            dead = ~ok.any(axis=1)
+            ok[dead] = nxt[dead] == came_from[dead]  # a dead end: the only way is back
+            rows, cols = np.nonzero(ok)
+            parent = over[rows]
+            share = 1.0 / ok.sum(axis=1)[rows]
+            keep = np.ones(s.size, bool)
+            keep[over] = False
+            origin = np.concatenate([origin[keep], origin[parent]])
+            s = np.concatenate([s[keep], s[parent] - length[parent]])
+            w = np.concatenate([w[keep], w[parent] * share])
+            a, b = np.concatenate([a[keep], b[parent]]), np.concatenate([b[keep], nxt[rows, cols]])
+        self.target, self.u, self.cls = self.target[origin], self.u[origin], self.cls[origin]
+        self.a, self.b, self.s, self.w = a, b, s, w
+        self._merge_and_prune()
+
+    # ---------------------------------------------------------------- negative information
+    def apply_miss(self, in_view: np.ndarray) -> None:
+        """One update without a detection: ``w *= (1 - p_D)^frames`` where ``in_view`` (M,) holds.
+
+        The caller leaves out the hypotheses of targets that were detected. Renormalises each
+        target and accumulates its miss probability in ``log_mass``.
+        """
+        in_view = np.asarray(in_view, bool)
+        if not in_view.any():
+            return
+        w = np.where(in_view, self.w * self.config.miss_factor, self.w)
+        total = np.bincount(self.target, w, minlength=self.target_count)
+        seen_targets = np.unique(self.target[in_view])
+        self.log_mass[seen_targets] += np.log(np.maximum(total[seen_targets], 1e-300))
+        self.w = w / np.maximum(total[self.target], 1e-300)
+        self._merge_and_prune()
+
+    def collapsed(self) -> np.ndarray:
+        """Indices of active targets whose sets no longer explain the misses (re-seed them)."""
+        return np.flatnonzero(self.active & (self.log_mass < math.log(self.config.min_mass)))
+
+    # ---------------------------------------------------------------- moments
+    def moments(self) -> tuple[np.ndarray, np.ndarray]:
+        """(mean (K, 4), cov (K, 4, 4)) of [pn, pe, vn, ve] per target; NaN for inactive ones."""
+        cfg = self.config
+        x = np.column_stack([self.positions(), self.velocities()])  # (M, 4)
+        onehot = np.zeros((self.target_count, x.shape[0]))
+        onehot[self.target, np.arange(x.shape[0])] = self.w
+        total = onehot.sum(axis=1)
+        has = total > 0.0
+        mean = np.full((self.target_count, 4), np.nan)
+        cov = np.full((self.target_count, 4, 4), np.nan)
+        mean[has] = (onehot[has] @ x) / total[has, None]
+        centred = x - np.nan_to_num(mean)[self.target]
+        # cov = sum_h w_h (x_h - mean)(x_h - mean)^T + intrinsic spread
+        second = np.einsum("km,mi,mj->kij", onehot, centred, centred)
+        intrinsic = np.diag([cfg.sigma_position_m**2] * 2 + [cfg.sigma_velocity_mps**2] * 2)
+        cov[has] = second[has] / total[has, None, None] + intrinsic
+        return mean, cov
+
+    # ---------------------------------------------------------------- internals
+    def _merge_and_prune(self) -> None:
+        cfg = self.config
+        if self.s.size == 0:
+            return
+        n_nodes = len(self.network.node_ne_m)
+        n_cells = int(math.ceil(self.network.max_length_m / cfg.merge_length_m)) + 1
+        n_cls = len(cfg.speed_factors)
+        cell = np.minimum((self.s / cfg.merge_length_m).astype(np.int64), n_cells - 1)
+        key = (((self.target * n_nodes + self.a) * n_nodes + self.b) * n_cells + cell) * n_cls + self.cls
+        uniq, first, group = np.unique(key, return_index=True, return_inverse=True)
+        w = np.bincount(group, self.w)
+        safe = np.maximum(w, 1e-300)
+        s = np.bincount(group, self.w * self.s) / safe
+        u = np.bincount(group, self.w * self.u) / safe
+        target, a, b, cls = self.target[first], self.a[first], self.b[first], self.cls[first]
+        # Prune: relative floor, then the heaviest max_hypotheses of each target.
+        heaviest = np.zeros(self.target_count)
+        np.maximum.at(heaviest, target, w)
+        keep = w >= cfg.min_relative_weight * heaviest[target]
+        order = np.lexsort((-w, target))
+        order = order[keep[order]]
+        t_sorted = target[order]
+        starts = np.searchsorted(t_sorted, t_sorted, side="left")
+        order = order[np.arange(order.size) - starts < cfg.max_hypotheses]
+        w = w[order]
+        total = np.bincount(target[order], w, minlength=self.target_count)
+        self.target, self.a, self.b, self.cls = target[order], a[order], b[order], cls[order]
+        self.s, self.u, self.w = s[order], u[order], w / total[target[order]]
+
+    def _remove(self, k: int) -> None:
+        keep = self.target != k
+        self.target, self.a, self.b, self.cls = (arr[keep] for arr in (self.target, self.a, self.b, self.cls))
+        self.s, self.u, self.w = self.s[keep], self.u[keep], self.w[keep]
+
+    def _append(self, target, a, b, s, u, cls, w) -> None:
+        self.target = np.concatenate([self.target, np.asarray(target, np.int64)])
+        self.a = np.concatenate([self.a, np.asarray(a, np.int64)])
+        self.b = np.concatenate([self.b, np.asarray(b, np.int64)])
+        self.cls = np.concatenate([self.cls, np.asarray(cls, np.int64)])
+        self.s = np.concatenate([self.s, np.asarray(s, float)])
+        self.u = np.concatenate([self.u, np.asarray(u, float)])
+        self.w = np.concatenate([self.w, np.asarray(w, float)])
+
+
+def camera_view_mask(
+    points_ne_m: np.ndarray,
+    pose: ReportedPose,
+    camera: CameraGeometry,
+    line_of_sight_many: LineOfSightMany | None,
+    image_margin: float = 1.0,
+) -> np.ndarray:
+    """(M,) True where a ground point (down = 0) is in the camera's view from ``pose``.
+
+    In view: in front of the camera and inside ``image_margin`` of the half image on both axes
+    (the pinhole projection of :mod:`vehicle_sim.frames`, with the reported attitude and gimbal
+    angles), within ``camera.max_range_m`` slant range, and in line of sight on the map.
+    """
+    p = np.asarray(points_ne_m, float).reshape(-1, 2)
+    rel = np.column_stack([p, np.zeros(len(p))]) - pose.p_ned_m
+    rot = rot_ned_from_camera(pose.roll_rad, pose.pitch_rad, pose.yaw_rad,
+                              pose.gimbal_az_rad, pose.gimbal_el_rad)
+    rel_cam = rel @ rot  # rows: R^T (p - p_u), camera axes
+    depth = rel_cam[:, 2]
+    f = camera.focal_length_px
+    ahead = depth > 1e-6
+    safe = np.where(ahead, depth, 1.0)
+    in_image = (
+        ahead
+        & (np.abs(f * rel_cam[:, 0] / safe) <= image_margin * 0.5 * camera.image_width_px)
+        & (np.abs(f * rel_cam[:, 1] / safe) <= image_margin * 0.5 * camera.image_height_px)
+    )
+    mask = in_image & (np.linalg.norm(rel, axis=1) <= camera.max_range_m)
+    if line_of_sight_many is not None and mask.any():
+        idx = np.flatnonzero(mask)
+        mask[idx] = line_of_sight_many(pose.p_ned_m, np.column_stack([p[idx], np.zeros(idx.size)]))
+    return mask
+
+
+def heaviest_cluster(points_ne_m: np.ndarray, weights: np.ndarray, radius_m) -> np.ndarray:
+    """(M,) bool members of the heaviest cluster: the hypotheses within ``radius_m`` (scalar or
+    (M,), the radius around each candidate centre) of the centre whose disc holds most weight."""
+    p = np.asarray(points_ne_m, float).reshape(-1, 2)
+    w = np.asarray(weights, float).reshape(-1)
+    radius = np.broadcast_to(np.asarray(radius_m, float), w.shape)
+    d2 = ((p[:, None, :] - p[None, :, :]) ** 2).sum(axis=-1)
+    inside = d2 <= (radius[:, None] ** 2)  # row c: members of the cluster centred on c
+    return inside[int(np.argmax(inside @ w))]
+
+
+def search_aim_point(
+    points_ne_m: np.ndarray,
+    weights: np.ndarray,
+    p_uav_ned_m: np.ndarray,
+    camera: CameraGeometry,
+    line_of_sight_many: LineOfSightMany | None,
+) -> tuple[np.ndarray, float] | None:
+    """Where to look for a target: its heaviest reachable footprint-sized cluster of hypotheses.
+
+    Reachable: within camera range and in line of sight from the UAV. Each reachable hypothesis
+    ``c`` is a candidate centre; its cluster is the reachable hypotheses within the footprint
+    radius ``r_c = slant_c tan(vfov / 2)`` (:func:`gcs.sensor_manager.footprint_half_size_m`);
+    the cluster of largest total weight wins and the aim is its weighted mean.
+
+    Returns (aim (2,), cluster weight), or None if no hypothesis is reachable.
+    """
+    p = np.asarray(points_ne_m, float).reshape(-1, 2)
+    w = np.asarray(weights, float).reshape(-1)
+    p_uav = np.asarray(p_uav_ned_m, float).reshape(3)
+    if p.size == 0:
+        return None
+    rel = np.column_stack([p, np.zeros(len(p))]) - p_uav
+    slant = np.linalg.norm(rel, axis=1)
+    reach = slant <= camera.max_range_m
+    if line_of_sight_many is not None and reach.any():
+        idx = np.flatnonzero(reach)
+        reach[idx] = line_of_sight_many(p_uav, np.column_stack([p[idx], np.zeros(idx.size)]))
+    if not reach.any():
+        return None
+    p, w, slant = p[reach], w[reach], slant[reach]
+    half_vertical = math.atan(0.5 * camera.image_height_px / camera.focal_length_px)
+    members = heaviest_cluster(p, w, np.maximum(slant, 1.0) * math.tan(half_vertical))
+    return (w[members] @ p[members]) / w[members].sum(), float(w[members].sum())

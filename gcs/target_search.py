@@ -1,0 +1,178 @@
+"""The tracker's search for unobserved targets: road hypotheses wired to the EKF bank.
+
+An addition to the paper (see :mod:`gcs.road_search` for the model). Every plan period,
+:meth:`TargetSearch.step`:
+
+1. advances every target's hypotheses to now;
+2. decides who owns each target's estimate. A target observed within ``coast_s`` - by this UAV
+   (the filter's last accepted detection) or by a peer whose fresh estimate was adopted through
+   Algorithm 1 - or detected at all since the last plan (even if gated out: the EKF's own
+   re-initialisation then handles the jump) belongs to the EKF, and its hypotheses are dropped.
+   Otherwise the hypotheses own it: they are seeded from the EKF's current Gaussian when the
+   target goes unobserved (at the start, from the mission cue);
+3. applies the negative information of the frame just taken (reported pose and gimbal) to the
+   hypotheses of every target not detected since the last plan; a set that no longer explains
+   its misses is re-seeded from its own moment-matched Gaussian, ``reseed_inflation`` wider, with
+   the current view's misses applied;
+4. writes each searched target's moment-matched mean and covariance into its filter
+   (:meth:`gcs.estimation.TargetFilter.adopt`), so the planner, the sensor manager, the team and
+   the metrics all see the same consistent Gaussian; on the next detection the EKF updates from
+   it (or re-initialises after a gated-out jump).
+
+:meth:`TargetSearch.aim_point` gives the gimbal's search aim for a searched target.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Collection, Mapping, Sequence
+
+import numpy as np
+
+from gcs.pose_history import ReportedPose
+from gcs.road_search import (
+    LineOfSightMany,
+    RoadHypotheses,
+    RoadNetwork,
+    RoadSearchConfig,
+    camera_view_mask,
+    heaviest_cluster,
+    search_aim_point,
+)
+from gcs.sensor_manager import CameraGeometry
+from gcs.tracks import Knowledge, TrackBank
+
+
+class TargetSearch:
+    """Road hypotheses of every target of one tracker (module docstring).
+
+    Args:
+        target_ids: the targets, in the track bank's order.
+        nominal_speeds_mps: (K,) each target's briefed speed (the cue's), m/s.
+        network, config: the road graph and the hypotheses' parameters.
+        camera: the camera's geometry (view and range).
+        line_of_sight_many: map occlusion test from one point to many.
+    """
+
+    def __init__(
+        self,
+        target_ids: Sequence[int],
+        nominal_speeds_mps: np.ndarray,
+        network: RoadNetwork,
+        config: RoadSearchConfig,
+        camera: CameraGeometry,
+        line_of_sight_many: LineOfSightMany | None,
+    ) -> None:
+        self.target_ids = tuple(int(t) for t in target_ids)
+        self.nominal_speeds_mps = np.maximum(np.asarray(nominal_speeds_mps, float), 0.5)
+        self.config = config
+        self.camera = camera
+        self.los = line_of_sight_many
+        self.hypotheses = RoadHypotheses(network, len(self.target_ids), config)
+        self.t_s: float | None = None
+        self.seeds = 0
+        self.reseeds = 0
+
+    def is_searching(self, target_id: int) -> bool:
+        return bool(self.hypotheses.active[self.target_ids.index(target_id)])
+
+    def step(
+        self,
+        now_s: float,
+        view_pose: ReportedPose,
+        uav_now: ReportedPose,
+        tracks: TrackBank,
+        detected_ids: Collection[int],
+        peer_observed_s: Mapping[int, float],
+    ) -> None:
+        """One plan period (module docstring, steps 1-4).
+
+        ``view_pose``: the reported pose (with gimbal) of the latest frame; ``uav_now``: the UAV
+        at ``now_s``; ``detected_ids``: targets detected since the last call;
+        ``peer_observed_s``: per target, the latest peer observation adopted, s.
+        """
+        cfg, hyp = self.config, self.hypotheses
+        if self.t_s is not None:
+            hyp.propagate(now_s - self.t_s)
+        self.t_s = now_s
+        for k, target_id in enumerate(self.target_ids):
+            filt = tracks.filters[target_id]
+            own = -math.inf if filt.last_observed_s is None else filt.last_observed_s
+            last_s = max(own, peer_observed_s.get(target_id, -math.inf))
+            if target_id in detected_ids or now_s - last_s <= cfg.coast_s:
+                if hyp.active[k]:
+                    hyp.deactivate(k)
+            elif not hyp.active[k]:
+                cov = filt.cov_pos_vel
+                cov[:2, :2] *= cfg.seed_inflation**2
+                hyp.seed(k, filt.x[:4], cov, self.nominal_speeds_mps[k])
+                self.seeds += 1
+        if hyp.s.size:
+            detected = [k for k, t in enumerate(self.target_ids) if t in detected_ids]
+            in_view = camera_view_mask(hyp.positions(), view_pose, self.camera, self.los,
+                                       cfg.image_margin)
+            in_view &= ~np.isin(hyp.target, detected)
+            hyp.apply_miss(in_view)
+        collapsed = hyp.collapsed()
+        if collapsed.size:
+            mean, cov = hyp.moments()
+            log_miss = math.log(max(cfg.miss_factor, 1e-300))
+
+            def misses(p_ne: np.ndarray) -> np.ndarray:
+                seen = camera_view_mask(p_ne, view_pose, self.camera, self.los, cfg.image_margin)
+                return np.where(seen, log_miss, 0.0)
+
+            for k in collapsed:
+                cov_k = cov[k].copy()
+                cov_k[:2, :2] *= cfg.reseed_inflation**2
+                hyp.seed(k, mean[k], cov_k, self.nominal_speeds_mps[k], misses)
+                self.reseeds += 1
+        if hyp.active.any():
+            mean, cov = hyp.moments()
+            for k in np.flatnonzero(hyp.active):
+                tracks.filters[self.target_ids[k]].adopt(
+                    mean[k, :2], mean[k, 2:], 0.5 * (cov[k] + cov[k].T), uav_now.p_ned_m,
+                    t_s=now_s, v_uav_ned=uav_now.v_ned_mps,
+                )
+
+    def aim_point(self, target_id: int, p_uav_ned_m: np.ndarray) -> np.ndarray | None:
+        """The heaviest reachable cluster of a searched target's hypotheses, or None."""
+        found = self._reachable_cluster(self.target_ids.index(target_id), p_uav_ned_m)
+        return None if found is None else found[0]
+
+    def gimbal_view(self, knowledge: Knowledge, p_uav_ned_m: np.ndarray) -> tuple[Knowledge, np.ndarray]:
+        """The knowledge the gimbal decision (eqs. 11-12) rates poses with, and each target's
+        probability of being where it is put: a searched target sits at its heaviest reachable
+        cluster with that cluster's weight (1 for the others; a searched target with nothing
+        reachable keeps its mean, with probability 0)."""
+        p = knowledge.p_ne_m.copy()
+        q = np.ones(len(self.target_ids))
+        for k in np.flatnonzero(self.hypotheses.active):
+            found = self._reachable_cluster(k, p_uav_ned_m)
+            if found is None:
+                q[k] = 0.0
+            else:
+                p[k], q[k] = found
+        return Knowledge(knowledge.t_s, knowledge.target_ids, p, knowledge.v_ne_mps,
+                         knowledge.cov_pos_vel), q
+
+    def _reachable_cluster(self, k: int, p_uav_ned_m: np.ndarray) -> tuple[np.ndarray, float] | None:
+        hyp = self.hypotheses
+        if not hyp.active[k]:
+            return None
+        rows = hyp.rows(k)
+        return search_aim_point(hyp.positions()[rows], hyp.w[rows], p_uav_ned_m, self.camera,
+                                self.los)
+
+    def path_aim_point(self, target_id: int, radius_m: float, lead_s: float) -> np.ndarray | None:
+        """Where to fly for a searched target: its heaviest cluster of hypotheses (any range),
+        led by the cluster's mean velocity for ``lead_s``; None if it is not searched."""
+        k = self.target_ids.index(target_id)
+        hyp = self.hypotheses
+        if not hyp.active[k]:
+            return None
+        rows = hyp.rows(k)
+        p, w = hyp.positions()[rows], hyp.w[rows]
+        members = heaviest_cluster(p, w, radius_m)
+        wm = w[members] / w[members].sum()
+        return wm @ p[members] + lead_s * (wm @ hyp.velocities()[rows][members])

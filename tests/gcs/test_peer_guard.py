@@ -1,0 +1,79 @@
+"""The defence against an overconfident peer."""
+
+import numpy as np
+import pytest
+from scipy.stats import chi2
+
+from gcs.fusion import MinDetFuser, TrackEstimate
+from gcs.peer_guard import GuardConfig, PeerGuard
+
+
+def _est(p, sigma_m, source, t=10.0):
+    cov = np.diag([sigma_m**2, sigma_m**2, 0.5, 0.5])
+    return TrackEstimate(1, np.array(p, float), np.zeros(2), cov, t, source)
+
+
+def test_floor_is_added_to_every_peer():
+    guard = PeerGuard(GuardConfig(floor_m=2.0, floor_mps=0.2))
+    (peer,) = guard.screen(_est([0, 0], 5.0, 1), None, [_est([1, 1], 0.01, 2)], 10.0)
+    assert peer.cov4[0, 0] == pytest.approx(0.01**2 + 4.0)
+    assert peer.cov4[2, 2] == pytest.approx(0.5 + 0.04)
+
+
+def test_liar_is_gated_when_we_watch_the_target():
+    guard = PeerGuard()
+    own = _est([100, 100], 3.0, 1)
+    liar = _est([300, 100], 0.01, 9)
+    assert guard.screen(own, 9.8, [liar], 10.0) == []
+    assert guard.rejected == 1 and guard.strikes[9] == 1
+
+
+def test_nothing_to_compare_when_we_do_not_watch():
+    guard = PeerGuard()
+    own = _est([100, 100], 3.0, 1)
+    liar = _est([300, 100], 0.01, 9)
+    assert len(guard.screen(own, 2.0, [liar], 10.0)) == 1  # last saw it 8 s ago
+    assert guard.rejected == 0
+
+
+def test_repeated_lies_ban_the_peer_everywhere():
+    guard = PeerGuard(GuardConfig(max_strikes=3, ban_s=30.0))
+    own = _est([100, 100], 3.0, 1)
+    for i in range(3):
+        guard.screen(own, 10.0 + i, [_est([300, 100], 0.01, 9, 10.0 + i)], 10.0 + i)
+    assert guard.is_banned(9, 13.0)
+    # banned: even a target we do not watch is no longer taken from it
+    assert guard.screen(own, None, [_est([300, 100], 0.01, 9, 13.0)], 13.0) == []
+    assert not guard.is_banned(9, 45.0)
+
+
+def test_honest_peer_is_almost_never_rejected():
+    rng = np.random.default_rng(0)
+    guard = PeerGuard()
+    sigma = 4.0
+    rejected = 0
+    for i in range(2000):
+        truth = np.array([50.0, -20.0])
+        own = _est(truth + rng.normal(0, sigma, 2), sigma, 1)
+        peer = _est(truth + rng.normal(0, sigma, 2), sigma, 2)
+        rejected += not guard.screen(own, 10.0, [peer], 10.0)
+    # independent consistent estimates fail a 99.9 % gate 0.1 % of the time
+    assert rejected <= 10
+    assert not guard.is_banned(2, 10.0)
+    assert chi2.ppf(0.999, 2) == pytest.approx(13.8, abs=0.05)
+
+
+def test_min_det_without_the_guard_takes_the_liar():
+    own = _est([100, 100], 3.0, 1)
+    liar = _est([300, 100], 0.01, 9)
+    fused = MinDetFuser(1.0).fuse([own, liar], t_s=10.0)
+    assert fused.sources == (9,)
+    guard = PeerGuard()
+    fused = MinDetFuser(1.0).fuse([own, *guard.screen(own, 10.0, [liar], 10.0)], t_s=10.0)
+    assert fused.sources == (1,)
+
+
+def test_disabled_guard_passes_everything():
+    guard = PeerGuard(GuardConfig(enabled=False))
+    liar = _est([300, 100], 0.01, 9)
+    assert guard.screen(_est([100, 100], 3.0, 1), 10.0, [liar], 10.0) == [liar]

@@ -1,0 +1,143 @@
+"""Road-constrained hypotheses (gcs.road_search) against hand-computed answers."""
+
+import math
+
+import numpy as np
+import pytest
+
+from gcs import road_search as rs
+from gcs.pose_history import ReportedPose
+from gcs.sensor_manager import CameraGeometry
+from vehicle_sim.scenario import load_scenario
+from vehicle_sim.world import City
+
+CAMERA = CameraGeometry(math.radians(40), 640, 480, 250.0)
+
+
+def _plus_network():
+    """A '+' of four 100 m arms around node 0 at the origin: 1 north, 2 east, 3 south, 4 west."""
+    nodes = np.array([[0.0, 0.0], [100.0, 0.0], [0.0, 100.0], [-100.0, 0.0], [0.0, -100.0]])
+    return rs.RoadNetwork(nodes, [(1, 2, 3, 4), (0,), (0,), (0,), (0,)])
+
+
+def _one(net, a, b, s, u, config=None, k=1, target=0):
+    """A set holding a single hypothesis of ``target`` (of ``k`` targets)."""
+    hyp = rs.RoadHypotheses(net, k, config or rs.RoadSearchConfig(speed_factors=(1.0,)))
+    hyp._append([target], [a], [b], [s], [u], [0], [1.0])
+    hyp.active[target] = True
+    return hyp
+
+
+def test_propagation_moves_along_the_segment():
+    hyp = _one(_plus_network(), 3, 0, 20.0, 5.0)  # heading north from the south arm, 80 m to go
+    hyp.propagate(4.0)
+    np.testing.assert_allclose(hyp.positions(), [[-60.0, 0.0]])
+    np.testing.assert_allclose(hyp.velocities(), [[5.0, 0.0]])
+
+
+def test_branching_at_an_intersection_splits_the_weight_equally():
+    hyp = _one(_plus_network(), 3, 0, 90.0, 5.0)  # 10 m short of the centre
+    hyp.propagate(4.0)  # 20 m: 10 m past the centre on each way out but back south
+    order = np.argsort(hyp.b)
+    np.testing.assert_array_equal(hyp.b[order], [1, 2, 4])
+    np.testing.assert_allclose(hyp.w, [1 / 3] * 3)
+    np.testing.assert_allclose(hyp.positions()[order], [[10.0, 0.0], [0.0, 10.0], [0.0, -10.0]])
+
+
+def test_a_dead_end_turns_back():
+    hyp = _one(_plus_network(), 0, 1, 95.0, 5.0)  # 5 m from the north end
+    hyp.propagate(2.0)
+    assert (hyp.a[0], hyp.b[0]) == (1, 0)
+    np.testing.assert_allclose(hyp.positions(), [[95.0, 0.0]])
+
+
+def test_propagation_in_the_city_keeps_every_hypothesis_on_a_road():
+    city = City(load_scenario().city)
+    net = rs.RoadNetwork.from_graph(city.roads)
+    config = rs.RoadSearchConfig(max_hypotheses=64)
+    hyp = rs.RoadHypotheses(net, 2, config)
+    hyp.seed(0, np.array([10.0, 60.0, 5.0, 0.0]), np.diag([400.0, 400.0, 1.0, 1.0]), 5.0)
+    hyp.seed(1, np.array([-300.0, 250.0, 0.0, 0.0]), np.diag([900.0, 900.0, 25.0, 25.0]), 5.0)
+    for _ in range(600):  # 60 s
+        hyp.propagate(0.1)
+        assert np.all(city.is_on_road(hyp.positions()))
+        assert np.all(np.bincount(hyp.target) <= 64)
+        np.testing.assert_allclose(np.bincount(hyp.target, hyp.w), [1.0, 1.0])
+
+
+def test_seeding_follows_the_gaussian_onto_the_nearest_roads():
+    city = City(load_scenario().city)
+    net = rs.RoadNetwork.from_graph(city.roads)
+    hyp = rs.RoadHypotheses(net, 1, rs.RoadSearchConfig())
+    # 3 m off the street north = 0 at east = 60 m, heading east at 5 m/s, well known
+    hyp.seed(0, np.array([3.0, 60.0, 0.0, 5.0]), np.diag([9.0, 9.0, 0.04, 0.04]), 5.0)
+    p, v = hyp.positions(), hyp.velocities()
+    assert np.all(np.abs(p[:, 0]) < 1e-9)  # on the street
+    assert abs(hyp.w @ p[:, 1] - 60.0) < 3.0
+    np.testing.assert_allclose(hyp.w @ v, [0.0, 5.0], atol=0.1)
+
+
+def test_negative_information_reduces_the_weight_in_view_only():
+    config = rs.RoadSearchConfig(speed_factors=(1.0,), detection_probability=0.9)
+    hyp = rs.RoadHypotheses(_plus_network(), 1, config)
+    hyp._append([0, 0], [3, 0], [0, 2], [50.0, 50.0], [5.0, 5.0], [0, 0], [0.5, 0.5])
+    hyp.active[0] = True
+    # A UAV 100 m up over (-50, 0) looking straight down sees the south arm's hypothesis only.
+    pose = ReportedPose(0.0, np.array([-50.0, 0.0, -100.0]), np.zeros(3), 0.0, 0.0, 0.0,
+                        0.0, -math.pi / 2)
+    in_view = rs.camera_view_mask(hyp.positions(), pose, CAMERA, None)
+    np.testing.assert_array_equal(in_view, [True, False])
+    hyp.apply_miss(in_view)
+    # Bayes: w1 = 0.5 * 0.1 / (0.5 * 0.1 + 0.5) = 1/11, w2 = 10/11; P(miss) = 0.55
+    south = hyp.a == 3  # rows are reordered by the merge
+    np.testing.assert_allclose([hyp.w[south].sum(), hyp.w[~south].sum()], [1 / 11, 10 / 11])
+    assert hyp.log_mass[0] == pytest.approx(math.log(0.55))
+
+
+def test_a_building_hides_a_hypothesis_from_negative_information():
+    config = rs.RoadSearchConfig(speed_factors=(1.0,))
+    hyp = _one(_plus_network(), 3, 0, 50.0, 5.0, config)
+    pose = ReportedPose(0.0, np.array([-50.0, 0.0, -100.0]), np.zeros(3), 0.0, 0.0, 0.0,
+                        0.0, -math.pi / 2)
+    blocked = rs.camera_view_mask(hyp.positions(), pose, CAMERA,
+                                  lambda p_from, p_to: np.zeros(len(p_to), bool))
+    assert not blocked.any()
+
+
+def test_moment_matching_of_two_hypotheses():
+    config = rs.RoadSearchConfig(speed_factors=(1.0,), sigma_position_m=2.0, sigma_velocity_mps=0.5)
+    hyp = rs.RoadHypotheses(_plus_network(), 2, config)
+    # target 0: 30 m north heading north (w 0.25) and 30 m east heading east (w 0.75), 4 m/s
+    hyp._append([0, 0], [0, 0], [1, 2], [30.0, 30.0], [4.0, 4.0], [0, 0], [0.25, 0.75])
+    hyp.active[0] = True
+    mean, cov = hyp.moments()
+    x = np.array([[30.0, 0.0, 4.0, 0.0], [0.0, 30.0, 0.0, 4.0]])
+    w = np.array([0.25, 0.75])
+    expected_mean = w @ x
+    d = x - expected_mean
+    expected_cov = (w[:, None, None] * d[:, :, None] * d[:, None, :]).sum(0) + np.diag([4.0, 4.0, 0.25, 0.25])
+    np.testing.assert_allclose(mean[0], expected_mean)
+    np.testing.assert_allclose(cov[0], expected_cov)
+    assert np.all(np.isnan(mean[1]))  # target 1 is not searched
+
+
+def test_merging_keeps_the_count_bounded_and_the_weight():
+    config = rs.RoadSearchConfig(speed_factors=(1.0,), merge_length_m=5.0, max_hypotheses=2)
+    hyp = rs.RoadHypotheses(_plus_network(), 1, config)
+    # two in one 5 m cell merge; then only the 2 heaviest survive
+    hyp._append([0] * 4, [0] * 4, [1] * 4, [11.0, 13.0, 40.0, 70.0], [5.0] * 4, [0] * 4,
+                [0.3, 0.1, 0.4, 0.2])
+    hyp.active[0] = True
+    hyp.propagate(1e-9)
+    order = np.argsort(hyp.s)
+    np.testing.assert_allclose(hyp.s[order], [(11.0 * 0.3 + 13.0 * 0.1) / 0.4, 40.0], atol=1e-6)
+    np.testing.assert_allclose(hyp.w[order], [0.5, 0.5])
+
+
+def test_search_aim_point_takes_the_heaviest_reachable_cluster():
+    p = np.array([[0.0, 0.0], [5.0, 0.0], [0.0, 5.0], [120.0, 0.0], [1000.0, 0.0]])
+    w = np.array([0.2, 0.2, 0.2, 0.3, 0.1 + 0.0])
+    aim, mass = rs.search_aim_point(p, w, np.array([60.0, 0.0, -100.0]), CAMERA, None)
+    np.testing.assert_allclose(aim, [5.0 / 3.0, 5.0 / 3.0])
+    assert mass == pytest.approx(0.6)
+    assert rs.search_aim_point(p[4:], w[4:], np.array([0.0, 0.0, -100.0]), CAMERA, None) is None
