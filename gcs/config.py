@@ -17,6 +17,7 @@ from gcs.estimation import FilterConfig
 from gcs.fusion import CovarianceIntersectionFuser, Fuser, MinDetFuser
 from gcs.measurement import TUNED_BIAS_TAU_S, AngleNoise, ground_fix_covariance
 from gcs.path_planner import PathPlannerConfig, TermNormalization
+from gcs.peer_guard import GuardConfig
 from gcs.road_search import RoadNetwork, RoadSearchConfig
 from gcs.sensor_manager import CameraGeometry, GimbalLimits, SensorManagerConfig
 from gcs.team import Plausibility
@@ -74,6 +75,8 @@ class TrackerSetup:
     mount_deadband_deg: float = 2.0
     mount_refresh_s: float = 0.5
     search_uncertain_targets: bool = True
+    peer_guard: GuardConfig = GuardConfig()
+    """Defence against an overconfident peer (:mod:`gcs.peer_guard`, an addition to the paper)."""
     road_search: RoadSearchConfig | None = None
     """Road-constrained hypotheses with negative information for unobserved targets
     (:mod:`gcs.road_search`, an addition to the paper); None: the paper's EKF alone."""

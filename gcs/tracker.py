@@ -38,6 +38,7 @@ import numpy as np
 
 from gcs import decisions
 from gcs.config import TrackerSetup
+from gcs.peer_guard import PeerGuard
 from gcs.pose_history import PoseHistory, ReportedPose
 from gcs.sensor_manager import footprint_half_size_m, search_aim_point
 from gcs.target_search import TargetSearch
@@ -102,6 +103,7 @@ class TrackerNode:
         self.poses = PoseHistory()
         self.client = VehicleClient(self.mav, self.sysid, setup.origin)
         self.counters = TeamCounters()
+        self.guard = PeerGuard(setup.peer_guard)
         self.team = TeamState(self.sysid, setup.origin, setup.target_ids, setup.plausibility,
                               self.counters)
         self.tracks = TrackBank(self.sysid, setup.target_ids, setup.cues_p_ne_m, setup.cues_v_ne_mps,
@@ -251,7 +253,14 @@ class TrackerNode:
         if self.cooperative:
             for target_id in setup.target_ids:
                 peers = self.team.peer_estimates(target_id, now, setup.peer_estimate_max_age_s)
-                if self.search is not None:
+                own_filter = self.tracks.filters[target_id]
+                peers = self.guard.screen(self.tracks.own_estimate(target_id), own_filter.last_observed_s,
+                                          [p for p in peers if not self.guard.is_banned(p.source_sysid, now)],
+                                          now)
+                seen_s = -math.inf
+                if self.search is not None and own_filter.last_observed_s is not None:
+                    # (a tracker that has never seen the target, e.g. after a restart, takes the
+                    # peers' coasting estimates too: they hold the team's knowledge of it)
                     peers, seen_s = self._fresh_peers(target_id, peers, now)
                 fused = self.tracks.fuse(target_id, peers, setup.fuser, pose_now)
                 if fused and self.search is not None:
@@ -421,7 +430,7 @@ class TrackerNode:
         path_target = messages.NO_TARGET if self.path_target_id is None else self.path_target_id
         status = messages.TrackerStatus(
             self.now_s, mode, c.packets_received, c.rejected_signature, c.rejected_malformed,
-            c.rejected_implausible, c.estimates_fused, c.path_conflicts, c.gimbal_conflicts,
+            c.rejected_implausible + self.guard.rejected, c.estimates_fused, c.path_conflicts, c.gimbal_conflicts,
             len(self.tracks.filters), path_target, int(self.client.vehicle_alive(self.now_s)),
         )
         return status.to_mavlink(self.setup.origin)

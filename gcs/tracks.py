@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gcs.estimation import FilterConfig, TargetFilter, UpdateOutcome
-from gcs.fusion import Fuser, TrackEstimate
+from gcs.fusion import Fuser, TrackEstimate, predict_cv
 from gcs.measurement import AngleNoise, GeometryError, los_measurement
 from gcs.pose_history import ReportedPose
 
@@ -100,14 +100,22 @@ class TrackBank:
         return bool(self.filters)
 
     def start(self, pose: ReportedPose) -> None:
-        """Create every filter from its cue, at the first pose the vehicle reports."""
+        """Create every filter from its cue, at the first pose the vehicle reports.
+
+        The cue describes the targets at mission time 0. A tracker that starts later (a restart
+        after a crash) predicts the cue from 0 to now, so its uncertainty has grown with the time
+        elapsed and its peers' current estimates win Algorithm 1 at once.
+        """
         cov4 = np.diag([self._cue_sigma_m**2] * 2 + [self._cue_velocity_sigma_mps**2] * 2)
+        elapsed_s = max(0.0, pose.time_s)
         for k, target_id in enumerate(self.target_ids):
+            cue = TrackEstimate(target_id, self._cues[k], self._cue_velocities[k], cov4, 0.0, self.own_sysid)
+            state, cov = predict_cv(cue, elapsed_s, self._config.sigma_accel_mps2)  # the cue, aged
             filt = TargetFilter.from_cue(
-                target_id, pose.time_s, self._cues[k], self._cue_sigma_m,
+                target_id, pose.time_s, state[:2], self._cue_sigma_m,
                 pose.p_ned_m, pose.v_ned_mps, self._config,
             )
-            filt.adopt(self._cues[k], self._cue_velocities[k], cov4, pose.p_ned_m)
+            filt.adopt(state[:2], state[2:], cov, pose.p_ned_m)
             self.filters[target_id] = filt
 
     def observe(self, target_id: int, x_px: float, y_px: float, pose: ReportedPose) -> UpdateOutcome | None:

@@ -77,3 +77,21 @@ def test_disabled_guard_passes_everything():
     guard = PeerGuard(GuardConfig(enabled=False))
     liar = _est([300, 100], 0.01, 9)
     assert guard.screen(_est([100, 100], 3.0, 1), 10.0, [liar], 10.0) == [liar]
+
+
+def test_lying_peer_in_a_lockstep_team():
+    from tools.lockstep import run_once
+    from vehicle_sim.scenario import load_scenario
+
+    scenario = load_scenario()
+    errors = {}
+    for name, kwargs in {
+        "honest": {},
+        "guarded": {"liars": 1},
+        "unguarded": {"liars": 1, "setup_overrides": {"peer_guard": GuardConfig(enabled=False)}},
+    }.items():
+        record = run_once(scenario, 3, "cooperative", 40.0, **kwargs)
+        errors[name] = float(record.own_abs_error_m.mean())
+    # the liar's estimates sit 150 m from the truth: without the guard they are adopted
+    assert errors["unguarded"] > errors["honest"] + 8.0
+    assert errors["guarded"] < errors["honest"] + 3.0
