@@ -111,7 +111,7 @@ def main(argv=None) -> int:
     print("tracker CPU per tick (lockstep):")
     tracker_tick_cost(2, 5, 20.0)
     tracker_tick_cost(8, 32, 3.0)
-    tracker_tick_cost(32, 128, 0.5)
+    tracker_tick_cost(32, 128, 0.2)
     if not args.skip_experiment:
         print("full paper experiment:")
         experiment_wall_time(10 if args.quick else 100)

@@ -9,11 +9,19 @@ whole team to wherever it says. Two layers stop it:
    sensor could be;
 2. a *consistency gate* with strikes: when this tracker has seen the target itself recently, a peer
    estimate whose position disagrees with ours beyond the chi-square gate,
-   ``d' (P_own + P_peer)^-1 d > chi2_2(gate_probability)``, is rejected and the peer gets a strike.
+   ``d' (P_own + P_peer)^-1 d > chi2_2(gate_probability)``, *and* by more than
+   ``min_disagreement_m`` is rejected and the peer gets a strike. The distance condition keeps the
+   gate robust when the filters themselves are overconfident (their NEES is above its bound in
+   the default scenario): two honest trackers watching the same target never disagree by tens of
+   metres, a liar that matters does.
    After ``max_strikes`` strikes the peer is ignored entirely for ``ban_s`` seconds (its estimates
    of targets we are not watching are then ignored too). An honest peer fails the gate with
    probability ``1 - gate_probability`` per comparison, so it collects strikes far too slowly to be
    banned; each accepted comparison removes a strike.
+
+3. a *sensor-reach check*: one camera cannot observe, within the same second, targets farther
+   apart than twice its range. A peer that claims to (as a liar that reports every target does)
+   is banned at once.
 
 Pure apart from the strike bookkeeping, which the tracker node owns (one guard per tracker).
 """
@@ -35,6 +43,7 @@ class GuardConfig:
     floor_m: float = 2.0
     floor_mps: float = 0.2
     gate_probability: float = 0.999
+    min_disagreement_m: float = 40.0
     max_strikes: int = 5
     ban_s: float = 30.0
     recent_observation_s: float = 1.0
@@ -78,7 +87,7 @@ class PeerGuard:
                 d = s_peer[:2] - s_own[:2]
                 # d' (P_own + P_peer)^-1 d on the position block
                 m = float(d @ np.linalg.solve(p_own[:2, :2] + p_peer[:2, :2], d))
-                if m > gate:
+                if m > gate and float(np.hypot(*d)) > cfg.min_disagreement_m:
                     self.rejected += 1
                     self.strikes[sysid] = self.strikes.get(sysid, 0) + 1
                     if self.strikes[sysid] >= cfg.max_strikes:
@@ -88,6 +97,20 @@ class PeerGuard:
                 self.strikes[sysid] = max(0, self.strikes.get(sysid, 0) - 1)
             accepted.append(peer)
         return accepted
+
+    def check_reach(self, sysid: int, observed_p_ne: list[np.ndarray], reach_m: float, t_s: float) -> bool:
+        """Ban ``sysid`` if the targets it claims to have just observed lie farther apart than
+        ``reach_m`` (twice the camera range); True if it was banned."""
+        if not self.config.enabled or len(observed_p_ne) < 2:
+            return False
+        points = np.asarray(observed_p_ne, float)
+        spread = float(np.max(np.linalg.norm(points[:, None, :] - points[None, :, :], axis=-1)))
+        if spread <= reach_m:
+            return False
+        if not self.is_banned(sysid, t_s):
+            self.rejected += 1
+        self.banned_until_s[sysid] = t_s + self.config.ban_s
+        return True
 
     def is_banned(self, sysid: int, t_s: float) -> bool:
         return self.banned_until_s.get(sysid, -np.inf) > t_s

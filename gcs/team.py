@@ -159,6 +159,16 @@ class TeamState:
             if tid == target_id and now_s - est.t_s <= max_age_s
         ]
 
+    def claimed_observations(self, now_s: float, within_s: float) -> dict[int, list[np.ndarray]]:
+        """Per peer, the positions of the targets it says it observed itself in the last
+        ``within_s`` seconds (for the sensor-reach check of :mod:`gcs.peer_guard`)."""
+        out: dict[int, list[np.ndarray]] = {}
+        for (sysid, target_id), est in self._estimates.items():
+            seen = self._last_observed_s.get((sysid, target_id))
+            if seen is not None and now_s - seen <= within_s:
+                out.setdefault(sysid, []).append(est.p_ne)
+        return out
+
     def peer_last_observed_s(self, sysid: int, target_id: int) -> float | None:
         """When peer ``sysid`` last observed the target itself (its latest estimate says), s."""
         return self._last_observed_s.get((sysid, target_id))

@@ -59,6 +59,7 @@ MAX_TELEMETRY_LEAD_S = 30.0
 """Telemetry stamped further than this ahead of the vehicle clock is refused (a hostile or corrupt
 timestamp would otherwise freeze the pose history in the future)."""
 MAX_ALTITUDE_M = 5000.0
+COASTING_ADOPTION_RATIO = 0.1
 """Rate (Hz) of the estimates Method 1 writes to its tlog and monitor (it has no team link)."""
 
 
@@ -251,6 +252,9 @@ class TrackerNode:
         pose_now = self._pose_now(pose)
         self.tracks.predict(pose_now)
         if self.cooperative:
+            reach_m = 2.0 * setup.camera.max_range_m
+            for sysid, observed in self.team.claimed_observations(now, 1.0).items():
+                self.guard.check_reach(sysid, observed, reach_m, now)
             for target_id in setup.target_ids:
                 peers = self.team.peer_estimates(target_id, now, setup.peer_estimate_max_age_s)
                 own_filter = self.tracks.filters[target_id]
@@ -258,10 +262,8 @@ class TrackerNode:
                                           [p for p in peers if not self.guard.is_banned(p.source_sysid, now)],
                                           now)
                 seen_s = -math.inf
-                if self.search is not None and own_filter.last_observed_s is not None:
-                    # (a tracker that has never seen the target, e.g. after a restart, takes the
-                    # peers' coasting estimates too: they hold the team's knowledge of it)
-                    peers, seen_s = self._fresh_peers(target_id, peers, now)
+                if self.search is not None:
+                    peers, seen_s = self._fresh_peers(target_id, peers, now, own_filter.cov_pos_vel)
                 fused = self.tracks.fuse(target_id, peers, setup.fuser, pose_now)
                 if fused and self.search is not None:
                     self._peer_observed_s[target_id] = seen_s
@@ -299,18 +301,23 @@ class TrackerNode:
             out += [Outgoing(Link.TEAM, self._estimate_message(t)) for t in setup.target_ids]
         return out
 
-    def _fresh_peers(self, target_id: int, peers: list, now: float) -> tuple[list, float]:
+    def _fresh_peers(self, target_id: int, peers: list, now: float, own_cov: np.ndarray) -> tuple[list, float]:
         """The peers' estimates of a target that they observed themselves within ``coast_s``,
         and the latest such observation (s). With road search, a peer's coasting estimate is
         only a moment-matched image of hypotheses this tracker keeps as well; adopting it would
-        replace the multi-modal set by one Gaussian."""
+        replace the multi-modal set by one Gaussian. The exception is a coasting estimate far
+        better than ours (position |P| ten times smaller), as a tracker restarted mid-mission has
+        only its aged cue: the peers' coasting estimates then carry the team's knowledge."""
         coast_s = self.setup.road_search.coast_s
+        own_det = float(np.linalg.det(own_cov[:2, :2]))
         fresh, latest = [], -math.inf
         for est in peers:
             seen = self.team.peer_last_observed_s(est.source_sysid, target_id)
             if seen is not None and now - seen <= coast_s:
                 fresh.append(est)
                 latest = max(latest, seen)
+            elif float(np.linalg.det(est.cov4[:2, :2])) < COASTING_ADOPTION_RATIO * own_det:
+                fresh.append(est)
         return fresh, latest
 
     def _pose_now(self, pose: ReportedPose) -> ReportedPose:

@@ -54,6 +54,8 @@ class RunSpec:
     duration_s: float
     record_trajectories: bool = False
     channel: tuple[float, float, float, float] | None = None  # loss, latency s, jitter s, range m
+    liars: int = 0  # lying peers on the team link (tools.liar), cooperative runs only
+    peer_guard: bool = True  # the defence against them (gcs.peer_guard)
 
 
 def run_spec(spec: RunSpec):
@@ -68,6 +70,12 @@ def run_spec(spec: RunSpec):
 
         # a factory: LockstepRun hands it the UAVs' true positions for the range cut-off
         kwargs["team_channel"] = functools.partial(channel_from_spec, spec.channel, spec.seed)
+    if spec.liars:
+        kwargs["liars"] = spec.liars
+    if not spec.peer_guard:
+        from gcs.peer_guard import GuardConfig
+
+        kwargs["setup_overrides"] = {"peer_guard": GuardConfig(enabled=False)}
     return run_once(scenario, spec.seed, spec.method, spec.duration_s,
                     record_trajectories=spec.record_trajectories, **kwargs)
 
@@ -75,6 +83,11 @@ def run_spec(spec: RunSpec):
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenario", default=None, help="scenario TOML file (default: the built-in default)")
     parser.add_argument("--runs", type=int, default=100, help="Monte Carlo runs per method (default 100)")
+    parser.add_argument("--liars", type=int, default=0, metavar="N",
+                        help="hostile peers on the cooperative team link that report confidently wrong "
+                             "estimates (tools/liar.py; default 0)")
+    parser.add_argument("--no-peer-guard", action="store_true",
+                        help="switch off the defence against overconfident peers (gcs/peer_guard.py)")
     parser.add_argument("--duration", type=float, default=None,
                         help="simulated seconds per run (default: the scenario's, 100 s)")
     parser.add_argument("--methods", default="independent,cooperative",
@@ -105,7 +118,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def _specs(args, scenario_path, duration_s, methods, channel=None) -> list[RunSpec]:
     return [
         RunSpec(scenario_path, args.seed + i, method, duration_s, record_trajectories=(i == 0),
-                channel=channel if method == "cooperative" else None)
+                channel=channel if method == "cooperative" else None,
+                liars=args.liars if method == "cooperative" else 0, peer_guard=not args.no_peer_guard)
         for i in range(args.runs) for method in methods
     ]
 
@@ -207,7 +221,7 @@ def run(args: argparse.Namespace) -> int:
         return EXIT_USAGE
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
     unknown = [m for m in methods if m not in ("independent", "cooperative")]
-    if unknown or not methods or args.runs < 1:
+    if unknown or not methods or args.runs < 1 or args.liars < 0:
         print(f"cooptrack experiment: bad --methods {args.methods!r} or --runs {args.runs}", file=sys.stderr)
         return EXIT_USAGE
     try:

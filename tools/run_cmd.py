@@ -188,7 +188,13 @@ def _run_team(args, scenario, duration_s, key_file, out, logs, children, relay, 
     city = City(scenario.city)
     watcher = LiveMonitor(TargetTruth(city, scenario.targets, args.seed), origin, n,
                           scenario.targets.count, args.method)
-    interrupted = _loop(args, duration_s, start_at, children, relay, monitor, stop, watcher, radio)
+    try:
+        interrupted = _loop(args, duration_s, start_at, children, relay, monitor, stop, watcher, radio)
+    except ChildFailed:
+        # a child died: stop the others and keep what the run has measured so far
+        _stop_children(children)
+        _write_results(args, scenario, duration_s, out, watcher, n)
+        raise
     _stop_children(children)
     dead = [c for c in children if c.process.returncode not in (0, None)]
     written = _write_results(args, scenario, duration_s, out, watcher, n)

@@ -91,3 +91,13 @@ class StopSignal:
             signal.signal(sig, old)
         os.close(self.read_fd)
         os.close(self.write_fd)
+
+
+def signing_config(key: bytes | None, link_id: int, require_signed: bool):
+    """MAVLink 2 signing for a live link, timestamps from the wall clock; None without a key."""
+    if key is None:
+        return None
+    from protocol.signing import SigningConfig, wall_clock_timestamp
+
+    return SigningConfig(key=key, link_id=link_id, timestamp_source=wall_clock_timestamp,
+                         require_signed=require_signed)

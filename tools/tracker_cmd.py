@@ -31,7 +31,9 @@ import time
 from pathlib import Path
 
 from tools.cli import EXIT_OK, EXIT_USAGE
-from tools.runtime import KeyFileError, StopSignal, load_key_file, parse_address, positive_float, sysid
+from tools.runtime import (
+    KeyFileError, StopSignal, load_key_file, parse_address, positive_float, signing_config, sysid,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -106,15 +108,6 @@ class VehicleClock:
         return self._anchor_s + (time.monotonic() - self._anchor_wall) * self.speedup
 
 
-def _signing(key: bytes | None, link_id: int, require_signed: bool):
-    if key is None:
-        return None
-    from protocol.signing import SigningConfig, wall_clock_timestamp
-
-    return SigningConfig(key=key, link_id=link_id, timestamp_source=wall_clock_timestamp,
-                         require_signed=require_signed)
-
-
 def run(args: argparse.Namespace) -> int:
     from gcs.config import tracker_setup
     from gcs.tracker import MAV_COMP_ID_ONBOARD_COMPUTER, TrackerNode
@@ -141,8 +134,8 @@ def run(args: argparse.Namespace) -> int:
     # Commands to the vehicle are signed; its telemetry is taken signed or not (a vehicle started
     # without the key streams unsigned) unless --vehicle-signed. The team link takes signed traffic only.
     vehicle_codec = Codec(args.sysid, MAV_COMP_ID_ONBOARD_COMPUTER,
-                          _signing(key, 0, require_signed=args.vehicle_signed))
-    team_codec = Codec(args.sysid, MAV_COMP_ID_ONBOARD_COMPUTER, _signing(key, 1, require_signed=True))
+                          signing_config(key, 0, require_signed=args.vehicle_signed))
+    team_codec = Codec(args.sysid, MAV_COMP_ID_ONBOARD_COMPUTER, signing_config(key, 1, require_signed=True))
     try:
         vehicle_link = UdpLink(vehicle_codec, bind=("127.0.0.1", 0), tlog=tlog)
         team_link = UdpLink(team_codec, bind=args.team_listen, tlog=tlog)

@@ -31,10 +31,11 @@ from pathlib import Path
 
 from protocol.codec import Codec, EncodeError
 from protocol.dialect import mavlink_module
-from protocol.signing import SigningConfig, wall_clock_timestamp
 from protocol.tlog import TlogWriter
 from protocol.udp_link import UdpLink, wall_clock_us
-from tools.runtime import KeyFileError, StopSignal, load_key_file, parse_address, positive_float, sysid
+from tools.runtime import (
+    KeyFileError, StopSignal, load_key_file, parse_address, positive_float, signing_config, sysid,
+)
 from vehicle_sim.node import COMPONENT_ID, VehicleNode
 from vehicle_sim.scenario import ScenarioError, load_scenario
 
@@ -85,8 +86,7 @@ def run(args: argparse.Namespace) -> int:
     listen = args.listen or ("127.0.0.1", BASE_PORT + 10 * (args.sysid - 1))
     # Unsigned frames pass the codec (a watcher's heartbeat registers it as a peer); the node
     # decides what they may do. Bad signatures and replays are dropped here.
-    signing = None if key is None else SigningConfig(
-        key=key, link_id=0, timestamp_source=wall_clock_timestamp, require_signed=False)
+    signing = signing_config(key, link_id=0, require_signed=False)
     codec = Codec(args.sysid, COMPONENT_ID, signing)
     try:
         link = UdpLink(codec, bind=listen)

@@ -95,3 +95,12 @@ def test_lying_peer_in_a_lockstep_team():
     # the liar's estimates sit 150 m from the truth: without the guard they are adopted
     assert errors["unguarded"] > errors["honest"] + 8.0
     assert errors["guarded"] < errors["honest"] + 3.0
+
+
+def test_a_peer_that_sees_too_far_apart_at_once_is_banned():
+    guard = PeerGuard()
+    near = [np.array([0.0, 0.0]), np.array([100.0, 50.0])]
+    assert not guard.check_reach(2, near, 500.0, 5.0) and not guard.is_banned(2, 5.0)
+    far = [np.array([0.0, 0.0]), np.array([450.0, 400.0])]
+    assert guard.check_reach(9, far, 500.0, 5.0) and guard.is_banned(9, 5.0)
+    assert guard.rejected == 1

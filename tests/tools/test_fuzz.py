@@ -9,16 +9,12 @@ derandomized, so CI runs the same cases every time. Each test prints its tallies
 
 from __future__ import annotations
 
-import ast
 import math
 import re
 import select
 import socket
 import struct
-import subprocess
-import sys
 import time
-from pathlib import Path
 
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -33,9 +29,9 @@ from protocol.messages import CooptrackMode
 from protocol.signing import wall_clock_timestamp
 from vehicle_sim.node import VehicleNode
 from vehicle_sim.scenario import load_scenario
+from tests.support import CooptrackProcess
 
 MAV = mavlink_module()
-REPO = Path(__file__).resolve().parents[2]
 KEY = bytes(range(7, 39))
 FUZZ = settings(max_examples=150, deadline=None, derandomize=True, database=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
@@ -281,38 +277,7 @@ def test_tracker_node_drops_non_finite_vehicle_attitude(scenario):
 
 
 # ---------------------------------------------------------------- real processes, real UDP ports
-class Process:
-    """A ``cooptrack`` child on OS-chosen ports; stderr to a file (a full pipe would block it)."""
-
-    def __init__(self, tmp_path: Path, name: str, *argv: str) -> None:
-        self.stderr_path = tmp_path / f"{name}.err"
-        with open(self.stderr_path, "w") as err:
-            self.proc = subprocess.Popen([sys.executable, "-m", "tools.cli", *argv], cwd=REPO,
-                                         stdout=subprocess.PIPE, stderr=err, text=True)
-        ready, _, _ = select.select([self.proc.stdout], [], [], 30.0)
-        line = self.proc.stdout.readline() if ready else ""
-        match = re.search(r"listening on 127\.0\.0\.1:(\d+)$", line.strip())
-        if match is None:
-            self.stop()
-            raise AssertionError(f"{name}: first line {line!r}; stderr: {self.stderr_path.read_text()}")
-        self.port = int(match.group(1))
-
-    def stop(self) -> int:
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(10)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(5)
-        self.proc.stdout.close()
-        return self.proc.returncode
-
-    def final_stats(self, label: str) -> dict:
-        """A ``label {...}`` dict from the stop line the runner logs with ``-v``."""
-        match = re.search(re.escape(label) + r" (\{[^}]*\})", self.stderr_path.read_text())
-        assert match, f"no {label!r} in {self.stderr_path.read_text()[-2000:]}"
-        return ast.literal_eval(match.group(1))
+Process = CooptrackProcess
 
 
 class Udp:

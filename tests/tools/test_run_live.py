@@ -81,6 +81,8 @@ def test_dead_child_is_reported(tmp_path):
             process.kill()
     assert process.returncode == 1
     assert "died with exit status -9" in stderr
+    # what was measured before the crash is kept
+    assert (tmp_path / "tracker1.tlog").stat().st_size > 0 and (tmp_path / "truth.tlog").exists()
 
 
 def _wait_for_child(parent_pid: int, word: str, timeout_s: float = 30.0) -> int:

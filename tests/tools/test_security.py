@@ -25,43 +25,15 @@ from protocol.codec import Codec
 from protocol.dialect import mavlink_module
 from protocol.signing import MAX_TIMESTAMP, SigningConfig, wall_clock_timestamp
 from tools import cli
+from tests.support import REPO, CooptrackProcess
 
 pytestmark = pytest.mark.slow
-REPO = Path(__file__).resolve().parents[2]
 SPEEDUP = "4"
 PEER = (2, 191)  # the fake team peer speaks as tracker 2
 
 
 # ---------------------------------------------------------------- helpers
-class Process:
-    """A ``cooptrack`` child; stderr goes to a file (a full pipe would block a chatty child)."""
-
-    def __init__(self, tmp_path: Path, name: str, *argv: str) -> None:
-        self.stderr_path = tmp_path / f"{name}.err"
-        with open(self.stderr_path, "w") as err:
-            self.proc = subprocess.Popen([sys.executable, "-m", "tools.cli", *argv], cwd=REPO,
-                                         stdout=subprocess.PIPE, stderr=err, text=True)
-        ready, _, _ = select.select([self.proc.stdout], [], [], 30.0)
-        line = self.proc.stdout.readline() if ready else ""
-        match = re.search(r"listening on 127\.0\.0\.1:(\d+)$", line.strip())
-        if match is None:
-            self.stop()
-            raise AssertionError(f"{name}: first line {line!r}; stderr: {self.stderr()}")
-        self.port = int(match.group(1))
-
-    def stderr(self) -> str:
-        return self.stderr_path.read_text(errors="replace")
-
-    def stop(self) -> int:
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(10)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(5)
-        self.proc.stdout.close()
-        return self.proc.returncode
+Process = CooptrackProcess
 
 
 class Peer:

@@ -1,0 +1,50 @@
+"""Helpers shared by the tests that start real ``cooptrack`` processes (not a test module)."""
+
+from __future__ import annotations
+
+import ast
+import re
+import select
+import subprocess
+import sys
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+class CooptrackProcess:
+    """A ``cooptrack`` child on OS-chosen ports; stderr goes to a file (a full pipe would block
+    a chatty child). Its first stdout line must end in ``listening on 127.0.0.1:PORT``."""
+
+    def __init__(self, tmp_path: Path, name: str, *argv: str) -> None:
+        self.stderr_path = tmp_path / f"{name}.err"
+        with open(self.stderr_path, "w") as err:
+            self.proc = subprocess.Popen([sys.executable, "-m", "tools.cli", *argv], cwd=REPO,
+                                         stdout=subprocess.PIPE, stderr=err, text=True)
+        ready, _, _ = select.select([self.proc.stdout], [], [], 30.0)
+        line = self.proc.stdout.readline() if ready else ""
+        match = re.search(r"listening on 127\.0\.0\.1:(\d+)$", line.strip())
+        if match is None:
+            self.stop()
+            raise AssertionError(f"{name}: first line {line!r}; stderr: {self.stderr()}")
+        self.port = int(match.group(1))
+
+    def stderr(self) -> str:
+        return self.stderr_path.read_text(errors="replace")
+
+    def stop(self) -> int:
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(10)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(5)
+        self.proc.stdout.close()
+        return self.proc.returncode
+
+    def final_stats(self, label: str) -> dict:
+        """A ``label {...}`` dict from the stop line the runner logs with ``-v``."""
+        match = re.search(re.escape(label) + r" (\{[^}]*\})", self.stderr())
+        assert match, f"no {label!r} in {self.stderr()[-2000:]}"
+        return ast.literal_eval(match.group(1))
