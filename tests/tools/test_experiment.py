@@ -70,3 +70,15 @@ def test_broken_scenario_is_refused(tmp_path, capsys):
     bad.write_text("[city\n")
     assert cli.main(["experiment", "--scenario", str(bad), "--runs", "1", "--out", str(tmp_path)]) == 2
     assert "bad.toml" in capsys.readouterr().err
+
+
+def test_lying_peer_flags_reach_the_runs(tmp_path):
+    import numpy as np
+
+    from tools.experiment import run_spec
+
+    guarded = run_spec(RunSpec(None, 3, "cooperative", 20.0, liars=1))
+    unguarded = run_spec(RunSpec(None, 3, "cooperative", 20.0, liars=1, peer_guard=False))
+    assert np.mean(unguarded.own_abs_error_m) > np.mean(guarded.own_abs_error_m) + 30.0
+    assert cli.main(["experiment", "--runs", "1", "--duration", "5", "--jobs", "1", "--liars", "-1",
+                     "--out", str(tmp_path)]) == 2
