@@ -101,3 +101,19 @@ def signing_config(key: bytes | None, link_id: int, require_signed: bool):
 
     return SigningConfig(key=key, link_id=link_id, timestamp_source=wall_clock_timestamp,
                          require_signed=require_signed)
+
+
+def load_run_inputs(command: str, scenario_path: Path | None, key_path: Path | None):
+    """(scenario, key or None) for a live command, or an error line naming the file and problem.
+
+    Returns ``(scenario, key, None)`` on success and ``(None, None, message)`` otherwise, so each
+    runner prints the message and exits with status 2 the same way.
+    """
+    from vehicle_sim.scenario import ScenarioError, load_scenario
+
+    try:
+        scenario = load_scenario(scenario_path)
+        key = load_key_file(key_path) if key_path is not None else None
+    except (ScenarioError, KeyFileError) as exc:
+        return None, None, f"cooptrack {command}: error: {exc}"
+    return scenario, key, None

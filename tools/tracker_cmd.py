@@ -32,7 +32,7 @@ from pathlib import Path
 
 from tools.cli import EXIT_OK, EXIT_USAGE
 from tools.runtime import (
-    KeyFileError, StopSignal, load_key_file, parse_address, positive_float, signing_config, sysid,
+    StopSignal, load_run_inputs, parse_address, positive_float, signing_config, sysid,
 )
 
 logger = logging.getLogger(__name__)
@@ -116,13 +116,10 @@ def run(args: argparse.Namespace) -> int:
     from protocol.messages import CooptrackMode
     from protocol.tlog import TlogWriter
     from protocol.udp_link import UdpLink
-    from vehicle_sim.scenario import ScenarioError, load_scenario
 
-    try:
-        scenario = load_scenario(args.scenario)
-        key = load_key_file(args.key_file) if args.key_file is not None else None
-    except (ScenarioError, KeyFileError) as exc:
-        print(f"cooptrack tracker: error: {exc}", file=sys.stderr)
+    scenario, key, error = load_run_inputs("tracker", args.scenario, args.key_file)
+    if error is not None:
+        print(error, file=sys.stderr)
         return EXIT_USAGE
     if args.vehicle_signed and key is None:
         print("cooptrack tracker: error: --vehicle-signed needs --key-file", file=sys.stderr)

@@ -34,10 +34,9 @@ from protocol.dialect import mavlink_module
 from protocol.tlog import TlogWriter
 from protocol.udp_link import UdpLink, wall_clock_us
 from tools.runtime import (
-    KeyFileError, StopSignal, load_key_file, parse_address, positive_float, signing_config, sysid,
+    StopSignal, load_run_inputs, parse_address, positive_float, signing_config, sysid,
 )
 from vehicle_sim.node import COMPONENT_ID, VehicleNode
-from vehicle_sim.scenario import ScenarioError, load_scenario
 
 logger = logging.getLogger(__name__)
 
@@ -77,11 +76,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    try:
-        scenario = load_scenario(args.scenario)
-        key = load_key_file(args.key_file) if args.key_file is not None else None
-    except (ScenarioError, KeyFileError) as exc:
-        print(f"cooptrack vehicle: error: {exc}", file=sys.stderr)
+    scenario, key, error = load_run_inputs("vehicle", args.scenario, args.key_file)
+    if error is not None:
+        print(error, file=sys.stderr)
         return EXIT_USAGE
     listen = args.listen or ("127.0.0.1", BASE_PORT + 10 * (args.sysid - 1))
     # Unsigned frames pass the codec (a watcher's heartbeat registers it as a peer); the node
