@@ -21,7 +21,14 @@ How a :class:`TargetFilter` moves through time:
 * Lost target: if the position's 1-sigma major axis exceeds ``lost_sigma_m``, or
   ``max_consecutive_rejections`` measurements in a row were gated out (the filter has diverged
   from a target that is clearly being seen), the next measurement re-initialises the filter from
-  its flat-ground intersection (:func:`gcs.measurement.ground_fix`), velocity unknown.
+  its flat-ground intersection (:func:`gcs.measurement.ground_fix`), velocity unknown. The fix
+  is weighted as the one frame it is (``R_single``, bias variances not inflated): no earlier
+  frame in the filter shares its bias.
+* Re-detection of a searched target (:meth:`TargetFilter.redetect`): the caller has combined the
+  detection with the target's road hypotheses (:mod:`gcs.redetection`); the filter takes that
+  posterior, and the detection counts as used. A broad, multimodal prior must not go through
+  the EKF update: its L row, linearised about a mean that may lie between two streets, holds the
+  range so tightly that a wrongly placed estimate takes dozens of frames to pull across.
 """
 
 from __future__ import annotations
@@ -105,6 +112,7 @@ class UpdateOutcome(enum.Enum):
     ACCEPTED = "accepted"
     REJECTED_GATE = "rejected_gate"
     REINITIALISED = "reinitialised"
+    REDETECTED = "redetected"
     DROPPED_STALE = "dropped_stale"
     DROPPED_GEOMETRY = "dropped_geometry"
 
@@ -188,7 +196,7 @@ class TargetFilter:
 
         Raises GeometryError if the line of sight misses the ground.
         """
-        p_ne, cov = ground_fix(m)
+        p_ne, cov = ground_fix(m, single_frame=True)
         x = np.zeros(DIM_X)
         x[IDX_POS] = p_ne
         P = np.zeros((DIM_X, DIM_X))
@@ -332,6 +340,18 @@ class TargetFilter:
         self._observed(m.t_s)
         self.n_accepted += 1
         return UpdateOutcome.ACCEPTED
+
+    def restart(self, m: LosMeasurement) -> UpdateOutcome:
+        """Forget the estimate and start again from ``m``'s flat-ground fix (velocity unknown)."""
+        return self._reinitialise(m)
+
+    def redetect(self, m: LosMeasurement, p_ne: np.ndarray, v_ne: np.ndarray, cov4: np.ndarray) -> UpdateOutcome:
+        """Take the posterior ``[p, v]``, ``cov4`` of a searched target given detection ``m``
+        (module docstring); ``m`` counts as this filter's latest observation."""
+        self.adopt(p_ne, v_ne, cov4, m.p_uav_ned_m, t_s=m.t_s, v_uav_ned=m.v_uav_ned_mps)
+        self._observed(m.t_s)
+        self.n_accepted += 1
+        return UpdateOutcome.REDETECTED
 
     def _reinitialise(self, m: LosMeasurement) -> UpdateOutcome:
         try:

@@ -36,7 +36,7 @@ from __future__ import annotations
 
 import math
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -125,6 +125,10 @@ class AngleNoise:
         k = max(1.0, 2.0 * tau_eff_s / frame_interval_s)
         return cls(bias_inflation=k, **sigmas)
 
+    def single_frame(self) -> AngleNoise:
+        """The model of one frame taken alone: the bias variances not inflated."""
+        return replace(self, bias_inflation=1.0)
+
     def sigma_theta_rad(self, f_px: float) -> float:
         """Line-of-sight angle error sigma_theta (rad) for focal length ``f_px``, bias inflated."""
         k = self.bias_inflation
@@ -154,7 +158,11 @@ class LosMeasurement:
         p_uav_ned_m: the UAV position reported at capture time, z in eq. (10), (3,) m.
         v_uav_ned_mps: the UAV velocity reported at capture time, (3,) m/s (used to predict the
             range L up to the capture time).
-        R: measurement noise covariance of z, (3, 3) m^2.
+        R: measurement noise covariance of z, (3, 3) m^2, for a filter that has seen earlier
+            frames (bias variances inflated, :class:`AngleNoise`).
+        R_single: the covariance of this frame's error taken alone (bias variances not
+            inflated): what a fix from this one frame is worth, for a filter with no earlier
+            frame sharing its bias (a first fix, a re-detection). Default: ``R``.
     Arrays are copied and made read-only.
     """
 
@@ -163,6 +171,7 @@ class LosMeasurement:
     p_uav_ned_m: np.ndarray
     v_uav_ned_mps: np.ndarray
     R: np.ndarray
+    R_single: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         los = _frozen(self.los_ned, (3,), "los_ned")
@@ -173,10 +182,12 @@ class LosMeasurement:
         object.__setattr__(
             self, "v_uav_ned_mps", _frozen(self.v_uav_ned_mps, (3,), "v_uav_ned_mps")
         )
-        cov = _frozen(self.R, (3, 3), "R")
-        if not _is_spd(cov):
-            raise ValueError("R must be symmetric positive definite")
-        object.__setattr__(self, "R", cov)
+        for name in ("R", "R_single"):
+            value = getattr(self, name)
+            cov = _frozen(self.R if value is None else value, (3, 3), name)
+            if not _is_spd(cov):
+                raise ValueError(f"{name} must be symmetric positive definite")
+            object.__setattr__(self, name, cov)
 
 
 def _frozen(a, shape: tuple[int, ...], name: str) -> np.ndarray:
@@ -266,8 +277,11 @@ def los_measurement(
     if range_m is None:
         range_m = min(flat_ground_range(p_uav, los), max_range_m)
     R = measurement_covariance(los, range_m, noise.sigma_theta_rad(f_px), noise.sigma_gps_ned_m)
+    single = noise.single_frame()
+    R_single = measurement_covariance(los, range_m, single.sigma_theta_rad(f_px), single.sigma_gps_ned_m)
     return LosMeasurement(
-        t_s=t_s, los_ned=los, p_uav_ned_m=p_uav, v_uav_ned_mps=pose.v_ned_mps, R=R
+        t_s=t_s, los_ned=los, p_uav_ned_m=p_uav, v_uav_ned_mps=pose.v_ned_mps, R=R,
+        R_single=R_single,
     )
 
 
@@ -283,10 +297,11 @@ def ground_fix_jacobian(los_ned: np.ndarray) -> np.ndarray:
     return np.hstack([-np.eye(2), (l[:2] / l[2])[:, None]])
 
 
-def ground_fix(measurement: LosMeasurement) -> tuple[np.ndarray, np.ndarray]:
+def ground_fix(measurement: LosMeasurement, single_frame: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """Single-frame flat-ground geolocation (eq. 5 with L = -p_d / l_d) and its covariance.
 
-    Returns (p_ne (2,) m, cov (2, 2) m^2) with cov = G R G^T (:func:`ground_fix_jacobian`).
+    Returns (p_ne (2,) m, cov (2, 2) m^2) with cov = G R G^T (:func:`ground_fix_jacobian`);
+    with ``single_frame``, R is the frame's own ``R_single`` (a fix that starts a filter).
     Raises GeometryError if the ray misses the ground.
     """
     l = measurement.los_ned
@@ -294,7 +309,8 @@ def ground_fix(measurement: LosMeasurement) -> tuple[np.ndarray, np.ndarray]:
     # eq. (5): p_k = p_u + L l, L from flat ground
     p_target = p_uav + flat_ground_range(p_uav, l) * l
     G = ground_fix_jacobian(l)
-    return p_target[:2].copy(), G @ measurement.R @ G.T
+    R = measurement.R_single if single_frame else measurement.R
+    return p_target[:2].copy(), G @ R @ G.T
 
 
 def ground_fix_covariance(

@@ -33,10 +33,21 @@ tracking", IEEE T-AES 2006, and of the negative-information search of Koch, "On 
   renormalised and the normaliser (the probability of having missed it, given the set) is
   accumulated in ``log_mass``. A set whose ``log_mass`` falls below ``log(min_mass)`` no longer
   explains the misses (the target left it): the caller re-seeds it wider.
-* **Moment matching** (:meth:`RoadHypotheses.moments`): mean ``sum w x_h`` and covariance
-  ``sum w (x_h - mean)(x_h - mean)^T + diag(sigma_p^2, sigma_p^2, sigma_v^2, sigma_v^2)`` of
-  ``x_h = [p_h, v_h]``; the intrinsic part is each hypothesis's own spread (street width, cell
-  size). This Gaussian is what the planner, the sensor manager and the team see.
+* **Lost mass.** A bounded set cannot hold every branch, and the Gaussian it was seeded from may
+  be wrong; without a term for that, a set that has lost its target stays confident, and a
+  re-detection inherits the wrong street's velocity. So each target also has a *diffuse*
+  component of probability ``lost``: the target is somewhere within reach of where the set was
+  seeded, ``N([p_0, 0], diag(s_0^2 + (u_max t)^2 / 4, ..., u^2 / 2, u^2 / 2))`` after ``t`` s
+  (a uniform disc of radius ``u_max t`` has variance ``r^2 / 4`` per axis; capped at the road
+  network's extent, ``span^2 / 12``). ``lost`` starts at ``seed_lost_mass``; the weight that
+  pruning drops moves into it, ``lost <- lost + (1 - lost) f``; and a miss, which the diffuse
+  component (mostly out of view) barely explains away, moves mass into it by Bayes,
+  ``lost <- lost / (lost + (1 - lost) m)`` with ``m`` the hypotheses' miss probability.
+* **Moment matching** (:meth:`RoadHypotheses.moments`): the hypotheses' mean ``sum w x_h`` and
+  covariance ``sum w (x_h - mean)(x_h - mean)^T + diag(sigma_p^2, sigma_p^2, sigma_v^2,
+  sigma_v^2)`` of ``x_h = [p_h, v_h]`` (the intrinsic part is each hypothesis's own spread:
+  street width, cell size), mixed with the diffuse component by ``lost``. This Gaussian is what
+  the planner, the sensor manager and the team see.
 * **Search aim** (:func:`search_aim_point`): among the hypotheses within camera range and line of
   sight, the footprint-sized cluster of largest weight, aimed at its weighted mean.
 
@@ -87,6 +98,8 @@ class RoadSearchConfig:
         cluster_radius_m: radius of the cluster the UAV flies to for a searched target, m
             (about the image footprint from the loiter orbit).
         max_lead_s: longest lead of that cluster's motion when aiming the flight, s.
+        seed_lost_mass: probability, when a set is seeded, that its target is not among its
+            hypotheses (module docstring, lost mass).
     """
 
     max_hypotheses: int = 128
@@ -105,6 +118,7 @@ class RoadSearchConfig:
     seed_inflation: float = 1.0
     cluster_radius_m: float = 40.0
     max_lead_s: float = 10.0
+    seed_lost_mass: float = 0.02
 
     def __post_init__(self) -> None:
         if self.max_hypotheses < 1:
@@ -116,6 +130,8 @@ class RoadSearchConfig:
                 raise ValueError(f"RoadSearchConfig.{name} must be > 0, got {getattr(self, name)}")
         if not self.speed_factors or min(self.speed_factors) <= 0.0:
             raise ValueError("speed_factors must be a non-empty tuple of positive multiples")
+        if not 0.0 <= self.seed_lost_mass < 1.0:
+            raise ValueError(f"seed_lost_mass must be in [0, 1), got {self.seed_lost_mass}")
 
     @property
     def miss_factor(self) -> float:
@@ -188,6 +204,14 @@ class RoadHypotheses:
         self.target_count = int(target_count)
         self.active = np.zeros(self.target_count, bool)
         self.log_mass = np.zeros(self.target_count)
+        # the diffuse component of each target (module docstring, lost mass)
+        self.lost = np.zeros(self.target_count)
+        self.anchor_ne_m = np.zeros((self.target_count, 2))
+        self.anchor_var_m2 = np.zeros(self.target_count)
+        self.age_s = np.zeros(self.target_count)
+        self.nominal_speed_mps = np.zeros(self.target_count)
+        span = network.node_ne_m.max(axis=0) - network.node_ne_m.min(axis=0)
+        self._area_var_m2 = span**2 / 12.0  # (2,) per-axis variance of a uniform spread
         self._cand = network.candidates(config.seed_spacing_m)
         self._cand_p = network.point_ne(*self._cand)
         self._cand_dir = network.direction(self._cand[0], self._cand[1])
@@ -253,18 +277,25 @@ class RoadHypotheses:
                      counts / counts.sum())
         self.active[k] = True
         self.log_mass[k] = 0.0
+        self.lost[k] = cfg.seed_lost_mass
+        self.anchor_ne_m[k] = mean4[:2]
+        self.anchor_var_m2[k] = 0.5 * float(np.trace(cov[:2, :2]))
+        self.age_s[k] = 0.0
+        self.nominal_speed_mps[k] = nominal_speed_mps
 
     def deactivate(self, k: int) -> None:
         """Stop searching for target k (it is observed again: the EKF has it)."""
         self._remove(k)
         self.active[k] = False
         self.log_mass[k] = 0.0
+        self.lost[k] = 0.0
 
     # ---------------------------------------------------------------- time update
     def propagate(self, dt_s: float) -> None:
         """Advance every hypothesis ``dt_s`` along the roads, branching at intersections."""
         if dt_s <= 0.0 or self.s.size == 0:
             return
+        self.age_s[self.active] += dt_s
         net = self.network
         origin = np.arange(self.s.size)  # row of the hypothesis each row descends from
         a, b, w = self.a.copy(), self.b.copy(), self.w.copy()
@@ -306,6 +337,8 @@ class RoadHypotheses:
         total = np.bincount(self.target, w, minlength=self.target_count)
         seen_targets = np.unique(self.target[in_view])
         self.log_mass[seen_targets] += np.log(np.maximum(total[seen_targets], 1e-300))
+        lost = self.lost[seen_targets]  # Bayes: the diffuse component explains a miss
+        self.lost[seen_targets] = lost / np.maximum(lost + (1.0 - lost) * total[seen_targets], 1e-300)
         self.w = w / np.maximum(total[self.target], 1e-300)
         self._merge_and_prune()
 
@@ -330,6 +363,25 @@ class RoadHypotheses:
         second = np.einsum("km,mi,mj->kij", onehot, centred, centred)
         intrinsic = np.diag([cfg.sigma_position_m**2] * 2 + [cfg.sigma_velocity_mps**2] * 2)
         cov[has] = second[has] / total[has, None, None] + intrinsic
+        # mixed with the diffuse component by its probability `lost`
+        d_mean, d_cov = self.diffuse()
+        lam = self.lost[has, None]
+        mixed = (1.0 - lam) * mean[has] + lam * d_mean[has]
+        dh, dd = mean[has] - mixed, d_mean[has] - mixed
+        cov[has] = ((1.0 - lam)[..., None] * (cov[has] + dh[:, :, None] * dh[:, None, :])
+                    + lam[..., None] * (d_cov[has] + dd[:, :, None] * dd[:, None, :]))
+        mean[has] = mixed
+        return mean, cov
+
+    def diffuse(self) -> tuple[np.ndarray, np.ndarray]:
+        """(mean (K, 4), cov (K, 4, 4)) of each target's diffuse component (module docstring)."""
+        u_max = self.nominal_speed_mps * max(self.config.speed_factors)
+        var_p = np.minimum(self.anchor_var_m2[:, None] + (u_max * self.age_s)[:, None] ** 2 / 4.0,
+                           self._area_var_m2)  # (K, 2)
+        mean = np.column_stack([self.anchor_ne_m, np.zeros((self.target_count, 2))])
+        cov = np.zeros((self.target_count, 4, 4))
+        idx = np.arange(4)
+        cov[:, idx, idx] = np.column_stack([var_p, np.repeat((self.nominal_speed_mps**2 / 2.0)[:, None], 2, 1)])
         return mean, cov
 
     # ---------------------------------------------------------------- internals
@@ -344,6 +396,7 @@ class RoadHypotheses:
         key = (((self.target * n_nodes + self.a) * n_nodes + self.b) * n_cells + cell) * n_cls + self.cls
         uniq, first, group = np.unique(key, return_index=True, return_inverse=True)
         w = np.bincount(group, self.w)
+        before = np.bincount(self.target, self.w, minlength=self.target_count)
         safe = np.maximum(w, 1e-300)
         s = np.bincount(group, self.w * self.s) / safe
         u = np.bincount(group, self.w * self.u) / safe
@@ -359,6 +412,8 @@ class RoadHypotheses:
         order = order[np.arange(order.size) - starts < cfg.max_hypotheses]
         w = w[order]
         total = np.bincount(target[order], w, minlength=self.target_count)
+        dropped = np.where(before > 0.0, 1.0 - total / np.maximum(before, 1e-300), 0.0)
+        self.lost += (1.0 - self.lost) * np.clip(dropped, 0.0, 1.0)
         self.target, self.a, self.b, self.cls = target[order], a[order], b[order], cls[order]
         self.s, self.u, self.w = s[order], u[order], w / total[target[order]]
 

@@ -16,10 +16,12 @@ An addition to the paper (see :mod:`gcs.road_search` for the model). Every plan 
    the current view's misses applied;
 4. writes each searched target's moment-matched mean and covariance into its filter
    (:meth:`gcs.estimation.TargetFilter.adopt`), so the planner, the sensor manager, the team and
-   the metrics all see the same consistent Gaussian; on the next detection the EKF updates from
-   it (or re-initialises after a gated-out jump).
+   the metrics all see the same consistent Gaussian.
 
-:meth:`TargetSearch.aim_point` gives the gimbal's search aim for a searched target.
+A detection of a searched target does not go through the EKF update: :meth:`TargetSearch.redetect`
+updates its hypotheses with the detection's fix (:mod:`gcs.redetection`), ends the search and
+gives the filter the posterior (or nothing, if no hypothesis explains the detection: the filter
+then restarts from the fix). :meth:`TargetSearch.aim_point` gives the gimbal's search aim.
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ from collections.abc import Collection, Mapping, Sequence
 import numpy as np
 
 from gcs.pose_history import ReportedPose
+from gcs.redetection import detection_posterior
 from gcs.road_search import (
     LineOfSightMany,
     RoadHypotheses,
@@ -72,6 +75,7 @@ class TargetSearch:
         self.t_s: float | None = None
         self.seeds = 0
         self.reseeds = 0
+        self.redetections = 0
 
     def is_searching(self, target_id: int) -> bool:
         return bool(self.hypotheses.active[self.target_ids.index(target_id)])
@@ -134,6 +138,28 @@ class TargetSearch:
                     mean[k, :2], mean[k, 2:], 0.5 * (cov[k] + cov[k].T), uav_now.p_ned_m,
                     t_s=now_s, v_uav_ned=uav_now.v_ned_mps,
                 )
+
+    def redetect(
+        self, target_id: int, t_s: float, fix_ne_m: np.ndarray, fix_cov_m2: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray] | None:
+        """A detection of a searched target at ``t_s`` with flat-ground fix ``fix_ne_m``
+        (covariance ``fix_cov_m2``): the posterior (mean (4,), cov (4, 4)) of [pn, pe, vn, ve]
+        from its hypotheses, or None if none explains it (module docstring). Ends the search."""
+        k = self.target_ids.index(target_id)
+        hyp = self.hypotheses
+        if not hyp.active[k]:
+            return None
+        rows = hyp.rows(k)
+        v = hyp.velocities()[rows]
+        lead_s = 0.0 if self.t_s is None else t_s - self.t_s  # the hypotheses are at the last plan
+        p = hyp.positions()[rows] + lead_s * v
+        d_mean, d_cov = hyp.diffuse()
+        posterior = detection_posterior(p, v, hyp.w[rows], fix_ne_m, fix_cov_m2,
+                                        self.config.sigma_position_m, self.config.sigma_velocity_mps,
+                                        diffuse=(float(hyp.lost[k]), d_mean[k], d_cov[k]))
+        hyp.deactivate(k)
+        self.redetections += posterior is not None
+        return posterior
 
     def aim_point(self, target_id: int, p_uav_ned_m: np.ndarray) -> np.ndarray | None:
         """The heaviest reachable cluster of a searched target's hypotheses, or None."""

@@ -32,6 +32,7 @@ import enum
 import logging
 import math
 from dataclasses import dataclass, field
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -237,7 +238,9 @@ class TrackerNode:
                 if pose is None:
                     self._dropped_detections += 1
                 else:
-                    self.tracks.observe(det.target_id, det.x_px, det.y_px, pose)
+                    searched = self.search is not None and self.search.is_searching(det.target_id)
+                    self.tracks.observe(det.target_id, det.x_px, det.y_px, pose,
+                                        partial(self.search.redetect, det.target_id) if searched else None)
                     self._detected_since_plan.add(det.target_id)
             elif covered is None or det.time_s - covered < 1.0:
                 keep.append(det)  # the telemetry of that instant has not arrived yet

@@ -12,17 +12,20 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from gcs.estimation import FilterConfig, TargetFilter, UpdateOutcome
 from gcs.fusion import Fuser, TrackEstimate, predict_cv
-from gcs.measurement import AngleNoise, GeometryError, los_measurement
+from gcs.measurement import AngleNoise, GeometryError, ground_fix, los_measurement
 from gcs.pose_history import ReportedPose
 
 logger = logging.getLogger(__name__)
+
+SearchPosterior = Callable[[float, np.ndarray, np.ndarray], "tuple[np.ndarray, np.ndarray] | None"]
+"""(t_s, fix_ne (2,), fix_cov (2, 2)) -> posterior (mean (4,), cov (4, 4)) of a searched target or None."""
 
 CUE_STREAM = 4
 """Random stream of the target cues: ``default_rng([seed, CUE_STREAM, k])`` (see vehicle_sim.initial)."""
@@ -118,8 +121,21 @@ class TrackBank:
             filt.adopt(state[:2], state[2:], cov, pose.p_ned_m)
             self.filters[target_id] = filt
 
-    def observe(self, target_id: int, x_px: float, y_px: float, pose: ReportedPose) -> UpdateOutcome | None:
-        """Update one filter with a detection taken at ``pose.time_s`` from ``pose``."""
+    def observe(
+        self,
+        target_id: int,
+        x_px: float,
+        y_px: float,
+        pose: ReportedPose,
+        search_posterior: SearchPosterior | None = None,
+    ) -> UpdateOutcome | None:
+        """Update one filter with a detection taken at ``pose.time_s`` from ``pose``.
+
+        ``search_posterior``, for a target being searched for, maps (t_s, fix (2,), fix cov
+        (2, 2)) to the posterior of its hypotheses or None
+        (:meth:`gcs.target_search.TargetSearch.redetect`); the filter then takes that posterior
+        instead of an EKF update, or restarts from the fix when there is none.
+        """
         filt = self.filters.get(target_id)
         if filt is None:
             self._count("unknown_target")
@@ -130,8 +146,13 @@ class TrackBank:
         except GeometryError:
             self._count(UpdateOutcome.DROPPED_GEOMETRY.name)
             return UpdateOutcome.DROPPED_GEOMETRY
-        filt.predict(pose.time_s, pose.p_ned_m, pose.v_ned_mps)
-        outcome = filt.update(m)
+        if search_posterior is not None:
+            fix_ne, fix_cov = ground_fix(m, single_frame=True)
+            posterior = search_posterior(m.t_s, fix_ne, fix_cov)
+            outcome = filt.restart(m) if posterior is None else filt.redetect(m, posterior[0][:2], posterior[0][2:], posterior[1])
+        else:
+            filt.predict(pose.time_s, pose.p_ned_m, pose.v_ned_mps)
+            outcome = filt.update(m)
         self._count(outcome.name)
         return outcome
 

@@ -118,3 +118,20 @@ def test_los_measurement_validates():
         LosMeasurement(**{**good, "R": -np.eye(3)})
     with pytest.raises(ValueError, match="shape"):
         LosMeasurement(**{**good, "p_uav_ned_m": [0.0, 0.0]})
+
+
+def test_a_single_frame_is_weighted_without_the_bias_inflation():
+    p_uav, p_target = np.array([0.0, 0.0, -100.0]), np.array([150.0, 40.0, 0.0])
+    pose = _pose(p_uav, p_target)
+    inflated = AngleNoise.for_correlation_time(2.5, 0.1)
+    m = los_measurement(0.0, 0.0, 0.0, F_PX, pose, inflated)
+    single = los_measurement(0.0, 0.0, 0.0, F_PX, pose, AngleNoise())
+    np.testing.assert_allclose(m.R_single, single.R)  # the same model with k = 1
+    np.testing.assert_allclose(m.R, los_measurement(0.0, 0.0, 0.0, F_PX, pose, inflated).R)
+    assert np.all(np.linalg.eigvalsh(m.R - m.R_single) > 0.0)
+    _, cov = ground_fix(m)
+    _, cov_single = ground_fix(m, single_frame=True)
+    assert np.trace(cov_single) < np.trace(cov) / 10.0
+    # a measurement built without R_single uses R for both
+    bare = LosMeasurement(0.0, m.los_ned, m.p_uav_ned_m, m.v_uav_ned_mps, m.R)
+    np.testing.assert_array_equal(bare.R_single, bare.R)

@@ -141,3 +141,58 @@ def test_search_aim_point_takes_the_heaviest_reachable_cluster():
     np.testing.assert_allclose(aim, [5.0 / 3.0, 5.0 / 3.0])
     assert mass == pytest.approx(0.6)
     assert rs.search_aim_point(p[4:], w[4:], np.array([0.0, 0.0, -100.0]), CAMERA, None) is None
+
+
+def test_pruned_weight_moves_into_the_lost_mass():
+    config = rs.RoadSearchConfig(speed_factors=(1.0,), merge_length_m=5.0, max_hypotheses=2)
+    hyp = rs.RoadHypotheses(_plus_network(), 1, config)
+    hyp._append([0] * 3, [0] * 3, [1] * 3, [10.0, 40.0, 70.0], [5.0] * 3, [0] * 3, [0.5, 0.3, 0.2])
+    hyp.active[0] = True
+    hyp.lost[0] = 0.1
+    hyp.propagate(1e-9)  # the lightest (0.2) is dropped: lost = 0.1 + 0.9 * 0.2
+    assert hyp.lost[0] == pytest.approx(0.28)
+    np.testing.assert_allclose(np.sort(hyp.w), [0.375, 0.625])
+
+
+def test_a_miss_moves_mass_into_the_lost_component_by_bayes():
+    config = rs.RoadSearchConfig(speed_factors=(1.0,), detection_probability=0.9)
+    hyp = _one(_plus_network(), 3, 0, 50.0, 5.0, config)
+    hyp.lost[0] = 0.5
+    hyp.apply_miss(np.array([True]))
+    # the hypotheses explain a miss with probability 0.1, the diffuse component with 1
+    assert hyp.lost[0] == pytest.approx(0.5 / (0.5 + 0.5 * 0.1))
+
+
+def test_seeding_starts_the_diffuse_component_at_the_seed():
+    city = City(load_scenario().city)
+    net = rs.RoadNetwork.from_graph(city.roads)
+    config = rs.RoadSearchConfig(seed_lost_mass=0.05, sigma_position_m=5.0)
+    hyp = rs.RoadHypotheses(net, 1, config)
+    hyp.seed(0, np.array([3.0, 60.0, 0.0, 5.0]), np.diag([100.0, 100.0, 1.0, 1.0]), 5.0)
+    assert hyp.lost[0] == pytest.approx(0.05)
+    mean, cov = hyp.diffuse()
+    np.testing.assert_allclose(mean[0], [3.0, 60.0, 0.0, 0.0])
+    # seed variance (with the intrinsic 5 m) and no growth yet; velocity: u^2 / 2 per axis
+    np.testing.assert_allclose(np.diag(cov[0]), [125.0, 125.0, 12.5, 12.5])
+    hyp.propagate(10.0)  # radius u_max t = 6.5 m/s x 10 s: r^2 / 4 more per axis
+    np.testing.assert_allclose(np.diag(hyp.diffuse()[1][0])[:2], 125.0 + 65.0**2 / 4)
+    hyp.age_s[0] = 1000.0  # capped at a uniform spread over the network's extent
+    span = net.node_ne_m.max(axis=0) - net.node_ne_m.min(axis=0)
+    np.testing.assert_allclose(np.diag(hyp.diffuse()[1][0])[:2], span**2 / 12)
+    hyp.deactivate(0)
+    assert hyp.lost[0] == 0.0
+
+
+def test_moments_mix_the_hypotheses_with_the_diffuse_component():
+    config = rs.RoadSearchConfig(speed_factors=(1.0,), sigma_position_m=2.0, sigma_velocity_mps=0.5)
+    hyp = _one(_plus_network(), 0, 1, 30.0, 4.0, config)  # 30 m north heading north
+    hyp.lost[0], hyp.anchor_ne_m[0], hyp.anchor_var_m2[0] = 0.2, [0.0, 10.0], 100.0
+    hyp.nominal_speed_mps[0] = 4.0
+    mean, cov = hyp.moments()
+    # by hand: components N([30, 0, 4, 0], diag(4, 4, .25, .25)) w 0.8, N([0, 10, 0, 0], diag(100, 100, 8, 8)) w 0.2
+    m1, c1 = np.array([30.0, 0.0, 4.0, 0.0]), np.diag([4.0, 4.0, 0.25, 0.25])
+    m2, c2 = np.array([0.0, 10.0, 0.0, 0.0]), np.diag([100.0, 100.0, 8.0, 8.0])
+    m = 0.8 * m1 + 0.2 * m2
+    c = 0.8 * (c1 + np.outer(m1 - m, m1 - m)) + 0.2 * (c2 + np.outer(m2 - m, m2 - m))
+    np.testing.assert_allclose(mean[0], m)
+    np.testing.assert_allclose(cov[0], c)

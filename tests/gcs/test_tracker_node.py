@@ -146,6 +146,42 @@ def test_unobserved_targets_are_searched_on_the_roads(scenario):
             hyp = tracker.search.hypotheses
             rows = hyp.rows(k)
             assert np.all(city.is_on_road(hyp.positions()[rows]))
-            # the filter holds the hypotheses' moment-matched mean
-            np.testing.assert_allclose(filt.position_ne, hyp.w[rows] @ hyp.positions()[rows], atol=1e-6)
+            # the filter holds the moment-matched mean of the hypotheses and the diffuse component
+            lost = hyp.lost[k]
+            assert 0.0 < lost < 1.0
+            expected = (1 - lost) * (hyp.w[rows] @ hyp.positions()[rows]) + lost * hyp.anchor_ne_m[k]
+            np.testing.assert_allclose(filt.position_ne, expected, atol=1e-6)
     run.close()
+
+
+def test_a_searched_target_redetected_takes_its_streets_velocity(scenario, monkeypatch):
+    """A detection of a searched target goes through its hypotheses (gcs.redetection), not
+    through the EKF update: the filter restarts at the fix with the velocity of the street the
+    target is on, which an unknown-velocity restart (5 m/s of error at 5 m/s) could not know."""
+    from gcs.estimation import UpdateOutcome
+    from gcs.tracks import TrackBank
+
+    run = LockstepRun(scenario, 1, "independent")
+    events = []
+    observe = TrackBank.observe
+
+    def recording_observe(self, target_id, x_px, y_px, pose, search_posterior=None):
+        outcome = observe(self, target_id, x_px, y_px, pose, search_posterior)
+        if outcome is UpdateOutcome.REDETECTED:
+            true_p, true_v = run.truth.state_at(pose.time_s)
+            filt = self.filters[target_id]
+            events.append((filt.position_ne - true_p[target_id - 1], filt.cov_pos_vel[:2, :2],
+                           np.linalg.norm(filt.velocity_ne - true_v[target_id - 1])))
+        return outcome
+
+    monkeypatch.setattr(TrackBank, "observe", recording_observe)
+    for i in range(601):
+        run.step(i * 0.1)
+    run.close()
+    assert len(events) >= 5
+    speed_errors = np.array([e[2] for e in events])
+    assert np.median(speed_errors) < 1.0
+    nees = [float(e @ np.linalg.solve(P, e)) for e, P, _ in events]
+    assert np.mean(nees) < 6.0  # chi-square 2 dof, mean 2 (9 samples: loose)
+    outcomes = run.uavs[0].tracker.tracks.outcomes
+    assert outcomes.get("REDETECTED", 0) >= 1
