@@ -26,9 +26,9 @@ How a :class:`TargetFilter` moves through time:
 
 from __future__ import annotations
 
-import math
-
 import enum
+import functools
+import math
 
 from dataclasses import dataclass
 
@@ -49,6 +49,13 @@ from gcs.target_model import (
     range_from_position,
     range_rate,
 )
+from protocol.validation import is_positive_definite_4x4
+
+
+@functools.lru_cache(maxsize=64)
+def chi2_quantile(probability: float, dof: int) -> float:
+    """chi2.ppf(probability, dof), cached: gates ask for the same few quantiles every step."""
+    return float(chi2.ppf(probability, dof))
 
 
 @dataclass(frozen=True)
@@ -96,7 +103,7 @@ class FilterConfig:
     @property
     def gate_nis(self) -> float:
         """NIS threshold: chi2.ppf(gate_probability, 3)."""
-        return float(chi2.ppf(self.gate_probability, 3))
+        return chi2_quantile(self.gate_probability, 3)
 
 
 class UpdateOutcome(enum.Enum):
@@ -111,9 +118,23 @@ class UpdateOutcome(enum.Enum):
 
 def _check(a, shape: tuple[int, ...], name: str) -> np.ndarray:
     arr = np.array(a, dtype=float)
-    if arr.shape != shape or not np.all(np.isfinite(arr)):
+    # Python floats: a numpy reduction costs more than the check itself on a few values
+    if arr.shape != shape or not all(map(math.isfinite, arr.ravel().tolist())):
         raise ValueError(f"{name} must be a finite array of shape {shape}, got {arr.shape}")
     return arr
+
+
+def _is_symmetric_positive_definite_4x4(a: np.ndarray) -> bool:
+    """``np.allclose(a, a.T)`` and positive definite, for a finite (4, 4), in Python floats.
+
+    Symmetry uses allclose's own test, |a_ij - a_ji| <= 1e-8 + 1e-5 |a_ji| for every i, j;
+    definiteness the pivots of a Cholesky factorisation (the smallest eigenvalue is > 0 exactly
+    when they all are).
+    """
+    rows = a.tolist()
+    symmetric = all(abs(rows[i][j] - rows[j][i]) <= 1e-8 + 1e-5 * abs(rows[j][i])
+                    for i in range(4) for j in range(4) if i != j)
+    return symmetric and is_positive_definite_4x4(rows)
 
 
 class TargetFilter:
@@ -365,7 +386,7 @@ class TargetFilter:
         from the adopted position covariance (:func:`gcs.target_model.range_from_position`).
         """
         cov4 = _check(cov4, (4, 4), "cov4")
-        if not np.allclose(cov4, cov4.T) or np.linalg.eigvalsh(cov4)[0] <= 0.0:
+        if not _is_symmetric_positive_definite_4x4(cov4):
             raise ValueError("cov4 must be symmetric positive definite")
         x = np.zeros(DIM_X)
         x[IDX_POS] = _check(p_ne, (2,), "p_ne")

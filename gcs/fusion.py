@@ -26,6 +26,7 @@ Two fusers with the same interface (:class:`Fuser`):
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Literal, Protocol
@@ -34,13 +35,16 @@ import numpy as np
 
 from scipy.optimize import minimize_scalar
 
+from protocol.validation import is_positive_definite_4x4
+
 Criterion = Literal["det", "trace"]
 Block = Literal["pos_vel", "pos"]
 
 
 def _frozen(a, shape: tuple[int, ...], name: str) -> np.ndarray:
     arr = np.array(a, dtype=float)
-    if arr.shape != shape or not np.isfinite(arr.sum()):  # the sum is NaN or inf if any entry is
+    # Python floats: a numpy reduction costs more than the check itself on a few values
+    if arr.shape != shape or not all(map(math.isfinite, arr.ravel().tolist())):
         raise ValueError(f"{name} must be a finite array of shape {shape}, got {arr.shape}")
     arr.setflags(write=False)
     return arr
@@ -65,12 +69,13 @@ class TrackEstimate:
         object.__setattr__(self, "p_ne", _frozen(self.p_ne, (2,), "p_ne"))
         object.__setattr__(self, "v_ne", _frozen(self.v_ne, (2,), "v_ne"))
         cov = _frozen(self.cov4, (4, 4), "cov4")
-        if np.abs(cov - cov.T).max() > 1e-9 * max(1.0, np.abs(cov).max()):
+        rows = cov.tolist()
+        largest = max(abs(v) for row in rows for v in row)
+        asymmetry = max(abs(rows[i][j] - rows[j][i]) for i in range(4) for j in range(i + 1, 4))
+        if asymmetry > 1e-9 * max(1.0, largest):
             raise ValueError("cov4 must be symmetric")
-        try:
-            np.linalg.cholesky(cov)
-        except np.linalg.LinAlgError:
-            raise ValueError("cov4 must be positive definite") from None
+        if not is_positive_definite_4x4(rows):  # the test of a Cholesky factorisation
+            raise ValueError("cov4 must be positive definite")
         object.__setattr__(self, "cov4", cov)
 
     @property

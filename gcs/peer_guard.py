@@ -31,8 +31,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-from scipy.stats import chi2
 
+from gcs.estimation import chi2_quantile
 from gcs.fusion import TrackEstimate, predict_cv
 
 
@@ -73,7 +73,7 @@ class PeerGuard:
             return list(peers)
         floor = np.diag([cfg.floor_m**2] * 2 + [cfg.floor_mps**2] * 2)
         watching = own_last_observed_s is not None and t_s - own_last_observed_s <= cfg.recent_observation_s
-        gate = chi2.ppf(cfg.gate_probability, 2)
+        gate = chi2_quantile(cfg.gate_probability, 2)
         accepted = []
         for peer in peers:
             sysid = peer.source_sysid
