@@ -131,10 +131,10 @@ def _is_symmetric_positive_definite_4x4(a: np.ndarray) -> bool:
     definiteness the pivots of a Cholesky factorisation (the smallest eigenvalue is > 0 exactly
     when they all are).
     """
-    rows = a.tolist()
-    symmetric = all(abs(rows[i][j] - rows[j][i]) <= 1e-8 + 1e-5 * abs(rows[j][i])
+    flat = a.ravel().tolist()
+    symmetric = all(abs(flat[4 * i + j] - flat[4 * j + i]) <= 1e-8 + 1e-5 * abs(flat[4 * j + i])
                     for i in range(4) for j in range(4) if i != j)
-    return symmetric and is_positive_definite_4x4(rows)
+    return symmetric and is_positive_definite_4x4(flat)
 
 
 class TargetFilter:

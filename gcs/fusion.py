@@ -35,7 +35,7 @@ import numpy as np
 
 from scipy.optimize import minimize_scalar
 
-from protocol.validation import is_positive_definite_4x4
+from protocol.validation import asymmetry_4x4, is_positive_definite_4x4
 
 Criterion = Literal["det", "trace"]
 Block = Literal["pos_vel", "pos"]
@@ -69,12 +69,11 @@ class TrackEstimate:
         object.__setattr__(self, "p_ne", _frozen(self.p_ne, (2,), "p_ne"))
         object.__setattr__(self, "v_ne", _frozen(self.v_ne, (2,), "v_ne"))
         cov = _frozen(self.cov4, (4, 4), "cov4")
-        rows = cov.tolist()
-        largest = max(abs(v) for row in rows for v in row)
-        asymmetry = max(abs(rows[i][j] - rows[j][i]) for i in range(4) for j in range(i + 1, 4))
-        if asymmetry > 1e-9 * max(1.0, largest):
+        flat = cov.ravel().tolist()
+        largest = max(max(flat), -min(flat))  # the largest |entry|
+        if asymmetry_4x4(flat) > 1e-9 * max(1.0, largest):
             raise ValueError("cov4 must be symmetric")
-        if not is_positive_definite_4x4(rows):  # the test of a Cholesky factorisation
+        if not is_positive_definite_4x4(flat):  # the test of a Cholesky factorisation
             raise ValueError("cov4 must be positive definite")
         object.__setattr__(self, "cov4", cov)
 

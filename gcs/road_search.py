@@ -417,7 +417,9 @@ def heaviest_cluster(points_ne_m: np.ndarray, weights: np.ndarray, radius_m) -> 
     p = np.asarray(points_ne_m, float).reshape(-1, 2)
     w = np.asarray(weights, float).reshape(-1)
     radius = np.broadcast_to(np.asarray(radius_m, float), w.shape)
-    d2 = ((p[:, None, :] - p[None, :, :]) ** 2).sum(axis=-1)
+    dn = p[:, None, 0] - p[None, :, 0]
+    de = p[:, None, 1] - p[None, :, 1]
+    d2 = dn * dn + de * de  # squared distances (M, M)
     inside = d2 <= (radius[:, None] ** 2)  # row c: members of the cluster centred on c
     return inside[int(np.argmax(inside @ w))]
 

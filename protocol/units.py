@@ -122,13 +122,12 @@ class GeoOrigin:
     def to_geodetic(self, ned_m: np.ndarray) -> tuple[float, float, float]:
         """NED metres (``[n, e]`` means ground level, down = 0) to ``(lat_deg, lon_deg, alt_m)``."""
         try:
-            values = tuple(float(v) for v in np.ravel(ned_m)) if isinstance(ned_m, np.ndarray) \
-                else tuple(float(v) for v in ned_m)
+            values = tuple(map(float, ned_m.ravel().tolist() if isinstance(ned_m, np.ndarray) else ned_m))
         except (TypeError, ValueError):
             values = ()
         if len(values) == 2:
             values = (values[0], values[1], 0.0)
-        if len(values) != 3 or not all(math.isfinite(v) for v in values):
+        if len(values) != 3 or not all(map(math.isfinite, values)):
             raise ValueError(f"ned_m must be 2 or 3 finite values, got {ned_m!r}")
         (x0, y0, z0), rows = self._frame()
         n, e, d = values

@@ -7,12 +7,18 @@ invalid") or, via ``from_mavlink``, :class:`RemoteMessageError` ("the peer sent 
 from __future__ import annotations
 
 import math
+import operator
 from typing import Any
 
 import numpy as np
 
 FLOAT32_MAX = float(np.finfo(np.float32).max)
 _UPPER = np.triu_indices(4)  # row-major upper triangle: c00 c01 c02 c03 c11 c12 c13 c22 c23 c33
+_FULL_FROM_UPPER = np.array([[list(zip(*_UPPER)).index((min(i, j), max(i, j))) for j in range(4)]
+                             for i in range(4)])
+"""Index into the 10 upper-triangle values of every entry (i, j) of the full 4x4."""
+_LOWER_4X4 = operator.itemgetter(0, 4, 5, 8, 9, 10, 12, 13, 14, 15)
+"""a00 a10 a11 a20 a21 a22 a30 a31 a32 a33 from the 16 row-major entries of a 4x4."""
 
 
 class MessageError(ValueError):
@@ -55,8 +61,10 @@ def check_vector(value: Any, name: str, n: int) -> np.ndarray:
 
 
 def all_within_float32(values: list[float]) -> bool:
-    """True if every value is finite and within the float32 range (NaN fails the comparison)."""
-    return all(-FLOAT32_MAX <= v <= FLOAT32_MAX for v in values)
+    """True if every value is finite and within the float32 range."""
+    if not values:
+        return True
+    return not any(map(math.isnan, values)) and -FLOAT32_MAX <= min(values) and max(values) <= FLOAT32_MAX
 
 
 def check_time(value: Any, name: str) -> float:
@@ -74,32 +82,39 @@ def check_covariance(value: Any) -> np.ndarray:
         cov = np.array(value, dtype=float)
     except (TypeError, ValueError) as exc:
         raise MessageError(f"cov must be a 4x4 matrix of numbers, got {value!r}") from exc
-    rows = cov.tolist() if cov.shape == (4, 4) else None
-    if rows is None or not all_within_float32([v for row in rows for v in row]):
+    flat = cov.ravel().tolist() if cov.shape == (4, 4) else None
+    if flat is None or not all_within_float32(flat):
         raise MessageError(f"cov must be a finite 4x4 matrix, got shape {cov.shape}")
-    scale = max(max(abs(v) for row in rows for v in row), 1e-30)
-    asymmetry = max(abs(rows[i][j] - rows[j][i]) for i in range(4) for j in range(i + 1, 4))
+    scale = max(max(flat), -min(flat), 1e-30)  # the largest |entry|
+    asymmetry = asymmetry_4x4(flat)
     if asymmetry > 1e-6 * scale:
         raise MessageError("cov must be symmetric")
     if asymmetry > 0.0:  # an exactly symmetric matrix is its own symmetrisation
         cov = 0.5 * (cov + cov.T)
-        rows = cov.tolist()
+        flat = cov.ravel().tolist()
     tolerance = 1e-5 * scale
-    shifted = [[v + tolerance if i == j else v for j, v in enumerate(row)] for i, row in enumerate(rows)]
-    if not is_positive_definite_4x4(shifted):
+    for diagonal in (0, 5, 10, 15):
+        flat[diagonal] += tolerance
+    if not is_positive_definite_4x4(flat):
         raise MessageError("cov must be positive semi-definite")
     cov.setflags(write=False)
     return cov
 
 
-def is_positive_definite_4x4(rows: list[list[float]]) -> bool:
-    """Whether a symmetric 4x4 matrix (rows of Python floats) is positive definite.
+def asymmetry_4x4(flat: list[float]) -> float:
+    """max |a_ij - a_ji| of a 4x4 matrix given as its 16 entries, row-major."""
+    return max(abs(flat[1] - flat[4]), abs(flat[2] - flat[8]), abs(flat[3] - flat[12]),
+               abs(flat[6] - flat[9]), abs(flat[7] - flat[13]), abs(flat[11] - flat[14]))
+
+
+def is_positive_definite_4x4(flat: list[float]) -> bool:
+    """Whether a symmetric 4x4 matrix (its 16 entries, row-major) is positive definite.
 
     The test of a Cholesky factorisation, in closed form: every pivot ``d_j`` of A = L D L'
     (unit lower-triangular L) must be > 0; NaN fails. Only the lower triangle is read, as
     LAPACK's ``potrf`` does. About 0.7 us, against 3.4 us for ``np.linalg.cholesky``.
     """
-    (a00, _, _, _), (a10, a11, _, _), (a20, a21, a22, _), (a30, a31, a32, a33) = rows
+    a00, a10, a11, a20, a21, a22, a30, a31, a32, a33 = _LOWER_4X4(flat)
     d0 = a00
     if not d0 > 0.0:
         return False
@@ -119,7 +134,7 @@ def is_positive_definite_4x4(rows: list[list[float]]) -> bool:
 
 def cov_to_upper(cov: np.ndarray) -> list[float]:
     """Full symmetric 4x4 -> the 10 upper-triangle entries, row-major (wire order)."""
-    return [float(v) for v in np.asarray(cov, dtype=float)[_UPPER]]
+    return np.asarray(cov, dtype=float)[_UPPER].tolist()
 
 
 def upper_to_cov(upper: Any) -> np.ndarray:
@@ -127,6 +142,4 @@ def upper_to_cov(upper: Any) -> np.ndarray:
     values = np.asarray(upper, dtype=float)
     if values.shape != (10,):
         raise MessageError(f"covariance needs 10 values, got {values.shape}")
-    cov = np.zeros((4, 4))
-    cov[_UPPER] = values
-    return cov + np.triu(cov, 1).T
+    return values[_FULL_FROM_UPPER] + 0.0  # + 0.0: a -0.0 entry reads as 0.0, as it always has

@@ -95,9 +95,22 @@ class City:
         """(K,) line of sight from one point (3,) or K points (K, 3) to K points (K, 3)."""
         p_to = np.atleast_2d(np.asarray(p_to_ned_m, float))
         p_from = np.broadcast_to(np.asarray(p_from_ned_m, float), p_to.shape)
-        if self.n_buildings == 0:
+        near = self._boxes_near(p_from, p_to) if p_to.shape[0] else np.zeros(0, int)
+        if near.size == 0:
             return np.ones(p_to.shape[0], dtype=bool)
-        return ~segments_hit_boxes(p_from, p_to, self.box_min_ned_m, self.box_max_ned_m)
+        return ~segments_hit_boxes(p_from, p_to, self.box_min_ned_m[near], self.box_max_ned_m[near])
+
+    def _boxes_near(self, p_from: np.ndarray, p_to: np.ndarray) -> np.ndarray:
+        """Indices of the buildings that overlap the bounding box of all the segments.
+
+        A building outside it cannot block any of them (the slab test gives it an empty
+        overlap), so the exact test runs on these alone: the same answer, for a fraction of the
+        map.
+        """
+        lo = np.minimum(p_from.min(axis=0), p_to.min(axis=0))
+        hi = np.maximum(p_from.max(axis=0), p_to.max(axis=0))
+        overlaps = (self.box_min_ned_m <= hi) & (self.box_max_ned_m >= lo)
+        return np.flatnonzero(overlaps.all(axis=1))
 
 
 def segments_hit_boxes(
