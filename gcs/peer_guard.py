@@ -28,7 +28,8 @@ Pure apart from the strike bookkeeping, which the tracker node owns (one guard p
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+import functools
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -51,6 +52,14 @@ class GuardConfig:
     enabled: bool = True
 
 
+@functools.lru_cache(maxsize=16)
+def _covariance_floor(floor_m: float, floor_mps: float) -> np.ndarray:
+    """diag(floor_m^2, floor_m^2, floor_mps^2, floor_mps^2) (4, 4), read-only."""
+    floor = np.diag([floor_m**2] * 2 + [floor_mps**2] * 2)
+    floor.setflags(write=False)
+    return floor
+
+
 @dataclass
 class PeerGuard:
     """Screens peer estimates before Algorithm 1; counts what it rejected."""
@@ -71,7 +80,7 @@ class PeerGuard:
         cfg = self.config
         if not cfg.enabled:
             return list(peers)
-        floor = np.diag([cfg.floor_m**2] * 2 + [cfg.floor_mps**2] * 2)
+        floor = _covariance_floor(cfg.floor_m, cfg.floor_mps)
         watching = own_last_observed_s is not None and t_s - own_last_observed_s <= cfg.recent_observation_s
         gate = chi2_quantile(cfg.gate_probability, 2)
         accepted = []
@@ -80,7 +89,7 @@ class PeerGuard:
             if self.banned_until_s.get(sysid, -np.inf) > t_s:
                 self.rejected += 1
                 continue
-            peer = replace(peer, cov4=peer.cov4 + floor)
+            peer = TrackEstimate(peer.target_id, peer.p_ne, peer.v_ne, peer.cov4 + floor, peer.t_s, sysid)
             if watching:
                 s_own, p_own = predict_cv(own, t_s, cfg.sigma_accel_mps2)
                 s_peer, p_peer = predict_cv(peer, t_s, cfg.sigma_accel_mps2)

@@ -196,13 +196,17 @@ class RoadHypotheses:
         self.s, self.u, self.w = empty_f, empty_f, empty_f
 
     # ---------------------------------------------------------------- accessors
-    def positions(self) -> np.ndarray:
-        """(M, 2) north/east of every hypothesis, m."""
-        return self.network.point_ne(self.a, self.b, self.s)
+    def positions(self, rows: np.ndarray | None = None) -> np.ndarray:
+        """(M, 2) north/east of every hypothesis (of ``rows`` only, if given), m."""
+        if rows is None:
+            return self.network.point_ne(self.a, self.b, self.s)
+        return self.network.point_ne(self.a[rows], self.b[rows], self.s[rows])
 
-    def velocities(self) -> np.ndarray:
-        """(M, 2) north/east velocity of every hypothesis, m/s."""
-        return self.u[:, None] * self.network.direction(self.a, self.b)
+    def velocities(self, rows: np.ndarray | None = None) -> np.ndarray:
+        """(M, 2) north/east velocity of every hypothesis (of ``rows`` only, if given), m/s."""
+        if rows is None:
+            return self.u[:, None] * self.network.direction(self.a, self.b)
+        return self.u[rows, None] * self.network.direction(self.a[rows], self.b[rows])
 
     def rows(self, k: int) -> np.ndarray:
         """Row indices of target k's hypotheses."""

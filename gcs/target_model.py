@@ -65,6 +65,8 @@ IDX_PV = slice(0, 4)
 IDX_L = 4
 MIN_RANGE_M = 1.0
 """Floor on L in the L' denominator (the model is singular at L = 0)."""
+_IDENTITY_X = np.eye(DIM_X)
+_IDENTITY_X.setflags(write=False)
 
 
 def _rel(x: np.ndarray, p_uav_ned: np.ndarray, v_uav_ned: np.ndarray):
@@ -83,17 +85,28 @@ def motion_derivative(
     x: np.ndarray, p_uav_ned: np.ndarray, v_uav_ned: np.ndarray, velocity_tau_s: float = math.inf
 ) -> np.ndarray:
     """y(x, u) of eq. (8), (5,); with a finite ``velocity_tau_s`` the velocity reverts to zero."""
-    # eq. (8): y = (vn, ve, 0, 0, L'); the velocity rows are -v / tau (0 for the paper's tau = inf)
-    decay = 0.0 if math.isinf(velocity_tau_s) else -1.0 / velocity_tau_s
-    return np.array([x[2], x[3], decay * x[2], decay * x[3], range_rate(x, p_uav_ned, v_uav_ned)])
+    return motion_derivative_and_jacobian(x, p_uav_ned, v_uav_ned, velocity_tau_s)[0]
 
 
 def motion_jacobian(
     x: np.ndarray, p_uav_ned: np.ndarray, v_uav_ned: np.ndarray, velocity_tau_s: float = math.inf
 ) -> np.ndarray:
     """A = dy/dx at x (5, 5), the system Jacobian of eq. (9)."""
+    return motion_derivative_and_jacobian(x, p_uav_ned, v_uav_ned, velocity_tau_s)[1]
+
+
+def motion_derivative_and_jacobian(
+    x: np.ndarray, p_uav_ned: np.ndarray, v_uav_ned: np.ndarray, velocity_tau_s: float = math.inf
+) -> tuple[np.ndarray, np.ndarray]:
+    """(y(x, u) (5,), A = dy/dx (5, 5)) at x: eq. (8) and the system Jacobian of eq. (9),
+    from one evaluation of the relative geometry."""
     dp, dv = _rel(x, p_uav_ned, v_uav_ned)
+    closing = float(dp @ dv)  # (p_t - p_u).(v_t - v_u)
     L = max(float(x[IDX_L]), MIN_RANGE_M)
+    vn, ve = float(x[2]), float(x[3])
+    # eq. (8): y = (vn, ve, 0, 0, L'); the velocity rows are -v / tau (0 for the paper's tau = inf)
+    decay = 0.0 if math.isinf(velocity_tau_s) else -1.0 / velocity_tau_s
+    y = np.array([vn, ve, decay * vn, decay * ve, closing / L])
     A = np.zeros((DIM_X, DIM_X))
     A[0, 2] = A[1, 3] = 1.0
     if not math.isinf(velocity_tau_s):
@@ -102,8 +115,8 @@ def motion_jacobian(
     A[4, 0:2] = dv[:2] / L
     A[4, 2:4] = dp[:2] / L
     # dL'/dL = -(p_t - p_u).(v_t - v_u) / L^2
-    A[4, 4] = -float(dp @ dv) / L**2
-    return A
+    A[4, 4] = -closing / L**2
+    return y, A
 
 
 def process_noise(dt_s: float, sigma_accel_mps2: float, sigma_range_rate_mps: float) -> np.ndarray:
@@ -186,8 +199,10 @@ class GeolocationEKF(ExtendedKalmanFilter):
 
     def predict(self, u=0) -> None:
         """One sub-step: F = I + dt A at the prior x, then x and P <- F P F^T + Q."""
-        self.F = np.eye(DIM_X) + self._dt * motion_jacobian(self.x, self._p_uav, self._v_uav, self.velocity_tau_s)
-        self.predict_x(u)
+        y, A = motion_derivative_and_jacobian(self.x, self._p_uav, self._v_uav, self.velocity_tau_s)
+        self.F = _IDENTITY_X + self._dt * A
+        # eq. (9): x_k = x_{k-1} + Ts y(x_{k-1}, u_k)  (predict_x, with the y evaluated above)
+        self.x = self.x + self._dt * y
         # eq. (9) with the dt^2 A P A' term: P- = F P F' + Q_d
         self.P = self.F @ self.P @ self.F.T + self.Q
         self.x_prior = self.x.copy()

@@ -161,7 +161,7 @@ class TargetSearch:
         if not hyp.active[k]:
             return None
         rows = hyp.rows(k)
-        return search_aim_point(hyp.positions()[rows], hyp.w[rows], p_uav_ned_m, self.camera,
+        return search_aim_point(hyp.positions(rows), hyp.w[rows], p_uav_ned_m, self.camera,
                                 self.los)
 
     def path_aim_point(self, target_id: int, radius_m: float, lead_s: float) -> np.ndarray | None:
@@ -172,7 +172,7 @@ class TargetSearch:
         if not hyp.active[k]:
             return None
         rows = hyp.rows(k)
-        p, w = hyp.positions()[rows], hyp.w[rows]
+        p, w = hyp.positions(rows), hyp.w[rows]
         members = heaviest_cluster(p, w, radius_m)
         wm = w[members] / w[members].sum()
-        return wm @ p[members] + lead_s * (wm @ hyp.velocities()[rows][members])
+        return wm @ p[members] + lead_s * (wm @ hyp.velocities(rows)[members])

@@ -85,7 +85,7 @@ def step_kinematics(
         dn = radius * (math.sin(yaw1) - math.sin(yaw0))
         de = radius * (math.cos(yaw0) - math.cos(yaw1))
     p = state.p_ned_m + np.array([dn, de, 0.0])  # pd' = 0: altitude hold
-    return replace(state, p_ned_m=p, yaw_rad=wrap_pi(yaw1), roll_rad=roll_end)
+    return AirframeState(p, wrap_pi(yaw1), roll_end, state.pitch_rad, state.airspeed_mps)
 
 
 def orbit_roll_command(
