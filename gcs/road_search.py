@@ -331,7 +331,7 @@ class RoadHypotheses:
         mean[has] = (onehot[has] @ x) / total[has, None]
         centred = x - np.nan_to_num(mean)[self.target]
         # cov = sum_h w_h (x_h - mean)(x_h - mean)^T + intrinsic spread
-        second = np.einsum("km,mi,mj->kij", onehot, centred, centred)
+        second = _weighted_outer_sums(self.target, self.w, centred, self.target_count)
         intrinsic = np.diag([cfg.sigma_position_m**2] * 2 + [cfg.sigma_velocity_mps**2] * 2)
         cov[has] = second[has] / total[has, None, None] + intrinsic
         return mean, cov
@@ -379,6 +379,24 @@ class RoadHypotheses:
         self.s = np.concatenate([self.s, np.asarray(s, float)])
         self.u = np.concatenate([self.u, np.asarray(u, float)])
         self.w = np.concatenate([self.w, np.asarray(w, float)])
+
+
+def _weighted_outer_sums(target: np.ndarray, w: np.ndarray, x: np.ndarray, count: int) -> np.ndarray:
+    """(count, 4, 4): per target k, sum over its rows h of (w_h x_h) x_h^T.
+
+    The numbers of ``einsum("km,mi,mj->kij", onehot, x, x)`` with ``onehot[target[h], h] = w[h]``
+    (which sums every row in order from 0, the other targets' rows adding zeros), computed
+    without the zeros: each target's rows are laid out in order, padded with zeros, and summed
+    in that order by ``np.add.accumulate``; the final ``+ 0.0`` is the einsum's starting zero.
+    """
+    rows = x.shape[0]
+    order = np.argsort(target, kind="stable")  # rows grouped by target, in order within each
+    counts = np.bincount(target, minlength=count)
+    grouped_target = target[order]
+    slot = np.arange(rows) - (np.cumsum(counts) - counts)[grouped_target]
+    terms = np.zeros((count, max(int(counts.max(initial=0)), 1), 4, 4))
+    terms[grouped_target, slot] = (w[order, None] * x[order])[:, :, None] * x[order, None, :]
+    return np.add.accumulate(terms, axis=1)[:, -1] + 0.0
 
 
 def camera_view_mask(

@@ -71,6 +71,7 @@ class TeamState:
         self.limits = plausibility
         self.counters = counters or TeamCounters()
         self._estimates: dict[tuple[int, int], TrackEstimate] = {}
+        self._estimates_of_target: dict[int, dict[int, TrackEstimate]] = {}  # target -> sysid -> est
         self._last_observed_s: dict[tuple[int, int], float | None] = {}
         self._path: dict[int, tuple[int, float, list[PathBid]]] = {}  # sysid -> (epoch, t, bids)
         self._gimbal: dict[int, tuple[int, float, list[GimbalOption]]] = {}
@@ -112,7 +113,7 @@ class TeamState:
         limit = self.limits.map_half_size_m + self.limits.map_margin_m
         if est.target_id not in self.target_ids:
             self._reject(f"TARGET_ESTIMATE from {sysid}: unknown target {est.target_id}")
-        elif np.max(np.abs(est.p_ne_m)) > limit:
+        elif max(map(abs, est.p_ne_m.tolist())) > limit:
             self._reject(f"TARGET_ESTIMATE from {sysid}: position {est.p_ne_m} outside the map")
         elif np.hypot(*est.v_ne_mps) > self.limits.max_speed_mps:
             self._reject(f"TARGET_ESTIMATE from {sysid}: speed {np.hypot(*est.v_ne_mps):.0f} m/s")
@@ -125,6 +126,7 @@ class TeamState:
             previous = self._estimates.get((sysid, est.target_id))
             if previous is None or previous.t_s <= track.t_s:
                 self._estimates[(sysid, est.target_id)] = track
+                self._estimates_of_target.setdefault(est.target_id, {})[sysid] = track
                 self._last_observed_s[(sysid, est.target_id)] = est.last_observed_s
 
     def _on_path_claim(self, claim: messages.PathClaim, sysid: int) -> None:
@@ -154,10 +156,8 @@ class TeamState:
     # ------------------------------------------------------------------ queries
     def peer_estimates(self, target_id: int, now_s: float, max_age_s: float) -> list[TrackEstimate]:
         """Peers' latest estimates of one target, at most ``max_age_s`` old, by sysid."""
-        return [
-            est for (sysid, tid), est in sorted(self._estimates.items())
-            if tid == target_id and now_s - est.t_s <= max_age_s
-        ]
+        of_target = self._estimates_of_target.get(target_id, {})
+        return [of_target[sysid] for sysid in sorted(of_target) if now_s - of_target[sysid].t_s <= max_age_s]
 
     def claimed_observations(self, now_s: float, within_s: float) -> dict[int, list[np.ndarray]]:
         """Per peer, the positions of the targets it says it observed itself in the last
@@ -189,4 +189,5 @@ class TeamState:
         self._gimbal.pop(sysid, None)
         for key in [k for k in self._estimates if k[0] == sysid]:
             del self._estimates[key]
+            del self._estimates_of_target[key[1]][sysid]
             self._last_observed_s.pop(key, None)

@@ -52,13 +52,24 @@ class NavErrors:
         self.bias = self.bias_sigma * rng.normal(size=N_CHANNELS)
         self.white = self.white_sigma * rng.normal(size=N_CHANNELS)
         self.velocity_white_mps = c.gps_velocity_sigma_mps * rng.normal(size=3)
+        self._factors_dt_s: float | None = None
+        self._factors: tuple[np.ndarray, np.ndarray] = (np.ones(N_CHANNELS), np.zeros(N_CHANNELS))
 
     def step(self, dt_s: float, rng: np.random.Generator) -> None:
         """Advance the biases by ``dt_s`` and redraw the white noise (fixed draw count)."""
-        a = np.exp(-dt_s / self.time_constant_s)
-        self.bias = a * self.bias + self.bias_sigma * np.sqrt(1.0 - a * a) * rng.normal(size=N_CHANNELS)
+        a, drive_sigma = self._markov_factors(dt_s)
+        self.bias = a * self.bias + drive_sigma * rng.normal(size=N_CHANNELS)
         self.white = self.white_sigma * rng.normal(size=N_CHANNELS)
         self.velocity_white_mps = self.config.gps_velocity_sigma_mps * rng.normal(size=3)
+
+    def _markov_factors(self, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """(a, sigma sqrt(1 - a^2)) of the first-order Gauss-Markov step, a = exp(-dt / tau);
+        kept for the latest ``dt_s`` (the physics step is almost always the same)."""
+        if self._factors_dt_s != dt_s:
+            a = np.exp(-dt_s / self.time_constant_s)
+            self._factors = (a, self.bias_sigma * np.sqrt(1.0 - a * a))
+            self._factors_dt_s = dt_s
+        return self._factors
 
     @property
     def total(self) -> np.ndarray:

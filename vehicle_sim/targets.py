@@ -81,19 +81,31 @@ class TargetTruth:
             _Route(city, config.speed_mps, np.random.default_rng([self.seed, TARGET_STREAM, k]))
             for k in range(config.count)
         ]
+        self._latest: tuple[float, np.ndarray, np.ndarray] | None = None  # (t_s, positions, velocities)
 
     @property
     def count(self) -> int:
         return len(self._routes)
 
     def state_at(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
-        """(positions (K, 2) north/east m, velocities (K, 2) north/east m/s) at time ``t_s``."""
+        """(positions (K, 2) north/east m, velocities (K, 2) north/east m/s) at time ``t_s``.
+
+        Every vehicle's camera asks for the same frame instants, so the latest answer is kept
+        and handed out again (as copies) for the same ``t_s``.
+        """
         if not t_s >= 0.0:
             raise ValueError(f"target truth is defined for t >= 0 s, got {t_s}")
+        t_s = float(t_s)
+        if self._latest is None or self._latest[0] != t_s:
+            self._latest = (t_s, *self._compute_state(t_s))
+        _, positions, velocities = self._latest
+        return positions.copy(), velocities.copy()
+
+    def _compute_state(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
         positions = np.zeros((self.count, 2))
         velocities = np.zeros((self.count, 2))
         for k, route in enumerate(self._routes):
-            positions[k], velocities[k] = route.state_at(float(t_s))
+            positions[k], velocities[k] = route.state_at(t_s)
         return positions, velocities
 
     def positions_ned_at(self, t_s: float) -> np.ndarray:
