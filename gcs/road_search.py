@@ -123,6 +123,12 @@ class RoadSearchConfig:
         return (1.0 - self.detection_probability) ** self.misses_per_update
 
 
+def _row_norms(rows: np.ndarray) -> np.ndarray:
+    """Euclidean norm of each row (..., n) -> (...): the arithmetic of ``np.linalg.norm(rows,
+    axis=-1)`` (sqrt of the reduced squares) without its argument handling."""
+    return np.sqrt(np.add.reduce(rows * rows, axis=-1))
+
+
 class RoadNetwork:
     """A road graph as arrays: node positions, padded successor table, segment lengths.
 
@@ -150,17 +156,17 @@ class RoadNetwork:
 
     def length_m(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """(M,) length of segments a -> b, m."""
-        return np.linalg.norm(self.node_ne_m[b] - self.node_ne_m[a], axis=-1)
+        return _row_norms(self.node_ne_m[b] - self.node_ne_m[a])
 
     def point_ne(self, a: np.ndarray, b: np.ndarray, s_m: np.ndarray) -> np.ndarray:
         """(M, 2) the point ``s_m`` along segment a -> b."""
         delta = self.node_ne_m[b] - self.node_ne_m[a]
-        return self.node_ne_m[a] + (s_m / np.linalg.norm(delta, axis=-1))[:, None] * delta
+        return self.node_ne_m[a] + (s_m / _row_norms(delta))[:, None] * delta
 
     def direction(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """(M, 2) unit direction of segments a -> b."""
         delta = self.node_ne_m[b] - self.node_ne_m[a]
-        return delta / np.linalg.norm(delta, axis=-1, keepdims=True)
+        return delta / _row_norms(delta)[:, None]
 
     def candidates(self, spacing_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(a, b, s) of points every ``spacing_m`` along every directed segment (cell centres)."""
@@ -194,19 +200,26 @@ class RoadHypotheses:
         empty_i, empty_f = np.zeros(0, np.int64), np.zeros(0)
         self.target, self.a, self.b, self.cls = empty_i, empty_i, empty_i, empty_i
         self.s, self.u, self.w = empty_f, empty_f, empty_f
+        self._positions: np.ndarray | None = None  # of the current rows, cleared when they move
+        self._velocities: np.ndarray | None = None
 
     # ---------------------------------------------------------------- accessors
     def positions(self, rows: np.ndarray | None = None) -> np.ndarray:
-        """(M, 2) north/east of every hypothesis (of ``rows`` only, if given), m."""
-        if rows is None:
-            return self.network.point_ne(self.a, self.b, self.s)
-        return self.network.point_ne(self.a[rows], self.b[rows], self.s[rows])
+        """(M, 2) north/east of every hypothesis (of ``rows`` only, if given), m. Read-only.
+
+        Computed once per state of the hypotheses: the plan step's moments, the gimbal's and
+        the path's aim points all read the same positions.
+        """
+        if self._positions is None:
+            self._positions = _read_only(self.network.point_ne(self.a, self.b, self.s))
+        return self._positions if rows is None else self._positions[rows]
 
     def velocities(self, rows: np.ndarray | None = None) -> np.ndarray:
-        """(M, 2) north/east velocity of every hypothesis (of ``rows`` only, if given), m/s."""
-        if rows is None:
-            return self.u[:, None] * self.network.direction(self.a, self.b)
-        return self.u[rows, None] * self.network.direction(self.a[rows], self.b[rows])
+        """(M, 2) north/east velocity of every hypothesis (of ``rows`` only, if given), m/s.
+        Read-only; computed once per state, like :meth:`positions`."""
+        if self._velocities is None:
+            self._velocities = _read_only(self.u[:, None] * self.network.direction(self.a, self.b))
+        return self._velocities if rows is None else self._velocities[rows]
 
     def rows(self, k: int) -> np.ndarray:
         """Row indices of target k's hypotheses."""
@@ -294,6 +307,7 @@ class RoadHypotheses:
             a, b = np.concatenate([a[keep], b[parent]]), np.concatenate([b[keep], nxt[rows, cols]])
         self.target, self.u, self.cls = self.target[origin], self.u[origin], self.cls[origin]
         self.a, self.b, self.s, self.w = a, b, s, w
+        self._moved()
         self._merge_and_prune()
 
     # ---------------------------------------------------------------- negative information
@@ -365,11 +379,13 @@ class RoadHypotheses:
         total = np.bincount(target[order], w, minlength=self.target_count)
         self.target, self.a, self.b, self.cls = target[order], a[order], b[order], cls[order]
         self.s, self.u, self.w = s[order], u[order], w / total[target[order]]
+        self._moved()
 
     def _remove(self, k: int) -> None:
         keep = self.target != k
         self.target, self.a, self.b, self.cls = (arr[keep] for arr in (self.target, self.a, self.b, self.cls))
         self.s, self.u, self.w = self.s[keep], self.u[keep], self.w[keep]
+        self._moved()
 
     def _append(self, target, a, b, s, u, cls, w) -> None:
         self.target = np.concatenate([self.target, np.asarray(target, np.int64)])
@@ -379,6 +395,16 @@ class RoadHypotheses:
         self.s = np.concatenate([self.s, np.asarray(s, float)])
         self.u = np.concatenate([self.u, np.asarray(u, float)])
         self.w = np.concatenate([self.w, np.asarray(w, float)])
+        self._moved()
+
+    def _moved(self) -> None:
+        """The rows changed: forget the positions and velocities computed for the old ones."""
+        self._positions = self._velocities = None
+
+
+def _read_only(arr: np.ndarray) -> np.ndarray:
+    arr.setflags(write=False)
+    return arr
 
 
 def _weighted_outer_sums(target: np.ndarray, w: np.ndarray, x: np.ndarray, count: int) -> np.ndarray:
@@ -426,7 +452,7 @@ def camera_view_mask(
         & (np.abs(f * rel_cam[:, 0] / safe) <= image_margin * 0.5 * camera.image_width_px)
         & (np.abs(f * rel_cam[:, 1] / safe) <= image_margin * 0.5 * camera.image_height_px)
     )
-    mask = in_image & (np.linalg.norm(rel, axis=1) <= camera.max_range_m)
+    mask = in_image & (_row_norms(rel) <= camera.max_range_m)
     if line_of_sight_many is not None and mask.any():
         idx = np.flatnonzero(mask)
         mask[idx] = line_of_sight_many(pose.p_ned_m, np.column_stack([p[idx], np.zeros(idx.size)]))
@@ -468,7 +494,7 @@ def search_aim_point(
     if p.size == 0:
         return None
     rel = np.column_stack([p, np.zeros(len(p))]) - p_uav
-    slant = np.linalg.norm(rel, axis=1)
+    slant = _row_norms(rel)
     reach = slant <= camera.max_range_m
     if line_of_sight_many is not None and reach.any():
         idx = np.flatnonzero(reach)

@@ -160,7 +160,7 @@ def range_from_position(
     x = np.array(x, float)
     P = np.array(P, float)
     dp = np.array([x[0], x[1], 0.0]) - np.asarray(p_uav_ned, float)
-    L = max(float(np.linalg.norm(dp)), MIN_RANGE_M)
+    L = max(math.sqrt(dp.dot(dp)), MIN_RANGE_M)  # ||dp||, as np.linalg.norm computes it
     J = np.zeros(DIM_X)
     J[0:2] = dp[:2] / L
     P4 = P[IDX_PV, IDX_PV]

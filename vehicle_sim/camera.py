@@ -90,7 +90,8 @@ class Camera:
         """Which targets the pose would see (no noise, no detection luck). ``city=None``: no buildings."""
         p = np.atleast_2d(np.asarray(p_targets_ned_m, float))
         x, y, _ = self.project(pose, p)
-        range_m = np.linalg.norm(p - pose.p_ned_m, axis=1)
+        rel = p - pose.p_ned_m
+        range_m = np.sqrt(np.add.reduce(rel * rel, axis=1))  # = np.linalg.norm(rel, axis=1)
         in_image = self.in_image(x, y)
         in_range = range_m <= self.config.range_m
         in_sight = np.ones(p.shape[0], dtype=bool)

@@ -133,7 +133,7 @@ def segments_hit_boxes(
     t_hi = np.where(parallel, np.where(inside, np.inf, -np.inf), np.maximum(t1, t2))
     t_enter = np.maximum(t_lo.max(axis=-1), 0.0)  # (K, B)
     t_exit = np.minimum(t_hi.min(axis=-1), 1.0)
-    length_m = np.linalg.norm(d, axis=-1)[:, None]
+    length_m = np.sqrt(np.add.reduce(d * d, axis=-1))[:, None]  # = np.linalg.norm(d, axis=-1)
     return ((t_exit - t_enter) * length_m > _GRAZE_M).any(axis=-1)
 
 
