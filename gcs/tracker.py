@@ -164,7 +164,8 @@ class TrackerNode:
                                          self.setup.origin.alt_m + msg.relative_alt * 1e-3)
             v = np.array([msg.vx, msg.vy, msg.vz]) * 1e-2
             limit = self.setup.plausibility.map_half_size_m + self.setup.plausibility.map_margin_m
-            if np.max(np.abs(p[:2])) > limit or not -MAX_ALTITUDE_M <= p[2] <= 0.0:
+            north_m, east_m, down_m = p.tolist()
+            if max(abs(north_m), abs(east_m)) > limit or not -MAX_ALTITUDE_M <= down_m <= 0.0:
                 raise ValueError(f"vehicle position {p} is outside the mission area")
             self.poses.add_position(t_s, p, v)
         elif kind == "ATTITUDE":

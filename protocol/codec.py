@@ -269,8 +269,7 @@ class Codec:
         return length, None
 
     def _crc_ok(self, covered: bytes, crc_bytes: bytes, crc_extra: int) -> bool:
-        crc = self.module.x25crc(covered)
-        crc.accumulate(bytes([crc_extra]))
+        crc = self.module.x25crc(covered + bytes((crc_extra,)))  # CRC_EXTRA closes the checksum
         return crc.crc == int.from_bytes(crc_bytes, "little")
 
     def _admit(self, frame: bytes, signed: bool, msg_id: int, sysid: int, compid: int) -> bool | None:
