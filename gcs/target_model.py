@@ -104,18 +104,19 @@ def motion_derivative_and_jacobian(
     closing = float(dp @ dv)  # (p_t - p_u).(v_t - v_u)
     L = max(float(x[IDX_L]), MIN_RANGE_M)
     vn, ve = float(x[2]), float(x[3])
+    (dpn, dpe, _), (dvn, dve, _) = dp.tolist(), dv.tolist()
     # eq. (8): y = (vn, ve, 0, 0, L'); the velocity rows are -v / tau (0 for the paper's tau = inf)
     decay = 0.0 if math.isinf(velocity_tau_s) else -1.0 / velocity_tau_s
     y = np.array([vn, ve, decay * vn, decay * ve, closing / L])
-    A = np.zeros((DIM_X, DIM_X))
-    A[0, 2] = A[1, 3] = 1.0
-    if not math.isinf(velocity_tau_s):
-        A[2, 2] = A[3, 3] = -1.0 / velocity_tau_s
-    # dL'/d[pn, pe] = (v_t - v_u)_ne / L ;  dL'/d[vn, ve] = (p_t - p_u)_ne / L
-    A[4, 0:2] = dv[:2] / L
-    A[4, 2:4] = dp[:2] / L
-    # dL'/dL = -(p_t - p_u).(v_t - v_u) / L^2
-    A[4, 4] = -closing / L**2
+    A = np.array([
+        [0.0, 0.0, 1.0, 0.0, 0.0],
+        [0.0, 0.0, 0.0, 1.0, 0.0],
+        [0.0, 0.0, decay, 0.0, 0.0],
+        [0.0, 0.0, 0.0, decay, 0.0],
+        # dL'/d[pn, pe] = (v_t - v_u)_ne / L ;  dL'/d[vn, ve] = (p_t - p_u)_ne / L ;
+        # dL'/dL = -(p_t - p_u).(v_t - v_u) / L^2
+        [dvn / L, dve / L, dpn / L, dpe / L, -closing / L**2],
+    ])
     return y, A
 
 
@@ -224,7 +225,7 @@ class GeolocationEKF(ExtendedKalmanFilter):
         """
         if dt_s <= 0.0:
             return
-        n = max(1, int(np.ceil(dt_s / max_substep_s - 1e-9)))
+        n = max(1, math.ceil(dt_s / max_substep_s - 1e-9))
         self._dt = dt_s / n
         self.Q = process_noise(self._dt, sigma_accel_mps2, sigma_range_rate_mps)
         p_end = np.asarray(p_uav_end_ned, float)
