@@ -139,6 +139,12 @@ class RoadSearchConfig:
         return (1.0 - self.detection_probability) ** self.misses_per_update
 
 
+def _row_norms(rows: np.ndarray) -> np.ndarray:
+    """Euclidean norm of each row (..., n) -> (...): the arithmetic of ``np.linalg.norm(rows,
+    axis=-1)`` (sqrt of the reduced squares) without its argument handling."""
+    return np.sqrt(np.add.reduce(rows * rows, axis=-1))
+
+
 class RoadNetwork:
     """A road graph as arrays: node positions, padded successor table, segment lengths.
 
@@ -166,17 +172,17 @@ class RoadNetwork:
 
     def length_m(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """(M,) length of segments a -> b, m."""
-        return np.linalg.norm(self.node_ne_m[b] - self.node_ne_m[a], axis=-1)
+        return _row_norms(self.node_ne_m[b] - self.node_ne_m[a])
 
     def point_ne(self, a: np.ndarray, b: np.ndarray, s_m: np.ndarray) -> np.ndarray:
         """(M, 2) the point ``s_m`` along segment a -> b."""
         delta = self.node_ne_m[b] - self.node_ne_m[a]
-        return self.node_ne_m[a] + (s_m / np.linalg.norm(delta, axis=-1))[:, None] * delta
+        return self.node_ne_m[a] + (s_m / _row_norms(delta))[:, None] * delta
 
     def direction(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """(M, 2) unit direction of segments a -> b."""
         delta = self.node_ne_m[b] - self.node_ne_m[a]
-        return delta / np.linalg.norm(delta, axis=-1, keepdims=True)
+        return delta / _row_norms(delta)[:, None]
 
     def candidates(self, spacing_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(a, b, s) of points every ``spacing_m`` along every directed segment (cell centres)."""
@@ -218,15 +224,26 @@ class RoadHypotheses:
         empty_i, empty_f = np.zeros(0, np.int64), np.zeros(0)
         self.target, self.a, self.b, self.cls = empty_i, empty_i, empty_i, empty_i
         self.s, self.u, self.w = empty_f, empty_f, empty_f
+        self._positions: np.ndarray | None = None  # of the current rows, cleared when they move
+        self._velocities: np.ndarray | None = None
 
     # ---------------------------------------------------------------- accessors
-    def positions(self) -> np.ndarray:
-        """(M, 2) north/east of every hypothesis, m."""
-        return self.network.point_ne(self.a, self.b, self.s)
+    def positions(self, rows: np.ndarray | None = None) -> np.ndarray:
+        """(M, 2) north/east of every hypothesis (of ``rows`` only, if given), m. Read-only.
 
-    def velocities(self) -> np.ndarray:
-        """(M, 2) north/east velocity of every hypothesis, m/s."""
-        return self.u[:, None] * self.network.direction(self.a, self.b)
+        Computed once per state of the hypotheses: the plan step's moments, the gimbal's and
+        the path's aim points all read the same positions.
+        """
+        if self._positions is None:
+            self._positions = _read_only(self.network.point_ne(self.a, self.b, self.s))
+        return self._positions if rows is None else self._positions[rows]
+
+    def velocities(self, rows: np.ndarray | None = None) -> np.ndarray:
+        """(M, 2) north/east velocity of every hypothesis (of ``rows`` only, if given), m/s.
+        Read-only; computed once per state, like :meth:`positions`."""
+        if self._velocities is None:
+            self._velocities = _read_only(self.u[:, None] * self.network.direction(self.a, self.b))
+        return self._velocities if rows is None else self._velocities[rows]
 
     def rows(self, k: int) -> np.ndarray:
         """Row indices of target k's hypotheses."""
@@ -321,6 +338,7 @@ class RoadHypotheses:
             a, b = np.concatenate([a[keep], b[parent]]), np.concatenate([b[keep], nxt[rows, cols]])
         self.target, self.u, self.cls = self.target[origin], self.u[origin], self.cls[origin]
         self.a, self.b, self.s, self.w = a, b, s, w
+        self._moved()
         self._merge_and_prune()
 
     # ---------------------------------------------------------------- negative information
@@ -360,7 +378,7 @@ class RoadHypotheses:
         mean[has] = (onehot[has] @ x) / total[has, None]
         centred = x - np.nan_to_num(mean)[self.target]
         # cov = sum_h w_h (x_h - mean)(x_h - mean)^T + intrinsic spread
-        second = np.einsum("km,mi,mj->kij", onehot, centred, centred)
+        second = _weighted_outer_sums(self.target, self.w, centred, self.target_count)
         intrinsic = np.diag([cfg.sigma_position_m**2] * 2 + [cfg.sigma_velocity_mps**2] * 2)
         cov[has] = second[has] / total[has, None, None] + intrinsic
         # mixed with the diffuse component by its probability `lost`
@@ -416,11 +434,13 @@ class RoadHypotheses:
         self.lost += (1.0 - self.lost) * np.clip(dropped, 0.0, 1.0)
         self.target, self.a, self.b, self.cls = target[order], a[order], b[order], cls[order]
         self.s, self.u, self.w = s[order], u[order], w / total[target[order]]
+        self._moved()
 
     def _remove(self, k: int) -> None:
         keep = self.target != k
         self.target, self.a, self.b, self.cls = (arr[keep] for arr in (self.target, self.a, self.b, self.cls))
         self.s, self.u, self.w = self.s[keep], self.u[keep], self.w[keep]
+        self._moved()
 
     def _append(self, target, a, b, s, u, cls, w) -> None:
         self.target = np.concatenate([self.target, np.asarray(target, np.int64)])
@@ -430,6 +450,34 @@ class RoadHypotheses:
         self.s = np.concatenate([self.s, np.asarray(s, float)])
         self.u = np.concatenate([self.u, np.asarray(u, float)])
         self.w = np.concatenate([self.w, np.asarray(w, float)])
+        self._moved()
+
+    def _moved(self) -> None:
+        """The rows changed: forget the positions and velocities computed for the old ones."""
+        self._positions = self._velocities = None
+
+
+def _read_only(arr: np.ndarray) -> np.ndarray:
+    arr.setflags(write=False)
+    return arr
+
+
+def _weighted_outer_sums(target: np.ndarray, w: np.ndarray, x: np.ndarray, count: int) -> np.ndarray:
+    """(count, 4, 4): per target k, sum over its rows h of (w_h x_h) x_h^T.
+
+    The numbers of ``einsum("km,mi,mj->kij", onehot, x, x)`` with ``onehot[target[h], h] = w[h]``
+    (which sums every row in order from 0, the other targets' rows adding zeros), computed
+    without the zeros: each target's rows are laid out in order, padded with zeros, and summed
+    in that order by ``np.add.accumulate``; the final ``+ 0.0`` is the einsum's starting zero.
+    """
+    rows = x.shape[0]
+    order = np.argsort(target, kind="stable")  # rows grouped by target, in order within each
+    counts = np.bincount(target, minlength=count)
+    grouped_target = target[order]
+    slot = np.arange(rows) - (np.cumsum(counts) - counts)[grouped_target]
+    terms = np.zeros((count, max(int(counts.max(initial=0)), 1), 4, 4))
+    terms[grouped_target, slot] = (w[order, None] * x[order])[:, :, None] * x[order, None, :]
+    return np.add.accumulate(terms, axis=1)[:, -1] + 0.0
 
 
 def camera_view_mask(
@@ -459,7 +507,7 @@ def camera_view_mask(
         & (np.abs(f * rel_cam[:, 0] / safe) <= image_margin * 0.5 * camera.image_width_px)
         & (np.abs(f * rel_cam[:, 1] / safe) <= image_margin * 0.5 * camera.image_height_px)
     )
-    mask = in_image & (np.linalg.norm(rel, axis=1) <= camera.max_range_m)
+    mask = in_image & (_row_norms(rel) <= camera.max_range_m)
     if line_of_sight_many is not None and mask.any():
         idx = np.flatnonzero(mask)
         mask[idx] = line_of_sight_many(pose.p_ned_m, np.column_stack([p[idx], np.zeros(idx.size)]))
@@ -472,7 +520,9 @@ def heaviest_cluster(points_ne_m: np.ndarray, weights: np.ndarray, radius_m) -> 
     p = np.asarray(points_ne_m, float).reshape(-1, 2)
     w = np.asarray(weights, float).reshape(-1)
     radius = np.broadcast_to(np.asarray(radius_m, float), w.shape)
-    d2 = ((p[:, None, :] - p[None, :, :]) ** 2).sum(axis=-1)
+    dn = p[:, None, 0] - p[None, :, 0]
+    de = p[:, None, 1] - p[None, :, 1]
+    d2 = dn * dn + de * de  # squared distances (M, M)
     inside = d2 <= (radius[:, None] ** 2)  # row c: members of the cluster centred on c
     return inside[int(np.argmax(inside @ w))]
 
@@ -499,7 +549,7 @@ def search_aim_point(
     if p.size == 0:
         return None
     rel = np.column_stack([p, np.zeros(len(p))]) - p_uav
-    slant = np.linalg.norm(rel, axis=1)
+    slant = _row_norms(rel)
     reach = slant <= camera.max_range_m
     if line_of_sight_many is not None and reach.any():
         idx = np.flatnonzero(reach)

@@ -65,6 +65,8 @@ IDX_PV = slice(0, 4)
 IDX_L = 4
 MIN_RANGE_M = 1.0
 """Floor on L in the L' denominator (the model is singular at L = 0)."""
+_IDENTITY_X = np.eye(DIM_X)
+_IDENTITY_X.setflags(write=False)
 
 
 def _rel(x: np.ndarray, p_uav_ned: np.ndarray, v_uav_ned: np.ndarray):
@@ -83,27 +85,39 @@ def motion_derivative(
     x: np.ndarray, p_uav_ned: np.ndarray, v_uav_ned: np.ndarray, velocity_tau_s: float = math.inf
 ) -> np.ndarray:
     """y(x, u) of eq. (8), (5,); with a finite ``velocity_tau_s`` the velocity reverts to zero."""
-    # eq. (8): y = (vn, ve, 0, 0, L'); the velocity rows are -v / tau (0 for the paper's tau = inf)
-    decay = 0.0 if math.isinf(velocity_tau_s) else -1.0 / velocity_tau_s
-    return np.array([x[2], x[3], decay * x[2], decay * x[3], range_rate(x, p_uav_ned, v_uav_ned)])
+    return motion_derivative_and_jacobian(x, p_uav_ned, v_uav_ned, velocity_tau_s)[0]
 
 
 def motion_jacobian(
     x: np.ndarray, p_uav_ned: np.ndarray, v_uav_ned: np.ndarray, velocity_tau_s: float = math.inf
 ) -> np.ndarray:
     """A = dy/dx at x (5, 5), the system Jacobian of eq. (9)."""
+    return motion_derivative_and_jacobian(x, p_uav_ned, v_uav_ned, velocity_tau_s)[1]
+
+
+def motion_derivative_and_jacobian(
+    x: np.ndarray, p_uav_ned: np.ndarray, v_uav_ned: np.ndarray, velocity_tau_s: float = math.inf
+) -> tuple[np.ndarray, np.ndarray]:
+    """(y(x, u) (5,), A = dy/dx (5, 5)) at x: eq. (8) and the system Jacobian of eq. (9),
+    from one evaluation of the relative geometry."""
     dp, dv = _rel(x, p_uav_ned, v_uav_ned)
+    closing = float(dp @ dv)  # (p_t - p_u).(v_t - v_u)
     L = max(float(x[IDX_L]), MIN_RANGE_M)
-    A = np.zeros((DIM_X, DIM_X))
-    A[0, 2] = A[1, 3] = 1.0
-    if not math.isinf(velocity_tau_s):
-        A[2, 2] = A[3, 3] = -1.0 / velocity_tau_s
-    # dL'/d[pn, pe] = (v_t - v_u)_ne / L ;  dL'/d[vn, ve] = (p_t - p_u)_ne / L
-    A[4, 0:2] = dv[:2] / L
-    A[4, 2:4] = dp[:2] / L
-    # dL'/dL = -(p_t - p_u).(v_t - v_u) / L^2
-    A[4, 4] = -float(dp @ dv) / L**2
-    return A
+    vn, ve = float(x[2]), float(x[3])
+    (dpn, dpe, _), (dvn, dve, _) = dp.tolist(), dv.tolist()
+    # eq. (8): y = (vn, ve, 0, 0, L'); the velocity rows are -v / tau (0 for the paper's tau = inf)
+    decay = 0.0 if math.isinf(velocity_tau_s) else -1.0 / velocity_tau_s
+    y = np.array([vn, ve, decay * vn, decay * ve, closing / L])
+    A = np.array([
+        [0.0, 0.0, 1.0, 0.0, 0.0],
+        [0.0, 0.0, 0.0, 1.0, 0.0],
+        [0.0, 0.0, decay, 0.0, 0.0],
+        [0.0, 0.0, 0.0, decay, 0.0],
+        # dL'/d[pn, pe] = (v_t - v_u)_ne / L ;  dL'/d[vn, ve] = (p_t - p_u)_ne / L ;
+        # dL'/dL = -(p_t - p_u).(v_t - v_u) / L^2
+        [dvn / L, dve / L, dpn / L, dpe / L, -closing / L**2],
+    ])
+    return y, A
 
 
 def process_noise(dt_s: float, sigma_accel_mps2: float, sigma_range_rate_mps: float) -> np.ndarray:
@@ -147,7 +161,7 @@ def range_from_position(
     x = np.array(x, float)
     P = np.array(P, float)
     dp = np.array([x[0], x[1], 0.0]) - np.asarray(p_uav_ned, float)
-    L = max(float(np.linalg.norm(dp)), MIN_RANGE_M)
+    L = max(math.sqrt(dp.dot(dp)), MIN_RANGE_M)  # ||dp||, as np.linalg.norm computes it
     J = np.zeros(DIM_X)
     J[0:2] = dp[:2] / L
     P4 = P[IDX_PV, IDX_PV]
@@ -186,8 +200,10 @@ class GeolocationEKF(ExtendedKalmanFilter):
 
     def predict(self, u=0) -> None:
         """One sub-step: F = I + dt A at the prior x, then x and P <- F P F^T + Q."""
-        self.F = np.eye(DIM_X) + self._dt * motion_jacobian(self.x, self._p_uav, self._v_uav, self.velocity_tau_s)
-        self.predict_x(u)
+        y, A = motion_derivative_and_jacobian(self.x, self._p_uav, self._v_uav, self.velocity_tau_s)
+        self.F = _IDENTITY_X + self._dt * A
+        # eq. (9): x_k = x_{k-1} + Ts y(x_{k-1}, u_k)  (predict_x, with the y evaluated above)
+        self.x = self.x + self._dt * y
         # eq. (9) with the dt^2 A P A' term: P- = F P F' + Q_d
         self.P = self.F @ self.P @ self.F.T + self.Q
         self.x_prior = self.x.copy()
@@ -209,7 +225,7 @@ class GeolocationEKF(ExtendedKalmanFilter):
         """
         if dt_s <= 0.0:
             return
-        n = max(1, int(np.ceil(dt_s / max_substep_s - 1e-9)))
+        n = max(1, math.ceil(dt_s / max_substep_s - 1e-9))
         self._dt = dt_s / n
         self.Q = process_noise(self._dt, sigma_accel_mps2, sigma_range_rate_mps)
         p_end = np.asarray(p_uav_end_ned, float)

@@ -7,12 +7,18 @@ invalid") or, via ``from_mavlink``, :class:`RemoteMessageError` ("the peer sent 
 from __future__ import annotations
 
 import math
+import operator
 from typing import Any
 
 import numpy as np
 
 FLOAT32_MAX = float(np.finfo(np.float32).max)
 _UPPER = np.triu_indices(4)  # row-major upper triangle: c00 c01 c02 c03 c11 c12 c13 c22 c23 c33
+_FULL_FROM_UPPER = np.array([[list(zip(*_UPPER)).index((min(i, j), max(i, j))) for j in range(4)]
+                             for i in range(4)])
+"""Index into the 10 upper-triangle values of every entry (i, j) of the full 4x4."""
+_LOWER_4X4 = operator.itemgetter(0, 4, 5, 8, 9, 10, 12, 13, 14, 15)
+"""a00 a10 a11 a20 a21 a22 a30 a31 a32 a33 from the 16 row-major entries of a 4x4."""
 
 
 class MessageError(ValueError):
@@ -43,15 +49,22 @@ def check_int(value: Any, name: str, lo: int, hi: int) -> int:
 
 def check_vector(value: Any, name: str, n: int) -> np.ndarray:
     try:
-        arr = np.array(value, dtype=float).reshape(-1) if np.ndim(value) else np.array([])
+        arr = np.array(value, dtype=float)
     except (TypeError, ValueError) as exc:
         raise MessageError(f"{name} must be {n} numbers, got {value!r}") from exc
-    # one reduction checks finiteness and range: max |x| is NaN or inf if any entry is
-    largest = float(np.abs(arr).max()) if arr.size else 0.0
-    if arr.shape != (n,) or not largest <= FLOAT32_MAX:
+    arr = arr.reshape(-1) if arr.ndim else np.array([])
+    # Python floats: numpy's reductions cost more than the check itself on two values
+    if arr.shape != (n,) or not all_within_float32(arr.tolist()):
         raise MessageError(f"{name} must be {n} finite float32-range values, got {value!r}")
     arr.setflags(write=False)
     return arr
+
+
+def all_within_float32(values: list[float]) -> bool:
+    """True if every value is finite and within the float32 range."""
+    if not values:
+        return True
+    return not any(map(math.isnan, values)) and -FLOAT32_MAX <= min(values) and max(values) <= FLOAT32_MAX
 
 
 def check_time(value: Any, name: str) -> float:
@@ -59,27 +72,69 @@ def check_time(value: Any, name: str) -> float:
 
 
 def check_covariance(value: Any) -> np.ndarray:
-    """4x4 symmetric positive semi-definite covariance (symmetrised; float32 round-off allowed)."""
+    """4x4 symmetric positive semi-definite covariance (symmetrised; float32 round-off allowed).
+
+    Positive semi-definite within the tolerance: the smallest eigenvalue is at least
+    ``-1e-5 * scale``, i.e. ``cov + 1e-5 * scale * I`` is positive definite, which one
+    closed-form factorisation decides (:func:`is_positive_definite_4x4`).
+    """
     try:
         cov = np.array(value, dtype=float)
     except (TypeError, ValueError) as exc:
         raise MessageError(f"cov must be a 4x4 matrix of numbers, got {value!r}") from exc
-    largest = float(np.abs(cov).max()) if cov.size else math.nan  # NaN or inf if any entry is
-    if cov.shape != (4, 4) or not largest <= FLOAT32_MAX:
+    flat = cov.ravel().tolist() if cov.shape == (4, 4) else None
+    if flat is None or not all_within_float32(flat):
         raise MessageError(f"cov must be a finite 4x4 matrix, got shape {cov.shape}")
-    scale = max(largest, 1e-30)
-    if np.max(np.abs(cov - cov.T)) > 1e-6 * scale:
+    scale = max(max(flat), -min(flat), 1e-30)  # the largest |entry|
+    asymmetry = asymmetry_4x4(flat)
+    if asymmetry > 1e-6 * scale:
         raise MessageError("cov must be symmetric")
-    cov = 0.5 * (cov + cov.T)
-    if np.min(np.linalg.eigvalsh(cov)) < -1e-5 * scale:
+    if asymmetry > 0.0:  # an exactly symmetric matrix is its own symmetrisation
+        cov = 0.5 * (cov + cov.T)
+        flat = cov.ravel().tolist()
+    tolerance = 1e-5 * scale
+    for diagonal in (0, 5, 10, 15):
+        flat[diagonal] += tolerance
+    if not is_positive_definite_4x4(flat):
         raise MessageError("cov must be positive semi-definite")
     cov.setflags(write=False)
     return cov
 
 
+def asymmetry_4x4(flat: list[float]) -> float:
+    """max |a_ij - a_ji| of a 4x4 matrix given as its 16 entries, row-major."""
+    return max(abs(flat[1] - flat[4]), abs(flat[2] - flat[8]), abs(flat[3] - flat[12]),
+               abs(flat[6] - flat[9]), abs(flat[7] - flat[13]), abs(flat[11] - flat[14]))
+
+
+def is_positive_definite_4x4(flat: list[float]) -> bool:
+    """Whether a symmetric 4x4 matrix (its 16 entries, row-major) is positive definite.
+
+    The test of a Cholesky factorisation, in closed form: every pivot ``d_j`` of A = L D L'
+    (unit lower-triangular L) must be > 0; NaN fails. Only the lower triangle is read, as
+    LAPACK's ``potrf`` does. About 0.7 us, against 3.4 us for ``np.linalg.cholesky``.
+    """
+    a00, a10, a11, a20, a21, a22, a30, a31, a32, a33 = _LOWER_4X4(flat)
+    d0 = a00
+    if not d0 > 0.0:
+        return False
+    l10, l20, l30 = a10 / d0, a20 / d0, a30 / d0
+    d1 = a11 - l10 * a10
+    if not d1 > 0.0:
+        return False
+    b21, b31 = a21 - l20 * a10, a31 - l30 * a10  # d1 * l21, d1 * l31
+    l21, l31 = b21 / d1, b31 / d1
+    d2 = a22 - l20 * a20 - l21 * b21
+    if not d2 > 0.0:
+        return False
+    b32 = a32 - l30 * a20 - l31 * b21  # d2 * l32
+    d3 = a33 - l30 * a30 - l31 * b31 - (b32 / d2) * b32
+    return d3 > 0.0
+
+
 def cov_to_upper(cov: np.ndarray) -> list[float]:
     """Full symmetric 4x4 -> the 10 upper-triangle entries, row-major (wire order)."""
-    return [float(v) for v in np.asarray(cov, dtype=float)[_UPPER]]
+    return np.asarray(cov, dtype=float)[_UPPER].tolist()
 
 
 def upper_to_cov(upper: Any) -> np.ndarray:
@@ -87,6 +142,4 @@ def upper_to_cov(upper: Any) -> np.ndarray:
     values = np.asarray(upper, dtype=float)
     if values.shape != (10,):
         raise MessageError(f"covariance needs 10 values, got {values.shape}")
-    cov = np.zeros((4, 4))
-    cov[_UPPER] = values
-    return cov + np.triu(cov, 1).T
+    return values[_FULL_FROM_UPPER] + 0.0  # + 0.0: a -0.0 entry reads as 0.0, as it always has
