@@ -11,7 +11,8 @@ from vehicle_sim.world import City, segments_hit_boxes
 
 @pytest.fixture(scope="module")
 def city():
-    return City(load_scenario().city)
+    """The hand-checked layout: the default city's streets and buildings on a 1 km square (8 x 8 blocks)."""
+    return City(dataclasses.replace(load_scenario().city, size_m=1000.0))
 
 
 def test_layout(city):
