@@ -163,6 +163,11 @@ class RoadNetwork:
         self.next_nodes = table
         self.directed_edges = np.array([(a, b) for a in range(n) for b in table[a] if b >= 0],
                                        dtype=np.int64).reshape(-1, 2)
+        # (N, N) length and (N, N, 2) unit direction of every node pair, looked up per segment
+        delta = self.node_ne_m[None, :, :] - self.node_ne_m[:, None, :]
+        self._length_table = _row_norms(delta)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            self._direction_table = delta / self._length_table[:, :, None]
         self.max_length_m = float(self.length_m(*self.directed_edges.T).max()) if n else 0.0
 
     @classmethod
@@ -172,17 +177,15 @@ class RoadNetwork:
 
     def length_m(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """(M,) length of segments a -> b, m."""
-        return _row_norms(self.node_ne_m[b] - self.node_ne_m[a])
+        return self._length_table[a, b]
 
     def point_ne(self, a: np.ndarray, b: np.ndarray, s_m: np.ndarray) -> np.ndarray:
         """(M, 2) the point ``s_m`` along segment a -> b."""
-        delta = self.node_ne_m[b] - self.node_ne_m[a]
-        return self.node_ne_m[a] + (s_m / _row_norms(delta))[:, None] * delta
+        return self.node_ne_m[a] + s_m[:, None] * self._direction_table[a, b]
 
     def direction(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """(M, 2) unit direction of segments a -> b."""
-        delta = self.node_ne_m[b] - self.node_ne_m[a]
-        return delta / _row_norms(delta)[:, None]
+        return self._direction_table[a, b]
 
     def candidates(self, spacing_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(a, b, s) of points every ``spacing_m`` along every directed segment (cell centres)."""
@@ -218,6 +221,7 @@ class RoadHypotheses:
         self.nominal_speed_mps = np.zeros(self.target_count)
         span = network.node_ne_m.max(axis=0) - network.node_ne_m.min(axis=0)
         self._area_var_m2 = span**2 / 12.0  # (2,) per-axis variance of a uniform spread
+        self._intrinsic_cov = np.diag([config.sigma_position_m**2] * 2 + [config.sigma_velocity_mps**2] * 2)
         self._cand = network.candidates(config.seed_spacing_m)
         self._cand_p = network.point_ne(*self._cand)
         self._cand_dir = network.direction(self._cand[0], self._cand[1])
@@ -367,39 +371,37 @@ class RoadHypotheses:
     # ---------------------------------------------------------------- moments
     def moments(self) -> tuple[np.ndarray, np.ndarray]:
         """(mean (K, 4), cov (K, 4, 4)) of [pn, pe, vn, ve] per target; NaN for inactive ones."""
-        cfg = self.config
-        x = np.column_stack([self.positions(), self.velocities()])  # (M, 4)
+        x = np.concatenate([self.positions(), self.velocities()], axis=1)  # (M, 4)
         onehot = np.zeros((self.target_count, x.shape[0]))
         onehot[self.target, np.arange(x.shape[0])] = self.w
         total = onehot.sum(axis=1)
         has = total > 0.0
-        mean = np.full((self.target_count, 4), np.nan)
-        cov = np.full((self.target_count, 4, 4), np.nan)
-        mean[has] = (onehot[has] @ x) / total[has, None]
-        centred = x - np.nan_to_num(mean)[self.target]
+        total = np.where(has, total, 1.0)  # a target without rows gets NaN below
+        mean_h = (onehot @ x) / total[:, None]
+        centred = x - mean_h[self.target]
         # cov = sum_h w_h (x_h - mean)(x_h - mean)^T + intrinsic spread
-        second = _weighted_outer_sums(self.target, self.w, centred, self.target_count)
-        intrinsic = np.diag([cfg.sigma_position_m**2] * 2 + [cfg.sigma_velocity_mps**2] * 2)
-        cov[has] = second[has] / total[has, None, None] + intrinsic
+        cov_h = _weighted_outer_sums(onehot, centred) / total[:, None, None] + self._intrinsic_cov
         # mixed with the diffuse component by its probability `lost`
         d_mean, d_cov = self.diffuse()
-        lam = self.lost[has, None]
-        mixed = (1.0 - lam) * mean[has] + lam * d_mean[has]
-        dh, dd = mean[has] - mixed, d_mean[has] - mixed
-        cov[has] = ((1.0 - lam)[..., None] * (cov[has] + dh[:, :, None] * dh[:, None, :])
-                    + lam[..., None] * (d_cov[has] + dd[:, :, None] * dd[:, None, :]))
-        mean[has] = mixed
+        lam = self.lost[:, None]
+        mean = (1.0 - lam) * mean_h + lam * d_mean
+        dh, dd = mean_h - mean, d_mean - mean
+        cov = ((1.0 - lam)[..., None] * (cov_h + dh[:, :, None] * dh[:, None, :])
+               + lam[..., None] * (d_cov + dd[:, :, None] * dd[:, None, :]))
+        mean[~has] = np.nan
+        cov[~has] = np.nan
         return mean, cov
 
     def diffuse(self) -> tuple[np.ndarray, np.ndarray]:
         """(mean (K, 4), cov (K, 4, 4)) of each target's diffuse component (module docstring)."""
         u_max = self.nominal_speed_mps * max(self.config.speed_factors)
-        var_p = np.minimum(self.anchor_var_m2[:, None] + (u_max * self.age_s)[:, None] ** 2 / 4.0,
+        var_p = np.minimum((self.anchor_var_m2 + (u_max * self.age_s) ** 2 / 4.0)[:, None],
                            self._area_var_m2)  # (K, 2)
-        mean = np.column_stack([self.anchor_ne_m, np.zeros((self.target_count, 2))])
+        mean = np.zeros((self.target_count, 4))
+        mean[:, :2] = self.anchor_ne_m
         cov = np.zeros((self.target_count, 4, 4))
-        idx = np.arange(4)
-        cov[:, idx, idx] = np.column_stack([var_p, np.repeat((self.nominal_speed_mps**2 / 2.0)[:, None], 2, 1)])
+        cov[:, 0, 0], cov[:, 1, 1] = var_p.T
+        cov[:, 2, 2] = cov[:, 3, 3] = self.nominal_speed_mps**2 / 2.0
         return mean, cov
 
     # ---------------------------------------------------------------- internals
@@ -412,7 +414,7 @@ class RoadHypotheses:
         n_cls = len(cfg.speed_factors)
         cell = np.minimum((self.s / cfg.merge_length_m).astype(np.int64), n_cells - 1)
         key = (((self.target * n_nodes + self.a) * n_nodes + self.b) * n_cells + cell) * n_cls + self.cls
-        uniq, first, group = np.unique(key, return_index=True, return_inverse=True)
+        first, group = _group_by_key(key)
         w = np.bincount(group, self.w)
         before = np.bincount(self.target, self.w, minlength=self.target_count)
         safe = np.maximum(w, 1e-300)
@@ -457,27 +459,30 @@ class RoadHypotheses:
         self._positions = self._velocities = None
 
 
+def _group_by_key(key: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(first, group) as ``np.unique(key, return_index=True, return_inverse=True)`` gives them:
+    the first row of each distinct key, in increasing key order, and each row's group index."""
+    order = np.argsort(key, kind="stable")
+    sorted_key = key[order]
+    starts = np.empty(key.size, bool)
+    starts[:1] = True
+    np.not_equal(sorted_key[1:], sorted_key[:-1], out=starts[1:])
+    group = np.empty(key.size, np.int64)
+    group[order] = np.cumsum(starts) - 1
+    return order[starts], group
+
+
 def _read_only(arr: np.ndarray) -> np.ndarray:
     arr.setflags(write=False)
     return arr
 
 
-def _weighted_outer_sums(target: np.ndarray, w: np.ndarray, x: np.ndarray, count: int) -> np.ndarray:
-    """(count, 4, 4): per target k, sum over its rows h of (w_h x_h) x_h^T.
-
-    The numbers of ``einsum("km,mi,mj->kij", onehot, x, x)`` with ``onehot[target[h], h] = w[h]``
-    (which sums every row in order from 0, the other targets' rows adding zeros), computed
-    without the zeros: each target's rows are laid out in order, padded with zeros, and summed
-    in that order by ``np.add.accumulate``; the final ``+ 0.0`` is the einsum's starting zero.
-    """
-    rows = x.shape[0]
-    order = np.argsort(target, kind="stable")  # rows grouped by target, in order within each
-    counts = np.bincount(target, minlength=count)
-    grouped_target = target[order]
-    slot = np.arange(rows) - (np.cumsum(counts) - counts)[grouped_target]
-    terms = np.zeros((count, max(int(counts.max(initial=0)), 1), 4, 4))
-    terms[grouped_target, slot] = (w[order, None] * x[order])[:, :, None] * x[order, None, :]
-    return np.add.accumulate(terms, axis=1)[:, -1] + 0.0
+def _weighted_outer_sums(onehot: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """(K, n, n): per target k, sum over rows h of onehot[k, h] x_h x_h^T, for ``onehot`` (K, M)
+    holding each row's weight in its target's line and ``x`` (M, n)."""
+    n = x.shape[1]
+    outer = (x[:, :, None] * x[:, None, :]).reshape(-1, n * n)  # (M, n * n)
+    return (onehot @ outer).reshape(-1, n, n)
 
 
 def camera_view_mask(
