@@ -51,6 +51,7 @@ Measurement (eq. 10): the UAV position, z = p_u (3,), predicted by
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -132,6 +133,14 @@ def process_noise(dt_s: float, sigma_accel_mps2: float, sigma_range_rate_mps: fl
         Q[i, i + 2] = Q[i + 2, i] = q * dt_s**2 / 2.0
         Q[i + 2, i + 2] = q * dt_s
     Q[4, 4] = sigma_range_rate_mps**2 * dt_s
+    return Q
+
+
+@functools.lru_cache(maxsize=64)
+def _shared_process_noise(dt_s: float, sigma_accel_mps2: float, sigma_range_rate_mps: float) -> np.ndarray:
+    """:func:`process_noise`, read-only and kept per argument: the plan period repeats one dt."""
+    Q = process_noise(dt_s, sigma_accel_mps2, sigma_range_rate_mps)
+    Q.setflags(write=False)
     return Q
 
 
@@ -227,7 +236,7 @@ class GeolocationEKF(ExtendedKalmanFilter):
             return
         n = max(1, math.ceil(dt_s / max_substep_s - 1e-9))
         self._dt = dt_s / n
-        self.Q = process_noise(self._dt, sigma_accel_mps2, sigma_range_rate_mps)
+        self.Q = _shared_process_noise(self._dt, sigma_accel_mps2, sigma_range_rate_mps)
         p_end = np.asarray(p_uav_end_ned, float)
         self._v_uav = np.asarray(v_uav_ned, float)
         for k in range(n):
