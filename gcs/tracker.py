@@ -262,13 +262,14 @@ class TrackerNode:
             for target_id in setup.target_ids:
                 peers = self.team.peer_estimates(target_id, now, setup.peer_estimate_max_age_s)
                 own_filter = self.tracks.filters[target_id]
-                peers = self.guard.screen(self.tracks.own_estimate(target_id), own_filter.last_observed_s,
+                own = self.tracks.own_estimate(target_id)
+                peers = self.guard.screen(own, own_filter.last_observed_s,
                                           [p for p in peers if not self.guard.is_banned(p.source_sysid, now)],
                                           now)
                 seen_s = -math.inf
                 if self.search is not None:
                     peers, seen_s = self._fresh_peers(target_id, peers, now, own_filter.cov_pos_vel)
-                fused = self.tracks.fuse(target_id, peers, setup.fuser, pose_now)
+                fused = self.tracks.fuse(target_id, peers, setup.fuser, pose_now, own=own)
                 if fused and self.search is not None:
                     self._peer_observed_s[target_id] = seen_s
                 self.counters.estimates_fused += fused

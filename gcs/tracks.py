@@ -166,11 +166,17 @@ class TrackBank:
         return TrackEstimate(target_id, filt.position_ne, filt.velocity_ne, 0.5 * (cov + cov.T),
                              filt.t_s, self.own_sysid)
 
-    def fuse(self, target_id: int, peers: Sequence[TrackEstimate], fuser: Fuser, pose: ReportedPose) -> bool:
-        """Algorithm 1 for one target; adopt the result if it is not the own estimate."""
+    def fuse(self, target_id: int, peers: Sequence[TrackEstimate], fuser: Fuser, pose: ReportedPose,
+             own: TrackEstimate | None = None) -> bool:
+        """Algorithm 1 for one target; adopt the result if it is not the own estimate.
+
+        ``own``: :meth:`own_estimate` of the target, if the caller already holds it (the filter
+        unchanged since).
+        """
         if not peers:
             return False
-        own = self.own_estimate(target_id)
+        if own is None:
+            own = self.own_estimate(target_id)
         fused = fuser.fuse([own, *peers], t_s=pose.time_s)
         if fused.sources == (self.own_sysid,):
             return False
