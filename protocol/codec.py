@@ -29,6 +29,7 @@ Received messages are the generated pymavlink ``MAVLink_*_message`` objects; use
 
 from __future__ import annotations
 
+import functools
 import logging
 import struct
 from dataclasses import asdict, dataclass
@@ -90,6 +91,39 @@ def sender(msg: Any) -> tuple[int, int]:
 def is_signed(msg: Any) -> bool:
     """True if the message carried a signature that this codec verified (or that it signed)."""
     return bool(msg.get_signed())
+
+
+def _message_from_frame(module: ModuleType, cls: type, frame: bytearray) -> Any:
+    """The pymavlink message of a MAVLink 2 frame whose length, CRC and signature the codec has
+    checked: what the generated ``MAVLink.decode`` builds (same fields, same ``_header``,
+    ``_msgbuf``, ``_payload`` and ``_crc``), without checking the frame a second time."""
+    payload_len, incompat, compat, seq, sysid, compid = frame[1:7]
+    crc_end = HEADER_LEN_V2 + payload_len
+    size = cls.unpacker.size
+    # MAVLink 2 drops the payload's trailing zeros: put them back
+    values = cls.unpacker.unpack(bytes(frame[HEADER_LEN_V2:crc_end]).ljust(size, b"\0")[:size])
+    fields = []
+    for tip, length in _field_layout(cls):
+        value = values[tip]
+        if length != 1 and not isinstance(value, bytes):
+            value = list(values[tip : tip + length])
+        fields.append(value.rstrip(b"\0") if isinstance(value, bytes) else value)
+    msg = cls(*fields)
+    msg._signed = False
+    msg._msgbuf = frame
+    msg._payload = frame[6:crc_end]
+    msg._crc = frame[crc_end] | (frame[crc_end + 1] << 8)
+    msg_id = frame[7] | (frame[8] << 8) | (frame[9] << 16)
+    msg._header = module.MAVLink_header(msg_id, incompat, compat, payload_len, seq, sysid, compid)
+    return msg
+
+
+@functools.lru_cache(maxsize=None)
+def _field_layout(cls: type) -> tuple[tuple[int, int], ...]:
+    """Per constructor argument of a generated message class, (index of its first unpacked
+    value, its array length): the wire order is sorted by type size, ``orders`` maps back."""
+    lengths = cls.lengths
+    return tuple((sum(lengths[:order]), lengths[order]) for order in cls.orders)
 
 
 class Codec:
@@ -236,7 +270,7 @@ class Codec:
         verified = self._admit(frame, signed, msg_id, sysid, compid)
         if verified is None:
             return length, None
-        msg = self._decode(frame)
+        msg = self._decode(frame, cls)
         if msg is None:
             return length, None
         msg._signed = verified
@@ -298,11 +332,12 @@ class Codec:
         self._streams.accept(stream, timestamp)
         return True
 
-    def _decode(self, frame: bytes) -> Any | None:
-        """Unpack the payload with pymavlink's generated code (signature already handled)."""
+    def _decode(self, frame: bytes, cls: type) -> Any | None:
+        """Unpack the payload with pymavlink's generated class ``cls`` (length, CRC and signature
+        already handled: :func:`_message_from_frame`)."""
         try:
-            return self.mav.decode(bytearray(frame))
-        except Exception as exc:  # generated code raises MAVError, struct.error, ...
+            return _message_from_frame(self.module, cls, bytearray(frame))
+        except Exception as exc:  # struct.error, a generated constructor's TypeError, ...
             self.stats.malformed += 1
             logger.debug("undecodable frame: %s", exc)
             return None

@@ -10,6 +10,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+import protocol.codec as codec_module
 from protocol.codec import MAX_FRAME_LEN, Codec, EncodeError, is_signed, raw_bytes, sender
 from protocol.dialect import mavlink_module
 
@@ -307,10 +308,11 @@ def test_mutated_valid_frames_never_raise_and_resync(data):
 def test_payload_decode_failure_is_counted_not_raised(monkeypatch):
     rx = Codec(2, 1)
 
-    def boom(_buf):
+    def boom(*_args):
         raise struct.error("synthetic")
 
-    monkeypatch.setattr(rx.mav, "decode", boom)
+    # the codec unpacks payloads itself (protocol.codec._message_from_frame), not via mav.decode
+    monkeypatch.setattr(codec_module, "_message_from_frame", boom)
     assert rx.feed(_valid_frame()) == [] and rx.stats.malformed == 1
 
 
