@@ -362,7 +362,7 @@ class RoadHypotheses:
         lost = self.lost[seen_targets]  # Bayes: the diffuse component explains a miss
         self.lost[seen_targets] = lost / np.maximum(lost + (1.0 - lost) * total[seen_targets], 1e-300)
         self.w = w / np.maximum(total[self.target], 1e-300)
-        self._merge_and_prune()
+        self._prune()  # the rows are already one per merge cell: only the weights changed
 
     def collapsed(self) -> np.ndarray:
         """Indices of active targets whose sets no longer explain the misses (re-seed them)."""
@@ -406,9 +406,15 @@ class RoadHypotheses:
 
     # ---------------------------------------------------------------- internals
     def _merge_and_prune(self) -> None:
-        cfg = self.config
         if self.s.size == 0:
             return
+        self._merge()
+        self._prune()
+
+    def _merge(self) -> None:
+        """One row per target, directed segment, ``merge_length_m`` cell and speed class:
+        weights summed, ``s`` and ``u`` weight-averaged (module docstring)."""
+        cfg = self.config
         n_nodes = len(self.network.node_ne_m)
         n_cells = int(math.ceil(self.network.max_length_m / cfg.merge_length_m)) + 1
         n_cls = len(cfg.speed_factors)
@@ -416,12 +422,21 @@ class RoadHypotheses:
         key = (((self.target * n_nodes + self.a) * n_nodes + self.b) * n_cells + cell) * n_cls + self.cls
         first, group = _group_by_key(key)
         w = np.bincount(group, self.w)
-        before = np.bincount(self.target, self.w, minlength=self.target_count)
         safe = np.maximum(w, 1e-300)
-        s = np.bincount(group, self.w * self.s) / safe
-        u = np.bincount(group, self.w * self.u) / safe
-        target, a, b, cls = self.target[first], self.a[first], self.b[first], self.cls[first]
-        # Prune: relative floor, then the heaviest max_hypotheses of each target.
+        self.s = np.bincount(group, self.w * self.s) / safe
+        self.u = np.bincount(group, self.w * self.u) / safe
+        self.target, self.a, self.b, self.cls = self.target[first], self.a[first], self.b[first], self.cls[first]
+        self.w = w
+        self._moved()
+
+    def _prune(self) -> None:
+        """Drop the rows below the relative floor, keep the heaviest ``max_hypotheses`` of each
+        target, move the dropped weight into ``lost`` and renormalise (module docstring)."""
+        if self.s.size == 0:
+            return
+        cfg = self.config
+        target, w = self.target, self.w
+        before = np.bincount(target, w, minlength=self.target_count)
         heaviest = np.zeros(self.target_count)
         np.maximum.at(heaviest, target, w)
         keep = w >= cfg.min_relative_weight * heaviest[target]
@@ -434,8 +449,8 @@ class RoadHypotheses:
         total = np.bincount(target[order], w, minlength=self.target_count)
         dropped = np.where(before > 0.0, 1.0 - total / np.maximum(before, 1e-300), 0.0)
         self.lost += (1.0 - self.lost) * np.clip(dropped, 0.0, 1.0)
-        self.target, self.a, self.b, self.cls = target[order], a[order], b[order], cls[order]
-        self.s, self.u, self.w = s[order], u[order], w / total[target[order]]
+        self.target, self.a, self.b, self.cls = target[order], self.a[order], self.b[order], self.cls[order]
+        self.s, self.u, self.w = self.s[order], self.u[order], w / total[target[order]]
         self._moved()
 
     def _remove(self, k: int) -> None:
@@ -525,9 +540,8 @@ def heaviest_cluster(points_ne_m: np.ndarray, weights: np.ndarray, radius_m) -> 
     p = np.asarray(points_ne_m, float).reshape(-1, 2)
     w = np.asarray(weights, float).reshape(-1)
     radius = np.broadcast_to(np.asarray(radius_m, float), w.shape)
-    dn = p[:, None, 0] - p[None, :, 0]
-    de = p[:, None, 1] - p[None, :, 1]
-    d2 = dn * dn + de * de  # squared distances (M, M)
+    sq = np.add.reduce(p * p, axis=1)
+    d2 = sq[:, None] + sq[None, :] - 2.0 * (p @ p.T)  # squared distances (M, M): |a|^2 + |b|^2 - 2 a.b
     inside = d2 <= (radius[:, None] ** 2)  # row c: members of the cluster centred on c
     return inside[int(np.argmax(inside @ w))]
 
