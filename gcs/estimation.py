@@ -132,6 +132,10 @@ def _check(a, shape: tuple[int, ...], name: str) -> np.ndarray:
     return arr
 
 
+_UPPER_PAIRS = tuple((i, j) for i in range(4) for j in range(i + 1, 4))
+"""(i, j) of the upper triangle of a 4x4, without the diagonal."""
+
+
 def _is_symmetric_positive_definite_4x4(a: np.ndarray) -> bool:
     """``np.allclose(a, a.T)`` and positive definite, for a finite (4, 4), in Python floats.
 
@@ -140,9 +144,11 @@ def _is_symmetric_positive_definite_4x4(a: np.ndarray) -> bool:
     when they all are).
     """
     flat = a.ravel().tolist()
-    symmetric = all(abs(flat[4 * i + j] - flat[4 * j + i]) <= 1e-8 + 1e-5 * abs(flat[4 * j + i])
-                    for i in range(4) for j in range(4) if i != j)
-    return symmetric and is_positive_definite_4x4(flat)
+    for i, j in _UPPER_PAIRS:  # each pair tested both ways, as allclose(a, a.T) does
+        upper, lower = flat[4 * i + j], flat[4 * j + i]
+        if abs(upper - lower) > 1e-8 + 1e-5 * min(abs(upper), abs(lower)):
+            return False
+    return is_positive_definite_4x4(flat)
 
 
 class TargetFilter:

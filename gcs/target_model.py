@@ -169,15 +169,14 @@ def range_from_position(
     """
     x = np.array(x, float)
     P = np.array(P, float)
-    dp = np.array([x[0], x[1], 0.0]) - np.asarray(p_uav_ned, float)
-    L = max(math.sqrt(dp.dot(dp)), MIN_RANGE_M)  # ||dp||, as np.linalg.norm computes it
-    J = np.zeros(DIM_X)
-    J[0:2] = dp[:2] / L
-    P4 = P[IDX_PV, IDX_PV]
-    cross = J[:4] @ P4  # (4,)
+    un, ue, ud = (float(c) for c in p_uav_ned)
+    dn, de = float(x[0]) - un, float(x[1]) - ue  # dp = p_t - p_u with p_t = [pn, pe, 0]
+    L = max(math.sqrt(dn * dn + de * de + ud * ud), MIN_RANGE_M)
+    jn, je = dn / L, de / L  # J[0:2]; the rest of J is zero
+    cross = jn * P[0, :4] + je * P[1, :4]  # J P_4 (4,)
     x[IDX_L] = L
     P[IDX_L, :4] = P[:4, IDX_L] = cross
-    P[IDX_L, IDX_L] = float(J[:4] @ P4 @ J[:4]) + sigma_floor_m**2
+    P[IDX_L, IDX_L] = jn * float(cross[0]) + je * float(cross[1]) + sigma_floor_m**2  # J P_4 J^T
     return x, P
 
 

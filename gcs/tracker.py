@@ -426,14 +426,15 @@ class TrackerNode:
 
     def _estimate_message(self, target_id: int) -> Any:
         filt = self.tracks.filters[target_id]
-        est = self.tracks.own_estimate(target_id)
         flags = messages.EstimateFlags.NONE
         if filt.last_observed_s is not None:
             flags |= messages.EstimateFlags.OWN_OBSERVATION
         if filt.last_observed_s is None or self.now_s - filt.last_observed_s > 1.0:
             flags |= messages.EstimateFlags.COASTING
-        typed = messages.TargetEstimate(est.t_s, target_id, est.p_ne, est.v_ne, est.cov4,
-                                        filt.last_observed_s, flags)
+        cov = filt.cov_pos_vel
+        # the own estimate (TrackBank.own_estimate), checked once: by the message itself
+        typed = messages.TargetEstimate(filt.t_s, target_id, filt.position_ne, filt.velocity_ne,
+                                        0.5 * (cov + cov.T), filt.last_observed_s, flags)
         return typed.to_mavlink(self.setup.origin)
 
     def _status(self) -> Any:
