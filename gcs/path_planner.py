@@ -191,7 +191,10 @@ def growth_integral(rate_coeffs: np.ndarray, horizon_s: np.ndarray) -> np.ndarra
         (..., K), m^4/s.
     """
     coeffs = np.asarray(rate_coeffs, float)
-    product = np.array([np.convolve(c[0], c[1]) for c in coeffs]).reshape(coeffs.shape[0], -1)
+    m = coeffs.shape[2]
+    product = np.zeros((coeffs.shape[0], 2 * m - 1))  # per target, np.convolve(Pdot_n, Pdot_e)
+    for i in range(m):
+        product[:, i : i + m] += coeffs[:, 0, i, None] * coeffs[:, 1, :]
     powers = np.arange(1, product.shape[1] + 1)  # int t^k dt = T^(k+1) / (k+1)
     horizon = np.asarray(horizon_s, float)[..., None]
     return np.sum(product * horizon**powers / powers, axis=-1)
@@ -236,13 +239,11 @@ def plan_path(
     rates = (rates[..., None] if rates.ndim == 2 else rates)[keep]
     count = len(keep)
 
-    d_first = np.maximum(np.linalg.norm(p - np.asarray(p_uav_ne_m, float).reshape(2), axis=1),
-                         config.min_distance_m)
+    d_first = np.maximum(_norms(p - np.asarray(p_uav_ne_m, float).reshape(2)), config.min_distance_m)
     t_first = d_first / config.cruise_speed_mps  # eq. (15)
-    d_pair = np.maximum(np.linalg.norm(p[:, None, :] - p[None, :, :], axis=-1),
-                        config.min_distance_m)
+    d_pair = np.maximum(_norms(p[:, None, :] - p[None, :, :]), config.min_distance_m)
     t_second = (d_first[:, None] + d_pair) / config.airspeed_mps  # eq. (17), [i, j]
-    det = np.linalg.det(cov)
+    det = cov[:, 0, 0] * cov[:, 1, 1] - cov[:, 0, 1] * cov[:, 1, 0]  # |P| of each 2x2
     growth_first = growth_integral(rates, t_first)
     growth_second = growth_integral(rates, t_second)  # [i, j]: target j's integral to t_uj
 
@@ -284,6 +285,11 @@ def plan_path(
         )
     options.sort(key=lambda o: (-o.value, o.target_id))
     return PathPlan(ranked=tuple(options))
+
+
+def _norms(vectors: np.ndarray) -> np.ndarray:
+    """Euclidean norms along the last axis (``np.linalg.norm(vectors, axis=-1)``)."""
+    return np.sqrt(np.add.reduce(vectors * vectors, axis=-1))
 
 
 def _term_scales(
