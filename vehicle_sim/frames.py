@@ -159,10 +159,14 @@ def mount_to_body_angles(
     (cos p cos y, cos p sin y, -sin p); it is rotated into the body by the roll and pitch of the UAV.
     """
     cp, sp = math.cos(mount_pitch_rad), math.sin(mount_pitch_rad)
-    direction_level = np.array([cp * math.cos(mount_yaw_rad), cp * math.sin(mount_yaw_rad), -sp])
-    # level frame -> body: the attitude with zero yaw.
-    direction_body = rot_ned_from_body(roll_rad, pitch_rad, 0.0).T @ direction_level
-    return gimbal_angles_for_direction(direction_body)
+    ln, le, ld = cp * math.cos(mount_yaw_rad), cp * math.sin(mount_yaw_rad), -sp  # level frame
+    # level frame -> body: the rows of eq. (6) with zero yaw, in Python floats
+    cph, sph = math.cos(roll_rad), math.sin(roll_rad)
+    cth, sth = math.cos(pitch_rad), math.sin(pitch_rad)
+    bx = cth * ln - sth * ld
+    by = sph * sth * ln + cph * le + sph * cth * ld
+    bz = cph * sth * ln - sph * le + cph * cth * ld
+    return math.atan2(by, bx), math.atan2(-bz, math.hypot(bx, by))  # gimbal_angles_for_direction
 
 
 def body_to_mount_angles(

@@ -58,9 +58,11 @@ class NavErrors:
     def step(self, dt_s: float, rng: np.random.Generator) -> None:
         """Advance the biases by ``dt_s`` and redraw the white noise (fixed draw count)."""
         a, drive_sigma = self._markov_factors(dt_s)
-        self.bias = a * self.bias + drive_sigma * rng.normal(size=N_CHANNELS)
-        self.white = self.white_sigma * rng.normal(size=N_CHANNELS)
-        self.velocity_white_mps = self.config.gps_velocity_sigma_mps * rng.normal(size=3)
+        # one call, the same numbers as drawing bias drive, white noise and velocity in turn
+        z = rng.normal(size=2 * N_CHANNELS + 3)
+        self.bias = a * self.bias + drive_sigma * z[:N_CHANNELS]
+        self.white = self.white_sigma * z[N_CHANNELS : 2 * N_CHANNELS]
+        self.velocity_white_mps = self.config.gps_velocity_sigma_mps * z[2 * N_CHANNELS :]
 
     def _markov_factors(self, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
         """(a, sigma sqrt(1 - a^2)) of the first-order Gauss-Markov step, a = exp(-dt / tau);
