@@ -26,6 +26,7 @@ Two fusers with the same interface (:class:`Fuser`):
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -81,6 +82,18 @@ class TrackEstimate:
     def state(self) -> np.ndarray:
         """[pn, pe, vn, ve] (4,)."""
         return np.concatenate([self.p_ne, self.v_ne])
+
+    def plus_diagonal_floor(self, floor4: np.ndarray) -> TrackEstimate:
+        """This estimate with ``floor4`` (4, 4), a diagonal of squares, added to its covariance.
+
+        Not validated again: this cov4 was checked symmetric positive definite, and adding a
+        non-negative diagonal keeps it so (and finite).
+        """
+        floored = copy.copy(self)
+        cov = self.cov4 + floor4
+        cov.setflags(write=False)
+        object.__setattr__(floored, "cov4", cov)
+        return floored
 
 
 @dataclass(frozen=True)

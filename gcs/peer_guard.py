@@ -89,7 +89,7 @@ class PeerGuard:
             if self.banned_until_s.get(sysid, -np.inf) > t_s:
                 self.rejected += 1
                 continue
-            peer = TrackEstimate(peer.target_id, peer.p_ne, peer.v_ne, peer.cov4 + floor, peer.t_s, sysid)
+            peer = peer.plus_diagonal_floor(floor)
             if watching:
                 s_own, p_own = predict_cv(own, t_s, cfg.sigma_accel_mps2)
                 s_peer, p_peer = predict_cv(peer, t_s, cfg.sigma_accel_mps2)
