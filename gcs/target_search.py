@@ -115,7 +115,8 @@ class TargetSearch:
             detected = [k for k, t in enumerate(self.target_ids) if t in detected_ids]
             in_view = camera_view_mask(hyp.positions(), view_pose, self.camera, self.los,
                                        cfg.image_margin)
-            in_view &= ~np.isin(hyp.target, detected)
+            if detected:
+                in_view &= ~np.isin(hyp.target, detected)
             hyp.apply_miss(in_view)
         collapsed = hyp.collapsed()
         if collapsed.size:
