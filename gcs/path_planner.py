@@ -306,7 +306,7 @@ def _term_scales(
                 config.reference_growth_m4_per_s)
 
     def largest(*arrays: np.ndarray) -> float:
-        biggest = max((float(np.max(np.abs(a))) for a in arrays if a.size), default=0.0)
+        biggest = max((float(np.abs(a).max()) for a in arrays if a.size), default=0.0)
         return biggest if biggest > 0.0 and math.isfinite(biggest) else 1.0  # all-zero term stays 0
 
     return (largest(det), largest(inv_distance_first, inv_distance_pairs),

@@ -487,6 +487,11 @@ def _group_by_key(key: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return order[starts], group
 
 
+def _on_ground(points_ne_m: np.ndarray) -> np.ndarray:
+    """(M, 3) NED points at ground level (down = 0) from (M, 2) north/east points."""
+    return np.concatenate([points_ne_m, np.zeros((len(points_ne_m), 1))], axis=1)
+
+
 def _read_only(arr: np.ndarray) -> np.ndarray:
     arr.setflags(write=False)
     return arr
@@ -514,7 +519,8 @@ def camera_view_mask(
     angles), within ``camera.max_range_m`` slant range, and in line of sight on the map.
     """
     p = np.asarray(points_ne_m, float).reshape(-1, 2)
-    rel = np.column_stack([p, np.zeros(len(p))]) - pose.p_ned_m
+    ground = _on_ground(p)
+    rel = ground - pose.p_ned_m
     rot = rot_ned_from_camera(pose.roll_rad, pose.pitch_rad, pose.yaw_rad,
                               pose.gimbal_az_rad, pose.gimbal_el_rad)
     rel_cam = rel @ rot  # rows: R^T (p - p_u), camera axes
@@ -530,7 +536,7 @@ def camera_view_mask(
     mask = in_image & (_row_norms(rel) <= camera.max_range_m)
     if line_of_sight_many is not None and mask.any():
         idx = np.flatnonzero(mask)
-        mask[idx] = line_of_sight_many(pose.p_ned_m, np.column_stack([p[idx], np.zeros(idx.size)]))
+        mask[idx] = line_of_sight_many(pose.p_ned_m, ground[idx])
     return mask
 
 
@@ -567,12 +573,13 @@ def search_aim_point(
     p_uav = np.asarray(p_uav_ned_m, float).reshape(3)
     if p.size == 0:
         return None
-    rel = np.column_stack([p, np.zeros(len(p))]) - p_uav
+    ground = _on_ground(p)
+    rel = ground - p_uav
     slant = _row_norms(rel)
     reach = slant <= camera.max_range_m
     if line_of_sight_many is not None and reach.any():
         idx = np.flatnonzero(reach)
-        reach[idx] = line_of_sight_many(p_uav, np.column_stack([p[idx], np.zeros(idx.size)]))
+        reach[idx] = line_of_sight_many(p_uav, ground[idx])
     if not reach.any():
         return None
     p, w, slant = p[reach], w[reach], slant[reach]
