@@ -101,11 +101,12 @@ def motion_derivative_and_jacobian(
 ) -> tuple[np.ndarray, np.ndarray]:
     """(y(x, u) (5,), A = dy/dx (5, 5)) at x: eq. (8) and the system Jacobian of eq. (9),
     from one evaluation of the relative geometry."""
-    dp, dv = _rel(x, p_uav_ned, v_uav_ned)
-    closing = float(dp @ dv)  # (p_t - p_u).(v_t - v_u)
-    L = max(float(x[IDX_L]), MIN_RANGE_M)
-    vn, ve = float(x[2]), float(x[3])
-    (dpn, dpe, _), (dvn, dve, _) = dp.tolist(), dv.tolist()
+    pn, pe, vn, ve, L = np.asarray(x, float).tolist()
+    un, ue, ud = np.asarray(p_uav_ned, float).tolist()
+    wn, we, wd = np.asarray(v_uav_ned, float).tolist()
+    dpn, dpe, dvn, dve = pn - un, pe - ue, vn - wn, ve - we  # p_t - p_u, v_t - v_u (p_t, v_t at down 0)
+    closing = dpn * dvn + dpe * dve + ud * wd  # (p_t - p_u).(v_t - v_u)
+    L = max(L, MIN_RANGE_M)
     # eq. (8): y = (vn, ve, 0, 0, L'); the velocity rows are -v / tau (0 for the paper's tau = inf)
     decay = 0.0 if math.isinf(velocity_tau_s) else -1.0 / velocity_tau_s
     y = np.array([vn, ve, decay * vn, decay * ve, closing / L])
