@@ -51,6 +51,7 @@ Measurement (eq. 10): the UAV position, z = p_u (3,), predicted by
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -100,11 +101,12 @@ def motion_derivative_and_jacobian(
 ) -> tuple[np.ndarray, np.ndarray]:
     """(y(x, u) (5,), A = dy/dx (5, 5)) at x: eq. (8) and the system Jacobian of eq. (9),
     from one evaluation of the relative geometry."""
-    dp, dv = _rel(x, p_uav_ned, v_uav_ned)
-    closing = float(dp @ dv)  # (p_t - p_u).(v_t - v_u)
-    L = max(float(x[IDX_L]), MIN_RANGE_M)
-    vn, ve = float(x[2]), float(x[3])
-    (dpn, dpe, _), (dvn, dve, _) = dp.tolist(), dv.tolist()
+    pn, pe, vn, ve, L = np.asarray(x, float).tolist()
+    un, ue, ud = np.asarray(p_uav_ned, float).tolist()
+    wn, we, wd = np.asarray(v_uav_ned, float).tolist()
+    dpn, dpe, dvn, dve = pn - un, pe - ue, vn - wn, ve - we  # p_t - p_u, v_t - v_u (p_t, v_t at down 0)
+    closing = dpn * dvn + dpe * dve + ud * wd  # (p_t - p_u).(v_t - v_u)
+    L = max(L, MIN_RANGE_M)
     # eq. (8): y = (vn, ve, 0, 0, L'); the velocity rows are -v / tau (0 for the paper's tau = inf)
     decay = 0.0 if math.isinf(velocity_tau_s) else -1.0 / velocity_tau_s
     y = np.array([vn, ve, decay * vn, decay * ve, closing / L])
@@ -135,6 +137,14 @@ def process_noise(dt_s: float, sigma_accel_mps2: float, sigma_range_rate_mps: fl
     return Q
 
 
+@functools.lru_cache(maxsize=64)
+def _shared_process_noise(dt_s: float, sigma_accel_mps2: float, sigma_range_rate_mps: float) -> np.ndarray:
+    """:func:`process_noise`, read-only and kept per argument: the plan period repeats one dt."""
+    Q = process_noise(dt_s, sigma_accel_mps2, sigma_range_rate_mps)
+    Q.setflags(write=False)
+    return Q
+
+
 def measurement_function(x: np.ndarray, los_ned: np.ndarray) -> np.ndarray:
     """h(x) = [pn, pe, 0] - L l_i (3,): the UAV position the state predicts (eq. 10)."""
     # h(x) = p_k - L l_i
@@ -160,15 +170,14 @@ def range_from_position(
     """
     x = np.array(x, float)
     P = np.array(P, float)
-    dp = np.array([x[0], x[1], 0.0]) - np.asarray(p_uav_ned, float)
-    L = max(math.sqrt(dp.dot(dp)), MIN_RANGE_M)  # ||dp||, as np.linalg.norm computes it
-    J = np.zeros(DIM_X)
-    J[0:2] = dp[:2] / L
-    P4 = P[IDX_PV, IDX_PV]
-    cross = J[:4] @ P4  # (4,)
+    un, ue, ud = (float(c) for c in p_uav_ned)
+    dn, de = float(x[0]) - un, float(x[1]) - ue  # dp = p_t - p_u with p_t = [pn, pe, 0]
+    L = max(math.sqrt(dn * dn + de * de + ud * ud), MIN_RANGE_M)
+    jn, je = dn / L, de / L  # J[0:2]; the rest of J is zero
+    cross = jn * P[0, :4] + je * P[1, :4]  # J P_4 (4,)
     x[IDX_L] = L
     P[IDX_L, :4] = P[:4, IDX_L] = cross
-    P[IDX_L, IDX_L] = float(J[:4] @ P4 @ J[:4]) + sigma_floor_m**2
+    P[IDX_L, IDX_L] = jn * float(cross[0]) + je * float(cross[1]) + sigma_floor_m**2  # J P_4 J^T
     return x, P
 
 
@@ -227,7 +236,7 @@ class GeolocationEKF(ExtendedKalmanFilter):
             return
         n = max(1, math.ceil(dt_s / max_substep_s - 1e-9))
         self._dt = dt_s / n
-        self.Q = process_noise(self._dt, sigma_accel_mps2, sigma_range_rate_mps)
+        self.Q = _shared_process_noise(self._dt, sigma_accel_mps2, sigma_range_rate_mps)
         p_end = np.asarray(p_uav_end_ned, float)
         self._v_uav = np.asarray(v_uav_ned, float)
         for k in range(n):

@@ -262,13 +262,14 @@ class TrackerNode:
             for target_id in setup.target_ids:
                 peers = self.team.peer_estimates(target_id, now, setup.peer_estimate_max_age_s)
                 own_filter = self.tracks.filters[target_id]
-                peers = self.guard.screen(self.tracks.own_estimate(target_id), own_filter.last_observed_s,
+                own = self.tracks.own_estimate(target_id)
+                peers = self.guard.screen(own, own_filter.last_observed_s,
                                           [p for p in peers if not self.guard.is_banned(p.source_sysid, now)],
                                           now)
                 seen_s = -math.inf
                 if self.search is not None:
                     peers, seen_s = self._fresh_peers(target_id, peers, now, own_filter.cov_pos_vel)
-                fused = self.tracks.fuse(target_id, peers, setup.fuser, pose_now)
+                fused = self.tracks.fuse(target_id, peers, setup.fuser, pose_now, own=own)
                 if fused and self.search is not None:
                     self._peer_observed_s[target_id] = seen_s
                 self.counters.estimates_fused += fused
@@ -425,14 +426,15 @@ class TrackerNode:
 
     def _estimate_message(self, target_id: int) -> Any:
         filt = self.tracks.filters[target_id]
-        est = self.tracks.own_estimate(target_id)
         flags = messages.EstimateFlags.NONE
         if filt.last_observed_s is not None:
             flags |= messages.EstimateFlags.OWN_OBSERVATION
         if filt.last_observed_s is None or self.now_s - filt.last_observed_s > 1.0:
             flags |= messages.EstimateFlags.COASTING
-        typed = messages.TargetEstimate(est.t_s, target_id, est.p_ne, est.v_ne, est.cov4,
-                                        filt.last_observed_s, flags)
+        cov = filt.cov_pos_vel
+        # the own estimate (TrackBank.own_estimate), checked once: by the message itself
+        typed = messages.TargetEstimate(filt.t_s, target_id, filt.position_ne, filt.velocity_ne,
+                                        0.5 * (cov + cov.T), filt.last_observed_s, flags)
         return typed.to_mavlink(self.setup.origin)
 
     def _status(self) -> Any:
