@@ -64,6 +64,11 @@ COASTING_ADOPTION_RATIO = 0.1
 """Rate (Hz) of the estimates Method 1 writes to its tlog and monitor (it has no team link)."""
 
 
+SCHEDULE_TOLERANCE_S = 1e-6
+"""A tick this close before a scheduled time counts as on time (tick times such as i * 0.1 and a
+schedule summed in steps of 0.1 differ by rounding; without it every other plan was skipped)."""
+
+
 class Link(enum.Enum):
     VEHICLE = "vehicle"
     TEAM = "team"
@@ -216,9 +221,11 @@ class TrackerNode:
             self.tracks.start(pose)
         if self.tracks.started:
             self._process_detections()
-        if pose is not None and self.now_s >= self._next_plan_s:
-            self._next_plan_s += self.setup.plan_period_s * math.ceil(
-                (self.now_s - self._next_plan_s + 1e-9) / self.setup.plan_period_s)
+        if pose is not None and self.now_s + SCHEDULE_TOLERANCE_S >= self._next_plan_s:
+            # the next plan time after now; ticks a rounding error early count as on time
+            period = self.setup.plan_period_s
+            self._next_plan_s += period * (
+                math.floor((self.now_s + SCHEDULE_TOLERANCE_S - self._next_plan_s) / period) + 1)
             if self.client.vehicle_alive(self.now_s):
                 out += self._plan(pose)
         if not self.cooperative and self.tracks.started and self.now_s >= self._next_log_estimates_s:

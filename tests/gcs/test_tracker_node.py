@@ -185,3 +185,25 @@ def test_a_searched_target_redetected_takes_its_streets_velocity(scenario, monke
     assert np.mean(nees) < 6.0  # chi-square 2 dof, mean 2 (9 samples: loose)
     outcomes = run.uavs[0].tracker.tracks.outcomes
     assert outcomes.get("REDETECTED", 0) >= 1
+
+
+def test_plans_and_shares_every_plan_period(scenario, monkeypatch):
+    """Paper: re-planned every 0.1 s; estimates shared at 10 Hz. Lockstep ticks at i * 0.1 s and
+    a schedule summed in steps of 0.1 s differ by rounding, which once skipped every other plan."""
+    from gcs.tracker import TrackerNode
+
+    plan_times = []
+    plan = TrackerNode._plan
+
+    def recording_plan(self, pose):
+        if self.sysid == 1:
+            plan_times.append(self.now_s)
+        return plan(self, pose)
+
+    monkeypatch.setattr(TrackerNode, "_plan", recording_plan)
+    run = LockstepRun(scenario, 1, "cooperative")
+    for i in range(301):
+        run.step(i * 0.1)
+    run.close()
+    np.testing.assert_allclose(np.diff(plan_times), 0.1, atol=1e-9)
+    assert len(plan_times) >= 300
