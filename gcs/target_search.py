@@ -75,7 +75,6 @@ class TargetSearch:
         self.t_s: float | None = None
         self.seeds = 0
         self.reseeds = 0
-        self.redetections = 0
 
     def is_searching(self, target_id: int) -> bool:
         return bool(self.hypotheses.active[self.target_ids.index(target_id)])
@@ -151,15 +150,14 @@ class TargetSearch:
         if not hyp.active[k]:
             return None
         rows = hyp.rows(k)
-        v = hyp.velocities()[rows]
+        v = hyp.velocities(rows)
         lead_s = 0.0 if self.t_s is None else t_s - self.t_s  # the hypotheses are at the last plan
-        p = hyp.positions()[rows] + lead_s * v
+        p = hyp.positions(rows) + lead_s * v
         d_mean, d_cov = hyp.diffuse()
         posterior = detection_posterior(p, v, hyp.w[rows], fix_ne_m, fix_cov_m2,
                                         self.config.sigma_position_m, self.config.sigma_velocity_mps,
                                         diffuse=(float(hyp.lost[k]), d_mean[k], d_cov[k]))
         hyp.deactivate(k)
-        self.redetections += posterior is not None
         return posterior
 
     def aim_point(self, target_id: int, p_uav_ned_m: np.ndarray) -> np.ndarray | None:
