@@ -30,13 +30,16 @@ import copy
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Literal, Protocol
+from typing import TYPE_CHECKING, Literal, Protocol
 
 import numpy as np
 
 from scipy.optimize import minimize_scalar
 
 from protocol.validation import asymmetry_4x4, is_positive_definite_4x4
+
+if TYPE_CHECKING:
+    from protocol.messages import TargetEstimate
 
 Criterion = Literal["det", "trace"]
 Block = Literal["pos_vel", "pos"]
@@ -77,6 +80,22 @@ class TrackEstimate:
         if not is_positive_definite_4x4(flat):  # the test of a Cholesky factorisation
             raise ValueError("cov4 must be positive definite")
         object.__setattr__(self, "cov4", cov)
+
+    @classmethod
+    def from_message(cls, est: TargetEstimate, source_sysid: int) -> TrackEstimate:
+        """A peer's TARGET_ESTIMATE as a TrackEstimate; raises ValueError like the constructor.
+
+        The message validated its arrays on construction (read-only, finite, of these shapes,
+        the covariance exactly symmetric), so they are shared as they are; what is left to check
+        is definiteness: the message allows a semi-definite covariance, a TrackEstimate does not.
+        """
+        if not is_positive_definite_4x4(est.cov.ravel().tolist()):
+            raise ValueError("cov4 must be positive definite")
+        track = object.__new__(cls)
+        for name, value in (("target_id", est.target_id), ("p_ne", est.p_ne_m), ("v_ne", est.v_ne_mps),
+                            ("cov4", est.cov), ("t_s", est.time_s), ("source_sysid", source_sysid)):
+            object.__setattr__(track, name, value)
+        return track
 
     @property
     def state(self) -> np.ndarray:

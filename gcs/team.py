@@ -119,7 +119,7 @@ class TeamState:
             self._reject(f"TARGET_ESTIMATE from {sysid}: speed {np.hypot(*est.v_ne_mps):.0f} m/s")
         else:
             try:
-                track = TrackEstimate(est.target_id, est.p_ne_m, est.v_ne_mps, est.cov, est.time_s, sysid)
+                track = TrackEstimate.from_message(est, sysid)
             except ValueError as exc:
                 self._reject(f"TARGET_ESTIMATE from {sysid}: {exc}")
                 return

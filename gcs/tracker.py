@@ -433,11 +433,11 @@ class TrackerNode:
 
     def _estimate_message(self, target_id: int) -> Any:
         filt = self.tracks.filters[target_id]
-        flags = messages.EstimateFlags.NONE
+        flags = 0  # the bits of messages.EstimateFlags, as an int: IntFlag arithmetic is slow
         if filt.last_observed_s is not None:
-            flags |= messages.EstimateFlags.OWN_OBSERVATION
+            flags |= messages.EstimateFlags.OWN_OBSERVATION.value
         if filt.last_observed_s is None or self.now_s - filt.last_observed_s > 1.0:
-            flags |= messages.EstimateFlags.COASTING
+            flags |= messages.EstimateFlags.COASTING.value
         cov = filt.cov_pos_vel
         # the own estimate (TrackBank.own_estimate), checked once: by the message itself
         typed = messages.TargetEstimate(filt.t_s, target_id, filt.position_ne, filt.velocity_ne,

@@ -58,6 +58,10 @@ class EstimateFlags(enum.IntFlag):
     COASTING = 4
 
 
+_ESTIMATE_FLAGS = tuple(EstimateFlags(bits) for bits in range(8))
+"""Every EstimateFlags value by its bits: indexing is cheaper than the IntFlag constructor."""
+
+
 class _Typed:
     """Shared from_mavlink plumbing: convert MessageError on decode to RemoteMessageError."""
 
@@ -146,7 +150,7 @@ class TargetEstimate(_Typed):
         object.__setattr__(self, "cov", check_covariance(self.cov))
         if self.last_observed_s is not None:
             object.__setattr__(self, "last_observed_s", check_time(self.last_observed_s, "last_observed_s"))
-        object.__setattr__(self, "flags", EstimateFlags(check_int(int(self.flags), "flags", 0, 7)))
+        object.__setattr__(self, "flags", _ESTIMATE_FLAGS[check_int(int(self.flags), "flags", 0, 7)])
 
     def to_mavlink(self, origin: GeoOrigin | None = None) -> Any:
         lat, lon = _need(origin).ne_to_e7(self.p_ne_m)
@@ -161,7 +165,7 @@ class TargetEstimate(_Typed):
         last = None if m.last_observed_usec == 0 else units.us_to_s(m.last_observed_usec)
         return cls(
             units.us_to_s(m.time_usec), m.target_id, _need(origin).e7_to_ne(m.lat, m.lon),
-            [m.vn, m.ve], upper_to_cov(m.covariance), last, EstimateFlags(m.flags & 7),
+            [m.vn, m.ve], upper_to_cov(m.covariance), last, _ESTIMATE_FLAGS[m.flags & 7],
         )
 
 

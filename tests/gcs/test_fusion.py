@@ -122,3 +122,21 @@ def test_track_estimate_validates():
         TrackEstimate(1, [0, 0], [0, 0], -np.eye(4), 0.0, 1)
     with pytest.raises(ValueError, match="shape"):
         TrackEstimate(1, [0, 0, 0], [0, 0], np.eye(4), 0.0, 1)
+
+
+def test_track_estimate_from_a_peer_message_is_the_validated_estimate():
+    from protocol.messages import TargetEstimate
+
+    rng = np.random.default_rng(4)
+    cov = _random_spd(rng)
+    est = TargetEstimate(5.0, 7, [12.0, -3.0], [1.5, 0.5], cov, 4.5)
+    track = TrackEstimate.from_message(est, 2)
+    built = TrackEstimate(7, est.p_ne_m, est.v_ne_mps, est.cov, 5.0, 2)
+    for name in ("p_ne", "v_ne", "cov4"):
+        np.testing.assert_array_equal(getattr(track, name), getattr(built, name))
+        assert not getattr(track, name).flags.writeable
+    assert (track.target_id, track.t_s, track.source_sysid) == (7, 5.0, 2)
+    # a message may carry a semi-definite covariance (float32 round-off); a track may not
+    singular = np.diag([4.0, 4.0, 1.0, 0.0])
+    with pytest.raises(ValueError, match="positive definite"):
+        TrackEstimate.from_message(TargetEstimate(5.0, 7, [0, 0], [0, 0], singular), 2)
