@@ -21,6 +21,9 @@ summary.json::
     M = {"mean_abs_north_m", "mean_abs_east_m", "per_target": [...], "team_mean_abs_north_m",
          "team_mean_abs_east_m", "anees", "gimbal_conflict_fraction", "path_conflict_fraction", ...}
 
+Each M also holds ``"tracker_events_per_uav_run"``: the mean count per UAV and run of each filter
+update outcome and each start of the road search (:func:`tools.metrics.tracker_events_per_uav_run`).
+
 plus ``"team_channel": {"loss", "latency_s", "jitter_s", "range_m" (null = unlimited)}`` and, with
 ``--loss-sweep``, ``"loss_sweep": [row, ...]`` (rows of :func:`tools.loss_sweep.sweep_rows`).
 """

@@ -65,6 +65,13 @@ def _record(uav: _Uav, t_s: float, packet: bytes) -> None:
         uav.tlog.write(TLOG_EPOCH_US + int(round(t_s * 1e6)), packet)
 
 
+def _search_starts(tracker: TrackerNode) -> dict[str, int]:
+    """How often the tracker's road search started on a target: seeded when the target went
+    unobserved, re-seeded when its hypotheses no longer explained the misses."""
+    search = tracker.search
+    return {} if search is None else {"seeded": search.seeds, "reseeded": search.reseeds}
+
+
 TeamChannel = ChannelModel | Callable[[PositionOf], ChannelModel]
 """A channel for the team bus, or a factory that builds one from ``position_of(endpoint, t_s)``
 (the true NED position of UAV N for endpoint ``"tN"``), for channels that need the geometry."""
@@ -222,6 +229,7 @@ class LockstepRun:
         finally:
             self.close()
         extra = {"filter_outcomes": [dict(u.tracker.tracks.outcomes) for u in self.uavs],
+                 "search_starts": [_search_starts(u.tracker) for u in self.uavs],
                  "commands": [vars(u.tracker.client.stats).copy() for u in self.uavs],
                  "team_link": {"sent": self.team_bus.sent, "lost": self.team_bus.lost,
                                "delivered": self.team_bus.delivered}}

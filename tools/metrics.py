@@ -131,8 +131,27 @@ def summarize_method(records: Sequence[RunRecord]) -> dict:
             "east": own.sum(axis=3)[..., 1].mean(axis=(0, 1)).tolist(),
         },
         "nees_vs_time": nees.mean(axis=(0, 1, 3)).tolist(),
+        "tracker_events_per_uav_run": tracker_events_per_uav_run(records),
         "nees_vs_time_bounds": list(nees_bounds(2, nees.shape[0] * nees.shape[1] * nees.shape[3])),
     }
+
+
+def tracker_events_per_uav_run(records: Sequence[RunRecord]) -> dict[str, float]:
+    """Mean count per UAV and run of what the trackers did: each filter update outcome
+    (``filter.accepted``, ``filter.redetected``, ...) and each start of the road search
+    (``search.seeded``, ``search.reseeded``). Runs recorded without them are left out."""
+    totals: dict[str, float] = {}
+    uav_runs = 0
+    for record in records:
+        outcomes = record.extra.get("filter_outcomes", [])
+        starts = record.extra.get("search_starts", [{}] * len(outcomes))
+        for filter_counts, search_counts in zip(outcomes, starts):
+            uav_runs += 1
+            for prefix, counts in (("filter", filter_counts), ("search", search_counts)):
+                for name, count in counts.items():
+                    key = f"{prefix}.{name.lower()}"  # filter outcomes are counted by enum name
+                    totals[key] = totals.get(key, 0.0) + count
+    return {key: value / uav_runs for key, value in sorted(totals.items())} if uav_runs else {}
 
 
 def summarize(

@@ -63,3 +63,13 @@ def test_tlogs_hold_both_trackers_estimates_and_commands(scenario, tmp_path):
 def test_unknown_method_is_refused(scenario):
     with pytest.raises(ValueError, match="method"):
         LockstepRun(scenario, 1, "telepathic")
+
+
+def test_run_record_counts_search_starts(scenario):
+    rec = run_once(scenario, 1, "cooperative", 20.0)
+    starts = rec.extra["search_starts"]
+    assert len(starts) == scenario.uavs.count
+    # five cued targets, two cameras: some target goes unobserved and is searched for
+    assert all(s["seeded"] >= 1 for s in starts)
+    outcomes = rec.extra["filter_outcomes"]
+    assert sum(o.get("ACCEPTED", 0) for o in outcomes) > 0

@@ -77,3 +77,17 @@ def test_summary_has_contract_keys():
 def test_empty_method_is_refused():
     with pytest.raises(ValueError):
         metrics.summarize_method([])
+
+
+def test_tracker_events_are_averaged_per_uav_and_run():
+    own, team, nees = np.ones((2, 3, 5, 2)), np.ones((3, 5, 2)), np.ones((2, 3, 5))
+    a, b = _record("cooperative", own, team, nees), _record("cooperative", own, team, nees)
+    a.extra.update(filter_outcomes=[{"ACCEPTED": 10}, {"ACCEPTED": 20, "REDETECTED": 2}],
+                   search_starts=[{"seeded": 3, "reseeded": 1}, {"seeded": 5, "reseeded": 0}])
+    b.extra.update(filter_outcomes=[{"ACCEPTED": 30}, {"ACCEPTED": 40}],
+                   search_starts=[{"seeded": 0, "reseeded": 0}, {"seeded": 4, "reseeded": 3}])
+    events = metrics.summarize_method([a, b])["tracker_events_per_uav_run"]
+    assert events == {"filter.accepted": 25.0, "filter.redetected": 0.5,
+                      "search.reseeded": 1.0, "search.seeded": 3.0}
+    # runs recorded without the counts (records built by hand) give no events, not an error
+    assert metrics.summarize_method([_record("cooperative", own, team, nees)])["tracker_events_per_uav_run"] == {}
