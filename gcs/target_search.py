@@ -77,6 +77,10 @@ class TargetSearch:
         self.reseeds = 0
 
     def is_searching(self, target_id: int) -> bool:
+        """Whether the hypotheses own this target's estimate; False for a target we do not know
+        (a hostile detection's id: the track bank counts and drops it)."""
+        if target_id not in self.target_ids:
+            return False
         return bool(self.hypotheses.active[self.target_ids.index(target_id)])
 
     def step(

@@ -130,6 +130,23 @@ def test_road_search_is_behind_a_setup_switch(scenario):
     assert off.search is None
 
 
+def test_a_detection_of_an_unknown_target_is_counted_and_dropped_while_searching(scenario):
+    # found by the vehicle-link fuzz test: the search was asked about the unknown id and raised
+    run = LockstepRun(scenario, 3, "independent")
+    for i in range(51):
+        run.step(i * 0.1)
+    tracker = run.uavs[0].tracker
+    assert any(tracker.search.is_searching(t) for t in tracker.setup.target_ids)
+    assert not tracker.search.is_searching(999)
+    t_s = tracker.poses.latest_time_s
+    det = messages.TargetDetection(t_s, 1, 999, 3.0, -2.0).to_mavlink()
+    (msg,) = Codec(1, 191).feed(Codec(1, 1).encode(det), end_of_packet=True)
+    tracker.handle(msg, Link.VEHICLE, t_s)
+    tracker.tick(t_s + 0.1)
+    assert tracker.tracks.outcomes.get("unknown_target") == 1
+    run.close()
+
+
 def test_unobserved_targets_are_searched_on_the_roads(scenario):
     from vehicle_sim.world import City
 
