@@ -18,10 +18,26 @@ whole team to wherever it says. Two layers stop it:
    of targets we are not watching are then ignored too). An honest peer fails the gate with
    probability ``1 - gate_probability`` per comparison, so it collects strikes far too slowly to be
    banned; each accepted comparison removes a strike.
+   Only a peer that claims to have observed the target itself within ``recent_observation_s``
+   gets a strike; a rejected *relay* (an estimate its sender has not observed lately) does not.
+   An honest peer that took a liar's estimate of a target it cannot see, before the liar was
+   banned, relays the lie; with strikes for relays the two honest trackers banned each other
+   (seed 3 of the default scenario: at 56 s, for 30 s) and the team fell apart. The price: a
+   liar that claims never to observe anything is never banned by strikes; its estimates are still
+   rejected wherever we watch the target.
 
 3. a *sensor-reach check*: one camera cannot observe, within the same second, targets farther
    apart than twice its range. A peer that claims to (as a liar that reports every target does)
    is banned at once.
+
+4. a *view check*: a peer that claims to have just observed a target at a point our own camera
+   has in view (well inside the image, in line of sight) while we detect nothing there is
+   contradicted by our camera. A target that is there is missed with probability 1 - p_D per
+   frame (0.1 in the default scenario), so ``view_miss_frames`` such frames in a row (0.1^3)
+   give the peer a strike. This is what catches a liar among targets close enough together to
+   pass the reach check: once its estimates are adopted, this tracker looks where the liar
+   says the targets are, never sees them, and so never gets to compare (layer 2). Without it,
+   seed 10 of the default scenario lost 70 m of accuracy to one liar.
 
 Pure apart from the strike bookkeeping, which the tracker node owns (one guard per tracker).
 """
@@ -29,6 +45,7 @@ Pure apart from the strike bookkeeping, which the tracker node owns (one guard p
 from __future__ import annotations
 
 import functools
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -48,6 +65,9 @@ class GuardConfig:
     max_strikes: int = 5
     ban_s: float = 30.0
     recent_observation_s: float = 1.0
+    view_miss_frames: int = 3
+    view_margin: float = 0.5
+    """Fraction of the half image (per axis) a claimed position must lie within for the view check."""
     sigma_accel_mps2: float = 1.0
     enabled: bool = True
 
@@ -68,6 +88,8 @@ class PeerGuard:
     strikes: dict[int, int] = field(default_factory=dict)
     banned_until_s: dict[int, float] = field(default_factory=dict)
     rejected: int = 0
+    view_misses: dict[tuple[int, int], int] = field(default_factory=dict)
+    """Per (peer sysid, target id): frames in a row our camera contradicted the peer's claim."""
 
     def screen(
         self,
@@ -75,8 +97,13 @@ class PeerGuard:
         own_last_observed_s: float | None,
         peers: list[TrackEstimate],
         t_s: float,
+        peer_observed_s: Mapping[int, float | None] | None = None,
     ) -> list[TrackEstimate]:
-        """The peer estimates Algorithm 1 may use, floored; the rest are counted in ``rejected``."""
+        """The peer estimates Algorithm 1 may use, floored; the rest are counted in ``rejected``.
+
+        ``peer_observed_s``: per peer sysid, when it last observed the target itself (its
+        estimate says; None: never). Without it every peer counts as observing the target.
+        """
         cfg = self.config
         if not cfg.enabled:
             return list(peers)
@@ -98,14 +125,44 @@ class PeerGuard:
                 m = float(d @ np.linalg.solve(p_own[:2, :2] + p_peer[:2, :2], d))
                 if m > gate and float(np.hypot(*d)) > cfg.min_disagreement_m:
                     self.rejected += 1
-                    self.strikes[sysid] = self.strikes.get(sysid, 0) + 1
-                    if self.strikes[sysid] >= cfg.max_strikes:
-                        self.banned_until_s[sysid] = t_s + cfg.ban_s
-                        self.strikes[sysid] = 0
+                    if self.claims_observation(peer_observed_s, sysid, t_s):
+                        self._strike(sysid, t_s)
+                    # else a relay: dropped, no strike (module docstring)
                     continue
                 self.strikes[sysid] = max(0, self.strikes.get(sysid, 0) - 1)
             accepted.append(peer)
         return accepted
+
+    def claims_observation(self, peer_observed_s: Mapping[int, float | None] | None, sysid: int,
+                           t_s: float) -> bool:
+        """Whether peer ``sysid`` claims to have observed the target itself within
+        ``recent_observation_s`` of ``t_s`` (True when ``peer_observed_s`` is None: unknown)."""
+        if peer_observed_s is None:
+            return True
+        seen = peer_observed_s.get(sysid)
+        return seen is not None and t_s - seen <= self.config.recent_observation_s
+
+    def check_view(self, sysid: int, target_id: int, contradicted: bool, t_s: float) -> None:
+        """Layer 4 (module docstring): one frame of the view check of a peer's claimed fresh
+        observation; ``contradicted``: the claimed position was well in our view, and we did not
+        detect the target. ``view_miss_frames`` in a row give a strike."""
+        if not self.config.enabled:
+            return
+        key = (sysid, target_id)
+        if not contradicted:
+            self.view_misses.pop(key, None)
+            return
+        self.view_misses[key] = self.view_misses.get(key, 0) + 1
+        if self.view_misses[key] >= self.config.view_miss_frames:
+            self.view_misses[key] = 0
+            self.rejected += 1
+            self._strike(sysid, t_s)
+
+    def _strike(self, sysid: int, t_s: float) -> None:
+        self.strikes[sysid] = self.strikes.get(sysid, 0) + 1
+        if self.strikes[sysid] >= self.config.max_strikes:
+            self.banned_until_s[sysid] = t_s + self.config.ban_s
+            self.strikes[sysid] = 0
 
     def check_reach(self, sysid: int, observed_p_ne: list[np.ndarray], reach_m: float, t_s: float) -> bool:
         """Ban ``sysid`` if the targets it claims to have just observed lie farther apart than

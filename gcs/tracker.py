@@ -41,6 +41,7 @@ from gcs import decisions
 from gcs.config import TrackerSetup
 from gcs.peer_guard import PeerGuard
 from gcs.pose_history import PoseHistory, ReportedPose
+from gcs.road_search import camera_view_mask
 from gcs.sensor_manager import footprint_half_size_m, search_aim_point
 from gcs.target_search import TargetSearch
 from gcs.team import TeamCounters, TeamState
@@ -266,13 +267,17 @@ class TrackerNode:
             reach_m = 2.0 * setup.camera.max_range_m
             for sysid, observed in self.team.claimed_observations(now, 1.0).items():
                 self.guard.check_reach(sysid, observed, reach_m, now)
+            view_claims: list[tuple[int, int, np.ndarray]] = []  # (sysid, target, position now)
             for target_id in setup.target_ids:
                 peers = self.team.peer_estimates(target_id, now, setup.peer_estimate_max_age_s)
                 own_filter = self.tracks.filters[target_id]
                 own = self.tracks.own_estimate(target_id)
-                peers = self.guard.screen(own, own_filter.last_observed_s,
-                                          [p for p in peers if not self.guard.is_banned(p.source_sysid, now)],
-                                          now)
+                peers = [p for p in peers if not self.guard.is_banned(p.source_sysid, now)]
+                peer_observed_s = {p.source_sysid: self.team.peer_last_observed_s(p.source_sysid, target_id)
+                                   for p in peers}
+                peers = self.guard.screen(own, own_filter.last_observed_s, peers, now, peer_observed_s)
+                view_claims += [(p.source_sysid, target_id, p.p_ne + (now - p.t_s) * p.v_ne) for p in peers
+                                if self.guard.claims_observation(peer_observed_s, p.source_sysid, now)]
                 seen_s = -math.inf
                 if self.search is not None:
                     peers, seen_s = self._fresh_peers(target_id, peers, now, own_filter.cov_pos_vel)
@@ -280,6 +285,7 @@ class TrackerNode:
                 if fused and self.search is not None:
                     self._peer_observed_s[target_id] = seen_s
                 self.counters.estimates_fused += fused
+            self._check_peer_views(pose, view_claims)
         if self.search is not None:
             self.search.step(now, pose, pose_now, self.tracks, self._detected_since_plan,
                              self._peer_observed_s)
@@ -312,6 +318,19 @@ class TrackerNode:
         if self.cooperative:
             out += [Outgoing(Link.TEAM, self._estimate_message(t)) for t in setup.target_ids]
         return out
+
+    def _check_peer_views(self, view_pose: ReportedPose, claims: list[tuple[int, int, np.ndarray]]) -> None:
+        """The peer guard's view check (:mod:`gcs.peer_guard`, layer 4) of the peers' claimed
+        fresh observations against the latest frame (``view_pose``) and the detections since the
+        last plan. Needs the map: without line of sight, an occluded target would look missed."""
+        los = self.setup.line_of_sight_many
+        if not claims or los is None:
+            return
+        in_view = camera_view_mask(np.array([c[2] for c in claims]), view_pose, self.setup.camera, los,
+                                   self.guard.config.view_margin)
+        for (sysid, target_id, _), seen in zip(claims, in_view):
+            self.guard.check_view(sysid, target_id, bool(seen) and target_id not in self._detected_since_plan,
+                                  self.now_s)
 
     def _fresh_peers(self, target_id: int, peers: list, now: float, own_cov: np.ndarray) -> tuple[list, float]:
         """The peers' estimates of a target that they observed themselves within ``coast_s``,

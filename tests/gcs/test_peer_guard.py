@@ -104,3 +104,48 @@ def test_a_peer_that_sees_too_far_apart_at_once_is_banned():
     far = [np.array([0.0, 0.0]), np.array([450.0, 400.0])]
     assert guard.check_reach(9, far, 500.0, 5.0) and guard.is_banned(9, 5.0)
     assert guard.rejected == 1
+
+
+def test_a_disagreeing_relay_is_dropped_without_a_strike():
+    guard = PeerGuard(GuardConfig(max_strikes=2))
+    own = _est([100, 100], 3.0, 1)
+    relay = _est([300, 100], 1.0, 2)  # peer 2 took this from someone; it last saw the target at 4 s
+    for t in (10.0, 10.1, 10.2):
+        assert guard.screen(own, t, [relay], t, {2: 4.0}) == []
+    assert guard.rejected == 3 and guard.strikes.get(2, 0) == 0 and not guard.is_banned(2, 10.3)
+    # the same estimate claimed as a fresh observation of the peer's own is a lie: strikes, then a ban
+    for t in (10.3, 10.4):
+        guard.screen(own, t, [relay], t, {2: t - 0.1})
+    assert guard.is_banned(2, 10.5)
+
+
+def test_claims_our_camera_contradicts_earn_strikes():
+    guard = PeerGuard(GuardConfig(view_miss_frames=3, max_strikes=2))
+    for t in (1.0, 1.1):
+        guard.check_view(9, 4, True, t)
+    guard.check_view(9, 4, False, 1.2)  # seen (or out of view): the run of misses starts again
+    for t in (1.3, 1.4):
+        guard.check_view(9, 4, True, t)
+    assert guard.strikes.get(9, 0) == 0
+    guard.check_view(9, 4, True, 1.5)
+    assert guard.strikes[9] == 1 and not guard.is_banned(9, 1.5)
+    for t in (1.6, 1.7, 1.8):
+        guard.check_view(9, 4, True, t)
+    assert guard.is_banned(9, 1.9)
+    disabled = PeerGuard(GuardConfig(enabled=False, view_miss_frames=1))
+    disabled.check_view(9, 4, True, 1.0)
+    assert disabled.strikes == {} and disabled.rejected == 0
+
+
+def test_a_liar_among_close_targets_is_banned_by_what_the_cameras_do_not_see():
+    # Seed 10: the targets stay within twice the camera range of each other, so the reach check
+    # passes, and with the liar's estimates adopted the UAVs never see a target to compare with.
+    from tools.lockstep import LockstepRun
+    from vehicle_sim.scenario import load_scenario
+
+    banned = {}
+    for name, config in {"view check": GuardConfig(), "no view check": GuardConfig(view_miss_frames=10**9)}.items():
+        run = LockstepRun(load_scenario(), 10, "cooperative", liars=1, setup_overrides={"peer_guard": config})
+        run.run(25.0)
+        banned[name] = [u.tracker.guard.is_banned(3, 25.0) for u in run.uavs]
+    assert banned == {"view check": [True, True], "no view check": [False, False]}
