@@ -64,19 +64,30 @@ def step_kinematics(
     state: AirframeState, roll_cmd_rad: float, dt_s: float, config: UavConfig
 ) -> AirframeState:
     """Advance eq. (7) with the coordinated turn and roll lag by ``dt_s``."""
+    dn, de, yaw_end, roll_end = kinematics_increment(
+        state.yaw_rad, state.roll_rad, state.airspeed_mps, roll_cmd_rad, dt_s, config
+    )
+    p = state.p_ned_m + np.array([dn, de, 0.0])  # pd' = 0: altitude hold
+    return AirframeState(p, yaw_end, roll_end, state.pitch_rad, state.airspeed_mps)
+
+
+def kinematics_increment(
+    yaw_rad: float, roll_rad: float, airspeed_mps: float, roll_cmd_rad: float, dt_s: float, config: UavConfig
+) -> tuple[float, float, float, float]:
+    """:func:`step_kinematics` on plain floats: (dn_m, de_m, yaw_end_rad (wrapped), roll_end_rad)."""
     phi_max = math.radians(config.max_bank_deg)
     roll_cmd = min(max(roll_cmd_rad, -phi_max), phi_max)
     tau = config.roll_time_constant_s
     decay = math.exp(-dt_s / tau)
-    roll_end = roll_cmd + (state.roll_rad - roll_cmd) * decay
+    roll_end = roll_cmd + (roll_rad - roll_cmd) * decay
     # mean roll over the step of the exact exponential response
     if dt_s > 0.0:
-        roll_mean = roll_cmd + (state.roll_rad - roll_cmd) * tau * (1.0 - decay) / dt_s
+        roll_mean = roll_cmd + (roll_rad - roll_cmd) * tau * (1.0 - decay) / dt_s
     else:
         roll_mean = roll_end
-    va = state.airspeed_mps
+    va = airspeed_mps
     yaw_rate = GRAVITY_MPS2 * math.tan(roll_mean) / va  # coordinated turn
-    yaw0 = state.yaw_rad
+    yaw0 = yaw_rad
     yaw1 = yaw0 + yaw_rate * dt_s
     if abs(yaw_rate * dt_s) < 1e-9:
         dn, de = va * dt_s * math.cos(yaw0), va * dt_s * math.sin(yaw0)
@@ -84,8 +95,7 @@ def step_kinematics(
         radius = va / yaw_rate
         dn = radius * (math.sin(yaw1) - math.sin(yaw0))
         de = radius * (math.cos(yaw0) - math.cos(yaw1))
-    p = state.p_ned_m + np.array([dn, de, 0.0])  # pd' = 0: altitude hold
-    return AirframeState(p, wrap_pi(yaw1), roll_end, state.pitch_rad, state.airspeed_mps)
+    return dn, de, wrap_pi(yaw1), roll_end
 
 
 def orbit_roll_command(
@@ -96,14 +106,34 @@ def orbit_roll_command(
     config: UavConfig,
 ) -> float:
     """Bank command (rad, unsaturated) of the vector-field orbit, B&M eq. (10.13)."""
+    center = np.asarray(center_ned_m, float)
+    p = state.p_ned_m
+    return orbit_bank_command(
+        float(p[0]), float(p[1]), state.yaw_rad, state.airspeed_mps,
+        float(center[0]), float(center[1]), radius_m, clockwise, config,
+    )
+
+
+def orbit_bank_command(
+    north_m: float,
+    east_m: float,
+    yaw_rad: float,
+    airspeed_mps: float,
+    center_north_m: float,
+    center_east_m: float,
+    radius_m: float,
+    clockwise: bool,
+    config: UavConfig,
+) -> float:
+    """:func:`orbit_roll_command` on plain floats (the UAV's north/east, yaw and airspeed)."""
     lam = 1.0 if clockwise else -1.0
-    rel = state.p_ned_m[:2] - np.asarray(center_ned_m, float)[:2]
-    dist_m = float(math.hypot(rel[0], rel[1]))
-    bearing = math.atan2(rel[1], rel[0])
+    rel_n, rel_e = north_m - center_north_m, east_m - center_east_m
+    dist_m = math.hypot(rel_n, rel_e)
+    bearing = math.atan2(rel_e, rel_n)
     approach = math.atan(config.orbit_gain * (dist_m - radius_m) / radius_m)
     course_cmd = bearing + lam * (0.5 * math.pi + approach)  # B&M eq. (10.13)
-    course_err = wrap_pi(course_cmd - state.yaw_rad)
-    va = state.airspeed_mps
+    course_err = wrap_pi(course_cmd - yaw_rad)
+    va = airspeed_mps
     fade = max(0.0, 1.0 - abs(dist_m - radius_m) / radius_m)
     feed_forward = lam * math.atan(va * va / (GRAVITY_MPS2 * radius_m)) * fade
     return config.course_gain * course_err + feed_forward
@@ -118,7 +148,8 @@ class Airframe:
     """One UAV: kinematic state, commanded orbit and failsafe, advanced by :meth:`step`.
 
     Time is simulation time, advanced only by ``step``; a command is stamped with the current
-    simulation time.
+    simulation time.  The kinematic state is kept as plain floats between steps (the 50 Hz loop
+    needs no arrays); :attr:`state` builds the :class:`AirframeState` when it is read.
     """
 
     def __init__(self, config: UavConfig, initial: AirframeState, t0_s: float = 0.0) -> None:
@@ -130,6 +161,20 @@ class Airframe:
         self.radius_m = config.loiter_radius_m
         self.clockwise = True
         self.last_command_s = self.t_s
+
+    @property
+    def state(self) -> AirframeState:
+        if self._state is None:
+            p = np.array([self._north_m, self._east_m, self._down_m])
+            self._state = AirframeState(p, self._yaw_rad, self.roll_rad, self.pitch_rad, self._airspeed_mps)
+        return self._state
+
+    @state.setter
+    def state(self, state: AirframeState) -> None:
+        self._north_m, self._east_m, self._down_m = (float(c) for c in state.p_ned_m)
+        self._yaw_rad, self._airspeed_mps = float(state.yaw_rad), float(state.airspeed_mps)
+        self.roll_rad, self.pitch_rad = float(state.roll_rad), float(state.pitch_rad)
+        self._state: AirframeState | None = state
 
     def command_waypoint(
         self, p_ned_m: np.ndarray, loiter_radius_m: float | None = None, clockwise: bool = True
@@ -178,10 +223,14 @@ class Airframe:
 
     def roll_command_rad(self) -> float:
         """The current guidance bank command (rad, before the bank limit)."""
-        return orbit_roll_command(self.state, self.center_ned_m, self.radius_m, self.clockwise, self.config)
+        center = self.center_ned_m
+        return orbit_bank_command(
+            self._north_m, self._east_m, self._yaw_rad, self._airspeed_mps,
+            float(center[0]), float(center[1]), self.radius_m, self.clockwise, self.config,
+        )
 
-    def step(self, dt_s: float) -> AirframeState:
-        """Advance ``dt_s`` seconds: failsafe check, guidance, kinematics."""
+    def step(self, dt_s: float) -> None:
+        """Advance ``dt_s`` seconds: failsafe check, guidance, kinematics (read :attr:`state`)."""
         if dt_s < 0.0:
             raise ValueError(f"dt_s must be >= 0, got {dt_s}")
         if (
@@ -193,6 +242,10 @@ class Airframe:
             self.radius_m = self.config.loiter_radius_m
             self.clockwise = True
         if dt_s > 0.0:
-            self.state = step_kinematics(self.state, self.roll_command_rad(), dt_s, self.config)
+            dn, de, self._yaw_rad, self.roll_rad = kinematics_increment(
+                self._yaw_rad, self.roll_rad, self._airspeed_mps, self.roll_command_rad(), dt_s, self.config
+            )
+            self._north_m += dn
+            self._east_m += de  # pd' = 0: altitude hold
+            self._state = None
             self.t_s += dt_s
-        return self.state

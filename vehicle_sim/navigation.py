@@ -29,11 +29,21 @@ _GIM = slice(6, 8)
 N_CHANNELS = 8
 
 
+_DRAWS_PER_STEP = 2 * N_CHANNELS + 3  # bias drive, white noise, velocity white noise
+_STEPS_PER_BLOCK = 250  # normals are drawn for this many steps at once (5 s at 50 Hz)
+
+
 class NavErrors:
-    """Error state of one vehicle's navigation sensors."""
+    """Error state of one vehicle's navigation sensors.
+
+    ``rng`` is this model's own stream from construction on: :meth:`step` draws its normals from
+    it in blocks of many steps (the same numbers in the same order as one draw per step), so
+    nothing else may draw from it.
+    """
 
     def __init__(self, config: NavigationConfig, rng: np.random.Generator) -> None:
         self.config = config
+        self._rng = rng
         deg = math.radians
         c = config
         self.bias_sigma = np.array(
@@ -50,19 +60,48 @@ class NavErrors:
             [c.gps_time_constant_s] * 3 + [c.attitude_time_constant_s] * 3 + [c.gimbal_time_constant_s] * 2
         )
         self.bias = self.bias_sigma * rng.normal(size=N_CHANNELS)
-        self.white = self.white_sigma * rng.normal(size=N_CHANNELS)
-        self.velocity_white_mps = c.gps_velocity_sigma_mps * rng.normal(size=3)
+        self._white = self.white_sigma * rng.normal(size=N_CHANNELS)
+        self._velocity_white = c.gps_velocity_sigma_mps * rng.normal(size=3)
+        self._normals = np.zeros((0, _DRAWS_PER_STEP))  # drawn ahead, one row per step
+        self._next_row = 0
+        self._row: np.ndarray | None = None  # the latest step's normals (white noise scaled when read)
         self._factors_dt_s: float | None = None
         self._factors: tuple[np.ndarray, np.ndarray] = (np.ones(N_CHANNELS), np.zeros(N_CHANNELS))
 
-    def step(self, dt_s: float, rng: np.random.Generator) -> None:
+    def step(self, dt_s: float) -> None:
         """Advance the biases by ``dt_s`` and redraw the white noise (fixed draw count)."""
         a, drive_sigma = self._markov_factors(dt_s)
-        # one call, the same numbers as drawing bias drive, white noise and velocity in turn
-        z = rng.normal(size=2 * N_CHANNELS + 3)
+        z = self._step_normals()
         self.bias = a * self.bias + drive_sigma * z[:N_CHANNELS]
-        self.white = self.white_sigma * z[N_CHANNELS : 2 * N_CHANNELS]
-        self.velocity_white_mps = self.config.gps_velocity_sigma_mps * z[2 * N_CHANNELS :]
+        self._row = z
+
+    def _step_normals(self) -> np.ndarray:
+        """The next step's normals: bias drive, white noise and velocity noise, in that order."""
+        if self._next_row == self._normals.shape[0]:
+            self._normals = self._rng.normal(size=(_STEPS_PER_BLOCK, _DRAWS_PER_STEP))
+            self._next_row = 0
+        z = self._normals[self._next_row]
+        self._next_row += 1
+        return z
+
+    def _scale_latest_white(self) -> None:
+        """Scale the latest step's white-noise normals (done only when the noise is read)."""
+        if self._row is not None:
+            self._white = self.white_sigma * self._row[N_CHANNELS : 2 * N_CHANNELS]
+            self._velocity_white = self.config.gps_velocity_sigma_mps * self._row[2 * N_CHANNELS :]
+            self._row = None
+
+    @property
+    def white(self) -> np.ndarray:
+        """(8,) white noise of the latest step, channels as :attr:`total`."""
+        self._scale_latest_white()
+        return self._white
+
+    @property
+    def velocity_white_mps(self) -> np.ndarray:
+        """(3,) GPS velocity white noise of the latest step (m/s)."""
+        self._scale_latest_white()
+        return self._velocity_white
 
     def _markov_factors(self, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
         """(a, sigma sqrt(1 - a^2)) of the first-order Gauss-Markov step, a = exp(-dt / tau);

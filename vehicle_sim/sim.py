@@ -114,10 +114,10 @@ class VehicleSim:
         dt = t_s - self.t_s
         if dt <= 0.0:
             return
-        s = self.airframe.state
-        self.gimbal.step(dt, s.roll_rad, s.pitch_rad)
-        self.airframe.step(dt)
-        self.nav.step(dt, self._nav_rng)
+        airframe = self.airframe
+        self.gimbal.step(dt, airframe.roll_rad, airframe.pitch_rad)
+        airframe.step(dt)
+        self.nav.step(dt)
         self.t_s = t_s
 
     def step(self, t_s: float) -> StepEvents:
@@ -132,29 +132,32 @@ class VehicleSim:
             self._advance_to(t_next)
             if t_phys <= t_next + _EPS_S:
                 self._k_phys += 1
-            if t_frame <= t_next + _EPS_S:
-                camera_frames.append(self._capture(t_next))
+            is_frame, is_sample = t_frame <= t_next + _EPS_S, t_tel <= t_next + _EPS_S
+            if is_frame or is_sample:
+                # a frame and a sample at the same instant share the (immutable) poses
+                pose = self.true_pose()
+                reported = self.nav.reported_pose(pose)
+            if is_frame:
+                camera_frames.append(self._capture(t_next, pose, reported))
                 self._n_frame += 1
-            if t_tel <= t_next + _EPS_S:
-                telemetry.append(self._sample(t_next))
+            if is_sample:
+                telemetry.append(self._sample(t_next, pose, reported))
                 self._m_tel += 1
         return StepEvents(tuple(telemetry), tuple(camera_frames))
 
-    def _capture(self, t_s: float) -> CameraFrame:
-        pose = self.true_pose()
+    def _capture(self, t_s: float, pose: Pose, reported_pose: Pose) -> CameraFrame:
         detections = self.camera.detect(
             pose, self.truth.positions_ned_at(t_s), self.city, self._camera_rng, t_s, self._n_frame
         )
-        return CameraFrame(t_s, self._n_frame, pose, self.nav.reported_pose(pose), detections)
+        return CameraFrame(t_s, self._n_frame, pose, reported_pose, detections)
 
-    def _sample(self, t_s: float) -> TelemetrySample:
-        pose = self.true_pose()
+    def _sample(self, t_s: float, pose: Pose, reported_pose: Pose) -> TelemetrySample:
         s = self.airframe.state
         v = s.velocity_ned_mps
         return TelemetrySample(
             time_s=t_s,
             true_pose=pose,
-            reported_pose=self.nav.reported_pose(pose),
+            reported_pose=reported_pose,
             true_velocity_ned_mps=v,
             reported_velocity_ned_mps=self.nav.reported_velocity_ned_mps(v),
             airspeed_mps=s.airspeed_mps,

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from vehicle_sim.airframe import Airframe, AirframeState, GuidanceMode, step_kinematics
+from vehicle_sim.airframe import Airframe, AirframeState, GuidanceMode, orbit_roll_command, step_kinematics
 from vehicle_sim.scenario import GRAVITY_MPS2, load_scenario
 
 
@@ -132,3 +132,23 @@ def test_state_is_frozen():
         s.yaw_rad = 1.0
     with pytest.raises(ValueError):
         s.p_ned_m[0] = 5.0
+
+
+@pytest.mark.parametrize("clockwise", [True, False])
+def test_float_state_loop_is_the_array_functions_bit_for_bit(uav, clockwise):
+    """Airframe steps plain floats; it must give exactly step_kinematics of orbit_roll_command."""
+    rng = np.random.default_rng(11)
+    start = _start(yaw=float(rng.uniform(-math.pi, math.pi)), p=(350.0, -120.0, -100.0))
+    af = Airframe(uav, start)
+    af.command_waypoint(np.array([-40.0, 75.0, -100.0]), 60.0, clockwise)
+    reference = start
+    for _ in range(2000):
+        dt = float(rng.choice([0.02, 0.02 + 1e-17, rng.uniform(0.001, 0.1)]))
+        af.keep_alive()  # no lost-link failsafe: the reference orbits the same centre
+        cmd = orbit_roll_command(reference, af.center_ned_m, af.radius_m, af.clockwise, uav)
+        assert af.roll_command_rad() == cmd
+        reference = step_kinematics(reference, cmd, dt, uav)
+        af.step(dt)
+        got = af.state
+        np.testing.assert_array_equal(got.p_ned_m, reference.p_ned_m)
+        assert (got.yaw_rad, got.roll_rad, got.pitch_rad) == (reference.yaw_rad, reference.roll_rad, reference.pitch_rad)

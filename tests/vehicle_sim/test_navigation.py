@@ -25,7 +25,7 @@ def test_steady_state_statistics(nav_cfg):
     errs, rng = _ensemble(nav_cfg, 3000)
     for e in errs:
         for _ in range(5):
-            e.step(2.0, rng)
+            e.step(2.0)
     bias = np.array([e.bias for e in errs])
     white = np.array([e.white for e in errs])
     deg = math.radians
@@ -48,7 +48,7 @@ def test_gauss_markov_correlation_time(nav_cfg):
     e = NavErrors(cfg, rng)
     series = []
     for _ in range(40000):
-        e.step(0.5, rng)
+        e.step(0.5)
         series.append(e.bias[0])
     x = np.array(series)
     lag = 10  # 5 s = one time constant
@@ -62,7 +62,7 @@ def test_bias_is_slow_over_a_run(nav_cfg):
     e = NavErrors(nav_cfg, rng)
     start = e.bias.copy()
     for _ in range(100):
-        e.step(1.0, rng)
+        e.step(1.0)
     # over 100 s a 1100 s GPS process moves by about sigma sqrt(2 * 100 / 1100) ~ 0.9 m at most a few
     assert np.all(np.abs(e.bias[:3] - start[:3]) < 4.0 * np.array([2.1, 2.1, 4.0]) * math.sqrt(2 * 100 / 1100))
 
@@ -90,9 +90,27 @@ def test_zero_noise_config_reports_truth(nav_cfg):
     )
     rng = np.random.default_rng(0)
     e = NavErrors(zero, rng)
-    e.step(0.1, rng)
+    e.step(0.1)
     truth = Pose(np.array([1.0, 2.0, -100.0]), 0.1, 0.0, 0.2, 0.5, -1.0)
     rep = e.reported_pose(truth)
     np.testing.assert_array_equal(rep.p_ned_m, truth.p_ned_m)
     got = (rep.roll_rad, rep.pitch_rad, rep.yaw_rad, rep.gimbal_az_rad, rep.gimbal_el_rad)
     assert got == pytest.approx((0.1, 0.0, 0.2, 0.5, -1.0), abs=1e-12)
+
+
+def test_block_draws_are_the_per_step_draws(nav_cfg):
+    """step() draws its normals many steps ahead: the same numbers as one draw of 19 per step."""
+    e = NavErrors(nav_cfg, np.random.default_rng(4))
+    reference = np.random.default_rng(4)
+    bias = e.bias_sigma * reference.normal(size=8)
+    reference.normal(size=8 + 3)  # the initial white and velocity noise
+    for k in range(700):  # crosses block boundaries
+        dt = 0.02 if k % 3 else 0.1
+        z = reference.normal(size=19)
+        a = np.exp(-dt / e.time_constant_s)
+        bias = a * bias + e.bias_sigma * np.sqrt(1.0 - a * a) * z[:8]
+        e.step(dt)
+        np.testing.assert_array_equal(e.bias, bias)
+        if k % 7 == 0:
+            np.testing.assert_array_equal(e.white, e.white_sigma * z[8:16])
+            np.testing.assert_array_equal(e.velocity_white_mps, nav_cfg.gps_velocity_sigma_mps * z[16:])
