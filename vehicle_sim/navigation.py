@@ -31,6 +31,7 @@ N_CHANNELS = 8
 
 _DRAWS_PER_STEP = 2 * N_CHANNELS + 3  # bias drive, white noise, velocity white noise
 _STEPS_PER_BLOCK = 250  # normals are drawn for this many steps at once (5 s at 50 Hz)
+_MAX_CACHED_STEPS = 64  # distinct step lengths whose Gauss-Markov factors are kept
 
 
 class NavErrors:
@@ -65,8 +66,7 @@ class NavErrors:
         self._normals = np.zeros((0, _DRAWS_PER_STEP))  # drawn ahead, one row per step
         self._next_row = 0
         self._row: np.ndarray | None = None  # the latest step's normals (white noise scaled when read)
-        self._factors_dt_s: float | None = None
-        self._factors: tuple[np.ndarray, np.ndarray] = (np.ones(N_CHANNELS), np.zeros(N_CHANNELS))
+        self._factors: dict[float, tuple[np.ndarray, np.ndarray]] = {}  # by step length (s)
 
     def step(self, dt_s: float) -> None:
         """Advance the biases by ``dt_s`` and redraw the white noise (fixed draw count)."""
@@ -104,13 +104,18 @@ class NavErrors:
         return self._velocity_white
 
     def _markov_factors(self, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
-        """(a, sigma sqrt(1 - a^2)) of the first-order Gauss-Markov step, a = exp(-dt / tau);
-        kept for the latest ``dt_s`` (the physics step is almost always the same)."""
-        if self._factors_dt_s != dt_s:
+        """(a, sigma sqrt(1 - a^2)) of the first-order Gauss-Markov step, a = exp(-dt / tau).
+
+        Kept per ``dt_s``: grid instants are multiples of steps, so their differences take only a
+        handful of values, each a rounding away from the physics step.
+        """
+        factors = self._factors.get(dt_s)
+        if factors is None:
+            if len(self._factors) >= _MAX_CACHED_STEPS:
+                self._factors.clear()
             a = np.exp(-dt_s / self.time_constant_s)
-            self._factors = (a, self.bias_sigma * np.sqrt(1.0 - a * a))
-            self._factors_dt_s = dt_s
-        return self._factors
+            factors = self._factors[dt_s] = (a, self.bias_sigma * np.sqrt(1.0 - a * a))
+        return factors
 
     @property
     def total(self) -> np.ndarray:

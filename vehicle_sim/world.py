@@ -56,7 +56,8 @@ class City:
         self.street_coords_m.setflags(write=False)
         self.roads = _grid_graph(self.street_coords_m)
         self.box_min_ned_m, self.box_max_ned_m = _buildings(config, self.street_coords_m)
-        for arr in (self.box_min_ned_m, self.box_max_ned_m):
+        self._box_corners_ned_m = np.stack((self.box_min_ned_m, self.box_max_ned_m))  # (2, B, 3)
+        for arr in (self.box_min_ned_m, self.box_max_ned_m, self._box_corners_ned_m):
             arr.setflags(write=False)
 
     @property
@@ -94,11 +95,11 @@ class City:
     def line_of_sight_many(self, p_from_ned_m: np.ndarray, p_to_ned_m: np.ndarray) -> np.ndarray:
         """(K,) line of sight from one point (3,) or K points (K, 3) to K points (K, 3)."""
         p_to = np.atleast_2d(np.asarray(p_to_ned_m, float))
-        p_from = np.broadcast_to(np.asarray(p_from_ned_m, float), p_to.shape)
+        p_from = np.atleast_2d(np.asarray(p_from_ned_m, float))  # (1, 3): one start for all
         near = self._boxes_near(p_from, p_to) if p_to.shape[0] else np.zeros(0, int)
         if near.size == 0:
             return np.ones(p_to.shape[0], dtype=bool)
-        return ~segments_hit_boxes(p_from, p_to, self.box_min_ned_m[near], self.box_max_ned_m[near])
+        return ~_segments_hit_corners(p_from, p_to, self._box_corners_ned_m[:, near])
 
     def _boxes_near(self, p_from: np.ndarray, p_to: np.ndarray) -> np.ndarray:
         """Indices of the buildings that overlap the bounding box of all the segments.
@@ -121,7 +122,33 @@ def segments_hit_boxes(
     Slab method: on each axis the segment p0 + t d, t in [0, 1], is inside the slab for
     t in [min(t1, t2), max(t1, t2)], t1,2 = (slab - p0) / d; it meets the box where the three
     intervals and [0, 1] overlap.  An axis with d = 0 is inside for all t or for none.
+    ``p0`` may also be one start (3,) or (1, 3) for every segment.
     """
+    p0, p1 = np.atleast_2d(p0), np.atleast_2d(p1)
+    return _segments_hit_corners(p0, p1, np.stack((box_min, box_max)))
+
+
+def _segments_hit_corners(p0: np.ndarray, p1: np.ndarray, corners: np.ndarray) -> np.ndarray:
+    """:func:`segments_hit_boxes` with the boxes' min and max corners stacked as (2, B, 3) and
+    p0 (K, 3) or (1, 3).
+
+    When no segment is parallel to a slab (no zero in d, the usual case) t1 and t2 come from one
+    division of the stacked corners: the same numbers as the general test, in fewer array operations.
+    """
+    d = p1 - p0  # (K, 3)
+    if not d.all():
+        return _segments_hit_boxes_general(np.broadcast_to(p0, p1.shape), p1, corners[0], corners[1])
+    t = (corners[:, None, :, :] - p0[None, :, None, :]) / d[None, :, None, :]  # (2, K, B, 3): t1, t2
+    t_enter = np.maximum(t.min(axis=0).max(axis=-1), 0.0)  # (K, B)
+    t_exit = np.minimum(t.max(axis=0).min(axis=-1), 1.0)
+    length_m = np.sqrt(np.add.reduce(d * d, axis=-1))[:, None]  # = np.linalg.norm(d, axis=-1)
+    return ((t_exit - t_enter) * length_m > _GRAZE_M).any(axis=-1)
+
+
+def _segments_hit_boxes_general(
+    p0: np.ndarray, p1: np.ndarray, box_min: np.ndarray, box_max: np.ndarray
+) -> np.ndarray:
+    """:func:`segments_hit_boxes` for any segments, including ones parallel to a slab (p0 (K, 3))."""
     d = p1 - p0  # (K, 3)
     rel_lo = box_min[None, :, :] - p0[:, None, :]  # (K, B, 3)
     rel_hi = box_max[None, :, :] - p0[:, None, :]

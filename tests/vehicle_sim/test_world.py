@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from vehicle_sim.scenario import load_scenario
-from vehicle_sim.world import City, segments_hit_boxes
+from vehicle_sim.world import City, _segments_hit_boxes_general, segments_hit_boxes
 
 
 @pytest.fixture(scope="module")
@@ -111,3 +111,40 @@ def test_city_line_of_sight(city):
     many = city.line_of_sight_many(above, np.stack([east, west]))
     assert many.shape == (2,) and many.dtype == bool
     assert many[1]  # straight down next to the wall
+
+
+def _random_segments(rng, k):
+    """Segments from the air to the ground and across the city, some touching box faces exactly."""
+    p0 = rng.uniform(-120, 120, (k, 3))
+    p0[:, 2] = -rng.uniform(0, 120, k)
+    p1 = rng.uniform(-120, 120, (k, 3))
+    p1[:, 2] = rng.choice([0.0, -20.0, -60.0], k)
+    return p0, p1
+
+
+def test_fast_slab_test_is_the_general_one(city):
+    """Without axis-parallel segments the stacked-corner test must give the general test's answer."""
+    rng = np.random.default_rng(8)
+    lo, hi = city.box_min_ned_m, city.box_max_ned_m
+    p0, p1 = _random_segments(rng, 3000)
+    p1[:100, :2] = np.round(p1[:100, :2] / 5.0) * 5.0  # ends on box faces and street lines
+    assert (p1 - p0).all()
+    expected = _segments_hit_boxes_general(p0, p1, lo, hi)
+    np.testing.assert_array_equal(segments_hit_boxes(p0, p1, lo, hi), expected)
+    assert 0.05 < expected.mean() < 0.95
+    uav = np.array([13.0, -41.0, -100.0])  # one start for all, as the camera and the tracker call it
+    one = _segments_hit_boxes_general(np.broadcast_to(uav, p1.shape), p1, lo, hi)
+    np.testing.assert_array_equal(segments_hit_boxes(uav, p1, lo, hi), one)
+    np.testing.assert_array_equal(city.line_of_sight_many(uav, p1), ~one)
+    np.testing.assert_array_equal(city.line_of_sight_many(p0, p1), ~expected)
+
+
+def test_axis_parallel_segments_take_the_general_test(city):
+    rng = np.random.default_rng(9)
+    p0, p1 = _random_segments(rng, 500)
+    p1[::2, 0] = p0[::2, 0]  # no north motion on every other segment ...
+    p1[::3, :2] = p0[::3, :2]  # ... and vertical ones
+    lo, hi = city.box_min_ned_m, city.box_max_ned_m
+    expected = _segments_hit_boxes_general(p0, p1, lo, hi)
+    np.testing.assert_array_equal(segments_hit_boxes(p0, p1, lo, hi), expected)
+    np.testing.assert_array_equal(city.line_of_sight_many(p0, p1), ~expected)
