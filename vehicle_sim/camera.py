@@ -74,6 +74,10 @@ class Camera:
     def project(self, pose: Pose, p_targets_ned_m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Vectorized pinhole projection: (x_px, y_px, depth_m), each (K,); NaN pixels behind."""
         rel_ned = np.atleast_2d(np.asarray(p_targets_ned_m, float)) - pose.p_ned_m
+        return self._project_relative(pose, rel_ned)
+
+    def _project_relative(self, pose: Pose, rel_ned: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`project` of target positions relative to the camera, (K, 3) NED."""
         rel_cam = rel_ned @ pose.rot_ned_from_camera()  # rows: R^T (p_k - p_u)
         depth = rel_cam[:, 2]
         ahead = depth > 1e-9
@@ -89,8 +93,8 @@ class Camera:
     def visibility(self, pose: Pose, p_targets_ned_m: np.ndarray, city: City | None) -> Visibility:
         """Which targets the pose would see (no noise, no detection luck). ``city=None``: no buildings."""
         p = np.atleast_2d(np.asarray(p_targets_ned_m, float))
-        x, y, _ = self.project(pose, p)
         rel = p - pose.p_ned_m
+        x, y, _ = self._project_relative(pose, rel)
         range_m = np.sqrt(np.add.reduce(rel * rel, axis=1))  # = np.linalg.norm(rel, axis=1)
         in_image = self.in_image(x, y)
         in_range = range_m <= self.config.range_m
@@ -113,10 +117,12 @@ class Camera:
         vis = self.visibility(pose, p_targets_ned_m, city)
         k = vis.visible.size
         luck = rng.random(k)  # fixed draw count per frame (common random numbers)
-        noise = rng.normal(0.0, 1.0, (k, 2)) * self.config.pixel_noise_px
-        x_noisy, y_noisy = vis.x_px + noise[:, 0], vis.y_px + noise[:, 1]
-        kept = vis.visible & (luck < self.config.detection_probability) & self.in_image(x_noisy, y_noisy)
-        return tuple(
-            Detection(float(capture_time_s), int(frame_number), int(i), float(x_noisy[i]), float(y_noisy[i]))
-            for i in np.flatnonzero(kept)
-        )
+        unit_noise = rng.normal(0.0, 1.0, (k, 2))
+        sigma_px = self.config.pixel_noise_px
+        detections = []
+        for i in np.flatnonzero(vis.visible & (luck < self.config.detection_probability)):
+            x_noisy = float(vis.x_px[i]) + float(unit_noise[i, 0]) * sigma_px
+            y_noisy = float(vis.y_px[i]) + float(unit_noise[i, 1]) * sigma_px
+            if abs(x_noisy) <= self.half_width_px and abs(y_noisy) <= self.half_height_px:  # in_image
+                detections.append(Detection(float(capture_time_s), int(frame_number), int(i), x_noisy, y_noisy))
+        return tuple(detections)

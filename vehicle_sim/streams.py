@@ -130,6 +130,10 @@ class TelemetryBuilder:
         self.h_acc_mm = units.m_to_mm(math.hypot(nav.gps_markov_sigma_ne_m, nav.gps_white_sigma_ne_m))
         self.v_acc_mm = units.m_to_mm(math.hypot(nav.gps_markov_sigma_d_m, nav.gps_white_sigma_d_m))
         self.vel_acc_mm_s = units.m_to_mm(nav.gps_velocity_sigma_mps)
+        # The streams of one sample share its reported pose: its geodetic position and mount
+        # angles are kept for the latest pose (poses are immutable, so identity means equal).
+        self._geodetic_of: tuple[Pose, tuple[int, int, int, int]] | None = None
+        self._mount_of: tuple[Pose, tuple[float, float]] | None = None
 
     # ---- identity
     def heartbeat(self, custom_mode: int) -> Any:
@@ -180,14 +184,24 @@ class TelemetryBuilder:
     def _ms(t_s: float) -> int:
         return _clamp_int(t_s * 1000.0, 0, 2**32 - 1)
 
-    def _geodetic(self, p_ned_m: np.ndarray) -> tuple[int, int, int, int]:
-        """(lat degE7, lon degE7, alt AMSL mm, alt above home mm)."""
-        lat, lon, alt = self.origin.to_geodetic(p_ned_m)
-        return units.deg_to_e7(lat), units.deg_to_e7(lon), units.m_to_mm(alt), units.m_to_mm(-p_ned_m[2])
+    def _geodetic(self, pose: Pose) -> tuple[int, int, int, int]:
+        """(lat degE7, lon degE7, alt AMSL mm, alt above home mm) of a pose's position."""
+        if self._geodetic_of is None or self._geodetic_of[0] is not pose:
+            p_ned_m = pose.p_ned_m
+            lat, lon, alt = self.origin.to_geodetic(p_ned_m)
+            geodetic = units.deg_to_e7(lat), units.deg_to_e7(lon), units.m_to_mm(alt), units.m_to_mm(-p_ned_m[2])
+            self._geodetic_of = (pose, geodetic)
+        return self._geodetic_of[1]
+
+    def _mount_angles(self, pose: Pose) -> tuple[float, float]:
+        """:func:`mount_angles` of a pose."""
+        if self._mount_of is None or self._mount_of[0] is not pose:
+            self._mount_of = (pose, mount_angles(pose))
+        return self._mount_of[1]
 
     def global_position_int(self, s: TelemetrySample) -> Any:
         pose, v = s.reported_pose, s.reported_velocity_ned_mps
-        lat, lon, alt_mm, rel_mm = self._geodetic(pose.p_ned_m)
+        lat, lon, alt_mm, rel_mm = self._geodetic(pose)
         vx, vy, vz = (_clamp_int(c * 100.0, -32768, 32767) for c in v)  # cm/s
         return self.m.MAVLink_global_position_int_message(
             self._ms(s.time_s), lat, lon, alt_mm, rel_mm, vx, vy, vz, _cdeg_heading(pose.yaw_rad)
@@ -196,7 +210,7 @@ class TelemetryBuilder:
     def gps_raw_int(self, s: TelemetrySample) -> Any:
         m = self.m
         pose, v = s.reported_pose, s.reported_velocity_ned_mps
-        lat, lon, alt_mm, _ = self._geodetic(pose.p_ned_m)
+        lat, lon, alt_mm, _ = self._geodetic(pose)
         ground_speed = math.hypot(v[0], v[1])
         # eph/epv (DOP) are not modelled: UINT16_MAX = unknown; h_acc/v_acc are the model's sigmas.
         return m.MAVLink_gps_raw_int_message(
@@ -216,7 +230,7 @@ class TelemetryBuilder:
 
     def vfr_hud(self, s: TelemetrySample) -> Any:
         pose, v = s.reported_pose, s.reported_velocity_ned_mps
-        _, _, alt_mm, _ = self._geodetic(pose.p_ned_m)
+        _, _, alt_mm, _ = self._geodetic(pose)
         heading_deg = int(math.degrees(pose.yaw_rad) % 360.0) % 360
         # throttle is not modelled: ArduPlane cruise throttle is 45 % by default (TRIM_THROTTLE).
         return self.m.MAVLink_vfr_hud_message(
@@ -226,7 +240,7 @@ class TelemetryBuilder:
     # ---- gimbal
     def gimbal_device_attitude_status(self, t_s: float, pose: Pose) -> Any:
         m = self.m
-        pitch, yaw = mount_angles(pose)
+        pitch, yaw = self._mount_angles(pose)
         q = frames.euler_to_quaternion(0.0, pitch, yaw)
         nan = float("nan")
         return m.MAVLink_gimbal_device_attitude_status_message(
@@ -236,7 +250,7 @@ class TelemetryBuilder:
 
     def mount_status(self, pose: Pose) -> Any:
         m = self.m
-        pitch, yaw = mount_angles(pose)
+        pitch, yaw = self._mount_angles(pose)
         cdeg = units.deg_to_cdeg
         return m.MAVLink_mount_status_message(
             0, 0, cdeg(math.degrees(pitch)), 0, cdeg(math.degrees(yaw)), m.MAV_MOUNT_MODE_MAVLINK_TARGETING

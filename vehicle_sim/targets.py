@@ -82,6 +82,7 @@ class TargetTruth:
             for k in range(config.count)
         ]
         self._latest: tuple[float, np.ndarray, np.ndarray] | None = None  # (t_s, positions, velocities)
+        self._latest_ned: tuple[tuple, np.ndarray] | None = None  # (the _latest it was built from, (K, 3))
 
     @property
     def count(self) -> int:
@@ -93,13 +94,17 @@ class TargetTruth:
         Every vehicle's camera asks for the same frame instants, so the latest answer is kept
         and handed out again (as copies) for the same ``t_s``.
         """
+        _, positions, velocities = self._latest_state(t_s)
+        return positions.copy(), velocities.copy()
+
+    def _latest_state(self, t_s: float) -> tuple[float, np.ndarray, np.ndarray]:
+        """(t_s, positions, velocities) kept for the latest ``t_s`` (not to be modified)."""
         if not t_s >= 0.0:
             raise ValueError(f"target truth is defined for t >= 0 s, got {t_s}")
         t_s = float(t_s)
         if self._latest is None or self._latest[0] != t_s:
             self._latest = (t_s, *self._compute_state(t_s))
-        _, positions, velocities = self._latest
-        return positions.copy(), velocities.copy()
+        return self._latest
 
     def _compute_state(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
         positions = np.zeros((self.count, 2))
@@ -109,9 +114,14 @@ class TargetTruth:
         return positions, velocities
 
     def positions_ned_at(self, t_s: float) -> np.ndarray:
-        """(K, 3) NED positions on the ground (down = 0) at ``t_s``."""
-        positions, _ = self.state_at(t_s)
-        return np.column_stack([positions, np.zeros(self.count)])
+        """(K, 3) NED positions on the ground (down = 0) at ``t_s``; read-only, kept for the latest
+        ``t_s`` like :meth:`state_at` (every camera asks for the same instants)."""
+        latest = self._latest_state(t_s)
+        if self._latest_ned is None or self._latest_ned[0] is not latest:
+            positions_ned = np.column_stack([latest[1], np.zeros(self.count)])
+            positions_ned.setflags(write=False)
+            self._latest_ned = (latest, positions_ned)
+        return self._latest_ned[1]
 
     def route_corners(self, target: int, until_s: float) -> tuple[np.ndarray, np.ndarray]:
         """Target ``target``'s corner points (M, 2) and times (M,) covering [0, until_s] (plots)."""

@@ -28,6 +28,9 @@ from vehicle_sim.scenario import CityConfig
 _GRAZE_M = 1e-6
 """Segments overlapping a box for less than this length (m) are not blocked."""
 
+_FEW_SEGMENTS = 2
+"""Up to this many segments, line of sight tests every building without the bounding-box cull."""
+
 
 @dataclass(frozen=True, eq=False)
 class RoadGraph:
@@ -96,6 +99,8 @@ class City:
         """(K,) line of sight from one point (3,) or K points (K, 3) to K points (K, 3)."""
         p_to = np.atleast_2d(np.asarray(p_to_ned_m, float))
         p_from = np.atleast_2d(np.asarray(p_from_ned_m, float))  # (1, 3): one start for all
+        if 0 < p_to.shape[0] <= _FEW_SEGMENTS:  # culling would cost more than testing every box
+            return ~_segments_hit_corners(p_from, p_to, self._box_corners_ned_m)
         near = self._boxes_near(p_from, p_to) if p_to.shape[0] else np.zeros(0, int)
         if near.size == 0:
             return np.ones(p_to.shape[0], dtype=bool)

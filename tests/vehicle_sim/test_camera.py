@@ -142,3 +142,32 @@ def test_draw_count_independent_of_visibility(camera):
     camera.detect(_nadir_pose(), targets, None, a, 0.0, 0)
     camera.detect(_nadir_pose((5000.0, 0.0, -100.0)), targets, None, b, 0.0, 0)  # sees nothing
     assert a.random() == b.random()
+
+
+def _vectorized_detect(camera, pose, p_targets, city, rng, t_s, frame):
+    """The detector as array operations (the formulation Camera.detect loops over)."""
+    vis = camera.visibility(pose, p_targets, city)
+    k = vis.visible.size
+    luck = rng.random(k)
+    noise = rng.normal(0.0, 1.0, (k, 2)) * camera.config.pixel_noise_px
+    x, y = vis.x_px + noise[:, 0], vis.y_px + noise[:, 1]
+    kept = vis.visible & (luck < camera.config.detection_probability) & camera.in_image(x, y)
+    return [(t_s, frame, int(i), float(x[i]), float(y[i])) for i in np.flatnonzero(kept)]
+
+
+def test_detect_is_the_vectorized_detector_bit_for_bit(scenario):
+    camera = Camera(dataclasses.replace(scenario.camera, pixel_noise_px=25.0))  # noise pushes some off the image
+    city = City(scenario.city)
+    rng = np.random.default_rng(12)
+    seen = 0
+    for frame in range(400):
+        p_uav = np.array([*rng.uniform(-300, 300, 2), -100.0])
+        p_targets = np.column_stack([p_uav[:2] + rng.uniform(-200, 200, (6, 2)), np.zeros(6)])
+        pose = _pose_at(p_uav, p_targets[0])
+        pose = dataclasses.replace(pose, gimbal_az_rad=pose.gimbal_az_rad + rng.normal(0, 0.2))
+        seed = int(rng.integers(1 << 30))
+        got = camera.detect(pose, p_targets, city, np.random.default_rng(seed), 0.1 * frame, frame)
+        expected = _vectorized_detect(camera, pose, p_targets, city, np.random.default_rng(seed), 0.1 * frame, frame)
+        assert [(d.capture_time_s, d.frame_number, d.target_id, d.x_px, d.y_px) for d in got] == expected
+        seen += len(got)
+    assert seen > 100

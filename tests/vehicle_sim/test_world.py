@@ -137,6 +137,9 @@ def test_fast_slab_test_is_the_general_one(city):
     np.testing.assert_array_equal(segments_hit_boxes(uav, p1, lo, hi), one)
     np.testing.assert_array_equal(city.line_of_sight_many(uav, p1), ~one)
     np.testing.assert_array_equal(city.line_of_sight_many(p0, p1), ~expected)
+    for k in range(0, 400, 2):  # one and two segments skip the bounding-box cull
+        np.testing.assert_array_equal(city.line_of_sight_many(uav, p1[k : k + 1]), ~one[k : k + 1])
+        np.testing.assert_array_equal(city.line_of_sight_many(p0[k : k + 2], p1[k : k + 2]), ~expected[k : k + 2])
 
 
 def test_axis_parallel_segments_take_the_general_test(city):
