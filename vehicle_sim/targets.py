@@ -53,15 +53,16 @@ class _Route:
         self._times_s.append(self._times_s[-1] + length_m / self._speed_mps)
         self._prev_node, self._node = self._node, nxt
 
-    def state_at(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+    def state_at(self, t_s: float) -> tuple[float, float, float, float]:
+        """(north m, east m, north m/s, east m/s) at ``t_s``."""
         while self._times_s[-1] <= t_s:
             self._extend()
         # segment k runs from points[k] (time times[k]) to points[k+1]; at a corner take the next.
         k = bisect.bisect_right(self._times_s, t_s) - 1
-        p0, p1 = self._points[k], self._points[k + 1]
+        (n0, e0), (n1, e1) = self._points[k].tolist(), self._points[k + 1].tolist()
         t0, t1 = self._times_s[k], self._times_s[k + 1]
-        velocity = (p1 - p0) / (t1 - t0)
-        return p0 + velocity * (t_s - t0), velocity
+        v_n, v_e = (n1 - n0) / (t1 - t0), (e1 - e0) / (t1 - t0)
+        return n0 + v_n * (t_s - t0), e0 + v_e * (t_s - t0), v_n, v_e
 
     def corners_until(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
         """Route corner points (M, 2) and their times (M,) covering [0, t_s]."""
@@ -107,11 +108,8 @@ class TargetTruth:
         return self._latest
 
     def _compute_state(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
-        positions = np.zeros((self.count, 2))
-        velocities = np.zeros((self.count, 2))
-        for k, route in enumerate(self._routes):
-            positions[k], velocities[k] = route.state_at(t_s)
-        return positions, velocities
+        states = np.array([route.state_at(t_s) for route in self._routes], float).reshape(self.count, 4)
+        return np.ascontiguousarray(states[:, :2]), np.ascontiguousarray(states[:, 2:])
 
     def positions_ned_at(self, t_s: float) -> np.ndarray:
         """(K, 3) NED positions on the ground (down = 0) at ``t_s``; read-only, kept for the latest
