@@ -81,10 +81,9 @@ class Camera:
         rel_cam = rel_ned @ pose.rot_ned_from_camera()  # rows: R^T (p_k - p_u)
         depth = rel_cam[:, 2]
         ahead = depth > 1e-9
-        safe = np.where(ahead, depth, 1.0)
-        x = np.where(ahead, self.f_px * rel_cam[:, 0] / safe, np.nan)
-        y = np.where(ahead, self.f_px * rel_cam[:, 1] / safe, np.nan)
-        return x, y, depth
+        safe = np.where(ahead, depth, 1.0)[:, None]
+        xy = np.where(ahead[:, None], self.f_px * rel_cam[:, :2] / safe, np.nan)  # (K, 2): x and y at once
+        return xy[:, 0], xy[:, 1], depth
 
     def in_image(self, x_px: np.ndarray, y_px: np.ndarray) -> np.ndarray:
         with np.errstate(invalid="ignore"):
