@@ -9,6 +9,7 @@ derandomized, so CI runs the same cases every time. Each test prints its tallies
 
 from __future__ import annotations
 
+import contextlib
 import math
 import re
 import select
@@ -400,12 +401,20 @@ def test_tracker_process_survives_hostile_datagrams(tmp_path):
         send()
         monitor.drain()
         fake_vehicle.drain()
-        for _ in range(10):  # afterwards: a well-behaved vehicle for a while
-            send_telemetry(vehicle_link_port)
-            time.sleep(0.1)
-        status = monitor.wait_for(lambda m: _from(1, 191, "TRACKER_STATUS")(m) and m.vehicle_ok == 1)
-        assert fake_vehicle.wait_for(lambda m: m.get_srcSystem() == 1 and m.get_type() in
-                                     ("COMMAND_LONG", "COMMAND_INT"))  # still commanding its vehicle
+        def while_flying(udp: Udp, predicate, timeout_s: float = 20.0):
+            """Wait for a message while the fake vehicle keeps sending telemetry (a tracker slowed
+            down by a loaded machine must not see its vehicle fall silent meanwhile)."""
+            deadline = time.monotonic() + timeout_s
+            while time.monotonic() < deadline:
+                send_telemetry(vehicle_link_port)
+                with contextlib.suppress(AssertionError):
+                    return udp.wait_for(predicate, timeout_s=0.25)
+            raise AssertionError("expected message not received")
+
+        # afterwards: a well-behaved vehicle
+        status = while_flying(monitor, lambda m: _from(1, 191, "TRACKER_STATUS")(m) and m.vehicle_ok == 1)
+        assert while_flying(fake_vehicle, lambda m: m.get_srcSystem() == 1 and m.get_type() in
+                            ("COMMAND_LONG", "COMMAND_INT"))  # still commanding its vehicle
         assert status.rejected_signature > 0 and status.rejected_malformed > 0
         assert status.rejected_implausible > 0
         assert tracker.proc.poll() is None
