@@ -2,7 +2,7 @@
 
 Algorithm 1 takes, per target, the estimate with the smallest covariance determinant. A peer that
 reports a tiny covariance (broken, or hostile) therefore wins every target at once and drags the
-whole team to wherever it says. Two layers stop it:
+whole team to wherever it says. Four layers stop it:
 
 1. a *covariance floor*: every peer covariance gets at least ``floor_m^2`` of position variance and
    ``floor_mps^2`` of velocity variance added, so no peer can claim to be better than any real
