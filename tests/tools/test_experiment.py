@@ -30,6 +30,9 @@ def test_summary_follows_the_contract(experiment_dir):
         assert 0.0 <= m["gimbal_conflict_fraction"] <= 1.0
     assert set(summary["improvement_pct"]) == {"north", "east"}
     assert summary["methods"]["independent"]["path_conflict_fraction"] == 0.0
+    for m in summary["methods"].values():  # counted in the worker processes, averaged here
+        events = m["tracker_events_per_uav_run"]
+        assert events["filter.accepted"] > 0 and events["search.seeded"] >= 1
 
 
 def test_tables_and_figures_are_written(experiment_dir):
