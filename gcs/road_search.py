@@ -232,26 +232,33 @@ class RoadHypotheses:
         empty_i, empty_f = np.zeros(0, np.int64), np.zeros(0)
         self.target, self.a, self.b, self.cls = empty_i, empty_i, empty_i, empty_i
         self.s, self.u, self.w = empty_f, empty_f, empty_f
-        self._positions: np.ndarray | None = None  # of the current rows, cleared when they move
-        self._velocities: np.ndarray | None = None
+        self._state: np.ndarray | None = None  # [p, v] of the current rows, cleared when they move
 
     # ---------------------------------------------------------------- accessors
     def positions(self, rows: np.ndarray | None = None) -> np.ndarray:
         """(M, 2) north/east of every hypothesis (of ``rows`` only, if given), m. Read-only.
 
-        Computed once per state of the hypotheses: the plan step's moments, the gimbal's and
-        the path's aim points all read the same positions.
+        Computed once per state of the hypotheses: the plan step's view mask and moments, the
+        gimbal's and the path's aim points all read the same positions.
         """
-        if self._positions is None:
-            self._positions = _read_only(self.network.point_ne(self.a, self.b, self.s))
-        return self._positions if rows is None else self._positions[rows]
+        positions = self._states()[:, :2]
+        return positions if rows is None else positions[rows]
 
     def velocities(self, rows: np.ndarray | None = None) -> np.ndarray:
         """(M, 2) north/east velocity of every hypothesis (of ``rows`` only, if given), m/s.
         Read-only; computed once per state, like :meth:`positions`."""
-        if self._velocities is None:
-            self._velocities = _read_only(self.u[:, None] * self.network.direction(self.a, self.b))
-        return self._velocities if rows is None else self._velocities[rows]
+        velocities = self._states()[:, 2:]
+        return velocities if rows is None else velocities[rows]
+
+    def _states(self) -> np.ndarray:
+        """(M, 4) [pn, pe, vn, ve] of every hypothesis, read-only; kept until the rows move."""
+        if self._state is None:
+            direction = self.network.direction(self.a, self.b)
+            state = np.empty((self.s.size, 4))
+            state[:, :2] = self.network.node_ne_m[self.a] + self.s[:, None] * direction  # point_ne
+            state[:, 2:] = self.u[:, None] * direction
+            self._state = _read_only(state)
+        return self._state
 
     def rows(self, k: int) -> np.ndarray:
         """Row indices of target k's hypotheses."""
@@ -322,30 +329,37 @@ class RoadHypotheses:
             return
         self.age_s[self.active] += dt_s
         net = self.network
-        origin = np.arange(self.s.size)  # row of the hypothesis each row descends from
-        a, b, w = self.a.copy(), self.b.copy(), self.w.copy()
+        origin = None  # row of the hypothesis each row descends from (None: the same rows)
+        a, b, w = self.a, self.b, self.w
         s = self.s + self.u * dt_s
         while True:
             length = net.length_m(a, b)
-            over = np.flatnonzero(s >= length)
-            if over.size == 0:
+            passed = s >= length
+            if not passed.any():
                 break
+            over = np.flatnonzero(passed)
             nxt = net.next_nodes[b[over]]  # (m, D)
             came_from = a[over][:, None]
             ok = (nxt >= 0) & (nxt != came_from)
             dead = ~ok.any(axis=1)
-            ok[dead] = nxt[dead] == came_from[dead]  # a dead end: the only way is back
+            if dead.any():
+                ok[dead] = nxt[dead] == came_from[dead]  # a dead end: the only way is back
             rows, cols = np.nonzero(ok)
             parent = over[rows]
-            share = 1.0 / ok.sum(axis=1)[rows]
-            keep = np.ones(s.size, bool)
-            keep[over] = False
-            origin = np.concatenate([origin[keep], origin[parent]])
-            s = np.concatenate([s[keep], s[parent] - length[parent]])
-            w = np.concatenate([w[keep], w[parent] * share])
-            a, b = np.concatenate([a[keep], b[parent]]), np.concatenate([b[keep], nxt[rows, cols]])
-        self.target, self.u, self.cls = self.target[origin], self.u[origin], self.cls[origin]
-        self.a, self.b, self.s, self.w = a, b, s, w
+            # the rows that stay on their segment, then one row per branch taken
+            rows_next = np.concatenate([np.flatnonzero(~passed), parent])
+            branched = slice(rows_next.size - parent.size, None)
+            origin = rows_next if origin is None else origin[rows_next]
+            s, w = s[rows_next], w[rows_next]
+            s[branched] -= length[parent]
+            w[branched] *= 1.0 / np.count_nonzero(ok, axis=1)[rows]
+            a, b = a[rows_next], b[rows_next]
+            a[branched] = b[branched]
+            b[branched] = nxt[rows, cols]
+        if origin is not None:
+            self.target, self.u, self.cls = self.target[origin], self.u[origin], self.cls[origin]
+            self.a, self.b, self.w = a, b, w
+        self.s = s
         self._moved()
         self._merge_and_prune()
 
@@ -375,10 +389,10 @@ class RoadHypotheses:
     # ---------------------------------------------------------------- moments
     def moments(self) -> tuple[np.ndarray, np.ndarray]:
         """(mean (K, 4), cov (K, 4, 4)) of [pn, pe, vn, ve] per target; NaN for inactive ones."""
-        x = np.concatenate([self.positions(), self.velocities()], axis=1)  # (M, 4)
+        x = self._states()  # (M, 4)
         onehot = np.zeros((self.target_count, x.shape[0]))
         onehot[self.target, np.arange(x.shape[0])] = self.w
-        total = onehot.sum(axis=1)
+        total = np.add.reduce(onehot, axis=1)
         has = total > 0.0
         total = np.where(has, total, 1.0)  # a target without rows gets NaN below
         mean_h = (onehot @ x) / total[:, None]
@@ -388,9 +402,10 @@ class RoadHypotheses:
         # mixed with the diffuse component by its probability `lost`
         d_mean, d_cov = self.diffuse()
         lam = self.lost[:, None]
-        mean = (1.0 - lam) * mean_h + lam * d_mean
+        lam_h = 1.0 - lam
+        mean = lam_h * mean_h + lam * d_mean
         dh, dd = mean_h - mean, d_mean - mean
-        cov = ((1.0 - lam)[..., None] * (cov_h + dh[:, :, None] * dh[:, None, :])
+        cov = (lam_h[..., None] * (cov_h + dh[:, :, None] * dh[:, None, :])
                + lam[..., None] * (d_cov + dd[:, :, None] * dd[:, None, :]))
         mean[~has] = np.nan
         cov[~has] = np.nan
@@ -439,29 +454,21 @@ class RoadHypotheses:
         if self.s.size == 0:
             return
         cfg = self.config
-        target, w = self.target, self.w
-        before = np.bincount(target, w, minlength=self.target_count)
-        heaviest = np.zeros(self.target_count)
-        np.maximum.at(heaviest, target, w)
-        keep = w >= cfg.min_relative_weight * heaviest[target]
-        order = np.lexsort((-w, target))
-        order = order[keep[order]]
-        t_sorted = target[order]
-        starts = np.searchsorted(t_sorted, t_sorted, side="left")
-        order = order[np.arange(order.size) - starts < cfg.max_hypotheses]
-        w = w[order]
-        total = np.bincount(target[order], w, minlength=self.target_count)
+        before = np.bincount(self.target, self.w, minlength=self.target_count)
+        order = np.lexsort((-self.w, self.target))  # by target, the heaviest first
+        target, w = self.target[order], self.w[order]
+        first = np.searchsorted(target, target, side="left")  # each row's target's heaviest row
+        # the rows above the floor are a prefix of their target's run: rank among them = rank
+        keep = (w >= cfg.min_relative_weight * w[first]) & (np.arange(w.size) - first < cfg.max_hypotheses)
+        target, w = target[keep], w[keep]
+        total = np.bincount(target, w, minlength=self.target_count)
         dropped = np.where(before > 0.0, 1.0 - total / np.maximum(before, 1e-300), 0.0)
-        self.lost += (1.0 - self.lost) * np.clip(dropped, 0.0, 1.0)
-        self.target, self.a, self.b, self.cls = target[order], self.a[order], self.b[order], self.cls[order]
-        self.s, self.u, self.w = self.s[order], self.u[order], w / total[target[order]]
-        self._moved()
+        self.lost += (1.0 - self.lost) * np.minimum(np.maximum(dropped, 0.0), 1.0)  # clipped to [0, 1]
+        self._select(order[keep])
+        self.w = w / total[target]
 
     def _remove(self, k: int) -> None:
-        keep = self.target != k
-        self.target, self.a, self.b, self.cls = (arr[keep] for arr in (self.target, self.a, self.b, self.cls))
-        self.s, self.u, self.w = self.s[keep], self.u[keep], self.w[keep]
-        self._moved()
+        self._select(self.target != k)
 
     def _append(self, target, a, b, s, u, cls, w) -> None:
         self.target = np.concatenate([self.target, np.asarray(target, np.int64)])
@@ -475,7 +482,15 @@ class RoadHypotheses:
 
     def _moved(self) -> None:
         """The rows changed: forget the positions and velocities computed for the old ones."""
-        self._positions = self._velocities = None
+        self._state = None
+
+    def _select(self, rows: np.ndarray) -> None:
+        """Keep only ``rows`` (indices or mask), in that order; their positions and velocities
+        stay valid (they depend on each row alone) and are carried along."""
+        state = self._state
+        self.target, self.a, self.b, self.cls = self.target[rows], self.a[rows], self.b[rows], self.cls[rows]
+        self.s, self.u, self.w = self.s[rows], self.u[rows], self.w[rows]
+        self._state = None if state is None else _read_only(state[rows])
 
 
 def _group_by_key(key: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -493,7 +508,10 @@ def _group_by_key(key: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def _on_ground(points_ne_m: np.ndarray) -> np.ndarray:
     """(M, 3) NED points at ground level (down = 0) from (M, 2) north/east points."""
-    return np.concatenate([points_ne_m, np.zeros((len(points_ne_m), 1))], axis=1)
+    p = np.asarray(points_ne_m, float).reshape(-1, 2)
+    ground = np.zeros((p.shape[0], 3))
+    ground[:, :2] = p
+    return ground
 
 
 def _read_only(arr: np.ndarray) -> np.ndarray:
@@ -522,22 +540,20 @@ def camera_view_mask(
     (the pinhole projection of :mod:`vehicle_sim.frames`, with the reported attitude and gimbal
     angles), within ``camera.max_range_m`` slant range, and in line of sight on the map.
     """
-    p = np.asarray(points_ne_m, float).reshape(-1, 2)
-    ground = _on_ground(p)
+    ground = _on_ground(points_ne_m)
     rel = ground - pose.p_ned_m
     rot = rot_ned_from_camera(pose.roll_rad, pose.pitch_rad, pose.yaw_rad,
                               pose.gimbal_az_rad, pose.gimbal_el_rad)
     rel_cam = rel @ rot  # rows: R^T (p - p_u), camera axes
     depth = rel_cam[:, 2]
-    f = camera.focal_length_px
     ahead = depth > 1e-6
-    safe = np.where(ahead, depth, 1.0)
-    in_image = (
-        ahead
-        & (np.abs(f * rel_cam[:, 0] / safe) <= image_margin * 0.5 * camera.image_width_px)
-        & (np.abs(f * rel_cam[:, 1] / safe) <= image_margin * 0.5 * camera.image_height_px)
-    )
-    mask = in_image & (_row_norms(rel) <= camera.max_range_m)
+    if not ahead.any():
+        return ahead
+    half_image_px = np.array([image_margin * 0.5 * camera.image_width_px,
+                              image_margin * 0.5 * camera.image_height_px])
+    # both pixel axes at once: |f x / z| and |f y / z| against the margins of the half image
+    pixel = camera.focal_length_px * rel_cam[:, :2] / np.where(ahead, depth, 1.0)[:, None]
+    mask = ahead & (np.abs(pixel) <= half_image_px).all(axis=1) & (_row_norms(rel) <= camera.max_range_m)
     if line_of_sight_many is not None and mask.any():
         idx = np.flatnonzero(mask)
         mask[idx] = line_of_sight_many(pose.p_ned_m, ground[idx])
@@ -549,10 +565,15 @@ def heaviest_cluster(points_ne_m: np.ndarray, weights: np.ndarray, radius_m) -> 
     (M,), the radius around each candidate centre) of the centre whose disc holds most weight."""
     p = np.asarray(points_ne_m, float).reshape(-1, 2)
     w = np.asarray(weights, float).reshape(-1)
-    radius = np.broadcast_to(np.asarray(radius_m, float), w.shape)
+    radius = np.asarray(radius_m, float)
+    radius2 = (radius * radius)[:, None] if radius.ndim else float(radius * radius)  # row c: r_c^2
     sq = np.add.reduce(p * p, axis=1)
-    d2 = sq[:, None] + sq[None, :] - 2.0 * (p @ p.T)  # squared distances (M, M): |a|^2 + |b|^2 - 2 a.b
-    inside = d2 <= (radius[:, None] ** 2)  # row c: members of the cluster centred on c
+    # squared distances (M, M): |a|^2 + |b|^2 - 2 a.b, in place (M^2 temporaries dominate)
+    twice_dot = p @ p.T
+    twice_dot *= 2.0
+    d2 = np.add.outer(sq, sq)
+    d2 -= twice_dot
+    inside = d2 <= radius2  # row c: members of the cluster centred on c
     return inside[int(np.argmax(inside @ w))]
 
 
@@ -589,4 +610,6 @@ def search_aim_point(
     p, w, slant = p[reach], w[reach], slant[reach]
     half_vertical = math.atan(0.5 * camera.image_height_px / camera.focal_length_px)
     members = heaviest_cluster(p, w, np.maximum(slant, 1.0) * math.tan(half_vertical))
-    return (w[members] @ p[members]) / w[members].sum(), float(w[members].sum())
+    w_members = w[members]
+    weight = w_members.sum()
+    return (w_members @ p[members]) / weight, float(weight)

@@ -115,11 +115,13 @@ class TargetSearch:
                 hyp.seed(k, filt.x[:4], cov, self.nominal_speeds_mps[k])
                 self.seeds += 1
         if hyp.s.size:
-            detected = [k for k, t in enumerate(self.target_ids) if t in detected_ids]
             in_view = camera_view_mask(hyp.positions(), view_pose, self.camera, self.los,
                                        cfg.image_margin)
-            if detected:
-                in_view &= ~np.isin(hyp.target, detected)
+            detected = [k for k, t in enumerate(self.target_ids) if t in detected_ids]
+            if detected and in_view.any():
+                missed = np.ones(len(self.target_ids), bool)
+                missed[detected] = False
+                in_view &= missed[hyp.target]
             hyp.apply_miss(in_view)
         collapsed = hyp.collapsed()
         if collapsed.size:
@@ -137,9 +139,10 @@ class TargetSearch:
                 self.reseeds += 1
         if hyp.active.any():
             mean, cov = hyp.moments()
+            cov = 0.5 * (cov + cov.transpose(0, 2, 1))  # symmetric, every target at once
             for k in np.flatnonzero(hyp.active):
                 tracks.filters[self.target_ids[k]].adopt(
-                    mean[k, :2], mean[k, 2:], 0.5 * (cov[k] + cov[k].T), uav_now.p_ned_m,
+                    mean[k, :2], mean[k, 2:], cov[k], uav_now.p_ned_m,
                     t_s=now_s, v_uav_ned=uav_now.v_ned_mps,
                 )
 
@@ -203,5 +206,6 @@ class TargetSearch:
         rows = hyp.rows(k)
         p, w = hyp.positions(rows), hyp.w[rows]
         members = heaviest_cluster(p, w, radius_m)
-        wm = w[members] / w[members].sum()
+        w_members = w[members]
+        wm = w_members / w_members.sum()
         return wm @ p[members] + lead_s * (wm @ hyp.velocities(rows)[members])
