@@ -594,22 +594,37 @@ def search_aim_point(
     Returns (aim (2,), cluster weight), or None if no hypothesis is reachable.
     """
     p = np.asarray(points_ne_m, float).reshape(-1, 2)
-    w = np.asarray(weights, float).reshape(-1)
+    reach, slant = reachable(p, p_uav_ned_m, camera, line_of_sight_many)
+    return reachable_cluster(p[reach], np.asarray(weights, float).reshape(-1)[reach], slant[reach], camera)
+
+
+def reachable(
+    points_ne_m: np.ndarray,
+    p_uav_ned_m: np.ndarray,
+    camera: CameraGeometry,
+    line_of_sight_many: LineOfSightMany | None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """(reach (M,) bool, slant (M,) m) of ground points from the UAV: within camera range and in
+    line of sight (:func:`search_aim_point`). Each point's answer depends on that point alone."""
     p_uav = np.asarray(p_uav_ned_m, float).reshape(3)
-    if p.size == 0:
-        return None
-    ground = _on_ground(p)
-    rel = ground - p_uav
-    slant = _row_norms(rel)
+    ground = _on_ground(points_ne_m)
+    slant = _row_norms(ground - p_uav)
     reach = slant <= camera.max_range_m
     if line_of_sight_many is not None and reach.any():
         idx = np.flatnonzero(reach)
         reach[idx] = line_of_sight_many(p_uav, ground[idx])
-    if not reach.any():
+    return reach, slant
+
+
+def reachable_cluster(
+    points_ne_m: np.ndarray, weights: np.ndarray, slant_m: np.ndarray, camera: CameraGeometry
+) -> tuple[np.ndarray, float] | None:
+    """(aim (2,), weight) of the heaviest footprint-sized cluster among reachable hypotheses at
+    slant ranges ``slant_m`` (:func:`search_aim_point`); None if there are none."""
+    if weights.size == 0:
         return None
-    p, w, slant = p[reach], w[reach], slant[reach]
     half_vertical = math.atan(0.5 * camera.image_height_px / camera.focal_length_px)
-    members = heaviest_cluster(p, w, np.maximum(slant, 1.0) * math.tan(half_vertical))
-    w_members = w[members]
+    members = heaviest_cluster(points_ne_m, weights, np.maximum(slant_m, 1.0) * math.tan(half_vertical))
+    w_members = weights[members]
     weight = w_members.sum()
-    return (w_members @ p[members]) / weight, float(weight)
+    return (w_members @ points_ne_m[members]) / weight, float(weight)

@@ -40,7 +40,8 @@ from gcs.road_search import (
     RoadSearchConfig,
     camera_view_mask,
     heaviest_cluster,
-    search_aim_point,
+    reachable,
+    reachable_cluster,
 )
 from gcs.sensor_manager import CameraGeometry
 from gcs.tracks import Knowledge, TrackBank
@@ -75,6 +76,10 @@ class TargetSearch:
         self.t_s: float | None = None
         self.seeds = 0
         self.reseeds = 0
+        # heaviest reachable cluster of each target, for the hypotheses as they are and the UAV
+        # position `_clusters_uav` (the gimbal decision and the mount's aim ask within one plan)
+        self._clusters: dict[int, tuple[np.ndarray, float] | None] = {}
+        self._clusters_uav: np.ndarray | None = None
 
     def is_searching(self, target_id: int) -> bool:
         """Whether the hypotheses own this target's estimate; False for a target we do not know
@@ -99,6 +104,7 @@ class TargetSearch:
         ``peer_observed_s``: per target, the latest peer observation adopted, s.
         """
         cfg, hyp = self.config, self.hypotheses
+        self._clusters_uav = None  # the hypotheses change
         if self.t_s is not None:
             hyp.propagate(now_s - self.t_s)
         self.t_s = now_s
@@ -161,6 +167,7 @@ class TargetSearch:
         lead_s = 0.0 if self.t_s is None else t_s - self.t_s  # the hypotheses are at the last plan
         p = hyp.positions(rows) + lead_s * v
         d_mean, d_cov = hyp.diffuse()
+        self._clusters_uav = None  # the hypotheses change
         posterior = detection_posterior(p, v, hyp.w[rows], fix_ne_m, fix_cov_m2,
                                         self.config.sigma_position_m, self.config.sigma_velocity_mps,
                                         diffuse=(float(hyp.lost[k]), d_mean[k], d_cov[k]))
@@ -169,7 +176,8 @@ class TargetSearch:
 
     def aim_point(self, target_id: int, p_uav_ned_m: np.ndarray) -> np.ndarray | None:
         """The heaviest reachable cluster of a searched target's hypotheses, or None."""
-        found = self._reachable_cluster(self.target_ids.index(target_id), p_uav_ned_m)
+        k = self.target_ids.index(target_id)
+        found = self._reachable_clusters([k], p_uav_ned_m)[k]
         return None if found is None else found[0]
 
     def gimbal_view(self, knowledge: Knowledge, p_uav_ned_m: np.ndarray) -> tuple[Knowledge, np.ndarray]:
@@ -179,8 +187,7 @@ class TargetSearch:
         reachable keeps its mean, with probability 0)."""
         p = knowledge.p_ne_m.copy()
         q = np.ones(len(self.target_ids))
-        for k in np.flatnonzero(self.hypotheses.active):
-            found = self._reachable_cluster(k, p_uav_ned_m)
+        for k, found in self._reachable_clusters(np.flatnonzero(self.hypotheses.active), p_uav_ned_m).items():
             if found is None:
                 q[k] = 0.0
             else:
@@ -188,13 +195,27 @@ class TargetSearch:
         return Knowledge(knowledge.t_s, knowledge.target_ids, p, knowledge.v_ne_mps,
                          knowledge.cov_pos_vel), q
 
-    def _reachable_cluster(self, k: int, p_uav_ned_m: np.ndarray) -> tuple[np.ndarray, float] | None:
+    def _reachable_clusters(
+        self, targets: Sequence[int], p_uav_ned_m: np.ndarray
+    ) -> dict[int, tuple[np.ndarray, float] | None]:
+        """Per target index k: :func:`gcs.road_search.search_aim_point` of its hypotheses (None if
+        it is not searched). The reach of all the targets still to compute is tested at once (one
+        line-of-sight query), and the answers are kept until the hypotheses or the UAV move."""
         hyp = self.hypotheses
-        if not hyp.active[k]:
-            return None
-        rows = hyp.rows(k)
-        return search_aim_point(hyp.positions(rows), hyp.w[rows], p_uav_ned_m, self.camera,
-                                self.los)
+        p_uav = np.asarray(p_uav_ned_m, float)
+        if self._clusters_uav is None or not np.array_equal(p_uav, self._clusters_uav):
+            self._clusters, self._clusters_uav = {}, p_uav.copy()
+        todo = [int(k) for k in targets if hyp.active[k] and k not in self._clusters]
+        if todo:
+            wanted = np.zeros(len(self.target_ids), bool)
+            wanted[todo] = True
+            rows = np.flatnonzero(wanted[hyp.target])
+            p, w, target = hyp.positions(rows), hyp.w[rows], hyp.target[rows]
+            reach, slant = reachable(p, p_uav, self.camera, self.los)
+            for k in todo:
+                mine = reach & (target == k)
+                self._clusters[k] = reachable_cluster(p[mine], w[mine], slant[mine], self.camera)
+        return {int(k): self._clusters.get(int(k)) for k in targets}
 
     def path_aim_point(self, target_id: int, radius_m: float, lead_s: float) -> np.ndarray | None:
         """Where to fly for a searched target: its heaviest cluster of hypotheses (any range),

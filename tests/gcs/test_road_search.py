@@ -196,3 +196,105 @@ def test_moments_mix_the_hypotheses_with_the_diffuse_component():
     c = 0.8 * (c1 + np.outer(m1 - m, m1 - m)) + 0.2 * (c2 + np.outer(m2 - m, m2 - m))
     np.testing.assert_allclose(mean[0], m)
     np.testing.assert_allclose(cov[0], c)
+
+
+# ------------------------------------------------------------------ fast paths = the general form
+def _city_set(seed, steps=30):
+    """A set of 5 targets' hypotheses seeded and propagated in the default city."""
+    city = City(load_scenario().city)
+    net = rs.RoadNetwork.from_graph(city.roads)
+    hyp = rs.RoadHypotheses(net, 5, rs.RoadSearchConfig())
+    rng = np.random.default_rng(seed)
+    for k in range(5):
+        mean = np.concatenate([rng.uniform(-300.0, 300.0, 2), rng.normal(0.0, 5.0, 2)])
+        hyp.seed(k, mean, np.diag([60.0**2, 60.0**2, 9.0, 9.0]), 10.0)
+    for _ in range(steps):
+        hyp.propagate(0.1)
+    return city, hyp
+
+
+def _reference_prune(hyp):
+    """The pruning rule written plainly: per-target floor and cap, weights renormalised."""
+    cfg, keep_rows = hyp.config, []
+    for k in range(hyp.target_count):
+        rows = np.flatnonzero(hyp.target == k)
+        rows = rows[np.argsort(-hyp.w[rows], kind="stable")]
+        rows = rows[hyp.w[rows] >= cfg.min_relative_weight * hyp.w[rows].max()] if rows.size else rows
+        keep_rows.append(rows[: cfg.max_hypotheses])
+    rows = np.concatenate(keep_rows)
+    w = hyp.w[rows]
+    return rows, w / np.bincount(hyp.target[rows], w, minlength=hyp.target_count)[hyp.target[rows]]
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_pruning_and_carried_positions_equal_the_plain_computation(seed):
+    _, hyp = _city_set(seed)
+    rng = np.random.default_rng(seed)
+    hyp.w = hyp.w * rng.uniform(1e-6, 1.0, hyp.w.size) ** 4  # some rows fall under the floor
+    hyp.config = rs.RoadSearchConfig(max_hypotheses=20)
+    positions, velocities = hyp.positions().copy(), hyp.velocities().copy()
+    rows, w = _reference_prune(hyp)
+    hyp._prune()
+    np.testing.assert_array_equal(hyp.w, w)
+    np.testing.assert_array_equal(hyp.positions(), positions[rows])
+    np.testing.assert_array_equal(hyp.velocities(), velocities[rows])
+    hyp._moved()  # recomputed from (a, b, s, u): the carried values were exact
+    np.testing.assert_array_equal(hyp.positions(), positions[rows])
+    np.testing.assert_array_equal(hyp.velocities(), velocities[rows])
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_camera_view_mask_equals_the_pinhole_projection_point_by_point(seed):
+    city, hyp = _city_set(seed, steps=5)
+    rng = np.random.default_rng(seed)
+    from vehicle_sim.frames import rot_ned_from_camera
+    for _ in range(10):
+        pose = ReportedPose(0.0, np.array([*rng.uniform(-300, 300, 2), -100.0]), np.zeros(3),
+                            *rng.normal(0.0, 0.1, 2), rng.uniform(-math.pi, math.pi),
+                            rng.uniform(-math.pi, math.pi), -rng.uniform(0.3, 1.5))
+        got = rs.camera_view_mask(hyp.positions(), pose, CAMERA, city.line_of_sight_many, 0.9)
+        rot = rot_ned_from_camera(pose.roll_rad, pose.pitch_rad, pose.yaw_rad,
+                                  pose.gimbal_az_rad, pose.gimbal_el_rad)
+        f = CAMERA.focal_length_px
+        for p, seen in zip(hyp.positions(), got):
+            ground = np.array([p[0], p[1], 0.0])
+            x, y, z = rot.T @ (ground - pose.p_ned_m)
+            expected = (z > 1e-6 and abs(f * x / z) <= 0.9 * 320 and abs(f * y / z) <= 0.9 * 240
+                        and np.linalg.norm(ground - pose.p_ned_m) <= CAMERA.max_range_m
+                        and city.line_of_sight(pose.p_ned_m, ground))
+            assert bool(seen) == bool(expected)
+
+
+def test_heaviest_cluster_equals_brute_force_distances():
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        p = rng.uniform(-200.0, 200.0, (60, 2))
+        w = rng.random(60)
+        radius = rng.uniform(10.0, 80.0, 60)
+        inside = np.linalg.norm(p[:, None, :] - p[None, :, :], axis=2) <= radius[:, None]
+        np.testing.assert_array_equal(rs.heaviest_cluster(p, w, radius), inside[np.argmax(inside @ w)])
+        inside = np.linalg.norm(p[:, None, :] - p[None, :, :], axis=2) <= 40.0
+        np.testing.assert_array_equal(rs.heaviest_cluster(p, w, 40.0), inside[np.argmax(inside @ w)])
+
+
+def test_gimbal_view_of_all_targets_equals_each_target_alone():
+    from gcs.target_search import TargetSearch
+    from gcs.tracks import Knowledge
+
+    city, hyp = _city_set(5)
+    search = TargetSearch(range(1, 6), np.full(5, 10.0), hyp.network, hyp.config, CAMERA,
+                          city.line_of_sight_many)
+    search.hypotheses = hyp
+    p_uav = np.array([0.0, 0.0, -100.0])
+    knowledge = Knowledge(0.0, tuple(range(1, 6)), np.zeros((5, 2)), np.zeros((5, 2)),
+                          np.tile(np.eye(4), (5, 1, 1)))
+    seen, q = search.gimbal_view(knowledge, p_uav)
+    for k in range(5):
+        rows = hyp.rows(k)
+        alone = rs.search_aim_point(hyp.positions(rows), hyp.w[rows], p_uav, CAMERA, city.line_of_sight_many)
+        if alone is None:
+            assert q[k] == 0.0
+        else:
+            np.testing.assert_array_equal(seen.p_ne_m[k], alone[0])
+            assert q[k] == alone[1]
+            np.testing.assert_array_equal(search.aim_point(k + 1, p_uav), alone[0])
