@@ -31,10 +31,16 @@ whole team to wherever it says. Four layers stop it:
    is banned at once.
 
 4. a *view check*: a peer that claims to have just observed a target at a point our own camera
-   has in view (well inside the image, in line of sight) while we detect nothing there is
-   contradicted by our camera. A target that is there is missed with probability 1 - p_D per
-   frame (0.1 in the default scenario), so ``view_miss_frames`` such frames in a row (0.1^3)
-   give the peer a strike. This is what catches a liar among targets close enough together to
+   has in view while we detect nothing there is contradicted by our camera. "In view" must hold
+   for every road point within ``view_claim_radius_m`` of the claimed point (inside the image and
+   in line of sight): an honest estimate can be 15 m off, and a target 15 m from a point in view
+   can be behind a wall (seeds 15 and 26 of the default scenario banned an honest peer when only
+   the point itself was tested). The target drives on a road, so only the road points of that
+   disc matter, and ground inside a building block cannot be seen anyway. The claimed covariance
+   cannot widen the disc: a liar's is tiny. A claim with no road within the radius is left to
+   the other layers. A target that is there is missed with probability
+   1 - p_D per frame (0.1 in the default scenario), so ``view_miss_frames`` such frames in a row
+   (0.1^3) give the peer a strike. This is what catches a liar among targets close enough together to
    pass the reach check: once its estimates are adopted, this tracker looks where the liar
    says the targets are, never sees them, and so never gets to compare (layer 2). Without it,
    seed 10 of the default scenario lost 70 m of accuracy to one liar.
@@ -66,10 +72,21 @@ class GuardConfig:
     ban_s: float = 30.0
     recent_observation_s: float = 1.0
     view_miss_frames: int = 3
-    view_margin: float = 0.5
-    """Fraction of the half image (per axis) a claimed position must lie within for the view check."""
+    view_claim_radius_m: float = 25.0
+    """Radius about a claimed position whose road points must all be in our view (view check)."""
+    view_margin: float = 0.9
+    """Fraction of the half image (per axis) those points must lie within (attitude errors)."""
+    view_road_spacing_m: float = 5.0
+    """Spacing of the road points the view check tests, m."""
     sigma_accel_mps2: float = 1.0
     enabled: bool = True
+
+
+def view_check_points(p_ne_m: np.ndarray, road_points_ne_m: np.ndarray, radius_m: float) -> np.ndarray:
+    """(M, 2): the road points within ``radius_m`` of a claimed position, where the target must be
+    if the claim is honest (targets drive on the roads), for the view check (layer 4)."""
+    near = np.add.reduce((road_points_ne_m - p_ne_m) ** 2, axis=1) <= radius_m**2
+    return road_points_ne_m[near]
 
 
 @functools.lru_cache(maxsize=16)

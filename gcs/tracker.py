@@ -39,7 +39,7 @@ import numpy as np
 
 from gcs import decisions
 from gcs.config import TrackerSetup
-from gcs.peer_guard import PeerGuard
+from gcs.peer_guard import PeerGuard, view_check_points
 from gcs.pose_history import PoseHistory, ReportedPose
 from gcs.road_search import camera_view_mask
 from gcs.sensor_manager import footprint_half_size_m, search_aim_point
@@ -141,6 +141,10 @@ class TrackerNode:
             )
         self._detected_since_plan: set[int] = set()
         self._peer_observed_s: dict[int, float] = {}
+        self._road_points_ne_m = None  # points along the roads for the peer guard's view check
+        if setup.road_network is not None:
+            a, b, s = setup.road_network.candidates(setup.peer_guard.view_road_spacing_m)
+            self._road_points_ne_m = setup.road_network.point_ne(a, b, s)
 
     # ------------------------------------------------------------------ input
     def handle(self, msg: Any, link: Link, t_s: float) -> list[Outgoing]:
@@ -323,13 +327,17 @@ class TrackerNode:
         """The peer guard's view check (:mod:`gcs.peer_guard`, layer 4) of the peers' claimed
         fresh observations against the latest frame (``view_pose``) and the detections since the
         last plan. Needs the map: without line of sight, an occluded target would look missed."""
-        los = self.setup.line_of_sight_many
-        if not claims or los is None:
+        los, roads = self.setup.line_of_sight_many, self._road_points_ne_m
+        if not claims or los is None or roads is None:
             return
-        in_view = camera_view_mask(np.array([c[2] for c in claims]), view_pose, self.setup.camera, los,
-                                   self.guard.config.view_margin)
-        for (sysid, target_id, _), seen in zip(claims, in_view):
-            self.guard.check_view(sysid, target_id, bool(seen) and target_id not in self._detected_since_plan,
+        config = self.guard.config
+        points = [view_check_points(p_ne, roads, config.view_claim_radius_m) for _, _, p_ne in claims]
+        sizes = [len(p) for p in points]
+        in_view = camera_view_mask(np.concatenate(points), view_pose, self.setup.camera, los, config.view_margin)
+        ends = np.cumsum(sizes)
+        for (sysid, target_id, _), size, end in zip(claims, sizes, ends):
+            seen = size > 0 and bool(in_view[end - size:end].all())  # every road point near the claim
+            self.guard.check_view(sysid, target_id, seen and target_id not in self._detected_since_plan,
                                   self.now_s)
 
     def _fresh_peers(self, target_id: int, peers: list, now: float, own_cov: np.ndarray) -> tuple[list, float]:

@@ -149,3 +149,24 @@ def test_a_liar_among_close_targets_is_banned_by_what_the_cameras_do_not_see():
         run.run(25.0)
         banned[name] = [u.tracker.guard.is_banned(3, 25.0) for u in run.uavs]
     assert banned == {"view check": [True, True], "no view check": [False, False]}
+
+
+def test_view_check_tests_the_road_points_near_a_claim():
+    from gcs.peer_guard import view_check_points
+
+    roads = np.array([[0.0, float(e)] for e in range(-100, 101, 5)])  # one east-west street
+    near = view_check_points(np.array([3.0, 10.0]), roads, 25.0)
+    assert len(near) and np.all(np.hypot(near[:, 0] - 3.0, near[:, 1] - 10.0) <= 25.0)
+    assert len(near) == np.sum(np.hypot(roads[:, 0] - 3.0, roads[:, 1] - 10.0) <= 25.0)
+    assert len(view_check_points(np.array([60.0, 0.0]), roads, 25.0)) == 0  # inside a block
+
+
+def test_an_honest_peer_a_little_off_near_a_wall_is_not_struck():
+    # Seed 15: at 14-16 s peer 2's estimate of target 2 is 15 m off and the target itself is out
+    # of UAV 1's view; the claimed point alone was in view, and UAV 1 banned its honest peer.
+    from tools.lockstep import LockstepRun
+    from vehicle_sim.scenario import load_scenario
+
+    run = LockstepRun(load_scenario(), 15, "cooperative")
+    run.run(20.0)
+    assert all(not u.tracker.guard.strikes.get(2, 0) and not u.tracker.guard.banned_until_s for u in run.uavs)
