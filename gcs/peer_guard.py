@@ -55,6 +55,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from gcs.estimation import chi2_quantile
 from gcs.fusion import TrackEstimate, predict_cv
@@ -82,11 +83,18 @@ class GuardConfig:
     enabled: bool = True
 
 
-def view_check_points(p_ne_m: np.ndarray, road_points_ne_m: np.ndarray, radius_m: float) -> np.ndarray:
-    """(M, 2): the road points within ``radius_m`` of a claimed position, where the target must be
-    if the claim is honest (targets drive on the roads), for the view check (layer 4)."""
-    near = np.add.reduce((road_points_ne_m - p_ne_m) ** 2, axis=1) <= radius_m**2
-    return road_points_ne_m[near]
+class RoadPoints:
+    """Points every ``spacing_m`` along the roads, for the view check (layer 4): the road points
+    near a claimed position are where the target must be if the claim is honest."""
+
+    def __init__(self, points_ne_m: np.ndarray) -> None:
+        self.points_ne_m = np.asarray(points_ne_m, float).reshape(-1, 2)
+        self._tree = cKDTree(self.points_ne_m)
+
+    def near(self, claims_ne_m: np.ndarray, radius_m: float) -> list[np.ndarray]:
+        """Per claimed position (rows of (n, 2)), the road points within ``radius_m`` of it."""
+        found = self._tree.query_ball_point(np.asarray(claims_ne_m, float).reshape(-1, 2), radius_m)
+        return [self.points_ne_m[np.sort(np.asarray(rows, dtype=np.int64))] for rows in found]
 
 
 @functools.lru_cache(maxsize=16)

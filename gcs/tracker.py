@@ -39,7 +39,7 @@ import numpy as np
 
 from gcs import decisions
 from gcs.config import TrackerSetup
-from gcs.peer_guard import PeerGuard, view_check_points
+from gcs.peer_guard import PeerGuard, RoadPoints
 from gcs.pose_history import PoseHistory, ReportedPose
 from gcs.road_search import camera_view_mask
 from gcs.sensor_manager import footprint_half_size_m, search_aim_point
@@ -141,10 +141,10 @@ class TrackerNode:
             )
         self._detected_since_plan: set[int] = set()
         self._peer_observed_s: dict[int, float] = {}
-        self._road_points_ne_m = None  # points along the roads for the peer guard's view check
+        self._road_points_ne_m: RoadPoints | None = None  # for the peer guard's view check
         if setup.road_network is not None:
             a, b, s = setup.road_network.candidates(setup.peer_guard.view_road_spacing_m)
-            self._road_points_ne_m = setup.road_network.point_ne(a, b, s)
+            self._road_points_ne_m = RoadPoints(setup.road_network.point_ne(a, b, s))
 
     # ------------------------------------------------------------------ input
     def handle(self, msg: Any, link: Link, t_s: float) -> list[Outgoing]:
@@ -331,7 +331,7 @@ class TrackerNode:
         if not claims or los is None or roads is None:
             return
         config = self.guard.config
-        points = [view_check_points(p_ne, roads, config.view_claim_radius_m) for _, _, p_ne in claims]
+        points = roads.near(np.array([c[2] for c in claims]), config.view_claim_radius_m)
         sizes = [len(p) for p in points]
         in_view = camera_view_mask(np.concatenate(points), view_pose, self.setup.camera, los, config.view_margin)
         ends = np.cumsum(sizes)

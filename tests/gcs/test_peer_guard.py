@@ -152,13 +152,14 @@ def test_a_liar_among_close_targets_is_banned_by_what_the_cameras_do_not_see():
 
 
 def test_view_check_tests_the_road_points_near_a_claim():
-    from gcs.peer_guard import view_check_points
+    from gcs.peer_guard import RoadPoints
 
-    roads = np.array([[0.0, float(e)] for e in range(-100, 101, 5)])  # one east-west street
-    near = view_check_points(np.array([3.0, 10.0]), roads, 25.0)
-    assert len(near) and np.all(np.hypot(near[:, 0] - 3.0, near[:, 1] - 10.0) <= 25.0)
-    assert len(near) == np.sum(np.hypot(roads[:, 0] - 3.0, roads[:, 1] - 10.0) <= 25.0)
-    assert len(view_check_points(np.array([60.0, 0.0]), roads, 25.0)) == 0  # inside a block
+    street = np.array([[0.0, float(e)] for e in range(-100, 101, 5)])  # one east-west street
+    roads = RoadPoints(street)
+    near, none = roads.near(np.array([[3.0, 10.0], [60.0, 0.0]]), 25.0)  # the second: in a block
+    expected = street[np.hypot(street[:, 0] - 3.0, street[:, 1] - 10.0) <= 25.0]
+    np.testing.assert_array_equal(near, expected)  # every one, in the roads' order
+    assert len(expected) > 0 and len(none) == 0
 
 
 def test_an_honest_peer_a_little_off_near_a_wall_is_not_struck():
