@@ -331,14 +331,23 @@ class TrackerNode:
         if not claims or los is None or roads is None:
             return
         config = self.guard.config
-        points = roads.near(np.array([c[2] for c in claims]), config.view_claim_radius_m)
-        sizes = [len(p) for p in points]
-        in_view = camera_view_mask(np.concatenate(points), view_pose, self.setup.camera, los, config.view_margin)
-        ends = np.cumsum(sizes)
-        for (sysid, target_id, _), size, end in zip(claims, sizes, ends):
-            seen = size > 0 and bool(in_view[end - size:end].all())  # every road point near the claim
-            self.guard.check_view(sysid, target_id, seen and target_id not in self._detected_since_plan,
-                                  self.now_s)
+        # Only a claim of a target we did not detect, near enough for its disc to be within
+        # camera range, can be contradicted: the others are answered without the view test.
+        reach_m = self.setup.camera.max_range_m + config.view_claim_radius_m
+        p_uav = view_pose.p_ned_m
+        testable = [c for c in claims if c[1] not in self._detected_since_plan
+                    and math.hypot(c[2][0] - p_uav[0], c[2][1] - p_uav[1]) <= reach_m]
+        contradicted = set()
+        if testable:
+            points = roads.near(np.array([c[2] for c in testable]), config.view_claim_radius_m)
+            sizes = [len(p) for p in points]
+            in_view = camera_view_mask(np.concatenate(points), view_pose, self.setup.camera, los,
+                                       config.view_margin)
+            for (sysid, target_id, _), size, end in zip(testable, sizes, np.cumsum(sizes)):
+                if size > 0 and in_view[end - size:end].all():  # every road point near the claim
+                    contradicted.add((sysid, target_id))
+        for sysid, target_id, _ in claims:
+            self.guard.check_view(sysid, target_id, (sysid, target_id) in contradicted, self.now_s)
 
     def _fresh_peers(self, target_id: int, peers: list, now: float, own_cov: np.ndarray) -> tuple[list, float]:
         """The peers' estimates of a target that they observed themselves within ``coast_s``,
