@@ -253,10 +253,9 @@ class RoadHypotheses:
     def _states(self) -> np.ndarray:
         """(M, 4) [pn, pe, vn, ve] of every hypothesis, read-only; kept until the rows move."""
         if self._state is None:
-            direction = self.network.direction(self.a, self.b)
             state = np.empty((self.s.size, 4))
-            state[:, :2] = self.network.node_ne_m[self.a] + self.s[:, None] * direction  # point_ne
-            state[:, 2:] = self.u[:, None] * direction
+            state[:, :2] = self.network.point_ne(self.a, self.b, self.s)
+            state[:, 2:] = self.u[:, None] * self.network.direction(self.a, self.b)
             self._state = _read_only(state)
         return self._state
 

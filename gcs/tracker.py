@@ -141,10 +141,10 @@ class TrackerNode:
             )
         self._detected_since_plan: set[int] = set()
         self._peer_observed_s: dict[int, float] = {}
-        self._road_points_ne_m: RoadPoints | None = None  # for the peer guard's view check
+        self._road_points: RoadPoints | None = None  # for the peer guard's view check
         if setup.road_network is not None:
             a, b, s = setup.road_network.candidates(setup.peer_guard.view_road_spacing_m)
-            self._road_points_ne_m = RoadPoints(setup.road_network.point_ne(a, b, s))
+            self._road_points = RoadPoints(setup.road_network.point_ne(a, b, s))
 
     # ------------------------------------------------------------------ input
     def handle(self, msg: Any, link: Link, t_s: float) -> list[Outgoing]:
@@ -327,7 +327,7 @@ class TrackerNode:
         """The peer guard's view check (:mod:`gcs.peer_guard`, layer 4) of the peers' claimed
         fresh observations against the latest frame (``view_pose``) and the detections since the
         last plan. Needs the map: without line of sight, an occluded target would look missed."""
-        los, roads = self.setup.line_of_sight_many, self._road_points_ne_m
+        los, roads = self.setup.line_of_sight_many, self._road_points
         if not claims or los is None or roads is None:
             return
         config = self.guard.config
