@@ -144,8 +144,11 @@ def _segments_hit_corners(p0: np.ndarray, p1: np.ndarray, corners: np.ndarray) -
     if not d.all():
         return _segments_hit_boxes_general(np.broadcast_to(p0, p1.shape), p1, corners[0], corners[1])
     t = (corners[:, None, :, :] - p0[None, :, None, :]) / d[None, :, None, :]  # (2, K, B, 3): t1, t2
-    t_enter = np.maximum(t.min(axis=0).max(axis=-1), 0.0)  # (K, B)
-    t_exit = np.minimum(t.max(axis=0).min(axis=-1), 1.0)
+    # the reductions over the pair and the three axes as elementwise chains: the same values
+    # (min and max round nothing), at a third of the cost of reductions over such short axes
+    near, far = np.minimum(t[0], t[1]), np.maximum(t[0], t[1])  # (K, B, 3)
+    t_enter = np.maximum(np.maximum(np.maximum(near[..., 0], near[..., 1]), near[..., 2]), 0.0)  # (K, B)
+    t_exit = np.minimum(np.minimum(np.minimum(far[..., 0], far[..., 1]), far[..., 2]), 1.0)
     length_m = np.sqrt(np.add.reduce(d * d, axis=-1))[:, None]  # = np.linalg.norm(d, axis=-1)
     return ((t_exit - t_enter) * length_m > _GRAZE_M).any(axis=-1)
 
