@@ -239,48 +239,51 @@ def plan_path(
     rates = (rates[..., None] if rates.ndim == 2 else rates)[keep]
     count = len(keep)
 
+    # Both steps in one (count + 1, count) layout: row 0 is the first step to target i (column i),
+    # row 1 + i the second step i -> j (column j). Each term of eqs. (14) and (16) is then one
+    # array expression, with the arithmetic of each element as it would be on its own.
     d_first = np.maximum(_norms(p - np.asarray(p_uav_ne_m, float).reshape(2)), config.min_distance_m)
-    t_first = d_first / config.cruise_speed_mps  # eq. (15)
-    d_pair = np.maximum(_norms(p[:, None, :] - p[None, :, :]), config.min_distance_m)
-    t_second = (d_first[:, None] + d_pair) / config.airspeed_mps  # eq. (17), [i, j]
+    distances = np.empty((count + 1, count))
+    distances[0] = d_first
+    distances[1:] = np.maximum(_norms(p[:, None, :] - p[None, :, :]), config.min_distance_m)
+    horizons = np.empty((count + 1, count))
+    horizons[0] = d_first / config.cruise_speed_mps  # eq. (15)
+    horizons[1:] = (d_first[:, None] + distances[1:]) / config.airspeed_mps  # eq. (17), [i, j]
     det = cov[:, 0, 0] * cov[:, 1, 1] - cov[:, 0, 1] * cov[:, 1, 0]  # |P| of each 2x2
-    growth_first = growth_integral(rates, t_first)
-    growth_second = growth_integral(rates, t_second)  # [i, j]: target j's integral to t_uj
+    growth = growth_integral(rates, horizons)  # [i, j]: target j's integral to t_uj
 
-    off_diagonal = ~np.eye(count, dtype=bool)
+    candidates = ~np.eye(count + 1, count, -1, dtype=bool)  # every first step, pairs j != i
     det_scale, inv_distance_scale, growth_scale = _term_scales(
-        config, det, 1.0 / d_first, (1.0 / d_pair)[off_diagonal],
-        growth_first, growth_second[off_diagonal],
-    )
+        config, det, (1.0 / distances)[candidates], growth[candidates])
     w1, w2, w3 = config.w_uncertainty, config.w_proximity, config.w_growth
-    # eq. (14), each term normalised
-    f1 = w1 * det / det_scale + w2 / d_first / inv_distance_scale + w3 * growth_first / growth_scale
-    # eq. (16)
-    f2 = np.exp(-config.beta_per_s * t_second) * (
-        w1 * det[None, :] / det_scale + w2 / d_pair / inv_distance_scale
-        + w3 * growth_second / growth_scale
-    )
+    # eq. (14) in row 0 and the bracket of eq. (16) below it, each term normalised
+    terms = (w1 * det[None, :] / det_scale + w2 / distances / inv_distance_scale
+             + w3 * growth / growth_scale)
+    f2 = np.exp(-config.beta_per_s * horizons[1:]) * terms[1:]  # eq. (16)
+    t_first = horizons[0]
+    aim = p + v * t_first[:, None] if config.aim is AimPoint.ARRIVAL else p
 
+    # plain floats for the per-option bookkeeping (the same values as the arrays hold)
+    first_values, second_values = terms[0].tolist(), f2.tolist()
+    arrival_s, aims = t_first.tolist(), aim.tolist()
     options = []
     for i in range(count):
         if count > 1:
-            # eq. (13): f1 + f2 maximised over j != i; ties keep the lower id (ids are sorted below)
-            candidates = sorted((j for j in range(count) if j != i),
-                                key=lambda j: (-f2[i, j], ids_kept[j]))
-            best_j = candidates[0]
-            second_id, second_value = ids_kept[best_j], float(f2[i, best_j])
+            # eq. (13): f1 + f2 maximised over j != i; ties keep the lower id
+            best_j = min((j for j in range(count) if j != i),
+                         key=lambda j: (-second_values[i][j], ids_kept[j]))
+            second_id, second_value = ids_kept[best_j], second_values[i][best_j]
         else:
             second_id, second_value = None, 0.0
-        aim = p[i] + v[i] * t_first[i] if config.aim is AimPoint.ARRIVAL else p[i]
         options.append(
             PathOption(
                 target_id=ids_kept[i],
                 second_target_id=second_id,
-                value=float(f1[i]) + second_value,
-                first_step_value=float(f1[i]),
+                value=first_values[i] + second_value,
+                first_step_value=first_values[i],
                 second_step_value=second_value,
-                arrival_time_s=float(t_first[i]),
-                aim_point_ne_m=(float(aim[0]), float(aim[1])),
+                arrival_time_s=arrival_s[i],
+                aim_point_ne_m=(aims[i][0], aims[i][1]),
             )
         )
     options.sort(key=lambda o: (-o.value, o.target_id))
@@ -295,19 +298,17 @@ def _norms(vectors: np.ndarray) -> np.ndarray:
 def _term_scales(
     config: PathPlannerConfig,
     det: np.ndarray,
-    inv_distance_first: np.ndarray,
-    inv_distance_pairs: np.ndarray,
-    growth_first: np.ndarray,
-    growth_pairs: np.ndarray,
+    inv_distances: np.ndarray,
+    growths: np.ndarray,
 ) -> tuple[float, float, float]:
-    """Divisors of the |P|, 1/d and integral terms (see the module docstring)."""
+    """Divisors of the |P|, 1/d and integral terms over every candidate of the decision, first
+    and second steps together (see the module docstring)."""
     if config.normalization is TermNormalization.FIXED:
         return (config.reference_det_m4, 1.0 / config.reference_distance_m,
                 config.reference_growth_m4_per_s)
 
-    def largest(*arrays: np.ndarray) -> float:
-        biggest = max((float(np.abs(a).max()) for a in arrays if a.size), default=0.0)
+    def largest(values: np.ndarray) -> float:
+        biggest = float(np.abs(values).max()) if values.size else 0.0
         return biggest if biggest > 0.0 and math.isfinite(biggest) else 1.0  # all-zero term stays 0
 
-    return (largest(det), largest(inv_distance_first, inv_distance_pairs),
-            largest(growth_first, growth_pairs))
+    return largest(det), largest(inv_distances), largest(growths)
