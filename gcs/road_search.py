@@ -541,21 +541,27 @@ def camera_view_mask(
     """
     ground = _on_ground(points_ne_m)
     rel = ground - pose.p_ned_m
+    mask = np.zeros(ground.shape[0], bool)
+    # Range first: it is the cheapest test, and most hypotheses fail it (they are spread over
+    # the city); the projection then runs on the points within range only. Each point's answer
+    # depends on that point alone, so testing a subset gives the same answers.
+    near = np.flatnonzero(_row_norms(rel) <= camera.max_range_m)
+    if near.size == 0:
+        return mask
     rot = rot_ned_from_camera(pose.roll_rad, pose.pitch_rad, pose.yaw_rad,
                               pose.gimbal_az_rad, pose.gimbal_el_rad)
-    rel_cam = rel @ rot  # rows: R^T (p - p_u), camera axes
+    rel_cam = rel[near] @ rot  # rows: R^T (p - p_u), camera axes
     depth = rel_cam[:, 2]
     ahead = depth > 1e-6
-    if not ahead.any():
-        return ahead
     half_image_px = np.array([image_margin * 0.5 * camera.image_width_px,
                               image_margin * 0.5 * camera.image_height_px])
     # both pixel axes at once: |f x / z| and |f y / z| against the margins of the half image
     pixel = camera.focal_length_px * rel_cam[:, :2] / np.where(ahead, depth, 1.0)[:, None]
-    mask = ahead & (np.abs(pixel) <= half_image_px).all(axis=1) & (_row_norms(rel) <= camera.max_range_m)
-    if line_of_sight_many is not None and mask.any():
-        idx = np.flatnonzero(mask)
-        mask[idx] = line_of_sight_many(pose.p_ned_m, ground[idx])
+    seen = near[ahead & (np.abs(pixel) <= half_image_px).all(axis=1)]
+    if line_of_sight_many is not None and seen.size:
+        mask[seen] = line_of_sight_many(pose.p_ned_m, ground[seen])
+    else:
+        mask[seen] = True
     return mask
 
 

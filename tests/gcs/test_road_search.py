@@ -265,6 +265,40 @@ def test_camera_view_mask_equals_the_pinhole_projection_point_by_point(seed):
             assert bool(seen) == bool(expected)
 
 
+def _view_mask_of_every_point(points_ne_m, pose, camera, los, margin):
+    """camera_view_mask's tests on every point at once (no range-first subset)."""
+    from vehicle_sim.frames import rot_ned_from_camera
+
+    ground = np.column_stack([points_ne_m, np.zeros(len(points_ne_m))])
+    rel = ground - pose.p_ned_m
+    rel_cam = rel @ rot_ned_from_camera(pose.roll_rad, pose.pitch_rad, pose.yaw_rad,
+                                        pose.gimbal_az_rad, pose.gimbal_el_rad)
+    depth = rel_cam[:, 2]
+    ahead = depth > 1e-6
+    half = np.array([margin * 0.5 * camera.image_width_px, margin * 0.5 * camera.image_height_px])
+    pixel = camera.focal_length_px * rel_cam[:, :2] / np.where(ahead, depth, 1.0)[:, None]
+    mask = (ahead & (np.abs(pixel) <= half).all(axis=1)
+            & (np.linalg.norm(rel, axis=1) <= camera.max_range_m))
+    mask[mask] = los(pose.p_ned_m, ground[mask])
+    return mask
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_camera_view_mask_of_the_points_in_range_equals_every_point_tested(seed):
+    city, hyp = _city_set(seed, steps=5)
+    rng = np.random.default_rng(seed)
+    points = hyp.positions()
+    for _ in range(20):
+        # over a hypothesis, looking down at it: many points in range, some in view
+        p_uav = np.array([*points[rng.integers(len(points))] + rng.normal(0.0, 50.0, 2), -100.0])
+        pose = ReportedPose(0.0, p_uav, np.zeros(3), *rng.normal(0.0, 0.1, 2),
+                            rng.uniform(-math.pi, math.pi), rng.uniform(-math.pi, math.pi),
+                            -rng.uniform(0.5, 1.5))
+        got = rs.camera_view_mask(points, pose, CAMERA, city.line_of_sight_many, 0.9)
+        np.testing.assert_array_equal(
+            got, _view_mask_of_every_point(points, pose, CAMERA, city.line_of_sight_many, 0.9))
+
+
 def test_heaviest_cluster_equals_brute_force_distances():
     rng = np.random.default_rng(4)
     for _ in range(20):
