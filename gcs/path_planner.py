@@ -173,10 +173,9 @@ def variance_rate_coefficients(cov_pos_vel: np.ndarray, accel_psd_m2_per_s3: flo
     """
     cov = np.asarray(cov_pos_vel, float).reshape(-1, 4, 4)
     coeffs = np.empty((cov.shape[0], 2, 3))
-    for axis in (0, 1):
-        coeffs[:, axis, 0] = 2.0 * cov[:, axis, axis + 2]
-        coeffs[:, axis, 1] = 2.0 * cov[:, axis + 2, axis + 2]
-        coeffs[:, axis, 2] = accel_psd_m2_per_s3
+    coeffs[:, :, 0] = 2.0 * cov[:, (0, 1), (2, 3)]  # 2 P_n,vn and 2 P_e,ve
+    coeffs[:, :, 1] = 2.0 * cov[:, (2, 3), (2, 3)]  # 2 P_vn,vn and 2 P_ve,ve
+    coeffs[:, :, 2] = accel_psd_m2_per_s3
     return coeffs
 
 

@@ -356,15 +356,19 @@ class TrackerNode:
         replace the multi-modal set by one Gaussian. The exception is a coasting estimate far
         better than ours (position |P| ten times smaller), as a tracker restarted mid-mission has
         only its aged cue: the peers' coasting estimates then carry the team's knowledge."""
+        if not peers:
+            return [], -math.inf
         coast_s = self.setup.road_search.coast_s
-        own_det = float(np.linalg.det(own_cov[:2, :2]))
+        # every determinant in one call (the same factorisation per matrix as one at a time)
+        own_det, *peer_dets = np.linalg.det(
+            np.array([own_cov[:2, :2]] + [est.cov4[:2, :2] for est in peers])).tolist()
         fresh, latest = [], -math.inf
-        for est in peers:
+        for est, peer_det in zip(peers, peer_dets):
             seen = self.team.peer_last_observed_s(est.source_sysid, target_id)
             if seen is not None and now - seen <= coast_s:
                 fresh.append(est)
                 latest = max(latest, seen)
-            elif float(np.linalg.det(est.cov4[:2, :2])) < COASTING_ADOPTION_RATIO * own_det:
+            elif peer_det < COASTING_ADOPTION_RATIO * own_det:
                 fresh.append(est)
         return fresh, latest
 
