@@ -156,3 +156,45 @@ def test_ties_rank_by_lower_id():
 def test_config_rejects_bad_values(kwargs):
     with pytest.raises(ValueError):
         pp.PathPlannerConfig(**kwargs)
+
+
+def _values_step_by_step(p_uav, p, cov, rates, config):
+    """f1 (K,) and f2 (K, K) of eqs. (14)-(17), each step on its own arrays (the plain layout)."""
+    d_first = np.maximum(np.linalg.norm(p - p_uav, axis=-1), config.min_distance_m)
+    t_first = d_first / config.cruise_speed_mps
+    d_pair = np.maximum(np.linalg.norm(p[:, None, :] - p[None, :, :], axis=-1), config.min_distance_m)
+    t_second = (d_first[:, None] + d_pair) / config.airspeed_mps
+    det = cov[:, 0, 0] * cov[:, 1, 1] - cov[:, 0, 1] * cov[:, 1, 0]
+    growth_first, growth_second = pp.growth_integral(rates, t_first), pp.growth_integral(rates, t_second)
+    pairs = ~np.eye(len(p), dtype=bool)
+    det_scale = np.abs(det).max()
+    inv_scale = max(np.abs(1.0 / d_first).max(), np.abs(1.0 / d_pair[pairs]).max())
+    growth_scale = max(np.abs(growth_first).max(), np.abs(growth_second[pairs]).max())
+    w1, w2, w3 = config.w_uncertainty, config.w_proximity, config.w_growth
+    f1 = w1 * det / det_scale + w2 / d_first / inv_scale + w3 * growth_first / growth_scale
+    f2 = np.exp(-config.beta_per_s * t_second) * (
+        w1 * det[None, :] / det_scale + w2 / d_pair / inv_scale + w3 * growth_second / growth_scale)
+    return f1, f2, t_first
+
+
+@pytest.mark.parametrize("count", [2, 3, 5, 8])
+def test_both_steps_in_one_layout_equal_each_step_on_its_own(count):
+    rng = np.random.default_rng(count)
+    config = pp.PathPlannerConfig(w_proximity=2.0, w_growth=0.5, beta_per_s=0.05, min_distance_m=10.0)
+    for _ in range(20):
+        p_uav = rng.uniform(-400.0, 400.0, 2)
+        p = rng.uniform(-400.0, 400.0, (count, 2))
+        p[0] = p_uav + rng.normal(0.0, 3.0, 2)  # one target under the UAV: the distance floor
+        a = rng.normal(size=(count, 4, 4))
+        cov4 = a @ a.transpose(0, 2, 1) * rng.uniform(1.0, 400.0, (count, 1, 1))
+        rates = pp.variance_rate_coefficients(cov4, 0.3)
+        v = rng.normal(0.0, 5.0, (count, 2))
+        plan = pp.plan_path(p_uav, range(count), p, v, cov4[:, :2, :2], rates, config)
+        f1, f2, t_first = _values_step_by_step(p_uav, p, cov4[:, :2, :2], rates, config)
+        for option in plan.ranked:
+            i, j = option.target_id, option.second_target_id
+            assert j == min((c for c in range(count) if c != i), key=lambda c: -f2[i, c])
+            assert option.first_step_value == f1[i]  # exactly: the same arithmetic
+            assert option.second_step_value == f2[i, j]
+            assert option.arrival_time_s == t_first[i]
+            assert option.aim_point_ne_m == tuple(p[i] + v[i] * t_first[i])
