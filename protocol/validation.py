@@ -52,7 +52,8 @@ def check_vector(value: Any, name: str, n: int) -> np.ndarray:
         arr = np.array(value, dtype=float)
     except (TypeError, ValueError) as exc:
         raise MessageError(f"{name} must be {n} numbers, got {value!r}") from exc
-    arr = arr.reshape(-1) if arr.ndim else np.array([])
+    if arr.ndim != 1:
+        arr = arr.reshape(-1) if arr.ndim else np.array([])
     # Python floats: numpy's reductions cost more than the check itself on two values
     if arr.shape != (n,) or not all_within_float32(arr.tolist()):
         raise MessageError(f"{name} must be {n} finite float32-range values, got {value!r}")
@@ -61,10 +62,15 @@ def check_vector(value: Any, name: str, n: int) -> np.ndarray:
 
 
 def all_within_float32(values: list[float]) -> bool:
-    """True if every value is finite and within the float32 range."""
-    if not values:
-        return True
-    return not any(map(math.isnan, values)) and -FLOAT32_MAX <= min(values) and max(values) <= FLOAT32_MAX
+    """True if every value is finite and within the float32 range.
+
+    One chained comparison per value (NaN fails every comparison, an infinity the range): on
+    the 2 to 16 values of a message, a plain loop costs half of ``min``, ``max`` and ``isnan``.
+    """
+    for value in values:
+        if not -FLOAT32_MAX <= value <= FLOAT32_MAX:
+            return False
+    return True
 
 
 def check_time(value: Any, name: str) -> float:
