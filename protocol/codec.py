@@ -31,7 +31,9 @@ from __future__ import annotations
 
 import functools
 import logging
+import operator
 import struct
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from types import ModuleType
 from typing import Any
@@ -102,13 +104,7 @@ def _message_from_frame(module: ModuleType, cls: type, frame: bytearray) -> Any:
     size = cls.unpacker.size
     # MAVLink 2 drops the payload's trailing zeros: put them back
     values = cls.unpacker.unpack(bytes(frame[HEADER_LEN_V2:crc_end]).ljust(size, b"\0")[:size])
-    fields = []
-    for tip, length in _field_layout(cls):
-        value = values[tip]
-        if length != 1 and not isinstance(value, bytes):
-            value = list(values[tip : tip + length])
-        fields.append(value.rstrip(b"\0") if isinstance(value, bytes) else value)
-    msg = cls(*fields)
+    msg = cls(*_constructor_arguments(cls)(values))
     msg._signed = False
     msg._msgbuf = frame
     msg._payload = frame[6:crc_end]
@@ -124,6 +120,34 @@ def _field_layout(cls: type) -> tuple[tuple[int, int], ...]:
     value, its array length): the wire order is sorted by type size, ``orders`` maps back."""
     lengths = cls.lengths
     return tuple((sum(lengths[:order]), lengths[order]) for order in cls.orders)
+
+
+@functools.lru_cache(maxsize=None)
+def _constructor_arguments(cls: type) -> Callable[[tuple], Sequence[Any]]:
+    """A function from the unpacked payload values of ``cls`` to its constructor's arguments.
+
+    A class of plain numbers (no arrays, no chars: most messages, all of the hot ones) only
+    needs its values reordered, which one ``itemgetter`` does; every other class goes through
+    :func:`_arguments_by_layout`. ``tests/protocol/test_proto_codec.py`` checks both against
+    pymavlink's own decoder for every message of the dialect.
+    """
+    layout = _field_layout(cls)
+    plain = all(length == 1 for _, length in layout) and not any(c in cls.unpacker.format for c in "cs")
+    if plain and len(layout) > 1:
+        return operator.itemgetter(*(tip for tip, _ in layout))
+    return functools.partial(_arguments_by_layout, layout)
+
+
+def _arguments_by_layout(layout: tuple[tuple[int, int], ...], values: tuple) -> list[Any]:
+    """The constructor arguments from the unpacked values, for any generated class: arrays
+    become lists, char fields lose their zero padding."""
+    fields = []
+    for tip, length in layout:
+        value = values[tip]
+        if length != 1 and not isinstance(value, bytes):
+            value = list(values[tip : tip + length])
+        fields.append(value.rstrip(b"\0") if isinstance(value, bytes) else value)
+    return fields
 
 
 class Codec:
@@ -231,6 +255,8 @@ class Codec:
 
     @staticmethod
     def _find_start(buf: bytearray, pos: int) -> int:
+        if buf[pos] == MAGIC_V2 or buf[pos] == MAGIC_V1:  # the usual case: a frame starts here
+            return pos
         v2 = buf.find(MAGIC_V2, pos)
         v1 = buf.find(MAGIC_V1, pos)
         if v1 < 0 or (0 <= v2 < v1):

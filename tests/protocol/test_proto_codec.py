@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import operator
 import struct
 
 import numpy as np
@@ -333,3 +334,47 @@ def test_valid_frames_interleaved_with_garbage_are_all_decoded(garbages):
     got = rx.feed(stream, end_of_packet=True)
     assert len(got) == len(garbages) == rx.stats.packets_ok
     assert rx.buffered == 0
+
+
+def _random_frame(cls, rng, trailing_zeros: int) -> bytes:
+    """A valid unsigned frame of ``cls`` around random payload bytes (its last bytes zero)."""
+    payload = bytearray(rng.integers(0, 256, cls.unpacker.size, dtype=np.uint8).tobytes())
+    payload[len(payload) - min(trailing_zeros, len(payload)) :] = bytes(min(trailing_zeros, len(payload)))
+    payload = bytes(payload).rstrip(b"\0") or payload[:1]  # MAVLink 2 truncates trailing zeros
+    msg_id = cls.id
+    header = bytes([0xFD, len(payload), 0, 0, 17, 7, 1, msg_id & 255, (msg_id >> 8) & 255, msg_id >> 16])
+    crc = MOD.x25crc(header[1:] + payload)
+    crc.accumulate(bytes([cls.crc_extra]))
+    return header + payload + struct.pack("<H", crc.crc)
+
+
+@pytest.mark.parametrize("trailing_zeros", [0, 5])
+def test_decoded_messages_match_pymavlinks_decoder_for_every_message(trailing_zeros):
+    """The codec's own payload decoding (``_constructor_arguments``: a reordering for classes of
+    plain numbers, the general layout otherwise) builds what pymavlink's ``decode`` builds."""
+    rng = np.random.default_rng(trailing_zeros)
+    reference = MOD.MAVLink(None)
+    for cls in MOD.mavlink_map.values():
+        frame = _random_frame(cls, rng, trailing_zeros)
+        try:
+            expected = reference.decode(bytearray(frame))
+        except MOD.MAVError:  # random bytes a generated constructor refuses
+            continue
+        (got,) = Codec(9, 1).feed(frame, end_of_packet=True)
+        assert type(got) is type(expected)
+        assert repr([getattr(got, n) for n in cls.fieldnames]) == repr([getattr(expected, n) for n in cls.fieldnames])
+        assert (got.get_payload(), got.get_crc(), raw_bytes(got)) == (expected.get_payload(), expected.get_crc(), frame)
+        assert vars(got.get_header()) == vars(expected.get_header())
+
+
+def test_plain_and_general_argument_layouts_agree():
+    """The itemgetter fast path of plain-number classes equals the general layout's result."""
+    plain = [cls for cls in MOD.mavlink_map.values()
+             if isinstance(codec_module._constructor_arguments(cls), operator.itemgetter)]
+    assert MOD.MAVLink_target_estimate_message not in plain  # it has an array
+    assert {MOD.MAVLink_path_claim_message, MOD.MAVLink_global_position_int_message} <= set(plain)
+    for cls in plain:
+        values = tuple(range(len(cls.unpacker.unpack(bytes(cls.unpacker.size)))))
+        layout = codec_module._field_layout(cls)
+        assert list(codec_module._constructor_arguments(cls)(values)) == \
+            codec_module._arguments_by_layout(layout, values)
