@@ -175,7 +175,7 @@ class LosMeasurement:
 
     def __post_init__(self) -> None:
         los = _frozen(self.los_ned, (3,), "los_ned")
-        if abs(float(np.linalg.norm(los)) - 1.0) > 1e-6:
+        if abs(math.hypot(*los.tolist()) - 1.0) > 1e-6:
             raise ValueError(f"los_ned must be a unit vector, norm is {np.linalg.norm(los)}")
         object.__setattr__(self, "los_ned", los)
         object.__setattr__(self, "p_uav_ned_m", _frozen(self.p_uav_ned_m, (3,), "p_uav_ned_m"))
@@ -194,20 +194,37 @@ def _frozen(a, shape: tuple[int, ...], name: str) -> np.ndarray:
     arr = np.array(a, dtype=float)
     if arr.shape != shape:
         raise ValueError(f"{name} must have shape {shape}, got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
+    # Python floats: numpy's reductions cost more than the check itself on a few values
+    if not all(map(math.isfinite, arr.ravel().tolist())):
         raise ValueError(f"{name} must be finite")
     arr.setflags(write=False)
     return arr
 
 
 def _is_spd(a: np.ndarray) -> bool:
-    if np.abs(a - a.T).max() > 1e-9 * max(1.0, np.abs(a).max()):
+    """Whether a finite 3x3 matrix is symmetric (to 1e-9 of its largest entry, at least 1e-9)
+    and positive definite.
+
+    Definiteness is the test of a Cholesky factorisation, in closed form on Python floats: every
+    pivot ``d_j`` of A = L D L' (unit lower-triangular L) must be > 0, reading the lower triangle
+    as LAPACK's ``potrf`` does. A few microseconds less than ``np.linalg.cholesky`` per matrix,
+    and every detection builds two (``tests/gcs/test_measurement.py`` compares them).
+    """
+    flat = a.ravel().tolist()
+    a00, a01, a02, a10, a11, a12, a20, a21, a22 = flat
+    largest = max(map(abs, flat))
+    if max(abs(a01 - a10), abs(a02 - a20), abs(a12 - a21)) > 1e-9 * max(1.0, largest):
         return False
-    try:
-        np.linalg.cholesky(a)
-    except np.linalg.LinAlgError:
+    d0 = a00
+    if not d0 > 0.0:
         return False
-    return True
+    l10, l20 = a10 / d0, a20 / d0
+    d1 = a11 - l10 * a10
+    if not d1 > 0.0:
+        return False
+    b21 = a21 - l20 * a10  # d1 * l21
+    d2 = a22 - l20 * a20 - (b21 / d1) * b21
+    return d2 > 0.0
 
 
 def combined_angle_sigma(

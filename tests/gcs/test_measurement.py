@@ -16,6 +16,7 @@ from gcs.measurement import (
     los_measurement,
     measurement_covariance,
 )
+import gcs.measurement as measurement_module
 from gcs.pose_history import ReportedPose
 from vehicle_sim import frames
 
@@ -118,6 +119,37 @@ def test_los_measurement_validates():
         LosMeasurement(**{**good, "R": -np.eye(3)})
     with pytest.raises(ValueError, match="shape"):
         LosMeasurement(**{**good, "p_uav_ned_m": [0.0, 0.0]})
+
+
+def _spd_by_numpy(a: np.ndarray) -> bool:
+    """The test _is_spd replaces: numpy's asymmetry bound and Cholesky factorisation."""
+    if np.abs(a - a.T).max() > 1e-9 * max(1.0, np.abs(a).max()):
+        return False
+    try:
+        np.linalg.cholesky(a)
+    except np.linalg.LinAlgError:
+        return False
+    return True
+
+
+def test_closed_form_spd_test_agrees_with_numpy_cholesky():
+    rng = np.random.default_rng(3)
+    cases = [np.eye(3), -np.eye(3), np.zeros((3, 3)), np.diag([1.0, 1.0, 0.0]), np.diag([1.0, -1e-12, 1.0]),
+             np.array([[1.0, 2.0, 0.0], [2.0, 1.0, 0.0], [0.0, 0.0, 1.0]]),
+             np.array([[4.0, 1.0, 0.0], [1.0 + 1e-6, 3.0, 0.0], [0.0, 0.0, 1.0]])]  # asymmetric
+    for _ in range(3000):
+        a = rng.normal(size=(3, 3)) * rng.choice([1e-3, 1.0, 1e3])
+        kind = rng.integers(3)
+        if kind == 0:
+            a = a @ a.T  # positive (semi-)definite
+        elif kind == 1:
+            a = a + a.T  # symmetric, often indefinite
+        elif rng.random() < 0.5:
+            a = a @ a.T + rng.normal(size=(3, 3)) * 1e-8  # slightly asymmetric
+        cases.append(a)
+    for a in cases:
+        assert measurement_module._is_spd(a) == _spd_by_numpy(a), a
+    assert sum(map(_spd_by_numpy, cases)) > 1000  # both outcomes well represented
 
 
 def test_a_single_frame_is_weighted_without_the_bias_inflation():
