@@ -26,7 +26,6 @@ Two fusers with the same interface (:class:`Fuser`):
 
 from __future__ import annotations
 
-import copy
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -46,12 +45,28 @@ Block = Literal["pos_vel", "pos"]
 
 
 def _frozen(a, shape: tuple[int, ...], name: str) -> np.ndarray:
-    arr = np.array(a, dtype=float)
+    """A read-only float copy of ``a``, checked (:func:`_frozen_in_place`)."""
+    return _frozen_in_place(np.array(a, dtype=float), shape, name)
+
+
+def _frozen_in_place(arr: np.ndarray, shape: tuple[int, ...], name: str) -> np.ndarray:
+    """The float array ``arr`` itself made read-only, once checked finite and of ``shape``."""
     # Python floats: a numpy reduction costs more than the check itself on a few values
     if arr.shape != shape or not all(map(math.isfinite, arr.ravel().tolist())):
         raise ValueError(f"{name} must be a finite array of shape {shape}, got {arr.shape}")
     arr.setflags(write=False)
     return arr
+
+
+def _checked_covariance(cov: np.ndarray) -> np.ndarray:
+    """``cov`` (finite, (4, 4)) if it is symmetric and positive definite, else ValueError."""
+    flat = cov.ravel().tolist()
+    largest = max(max(flat), -min(flat))  # the largest |entry|
+    if asymmetry_4x4(flat) > 1e-9 * max(1.0, largest):
+        raise ValueError("cov4 must be symmetric")
+    if not is_positive_definite_4x4(flat):  # the test of a Cholesky factorisation
+        raise ValueError("cov4 must be positive definite")
+    return cov
 
 
 @dataclass(frozen=True)
@@ -72,14 +87,27 @@ class TrackEstimate:
     def __post_init__(self) -> None:
         object.__setattr__(self, "p_ne", _frozen(self.p_ne, (2,), "p_ne"))
         object.__setattr__(self, "v_ne", _frozen(self.v_ne, (2,), "v_ne"))
-        cov = _frozen(self.cov4, (4, 4), "cov4")
-        flat = cov.ravel().tolist()
-        largest = max(max(flat), -min(flat))  # the largest |entry|
-        if asymmetry_4x4(flat) > 1e-9 * max(1.0, largest):
-            raise ValueError("cov4 must be symmetric")
-        if not is_positive_definite_4x4(flat):  # the test of a Cholesky factorisation
-            raise ValueError("cov4 must be positive definite")
-        object.__setattr__(self, "cov4", cov)
+        object.__setattr__(self, "cov4", _checked_covariance(_frozen(self.cov4, (4, 4), "cov4")))
+
+    @classmethod
+    def of_fresh_arrays(cls, target_id: int, p_ne: np.ndarray, v_ne: np.ndarray, cov4: np.ndarray,
+                        t_s: float, source_sysid: int) -> TrackEstimate:
+        """The constructor for float arrays that nothing else holds (just computed, e.g. copies
+        out of a filter): the same checks, but the arrays are made read-only in place instead of
+        being copied (a tracker builds one own estimate per target and plan)."""
+        return cls._unchecked(
+            target_id=target_id, p_ne=_frozen_in_place(p_ne, (2,), "p_ne"),
+            v_ne=_frozen_in_place(v_ne, (2,), "v_ne"),
+            cov4=_checked_covariance(_frozen_in_place(cov4, (4, 4), "cov4")),
+            t_s=t_s, source_sysid=source_sysid,
+        )
+
+    @classmethod
+    def _unchecked(cls, **fields) -> TrackEstimate:
+        """An estimate of fields checked already (arrays read-only), without ``__post_init__``."""
+        track = object.__new__(cls)
+        vars(track).update(fields)
+        return track
 
     @classmethod
     def from_message(cls, est: TargetEstimate, source_sysid: int) -> TrackEstimate:
@@ -91,11 +119,8 @@ class TrackEstimate:
         """
         if not is_positive_definite_4x4(est.cov.ravel().tolist()):
             raise ValueError("cov4 must be positive definite")
-        track = object.__new__(cls)
-        for name, value in (("target_id", est.target_id), ("p_ne", est.p_ne_m), ("v_ne", est.v_ne_mps),
-                            ("cov4", est.cov), ("t_s", est.time_s), ("source_sysid", source_sysid)):
-            object.__setattr__(track, name, value)
-        return track
+        return cls._unchecked(target_id=est.target_id, p_ne=est.p_ne_m, v_ne=est.v_ne_mps, cov4=est.cov,
+                              t_s=est.time_s, source_sysid=source_sysid)
 
     @property
     def state(self) -> np.ndarray:
@@ -108,11 +133,9 @@ class TrackEstimate:
         Not validated again: this cov4 was checked symmetric positive definite, and adding a
         non-negative diagonal keeps it so (and finite).
         """
-        floored = copy.copy(self)
         cov = self.cov4 + floor4
         cov.setflags(write=False)
-        object.__setattr__(floored, "cov4", cov)
-        return floored
+        return self._unchecked(**{**vars(self), "cov4": cov})
 
 
 @dataclass(frozen=True)

@@ -163,8 +163,9 @@ class TrackBank:
     def own_estimate(self, target_id: int) -> TrackEstimate:
         filt = self.filters[target_id]
         cov = filt.cov_pos_vel
-        return TrackEstimate(target_id, filt.position_ne, filt.velocity_ne, 0.5 * (cov + cov.T),
-                             filt.t_s, self.own_sysid)
+        # the filter's properties are copies: the estimate may keep them without copying again
+        return TrackEstimate.of_fresh_arrays(target_id, filt.position_ne, filt.velocity_ne,
+                                             0.5 * (cov + cov.T), filt.t_s, self.own_sysid)
 
     def fuse(self, target_id: int, peers: Sequence[TrackEstimate], fuser: Fuser, pose: ReportedPose,
              own: TrackEstimate | None = None) -> bool:

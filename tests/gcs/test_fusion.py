@@ -140,3 +140,48 @@ def test_track_estimate_from_a_peer_message_is_the_validated_estimate():
     singular = np.diag([4.0, 4.0, 1.0, 0.0])
     with pytest.raises(ValueError, match="positive definite"):
         TrackEstimate.from_message(TargetEstimate(5.0, 7, [0, 0], [0, 0], singular), 2)
+
+
+def _fresh(rng):
+    return rng.normal(0, 10, 2), rng.normal(0, 2, 2), _random_spd(rng)
+
+
+def test_an_estimate_of_fresh_arrays_is_the_constructed_one_without_copies():
+    rng = np.random.default_rng(5)
+    p, v, cov = _fresh(rng)
+    built = TrackEstimate(7, p, v, cov, 5.0, 2)
+    fresh = TrackEstimate.of_fresh_arrays(7, p, v, cov, 5.0, 2)
+    assert fresh.p_ne is p and fresh.v_ne is v and fresh.cov4 is cov  # kept, not copied
+    for name in ("p_ne", "v_ne", "cov4"):
+        np.testing.assert_array_equal(getattr(fresh, name), getattr(built, name))
+        assert not getattr(fresh, name).flags.writeable
+    assert vars(fresh).keys() == vars(built).keys()
+    assert (fresh.target_id, fresh.t_s, fresh.source_sysid) == (7, 5.0, 2)
+
+
+@pytest.mark.parametrize("bad, match", [
+    ({"cov4": -np.eye(4)}, "positive definite"),
+    ({"cov4": np.eye(4) + np.triu(np.ones((4, 4)), 1)}, "symmetric"),
+    ({"cov4": np.diag([1.0, 1.0, np.nan, 1.0])}, "finite"),
+    ({"p_ne": np.array([0.0, np.inf])}, "finite"),
+    ({"v_ne": np.zeros(3)}, "shape"),
+])
+def test_an_estimate_of_fresh_arrays_refuses_what_the_constructor_refuses(bad, match):
+    rng = np.random.default_rng(6)
+    p, v, cov = _fresh(rng)
+    fields = {"p_ne": p, "v_ne": v, "cov4": cov, **bad}
+    with pytest.raises(ValueError, match=match):
+        TrackEstimate(7, fields["p_ne"], fields["v_ne"], fields["cov4"], 5.0, 2)
+    with pytest.raises(ValueError, match=match):
+        TrackEstimate.of_fresh_arrays(7, fields["p_ne"], fields["v_ne"], fields["cov4"], 5.0, 2)
+
+
+def test_the_floored_estimate_adds_the_floor_and_keeps_the_rest():
+    rng = np.random.default_rng(7)
+    est = _estimate(rng, 3)
+    floor = np.diag([4.0, 4.0, 0.04, 0.04])
+    floored = est.plus_diagonal_floor(floor)
+    np.testing.assert_array_equal(floored.cov4, est.cov4 + floor)
+    assert not floored.cov4.flags.writeable and type(floored) is TrackEstimate
+    assert {k: v for k, v in vars(floored).items() if k != "cov4"} == \
+        {k: v for k, v in vars(est).items() if k != "cov4"}
