@@ -68,7 +68,9 @@ class Bus:
     def __init__(self, channel: ChannelModel | None = None):
         self.channel: ChannelModel = channel if channel is not None else PerfectChannel()
         self._index: dict[str, int] = {}
-        self._queues: dict[str, list[Delivery]] = {}
+        # per endpoint, a heap of (t_s, order, delivery): the Delivery's own sort key, as a
+        # tuple that heapq compares in C rather than through the dataclass's generated __lt__
+        self._queues: dict[str, list[tuple[float, tuple[int, int, int], Delivery]]] = {}
         self._send_seq = 0
         self.sent = 0  #: packet copies offered to the channel
         self.lost = 0  #: copies the channel dropped
@@ -114,7 +116,8 @@ class Bus:
                 if not (math.isfinite(t_deliver) and t_deliver >= t_s):
                     raise ValueError(f"channel returned delivery time {t_deliver} before send time {t_s}")
                 order = (seq, self._index[dst_name], copy)
-                heapq.heappush(self._queues[dst_name], Delivery(float(t_deliver), order, src, dst_name, packet, t_s))
+                delivery = Delivery(float(t_deliver), order, src, dst_name, packet, t_s)
+                heapq.heappush(self._queues[dst_name], (delivery.t_s, order, delivery))
                 scheduled += 1
         return scheduled
 
@@ -123,8 +126,8 @@ class Bus:
         self._require(endpoint)
         queue = self._queues[endpoint]
         out: list[Delivery] = []
-        while queue and queue[0].t_s <= t_s:
-            out.append(heapq.heappop(queue))
+        while queue and queue[0][0] <= t_s:
+            out.append(heapq.heappop(queue)[2])
         self.delivered += len(out)
         return out
 
@@ -138,7 +141,7 @@ class Bus:
 
     def next_delivery_time(self) -> float | None:
         """Earliest pending delivery time, or None when nothing is in flight."""
-        heads = [q[0].t_s for q in self._queues.values() if q]
+        heads = [q[0][0] for q in self._queues.values() if q]
         return min(heads) if heads else None
 
     def pending(self, endpoint: str | None = None) -> int:
