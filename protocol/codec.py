@@ -101,9 +101,11 @@ def _message_from_frame(module: ModuleType, cls: type, frame: bytearray) -> Any:
     ``_msgbuf``, ``_payload`` and ``_crc``), without checking the frame a second time."""
     payload_len, incompat, compat, seq, sysid, compid = frame[1:7]
     crc_end = HEADER_LEN_V2 + payload_len
-    size = cls.unpacker.size
-    # MAVLink 2 drops the payload's trailing zeros: put them back
-    values = cls.unpacker.unpack(bytes(frame[HEADER_LEN_V2:crc_end]).ljust(size, b"\0")[:size])
+    unpacker = cls.unpacker
+    if payload_len >= unpacker.size:
+        values = unpacker.unpack_from(frame, HEADER_LEN_V2)
+    else:  # MAVLink 2 drops the payload's trailing zeros: put them back
+        values = unpacker.unpack(bytes(frame[HEADER_LEN_V2:crc_end]).ljust(unpacker.size, b"\0"))
     msg = cls(*_constructor_arguments(cls)(values))
     msg._signed = False
     msg._msgbuf = frame

@@ -336,11 +336,15 @@ def test_valid_frames_interleaved_with_garbage_are_all_decoded(garbages):
     assert rx.buffered == 0
 
 
-def _random_frame(cls, rng, trailing_zeros: int) -> bytes:
-    """A valid unsigned frame of ``cls`` around random payload bytes (its last bytes zero)."""
+def _random_frame(cls, rng, trailing_zeros: int, extra: int = 0) -> bytes:
+    """A valid unsigned frame of ``cls`` around random payload bytes (its last bytes zero, then
+    ``extra`` bytes past the fields we know, as a newer dialect's extensions would be)."""
     payload = bytearray(rng.integers(0, 256, cls.unpacker.size, dtype=np.uint8).tobytes())
     payload[len(payload) - min(trailing_zeros, len(payload)) :] = bytes(min(trailing_zeros, len(payload)))
     payload = bytes(payload).rstrip(b"\0") or payload[:1]  # MAVLink 2 truncates trailing zeros
+    extra = min(extra, 255 - cls.unpacker.size)  # a MAVLink 2 payload has at most 255 bytes
+    if extra:
+        payload = payload.ljust(cls.unpacker.size, b"\0") + bytes(range(1, extra + 1))
     msg_id = cls.id
     header = bytes([0xFD, len(payload), 0, 0, 17, 7, 1, msg_id & 255, (msg_id >> 8) & 255, msg_id >> 16])
     crc = MOD.x25crc(header[1:] + payload)
@@ -348,14 +352,15 @@ def _random_frame(cls, rng, trailing_zeros: int) -> bytes:
     return header + payload + struct.pack("<H", crc.crc)
 
 
-@pytest.mark.parametrize("trailing_zeros", [0, 5])
-def test_decoded_messages_match_pymavlinks_decoder_for_every_message(trailing_zeros):
+@pytest.mark.parametrize("trailing_zeros, extra", [(0, 0), (5, 0), (0, 3)])
+def test_decoded_messages_match_pymavlinks_decoder_for_every_message(trailing_zeros, extra):
     """The codec's own payload decoding (``_constructor_arguments``: a reordering for classes of
-    plain numbers, the general layout otherwise) builds what pymavlink's ``decode`` builds."""
-    rng = np.random.default_rng(trailing_zeros)
+    plain numbers, the general layout otherwise; a payload shorter or longer than the fields)
+    builds what pymavlink's ``decode`` builds."""
+    rng = np.random.default_rng(trailing_zeros + 10 * extra)
     reference = MOD.MAVLink(None)
     for cls in MOD.mavlink_map.values():
-        frame = _random_frame(cls, rng, trailing_zeros)
+        frame = _random_frame(cls, rng, trailing_zeros, extra)
         try:
             expected = reference.decode(bytearray(frame))
         except MOD.MAVError:  # random bytes a generated constructor refuses
