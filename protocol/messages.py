@@ -155,9 +155,10 @@ class TargetEstimate(_Typed):
     def to_mavlink(self, origin: GeoOrigin | None = None) -> Any:
         lat, lon = _need(origin).ne_to_e7(self.p_ne_m)
         last = 0 if self.last_observed_s is None else max(1, units.s_to_us(self.last_observed_s))
+        vn, ve = self.v_ne_mps.tolist()
         return mavlink_module().MAVLink_target_estimate_message(
-            units.s_to_us(self.time_s), last, self.target_id, lat, lon,
-            float(self.v_ne_mps[0]), float(self.v_ne_mps[1]), cov_to_upper(self.cov), int(self.flags),
+            units.s_to_us(self.time_s), last, self.target_id, lat, lon, vn, ve, cov_to_upper(self.cov),
+            int(self.flags),
         )
 
     @classmethod

@@ -19,6 +19,8 @@ _FULL_FROM_UPPER = np.array([[list(zip(*_UPPER)).index((min(i, j), max(i, j))) f
 """Index into the 10 upper-triangle values of every entry (i, j) of the full 4x4."""
 _LOWER_4X4 = operator.itemgetter(0, 4, 5, 8, 9, 10, 12, 13, 14, 15)
 """a00 a10 a11 a20 a21 a22 a30 a31 a32 a33 from the 16 row-major entries of a 4x4."""
+_UPPER_4X4 = operator.itemgetter(*(4 * i + j for i, j in zip(*_UPPER)))
+"""a00 a01 a02 a03 a11 a12 a13 a22 a23 a33 (wire order) from the 16 row-major entries of a 4x4."""
 
 
 class MessageError(ValueError):
@@ -140,7 +142,7 @@ def is_positive_definite_4x4(flat: list[float]) -> bool:
 
 def cov_to_upper(cov: np.ndarray) -> list[float]:
     """Full symmetric 4x4 -> the 10 upper-triangle entries, row-major (wire order)."""
-    return np.asarray(cov, dtype=float)[_UPPER].tolist()
+    return list(_UPPER_4X4(np.asarray(cov, dtype=float).ravel().tolist()))  # Python: cheaper than fancy indexing
 
 
 def upper_to_cov(upper: Any) -> np.ndarray:
