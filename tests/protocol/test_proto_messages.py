@@ -45,6 +45,28 @@ def test_covariance_upper_triangle_layout():
     np.testing.assert_array_equal(M.upper_to_cov(M.cov_to_upper(cov)), cov)
 
 
+def test_upper_triangle_is_numpys_triu_in_row_major_order(rng):
+    for _ in range(200):
+        cov = rng.normal(size=(4, 4))  # not symmetric: only the upper triangle may be read
+        cov[0, 1] = -0.0
+        upper = M.cov_to_upper(cov)
+        assert [repr(v) for v in upper] == [repr(v) for v in cov[np.triu_indices(4)].tolist()]
+
+
+F32_MAX = float(np.finfo(np.float32).max)
+
+
+@pytest.mark.parametrize("values", [
+    [], [0.0], [1.0, -2.0], [F32_MAX, -F32_MAX], [math.nextafter(F32_MAX, math.inf)], [1.0, math.nan],
+    [math.nan, 1.0], [math.inf, 0.0], [0.0, -math.inf], [1e-45, -0.0] * 8, [2.0] * 15 + [math.nan],
+])
+def test_all_within_float32_is_finite_and_in_range(values):
+    from protocol.validation import all_within_float32
+
+    expected = all(math.isfinite(v) and abs(v) <= F32_MAX for v in values)
+    assert all_within_float32(values) is expected
+
+
 def test_target_estimate_round_trip(origin, rng):
     cov = _cov(rng)
     est = M.TargetEstimate(12.345678, 65534, [1500.25, -820.5], [3.5, -1.25], cov,
