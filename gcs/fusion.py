@@ -92,9 +92,10 @@ class TrackEstimate:
     @classmethod
     def of_fresh_arrays(cls, target_id: int, p_ne: np.ndarray, v_ne: np.ndarray, cov4: np.ndarray,
                         t_s: float, source_sysid: int) -> TrackEstimate:
-        """The constructor for float arrays that nothing else holds (just computed, e.g. copies
+        """The constructor for float ndarrays that nothing else holds (just computed, e.g. copies
         out of a filter): the same checks, but the arrays are made read-only in place instead of
-        being copied (a tracker builds one own estimate per target and plan)."""
+        being copied (a tracker builds one own estimate per target and plan). Raises ValueError
+        like the constructor."""
         return cls._unchecked(
             target_id=target_id, p_ne=_frozen_in_place(p_ne, (2,), "p_ne"),
             v_ne=_frozen_in_place(v_ne, (2,), "v_ne"),

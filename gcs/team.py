@@ -115,7 +115,7 @@ class TeamState:
             self._reject(f"TARGET_ESTIMATE from {sysid}: unknown target {est.target_id}")
         elif max(map(abs, est.p_ne_m.tolist())) > limit:
             self._reject(f"TARGET_ESTIMATE from {sysid}: position {est.p_ne_m} outside the map")
-        elif np.hypot(*est.v_ne_mps.tolist()) > self.limits.max_speed_mps:  # floats: unpacked faster
+        elif np.hypot(*est.v_ne_mps.tolist()) > self.limits.max_speed_mps:  # floats unpack faster
             self._reject(f"TARGET_ESTIMATE from {sysid}: speed {np.hypot(*est.v_ne_mps):.0f} m/s")
         else:
             try:

@@ -142,7 +142,8 @@ def is_positive_definite_4x4(flat: list[float]) -> bool:
 
 def cov_to_upper(cov: np.ndarray) -> list[float]:
     """Full symmetric 4x4 -> the 10 upper-triangle entries, row-major (wire order)."""
-    return list(_UPPER_4X4(np.asarray(cov, dtype=float).ravel().tolist()))  # Python: cheaper than fancy indexing
+    # picked from a Python list: half the cost of numpy's fancy indexing for ten values
+    return list(_UPPER_4X4(np.asarray(cov, dtype=float).ravel().tolist()))
 
 
 def upper_to_cov(upper: Any) -> np.ndarray:
