@@ -19,6 +19,8 @@ _FULL_FROM_UPPER = np.array([[list(zip(*_UPPER)).index((min(i, j), max(i, j))) f
 """Index into the 10 upper-triangle values of every entry (i, j) of the full 4x4."""
 _LOWER_4X4 = operator.itemgetter(0, 4, 5, 8, 9, 10, 12, 13, 14, 15)
 """a00 a10 a11 a20 a21 a22 a30 a31 a32 a33 from the 16 row-major entries of a 4x4."""
+_UPPER_4X4 = operator.itemgetter(*(4 * i + j for i, j in zip(*_UPPER)))
+"""a00 a01 a02 a03 a11 a12 a13 a22 a23 a33 (wire order) from the 16 row-major entries of a 4x4."""
 
 
 class MessageError(ValueError):
@@ -52,7 +54,8 @@ def check_vector(value: Any, name: str, n: int) -> np.ndarray:
         arr = np.array(value, dtype=float)
     except (TypeError, ValueError) as exc:
         raise MessageError(f"{name} must be {n} numbers, got {value!r}") from exc
-    arr = arr.reshape(-1) if arr.ndim else np.array([])
+    if arr.ndim != 1:
+        arr = arr.reshape(-1) if arr.ndim else np.array([])
     # Python floats: numpy's reductions cost more than the check itself on two values
     if arr.shape != (n,) or not all_within_float32(arr.tolist()):
         raise MessageError(f"{name} must be {n} finite float32-range values, got {value!r}")
@@ -61,10 +64,15 @@ def check_vector(value: Any, name: str, n: int) -> np.ndarray:
 
 
 def all_within_float32(values: list[float]) -> bool:
-    """True if every value is finite and within the float32 range."""
-    if not values:
-        return True
-    return not any(map(math.isnan, values)) and -FLOAT32_MAX <= min(values) and max(values) <= FLOAT32_MAX
+    """True if every value is finite and within the float32 range.
+
+    One chained comparison per value (NaN fails every comparison, an infinity the range): on
+    the 2 to 16 values of a message, a plain loop costs half of ``min``, ``max`` and ``isnan``.
+    """
+    for value in values:
+        if not -FLOAT32_MAX <= value <= FLOAT32_MAX:
+            return False
+    return True
 
 
 def check_time(value: Any, name: str) -> float:
@@ -134,7 +142,8 @@ def is_positive_definite_4x4(flat: list[float]) -> bool:
 
 def cov_to_upper(cov: np.ndarray) -> list[float]:
     """Full symmetric 4x4 -> the 10 upper-triangle entries, row-major (wire order)."""
-    return np.asarray(cov, dtype=float)[_UPPER].tolist()
+    # picked from a Python list: half the cost of numpy's fancy indexing for ten values
+    return list(_UPPER_4X4(np.asarray(cov, dtype=float).ravel().tolist()))
 
 
 def upper_to_cov(upper: Any) -> np.ndarray:
