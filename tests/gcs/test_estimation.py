@@ -319,6 +319,19 @@ def test_adopt_then_update():
     assert np.linalg.norm(f.position_ne - p_target[:2]) < np.linalg.norm(p_peer - p_target[:2])
 
 
+def test_state_properties_are_copies_that_estimates_may_keep():
+    """TrackBank.own_estimate freezes these arrays in place (TrackEstimate.of_fresh_arrays): a
+    view into the filter's state would make the estimate change with the filter, and the freeze
+    would make the filter's own state read-only."""
+    f, _ = _tracking_filter()
+    for arr in (f.position_ne, f.velocity_ne, f.cov_pos_vel):
+        assert arr.flags.owndata and arr.flags.writeable
+        assert not np.shares_memory(arr, f._ekf.x) and not np.shares_memory(arr, f._ekf.P)
+    frozen = f.position_ne
+    frozen.setflags(write=False)
+    assert f.position_ne.flags.writeable
+
+
 def test_nees_helpers():
     f, _ = _tracking_filter()
     P = f.cov_pos_vel
