@@ -33,11 +33,9 @@ import numpy as np
 
 from gcs.pose_history import ReportedPose
 from gcs.redetection import detection_posterior
-from gcs.road_search import (
+from gcs.road_search import RoadHypotheses, RoadNetwork, RoadSearchConfig
+from gcs.search_view import (
     LineOfSightMany,
-    RoadHypotheses,
-    RoadNetwork,
-    RoadSearchConfig,
     camera_view_mask,
     heaviest_cluster,
     reachable,
@@ -198,7 +196,7 @@ class TargetSearch:
     def _reachable_clusters(
         self, targets: Sequence[int], p_uav_ned_m: np.ndarray
     ) -> dict[int, tuple[np.ndarray, float] | None]:
-        """Per target index k: :func:`gcs.road_search.search_aim_point` of its hypotheses (None if
+        """Per target index k: :func:`gcs.search_view.search_aim_point` of its hypotheses (None if
         it is not searched). The reach of all the targets still to compute is tested at once (one
         line-of-sight query), and the answers are kept until the hypotheses or the UAV move."""
         hyp = self.hypotheses

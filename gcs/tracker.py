@@ -41,7 +41,7 @@ from gcs import decisions
 from gcs.config import TrackerSetup
 from gcs.peer_guard import PeerGuard, RoadPoints
 from gcs.pose_history import PoseHistory, ReportedPose
-from gcs.road_search import camera_view_mask
+from gcs.search_view import camera_view_mask
 from gcs.sensor_manager import footprint_half_size_m, search_aim_point
 from gcs.target_search import TargetSearch
 from gcs.team import TeamCounters, TeamState

@@ -1,4 +1,5 @@
-"""Road-constrained hypotheses (gcs.road_search) against hand-computed answers."""
+"""Road-constrained hypotheses (gcs.road_search) against hand-computed answers; the view
+geometry they use is tested on its own in test_search_view.py."""
 
 import math
 
@@ -6,6 +7,7 @@ import numpy as np
 import pytest
 
 from gcs import road_search as rs
+from gcs import search_view as sv
 from gcs.pose_history import ReportedPose
 from gcs.sensor_manager import CameraGeometry
 from vehicle_sim.scenario import load_scenario
@@ -85,7 +87,7 @@ def test_negative_information_reduces_the_weight_in_view_only():
     # A UAV 100 m up over (-50, 0) looking straight down sees the south arm's hypothesis only.
     pose = ReportedPose(0.0, np.array([-50.0, 0.0, -100.0]), np.zeros(3), 0.0, 0.0, 0.0,
                         0.0, -math.pi / 2)
-    in_view = rs.camera_view_mask(hyp.positions(), pose, CAMERA, None)
+    in_view = sv.camera_view_mask(hyp.positions(), pose, CAMERA, None)
     np.testing.assert_array_equal(in_view, [True, False])
     hyp.apply_miss(in_view)
     # Bayes: w1 = 0.5 * 0.1 / (0.5 * 0.1 + 0.5) = 1/11, w2 = 10/11; P(miss) = 0.55
@@ -99,7 +101,7 @@ def test_a_building_hides_a_hypothesis_from_negative_information():
     hyp = _one(_plus_network(), 3, 0, 50.0, 5.0, config)
     pose = ReportedPose(0.0, np.array([-50.0, 0.0, -100.0]), np.zeros(3), 0.0, 0.0, 0.0,
                         0.0, -math.pi / 2)
-    blocked = rs.camera_view_mask(hyp.positions(), pose, CAMERA,
+    blocked = sv.camera_view_mask(hyp.positions(), pose, CAMERA,
                                   lambda p_from, p_to: np.zeros(len(p_to), bool))
     assert not blocked.any()
 
@@ -132,15 +134,6 @@ def test_merging_keeps_the_count_bounded_and_the_weight():
     order = np.argsort(hyp.s)
     np.testing.assert_allclose(hyp.s[order], [(11.0 * 0.3 + 13.0 * 0.1) / 0.4, 40.0], atol=1e-6)
     np.testing.assert_allclose(hyp.w[order], [0.5, 0.5])
-
-
-def test_search_aim_point_takes_the_heaviest_reachable_cluster():
-    p = np.array([[0.0, 0.0], [5.0, 0.0], [0.0, 5.0], [120.0, 0.0], [1000.0, 0.0]])
-    w = np.array([0.2, 0.2, 0.2, 0.3, 0.1 + 0.0])
-    aim, mass = rs.search_aim_point(p, w, np.array([60.0, 0.0, -100.0]), CAMERA, None)
-    np.testing.assert_allclose(aim, [5.0 / 3.0, 5.0 / 3.0])
-    assert mass == pytest.approx(0.6)
-    assert rs.search_aim_point(p[4:], w[4:], np.array([0.0, 0.0, -100.0]), CAMERA, None) is None
 
 
 def test_pruned_weight_moves_into_the_lost_mass():
@@ -243,74 +236,6 @@ def test_pruning_and_carried_positions_equal_the_plain_computation(seed):
     np.testing.assert_array_equal(hyp.velocities(), velocities[rows])
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_camera_view_mask_equals_the_pinhole_projection_point_by_point(seed):
-    city, hyp = _city_set(seed, steps=5)
-    rng = np.random.default_rng(seed)
-    from vehicle_sim.frames import rot_ned_from_camera
-    for _ in range(10):
-        pose = ReportedPose(0.0, np.array([*rng.uniform(-300, 300, 2), -100.0]), np.zeros(3),
-                            *rng.normal(0.0, 0.1, 2), rng.uniform(-math.pi, math.pi),
-                            rng.uniform(-math.pi, math.pi), -rng.uniform(0.3, 1.5))
-        got = rs.camera_view_mask(hyp.positions(), pose, CAMERA, city.line_of_sight_many, 0.9)
-        rot = rot_ned_from_camera(pose.roll_rad, pose.pitch_rad, pose.yaw_rad,
-                                  pose.gimbal_az_rad, pose.gimbal_el_rad)
-        f = CAMERA.focal_length_px
-        for p, seen in zip(hyp.positions(), got):
-            ground = np.array([p[0], p[1], 0.0])
-            x, y, z = rot.T @ (ground - pose.p_ned_m)
-            expected = (z > 1e-6 and abs(f * x / z) <= 0.9 * 320 and abs(f * y / z) <= 0.9 * 240
-                        and np.linalg.norm(ground - pose.p_ned_m) <= CAMERA.max_range_m
-                        and city.line_of_sight(pose.p_ned_m, ground))
-            assert bool(seen) == bool(expected)
-
-
-def _view_mask_of_every_point(points_ne_m, pose, camera, los, margin):
-    """camera_view_mask's tests on every point at once (no range-first subset)."""
-    from vehicle_sim.frames import rot_ned_from_camera
-
-    ground = np.column_stack([points_ne_m, np.zeros(len(points_ne_m))])
-    rel = ground - pose.p_ned_m
-    rel_cam = rel @ rot_ned_from_camera(pose.roll_rad, pose.pitch_rad, pose.yaw_rad,
-                                        pose.gimbal_az_rad, pose.gimbal_el_rad)
-    depth = rel_cam[:, 2]
-    ahead = depth > 1e-6
-    half = np.array([margin * 0.5 * camera.image_width_px, margin * 0.5 * camera.image_height_px])
-    pixel = camera.focal_length_px * rel_cam[:, :2] / np.where(ahead, depth, 1.0)[:, None]
-    mask = (ahead & (np.abs(pixel) <= half).all(axis=1)
-            & (np.linalg.norm(rel, axis=1) <= camera.max_range_m))
-    mask[mask] = los(pose.p_ned_m, ground[mask])
-    return mask
-
-
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_camera_view_mask_of_the_points_in_range_equals_every_point_tested(seed):
-    city, hyp = _city_set(seed, steps=5)
-    rng = np.random.default_rng(seed)
-    points = hyp.positions()
-    for _ in range(20):
-        # over a hypothesis, looking down at it: many points in range, some in view
-        p_uav = np.array([*points[rng.integers(len(points))] + rng.normal(0.0, 50.0, 2), -100.0])
-        pose = ReportedPose(0.0, p_uav, np.zeros(3), *rng.normal(0.0, 0.1, 2),
-                            rng.uniform(-math.pi, math.pi), rng.uniform(-math.pi, math.pi),
-                            -rng.uniform(0.5, 1.5))
-        got = rs.camera_view_mask(points, pose, CAMERA, city.line_of_sight_many, 0.9)
-        np.testing.assert_array_equal(
-            got, _view_mask_of_every_point(points, pose, CAMERA, city.line_of_sight_many, 0.9))
-
-
-def test_heaviest_cluster_equals_brute_force_distances():
-    rng = np.random.default_rng(4)
-    for _ in range(20):
-        p = rng.uniform(-200.0, 200.0, (60, 2))
-        w = rng.random(60)
-        radius = rng.uniform(10.0, 80.0, 60)
-        inside = np.linalg.norm(p[:, None, :] - p[None, :, :], axis=2) <= radius[:, None]
-        np.testing.assert_array_equal(rs.heaviest_cluster(p, w, radius), inside[np.argmax(inside @ w)])
-        inside = np.linalg.norm(p[:, None, :] - p[None, :, :], axis=2) <= 40.0
-        np.testing.assert_array_equal(rs.heaviest_cluster(p, w, 40.0), inside[np.argmax(inside @ w)])
-
-
 def test_gimbal_view_of_all_targets_equals_each_target_alone():
     from gcs.target_search import TargetSearch
     from gcs.tracks import Knowledge
@@ -325,7 +250,7 @@ def test_gimbal_view_of_all_targets_equals_each_target_alone():
     seen, q = search.gimbal_view(knowledge, p_uav)
     for k in range(5):
         rows = hyp.rows(k)
-        alone = rs.search_aim_point(hyp.positions(rows), hyp.w[rows], p_uav, CAMERA, city.line_of_sight_many)
+        alone = sv.search_aim_point(hyp.positions(rows), hyp.w[rows], p_uav, CAMERA, city.line_of_sight_many)
         if alone is None:
             assert q[k] == 0.0
         else:

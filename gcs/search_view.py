@@ -1,0 +1,151 @@
+"""What a camera sees of points on the ground, and where to aim it to find a searched target.
+
+The geometry half of the road search (:mod:`gcs.road_search` keeps the hypotheses):
+
+* **The view test** (:func:`camera_view_mask`) of negative information: a ground point is in view
+  when it projects inside the image (the pinhole model of :mod:`vehicle_sim.frames`, with the
+  reported attitude and gimbal angles), within the camera's range, and in line of sight on the
+  known map.
+* **The search aim** (:func:`search_aim_point`, :func:`reachable`, :func:`reachable_cluster`):
+  among the hypotheses within camera range and line of sight, the footprint-sized cluster of
+  largest weight (:func:`heaviest_cluster`), aimed at its weighted mean.
+
+Positions are north/east metres on the ground (down = 0) or NED metres. Pure: no state.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import numpy as np
+
+from gcs.pose_history import ReportedPose
+from gcs.sensor_manager import CameraGeometry
+from vehicle_sim.frames import rot_ned_from_camera
+
+LineOfSightMany = Callable[[np.ndarray, np.ndarray], np.ndarray]
+"""``los(p_from_ned_m (3,), p_to_ned_m (M, 3)) -> (M,) bool``: True where nothing blocks."""
+
+
+def row_norms(rows: np.ndarray) -> np.ndarray:
+    """Euclidean norm of each row (..., n) -> (...): the arithmetic of ``np.linalg.norm(rows,
+    axis=-1)`` (sqrt of the reduced squares) without its argument handling."""
+    return np.sqrt(np.add.reduce(rows * rows, axis=-1))
+
+
+def _on_ground(points_ne_m: np.ndarray) -> np.ndarray:
+    """(M, 3) NED points at ground level (down = 0) from (M, 2) north/east points."""
+    p = np.asarray(points_ne_m, float).reshape(-1, 2)
+    ground = np.zeros((p.shape[0], 3))
+    ground[:, :2] = p
+    return ground
+
+
+def camera_view_mask(
+    points_ne_m: np.ndarray,
+    pose: ReportedPose,
+    camera: CameraGeometry,
+    line_of_sight_many: LineOfSightMany | None,
+    image_margin: float = 1.0,
+) -> np.ndarray:
+    """(M,) True where a ground point (down = 0) is in the camera's view from ``pose``.
+
+    In view: in front of the camera and inside ``image_margin`` of the half image on both axes
+    (the pinhole projection of :mod:`vehicle_sim.frames`, with the reported attitude and gimbal
+    angles), within ``camera.max_range_m`` slant range, and in line of sight on the map.
+    """
+    ground = _on_ground(points_ne_m)
+    rel = ground - pose.p_ned_m
+    mask = np.zeros(ground.shape[0], bool)
+    # Range first: it is the cheapest test, and most hypotheses fail it (they are spread over
+    # the city); the projection then runs on the points within range only. Each point's answer
+    # depends on that point alone, so testing a subset gives the same answers.
+    near = np.flatnonzero(row_norms(rel) <= camera.max_range_m)
+    if near.size == 0:
+        return mask
+    rot = rot_ned_from_camera(pose.roll_rad, pose.pitch_rad, pose.yaw_rad,
+                              pose.gimbal_az_rad, pose.gimbal_el_rad)
+    rel_cam = rel[near] @ rot  # rows: R^T (p - p_u), camera axes
+    depth = rel_cam[:, 2]
+    ahead = depth > 1e-6
+    half_image_px = np.array([image_margin * 0.5 * camera.image_width_px,
+                              image_margin * 0.5 * camera.image_height_px])
+    # both pixel axes at once: |f x / z| and |f y / z| against the margins of the half image
+    pixel = camera.focal_length_px * rel_cam[:, :2] / np.where(ahead, depth, 1.0)[:, None]
+    seen = near[ahead & (np.abs(pixel) <= half_image_px).all(axis=1)]
+    if line_of_sight_many is not None and seen.size:
+        mask[seen] = line_of_sight_many(pose.p_ned_m, ground[seen])
+    else:
+        mask[seen] = True
+    return mask
+
+
+def heaviest_cluster(points_ne_m: np.ndarray, weights: np.ndarray, radius_m) -> np.ndarray:
+    """(M,) bool members of the heaviest cluster: the hypotheses within ``radius_m`` (scalar or
+    (M,), the radius around each candidate centre) of the centre whose disc holds most weight."""
+    p = np.asarray(points_ne_m, float).reshape(-1, 2)
+    w = np.asarray(weights, float).reshape(-1)
+    radius = np.asarray(radius_m, float)
+    radius2 = (radius * radius)[:, None] if radius.ndim else float(radius * radius)  # row c: r_c^2
+    sq = np.add.reduce(p * p, axis=1)
+    # squared distances (M, M): |a|^2 + |b|^2 - 2 a.b, in place (M^2 temporaries dominate)
+    twice_dot = p @ p.T
+    twice_dot *= 2.0
+    d2 = np.add.outer(sq, sq)
+    d2 -= twice_dot
+    inside = d2 <= radius2  # row c: members of the cluster centred on c
+    return inside[int(np.argmax(inside @ w))]
+
+
+def search_aim_point(
+    points_ne_m: np.ndarray,
+    weights: np.ndarray,
+    p_uav_ned_m: np.ndarray,
+    camera: CameraGeometry,
+    line_of_sight_many: LineOfSightMany | None,
+) -> tuple[np.ndarray, float] | None:
+    """Where to look for a target: its heaviest reachable footprint-sized cluster of hypotheses.
+
+    Reachable: within camera range and in line of sight from the UAV. Each reachable hypothesis
+    ``c`` is a candidate centre; its cluster is the reachable hypotheses within the footprint
+    radius ``r_c = slant_c tan(vfov / 2)`` (:func:`gcs.sensor_manager.footprint_half_size_m`);
+    the cluster of largest total weight wins and the aim is its weighted mean.
+
+    Returns (aim (2,), cluster weight), or None if no hypothesis is reachable.
+    """
+    p = np.asarray(points_ne_m, float).reshape(-1, 2)
+    reach, slant = reachable(p, p_uav_ned_m, camera, line_of_sight_many)
+    return reachable_cluster(p[reach], np.asarray(weights, float).reshape(-1)[reach], slant[reach], camera)
+
+
+def reachable(
+    points_ne_m: np.ndarray,
+    p_uav_ned_m: np.ndarray,
+    camera: CameraGeometry,
+    line_of_sight_many: LineOfSightMany | None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """(reach (M,) bool, slant (M,) m) of ground points from the UAV: within camera range and in
+    line of sight (:func:`search_aim_point`). Each point's answer depends on that point alone."""
+    p_uav = np.asarray(p_uav_ned_m, float).reshape(3)
+    ground = _on_ground(points_ne_m)
+    slant = row_norms(ground - p_uav)
+    reach = slant <= camera.max_range_m
+    if line_of_sight_many is not None and reach.any():
+        idx = np.flatnonzero(reach)
+        reach[idx] = line_of_sight_many(p_uav, ground[idx])
+    return reach, slant
+
+
+def reachable_cluster(
+    points_ne_m: np.ndarray, weights: np.ndarray, slant_m: np.ndarray, camera: CameraGeometry
+) -> tuple[np.ndarray, float] | None:
+    """(aim (2,), weight) of the heaviest footprint-sized cluster among reachable hypotheses at
+    slant ranges ``slant_m`` (:func:`search_aim_point`); None if there are none."""
+    if weights.size == 0:
+        return None
+    half_vertical = math.atan(0.5 * camera.image_height_px / camera.focal_length_px)
+    members = heaviest_cluster(points_ne_m, weights, np.maximum(slant_m, 1.0) * math.tan(half_vertical))
+    w_members = weights[members]
+    weight = w_members.sum()
+    return (w_members @ points_ne_m[members]) / weight, float(weight)

@@ -1,0 +1,99 @@
+"""The view geometry of the road search (gcs.search_view): the camera's view test against the
+pinhole projection point by point, and the search aim's clusters against brute force."""
+
+import math
+
+import numpy as np
+import pytest
+
+from gcs import search_view as sv
+from gcs.pose_history import ReportedPose
+from gcs.road_search import RoadNetwork
+from gcs.sensor_manager import CameraGeometry
+from vehicle_sim.frames import rot_ned_from_camera
+from vehicle_sim.scenario import load_scenario
+from vehicle_sim.world import City
+
+CAMERA = CameraGeometry(math.radians(40), 640, 480, 250.0)
+
+
+def _city_points(seed, count=600):
+    """The default city and ``count`` random points on its streets."""
+    city = City(load_scenario().city)
+    net = RoadNetwork.from_graph(city.roads)
+    rng = np.random.default_rng(seed)
+    a, b = net.directed_edges[rng.integers(len(net.directed_edges), size=count)].T
+    return city, net.point_ne(a, b, rng.random(count) * net.length_m(a, b))
+
+
+def test_search_aim_point_takes_the_heaviest_reachable_cluster():
+    p = np.array([[0.0, 0.0], [5.0, 0.0], [0.0, 5.0], [120.0, 0.0], [1000.0, 0.0]])
+    w = np.array([0.2, 0.2, 0.2, 0.3, 0.1 + 0.0])
+    aim, mass = sv.search_aim_point(p, w, np.array([60.0, 0.0, -100.0]), CAMERA, None)
+    np.testing.assert_allclose(aim, [5.0 / 3.0, 5.0 / 3.0])
+    assert mass == pytest.approx(0.6)
+    assert sv.search_aim_point(p[4:], w[4:], np.array([0.0, 0.0, -100.0]), CAMERA, None) is None
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_camera_view_mask_equals_the_pinhole_projection_point_by_point(seed):
+    city, points = _city_points(seed)
+    rng = np.random.default_rng(seed)
+    for _ in range(10):
+        pose = ReportedPose(0.0, np.array([*rng.uniform(-300, 300, 2), -100.0]), np.zeros(3),
+                            *rng.normal(0.0, 0.1, 2), rng.uniform(-math.pi, math.pi),
+                            rng.uniform(-math.pi, math.pi), -rng.uniform(0.3, 1.5))
+        got = sv.camera_view_mask(points, pose, CAMERA, city.line_of_sight_many, 0.9)
+        rot = rot_ned_from_camera(pose.roll_rad, pose.pitch_rad, pose.yaw_rad,
+                                  pose.gimbal_az_rad, pose.gimbal_el_rad)
+        f = CAMERA.focal_length_px
+        for p, seen in zip(points, got):
+            ground = np.array([p[0], p[1], 0.0])
+            x, y, z = rot.T @ (ground - pose.p_ned_m)
+            expected = (z > 1e-6 and abs(f * x / z) <= 0.9 * 320 and abs(f * y / z) <= 0.9 * 240
+                        and np.linalg.norm(ground - pose.p_ned_m) <= CAMERA.max_range_m
+                        and city.line_of_sight(pose.p_ned_m, ground))
+            assert bool(seen) == bool(expected)
+
+
+def _view_mask_of_every_point(points_ne_m, pose, camera, los, margin):
+    """camera_view_mask's tests on every point at once (no range-first subset)."""
+    ground = np.column_stack([points_ne_m, np.zeros(len(points_ne_m))])
+    rel = ground - pose.p_ned_m
+    rel_cam = rel @ rot_ned_from_camera(pose.roll_rad, pose.pitch_rad, pose.yaw_rad,
+                                        pose.gimbal_az_rad, pose.gimbal_el_rad)
+    depth = rel_cam[:, 2]
+    ahead = depth > 1e-6
+    half = np.array([margin * 0.5 * camera.image_width_px, margin * 0.5 * camera.image_height_px])
+    pixel = camera.focal_length_px * rel_cam[:, :2] / np.where(ahead, depth, 1.0)[:, None]
+    mask = (ahead & (np.abs(pixel) <= half).all(axis=1)
+            & (np.linalg.norm(rel, axis=1) <= camera.max_range_m))
+    mask[mask] = los(pose.p_ned_m, ground[mask])
+    return mask
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_camera_view_mask_of_the_points_in_range_equals_every_point_tested(seed):
+    city, points = _city_points(seed)
+    rng = np.random.default_rng(seed)
+    for _ in range(20):
+        # over a hypothesis, looking down at it: many points in range, some in view
+        p_uav = np.array([*points[rng.integers(len(points))] + rng.normal(0.0, 50.0, 2), -100.0])
+        pose = ReportedPose(0.0, p_uav, np.zeros(3), *rng.normal(0.0, 0.1, 2),
+                            rng.uniform(-math.pi, math.pi), rng.uniform(-math.pi, math.pi),
+                            -rng.uniform(0.5, 1.5))
+        got = sv.camera_view_mask(points, pose, CAMERA, city.line_of_sight_many, 0.9)
+        np.testing.assert_array_equal(
+            got, _view_mask_of_every_point(points, pose, CAMERA, city.line_of_sight_many, 0.9))
+
+
+def test_heaviest_cluster_equals_brute_force_distances():
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        p = rng.uniform(-200.0, 200.0, (60, 2))
+        w = rng.random(60)
+        radius = rng.uniform(10.0, 80.0, 60)
+        inside = np.linalg.norm(p[:, None, :] - p[None, :, :], axis=2) <= radius[:, None]
+        np.testing.assert_array_equal(sv.heaviest_cluster(p, w, radius), inside[np.argmax(inside @ w)])
+        inside = np.linalg.norm(p[:, None, :] - p[None, :, :], axis=2) <= 40.0
+        np.testing.assert_array_equal(sv.heaviest_cluster(p, w, 40.0), inside[np.argmax(inside @ w)])
