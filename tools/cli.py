@@ -29,6 +29,7 @@ _COMMANDS: dict[str, tuple[str, str]] = {
     "experiment": ("tools.experiment", "lockstep Monte Carlo of the paper's section IV (Tables I-II, Figs. 4-7)"),
     "replay": ("tools.replay", "re-run a tracker's tlog into a fresh tracker, or stream it over UDP"),
     "report": ("tools.report", "re-render the tables and figures of a finished experiment"),
+    "compare": ("tools.compare", "compare two experiments run by run (same seeds): identical, equivalent or not"),
     "keygen": ("tools.keygen_cmd", "write a random 32-byte MAVLink 2 signing key for --key-file (mode 0600)"),
 }
 
