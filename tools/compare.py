@@ -19,6 +19,10 @@ The defaults (5 m, 0.35 of ANEES) are what 100 runs can resolve: when a change m
 runs diverge, the paired differences scatter like two independent runs, and the interval's half
 width is about 1.98 sqrt(2) sd / sqrt(100), with the default experiment's per-run sd of 13-16 m
 of error and 0.9-1.1 of ANEES: 3.7-4.5 m and 0.26-0.31. A tighter tolerance needs more runs.
+That is the worst case: a change in the last bits mostly stays there. Making the process noise
+one unit in the last place larger left every sampled error of seeds 1 and 2 (both methods, 100 s)
+within 6e-14 m of the original; only a seed where some discrete decision (a gate, a choice of
+target) flips diverges, and the pairs of the others are equal to the 3 decimals compared here.
 
 Exit status: 0 when every metric is identical or equivalent, 1 otherwise, 2 for unreadable input.
 """
