@@ -66,8 +66,6 @@ IDX_PV = slice(0, 4)
 IDX_L = 4
 MIN_RANGE_M = 1.0
 """Floor on L in the L' denominator (the model is singular at L = 0)."""
-_IDENTITY_X = np.eye(DIM_X)
-_IDENTITY_X.setflags(write=False)
 
 
 def _rel(x: np.ndarray, p_uav_ned: np.ndarray, v_uav_ned: np.ndarray):
@@ -96,30 +94,70 @@ def motion_jacobian(
     return motion_derivative_and_jacobian(x, p_uav_ned, v_uav_ned, velocity_tau_s)[1]
 
 
+def _motion_terms(x, p_uav_ned, v_uav_ned, velocity_tau_s: float) -> tuple[float, ...]:
+    """(decay, L', dL'/dpn, dL'/dpe, dL'/dvn, dL'/dve, dL'/dL) at x, in Python floats.
+
+    ``decay`` is -1 / tau, the velocity rows of y and A (0 for the paper's tau = inf).
+    """
+    pn, pe, vn, ve, L = x
+    un, ue, ud = p_uav_ned
+    wn, we, wd = v_uav_ned
+    dpn, dpe, dvn, dve = pn - un, pe - ue, vn - wn, ve - we  # p_t - p_u, v_t - v_u (p_t, v_t at down 0)
+    closing = dpn * dvn + dpe * dve + ud * wd  # (p_t - p_u).(v_t - v_u)
+    L = max(L, MIN_RANGE_M)
+    decay = 0.0 if math.isinf(velocity_tau_s) else -1.0 / velocity_tau_s
+    # dL'/d[pn, pe] = (v_t - v_u)_ne / L ;  dL'/d[vn, ve] = (p_t - p_u)_ne / L ;
+    # dL'/dL = -(p_t - p_u).(v_t - v_u) / L^2
+    return decay, closing / L, dvn / L, dve / L, dpn / L, dpe / L, -closing / L**2
+
+
 def motion_derivative_and_jacobian(
     x: np.ndarray, p_uav_ned: np.ndarray, v_uav_ned: np.ndarray, velocity_tau_s: float = math.inf
 ) -> tuple[np.ndarray, np.ndarray]:
     """(y(x, u) (5,), A = dy/dx (5, 5)) at x: eq. (8) and the system Jacobian of eq. (9),
     from one evaluation of the relative geometry."""
-    pn, pe, vn, ve, L = np.asarray(x, float).tolist()
-    un, ue, ud = np.asarray(p_uav_ned, float).tolist()
-    wn, we, wd = np.asarray(v_uav_ned, float).tolist()
-    dpn, dpe, dvn, dve = pn - un, pe - ue, vn - wn, ve - we  # p_t - p_u, v_t - v_u (p_t, v_t at down 0)
-    closing = dpn * dvn + dpe * dve + ud * wd  # (p_t - p_u).(v_t - v_u)
-    L = max(L, MIN_RANGE_M)
+    xs = np.asarray(x, float).tolist()
+    decay, range_rate_mps, *row_l = _motion_terms(
+        xs, np.asarray(p_uav_ned, float).tolist(), np.asarray(v_uav_ned, float).tolist(), velocity_tau_s)
+    vn, ve = xs[2], xs[3]
     # eq. (8): y = (vn, ve, 0, 0, L'); the velocity rows are -v / tau (0 for the paper's tau = inf)
-    decay = 0.0 if math.isinf(velocity_tau_s) else -1.0 / velocity_tau_s
-    y = np.array([vn, ve, decay * vn, decay * ve, closing / L])
+    y = np.array([vn, ve, decay * vn, decay * ve, range_rate_mps])
     A = np.array([
         [0.0, 0.0, 1.0, 0.0, 0.0],
         [0.0, 0.0, 0.0, 1.0, 0.0],
         [0.0, 0.0, decay, 0.0, 0.0],
         [0.0, 0.0, 0.0, decay, 0.0],
-        # dL'/d[pn, pe] = (v_t - v_u)_ne / L ;  dL'/d[vn, ve] = (p_t - p_u)_ne / L ;
-        # dL'/dL = -(p_t - p_u).(v_t - v_u) / L^2
-        [dvn / L, dve / L, dpn / L, dpe / L, -closing / L**2],
+        row_l,
     ])
     return y, A
+
+
+def euler_step(
+    x: list[float], p_uav_ned: list[float], v_uav_ned: list[float], dt_s: float,
+    velocity_tau_s: float = math.inf,
+) -> tuple[list[float], np.ndarray]:
+    """(x + dt y(x, u) as a list of 5 floats, F = I + dt A (5, 5)): one sub-step of eq. (9).
+
+    ``x``, ``p_uav_ned``, ``v_uav_ned`` are lists of Python floats; ``dt_s`` > 0 and finite.
+    The same operations as :func:`motion_derivative_and_jacobian` followed by ``x + dt * y`` and
+    ``I + dt * A`` in numpy, element by element in Python floats: each numpy element operation
+    is one correctly rounded IEEE operation, so every bit is the same (a test compares them), at
+    a fraction of the cost of building and combining small arrays. The constant entries of A
+    (0 and 1) give ``I + dt * A`` entries 1, 0 and dt exactly.
+    """
+    decay, range_rate_mps, a40, a41, a42, a43, a44 = _motion_terms(x, p_uav_ned, v_uav_ned, velocity_tau_s)
+    pn, pe, vn, ve, L = x
+    x_next = [pn + dt_s * vn, pe + dt_s * ve, vn + dt_s * (decay * vn), ve + dt_s * (decay * ve),
+              L + dt_s * range_rate_mps]
+    f_vel = 1.0 + dt_s * decay
+    F = np.array([
+        [1.0, 0.0, dt_s, 0.0, 0.0],
+        [0.0, 1.0, 0.0, dt_s, 0.0],
+        [0.0, 0.0, f_vel, 0.0, 0.0],
+        [0.0, 0.0, 0.0, f_vel, 0.0],
+        [0.0 + dt_s * a40, 0.0 + dt_s * a41, 0.0 + dt_s * a42, 0.0 + dt_s * a43, 1.0 + dt_s * a44],
+    ])
+    return x_next, F
 
 
 def process_noise(dt_s: float, sigma_accel_mps2: float, sigma_range_rate_mps: float) -> np.ndarray:
@@ -208,15 +246,18 @@ class GeolocationEKF(ExtendedKalmanFilter):
         self.x = self.x + self._dt * motion_derivative(self.x, self._p_uav, self._v_uav, self.velocity_tau_s)
 
     def predict(self, u=0) -> None:
-        """One sub-step: F = I + dt A at the prior x, then x and P <- F P F^T + Q."""
-        y, A = motion_derivative_and_jacobian(self.x, self._p_uav, self._v_uav, self.velocity_tau_s)
-        self.F = _IDENTITY_X + self._dt * A
-        # eq. (9): x_k = x_{k-1} + Ts y(x_{k-1}, u_k)  (predict_x, with the y evaluated above)
-        self.x = self.x + self._dt * y
-        # eq. (9) with the dt^2 A P A' term: P- = F P F' + Q_d
-        self.P = self.F @ self.P @ self.F.T + self.Q
+        """One sub-step of ``_dt`` with the UAV inputs ``_p_uav``, ``_v_uav`` (filterpy's hook)."""
+        self._substep(self._p_uav.tolist(), self._v_uav.tolist())
         self.x_prior = self.x.copy()
         self.P_prior = self.P.copy()
+
+    def _substep(self, p_uav_ned: list[float], v_uav_ned: list[float]) -> None:
+        """F = I + dt A at the prior x, then x and P <- F P F^T + Q."""
+        # eq. (9): x_k = x_{k-1} + Ts y(x_{k-1}, u_k), and F from the same y evaluation
+        x_next, self.F = euler_step(self.x.tolist(), p_uav_ned, v_uav_ned, self._dt, self.velocity_tau_s)
+        self.x = np.array(x_next)
+        # eq. (9) with the dt^2 A P A' term: P- = F P F' + Q_d
+        self.P = self.F @ self.P @ self.F.T + self.Q
 
     def predict_interval(
         self,
@@ -231,6 +272,7 @@ class GeolocationEKF(ExtendedKalmanFilter):
 
         The UAV is at ``p_uav_end_ned`` at the end of the interval, moving at constant
         ``v_uav_ned``; its position during the interval is extrapolated backwards from the end.
+        The priors (``x_prior``, ``P_prior``) are set once, at the end.
         """
         if dt_s <= 0.0:
             return
@@ -239,8 +281,11 @@ class GeolocationEKF(ExtendedKalmanFilter):
         self.Q = _shared_process_noise(self._dt, sigma_accel_mps2, sigma_range_rate_mps)
         p_end = np.asarray(p_uav_end_ned, float)
         self._v_uav = np.asarray(v_uav_ned, float)
+        end, velocity = p_end.tolist(), self._v_uav.tolist()
         for k in range(n):
-            # UAV position at the start of sub-step k.
-            self._p_uav = p_end - self._v_uav * (dt_s - k * self._dt)
-            self.predict()
+            # UAV position at the start of sub-step k: p_end - v (dt - k dt_sub), per axis
+            back_s = dt_s - k * self._dt
+            self._substep([p - v * back_s for p, v in zip(end, velocity)], velocity)
         self._p_uav = p_end
+        self.x_prior = self.x.copy()
+        self.P_prior = self.P.copy()

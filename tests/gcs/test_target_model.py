@@ -5,9 +5,11 @@ import pytest
 
 from gcs.target_model import (
     GeolocationEKF,
+    euler_step,
     measurement_function,
     measurement_jacobian,
     motion_derivative,
+    motion_derivative_and_jacobian,
     motion_jacobian,
     process_noise,
     range_from_position,
@@ -87,3 +89,39 @@ def test_range_from_position_is_consistent():
     assert P2[4, 4] == pytest.approx(J @ P[:2, :2] @ J)
     assert P2[4, 2] == pytest.approx(J[0] * 0.5)
     assert np.linalg.eigvalsh(P2)[0] > -1e-9
+
+
+@pytest.mark.parametrize("tau_s", [np.inf, 7.0])
+@pytest.mark.parametrize("seed", range(20))
+def test_euler_step_has_the_bits_of_the_numpy_step(seed, tau_s):
+    # the fast path must give x + dt y and I + dt A exactly as the array arithmetic does,
+    # signed zeros included (tobytes), also at the L floor and with zero relative velocity
+    rng = np.random.default_rng(seed)
+    x = rng.normal(0.0, 100.0, 5)
+    if seed % 4 == 0:
+        x[4] = 0.5  # below MIN_RANGE_M
+    p_u = rng.normal(0.0, 100.0, 3)
+    v_u = rng.normal(0.0, 10.0, 3)
+    if seed % 5 == 0:
+        v_u = np.array([x[2], x[3], 0.0])  # -0.0 / +0.0 entries in A's last row
+    dt = float(rng.uniform(1e-3, 0.5))
+    y, A = motion_derivative_and_jacobian(x, p_u, v_u, tau_s)
+    x_next, F = euler_step(x.tolist(), p_u.tolist(), v_u.tolist(), dt, tau_s)
+    assert np.array(x_next).tobytes() == (x + dt * y).tobytes()
+    assert F.tobytes() == (np.eye(5) + dt * A).tobytes()
+
+
+def test_predict_sub_step_matches_predict_interval():
+    x0 = np.array([100.0, 50.0, 3.0, -2.0, 150.0])
+    P0 = np.diag([4.0, 4.0, 1.0, 1.0, 9.0])
+    p_end, v_u = np.array([10.0, -20.0, -100.0]), np.array([12.0, 5.0, 0.1])
+    stepped, whole = GeolocationEKF(x0, P0), GeolocationEKF(x0, P0)
+    whole.predict_interval(0.3, p_end, v_u, 0.1, 0.5, 0.5)
+    dt = 0.3 / 3
+    stepped._dt, stepped.Q, stepped._v_uav = dt, process_noise(dt, 0.5, 0.5), v_u
+    for k in range(3):
+        stepped._p_uav = p_end - v_u * (0.3 - k * dt)
+        stepped.predict()
+    np.testing.assert_array_equal(stepped.x, whole.x)
+    np.testing.assert_array_equal(stepped.P, whole.P)
+    np.testing.assert_array_equal(whole.P_prior, whole.P)
