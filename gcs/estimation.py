@@ -37,6 +37,7 @@ import enum
 import functools
 import math
 
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -55,6 +56,7 @@ from gcs.target_model import (
     measurement_jacobian,
     range_from_position,
     range_rate,
+    state_with_range,
 )
 from protocol.validation import is_positive_definite_4x4
 
@@ -125,25 +127,31 @@ class UpdateOutcome(enum.Enum):
 
 
 def _check(a, shape: tuple[int, ...], name: str) -> np.ndarray:
+    return _check_values(a, shape, name)[0]
+
+
+def _check_values(a, shape: tuple[int, ...], name: str) -> tuple[np.ndarray, list[float]]:
+    """(:func:`_check`'s float array, its entries as a flat list of Python floats)."""
     arr = np.array(a, dtype=float)
+    values = arr.ravel().tolist()
     # Python floats: a numpy reduction costs more than the check itself on a few values
-    if arr.shape != shape or not all(map(math.isfinite, arr.ravel().tolist())):
+    if arr.shape != shape or not all(map(math.isfinite, values)):
         raise ValueError(f"{name} must be a finite array of shape {shape}, got {arr.shape}")
-    return arr
+    return arr, values
 
 
 _UPPER_PAIRS = tuple((i, j) for i in range(4) for j in range(i + 1, 4))
 """(i, j) of the upper triangle of a 4x4, without the diagonal."""
 
 
-def _is_symmetric_positive_definite_4x4(a: np.ndarray) -> bool:
-    """``np.allclose(a, a.T)`` and positive definite, for a finite (4, 4), in Python floats.
+def _is_symmetric_positive_definite_4x4(flat: list[float]) -> bool:
+    """``np.allclose(a, a.T)`` and positive definite, for the 16 entries of a finite (4, 4) ``a``
+    row by row, in Python floats.
 
     Symmetry uses allclose's own test, |a_ij - a_ji| <= 1e-8 + 1e-5 |a_ji| for every i, j;
     definiteness the pivots of a Cholesky factorisation (the smallest eigenvalue is > 0 exactly
     when they all are).
     """
-    flat = a.ravel().tolist()
     for i, j in _UPPER_PAIRS:  # each pair tested both ways, as allclose(a, a.T) does
         upper, lower = flat[4 * i + j], flat[4 * j + i]
         if abs(upper - lower) > 1e-8 + 1e-5 * min(abs(upper), abs(lower)):
@@ -303,11 +311,30 @@ class TargetFilter:
 
         ``p_uav_ned`` (3,) m and ``v_uav_ned`` (3,) m/s are the UAV's state at ``t_s``.
         """
-        dt = float(t_s) - self._t_s
-        if dt <= 0.0:
+        if float(t_s) - self._t_s <= 0.0:
             return
+        self._advance(float(t_s), _check(p_uav_ned, (3,), "p_uav_ned"), _check(v_uav_ned, (3,), "v_uav_ned"))
+
+    @staticmethod
+    def predict_all(
+        filters: Iterable[TargetFilter], t_s: float, p_uav_ned: np.ndarray, v_uav_ned: np.ndarray
+    ) -> None:
+        """:meth:`predict` of every filter to ``t_s`` from one UAV state, checked once.
+
+        The checked arrays are made read-only and shared by the filters (none writes to them).
+        """
         p_uav = _check(p_uav_ned, (3,), "p_uav_ned")
         v_uav = _check(v_uav_ned, (3,), "v_uav_ned")
+        p_uav.setflags(write=False)
+        v_uav.setflags(write=False)
+        t_s = float(t_s)
+        for filt in filters:
+            if t_s - filt._t_s > 0.0:
+                filt._advance(t_s, p_uav, v_uav)
+
+    def _advance(self, t_s: float, p_uav: np.ndarray, v_uav: np.ndarray) -> None:
+        """:meth:`predict` for ``t_s`` after the filter time and checked UAV arrays."""
+        dt = t_s - self._t_s
         cfg = self.config
         self._ekf.predict_interval(
             dt, p_uav, v_uav, cfg.max_substep_s, cfg.sigma_accel_mps2, cfg.sigma_range_rate_mps
@@ -315,7 +342,7 @@ class TargetFilter:
         if dt > cfg.range_reset_gap_s:
             x, P = range_from_position(self._ekf.x, self._ekf.P, p_uav, cfg.range_sigma_floor_m)
             self._set_state(x, P)
-        self._t_s = float(t_s)
+        self._t_s = t_s
         self._p_uav, self._v_uav = p_uav, v_uav
 
     def predicted_pos_vel(
@@ -411,16 +438,13 @@ class TargetFilter:
         L is re-derived as ||p_t - p_u||, with variance and cross-covariances J P J^T and J P
         from the adopted position covariance (:func:`gcs.target_model.range_from_position`).
         """
-        cov4 = _check(cov4, (4, 4), "cov4")
-        if not _is_symmetric_positive_definite_4x4(cov4):
+        _, cov = _check_values(cov4, (4, 4), "cov4")
+        if not _is_symmetric_positive_definite_4x4(cov):
             raise ValueError("cov4 must be symmetric positive definite")
-        x = np.zeros(DIM_X)
-        x[IDX_POS] = _check(p_ne, (2,), "p_ne")
-        x[IDX_VEL] = _check(v_ne, (2,), "v_ne")
-        P = np.zeros((DIM_X, DIM_X))
-        P[IDX_PV, IDX_PV] = cov4
-        p_uav = _check(p_uav_ned, (3,), "p_uav_ned")
-        self._set_state(*range_from_position(x, P, p_uav, self.config.range_sigma_floor_m))
+        _, p = _check_values(p_ne, (2,), "p_ne")
+        _, v = _check_values(v_ne, (2,), "v_ne")
+        p_uav, p_uav_values = _check_values(p_uav_ned, (3,), "p_uav_ned")
+        self._set_state(*state_with_range(p, v, cov, p_uav_values, self.config.range_sigma_floor_m))
         if t_s is not None:
             self._t_s = float(t_s)
         self._p_uav = p_uav
@@ -430,8 +454,9 @@ class TargetFilter:
 
     # ----------------------------------------------------------------- internals
     def _set_state(self, x: np.ndarray, P: np.ndarray) -> None:
-        self._ekf.x = np.array(x, float)
-        self._ekf.P = np.array(P, float)
+        """Take float arrays x (5,) and P (5, 5) that nothing else holds (not copied)."""
+        self._ekf.x = x
+        self._ekf.P = P
 
     def _observed(self, t_s: float) -> None:
         last = self._last_observed_s

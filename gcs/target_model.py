@@ -208,15 +208,44 @@ def range_from_position(
     """
     x = np.array(x, float)
     P = np.array(P, float)
-    un, ue, ud = (float(c) for c in p_uav_ned)
-    dn, de = float(x[0]) - un, float(x[1]) - ue  # dp = p_t - p_u with p_t = [pn, pe, 0]
-    L = max(math.sqrt(dn * dn + de * de + ud * ud), MIN_RANGE_M)
-    jn, je = dn / L, de / L  # J[0:2]; the rest of J is zero
-    cross = jn * P[0, :4] + je * P[1, :4]  # J P_4 (4,)
+    L, cross, var_L = _range_terms(
+        float(x[0]), float(x[1]), [float(c) for c in p_uav_ned], P[0, :4].tolist(), P[1, :4].tolist(),
+        sigma_floor_m)
     x[IDX_L] = L
     P[IDX_L, :4] = P[:4, IDX_L] = cross
-    P[IDX_L, IDX_L] = jn * float(cross[0]) + je * float(cross[1]) + sigma_floor_m**2  # J P_4 J^T
+    P[IDX_L, IDX_L] = var_L
     return x, P
+
+
+def state_with_range(
+    p_ne: list[float], v_ne: list[float], cov4: list[float], p_uav_ned: list[float], sigma_floor_m: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """(x (5,), P (5, 5)) of a position-velocity estimate, L derived from the position.
+
+    The result of :func:`range_from_position` for x = [p, v, 0] and P = [[cov4, 0], [0, 0]],
+    built at once from Python floats (``cov4`` is the 16 entries of the (4, 4) row by row):
+    the same operations, without building and copying the intermediate arrays (a test
+    compares the two). A tracker adopts a fused estimate for most targets at every plan.
+    """
+    rows = [cov4[0:4], cov4[4:8], cov4[8:12], cov4[12:16]]
+    L, cross, var_L = _range_terms(p_ne[0], p_ne[1], p_uav_ned, rows[0], rows[1], sigma_floor_m)
+    x = np.array([*p_ne, *v_ne, L])
+    P = np.array([*(row + [c] for row, c in zip(rows, cross)), cross + [var_L]])
+    return x, P
+
+
+def _range_terms(
+    pn: float, pe: float, p_uav_ned: list[float], P_row0: list[float], P_row1: list[float],
+    sigma_floor_m: float,
+) -> tuple[float, list[float], float]:
+    """(L, P_Lx = J P_4 (4 floats), P_LL) of :func:`range_from_position`, in Python floats,
+    from the target position and the first two rows of P's [p, v] block (4 floats each)."""
+    un, ue, ud = p_uav_ned
+    dn, de = pn - un, pe - ue  # dp = p_t - p_u with p_t = [pn, pe, 0]
+    L = max(math.sqrt(dn * dn + de * de + ud * ud), MIN_RANGE_M)
+    jn, je = dn / L, de / L  # J[0:2]; the rest of J is zero
+    cross = [jn * a + je * b for a, b in zip(P_row0, P_row1)]  # J P_4 (4,)
+    return L, cross, jn * cross[0] + je * cross[1] + sigma_floor_m**2  # J P_4 J^T
 
 
 class GeolocationEKF(ExtendedKalmanFilter):

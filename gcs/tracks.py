@@ -157,8 +157,7 @@ class TrackBank:
         return outcome
 
     def predict(self, pose: ReportedPose) -> None:
-        for filt in self.filters.values():
-            filt.predict(pose.time_s, pose.p_ned_m, pose.v_ned_mps)
+        TargetFilter.predict_all(self.filters.values(), pose.time_s, pose.p_ned_m, pose.v_ned_mps)
 
     def own_estimate(self, target_id: int) -> TrackEstimate:
         filt = self.filters[target_id]

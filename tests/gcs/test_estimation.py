@@ -319,6 +319,23 @@ def test_adopt_then_update():
     assert np.linalg.norm(f.position_ne - p_target[:2]) < np.linalg.norm(p_peer - p_target[:2])
 
 
+def test_predict_all_is_predict_of_each_filter():
+    p_uav, v_uav = np.array([-40.0, 5.0, -100.0]), np.array([12.0, 3.0, 0.0])
+    ahead, _ = _tracking_filter(t_s=1.5)  # already past the time: left alone by both
+    filters = [_tracking_filter()[0], _tracking_filter(t_s=0.7)[0], ahead]
+    one_by_one = [_tracking_filter()[0], _tracking_filter(t_s=0.7)[0], _tracking_filter(t_s=1.5)[0]]
+    TargetFilter.predict_all(filters, 1.2, p_uav, v_uav)
+    for f in one_by_one:
+        f.predict(1.2, p_uav, v_uav)
+    for f, g in zip(filters, one_by_one):
+        assert f.t_s == g.t_s
+        assert f.x.tobytes() == g.x.tobytes() and f.P.tobytes() == g.P.tobytes()
+    p_uav[0] = 0.0  # the filters keep checked copies of the caller's arrays
+    assert filters[0]._p_uav[0] == -40.0
+    with pytest.raises(ValueError, match="p_uav_ned"):
+        TargetFilter.predict_all(filters, 2.0, np.array([0.0, np.nan, -100.0]), v_uav)
+
+
 def test_state_properties_are_copies_that_estimates_may_keep():
     """TrackBank.own_estimate freezes these arrays in place (TrackEstimate.of_fresh_arrays): a
     view into the filter's state would make the estimate change with the filter, and the freeze

@@ -13,6 +13,7 @@ from gcs.target_model import (
     motion_jacobian,
     process_noise,
     range_from_position,
+    state_with_range,
 )
 
 
@@ -125,3 +126,22 @@ def test_predict_sub_step_matches_predict_interval():
     np.testing.assert_array_equal(stepped.x, whole.x)
     np.testing.assert_array_equal(stepped.P, whole.P)
     np.testing.assert_array_equal(whole.P_prior, whole.P)
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_state_with_range_has_the_bits_of_range_from_position(seed):
+    rng = np.random.default_rng(seed)
+    p_ne, v_ne = rng.normal(0.0, 200.0, 2), rng.normal(0.0, 5.0, 2)
+    m = rng.normal(0.0, 3.0, (4, 4))
+    cov4 = m @ m.T + np.eye(4)
+    p_u = np.array([*rng.normal(0.0, 200.0, 2), -100.0])
+    if seed == 0:
+        p_u = np.array([p_ne[0], p_ne[1], -0.5])  # below MIN_RANGE_M
+    x0 = np.zeros(5)
+    x0[:2], x0[2:4] = p_ne, v_ne
+    P0 = np.zeros((5, 5))
+    P0[:4, :4] = cov4
+    x_ref, P_ref = range_from_position(x0, P0, p_u, 1.0)
+    x, P = state_with_range(p_ne.tolist(), v_ne.tolist(), cov4.ravel().tolist(), p_u.tolist(), 1.0)
+    assert x.tobytes() == x_ref.tobytes()
+    assert P.tobytes() == P_ref.tobytes()
