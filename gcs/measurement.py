@@ -34,6 +34,7 @@ All functions are pure; angles are radians, distances metres.
 
 from __future__ import annotations
 
+import functools
 import math
 
 from dataclasses import dataclass, replace
@@ -127,6 +128,12 @@ class AngleNoise:
 
     def single_frame(self) -> AngleNoise:
         """The model of one frame taken alone: the bias variances not inflated."""
+        return self._single_frame
+
+    @functools.cached_property
+    def _single_frame(self) -> AngleNoise:
+        # kept on the (immutable) model: every detection asks for it, and building a dataclass
+        # with its checks costs more than the rest of the measurement's noise model
         return replace(self, bias_inflation=1.0)
 
     def sigma_theta_rad(self, f_px: float) -> float:
@@ -254,10 +261,20 @@ def measurement_covariance(
 
     ``sigma_gps_m`` is a scalar (every axis) or (3,) per N, E, D axis (then diag(sigma^2)).
     """
-    l = np.asarray(los_ned, float)
-    gps_var = np.broadcast_to(np.asarray(sigma_gps_m, float) ** 2, (3,))
-    # R = s_gps^2 I + (L s_theta)^2 (I - l l')
-    return np.diag(gps_var) + (range_m * sigma_theta_rad) ** 2 * (np.eye(3) - np.outer(l, l))
+    l0, l1, l2 = np.asarray(los_ned, float).tolist()
+    g0, g1, g2 = np.broadcast_to(np.asarray(sigma_gps_m, float) ** 2, (3,)).tolist()
+    angle_var = (range_m * sigma_theta_rad) ** 2
+    # R = s_gps^2 I + (L s_theta)^2 (I - l l'), entry by entry in Python floats: the roundings
+    # of diag(s_gps^2) + angle_var * (eye(3) - outer(l, l)) in numpy, without building four
+    # small arrays (every detection builds two R; tests/gcs/test_measurement.py compares them)
+    r01 = 0.0 + angle_var * (0.0 - l0 * l1)
+    r02 = 0.0 + angle_var * (0.0 - l0 * l2)
+    r12 = 0.0 + angle_var * (0.0 - l1 * l2)
+    return np.array([
+        [g0 + angle_var * (1.0 - l0 * l0), r01, r02],
+        [r01, g1 + angle_var * (1.0 - l1 * l1), r12],
+        [r02, r12, g2 + angle_var * (1.0 - l2 * l2)],
+    ])
 
 
 def los_measurement(

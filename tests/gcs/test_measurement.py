@@ -1,6 +1,7 @@
 """Line-of-sight measurement, its noise R and the flat-ground fix covariance."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -167,3 +168,23 @@ def test_a_single_frame_is_weighted_without_the_bias_inflation():
     # a measurement built without R_single uses R for both
     bare = LosMeasurement(0.0, m.los_ned, m.p_uav_ned_m, m.v_uav_ned_mps, m.R)
     np.testing.assert_array_equal(bare.R_single, bare.R)
+
+
+@pytest.mark.parametrize("sigma_gps", [2.0, [0.3, 0.4, 5.0]])
+@pytest.mark.parametrize("seed", range(10))
+def test_measurement_covariance_has_the_bits_of_the_array_formula(seed, sigma_gps):
+    rng = np.random.default_rng(seed)
+    l = rng.normal(size=3)
+    l /= np.linalg.norm(l)
+    if seed == 0:
+        l = np.array([0.0, 0.6, 0.8])  # zero products: the signs of zero must match too
+    range_m, sigma_theta = float(rng.uniform(10.0, 900.0)), float(rng.uniform(1e-3, 0.05))
+    gps_var = np.broadcast_to(np.asarray(sigma_gps, float) ** 2, (3,))
+    expected = np.diag(gps_var) + (range_m * sigma_theta) ** 2 * (np.eye(3) - np.outer(l, l))
+    assert measurement_covariance(l, range_m, sigma_theta, sigma_gps).tobytes() == expected.tobytes()
+
+
+def test_the_single_frame_model_is_kept_and_equal_to_a_fresh_one():
+    noise = AngleNoise(bias_inflation=4.0)
+    assert noise.single_frame() is noise.single_frame()
+    assert noise.single_frame() == replace(noise, bias_inflation=1.0)
