@@ -202,7 +202,8 @@ class TelemetryBuilder:
     def global_position_int(self, s: TelemetrySample) -> Any:
         pose, v = s.reported_pose, s.reported_velocity_ned_mps
         lat, lon, alt_mm, rel_mm = self._geodetic(pose)
-        vx, vy, vz = (_clamp_int(c * 100.0, -32768, 32767) for c in v)  # cm/s
+        # cm/s, from Python floats: rounding a numpy scalar costs several times more (same value)
+        vx, vy, vz = (_clamp_int(c * 100.0, -32768, 32767) for c in v.tolist())
         return self.m.MAVLink_global_position_int_message(
             self._ms(s.time_s), lat, lon, alt_mm, rel_mm, vx, vy, vz, _cdeg_heading(pose.yaw_rad)
         )

@@ -259,3 +259,12 @@ def test_ftp_is_refused_so_ground_stations_fall_back(wire, mav, node):
     assert (reply.target_system, reply.target_component) == (255, 190)
     assert wire.send(mav.MAVLink_request_data_stream_message(2, 1, 0, 4, 1)) == []
     assert node.stats.data_stream_requests_ignored == 1
+
+
+@pytest.mark.parametrize("value", [12.345, -0.125, 0.5, 1.5, -2.5, 400.0, -500.0, 0.0])
+def test_stream_rounding_of_python_floats_is_that_of_numpy_scalars(value):
+    # TelemetryBuilder rounds velocity components as Python floats (v.tolist()), not numpy scalars
+    from vehicle_sim.streams import _clamp_int
+
+    v = np.array([value])
+    assert _clamp_int(v.tolist()[0] * 100.0, -32768, 32767) == _clamp_int(v[0] * 100.0, -32768, 32767)
