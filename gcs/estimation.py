@@ -37,7 +37,7 @@ import enum
 import functools
 import math
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -277,6 +277,12 @@ class TargetFilter:
     def cov_pos_vel(self) -> np.ndarray:
         """Covariance (4, 4) of [pn, pe, vn, ve]."""
         return self._ekf.P[IDX_PV, IDX_PV].copy()
+
+    @staticmethod
+    def stacked_states(filters: Sequence[TargetFilter]) -> tuple[np.ndarray, np.ndarray]:
+        """(x (K, 5), P (K, 5, 5)) of K filters, stacked (copies): one array each instead of
+        K copies of every part (a tracker reads all its filters at every plan)."""
+        return np.array([f._ekf.x for f in filters]), np.array([f._ekf.P for f in filters])
 
     @property
     def last_observed_s(self) -> float | None:

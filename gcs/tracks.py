@@ -186,12 +186,13 @@ class TrackBank:
 
     def knowledge(self) -> Knowledge:
         filters = [self.filters[t] for t in self.target_ids]
-        cov = np.array([f.cov_pos_vel for f in filters])
+        x, P = TargetFilter.stacked_states(filters)
+        cov = P[:, :4, :4]
         return Knowledge(
             t_s=max(f.t_s for f in filters),
             target_ids=self.target_ids,
-            p_ne_m=np.array([f.position_ne for f in filters]),
-            v_ne_mps=np.array([f.velocity_ne for f in filters]),
+            p_ne_m=np.ascontiguousarray(x[:, :2]),
+            v_ne_mps=np.ascontiguousarray(x[:, 2:4]),
             cov_pos_vel=0.5 * (cov + np.transpose(cov, (0, 2, 1))),
         )
 

@@ -336,6 +336,18 @@ def test_predict_all_is_predict_of_each_filter():
         TargetFilter.predict_all(filters, 2.0, np.array([0.0, np.nan, -100.0]), v_uav)
 
 
+def test_stacked_states_are_copies_of_each_filter_state():
+    filters = [_tracking_filter(t_s=0.1 * k)[0] for k in range(3)]
+    filters[1].adopt(np.array([90.0, 60.0]), np.array([1.0, -2.0]), np.diag([9.0, 4.0, 1.0, 2.0]),
+                     np.array([0.0, 0.0, -100.0]))
+    x, P = TargetFilter.stacked_states(filters)
+    assert x.shape == (3, 5) and P.shape == (3, 5, 5)
+    for k, f in enumerate(filters):
+        assert x[k].tobytes() == f.x.tobytes() and P[k].tobytes() == f.P.tobytes()
+    x[0, 0] = P[0, 0, 0] = -1.0
+    assert filters[0].x[0] != -1.0 and filters[0].P[0, 0] != -1.0
+
+
 def test_state_properties_are_copies_that_estimates_may_keep():
     """TrackBank.own_estimate freezes these arrays in place (TrackEstimate.of_fresh_arrays): a
     view into the filter's state would make the estimate change with the filter, and the freeze

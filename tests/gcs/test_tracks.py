@@ -1,0 +1,25 @@
+"""The bank of target filters."""
+
+import numpy as np
+
+from gcs.estimation import FilterConfig
+from gcs.measurement import AngleNoise
+from gcs.pose_history import ReportedPose
+from gcs.tracks import TrackBank
+
+
+def test_bank_knowledge_is_the_filters_symmetrised():
+    bank = TrackBank(1, (2, 5), np.array([[100.0, 50.0], [-80.0, 20.0]]), np.zeros((2, 2)), 20.0, 2.0,
+                     1000.0, AngleNoise(), FilterConfig(), 500.0)
+    bank.start(ReportedPose(0.5, np.array([-50.0, 0.0, -100.0]), np.array([13.0, 0.0, 0.0]),
+                            0.0, 0.0, 0.0, 0.0, -0.8))
+    bank.filters[5].predict(1.3, np.array([-40.0, 0.0, -100.0]), np.array([13.0, 0.0, 0.0]))
+    k = bank.knowledge()
+    assert k.t_s == 1.3 and k.target_ids == (2, 5)
+    for i, t in enumerate((2, 5)):
+        f = bank.filters[t]
+        cov = f.cov_pos_vel
+        assert k.p_ne_m[i].tobytes() == f.position_ne.tobytes()
+        assert k.v_ne_mps[i].tobytes() == f.velocity_ne.tobytes()
+        assert k.cov_pos_vel[i].tobytes() == (0.5 * (cov + cov.T)).tobytes()
+    assert k.p_ne_m.flags.c_contiguous and k.v_ne_mps.flags.c_contiguous
