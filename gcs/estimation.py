@@ -375,11 +375,12 @@ class TargetFilter:
             return self._reinitialise(m)
 
         x, P, l = self._ekf.x, self._ekf.P, m.los_ned
-        z, R = m.p_uav_ned_m.copy(), m.R.copy()
+        z, R = m.p_uav_ned_m, m.R  # read-only: replaced, not modified, below
         if lag > 0.0:
             # out of sequence: z <- z + tau ([v, 0] - L' l);  R <- R + tau^2 P_vv
             v_t = np.array([x[2], x[3], 0.0])
             z = z + lag * (v_t - range_rate(x, self._p_uav, self._v_uav) * l)
+            R = R.copy()
             R[:2, :2] += lag**2 * P[IDX_VEL, IDX_VEL]
         H = measurement_jacobian(x, l)
         # S = H P H' + R ;  NIS = y' S^-1 y

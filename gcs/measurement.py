@@ -262,7 +262,10 @@ def measurement_covariance(
     ``sigma_gps_m`` is a scalar (every axis) or (3,) per N, E, D axis (then diag(sigma^2)).
     """
     l0, l1, l2 = np.asarray(los_ned, float).tolist()
-    g0, g1, g2 = np.broadcast_to(np.asarray(sigma_gps_m, float) ** 2, (3,)).tolist()
+    gps_var = np.asarray(sigma_gps_m, float) ** 2
+    if gps_var.shape != (3,):  # one sigma for every axis (broadcast_to costs more than R itself)
+        gps_var = np.broadcast_to(gps_var, (3,))
+    g0, g1, g2 = gps_var.tolist()
     angle_var = (range_m * sigma_theta_rad) ** 2
     # R = s_gps^2 I + (L s_theta)^2 (I - l l'), entry by entry in Python floats: the roundings
     # of diag(s_gps^2) + angle_var * (eye(3) - outer(l, l)) in numpy, without building four
