@@ -227,10 +227,12 @@ def state_with_range(
     the same operations, without building and copying the intermediate arrays (a test
     compares the two). A tracker adopts a fused estimate for most targets at every plan.
     """
-    rows = [cov4[0:4], cov4[4:8], cov4[8:12], cov4[12:16]]
-    L, cross, var_L = _range_terms(p_ne[0], p_ne[1], p_uav_ned, rows[0], rows[1], sigma_floor_m)
+    row0, row1, row2, row3 = cov4[0:4], cov4[4:8], cov4[8:12], cov4[12:16]
+    L, cross, var_L = _range_terms(p_ne[0], p_ne[1], p_uav_ned, row0, row1, sigma_floor_m)
+    c0, c1, c2, c3 = cross
     x = np.array([*p_ne, *v_ne, L])
-    P = np.array([*(row + [c] for row, c in zip(rows, cross)), cross + [var_L]])
+    # one flat list, reshaped: numpy reads it faster than 5 nested rows
+    P = np.array([*row0, c0, *row1, c1, *row2, c2, *row3, c3, c0, c1, c2, c3, var_L]).reshape(DIM_X, DIM_X)
     return x, P
 
 
