@@ -150,13 +150,13 @@ def euler_step(
     x_next = [pn + dt_s * vn, pe + dt_s * ve, vn + dt_s * (decay * vn), ve + dt_s * (decay * ve),
               L + dt_s * range_rate_mps]
     f_vel = 1.0 + dt_s * decay
-    F = np.array([
-        [1.0, 0.0, dt_s, 0.0, 0.0],
-        [0.0, 1.0, 0.0, dt_s, 0.0],
-        [0.0, 0.0, f_vel, 0.0, 0.0],
-        [0.0, 0.0, 0.0, f_vel, 0.0],
-        [0.0 + dt_s * a40, 0.0 + dt_s * a41, 0.0 + dt_s * a42, 0.0 + dt_s * a43, 1.0 + dt_s * a44],
-    ])
+    F = np.array([  # one flat list, reshaped: numpy reads it faster than 5 nested rows
+        1.0, 0.0, dt_s, 0.0, 0.0,
+        0.0, 1.0, 0.0, dt_s, 0.0,
+        0.0, 0.0, f_vel, 0.0, 0.0,
+        0.0, 0.0, 0.0, f_vel, 0.0,
+        0.0 + dt_s * a40, 0.0 + dt_s * a41, 0.0 + dt_s * a42, 0.0 + dt_s * a43, 1.0 + dt_s * a44,
+    ]).reshape(DIM_X, DIM_X)
     return x_next, F
 
 
