@@ -327,16 +327,19 @@ class TargetFilter:
     ) -> None:
         """:meth:`predict` of every filter to ``t_s`` from one UAV state, checked once.
 
+        As with :meth:`predict`, the UAV state is checked only if some filter is behind ``t_s``.
         The checked arrays are made read-only and shared by the filters (none writes to them).
         """
+        t_s = float(t_s)
+        behind = [filt for filt in filters if t_s - filt._t_s > 0.0]
+        if not behind:
+            return
         p_uav = _check(p_uav_ned, (3,), "p_uav_ned")
         v_uav = _check(v_uav_ned, (3,), "v_uav_ned")
         p_uav.setflags(write=False)
         v_uav.setflags(write=False)
-        t_s = float(t_s)
-        for filt in filters:
-            if t_s - filt._t_s > 0.0:
-                filt._advance(t_s, p_uav, v_uav)
+        for filt in behind:
+            filt._advance(t_s, p_uav, v_uav)
 
     def _advance(self, t_s: float, p_uav: np.ndarray, v_uav: np.ndarray) -> None:
         """:meth:`predict` for ``t_s`` after the filter time and checked UAV arrays."""

@@ -334,6 +334,7 @@ def test_predict_all_is_predict_of_each_filter():
     assert filters[0]._p_uav[0] == -40.0
     with pytest.raises(ValueError, match="p_uav_ned"):
         TargetFilter.predict_all(filters, 2.0, np.array([0.0, np.nan, -100.0]), v_uav)
+    TargetFilter.predict_all(filters, 1.2, np.array([0.0, np.nan, -100.0]), v_uav)  # all at 1.2: no-op
 
 
 def test_stacked_states_are_copies_of_each_filter_state():
