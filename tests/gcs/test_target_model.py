@@ -5,12 +5,15 @@ import pytest
 
 from gcs.target_model import (
     GeolocationEKF,
+    euler_step,
     measurement_function,
     measurement_jacobian,
     motion_derivative,
+    motion_derivative_and_jacobian,
     motion_jacobian,
     process_noise,
     range_from_position,
+    state_with_range,
 )
 
 
@@ -87,3 +90,58 @@ def test_range_from_position_is_consistent():
     assert P2[4, 4] == pytest.approx(J @ P[:2, :2] @ J)
     assert P2[4, 2] == pytest.approx(J[0] * 0.5)
     assert np.linalg.eigvalsh(P2)[0] > -1e-9
+
+
+@pytest.mark.parametrize("tau_s", [np.inf, 7.0])
+@pytest.mark.parametrize("seed", range(20))
+def test_euler_step_has_the_bits_of_the_numpy_step(seed, tau_s):
+    # the fast path must give x + dt y and I + dt A exactly as the array arithmetic does,
+    # signed zeros included (tobytes), also at the L floor and with zero relative velocity
+    rng = np.random.default_rng(seed)
+    x = rng.normal(0.0, 100.0, 5)
+    if seed % 4 == 0:
+        x[4] = 0.5  # below MIN_RANGE_M
+    p_u = rng.normal(0.0, 100.0, 3)
+    v_u = rng.normal(0.0, 10.0, 3)
+    if seed % 5 == 0:
+        v_u = np.array([x[2], x[3], 0.0])  # -0.0 / +0.0 entries in A's last row
+    dt = float(rng.uniform(1e-3, 0.5))
+    y, A = motion_derivative_and_jacobian(x, p_u, v_u, tau_s)
+    x_next, F = euler_step(x.tolist(), p_u.tolist(), v_u.tolist(), dt, tau_s)
+    assert np.array(x_next).tobytes() == (x + dt * y).tobytes()
+    assert F.tobytes() == (np.eye(5) + dt * A).tobytes()
+
+
+def test_predict_sub_step_matches_predict_interval():
+    x0 = np.array([100.0, 50.0, 3.0, -2.0, 150.0])
+    P0 = np.diag([4.0, 4.0, 1.0, 1.0, 9.0])
+    p_end, v_u = np.array([10.0, -20.0, -100.0]), np.array([12.0, 5.0, 0.1])
+    stepped, whole = GeolocationEKF(x0, P0), GeolocationEKF(x0, P0)
+    whole.predict_interval(0.3, p_end, v_u, 0.1, 0.5, 0.5)
+    dt = 0.3 / 3
+    stepped._dt, stepped.Q, stepped._v_uav = dt, process_noise(dt, 0.5, 0.5), v_u
+    for k in range(3):
+        stepped._p_uav = p_end - v_u * (0.3 - k * dt)
+        stepped.predict()
+    np.testing.assert_array_equal(stepped.x, whole.x)
+    np.testing.assert_array_equal(stepped.P, whole.P)
+    np.testing.assert_array_equal(whole.P_prior, whole.P)
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_state_with_range_has_the_bits_of_range_from_position(seed):
+    rng = np.random.default_rng(seed)
+    p_ne, v_ne = rng.normal(0.0, 200.0, 2), rng.normal(0.0, 5.0, 2)
+    m = rng.normal(0.0, 3.0, (4, 4))
+    cov4 = m @ m.T + np.eye(4)
+    p_u = np.array([*rng.normal(0.0, 200.0, 2), -100.0])
+    if seed == 0:
+        p_u = np.array([p_ne[0], p_ne[1], -0.5])  # below MIN_RANGE_M
+    x0 = np.zeros(5)
+    x0[:2], x0[2:4] = p_ne, v_ne
+    P0 = np.zeros((5, 5))
+    P0[:4, :4] = cov4
+    x_ref, P_ref = range_from_position(x0, P0, p_u, 1.0)
+    x, P = state_with_range(p_ne.tolist(), v_ne.tolist(), cov4.ravel().tolist(), p_u.tolist(), 1.0)
+    assert x.tobytes() == x_ref.tobytes()
+    assert P.tobytes() == P_ref.tobytes()
