@@ -1,12 +1,13 @@
 """cooptrack benchmark (``make bench``): prints figures, asserts nothing.
 
-1. Simulated seconds per wall second per core: one lockstep 100 s run of each method, one core.
+1. Simulated seconds per CPU second on one core: the fastest of ``--repeats`` (3) lockstep 100 s
+   runs of each method.
 2. Tracker CPU per tick in lockstep (both halves of the work a tracker does every 0.1 s: its
    messages and its tick), at 2 UAVs x 5 targets, 8 x 32 and 32 x 128, over a short run.
 3. Wall time of the full paper experiment: 2 methods x 100 runs x 100 s on every core
    (``--quick`` runs 2 x 10 runs and scales).
 
-Usage: python bench/run_bench.py [--quick] [--skip-experiment]
+Usage: python bench/run_bench.py [--quick] [--skip-experiment] [--repeats N]
 """
 
 from __future__ import annotations
@@ -30,15 +31,21 @@ def _scenario(uavs: int | None = None, targets: int | None = None):
     return s
 
 
-def sim_rate() -> None:
+def sim_rate(repeats: int) -> None:
+    """The fastest of ``repeats`` runs of each method (as ``timeit`` reports: on a shared machine
+    the slower runs measure the neighbours), with the range of all of them."""
     from tools.lockstep import run_once
 
     s = _scenario()
     for method in ("independent", "cooperative"):
-        t0 = time.process_time()
-        run_once(s, 1, method, 100.0)
-        cpu = time.process_time() - t0
-        print(f"  {method:12s} 100 s simulated in {cpu:5.2f} s CPU: {100.0 / cpu:6.1f} sim s per CPU s")
+        cpus = []
+        for _ in range(repeats):
+            t0 = time.process_time()
+            run_once(s, 1, method, 100.0)
+            cpus.append(time.process_time() - t0)
+        cpu = min(cpus)
+        spread = f" (of {repeats}: {min(cpus):.2f}-{max(cpus):.2f} s)" if repeats > 1 else ""
+        print(f"  {method:12s} 100 s simulated in {cpu:5.2f} s CPU: {100.0 / cpu:6.1f} sim s per CPU s{spread}")
 
 
 def tracker_tick_cost(uavs: int, targets: int, duration_s: float) -> None:
@@ -104,10 +111,13 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="10 runs for the experiment timing, scaled")
     parser.add_argument("--skip-experiment", action="store_true", help="skip the full experiment timing")
+    parser.add_argument("--repeats", type=int, default=3, help="runs per method for the simulation rate (the fastest counts)")
     args = parser.parse_args(argv)
     print("cooptrack benchmark")
     print("simulation rate (one core):")
-    sim_rate()
+    if args.repeats < 1:
+        parser.error("--repeats must be >= 1")
+    sim_rate(args.repeats)
     print("tracker CPU per tick (lockstep):")
     tracker_tick_cost(2, 5, 20.0)
     tracker_tick_cost(8, 32, 3.0)
