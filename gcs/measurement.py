@@ -42,6 +42,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from protocol.validation import is_positive_definite_3x3
 from vehicle_sim.frames import los_ned_from_pixel
 
 if TYPE_CHECKING:
@@ -210,28 +211,14 @@ def _frozen(a, shape: tuple[int, ...], name: str) -> np.ndarray:
 
 def _is_spd(a: np.ndarray) -> bool:
     """Whether a finite 3x3 matrix is symmetric (to 1e-9 of its largest entry, at least 1e-9)
-    and positive definite.
-
-    Definiteness is the test of a Cholesky factorisation, in closed form on Python floats: every
-    pivot ``d_j`` of A = L D L' (unit lower-triangular L) must be > 0, reading the lower triangle
-    as LAPACK's ``potrf`` does. A few microseconds less than ``np.linalg.cholesky`` per matrix,
-    and every detection builds two (``tests/gcs/test_measurement.py`` compares them).
-    """
+    and positive definite (:func:`protocol.validation.is_positive_definite_3x3`: every
+    detection builds two, and ``np.linalg.cholesky`` costs more than the rest of the check;
+    ``tests/gcs/test_measurement.py`` compares them)."""
     flat = a.ravel().tolist()
-    a00, a01, a02, a10, a11, a12, a20, a21, a22 = flat
     largest = max(map(abs, flat))
-    if max(abs(a01 - a10), abs(a02 - a20), abs(a12 - a21)) > 1e-9 * max(1.0, largest):
+    if max(abs(flat[1] - flat[3]), abs(flat[2] - flat[6]), abs(flat[5] - flat[7])) > 1e-9 * max(1.0, largest):
         return False
-    d0 = a00
-    if not d0 > 0.0:
-        return False
-    l10, l20 = a10 / d0, a20 / d0
-    d1 = a11 - l10 * a10
-    if not d1 > 0.0:
-        return False
-    b21 = a21 - l20 * a10  # d1 * l21
-    d2 = a22 - l20 * a20 - (b21 / d1) * b21
-    return d2 > 0.0
+    return is_positive_definite_3x3(flat)
 
 
 def combined_angle_sigma(

@@ -115,6 +115,22 @@ def asymmetry_4x4(flat: list[float]) -> float:
                abs(flat[6] - flat[9]), abs(flat[7] - flat[13]), abs(flat[11] - flat[14]))
 
 
+def is_positive_definite_3x3(flat: list[float]) -> bool:
+    """:func:`is_positive_definite_4x4` of a symmetric 3x3 matrix (its 9 entries, row-major):
+    the same pivots, in the same order, one row fewer."""
+    a00, _, _, a10, a11, _, a20, a21, a22 = flat
+    d0 = a00
+    if not d0 > 0.0:
+        return False
+    l10, l20 = a10 / d0, a20 / d0
+    d1 = a11 - l10 * a10
+    if not d1 > 0.0:
+        return False
+    b21 = a21 - l20 * a10  # d1 * l21
+    d2 = a22 - l20 * a20 - (b21 / d1) * b21
+    return d2 > 0.0
+
+
 def is_positive_definite_4x4(flat: list[float]) -> bool:
     """Whether a symmetric 4x4 matrix (its 16 entries, row-major) is positive definite.
 
