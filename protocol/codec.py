@@ -271,29 +271,22 @@ class Codec:
         Returns ``None`` to wait for more bytes, ``(0, None)`` if there is no valid frame here,
         ``(n, None)`` to consume a valid but rejected frame and ``(n, msg)`` to deliver one.
         """
-        available = len(buf) - pos
         if buf[pos] == MAGIC_V1:
             return self._try_v1(buf, pos, final)
-        if available < HEADER_LEN_V2:
+        verdict, length, cls = self._check_v2(buf, pos)
+        if verdict == "short":
             return self._incomplete(final)
-        payload_len, incompat = buf[pos + 1], buf[pos + 2]
-        if incompat & ~IFLAG_SIGNED:
-            self.stats.malformed += 1
-            return 0, None
-        signed = bool(incompat & IFLAG_SIGNED)
-        length = HEADER_LEN_V2 + payload_len + CRC_LEN + (sig.SIGNATURE_BLOCK_LEN if signed else 0)
-        if available < length:
-            return self._incomplete(final)
-        msg_id = buf[pos + 7] | (buf[pos + 8] << 8) | (buf[pos + 9] << 16)
-        cls = self.module.mavlink_map.get(msg_id)
-        if cls is None:
-            self.stats.unknown_id += 1
+        if verdict != "ok":
+            if verdict == "malformed":
+                self.stats.malformed += 1
+            elif verdict == "unknown_id":
+                self.stats.unknown_id += 1
+            else:
+                self.stats.bad_crc += 1
             return 0, None
         frame = bytes(buf[pos : pos + length])
-        crc_end = HEADER_LEN_V2 + payload_len
-        if not self._crc_ok(frame[1:crc_end], frame[crc_end : crc_end + CRC_LEN], cls.crc_extra):
-            self.stats.bad_crc += 1
-            return 0, None
+        signed = bool(frame[2] & IFLAG_SIGNED)
+        msg_id = frame[7] | (frame[8] << 8) | (frame[9] << 16)
         sysid, compid = frame[5], frame[6]
         verified = self._admit(frame, signed, msg_id, sysid, compid)
         if verified is None:
@@ -305,6 +298,31 @@ class Codec:
         msg._link_id = frame[-sig.SIGNATURE_BLOCK_LEN] if verified else None
         self.stats.packets_ok += 1
         return length, msg
+
+    def _check_v2(self, buf: bytearray, pos: int) -> tuple[str, int, Any]:
+        """(verdict, length, class) of the MAVLink 2 candidate frame at ``pos``, counting nothing.
+
+        Verdicts: ``"short"`` (the buffer ends first), ``"malformed"`` (unknown incompatibility
+        flags), ``"unknown_id"``, ``"bad_crc"`` or ``"ok"`` (a complete frame of a known message
+        with a good checksum; the signature is not checked here).
+        """
+        available = len(buf) - pos
+        if available < HEADER_LEN_V2:
+            return "short", 0, None
+        payload_len, incompat = buf[pos + 1], buf[pos + 2]
+        if incompat & ~IFLAG_SIGNED:
+            return "malformed", 0, None
+        signed = bool(incompat & IFLAG_SIGNED)
+        length = HEADER_LEN_V2 + payload_len + CRC_LEN + (sig.SIGNATURE_BLOCK_LEN if signed else 0)
+        if available < length:
+            return "short", length, None
+        cls = self.module.mavlink_map.get(buf[pos + 7] | (buf[pos + 8] << 8) | (buf[pos + 9] << 16))
+        if cls is None:
+            return "unknown_id", length, None
+        crc_end = pos + HEADER_LEN_V2 + payload_len
+        if not self._crc_ok(bytes(buf[pos + 1 : crc_end]), bytes(buf[crc_end : crc_end + CRC_LEN]), cls.crc_extra):
+            return "bad_crc", length, cls
+        return "ok", length, cls
 
     def _incomplete(self, final: bool) -> tuple[int, Any] | None:
         if not final:
@@ -326,6 +344,14 @@ class Codec:
             bytes(buf[pos + 1 : pos + crc_end]), bytes(buf[pos + crc_end : pos + length]), cls.crc_extra
         ):
             return 0, None
+        # A 16-bit checksum matches by chance once in 65536 candidates: garbage ending in 0xFE
+        # can pass for a MAVLink 1 frame that swallows the head of a real MAVLink 2 frame. We
+        # drop MAVLink 1 anyway, so a valid MAVLink 2 frame starting inside it wins.
+        inner = buf.find(MAGIC_V2, pos + 1, pos + length)
+        while inner >= 0:
+            if self._check_v2(buf, inner)[0] == "ok":
+                return 0, None  # not a frame here: the feed loop resynchronises onto it
+            inner = buf.find(MAGIC_V2, inner + 1, pos + length)
         self.stats.mavlink1_dropped += 1
         logger.debug("dropped a MAVLink 1 frame (msg id %d)", buf[pos + 5])
         return length, None

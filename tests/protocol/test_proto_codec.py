@@ -336,6 +336,21 @@ def test_valid_frames_interleaved_with_garbage_are_all_decoded(garbages):
     assert rx.buffered == 0
 
 
+def test_a_chance_mavlink1_frame_does_not_swallow_the_mavlink2_frame_inside_it():
+    """Garbage ending in 0xFE whose 16-bit checksum happens to match over the head of the next
+    frame (found by the fuzz test above): the MAVLink 1 frame, dropped anyway, must not hide it."""
+    rx, tx = Codec(2, 1), Codec(3, 1)
+    garbage = b"\xfe\x01\xff\xfd\x85"
+    frame = tx.encode(_estimate("min"))
+    stream = garbage + frame
+    v1_len = 6 + stream[1] + 2  # header, payload, checksum
+    v1_cls = MOD.mavlink_map[stream[5]]
+    assert rx._crc_ok(stream[1:v1_len - 2], stream[v1_len - 2:v1_len], v1_cls.crc_extra)  # a valid MAVLink 1 frame
+    got = rx.feed(stream, end_of_packet=True)
+    assert [raw_bytes(m) for m in got] == [frame]
+    assert rx.stats.mavlink1_dropped == 0 and rx.buffered == 0
+
+
 def _random_frame(cls, rng, trailing_zeros: int, extra: int = 0) -> bytes:
     """A valid unsigned frame of ``cls`` around random payload bytes (its last bytes zero, then
     ``extra`` bytes past the fields we know, as a newer dialect's extensions would be)."""
