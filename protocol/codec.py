@@ -140,6 +140,33 @@ def _constructor_arguments(cls: type) -> Callable[[tuple], Sequence[Any]]:
     return functools.partial(_arguments_by_layout, layout)
 
 
+@functools.lru_cache(maxsize=None)
+def _payload_values(cls: type) -> Callable[[Any], Sequence[Any]] | None:
+    """A function from a message of ``cls`` to the values its generated ``pack`` gives
+    ``cls.unpacker``: the fields in wire order, an array element by element (``[0]`` to
+    ``[n - 1]``, so a short array raises IndexError as there). None for a class with char fields,
+    which ``pack`` encodes itself. ``tests/protocol/test_proto_codec.py`` checks the frames
+    against pymavlink's ``pack`` for every message of the dialect."""
+    if any(c in cls.unpacker.format for c in "cs"):
+        return None
+    names, lengths = tuple(cls.ordered_fieldnames), tuple(cls.lengths)
+    fields = operator.attrgetter(*names) if len(names) > 1 else (lambda msg: (getattr(msg, names[0]),))
+    arrays = [(i, n) for i, n in enumerate(lengths) if n != 1][::-1]  # the last first: indices hold
+    if not arrays:
+        return fields
+
+    def values(msg: Any) -> list[Any]:
+        out = list(fields(msg))
+        for i, n in arrays:
+            array = out[i]
+            if len(array) < n:
+                raise IndexError(f"{names[i]} has {len(array)} elements, the wire has {n}")
+            out[i : i + 1] = array[:n]
+        return out
+
+    return values
+
+
 def _arguments_by_layout(layout: tuple[tuple[int, int], ...], values: tuple) -> list[Any]:
     """The constructor arguments from the unpacked values, for any generated class: arrays
     become lists, char fields lose their zero padding."""
@@ -194,9 +221,13 @@ class Codec:
         cls = self.module.mavlink_map.get(msg_id) if isinstance(msg_id, int) else None
         if cls is None or getattr(msg, "crc_extra", None) != cls.crc_extra:
             raise EncodeError(f"{type(msg).__name__} is not a message of the cooptrack dialect")
+        payload_values = _payload_values(cls)
         self.mav.seq = self._seq
         try:
-            frame = bytearray(msg.pack(self.mav))
+            if payload_values is None:  # a class with char fields: its generated pack
+                frame = bytearray(msg.pack(self.mav))
+            else:
+                frame = self._frame(msg, msg_id, cls, cls.unpacker.pack(*payload_values(msg)))
         except (struct.error, TypeError, ValueError, IndexError, OverflowError) as exc:
             raise EncodeError(f"cannot encode {msg.get_type()}: {exc}") from exc
         if self.signing is not None:
@@ -207,6 +238,23 @@ class Codec:
         self._seq = (self._seq + 1) % 256
         self.stats.packets_sent += 1
         return bytes(frame)
+
+    def _frame(self, msg: Any, msg_id: int, cls: type, payload: bytes) -> bytearray:
+        """The unsigned MAVLink 2 frame of a serialised payload, as the generated ``pack`` builds
+        it (trailing zeros dropped, one byte kept; CRC closed by CRC_EXTRA), and the message's
+        ``_header``, ``_payload`` and ``_crc`` set as ``pack`` sets them."""
+        payload = payload.rstrip(b"\0") or payload[:1]
+        header = _HEADER_V2.pack(MAGIC_V2, len(payload), 0, 0, self._seq, self.system_id,
+                                 self.component_id, msg_id & 0xFFFF, msg_id >> 16)
+        frame = bytearray(header)
+        frame += payload
+        crc = self.module.x25crc(frame[1:] + bytes((cls.crc_extra,))).crc
+        frame += crc.to_bytes(2, "little")
+        msg._header = self.module.MAVLink_header(msg_id, 0, 0, len(payload), self._seq,
+                                                 self.system_id, self.component_id)
+        msg._payload = payload
+        msg._crc = crc
+        return frame
 
     def _sign(self, frame: bytearray, crc_extra: int) -> bytes:
         """Set the signed flag, recompute the CRC and append the signature block."""

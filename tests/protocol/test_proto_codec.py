@@ -398,3 +398,35 @@ def test_plain_and_general_argument_layouts_agree():
         layout = codec_module._field_layout(cls)
         assert list(codec_module._constructor_arguments(cls)(values)) == \
             codec_module._arguments_by_layout(layout, values)
+
+
+@pytest.mark.parametrize("trailing_zeros", [0, 5, 1000])
+def test_encoded_frames_match_pymavlinks_pack_for_every_message(trailing_zeros):
+    """The codec's own frame building (``_payload_values`` and ``Codec._frame``) gives the bytes,
+    header, payload and CRC of pymavlink's generated ``pack``, for every message of the dialect
+    (the messages are decoded from random frames; all-zero payloads included)."""
+    rng = np.random.default_rng(trailing_zeros)
+    reference = MOD.MAVLink(None, srcSystem=9, srcComponent=1)
+    tx = Codec(9, 1)
+    fast = 0
+    for seq, cls in enumerate(MOD.mavlink_map.values()):
+        try:
+            msg = MOD.MAVLink(None).decode(bytearray(_random_frame(cls, rng, trailing_zeros)))
+        except MOD.MAVError:  # random bytes a generated constructor refuses
+            continue
+        reference.seq = seq % 256
+        expected = msg.pack(reference)
+        state = (vars(msg.get_header()).copy(), msg.get_payload(), msg.get_crc())
+        tx._seq = seq % 256
+        assert tx.encode(msg) == expected, cls.msgname
+        assert (vars(msg.get_header()), msg.get_payload(), msg.get_crc()) == state
+        fast += codec_module._payload_values(cls) is not None
+    assert fast > 250  # all but the classes with char fields take the codec's own path
+
+
+def test_a_short_array_field_is_an_encode_error():
+    """As with pymavlink's ``pack``: an array shorter than its wire length cannot be encoded."""
+    msg = _estimate("zero")
+    msg.covariance = [0.0] * 9
+    with pytest.raises(EncodeError, match="TARGET_ESTIMATE"):
+        Codec(1, 1).encode(msg)
