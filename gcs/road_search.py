@@ -50,6 +50,8 @@ tracking", IEEE T-AES 2006, and of the negative-information search of Koch, "On 
   the planner, the sensor manager and the team see.
 * **What a camera sees of them, and where to aim** (the view test of negative information, the
   search aim): :mod:`gcs.search_view`.
+* **The row loops** (motion, merging, pruning, misses, positions, moments) are compiled kernels:
+  :mod:`gcs.road_kernels`.
 
 Positions are north/east metres, speeds m/s, times s. Pure: no clock, no randomness.
 """
@@ -57,10 +59,12 @@ Positions are north/east metres, speeds m/s, times s. Pure: no clock, no randomn
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
+from gcs import road_kernels
 from gcs.search_view import row_norms
 
 
@@ -143,6 +147,11 @@ class RoadNetwork:
     Args:
         node_ne_m: (N, 2) north/east of each node (intersection), m.
         neighbors: ``neighbors[n]`` the nodes one segment away from node ``n``.
+
+    Attributes: ``next_nodes`` (N, D) the successors of each node in increasing order, padded
+    with -1; ``directed_edges`` (E, 2); ``length_table_m`` (N, N) and ``direction_table``
+    (N, N, 2) the distance and unit direction from each node to each other (NaN direction on
+    the diagonal).
     """
 
     def __init__(self, node_ne_m: np.ndarray, neighbors) -> None:
@@ -157,9 +166,9 @@ class RoadNetwork:
                                        dtype=np.int64).reshape(-1, 2)
         # (N, N) length and (N, N, 2) unit direction of every node pair, looked up per segment
         delta = self.node_ne_m[None, :, :] - self.node_ne_m[:, None, :]
-        self._length_table = row_norms(delta)
+        self.length_table_m = row_norms(delta)
         with np.errstate(invalid="ignore", divide="ignore"):
-            self._direction_table = delta / self._length_table[:, :, None]
+            self.direction_table = delta / self.length_table_m[:, :, None]
         self.max_length_m = float(self.length_m(*self.directed_edges.T).max()) if n else 0.0
 
     @classmethod
@@ -169,15 +178,15 @@ class RoadNetwork:
 
     def length_m(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """(M,) length of segments a -> b, m."""
-        return self._length_table[a, b]
+        return self.length_table_m[a, b]
 
     def point_ne(self, a: np.ndarray, b: np.ndarray, s_m: np.ndarray) -> np.ndarray:
         """(M, 2) the point ``s_m`` along segment a -> b."""
-        return self.node_ne_m[a] + s_m[:, None] * self._direction_table[a, b]
+        return self.node_ne_m[a] + s_m[:, None] * self.direction_table[a, b]
 
     def direction(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """(M, 2) unit direction of segments a -> b."""
-        return self._direction_table[a, b]
+        return self.direction_table[a, b]
 
     def candidates(self, spacing_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(a, b, s) of points every ``spacing_m`` along every directed segment (cell centres)."""
@@ -217,10 +226,13 @@ class RoadHypotheses:
         self._cand = network.candidates(config.seed_spacing_m)
         self._cand_p = network.point_ne(*self._cand)
         self._cand_dir = network.direction(self._cand[0], self._cand[1])
+        self._merge_cell_count = int(math.ceil(network.max_length_m / config.merge_length_m)) + 1
         empty_i, empty_f = np.zeros(0, np.int64), np.zeros(0)
         self.target, self.a, self.b, self.cls = empty_i, empty_i, empty_i, empty_i
         self.s, self.u, self.w = empty_f, empty_f, empty_f
-        self._state: np.ndarray | None = None  # [p, v] of the current rows, cleared when they move
+        # (M, 2) positions and velocities of the current rows, cleared when they move
+        self._positions: np.ndarray | None = None
+        self._velocities: np.ndarray | None = None
 
     # ---------------------------------------------------------------- accessors
     def positions(self, rows: np.ndarray | None = None) -> np.ndarray:
@@ -229,23 +241,24 @@ class RoadHypotheses:
         Computed once per state of the hypotheses: the plan step's view mask and moments, the
         gimbal's and the path's aim points all read the same positions.
         """
-        positions = self._states()[:, :2]
+        positions = self._states()[0]
         return positions if rows is None else positions[rows]
 
     def velocities(self, rows: np.ndarray | None = None) -> np.ndarray:
         """(M, 2) north/east velocity of every hypothesis (of ``rows`` only, if given), m/s.
         Read-only; computed once per state, like :meth:`positions`."""
-        velocities = self._states()[:, 2:]
+        velocities = self._states()[1]
         return velocities if rows is None else velocities[rows]
 
-    def _states(self) -> np.ndarray:
-        """(M, 4) [pn, pe, vn, ve] of every hypothesis, read-only; kept until the rows move."""
-        if self._state is None:
-            state = np.empty((self.s.size, 4))
-            state[:, :2] = self.network.point_ne(self.a, self.b, self.s)
-            state[:, 2:] = self.u[:, None] * self.network.direction(self.a, self.b)
-            self._state = _read_only(state)
-        return self._state
+    def _states(self) -> tuple[np.ndarray, np.ndarray]:
+        """(positions (M, 2), velocities (M, 2)) of every hypothesis, read-only; kept until the
+        rows move."""
+        if self._positions is None:
+            net = self.network
+            positions, velocities = road_kernels.road_states(self.a, self.b, self.s, self.u,
+                                                             net.node_ne_m, net.direction_table)
+            self._positions, self._velocities = _read_only(positions), _read_only(velocities)
+        return self._positions, self._velocities
 
     def rows(self, k: int) -> np.ndarray:
         """Row indices of target k's hypotheses."""
@@ -315,40 +328,14 @@ class RoadHypotheses:
         if dt_s <= 0.0 or self.s.size == 0:
             return
         self.age_s[self.active] += dt_s
-        net = self.network
-        origin = None  # row of the hypothesis each row descends from (None: the same rows)
-        a, b, w = self.a, self.b, self.w
-        s = self.s + self.u * dt_s
-        while True:
-            length = net.length_m(a, b)
-            passed = s >= length
-            if not passed.any():
-                break
-            over = np.flatnonzero(passed)
-            nxt = net.next_nodes[b[over]]  # (m, D)
-            came_from = a[over][:, None]
-            ok = (nxt >= 0) & (nxt != came_from)
-            dead = ~ok.any(axis=1)
-            if dead.any():
-                ok[dead] = nxt[dead] == came_from[dead]  # a dead end: the only way is back
-            rows, cols = np.nonzero(ok)
-            parent = over[rows]
-            # the rows that stay on their segment, then one row per branch taken
-            rows_next = np.concatenate([np.flatnonzero(~passed), parent])
-            branched = slice(rows_next.size - parent.size, None)
-            origin = rows_next if origin is None else origin[rows_next]
-            s, w = s[rows_next], w[rows_next]
-            s[branched] -= length[parent]
-            w[branched] *= 1.0 / np.count_nonzero(ok, axis=1)[rows]
-            a, b = a[rows_next], b[rows_next]
-            a[branched] = b[branched]
-            b[branched] = nxt[rows, cols]
-        if origin is not None:
-            self.target, self.u, self.cls = self.target[origin], self.u[origin], self.cls[origin]
-            self.a, self.b, self.w = a, b, w
-        self.s = s
+        net, cfg = self.network, self.config
+        rows = road_kernels.advance(self.target, self.a, self.b, self.cls, self.s, self.u, self.w,
+                                    float(dt_s), net.length_table_m, net.next_nodes)
+        rows = road_kernels.merge_cells(*rows, len(net.node_ne_m), self._merge_cell_count,
+                                        len(cfg.speed_factors), float(cfg.merge_length_m))
+        self.target, self.a, self.b, self.cls, self.s, self.u, self.w = rows
         self._moved()
-        self._merge_and_prune()
+        self._prune()
 
     # ---------------------------------------------------------------- negative information
     def apply_miss(self, in_view: np.ndarray) -> None:
@@ -360,13 +347,8 @@ class RoadHypotheses:
         in_view = np.asarray(in_view, bool)
         if not in_view.any():
             return
-        w = np.where(in_view, self.w * self.config.miss_factor, self.w)
-        total = np.bincount(self.target, w, minlength=self.target_count)
-        seen_targets = np.unique(self.target[in_view])
-        self.log_mass[seen_targets] += np.log(np.maximum(total[seen_targets], 1e-300))
-        lost = self.lost[seen_targets]  # Bayes: the diffuse component explains a miss
-        self.lost[seen_targets] = lost / np.maximum(lost + (1.0 - lost) * total[seen_targets], 1e-300)
-        self.w = w / np.maximum(total[self.target], 1e-300)
+        self.w, self.log_mass, self.lost = road_kernels.miss_update(
+            self.target, self.w, in_view, float(self.config.miss_factor), self.log_mass, self.lost)
         self._prune()  # the rows are already one per merge cell: only the weights changed
 
     def collapsed(self) -> np.ndarray:
@@ -375,84 +357,35 @@ class RoadHypotheses:
 
     # ---------------------------------------------------------------- moments
     def moments(self) -> tuple[np.ndarray, np.ndarray]:
-        """(mean (K, 4), cov (K, 4, 4)) of [pn, pe, vn, ve] per target; NaN for inactive ones."""
-        x = self._states()  # (M, 4)
-        onehot = np.zeros((self.target_count, x.shape[0]))
-        onehot[self.target, np.arange(x.shape[0])] = self.w
-        total = np.add.reduce(onehot, axis=1)
-        has = total > 0.0
-        total = np.where(has, total, 1.0)  # a target without rows gets NaN below
-        mean_h = (onehot @ x) / total[:, None]
-        centred = x - mean_h[self.target]
-        # cov = sum_h w_h (x_h - mean)(x_h - mean)^T + intrinsic spread
-        cov_h = _weighted_outer_sums(onehot, centred) / total[:, None, None] + self._intrinsic_cov
-        # mixed with the diffuse component by its probability `lost`
-        d_mean, d_cov = self.diffuse()
-        lam = self.lost[:, None]
-        lam_h = 1.0 - lam
-        mean = lam_h * mean_h + lam * d_mean
-        dh, dd = mean_h - mean, d_mean - mean
-        cov = (lam_h[..., None] * (cov_h + dh[:, :, None] * dh[:, None, :])
-               + lam[..., None] * (d_cov + dd[:, :, None] * dd[:, None, :]))
-        mean[~has] = np.nan
-        cov[~has] = np.nan
-        return mean, cov
+        """(mean (K, 4), cov (K, 4, 4)) of [pn, pe, vn, ve] per target, the hypotheses mixed with
+        the diffuse component (module docstring); NaN for a target without hypotheses. ``cov``
+        is exactly symmetric."""
+        positions, velocities = self._states()
+        diffuse_mean, diffuse_cov = self.diffuse()
+        return road_kernels.mixture_moments(self.target, self.w, positions, velocities,
+                                            self._intrinsic_cov, self.lost, diffuse_mean, diffuse_cov)
 
     def diffuse(self) -> tuple[np.ndarray, np.ndarray]:
         """(mean (K, 4), cov (K, 4, 4)) of each target's diffuse component (module docstring)."""
-        u_max = self.nominal_speed_mps * max(self.config.speed_factors)
-        var_p = np.minimum((self.anchor_var_m2 + (u_max * self.age_s) ** 2 / 4.0)[:, None],
-                           self._area_var_m2)  # (K, 2)
-        mean = np.zeros((self.target_count, 4))
-        mean[:, :2] = self.anchor_ne_m
-        cov = np.zeros((self.target_count, 4, 4))
-        cov[:, 0, 0], cov[:, 1, 1] = var_p.T
-        cov[:, 2, 2] = cov[:, 3, 3] = self.nominal_speed_mps**2 / 2.0
-        return mean, cov
+        return road_kernels.diffuse_components(self.anchor_ne_m, self.anchor_var_m2, self.age_s,
+                                               self.nominal_speed_mps, float(max(self.config.speed_factors)),
+                                               self._area_var_m2)
 
     # ---------------------------------------------------------------- internals
-    def _merge_and_prune(self) -> None:
-        if self.s.size == 0:
-            return
-        self._merge()
-        self._prune()
-
-    def _merge(self) -> None:
-        """One row per target, directed segment, ``merge_length_m`` cell and speed class:
-        weights summed, ``s`` and ``u`` weight-averaged (module docstring)."""
-        cfg = self.config
-        n_nodes = len(self.network.node_ne_m)
-        n_cells = int(math.ceil(self.network.max_length_m / cfg.merge_length_m)) + 1
-        n_cls = len(cfg.speed_factors)
-        cell = np.minimum((self.s / cfg.merge_length_m).astype(np.int64), n_cells - 1)
-        key = (((self.target * n_nodes + self.a) * n_nodes + self.b) * n_cells + cell) * n_cls + self.cls
-        first, group = _group_by_key(key)
-        w = np.bincount(group, self.w)
-        safe = np.maximum(w, 1e-300)
-        self.s = np.bincount(group, self.w * self.s) / safe
-        self.u = np.bincount(group, self.w * self.u) / safe
-        self.target, self.a, self.b, self.cls = self.target[first], self.a[first], self.b[first], self.cls[first]
-        self.w = w
-        self._moved()
-
     def _prune(self) -> None:
         """Drop the rows below the relative floor, keep the heaviest ``max_hypotheses`` of each
         target, move the dropped weight into ``lost`` and renormalise (module docstring)."""
         if self.s.size == 0:
             return
         cfg = self.config
-        before = np.bincount(self.target, self.w, minlength=self.target_count)
-        order = np.lexsort((-self.w, self.target))  # by target, the heaviest first
-        target, w = self.target[order], self.w[order]
-        first = np.searchsorted(target, target, side="left")  # each row's target's heaviest row
-        # the rows above the floor are a prefix of their target's run: rank among them = rank
-        keep = (w >= cfg.min_relative_weight * w[first]) & (np.arange(w.size) - first < cfg.max_hypotheses)
-        target, w = target[keep], w[keep]
-        total = np.bincount(target, w, minlength=self.target_count)
-        dropped = np.where(before > 0.0, 1.0 - total / np.maximum(before, 1e-300), 0.0)
-        self.lost += (1.0 - self.lost) * np.minimum(np.maximum(dropped, 0.0), 1.0)  # clipped to [0, 1]
-        self._select(order[keep])
-        self.w = w / total[target]
+        *rows, kept, dropped = road_kernels.prune(
+            self.target, self.a, self.b, self.cls, self.s, self.u, self.w, self.target_count,
+            float(cfg.min_relative_weight), int(cfg.max_hypotheses))
+        self.lost += (1.0 - self.lost) * dropped
+        self.target, self.a, self.b, self.cls, self.s, self.u, self.w = rows
+        if self._positions is not None:  # they depend on each row alone: carried along
+            self._positions = _read_only(self._positions[kept])
+            self._velocities = _read_only(self._velocities[kept])
 
     def _remove(self, k: int) -> None:
         self._select(self.target != k)
@@ -469,38 +402,19 @@ class RoadHypotheses:
 
     def _moved(self) -> None:
         """The rows changed: forget the positions and velocities computed for the old ones."""
-        self._state = None
+        self._positions = self._velocities = None
 
     def _select(self, rows: np.ndarray) -> None:
         """Keep only ``rows`` (indices or mask), in that order; their positions and velocities
         stay valid (they depend on each row alone) and are carried along."""
-        state = self._state
         self.target, self.a, self.b, self.cls = self.target[rows], self.a[rows], self.b[rows], self.cls[rows]
         self.s, self.u, self.w = self.s[rows], self.u[rows], self.w[rows]
-        self._state = None if state is None else _read_only(state[rows])
-
-
-def _group_by_key(key: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(first, group) as ``np.unique(key, return_index=True, return_inverse=True)`` gives them:
-    the first row of each distinct key, in increasing key order, and each row's group index."""
-    order = np.argsort(key, kind="stable")
-    sorted_key = key[order]
-    starts = np.empty(key.size, bool)
-    starts[:1] = True
-    np.not_equal(sorted_key[1:], sorted_key[:-1], out=starts[1:])
-    group = np.empty(key.size, np.int64)
-    group[order] = np.cumsum(starts) - 1
-    return order[starts], group
+        if self._positions is not None:
+            self._positions = _read_only(self._positions[rows])
+            self._velocities = _read_only(self._velocities[rows])
 
 
 def _read_only(arr: np.ndarray) -> np.ndarray:
     arr.setflags(write=False)
     return arr
 
-
-def _weighted_outer_sums(onehot: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """(K, n, n): per target k, sum over rows h of onehot[k, h] x_h x_h^T, for ``onehot`` (K, M)
-    holding each row's weight in its target's line and ``x`` (M, n)."""
-    n = x.shape[1]
-    outer = (x[:, :, None] * x[:, None, :]).reshape(-1, n * n)  # (M, n * n)
-    return (onehot @ outer).reshape(-1, n, n)
