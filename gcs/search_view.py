@@ -11,6 +11,10 @@ The geometry half of the road search (:mod:`gcs.road_search` keeps the hypothese
   largest weight (:func:`heaviest_cluster`), aimed at its weighted mean.
 
 Positions are north/east metres on the ground (down = 0) or NED metres. Pure: no state.
+
+The per-point loop of the view test is a compiled kernel (numba, cached on
+disk, numpy's error model, no fastmath): with numpy it was a dozen calls on arrays of a
+few hundred points, and the calls, not the arithmetic, took the time.
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
+import numba
 import numpy as np
 
 from gcs.pose_history import ReportedPose
@@ -56,28 +61,37 @@ def camera_view_mask(
     angles), within ``camera.max_range_m`` slant range, and in line of sight on the map.
     """
     ground = _on_ground(points_ne_m)
-    rel = ground - pose.p_ned_m
-    mask = np.zeros(ground.shape[0], bool)
-    # Range first: it is the cheapest test, and most hypotheses fail it (they are spread over
-    # the city); the projection then runs on the points within range only. Each point's answer
-    # depends on that point alone, so testing a subset gives the same answers.
-    near = np.flatnonzero(row_norms(rel) <= camera.max_range_m)
-    if near.size == 0:
-        return mask
     rot = rot_ned_from_camera(pose.roll_rad, pose.pitch_rad, pose.yaw_rad,
                               pose.gimbal_az_rad, pose.gimbal_el_rad)
-    rel_cam = rel[near] @ rot  # rows: R^T (p - p_u), camera axes
-    depth = rel_cam[:, 2]
-    ahead = depth > 1e-6
-    half_image_px = np.array([image_margin * 0.5 * camera.image_width_px,
-                              image_margin * 0.5 * camera.image_height_px])
-    # both pixel axes at once: |f x / z| and |f y / z| against the margins of the half image
-    pixel = camera.focal_length_px * rel_cam[:, :2] / np.where(ahead, depth, 1.0)[:, None]
-    seen = near[ahead & (np.abs(pixel) <= half_image_px).all(axis=1)]
-    if line_of_sight_many is not None and seen.size:
+    mask = _in_range_and_image(ground, np.asarray(pose.p_ned_m, float), rot, float(camera.max_range_m),
+                               float(camera.focal_length_px), image_margin * 0.5 * camera.image_width_px,
+                               image_margin * 0.5 * camera.image_height_px)
+    if line_of_sight_many is not None and mask.any():
+        seen = np.flatnonzero(mask)
         mask[seen] = line_of_sight_many(pose.p_ned_m, ground[seen])
-    else:
-        mask[seen] = True
+    return mask
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _in_range_and_image(ground_ned_m, p_camera_ned_m, rot_ned_from_cam, max_range_m, focal_length_px,
+                        half_width_px, half_height_px):
+    """(M,) True where a point of ``ground_ned_m`` (M, 3) is within ``max_range_m`` of the camera
+    at ``p_camera_ned_m`` (3,) and projects inside the half image: with ``(x, y, z) = R^T (p -
+    p_cam)`` (``R`` = ``rot_ned_from_cam`` (3, 3), camera axes), ``z > 1e-6``,
+    ``|f x / z| <= half_width_px`` and ``|f y / z| <= half_height_px`` (``f`` the focal length,
+    px). The range test comes first: most points fail it, and skip the projection."""
+    mask = np.zeros(ground_ned_m.shape[0], np.bool_)
+    rel = np.empty(3)
+    for m in range(ground_ned_m.shape[0]):
+        for i in range(3):
+            rel[i] = ground_ned_m[m, i] - p_camera_ned_m[i]
+        if not np.sqrt(rel[0] * rel[0] + rel[1] * rel[1] + rel[2] * rel[2]) <= max_range_m:
+            continue
+        x = rel[0] * rot_ned_from_cam[0, 0] + rel[1] * rot_ned_from_cam[1, 0] + rel[2] * rot_ned_from_cam[2, 0]
+        y = rel[0] * rot_ned_from_cam[0, 1] + rel[1] * rot_ned_from_cam[1, 1] + rel[2] * rot_ned_from_cam[2, 1]
+        z = rel[0] * rot_ned_from_cam[0, 2] + rel[1] * rot_ned_from_cam[1, 2] + rel[2] * rot_ned_from_cam[2, 2]
+        mask[m] = (z > 1e-6 and abs(focal_length_px * x / z) <= half_width_px
+                   and abs(focal_length_px * y / z) <= half_height_px)
     return mask
 
 

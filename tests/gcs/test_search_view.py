@@ -97,3 +97,23 @@ def test_heaviest_cluster_equals_brute_force_distances():
         np.testing.assert_array_equal(sv.heaviest_cluster(p, w, radius), inside[np.argmax(inside @ w)])
         inside = np.linalg.norm(p[:, None, :] - p[None, :, :], axis=2) <= 40.0
         np.testing.assert_array_equal(sv.heaviest_cluster(p, w, 40.0), inside[np.argmax(inside @ w)])
+
+
+def test_camera_view_mask_edge_cases():
+    pose = ReportedPose(0.0, np.array([0.0, 0.0, -100.0]), np.zeros(3), 0.0, 0.0, 0.0, 0.0, -math.pi / 2)
+
+    def no_query(p_from, p_to):
+        raise AssertionError("line of sight asked for points out of view")
+
+    assert sv.camera_view_mask(np.zeros((0, 2)), pose, CAMERA, no_query).shape == (0,)
+    # straight below: in view; out of range (250 m slant); behind the camera at the image's edge
+    far = np.array([[0.0, 0.0], [0.0, 300.0]])
+    np.testing.assert_array_equal(sv.camera_view_mask(far[1:], pose, CAMERA, no_query), [False])
+    np.testing.assert_array_equal(sv.camera_view_mask(far, pose, CAMERA, None), [True, False])
+    # the image's half width at 100 m depth: 100 tan(20 deg) east of the nadir (x right = east)
+    edge_m = 100.0 * math.tan(math.radians(20.0))
+    inside = np.array([[0.0, edge_m * 0.999], [0.0, edge_m * 1.001], [0.0, -edge_m * 0.999]])
+    np.testing.assert_array_equal(sv.camera_view_mask(inside, pose, CAMERA, None), [True, False, True])
+    np.testing.assert_array_equal(sv.camera_view_mask(inside, pose, CAMERA, None, 0.9), [False, False, False])
+    looking_up = ReportedPose(0.0, np.array([0.0, 0.0, -100.0]), np.zeros(3), 0.0, 0.0, 0.0, 0.0, math.pi / 2)
+    np.testing.assert_array_equal(sv.camera_view_mask(far[:1], looking_up, CAMERA, None), [False])
