@@ -142,8 +142,7 @@ class TargetSearch:
                 hyp.seed(k, mean[k], cov_k, self.nominal_speeds_mps[k], misses)
                 self.reseeds += 1
         if hyp.active.any():
-            mean, cov = hyp.moments()
-            cov = 0.5 * (cov + cov.transpose(0, 2, 1))  # symmetric, every target at once
+            mean, cov = hyp.moments()  # cov exactly symmetric
             for k in np.flatnonzero(hyp.active):
                 tracks.filters[self.target_ids[k]].adopt(
                     mean[k, :2], mean[k, 2:], cov[k], uav_now.p_ned_m,

@@ -117,3 +117,14 @@ def test_camera_view_mask_edge_cases():
     np.testing.assert_array_equal(sv.camera_view_mask(inside, pose, CAMERA, None, 0.9), [False, False, False])
     looking_up = ReportedPose(0.0, np.array([0.0, 0.0, -100.0]), np.zeros(3), 0.0, 0.0, 0.0, 0.0, math.pi / 2)
     np.testing.assert_array_equal(sv.camera_view_mask(far[:1], looking_up, CAMERA, None), [False])
+
+
+def test_heaviest_cluster_edge_cases():
+    one = sv.heaviest_cluster(np.array([[3.0, 4.0]]), np.array([0.2]), 1.0)
+    np.testing.assert_array_equal(one, [True])
+    # two equal clusters 100 m apart: the first centre wins the tie
+    p = np.array([[0.0, 0.0], [10.0, 0.0], [100.0, 0.0], [110.0, 0.0]])
+    np.testing.assert_array_equal(sv.heaviest_cluster(p, np.full(4, 0.25), 20.0), [True, True, False, False])
+    # a point exactly on the radius (integer coordinates: the distance is exact) is a member
+    p = np.array([[0.0, 0.0], [30.0, 40.0], [0.0, -50.0 - 1e-9]])
+    np.testing.assert_array_equal(sv.heaviest_cluster(p, np.array([0.5, 0.3, 0.2]), 50.0), [True, True, False])
