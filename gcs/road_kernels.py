@@ -112,7 +112,8 @@ def merge_cells(target, a, b, cls, s, u, w, node_count, cell_count, class_count,
     key = np.empty(s.size, np.int64)
     for h in range(s.size):
         cell = min(np.int64(s[h] / merge_length_m), cell_count - 1)
-        key[h] = (((target[h] * node_count + a[h]) * node_count + b[h]) * cell_count + cell) * class_count + cls[h]
+        target_segment = (target[h] * node_count + a[h]) * node_count + b[h]
+        key[h] = (target_segment * cell_count + cell) * class_count + cls[h]
     order = np.argsort(key, kind="mergesort")  # stable: a group's rows stay in input order
     first = np.empty(s.size, np.int64)  # first input row of each group
     w_sum, ws_sum, wu_sum = np.zeros(s.size), np.zeros(s.size), np.zeros(s.size)

@@ -63,8 +63,9 @@ def camera_view_mask(
     ground = _on_ground(points_ne_m)
     rot = rot_ned_from_camera(pose.roll_rad, pose.pitch_rad, pose.yaw_rad,
                               pose.gimbal_az_rad, pose.gimbal_el_rad)
-    mask = _in_range_and_image(ground, np.asarray(pose.p_ned_m, float), rot, float(camera.max_range_m),
-                               float(camera.focal_length_px), image_margin * 0.5 * camera.image_width_px,
+    mask = _in_range_and_image(ground, np.asarray(pose.p_ned_m, float), rot,
+                               float(camera.max_range_m), float(camera.focal_length_px),
+                               image_margin * 0.5 * camera.image_width_px,
                                image_margin * 0.5 * camera.image_height_px)
     if line_of_sight_many is not None and mask.any():
         seen = np.flatnonzero(mask)
@@ -73,23 +74,25 @@ def camera_view_mask(
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _in_range_and_image(ground_ned_m, p_camera_ned_m, rot_ned_from_cam, max_range_m, focal_length_px,
-                        half_width_px, half_height_px):
+def _in_range_and_image(ground_ned_m, p_camera_ned_m, rot_ned_from_cam, max_range_m,
+                        focal_length_px, half_width_px, half_height_px):
     """(M,) True where a point of ``ground_ned_m`` (M, 3) is within ``max_range_m`` of the camera
     at ``p_camera_ned_m`` (3,) and projects inside the half image: with ``(x, y, z) = R^T (p -
     p_cam)`` (``R`` = ``rot_ned_from_cam`` (3, 3), camera axes), ``z > 1e-6``,
     ``|f x / z| <= half_width_px`` and ``|f y / z| <= half_height_px`` (``f`` the focal length,
     px). The range test comes first: most points fail it, and skip the projection."""
     mask = np.zeros(ground_ned_m.shape[0], np.bool_)
-    rel = np.empty(3)
+    rel, rel_cam = np.empty(3), np.empty(3)
     for m in range(ground_ned_m.shape[0]):
         for i in range(3):
             rel[i] = ground_ned_m[m, i] - p_camera_ned_m[i]
         if not np.sqrt(rel[0] * rel[0] + rel[1] * rel[1] + rel[2] * rel[2]) <= max_range_m:
             continue
-        x = rel[0] * rot_ned_from_cam[0, 0] + rel[1] * rot_ned_from_cam[1, 0] + rel[2] * rot_ned_from_cam[2, 0]
-        y = rel[0] * rot_ned_from_cam[0, 1] + rel[1] * rot_ned_from_cam[1, 1] + rel[2] * rot_ned_from_cam[2, 1]
-        z = rel[0] * rot_ned_from_cam[0, 2] + rel[1] * rot_ned_from_cam[1, 2] + rel[2] * rot_ned_from_cam[2, 2]
+        for j in range(3):  # R^T (p - p_cam)
+            rel_cam[j] = 0.0
+            for i in range(3):
+                rel_cam[j] += rel[i] * rot_ned_from_cam[i, j]
+        x, y, z = rel_cam[0], rel_cam[1], rel_cam[2]
         mask[m] = (z > 1e-6 and abs(focal_length_px * x / z) <= half_width_px
                    and abs(focal_length_px * y / z) <= half_height_px)
     return mask

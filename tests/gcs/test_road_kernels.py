@@ -29,7 +29,9 @@ def _plus_network():
 def _random_rows(net, rng, count, target_count=5, edges=None):
     """(target, a, b, cls, s, u, w) of ``count`` random rows; on ``edges`` random segments only
     (if given: crowded rows, so that many share a merge cell)."""
-    pool = net.directed_edges if edges is None else net.directed_edges[rng.choice(len(net.directed_edges), edges)]
+    pool = net.directed_edges
+    if edges is not None:
+        pool = pool[rng.choice(len(pool), edges)]
     a, b = pool[rng.integers(len(pool), size=count)].T
     s = rng.random(count) * net.length_m(a, b)
     return (rng.integers(target_count, size=count), a, b, rng.integers(CLASS_COUNT, size=count),
@@ -233,7 +235,8 @@ def test_miss_update_equals_the_numpy_form(seed):
 @pytest.mark.parametrize("seed", range(3))
 def test_road_states_equal_the_segment_geometry(city_network, seed):
     _, a, b, _, s, u, _ = _random_rows(city_network, np.random.default_rng(seed), 200)
-    positions, velocities = kernels.road_states(a, b, s, u, city_network.node_ne_m, city_network.direction_table)
+    positions, velocities = kernels.road_states(a, b, s, u, city_network.node_ne_m,
+                                                city_network.direction_table)
     np.testing.assert_array_equal(positions, city_network.point_ne(a, b, s))
     np.testing.assert_array_equal(velocities, u[:, None] * city_network.direction(a, b))
     np.testing.assert_allclose(np.linalg.norm(velocities, axis=1), u)
@@ -254,7 +257,8 @@ def test_mixture_moments_equal_the_one_hot_products(city_network, seed):
     rng = np.random.default_rng(seed)
     target, a, b, _, s, u, w = _random_rows(city_network, rng, 400, target_count=5)
     target[target == 4] = 3  # target 4 has no rows: NaN
-    positions, velocities = kernels.road_states(a, b, s, u, city_network.node_ne_m, city_network.direction_table)
+    positions, velocities = kernels.road_states(a, b, s, u, city_network.node_ne_m,
+                                                city_network.direction_table)
     intrinsic = np.diag([25.0, 25.0, 0.25, 0.25])
     lost = rng.random(5) * 0.5
     lost[0] = 0.0

@@ -127,4 +127,5 @@ def test_heaviest_cluster_edge_cases():
     np.testing.assert_array_equal(sv.heaviest_cluster(p, np.full(4, 0.25), 20.0), [True, True, False, False])
     # a point exactly on the radius (integer coordinates: the distance is exact) is a member
     p = np.array([[0.0, 0.0], [30.0, 40.0], [0.0, -50.0 - 1e-9]])
-    np.testing.assert_array_equal(sv.heaviest_cluster(p, np.array([0.5, 0.3, 0.2]), 50.0), [True, True, False])
+    members = sv.heaviest_cluster(p, np.array([0.5, 0.3, 0.2]), 50.0)
+    np.testing.assert_array_equal(members, [True, True, False])
