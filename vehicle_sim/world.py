@@ -13,23 +13,22 @@ Geometry (local NED metres, origin at the city centre, ground at down = 0, up is
   intersections as edges.
 
 Line of sight is the exact slab test of a segment against every axis-aligned box (Kay & Kajiya
-1986; Williams et al. 2005), vectorized over buildings and segments.  Grazing contact (an overlap
-shorter than a micrometre) does not block.
+1986; Williams et al. 2005), compiled (numba) as one loop over segments and buildings.  Grazing
+contact (an overlap shorter than a micrometre) does not block.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from vehicle_sim.scenario import CityConfig
 
 _GRAZE_M = 1e-6
 """Segments overlapping a box for less than this length (m) are not blocked."""
-
-_FEW_SEGMENTS = 2
-"""Up to this many segments, line of sight tests every building without the bounding-box cull."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -59,8 +58,7 @@ class City:
         self.street_coords_m.setflags(write=False)
         self.roads = _grid_graph(self.street_coords_m)
         self.box_min_ned_m, self.box_max_ned_m = _buildings(config, self.street_coords_m)
-        self._box_corners_ned_m = np.stack((self.box_min_ned_m, self.box_max_ned_m))  # (2, B, 3)
-        for arr in (self.box_min_ned_m, self.box_max_ned_m, self._box_corners_ned_m):
+        for arr in (self.box_min_ned_m, self.box_max_ned_m):
             arr.setflags(write=False)
 
     @property
@@ -97,79 +95,101 @@ class City:
 
     def line_of_sight_many(self, p_from_ned_m: np.ndarray, p_to_ned_m: np.ndarray) -> np.ndarray:
         """(K,) line of sight from one point (3,) or K points (K, 3) to K points (K, 3)."""
-        p_to = np.atleast_2d(np.asarray(p_to_ned_m, float))
-        p_from = np.atleast_2d(np.asarray(p_from_ned_m, float))  # (1, 3): one start for all
-        if 0 < p_to.shape[0] <= _FEW_SEGMENTS:  # culling would cost more than testing every box
-            return ~_segments_hit_corners(p_from, p_to, self._box_corners_ned_m)
-        near = self._boxes_near(p_from, p_to) if p_to.shape[0] else np.zeros(0, int)
-        if near.size == 0:
-            return np.ones(p_to.shape[0], dtype=bool)
-        return ~_segments_hit_corners(p_from, p_to, self._box_corners_ned_m[:, near])
-
-    def _boxes_near(self, p_from: np.ndarray, p_to: np.ndarray) -> np.ndarray:
-        """Indices of the buildings that overlap the bounding box of all the segments.
-
-        A building outside it cannot block any of them (the slab test gives it an empty
-        overlap), so the exact test runs on these alone: the same answer, for a fraction of the
-        map.
-        """
-        lo = np.minimum(p_from.min(axis=0), p_to.min(axis=0))
-        hi = np.maximum(p_from.max(axis=0), p_to.max(axis=0))
-        overlaps = (self.box_min_ned_m <= hi) & (self.box_max_ned_m >= lo)
-        return np.flatnonzero(overlaps.all(axis=1))
+        p_from, p_to = _segment_arrays(p_from_ned_m, p_to_ned_m)
+        return _segments_clear(p_from, p_to, self.box_min_ned_m, self.box_max_ned_m)
 
 
 def segments_hit_boxes(
     p0: np.ndarray, p1: np.ndarray, box_min: np.ndarray, box_max: np.ndarray
 ) -> np.ndarray:
-    """(K,) whether segment k (p0[k] -> p1[k], (K, 3)) overlaps any box ([B, 3] min/max corners).
+    """(K,) whether segment k (p0[k] -> p1[k], (K, 3)) overlaps any box ([B, 3] min/max corners)
+    for more than _GRAZE_M (:func:`_box_blocks_segment`).
 
-    Slab method: on each axis the segment p0 + t d, t in [0, 1], is inside the slab for
-    t in [min(t1, t2), max(t1, t2)], t1,2 = (slab - p0) / d; it meets the box where the three
-    intervals and [0, 1] overlap.  An axis with d = 0 is inside for all t or for none.
     ``p0`` may also be one start (3,) or (1, 3) for every segment.
     """
-    p0, p1 = np.atleast_2d(p0), np.atleast_2d(p1)
-    return _segments_hit_corners(p0, p1, np.stack((box_min, box_max)))
+    p0, p1 = _segment_arrays(p0, p1)
+    box_min, box_max = _as_rows(box_min), _as_rows(box_max)
+    if box_min.shape != box_max.shape or box_min.shape[1:] != (3,):
+        raise ValueError(f"boxes need (B, 3) min and max corners, got {box_min.shape} and {box_max.shape}")
+    return ~_segments_clear(p0, p1, box_min, box_max)
 
 
-def _segments_hit_corners(p0: np.ndarray, p1: np.ndarray, corners: np.ndarray) -> np.ndarray:
-    """:func:`segments_hit_boxes` with the boxes' min and max corners stacked as (2, B, 3) and
-    p0 (K, 3) or (1, 3).
-
-    When no segment is parallel to a slab (no zero in d, the usual case) t1 and t2 come from one
-    division of the stacked corners: the same numbers as the general test, in fewer array operations.
-    """
-    d = p1 - p0  # (K, 3)
-    if not d.all():
-        return _segments_hit_boxes_general(np.broadcast_to(p0, p1.shape), p1, corners[0], corners[1])
-    t = (corners[:, None, :, :] - p0[None, :, None, :]) / d[None, :, None, :]  # (2, K, B, 3): t1, t2
-    # the reductions over the pair and the three axes as elementwise chains: the same values
-    # (min and max round nothing), at a third of the cost of reductions over such short axes
-    near, far = np.minimum(t[0], t[1]), np.maximum(t[0], t[1])  # (K, B, 3)
-    t_enter = np.maximum(np.maximum(np.maximum(near[..., 0], near[..., 1]), near[..., 2]), 0.0)  # (K, B)
-    t_exit = np.minimum(np.minimum(np.minimum(far[..., 0], far[..., 1]), far[..., 2]), 1.0)
-    length_m = np.sqrt(np.add.reduce(d * d, axis=-1))[:, None]  # = np.linalg.norm(d, axis=-1)
-    return ((t_exit - t_enter) * length_m > _GRAZE_M).any(axis=-1)
+def _as_rows(points: np.ndarray) -> np.ndarray:
+    """One point or rows of points as a C-contiguous float64 2-D array, the layout the line-of-sight
+    kernel is compiled for (copied only when needed)."""
+    rows = np.asarray(points, dtype=np.float64, order="C")
+    return rows.reshape(1, -1) if rows.ndim == 1 else rows
 
 
-def _segments_hit_boxes_general(
+def _segment_arrays(p0: np.ndarray, p1: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Starts (1, 3) or (K, 3) and ends (K, 3) of segments, checked, as :func:`_as_rows`."""
+    p0, p1 = _as_rows(p0), _as_rows(p1)
+    if p0.shape[1:] != (3,) or p1.shape[1:] != (3,) or p0.shape[0] not in (1, p1.shape[0]):
+        raise ValueError(f"segments need starts (1, 3) or (K, 3) and ends (K, 3), got {p0.shape} and {p1.shape}")
+    return p0, p1
+
+
+@numba.njit(cache=True)
+def _segments_clear(
     p0: np.ndarray, p1: np.ndarray, box_min: np.ndarray, box_max: np.ndarray
 ) -> np.ndarray:
-    """:func:`segments_hit_boxes` for any segments, including ones parallel to a slab (p0 (K, 3))."""
-    d = p1 - p0  # (K, 3)
-    rel_lo = box_min[None, :, :] - p0[:, None, :]  # (K, B, 3)
-    rel_hi = box_max[None, :, :] - p0[:, None, :]
-    parallel = (d == 0.0)[:, None, :]
-    safe_d = np.where(d == 0.0, 1.0, d)[:, None, :]
-    t1, t2 = rel_lo / safe_d, rel_hi / safe_d
-    inside = (rel_lo < 0.0) & (rel_hi > 0.0)  # p0 strictly within the slab
-    t_lo = np.where(parallel, np.where(inside, -np.inf, np.inf), np.minimum(t1, t2))
-    t_hi = np.where(parallel, np.where(inside, np.inf, -np.inf), np.maximum(t1, t2))
-    t_enter = np.maximum(t_lo.max(axis=-1), 0.0)  # (K, B)
-    t_exit = np.minimum(t_hi.min(axis=-1), 1.0)
-    length_m = np.sqrt(np.add.reduce(d * d, axis=-1))[:, None]  # = np.linalg.norm(d, axis=-1)
-    return ((t_exit - t_enter) * length_m > _GRAZE_M).any(axis=-1)
+    """(K,) True where segment k, p0[k] (or p0[0] for all) -> p1[k], is blocked by no box.
+
+    p0: (1, 3) or (K, 3); p1: (K, 3); box_min, box_max: (B, 3) corners; all NED metres, shapes
+    checked by the caller.  A segment with a NaN coordinate, or of zero length, is never blocked.
+    """
+    n_segments = p1.shape[0]
+    clear = np.ones(n_segments, dtype=np.bool_)
+    for k in range(n_segments):
+        s = 0 if p0.shape[0] == 1 else k
+        start = (p0[s, 0], p0[s, 1], p0[s, 2])
+        end = (p1[k, 0], p1[k, 1], p1[k, 2])
+        for b in range(box_min.shape[0]):
+            lo = (box_min[b, 0], box_min[b, 1], box_min[b, 2])
+            hi = (box_max[b, 0], box_max[b, 1], box_max[b, 2])
+            if _box_blocks_segment(start, end, lo, hi):
+                clear[k] = False
+                break
+    return clear
+
+
+@numba.njit(cache=True)
+def _box_blocks_segment(
+    start: tuple[float, float, float],
+    end: tuple[float, float, float],
+    lo: tuple[float, float, float],
+    hi: tuple[float, float, float],
+) -> bool:
+    """Whether the segment start -> end overlaps the box [lo, hi] for more than _GRAZE_M.
+
+    Slab method (Kay & Kajiya 1986; Williams et al. 2005): on axis a the segment start + t d,
+    d = end - start, t in [0, 1], is inside the slab [lo_a, hi_a] for t between
+    t1 = (lo_a - start_a) / d_a and t2 = (hi_a - start_a) / d_a; it is inside the box for
+    t in [t_enter, t_exit] = [max(0, min(t1, t2) over a), min(1, max(t1, t2) over a)] and blocked
+    when (t_exit - t_enter) ||d|| > _GRAZE_M.  An axis with d_a = 0 is inside its slab for every t
+    when start_a is strictly between lo_a and hi_a, else for none.
+
+    A box strictly beyond the segment's bounding box on some axis is rejected before the
+    divisions: both its t on that axis lie outside [0, 1] (rounding is monotone), so the full test
+    would find no overlap either.  Points and corners are (north, east, down) in metres.
+    """
+    for axis in range(3):
+        if lo[axis] > max(start[axis], end[axis]) or hi[axis] < min(start[axis], end[axis]):
+            return False
+    t_enter, t_exit = 0.0, 1.0
+    for axis in range(3):
+        d = end[axis] - start[axis]
+        rel_lo, rel_hi = lo[axis] - start[axis], hi[axis] - start[axis]
+        if d == 0.0:
+            if not (rel_lo < 0.0 and rel_hi > 0.0):
+                return False  # parallel to the slab and outside it
+            continue
+        t1, t2 = rel_lo / d, rel_hi / d
+        t_enter = max(t_enter, min(t1, t2))
+        t_exit = min(t_exit, max(t1, t2))
+    d0, d1, d2 = end[0] - start[0], end[1] - start[1], end[2] - start[2]
+    length_m = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)  # np.linalg.norm's order of additions
+    return (t_exit - t_enter) * length_m > _GRAZE_M
 
 
 def _grid_graph(coords_m: np.ndarray) -> RoadGraph:
