@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from vehicle_sim import frames
@@ -73,17 +74,15 @@ class Camera:
 
     def project(self, pose: Pose, p_targets_ned_m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Vectorized pinhole projection: (x_px, y_px, depth_m), each (K,); NaN pixels behind."""
-        rel_ned = np.atleast_2d(np.asarray(p_targets_ned_m, float)) - pose.p_ned_m
-        return self._project_relative(pose, rel_ned)
+        x, y, depth, _, _, _ = self._project(pose, _as_points(p_targets_ned_m))
+        return x, y, depth
 
-    def _project_relative(self, pose: Pose, rel_ned: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """:meth:`project` of target positions relative to the camera, (K, 3) NED."""
-        rel_cam = rel_ned @ pose.rot_ned_from_camera()  # rows: R^T (p_k - p_u)
-        depth = rel_cam[:, 2]
-        ahead = depth > 1e-9
-        safe = np.where(ahead, depth, 1.0)[:, None]
-        xy = np.where(ahead[:, None], self.f_px * rel_cam[:, :2] / safe, np.nan)  # (K, 2): x and y at once
-        return xy[:, 0], xy[:, 1], depth
+    def _project(self, pose: Pose, p_targets_ned_m: np.ndarray) -> tuple[np.ndarray, ...]:
+        """:func:`_project_targets` of (K, 3) C-contiguous float64 target positions seen from ``pose``."""
+        return _project_targets(
+            p_targets_ned_m, pose.p_ned_m, pose.rot_ned_from_camera(),
+            self.f_px, self.half_width_px, self.half_height_px, self.config.range_m,
+        )
 
     def in_image(self, x_px: np.ndarray, y_px: np.ndarray) -> np.ndarray:
         with np.errstate(invalid="ignore"):
@@ -91,17 +90,13 @@ class Camera:
 
     def visibility(self, pose: Pose, p_targets_ned_m: np.ndarray, city: City | None) -> Visibility:
         """Which targets the pose would see (no noise, no detection luck). ``city=None``: no buildings."""
-        p = np.atleast_2d(np.asarray(p_targets_ned_m, float))
-        rel = p - pose.p_ned_m
-        x, y, _ = self._project_relative(pose, rel)
-        range_m = np.sqrt(np.add.reduce(rel * rel, axis=1))  # = np.linalg.norm(rel, axis=1)
-        in_image = self.in_image(x, y)
-        in_range = range_m <= self.config.range_m
+        p = _as_points(p_targets_ned_m)
+        x, y, _, range_m, in_image, in_range = self._project(pose, p)
         in_sight = np.ones(p.shape[0], dtype=bool)
         candidates = in_image & in_range
         if city is not None and candidates.any():
             in_sight[candidates] = city.line_of_sight_many(pose.p_ned_m, p[candidates])
-        return Visibility(x, y, range_m, in_image, in_range, in_sight, in_image & in_range & in_sight)
+        return Visibility(x, y, range_m, in_image, in_range, in_sight, candidates & in_sight)
 
     def detect(
         self,
@@ -125,3 +120,48 @@ class Camera:
             if abs(x_noisy) <= self.half_width_px and abs(y_noisy) <= self.half_height_px:  # in_image
                 detections.append(Detection(float(capture_time_s), int(frame_number), int(i), x_noisy, y_noisy))
         return tuple(detections)
+
+
+def _as_points(p_ned_m: np.ndarray) -> np.ndarray:
+    """One point (3,) or K points (K, 3) as a (K, 3) C-contiguous float64 array (the layout
+    :func:`_project_targets` is compiled for; copied only when needed)."""
+    p = np.asarray(p_ned_m, dtype=np.float64, order="C")
+    return p.reshape(1, 3) if p.ndim == 1 else p
+
+
+@numba.njit(cache=True)
+def _project_targets(
+    p_targets_ned_m: np.ndarray,
+    p_uav_ned_m: np.ndarray,
+    rot_ned_from_camera: np.ndarray,
+    f_px: float,
+    half_width_px: float,
+    half_height_px: float,
+    max_range_m: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Pinhole projection of K targets, with the image and range tests (eqs. 1-2).
+
+    The target in camera axes is c = R^T (p_k - p_u), R = ``rot_ned_from_camera`` (3, 3) (eq. 5),
+    computed as the rows (p_k - p_u) @ R (one BLAS product, as numpy computes it); its depth is
+    c_z and, in front of the camera (c_z > 1e-9 m), its pixel (x, y) = f (c_x, c_y) / c_z, else NaN.
+    The slant range is ||p_k - p_u||; in_image is |x| <= W/2 and |y| <= H/2, in_range is
+    range <= ``max_range_m``.
+
+    p_targets_ned_m: (K, 3), p_uav_ned_m: (3,), metres; f_px and the half sizes in pixels.
+    Returns x_px, y_px, depth_m, range_m (K,) and the (K,) bool masks in_image, in_range.
+    """
+    rel_ned = p_targets_ned_m - p_uav_ned_m  # (K, 3)
+    rel_cam = rel_ned @ rot_ned_from_camera  # rows: R^T (p_k - p_u)
+    n = rel_ned.shape[0]
+    x_px, y_px = np.full(n, np.nan), np.full(n, np.nan)
+    depth_m, range_m = rel_cam[:, 2].copy(), np.empty(n)
+    in_image, in_range = np.zeros(n, dtype=np.bool_), np.zeros(n, dtype=np.bool_)
+    for k in range(n):
+        if depth_m[k] > 1e-9:  # in front of the camera
+            x_px[k] = f_px * rel_cam[k, 0] / depth_m[k]
+            y_px[k] = f_px * rel_cam[k, 1] / depth_m[k]
+            in_image[k] = abs(x_px[k]) <= half_width_px and abs(y_px[k]) <= half_height_px
+        dn, de, dd = rel_ned[k, 0], rel_ned[k, 1], rel_ned[k, 2]
+        range_m[k] = math.sqrt(dn * dn + de * de + dd * dd)  # np.linalg.norm's order of additions
+        in_range[k] = range_m[k] <= max_range_m
+    return x_px, y_px, depth_m, range_m, in_image, in_range

@@ -171,3 +171,53 @@ def test_detect_is_the_vectorized_detector_bit_for_bit(scenario):
         assert [(d.capture_time_s, d.frame_number, d.target_id, d.x_px, d.y_px) for d in got] == expected
         seen += len(got)
     assert seen > 100
+
+
+def _reference_visibility(camera, pose, p_targets, city):
+    """The former numpy visibility: projection, range, image and range tests, line of sight."""
+    p = np.atleast_2d(np.asarray(p_targets, float))
+    rel = p - pose.p_ned_m
+    rel_cam = rel @ pose.rot_ned_from_camera()  # rows: R^T (p_k - p_u)
+    depth = rel_cam[:, 2]
+    ahead = depth > 1e-9
+    safe = np.where(ahead, depth, 1.0)[:, None]
+    xy = np.where(ahead[:, None], camera.f_px * rel_cam[:, :2] / safe, np.nan)
+    range_m = np.linalg.norm(rel, axis=1)
+    with np.errstate(invalid="ignore"):
+        in_image = (np.abs(xy[:, 0]) <= camera.half_width_px) & (np.abs(xy[:, 1]) <= camera.half_height_px)
+    in_range = range_m <= camera.config.range_m
+    in_sight = np.ones(p.shape[0], dtype=bool)
+    candidates = in_image & in_range
+    if city is not None and candidates.any():
+        in_sight[candidates] = city.line_of_sight_many(pose.p_ned_m, p[candidates])
+    return xy[:, 0], xy[:, 1], depth, range_m, in_image, in_range, in_sight, in_image & in_range & in_sight
+
+
+def test_compiled_projection_is_the_numpy_one_bit_for_bit(scenario, camera):
+    """Random poses and targets all around (many behind the camera, out of range, occluded)."""
+    city = City(scenario.city)
+    rng = np.random.default_rng(21)
+    counts = np.zeros(4, int)
+    for _ in range(300):
+        p_uav = np.array([*rng.uniform(-300, 300, 2), -rng.uniform(20, 150)])
+        k = int(rng.integers(1, 12))
+        p_targets = np.column_stack([p_uav[:2] + rng.uniform(-250, 250, (k, 2)), rng.uniform(-30, 0, k)])
+        az, el = frames.gimbal_angles_for_target(p_targets[0], p_uav, 0.0, 0.0, 0.0)  # near the first
+        pose = Pose(p_uav, *rng.normal(0, 0.2, 3), az + rng.normal(0, 0.5), el + rng.normal(0, 0.3))
+        expected = _reference_visibility(camera, pose, p_targets, city)
+        vis = camera.visibility(pose, p_targets, city)
+        got = (vis.x_px, vis.y_px, camera.project(pose, p_targets)[2], vis.range_m,
+               vis.in_image, vis.in_range, vis.in_sight, vis.visible)
+        for a, b in zip(got, expected):
+            np.testing.assert_array_equal(a, b)  # NaN where both are NaN
+        counts += [np.isnan(vis.x_px).sum(), vis.in_image.sum(), (vis.in_image & ~vis.in_sight).sum(),
+                   vis.visible.sum()]
+    assert np.all(counts > 20)  # behind, in the image, occluded, visible: every case came up
+
+
+def test_projection_of_one_point_and_of_none(camera):
+    pose = _nadir_pose()
+    x, y, depth = camera.project(pose, np.array([10.0, 20.0, 0.0]))
+    assert x.shape == (1,) and depth[0] == pytest.approx(100.0)
+    vis = camera.visibility(pose, np.zeros((0, 3)), None)
+    assert vis.x_px.shape == vis.visible.shape == (0,)
