@@ -14,13 +14,17 @@ eq. (6) prints the inertial-to-body matrix (Beard & McLain's R_v^b) under the na
 transpose in eq. (5); here every matrix is named by what it maps, so eq. (5) reads
 ``p_k = p_u + L * rot_ned_from_body @ rot_body_from_gimbal @ ROT_GIMBAL_FROM_CAMERA @ l_c``.
 
-All functions are pure and take angles in radians.
+All functions are pure and take angles in radians.  The rotation matrices are compiled (numba):
+they are built for every camera frame, telemetry sample and geolocation, where building small numpy
+arrays cost more than the arithmetic; inside, the products are the same BLAS products numpy uses,
+so the matrices are bit-identical to numpy's.
 """
 
 from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 
 # eq. (2): R_g^c maps gimbal to camera axes; its transpose maps camera to gimbal.
@@ -30,6 +34,7 @@ ROT_GIMBAL_FROM_CAMERA = _ROT_CAMERA_FROM_GIMBAL.T
 """R_c^g: camera axes to gimbal axes (transpose of eq. 2). Read-only."""
 
 
+@numba.njit(cache=True)
 def rot_ned_from_body(roll_rad: float, pitch_rad: float, yaw_rad: float) -> np.ndarray:
     """R_b^i: body to NED, the transpose of the matrix printed as eq. (6)."""
     cph, sph = math.cos(roll_rad), math.sin(roll_rad)
@@ -46,6 +51,7 @@ def rot_ned_from_body(roll_rad: float, pitch_rad: float, yaw_rad: float) -> np.n
     return body_from_ned.T
 
 
+@numba.njit(cache=True)
 def rot_body_from_gimbal(az_rad: float, el_rad: float) -> np.ndarray:
     """R_g^b: gimbal to body (Beard & McLain eq. 13.8, transposed).
 
@@ -58,6 +64,7 @@ def rot_body_from_gimbal(az_rad: float, el_rad: float) -> np.ndarray:
     return (rot_y @ rot_z).T
 
 
+@numba.njit(cache=True)
 def rot_ned_from_camera(
     roll_rad: float, pitch_rad: float, yaw_rad: float, az_rad: float, el_rad: float
 ) -> np.ndarray:
@@ -173,11 +180,22 @@ def body_to_mount_angles(
     az_rad: float, el_rad: float, roll_rad: float, pitch_rad: float
 ) -> tuple[float, float]:
     """Inverse of :func:`mount_to_body_angles`: (earth-frame pitch, body-frame yaw) of the optical axis."""
-    axis_body = rot_body_from_gimbal(az_rad, el_rad)[:, 0]
-    axis_level = rot_ned_from_body(roll_rad, pitch_rad, 0.0) @ axis_body
-    mount_pitch = math.atan2(-axis_level[2], math.hypot(axis_level[0], axis_level[1]))
-    mount_yaw = math.atan2(axis_level[1], axis_level[0])
+    north, east, down = _optical_axis_level(az_rad, el_rad, roll_rad, pitch_rad)
+    # Python's math.hypot, not the C library's that compiled code calls: they differ in the last bit
+    mount_pitch = math.atan2(-down, math.hypot(north, east))
+    mount_yaw = math.atan2(east, north)
     return mount_pitch, mount_yaw
+
+
+@numba.njit(cache=True)
+def _optical_axis_level(
+    az_rad: float, el_rad: float, roll_rad: float, pitch_rad: float
+) -> tuple[float, float, float]:
+    """The optical axis (unit, north/east/down) in the heading-aligned level frame: R_b^i with zero
+    yaw times the gimbal x axis in the body, R_g^b e_x."""
+    axis_body = np.ascontiguousarray(rot_body_from_gimbal(az_rad, el_rad)[:, 0])
+    axis_level = rot_ned_from_body(roll_rad, pitch_rad, 0.0) @ axis_body
+    return axis_level[0], axis_level[1], axis_level[2]
 
 
 def euler_to_quaternion(roll_rad: float, pitch_rad: float, yaw_rad: float) -> tuple[float, ...]:

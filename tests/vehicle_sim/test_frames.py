@@ -121,3 +121,49 @@ def test_bad_quaternion_is_refused():
 def test_wrap_pi():
     assert frames.wrap_pi(3 * math.pi / 2) == pytest.approx(-math.pi / 2)
     assert frames.wrap_pi(-3 * math.pi / 2) == pytest.approx(math.pi / 2)
+
+
+def _reference_rot_ned_from_body(roll, pitch, yaw):
+    """The former numpy rotations (eq. 6 and B&M eq. 13.8), to check the compiled ones bit for bit."""
+    cph, sph, cth, sth, cps, sps = (math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch),
+                                    math.cos(yaw), math.sin(yaw))
+    return np.array([
+        [cth * cps, cth * sps, -sth],
+        [sph * sth * cps - cph * sps, sph * sth * sps + cph * cps, sph * cth],
+        [cph * sth * cps + sph * sps, cph * sth * sps - sph * cps, cph * cth],
+    ]).T
+
+
+def _reference_rot_body_from_gimbal(az, el):
+    caz, saz, cel, sel = math.cos(az), math.sin(az), math.cos(el), math.sin(el)
+    rot_z = np.array([[caz, saz, 0.0], [-saz, caz, 0.0], [0.0, 0.0, 1.0]])
+    rot_y = np.array([[cel, 0.0, -sel], [0.0, 1.0, 0.0], [sel, 0.0, cel]])
+    return (rot_y @ rot_z).T
+
+
+def _reference_body_to_mount_angles(az, el, roll, pitch):
+    axis_level = _reference_rot_ned_from_body(roll, pitch, 0.0) @ _reference_rot_body_from_gimbal(az, el)[:, 0]
+    return (math.atan2(-axis_level[2], math.hypot(axis_level[0], axis_level[1])),
+            math.atan2(axis_level[1], axis_level[0]))
+
+
+def _bitwise_equal(a, b):
+    a, b = np.asarray(a), np.asarray(b)
+    return np.array_equal(a, b) and np.array_equal(np.signbit(a), np.signbit(b))  # signed zeros too
+
+
+def test_compiled_rotations_are_the_numpy_ones_bit_for_bit():
+    rng = np.random.default_rng(31)
+    special = [0.0, -0.0, math.pi / 2, -math.pi / 2, math.pi, -math.pi]
+    for i in range(3000):
+        a = rng.uniform(-4.0, 4.0, 5)
+        if i % 3 == 0:  # exact zeros and quarter turns, where signed zeros appear
+            a[rng.random(5) < 0.5] = rng.choice(special)
+        roll, pitch, yaw, az, el = (float(v) for v in a)
+        body, gimbal = _reference_rot_ned_from_body(roll, pitch, yaw), _reference_rot_body_from_gimbal(az, el)
+        assert _bitwise_equal(frames.rot_ned_from_body(roll, pitch, yaw), body)
+        assert _bitwise_equal(frames.rot_body_from_gimbal(az, el), gimbal)
+        assert _bitwise_equal(frames.rot_ned_from_camera(roll, pitch, yaw, az, el),
+                              body @ gimbal @ frames.ROT_GIMBAL_FROM_CAMERA)
+        assert _bitwise_equal(frames.body_to_mount_angles(az, el, roll, pitch),
+                              _reference_body_to_mount_angles(az, el, roll, pitch))
