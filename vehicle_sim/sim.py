@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vehicle_sim import frames
 from vehicle_sim.airframe import Airframe, AirframeState, GuidanceMode
 from vehicle_sim.camera import Camera, Detection
 from vehicle_sim.frames import wrap_pi
@@ -83,6 +84,18 @@ class VehicleSim:
         self.nav = NavErrors(scenario.navigation, self._nav_rng)
         self.t_s = 0.0
         self._k_phys = self._n_frame = self._m_tel = 0  # next grid indices
+        self._load_compiled_code()
+
+    def _load_compiled_code(self) -> None:
+        """Run the compiled (numba) paths once, on the start pose: loading them from numba's cache
+        and binding scipy's BLAS takes a few tenths of a second, which a wall-clock runner must not
+        spend inside its first step (it starts its clock after building the vehicle).  No random
+        numbers are drawn and no state changes."""
+        pose = self.true_pose()
+        p_targets = self.truth.positions_ned_at(0.0)
+        self.camera.visibility(pose, p_targets, self.city)
+        self.city.line_of_sight_many(pose.p_ned_m, p_targets)
+        frames.body_to_mount_angles(pose.gimbal_az_rad, pose.gimbal_el_rad, pose.roll_rad, pose.pitch_rad)
 
     # ---- commands (take effect from the next grid instant) ----
     def command_waypoint(self, p_ned_m: np.ndarray, loiter_radius_m: float | None = None) -> None:
