@@ -51,9 +51,8 @@ from gcs.target_model import (
     IDX_POS,
     IDX_PV,
     IDX_VEL,
-    GeolocationEKF,
-    measurement_function,
-    measurement_jacobian,
+    ekf_update,
+    predict_interval,
     range_from_position,
     range_rate,
     state_with_range,
@@ -130,6 +129,13 @@ def _check(a, shape: tuple[int, ...], name: str) -> np.ndarray:
     return _check_values(a, shape, name)[0]
 
 
+def _read_only(arr: np.ndarray) -> np.ndarray:
+    """``arr`` itself, made read-only. The filter's UAV arrays are shared and never written;
+    read-only throughout, they are also one argument type for the compiled kernels."""
+    arr.setflags(write=False)
+    return arr
+
+
 def _check_values(a, shape: tuple[int, ...], name: str) -> tuple[np.ndarray, list[float]]:
     """(:func:`_check`'s float array, its entries as a flat list of Python floats)."""
     arr = np.array(a, dtype=float)
@@ -186,11 +192,11 @@ class TargetFilter:
             raise ValueError("P0 must be symmetric positive definite")
         self.target_id = target_id
         self.config = config
-        self._ekf = GeolocationEKF(_check(x0, (DIM_X,), "x0"), P0)
-        self._ekf.velocity_tau_s = config.velocity_tau_s
+        self._x = _check(x0, (DIM_X,), "x0")
+        self._P = P0
         self._t_s = float(t_s)
-        self._p_uav = _check(p_uav_ned, (3,), "p_uav_ned")
-        self._v_uav = _check(v_uav_ned, (3,), "v_uav_ned")
+        self._p_uav = _read_only(_check(p_uav_ned, (3,), "p_uav_ned"))
+        self._v_uav = _read_only(_check(v_uav_ned, (3,), "v_uav_ned"))
         self._gate_nis = config.gate_nis
         self._last_observed_s: float | None = None
         self._consecutive_rejections = 0
@@ -251,38 +257,38 @@ class TargetFilter:
     @property
     def x(self) -> np.ndarray:
         """State [pn, pe, vn, ve, L] (5,) (a copy)."""
-        return self._ekf.x.copy()
+        return self._x.copy()
 
     @property
     def P(self) -> np.ndarray:
         """State covariance (5, 5) (a copy)."""
-        return self._ekf.P.copy()
+        return self._P.copy()
 
     @property
     def position_ne(self) -> np.ndarray:
         """Target [pn, pe] (2,) m."""
-        return self._ekf.x[IDX_POS].copy()
+        return self._x[IDX_POS].copy()
 
     @property
     def velocity_ne(self) -> np.ndarray:
         """Target [vn, ve] (2,) m/s."""
-        return self._ekf.x[IDX_VEL].copy()
+        return self._x[IDX_VEL].copy()
 
     @property
     def range_m(self) -> float:
         """The range state L, m."""
-        return float(self._ekf.x[IDX_L])
+        return float(self._x[IDX_L])
 
     @property
     def cov_pos_vel(self) -> np.ndarray:
         """Covariance (4, 4) of [pn, pe, vn, ve]."""
-        return self._ekf.P[IDX_PV, IDX_PV].copy()
+        return self._P[IDX_PV, IDX_PV].copy()
 
     @staticmethod
     def stacked_states(filters: Sequence[TargetFilter]) -> tuple[np.ndarray, np.ndarray]:
         """(x (K, 5), P (K, 5, 5)) of K filters, stacked (copies): one array each instead of
         K copies of every part (a tracker reads all its filters at every plan)."""
-        return np.array([f._ekf.x for f in filters]), np.array([f._ekf.P for f in filters])
+        return np.array([f._x for f in filters]), np.array([f._P for f in filters])
 
     @property
     def last_observed_s(self) -> float | None:
@@ -292,7 +298,7 @@ class TargetFilter:
     @property
     def is_lost(self) -> bool:
         """True when the next measurement would re-initialise the filter (module docstring)."""
-        (a, b), (_, d) = self._ekf.P[IDX_POS, IDX_POS]
+        (a, b), (_, d) = self._P[IDX_POS, IDX_POS]
         major_var = 0.5 * (a + d) + float(np.hypot(0.5 * (a - d), b))  # 2x2 largest eigenvalue
         return (
             major_var > self.config.lost_sigma_m**2
@@ -302,14 +308,14 @@ class TargetFilter:
     def nees(self, true_p_ne: np.ndarray) -> float:
         """Position NEES e^T P_pp^-1 e (chi-square, 2 dof, if consistent)."""
         e = self.position_ne - _check(true_p_ne, (2,), "true_p_ne")
-        return float(e @ np.linalg.solve(self._ekf.P[IDX_POS, IDX_POS], e))
+        return float(e @ np.linalg.solve(self._P[IDX_POS, IDX_POS], e))
 
     def nees_pos_vel(self, true_p_ne: np.ndarray, true_v_ne: np.ndarray) -> float:
         """Position-velocity NEES (chi-square, 4 dof, if consistent)."""
-        e = self._ekf.x[IDX_PV] - np.concatenate(
+        e = self._x[IDX_PV] - np.concatenate(
             [_check(true_p_ne, (2,), "true_p_ne"), _check(true_v_ne, (2,), "true_v_ne")]
         )
-        return float(e @ np.linalg.solve(self._ekf.P[IDX_PV, IDX_PV], e))
+        return float(e @ np.linalg.solve(self._P[IDX_PV, IDX_PV], e))
 
     # ----------------------------------------------------------------- time update
     def predict(self, t_s: float, p_uav_ned: np.ndarray, v_uav_ned: np.ndarray) -> None:
@@ -319,7 +325,8 @@ class TargetFilter:
         """
         if float(t_s) - self._t_s <= 0.0:
             return
-        self._advance(float(t_s), _check(p_uav_ned, (3,), "p_uav_ned"), _check(v_uav_ned, (3,), "v_uav_ned"))
+        self._advance(float(t_s), _read_only(_check(p_uav_ned, (3,), "p_uav_ned")),
+                      _read_only(_check(v_uav_ned, (3,), "v_uav_ned")))
 
     @staticmethod
     def predict_all(
@@ -334,23 +341,21 @@ class TargetFilter:
         behind = [filt for filt in filters if t_s - filt._t_s > 0.0]
         if not behind:
             return
-        p_uav = _check(p_uav_ned, (3,), "p_uav_ned")
-        v_uav = _check(v_uav_ned, (3,), "v_uav_ned")
-        p_uav.setflags(write=False)
-        v_uav.setflags(write=False)
+        p_uav = _read_only(_check(p_uav_ned, (3,), "p_uav_ned"))
+        v_uav = _read_only(_check(v_uav_ned, (3,), "v_uav_ned"))
         for filt in behind:
             filt._advance(t_s, p_uav, v_uav)
 
     def _advance(self, t_s: float, p_uav: np.ndarray, v_uav: np.ndarray) -> None:
-        """:meth:`predict` for ``t_s`` after the filter time and checked UAV arrays."""
+        """:meth:`predict` for ``t_s`` after the filter time and checked, read-only UAV arrays."""
         dt = t_s - self._t_s
         cfg = self.config
-        self._ekf.predict_interval(
-            dt, p_uav, v_uav, cfg.max_substep_s, cfg.sigma_accel_mps2, cfg.sigma_range_rate_mps
-        )
+        # eq. (9), sub-stepped (gcs.target_model.predict_interval)
+        x, P = predict_interval(self._x, self._P, dt, p_uav, v_uav, cfg.max_substep_s,
+                                cfg.sigma_accel_mps2, cfg.sigma_range_rate_mps, cfg.velocity_tau_s)
         if dt > cfg.range_reset_gap_s:
-            x, P = range_from_position(self._ekf.x, self._ekf.P, p_uav, cfg.range_sigma_floor_m)
-            self._set_state(x, P)
+            x, P = range_from_position(x, P, p_uav, cfg.range_sigma_floor_m)
+        self._set_state(x, P)
         self._t_s = t_s
         self._p_uav, self._v_uav = p_uav, v_uav
 
@@ -358,7 +363,7 @@ class TargetFilter:
         self, t_s: float, p_uav_ned: np.ndarray, v_uav_ned: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
         """([pn, pe, vn, ve] (4,), cov (4, 4)) predicted to ``t_s`` without changing the filter."""
-        twin = TargetFilter(self.target_id, self._ekf.x, self._ekf.P, self._t_s,
+        twin = TargetFilter(self.target_id, self._x, self._P, self._t_s,
                             self._p_uav, self._v_uav, self.config)
         twin.predict(t_s, p_uav_ned, v_uav_ned)
         return twin.x[IDX_PV], twin.cov_pos_vel
@@ -377,29 +382,23 @@ class TargetFilter:
         if self.is_lost:
             return self._reinitialise(m)
 
-        x, P, l = self._ekf.x, self._ekf.P, m.los_ned
+        x, P, l = self._x, self._P, m.los_ned
         z, R = m.p_uav_ned_m, m.R  # read-only: replaced, not modified, below
         if lag > 0.0:
             # out of sequence: z <- z + tau ([v, 0] - L' l);  R <- R + tau^2 P_vv
             v_t = np.array([x[2], x[3], 0.0])
-            z = z + lag * (v_t - range_rate(x, self._p_uav, self._v_uav) * l)
+            z = _read_only(z + lag * (v_t - range_rate(x, self._p_uav, self._v_uav) * l))
             R = R.copy()
             R[:2, :2] += lag**2 * P[IDX_VEL, IDX_VEL]
-        H = measurement_jacobian(x, l)
-        # S = H P H' + R ;  NIS = y' S^-1 y
-        S = H @ P @ H.T + R
-        y = z - measurement_function(x, l)
-        nis = float(y @ np.linalg.solve(S, y))
+            R = _read_only(R)
+        # eq. (10), Joseph form, and NIS = y' S^-1 y (gcs.target_model.ekf_update)
+        nis, x_post, P_post = ekf_update(x, P, z, R, l)
         self.last_nis = nis
         if nis > self._gate_nis:
             self.n_rejected += 1
             self._consecutive_rejections += 1
             return UpdateOutcome.REJECTED_GATE
-        # eq. (10), Joseph form in filterpy: P+ = (I - K H) P (I - K H)' + K R K'
-        self._ekf.update(
-            z, measurement_jacobian, measurement_function, R=R, args=(l,), hx_args=(l,)
-        )
-        self._ekf.P = 0.5 * (self._ekf.P + self._ekf.P.T)
+        self._set_state(x_post, P_post)
         self._consecutive_rejections = 0
         self._observed(m.t_s)
         self.n_accepted += 1
@@ -423,9 +422,9 @@ class TargetFilter:
         except GeometryError:
             self.n_dropped += 1
             return UpdateOutcome.DROPPED_GEOMETRY
-        self._set_state(fresh._ekf.x, fresh._ekf.P)
+        self._set_state(fresh._x, fresh._P)
         self._t_s = max(self._t_s, m.t_s)
-        self._p_uav, self._v_uav = m.p_uav_ned_m.copy(), m.v_uav_ned_mps.copy()
+        self._p_uav, self._v_uav = m.p_uav_ned_m, m.v_uav_ned_mps  # read-only
         self._consecutive_rejections = 0
         self._observed(m.t_s)
         self.n_reinitialised += 1
@@ -457,16 +456,16 @@ class TargetFilter:
         self._set_state(*state_with_range(p, v, cov, p_uav_values, self.config.range_sigma_floor_m))
         if t_s is not None:
             self._t_s = float(t_s)
-        self._p_uav = p_uav
+        self._p_uav = _read_only(p_uav)
         if v_uav_ned is not None:
-            self._v_uav = _check(v_uav_ned, (3,), "v_uav_ned")
+            self._v_uav = _read_only(_check(v_uav_ned, (3,), "v_uav_ned"))
         self._consecutive_rejections = 0
 
     # ----------------------------------------------------------------- internals
     def _set_state(self, x: np.ndarray, P: np.ndarray) -> None:
         """Take float arrays x (5,) and P (5, 5) that nothing else holds (not copied)."""
-        self._ekf.x = x
-        self._ekf.P = P
+        self._x = x
+        self._P = P
 
     def _observed(self, t_s: float) -> None:
         last = self._last_observed_s

@@ -46,17 +46,26 @@ Measurement (eq. 10): the UAV position, z = p_u (3,), predicted by
                                                     [0, 1, 0, 0, -l_e],
                                                     [0, 0, 0, 0, -l_d]]      (3, 5)
 
-(minus sign on the L column; the down row carries the flat-ground range information).
+(minus sign on the L column; the down row carries the flat-ground range information). One
+update (:func:`ekf_update`) is the EKF's in Joseph form,
+
+    S = H P H^T + R,   K = P H^T S^-1,   x+ = x + K (z - h(x)),
+    P+ = (I - K H) P (I - K H)^T + K R K^T                                     (eq. 10)
+
+(stable for any gain, also one that is not optimal), then symmetrised.
+
+Compiled. The functions of the motion and measurement model, :func:`predict_interval` and
+:func:`ekf_update` are numba kernels (``njit``, cached on disk, no fastmath): a filter step is a
+few dozen operations on 5x5 matrices, where numpy's cost per call is many times the
+arithmetic. They are pure functions of float64 arrays and floats, and return new arrays.
 """
 
 from __future__ import annotations
 
-import functools
 import math
 
+import numba
 import numpy as np
-
-from filterpy.kalman import ExtendedKalmanFilter
 
 DIM_X = 5
 DIM_Z = 3
@@ -68,98 +77,46 @@ MIN_RANGE_M = 1.0
 """Floor on L in the L' denominator (the model is singular at L = 0)."""
 
 
-def _rel(x: np.ndarray, p_uav_ned: np.ndarray, v_uav_ned: np.ndarray):
-    p_t = np.array([x[0], x[1], 0.0])
-    v_t = np.array([x[2], x[3], 0.0])
-    return p_t - np.asarray(p_uav_ned, float), v_t - np.asarray(v_uav_ned, float)
-
-
+@numba.njit(cache=True)
 def range_rate(x: np.ndarray, p_uav_ned: np.ndarray, v_uav_ned: np.ndarray) -> float:
-    """L' = (p_t - p_u) . (v_t - v_u) / L (m/s), with the state's L."""
-    dp, dv = _rel(x, p_uav_ned, v_uav_ned)
-    return float(dp @ dv) / max(float(x[IDX_L]), MIN_RANGE_M)
+    """L' = (p_t - p_u) . (v_t - v_u) / L (m/s), with the state's L (floored at MIN_RANGE_M).
 
-
-def motion_derivative(
-    x: np.ndarray, p_uav_ned: np.ndarray, v_uav_ned: np.ndarray, velocity_tau_s: float = math.inf
-) -> np.ndarray:
-    """y(x, u) of eq. (8), (5,); with a finite ``velocity_tau_s`` the velocity reverts to zero."""
-    return motion_derivative_and_jacobian(x, p_uav_ned, v_uav_ned, velocity_tau_s)[0]
-
-
-def motion_jacobian(
-    x: np.ndarray, p_uav_ned: np.ndarray, v_uav_ned: np.ndarray, velocity_tau_s: float = math.inf
-) -> np.ndarray:
-    """A = dy/dx at x (5, 5), the system Jacobian of eq. (9)."""
-    return motion_derivative_and_jacobian(x, p_uav_ned, v_uav_ned, velocity_tau_s)[1]
-
-
-def _motion_terms(x, p_uav_ned, v_uav_ned, velocity_tau_s: float) -> tuple[float, ...]:
-    """(decay, L', dL'/dpn, dL'/dpe, dL'/dvn, dL'/dve, dL'/dL) at x, in Python floats.
-
-    ``decay`` is -1 / tau, the velocity rows of y and A (0 for the paper's tau = inf).
+    ``x`` (5,) the state, ``p_uav_ned`` (3,) m, ``v_uav_ned`` (3,) m/s; p_t = [pn, pe, 0],
+    v_t = [vn, ve, 0].
     """
-    pn, pe, vn, ve, L = x
-    un, ue, ud = p_uav_ned
-    wn, we, wd = v_uav_ned
-    dpn, dpe, dvn, dve = pn - un, pe - ue, vn - wn, ve - we  # p_t - p_u, v_t - v_u (p_t, v_t at down 0)
-    closing = dpn * dvn + dpe * dve + ud * wd  # (p_t - p_u).(v_t - v_u)
-    L = max(L, MIN_RANGE_M)
+    return motion_derivative_and_jacobian(x, p_uav_ned, v_uav_ned, math.inf)[0][IDX_L]
+
+
+@numba.njit(cache=True)
+def motion_derivative_and_jacobian(
+    x: np.ndarray, p_uav_ned: np.ndarray, v_uav_ned: np.ndarray, velocity_tau_s: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """(y(x, u) (5,), A = dy/dx (5, 5)) at x: eq. (8) and the system Jacobian of eq. (9).
+
+    ``x`` (5,) the state, ``p_uav_ned`` (3,) m, ``v_uav_ned`` (3,) m/s, ``velocity_tau_s`` s
+    (inf: the paper's constant velocity; finite: the velocity rows are -v / tau).
+    """
+    pn, pe, vn, ve = x[0], x[1], x[2], x[3]
+    L = max(x[IDX_L], MIN_RANGE_M)
+    # p_t - p_u and v_t - v_u, with p_t, v_t at down 0
+    dpn, dpe = pn - p_uav_ned[0], pe - p_uav_ned[1]
+    dvn, dve = vn - v_uav_ned[0], ve - v_uav_ned[1]
+    closing = dpn * dvn + dpe * dve + p_uav_ned[2] * v_uav_ned[2]  # (p_t - p_u).(v_t - v_u)
     decay = 0.0 if math.isinf(velocity_tau_s) else -1.0 / velocity_tau_s
+    # eq. (8): y = (vn, ve, 0, 0, L'); the velocity rows are -v / tau (0 for tau = inf)
+    y = np.array([vn, ve, decay * vn, decay * ve, closing / L])
+    A = np.zeros((DIM_X, DIM_X))
+    A[0, 2] = A[1, 3] = 1.0
+    A[2, 2] = A[3, 3] = decay
     # dL'/d[pn, pe] = (v_t - v_u)_ne / L ;  dL'/d[vn, ve] = (p_t - p_u)_ne / L ;
     # dL'/dL = -(p_t - p_u).(v_t - v_u) / L^2
-    return decay, closing / L, dvn / L, dve / L, dpn / L, dpe / L, -closing / L**2
-
-
-def motion_derivative_and_jacobian(
-    x: np.ndarray, p_uav_ned: np.ndarray, v_uav_ned: np.ndarray, velocity_tau_s: float = math.inf
-) -> tuple[np.ndarray, np.ndarray]:
-    """(y(x, u) (5,), A = dy/dx (5, 5)) at x: eq. (8) and the system Jacobian of eq. (9),
-    from one evaluation of the relative geometry."""
-    xs = np.asarray(x, float).tolist()
-    decay, range_rate_mps, *row_l = _motion_terms(
-        xs, np.asarray(p_uav_ned, float).tolist(), np.asarray(v_uav_ned, float).tolist(), velocity_tau_s)
-    vn, ve = xs[2], xs[3]
-    # eq. (8): y = (vn, ve, 0, 0, L'); the velocity rows are -v / tau (0 for the paper's tau = inf)
-    y = np.array([vn, ve, decay * vn, decay * ve, range_rate_mps])
-    A = np.array([
-        [0.0, 0.0, 1.0, 0.0, 0.0],
-        [0.0, 0.0, 0.0, 1.0, 0.0],
-        [0.0, 0.0, decay, 0.0, 0.0],
-        [0.0, 0.0, 0.0, decay, 0.0],
-        row_l,
-    ])
+    A[IDX_L, 0], A[IDX_L, 1] = dvn / L, dve / L
+    A[IDX_L, 2], A[IDX_L, 3] = dpn / L, dpe / L
+    A[IDX_L, IDX_L] = -closing / (L * L)
     return y, A
 
 
-def euler_step(
-    x: list[float], p_uav_ned: list[float], v_uav_ned: list[float], dt_s: float,
-    velocity_tau_s: float = math.inf,
-) -> tuple[list[float], np.ndarray]:
-    """(x + dt y(x, u) as a list of 5 floats, F = I + dt A (5, 5)): one sub-step of eq. (9).
-
-    ``x``, ``p_uav_ned``, ``v_uav_ned`` are lists of Python floats; ``dt_s`` > 0 and finite.
-    The same operations as :func:`motion_derivative_and_jacobian` followed by ``x + dt * y`` and
-    ``I + dt * A`` in numpy, element by element in Python floats: each numpy element operation
-    is one correctly rounded IEEE operation, so every bit is the same (a test compares them), at
-    a fraction of the cost of building and combining small arrays. The constant entries of A
-    (0 and 1) give ``I + dt * A`` entries 1, 0 and dt exactly.
-    """
-    decay, range_rate_mps, a40, a41, a42, a43, a44 = _motion_terms(x, p_uav_ned, v_uav_ned, velocity_tau_s)
-    pn, pe, vn, ve, L = x
-    x_next = [pn + dt_s * vn, pe + dt_s * ve, vn + dt_s * (decay * vn), ve + dt_s * (decay * ve),
-              L + dt_s * range_rate_mps]
-    f_vel = 1.0 + dt_s * decay
-    F = np.array([  # one flat list, reshaped: numpy reads it faster than 5 nested rows
-        1.0, 0.0, dt_s, 0.0, 0.0,
-        0.0, 1.0, 0.0, dt_s, 0.0,
-        0.0, 0.0, f_vel, 0.0, 0.0,
-        0.0, 0.0, 0.0, f_vel, 0.0,
-        0.0 + dt_s * a40, 0.0 + dt_s * a41, 0.0 + dt_s * a42, 0.0 + dt_s * a43, 1.0 + dt_s * a44,
-    ]).reshape(DIM_X, DIM_X)
-    return x_next, F
-
-
+@numba.njit(cache=True)
 def process_noise(dt_s: float, sigma_accel_mps2: float, sigma_range_rate_mps: float) -> np.ndarray:
     """Q_d (5, 5) over ``dt_s``: white-noise acceleration on [p, v] per axis, random walk on L.
 
@@ -175,27 +132,99 @@ def process_noise(dt_s: float, sigma_accel_mps2: float, sigma_range_rate_mps: fl
     return Q
 
 
-@functools.lru_cache(maxsize=64)
-def _shared_process_noise(dt_s: float, sigma_accel_mps2: float, sigma_range_rate_mps: float) -> np.ndarray:
-    """:func:`process_noise`, read-only and kept per argument: the plan period repeats one dt."""
-    Q = process_noise(dt_s, sigma_accel_mps2, sigma_range_rate_mps)
-    Q.setflags(write=False)
-    return Q
+@numba.njit(cache=True)
+def _matmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a @ b for small 2-D float arrays (n, m) @ (m, k), by loops: at 5x5, a BLAS call costs
+    more than the arithmetic."""
+    out = np.zeros((a.shape[0], b.shape[1]))
+    for i in range(a.shape[0]):
+        for k in range(a.shape[1]):
+            a_ik = a[i, k]
+            for j in range(b.shape[1]):
+                out[i, j] += a_ik * b[k, j]
+    return out
 
 
+@numba.njit(cache=True)
+def predict_interval(
+    x: np.ndarray,
+    P: np.ndarray,
+    dt_s: float,
+    p_uav_end_ned: np.ndarray,
+    v_uav_ned: np.ndarray,
+    max_substep_s: float,
+    sigma_accel_mps2: float,
+    sigma_range_rate_mps: float,
+    velocity_tau_s: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """(x (5,), P (5, 5)) advanced by ``dt_s`` in n = ceil(dt / max_substep) equal sub-steps.
+
+    Each sub-step of length dt_sub (the module docstring, eq. 9 with its second-order term):
+
+        x <- x + dt_sub y(x, u),   F = I + dt_sub A(x, u),   P <- F P F^T + Q_d(dt_sub)
+
+    with y and A at the prior x. The UAV is at ``p_uav_end_ned`` (3,) m at the end of the
+    interval, moving at constant ``v_uav_ned`` (3,) m/s: at the start of sub-step k it is at
+    p_end - v (dt - k dt_sub). ``dt_s`` <= 0 returns copies of x and P.
+    """
+    if dt_s <= 0.0:
+        return x.copy(), P.copy()
+    n = max(1, math.ceil(dt_s / max_substep_s - 1e-9))
+    dt_sub = dt_s / n
+    Q = process_noise(dt_sub, sigma_accel_mps2, sigma_range_rate_mps)
+    for k in range(n):
+        p_uav = p_uav_end_ned - v_uav_ned * (dt_s - k * dt_sub)
+        y, A = motion_derivative_and_jacobian(x, p_uav, v_uav_ned, velocity_tau_s)
+        # eq. (9): x_k = x_{k-1} + Ts y(x_{k-1}, u_k)
+        x = x + dt_sub * y
+        F = np.eye(DIM_X) + dt_sub * A
+        # eq. (9) with the dt^2 A P A' term: P- = F P F' + Q_d
+        P = _matmul(_matmul(F, P), F.T) + Q
+    return x, P
+
+
+@numba.njit(cache=True)
 def measurement_function(x: np.ndarray, los_ned: np.ndarray) -> np.ndarray:
     """h(x) = [pn, pe, 0] - L l_i (3,): the UAV position the state predicts (eq. 10)."""
     # h(x) = p_k - L l_i
-    return np.array([x[0], x[1], 0.0]) - x[IDX_L] * np.asarray(los_ned, float)
+    return np.array([x[0], x[1], 0.0]) - x[IDX_L] * los_ned
 
 
+@numba.njit(cache=True)
 def measurement_jacobian(x: np.ndarray, los_ned: np.ndarray) -> np.ndarray:
     """H = dh/dx (3, 5) (eq. 10); independent of x, h is linear in the state given l_i."""
-    l = np.asarray(los_ned, float)
     H = np.zeros((DIM_Z, DIM_X))
     H[0, 0] = H[1, 1] = 1.0
-    H[:, 4] = -l
+    H[:, IDX_L] = -los_ned
     return H
+
+
+@numba.njit(cache=True)
+def ekf_update(
+    x: np.ndarray, P: np.ndarray, z: np.ndarray, R: np.ndarray, los_ned: np.ndarray
+) -> tuple[float, np.ndarray, np.ndarray]:
+    """(NIS, x+ (5,), P+ (5, 5)): one measurement update of eq. (10) in Joseph form.
+
+    ``x`` (5,), ``P`` (5, 5) the prior; ``z`` (3,) m the measured UAV position, ``R`` (3, 3) m^2
+    its noise, ``los_ned`` (3,) the unit line of sight l_i. NIS = y^T S^-1 y is the normalised
+    innovation squared (chi-square, 3 dof, if consistent); the caller gates on it. P+ is
+    symmetrised, 0.5 (P+ + P+^T).
+    """
+    H = measurement_jacobian(x, los_ned)
+    PHt = _matmul(P, H.T)
+    # S = H P H' + R
+    S = _matmul(H, PHt) + R
+    S_inv = np.linalg.inv(S)
+    # y = z - h(x) ;  NIS = y' S^-1 y
+    y = z - measurement_function(x, los_ned)
+    nis = y @ (S_inv @ y)
+    # K = P H' S^-1 ;  x+ = x + K y
+    K = _matmul(PHt, S_inv)
+    x_post = x + K @ y
+    # eq. (10), Joseph form: P+ = (I - K H) P (I - K H)' + K R K'
+    I_KH = np.eye(DIM_X) - _matmul(K, H)
+    P_post = _matmul(_matmul(I_KH, P), I_KH.T) + _matmul(_matmul(K, R), K.T)
+    return nis, x_post, 0.5 * (P_post + P_post.T)
 
 
 def range_from_position(
@@ -248,75 +277,3 @@ def _range_terms(
     jn, je = dn / L, de / L  # J[0:2]; the rest of J is zero
     cross = [jn * a + je * b for a, b in zip(P_row0, P_row1)]  # J P_4 (4,)
     return L, cross, jn * cross[0] + je * cross[1] + sigma_floor_m**2  # J P_4 J^T
-
-
-class GeolocationEKF(ExtendedKalmanFilter):
-    """filterpy EKF with the nonlinear motion model of eq. (8) in ``predict_x`` / ``predict``.
-
-    ``x`` is kept 1-D, shape (5,). The UAV inputs of the current step are set by
-    :meth:`predict_interval`; ``update`` is filterpy's (Joseph form, eq. 10) with the
-    ``measurement_jacobian`` / ``measurement_function`` callables.
-    """
-
-    def __init__(self, x0: np.ndarray, P0: np.ndarray):
-        super().__init__(dim_x=DIM_X, dim_z=DIM_Z)
-        self.x = np.array(x0, float).reshape(DIM_X)
-        self.P = np.array(P0, float).reshape(DIM_X, DIM_X)
-        self.x_prior = self.x.copy()
-        self.P_prior = self.P.copy()
-        self.x_post = self.x.copy()
-        self.P_post = self.P.copy()
-        self._p_uav = np.zeros(3)
-        self._v_uav = np.zeros(3)
-        self._dt = 0.0
-        self.velocity_tau_s = math.inf
-
-    def predict_x(self, u=0) -> None:
-        """x <- x + dt y(x, u) (eq. 9, first line) for the current sub-step."""
-        # eq. (9): x_k = x_{k-1} + Ts y(x_{k-1}, u_k)
-        self.x = self.x + self._dt * motion_derivative(self.x, self._p_uav, self._v_uav, self.velocity_tau_s)
-
-    def predict(self, u=0) -> None:
-        """One sub-step of ``_dt`` with the UAV inputs ``_p_uav``, ``_v_uav`` (filterpy's hook)."""
-        self._substep(self._p_uav.tolist(), self._v_uav.tolist())
-        self.x_prior = self.x.copy()
-        self.P_prior = self.P.copy()
-
-    def _substep(self, p_uav_ned: list[float], v_uav_ned: list[float]) -> None:
-        """F = I + dt A at the prior x, then x and P <- F P F^T + Q."""
-        # eq. (9): x_k = x_{k-1} + Ts y(x_{k-1}, u_k), and F from the same y evaluation
-        x_next, self.F = euler_step(self.x.tolist(), p_uav_ned, v_uav_ned, self._dt, self.velocity_tau_s)
-        self.x = np.array(x_next)
-        # eq. (9) with the dt^2 A P A' term: P- = F P F' + Q_d
-        self.P = self.F @ self.P @ self.F.T + self.Q
-
-    def predict_interval(
-        self,
-        dt_s: float,
-        p_uav_end_ned: np.ndarray,
-        v_uav_ned: np.ndarray,
-        max_substep_s: float,
-        sigma_accel_mps2: float,
-        sigma_range_rate_mps: float,
-    ) -> None:
-        """Advance by ``dt_s`` in sub-steps of at most ``max_substep_s``.
-
-        The UAV is at ``p_uav_end_ned`` at the end of the interval, moving at constant
-        ``v_uav_ned``; its position during the interval is extrapolated backwards from the end.
-        The priors (``x_prior``, ``P_prior``) are set once, at the end.
-        """
-        if dt_s <= 0.0:
-            return
-        n = max(1, math.ceil(dt_s / max_substep_s - 1e-9))
-        self._dt = dt_s / n
-        self.Q = _shared_process_noise(self._dt, sigma_accel_mps2, sigma_range_rate_mps)
-        p_end = np.asarray(p_uav_end_ned, float)
-        self._v_uav = np.asarray(v_uav_ned, float)
-        end, velocity = p_end.tolist(), self._v_uav.tolist()
-        for k in range(n):
-            # UAV position at the start of sub-step k: p_end - v (dt - k dt_sub), per axis
-            back_s = dt_s - k * self._dt
-            self._substep([p - v * back_s for p, v in zip(end, velocity)], velocity)
-        self._p_uav = p_end
-        self.x_prior = self.x.copy()
-        self.P_prior = self.P.copy()

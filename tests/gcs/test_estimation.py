@@ -356,7 +356,7 @@ def test_state_properties_are_copies_that_estimates_may_keep():
     f, _ = _tracking_filter()
     for arr in (f.position_ne, f.velocity_ne, f.cov_pos_vel):
         assert arr.flags.owndata and arr.flags.writeable
-        assert not np.shares_memory(arr, f._ekf.x) and not np.shares_memory(arr, f._ekf.P)
+        assert not np.shares_memory(arr, f._x) and not np.shares_memory(arr, f._P)
     frozen = f.position_ne
     frozen.setflags(write=False)
     assert f.position_ne.flags.writeable

@@ -1,20 +1,96 @@
-"""EKF model functions: Jacobians against finite differences, discretisation."""
+"""EKF model functions: Jacobians against finite differences, discretisation, and the compiled
+kernels against the numpy/filterpy implementation they replaced (kept here as the reference)."""
+
+import math
 
 import numpy as np
 import pytest
 
+from filterpy.kalman import ExtendedKalmanFilter
+
 from gcs.target_model import (
-    GeolocationEKF,
-    euler_step,
+    MIN_RANGE_M,
+    ekf_update,
     measurement_function,
     measurement_jacobian,
-    motion_derivative,
     motion_derivative_and_jacobian,
-    motion_jacobian,
+    predict_interval,
     process_noise,
     range_from_position,
+    range_rate,
     state_with_range,
 )
+
+
+# ------------------------------------------------------------------ numpy references
+def _reference_derivative_and_jacobian(x, p_u, v_u, tau_s):
+    """y (5,) and A (5, 5) of eq. (8), from the relative geometry in numpy."""
+    dp = np.array([x[0], x[1], 0.0]) - p_u  # p_t - p_u
+    dv = np.array([x[2], x[3], 0.0]) - v_u  # v_t - v_u
+    L = max(x[4], MIN_RANGE_M)
+    decay = 0.0 if math.isinf(tau_s) else -1.0 / tau_s
+    y = np.array([x[2], x[3], decay * x[2], decay * x[3], (dp @ dv) / L])
+    A = np.zeros((5, 5))
+    A[0, 2] = A[1, 3] = 1.0
+    A[2, 2] = A[3, 3] = decay
+    A[4] = [dv[0] / L, dv[1] / L, dp[0] / L, dp[1] / L, -(dp @ dv) / L**2]
+    return y, A
+
+
+def _reference_process_noise(dt, sigma_a, sigma_l):
+    q = sigma_a**2
+    block = q * np.array([[dt**3 / 3.0, dt**2 / 2.0], [dt**2 / 2.0, dt]])
+    Q = np.zeros((5, 5))
+    Q[np.ix_([0, 2], [0, 2])] = Q[np.ix_([1, 3], [1, 3])] = block
+    Q[4, 4] = sigma_l**2 * dt
+    return Q
+
+
+def _reference_predict_interval(x, P, dt_s, p_end, v_u, max_substep_s, sigma_a, sigma_l, tau_s):
+    """The filterpy-era prediction: numpy's F @ P @ F.T per sub-step."""
+    if dt_s <= 0.0:
+        return x.copy(), P.copy()
+    n = max(1, math.ceil(dt_s / max_substep_s - 1e-9))
+    dt = dt_s / n
+    Q = _reference_process_noise(dt, sigma_a, sigma_l)
+    for k in range(n):
+        y, A = _reference_derivative_and_jacobian(x, p_end - v_u * (dt_s - k * dt), v_u, tau_s)
+        F = np.eye(5) + dt * A
+        x = x + dt * y
+        P = F @ P @ F.T + Q
+    return x, P
+
+
+def _reference_update(x, P, z, R, l):
+    """filterpy's EKF update (Joseph form) and NIS = y' S^-1 y by numpy's solve."""
+    H = np.zeros((3, 5))
+    H[0, 0] = H[1, 1] = 1.0
+    H[:, 4] = -l
+
+    def hx(s):
+        return np.array([s[0], s[1], 0.0]) - s[4] * l
+
+    y = z - hx(x)
+    nis = float(y @ np.linalg.solve(H @ P @ H.T + R, y))
+    ekf = ExtendedKalmanFilter(dim_x=5, dim_z=3)
+    ekf.x, ekf.P = x.copy(), P.copy()
+    ekf.update(z, lambda s: H, hx, R=R)
+    return nis, ekf.x, 0.5 * (ekf.P + ekf.P.T)
+
+
+def _read_only(a):
+    a = np.array(a, float)
+    a.setflags(write=False)
+    return a
+
+
+def _random_case(rng):
+    x = np.concatenate([rng.uniform(-300, 300, 2), rng.normal(0, 5, 2), [rng.uniform(50, 400)]])
+    m = rng.normal(0.0, 2.0, (5, 5))
+    P = m @ m.T + 0.1 * np.eye(5)
+    p_u = _read_only(np.append(rng.uniform(-300, 300, 2), -100.0))
+    v_u = _read_only(np.append(rng.uniform(-13, 13, 2), rng.normal(0, 0.5)))
+    return x, P, p_u, v_u
 
 
 def _fd_jacobian(f, x, eps=1e-6):
@@ -28,9 +104,10 @@ def test_motion_jacobian_matches_finite_differences(seed):
     p_u = np.append(rng.uniform(-200, 200, 2), -100.0)
     v_u = np.append(rng.uniform(-13, 13, 2), 0.0)
     x = np.concatenate([rng.uniform(-200, 200, 2), rng.uniform(-5, 5, 2), [rng.uniform(100, 300)]])
-    A = motion_jacobian(x, p_u, v_u)
-    np.testing.assert_allclose(A, _fd_jacobian(lambda s: motion_derivative(s, p_u, v_u), x),
-                               atol=1e-7)
+    A = motion_derivative_and_jacobian(x, p_u, v_u, math.inf)[1]
+    np.testing.assert_allclose(
+        A, _fd_jacobian(lambda s: motion_derivative_and_jacobian(s, p_u, v_u, math.inf)[0], x),
+        atol=1e-7)
 
 
 @pytest.mark.parametrize("seed", range(5))
@@ -60,10 +137,11 @@ def test_long_prediction_has_the_velocity_term_eq9_drops():
     # P_pp + T^2 P_vv = 4 + 100; one Euler step of eq. (9) would give 4 (A P + P A' has no
     # position-position term when P_pv = 0).
     P0 = np.diag([4.0, 4.0, 1.0, 1.0, 4.0])
-    ekf = GeolocationEKF(np.array([100.0, 0.0, 0.0, 0.0, 141.42]), P0)
-    ekf.predict_interval(10.0, np.array([0.0, 0.0, -100.0]), np.zeros(3), 0.1, 0.0, 0.0)
-    assert ekf.P[1, 1] == pytest.approx(4.0 + 100.0 * 1.0, rel=1e-9)
-    assert np.all(np.linalg.eigvalsh(ekf.P) > 0.0)
+    x0 = np.array([100.0, 0.0, 0.0, 0.0, 141.42])
+    _, P = predict_interval(x0, P0, 10.0, np.array([0.0, 0.0, -100.0]), np.zeros(3), 0.1, 0.0, 0.0,
+                            math.inf)
+    assert P[1, 1] == pytest.approx(4.0 + 100.0 * 1.0, rel=1e-9)
+    assert np.all(np.linalg.eigvalsh(P) > 0.0)
 
 
 def test_prediction_tracks_range_of_a_moving_uav():
@@ -72,11 +150,10 @@ def test_prediction_tracks_range_of_a_moving_uav():
     v_u = np.array([10.0, 3.0, 0.0])
     v_t = np.array([2.0, -4.0])
     x0 = np.concatenate([p_t[:2], v_t, [np.linalg.norm(p_t - p_u0)]])
-    ekf = GeolocationEKF(x0, np.eye(5))
-    ekf.predict_interval(1.0, p_u0 + v_u * 1.0, v_u, 0.02, 0.5, 0.1)
+    x, _ = predict_interval(x0, np.eye(5), 1.0, p_u0 + v_u * 1.0, v_u, 0.02, 0.5, 0.1, math.inf)
     p_t1 = np.append(v_t * 1.0, 0.0)
-    assert ekf.x[4] == pytest.approx(np.linalg.norm(p_t1 - (p_u0 + v_u)), abs=0.02)
-    np.testing.assert_allclose(ekf.x[:2], v_t)
+    assert x[4] == pytest.approx(np.linalg.norm(p_t1 - (p_u0 + v_u)), abs=0.02)
+    np.testing.assert_allclose(x[:2], v_t)
 
 
 def test_range_from_position_is_consistent():
@@ -94,9 +171,8 @@ def test_range_from_position_is_consistent():
 
 @pytest.mark.parametrize("tau_s", [np.inf, 7.0])
 @pytest.mark.parametrize("seed", range(20))
-def test_euler_step_has_the_bits_of_the_numpy_step(seed, tau_s):
-    # the fast path must give x + dt y and I + dt A exactly as the array arithmetic does,
-    # signed zeros included (tobytes), also at the L floor and with zero relative velocity
+def test_motion_model_matches_the_numpy_reference(seed, tau_s):
+    # also at the L floor and with zero relative velocity (signed zeros in A's last row)
     rng = np.random.default_rng(seed)
     x = rng.normal(0.0, 100.0, 5)
     if seed % 4 == 0:
@@ -104,28 +180,69 @@ def test_euler_step_has_the_bits_of_the_numpy_step(seed, tau_s):
     p_u = rng.normal(0.0, 100.0, 3)
     v_u = rng.normal(0.0, 10.0, 3)
     if seed % 5 == 0:
-        v_u = np.array([x[2], x[3], 0.0])  # -0.0 / +0.0 entries in A's last row
-    dt = float(rng.uniform(1e-3, 0.5))
+        v_u = np.array([x[2], x[3], 0.0])
     y, A = motion_derivative_and_jacobian(x, p_u, v_u, tau_s)
-    x_next, F = euler_step(x.tolist(), p_u.tolist(), v_u.tolist(), dt, tau_s)
-    assert np.array(x_next).tobytes() == (x + dt * y).tobytes()
-    assert F.tobytes() == (np.eye(5) + dt * A).tobytes()
+    y_ref, A_ref = _reference_derivative_and_jacobian(x, p_u, v_u, tau_s)
+    np.testing.assert_allclose(y, y_ref, rtol=1e-14, atol=1e-14)
+    np.testing.assert_allclose(A, A_ref, rtol=1e-14, atol=0.0)
+    assert range_rate(x, p_u, v_u) == pytest.approx(y_ref[4], rel=1e-14, abs=1e-14)
+    np.testing.assert_allclose(process_noise(0.1 + seed, 0.5, 0.3),
+                               _reference_process_noise(0.1 + seed, 0.5, 0.3), rtol=1e-15)
 
 
-def test_predict_sub_step_matches_predict_interval():
-    x0 = np.array([100.0, 50.0, 3.0, -2.0, 150.0])
-    P0 = np.diag([4.0, 4.0, 1.0, 1.0, 9.0])
-    p_end, v_u = np.array([10.0, -20.0, -100.0]), np.array([12.0, 5.0, 0.1])
-    stepped, whole = GeolocationEKF(x0, P0), GeolocationEKF(x0, P0)
-    whole.predict_interval(0.3, p_end, v_u, 0.1, 0.5, 0.5)
-    dt = 0.3 / 3
-    stepped._dt, stepped.Q, stepped._v_uav = dt, process_noise(dt, 0.5, 0.5), v_u
-    for k in range(3):
-        stepped._p_uav = p_end - v_u * (0.3 - k * dt)
-        stepped.predict()
-    np.testing.assert_array_equal(stepped.x, whole.x)
-    np.testing.assert_array_equal(stepped.P, whole.P)
-    np.testing.assert_array_equal(whole.P_prior, whole.P)
+@pytest.mark.parametrize("tau_s", [np.inf, 7.0])
+@pytest.mark.parametrize("seed", range(20))
+def test_predict_interval_matches_the_numpy_reference(seed, tau_s):
+    rng = np.random.default_rng(100 + seed)
+    x, P, p_u, v_u = _random_case(rng)
+    dt_s = [0.1, 0.05, 0.37, 2.5, 1e-7][seed % 5]  # one, one short, several sub-steps; tiny
+    if seed % 7 == 0:
+        x[4] = 0.3  # below the range floor
+    args = (dt_s, p_u, v_u, 0.1, 0.5, 0.5, tau_s)
+    x_new, P_new = predict_interval(x, P, *args)
+    x_ref, P_ref = _reference_predict_interval(x, P, *args)
+    np.testing.assert_allclose(x_new, x_ref, rtol=1e-13, atol=1e-12)
+    np.testing.assert_allclose(P_new, P_ref, rtol=1e-12, atol=1e-12 * np.abs(P_ref).max())
+    assert not np.shares_memory(x_new, x) and not np.shares_memory(P_new, P)
+
+
+@pytest.mark.parametrize("dt_s", [0.0, -0.5])
+def test_predict_interval_of_no_time_is_a_copy(dt_s):
+    x, P, p_u, v_u = _random_case(np.random.default_rng(7))
+    x_new, P_new = predict_interval(x, P, dt_s, p_u, v_u, 0.1, 0.5, 0.5, math.inf)
+    assert x_new.tobytes() == x.tobytes() and P_new.tobytes() == P.tobytes()
+    assert not np.shares_memory(x_new, x) and not np.shares_memory(P_new, P)
+
+
+@pytest.mark.parametrize("seed", range(30))
+def test_ekf_update_matches_filterpy(seed):
+    rng = np.random.default_rng(200 + seed)
+    x, P, p_u, _ = _random_case(rng)
+    if seed % 3 == 1:  # nearly singular prior: one direction known to 1e-6 m
+        u = rng.normal(size=5)
+        u /= np.linalg.norm(u)
+        P = np.eye(5) * 1e-12 + 25.0 * (np.eye(5) - np.outer(u, u))
+    l = rng.normal(size=3)
+    l[2] = abs(l[2]) + 0.2
+    l = _read_only(l / np.linalg.norm(l))
+    R = _read_only(np.diag(rng.uniform(0.5, 20.0, 3)) + 2.0 * np.outer(l, l))
+    z = _read_only(np.array([x[0], x[1], 0.0]) - x[4] * l + rng.normal(0.0, 3.0, 3))
+    nis, x_new, P_new = ekf_update(x, P, z, R, l)
+    nis_ref, x_ref, P_ref = _reference_update(x, P, z, R, l)
+    assert nis == pytest.approx(nis_ref, rel=1e-9)
+    np.testing.assert_allclose(x_new, x_ref, rtol=1e-10, atol=1e-9)
+    np.testing.assert_allclose(P_new, P_ref, rtol=1e-8, atol=1e-9 * np.abs(P_ref).max())
+    np.testing.assert_array_equal(P_new, P_new.T)
+
+
+def test_ekf_update_of_an_exact_measurement_does_not_move():
+    x, P, _, _ = _random_case(np.random.default_rng(3))
+    l = _read_only(np.array([0.6, 0.0, 0.8]))
+    z = _read_only(np.array([x[0], x[1], 0.0]) - x[4] * l)
+    nis, x_new, P_new = ekf_update(x, P, z, _read_only(np.eye(3)), l)
+    assert nis == 0.0
+    np.testing.assert_array_equal(x_new, x)
+    assert np.all(np.linalg.eigvalsh(P_new) > 0.0) and np.all(np.diag(P_new) <= np.diag(P))
 
 
 @pytest.mark.parametrize("seed", range(10))
