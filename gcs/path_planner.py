@@ -34,6 +34,11 @@ now) positions, as the paper's "estimated distance".
 
 Distances below ``min_distance_m`` are raised to it (1/d would blow up over a target). Positions are
 north/east metres, times seconds. Everything is pure.
+
+**Compiled.** The arithmetic of eqs. (14)-(17) over all (first, second) pairs is one numba kernel,
+:func:`two_step_values` (with :func:`growth_integral` and :func:`variance_rate_coefficients`):
+for a handful of targets, numpy's cost per call was many times the arithmetic.
+:func:`plan_path` keeps the bookkeeping of ids, exclusions and ranked options.
 """
 
 from __future__ import annotations
@@ -43,6 +48,7 @@ import math
 from collections.abc import Collection, Sequence
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 
@@ -157,6 +163,7 @@ class PathPlan:
         return next((o for o in self.ranked if o.target_id == target_id), None)
 
 
+@numba.njit(cache=True)
 def variance_rate_coefficients(cov_pos_vel: np.ndarray, accel_psd_m2_per_s3: float) -> np.ndarray:
     """Polynomial coefficients of the north/east variance rates of a constant-velocity model.
 
@@ -171,32 +178,136 @@ def variance_rate_coefficients(cov_pos_vel: np.ndarray, accel_psd_m2_per_s3: flo
     Returns:
         (K, 2, 3): [axis, power of t] coefficients, m^2/s, m^2/s^2, m^2/s^3.
     """
-    cov = np.asarray(cov_pos_vel, float).reshape(-1, 4, 4)
-    coeffs = np.empty((cov.shape[0], 2, 3))
-    coeffs[:, :, 0] = 2.0 * cov[:, (0, 1), (2, 3)]  # 2 P_n,vn and 2 P_e,ve
-    coeffs[:, :, 1] = 2.0 * cov[:, (2, 3), (2, 3)]  # 2 P_vn,vn and 2 P_ve,ve
-    coeffs[:, :, 2] = accel_psd_m2_per_s3
+    coeffs = np.empty((cov_pos_vel.shape[0], 2, 3))
+    for k in range(cov_pos_vel.shape[0]):
+        for axis in range(2):  # north, east
+            coeffs[k, axis, 0] = 2.0 * cov_pos_vel[k, axis, axis + 2]  # 2 P_n,vn
+            coeffs[k, axis, 1] = 2.0 * cov_pos_vel[k, axis + 2, axis + 2]  # 2 P_vn,vn
+            coeffs[k, axis, 2] = accel_psd_m2_per_s3  # q
     return coeffs
 
 
+@numba.njit(cache=True)
 def growth_integral(rate_coeffs: np.ndarray, horizon_s: np.ndarray) -> np.ndarray:
     """int_0^T Pdot_n(t) Pdot_e(t) dt per target, in closed form (the integrals of eqs. 14, 16).
 
+    The product of the two rate polynomials (their convolution) is integrated term by term,
+    int_0^T t^k dt = T^(k+1) / (k+1).
+
     Args:
         rate_coeffs: (K, 2, M) coefficients of Pdot_n and Pdot_e in ascending powers of t.
-        horizon_s: (..., K) upper limits T, s; the last axis indexes the targets.
+        horizon_s: (R, K) upper limits T, s; the last axis indexes the targets.
 
     Returns:
-        (..., K), m^4/s.
+        (R, K), m^4/s.
     """
-    coeffs = np.asarray(rate_coeffs, float)
-    m = coeffs.shape[2]
-    product = np.zeros((coeffs.shape[0], 2 * m - 1))  # per target, np.convolve(Pdot_n, Pdot_e)
-    for i in range(m):
-        product[:, i : i + m] += coeffs[:, 0, i, None] * coeffs[:, 1, :]
-    powers = np.arange(1, product.shape[1] + 1)  # int t^k dt = T^(k+1) / (k+1)
-    horizon = np.asarray(horizon_s, float)[..., None]
-    return np.sum(product * horizon**powers / powers, axis=-1)
+    count, _, m = rate_coeffs.shape
+    product = np.zeros((count, 2 * m - 1))  # per target, np.convolve(Pdot_n, Pdot_e)
+    for k in range(count):
+        for i in range(m):
+            for j in range(m):
+                product[k, i + j] += rate_coeffs[k, 0, i] * rate_coeffs[k, 1, j]
+    integral = np.empty(horizon_s.shape)
+    for r in range(horizon_s.shape[0]):
+        for k in range(count):
+            horizon = horizon_s[r, k]
+            total = 0.0
+            for power in range(1, 2 * m):  # the term of t^(power - 1)
+                total += product[k, power - 1] * horizon ** float(power) / power
+            integral[r, k] = total
+    return integral
+
+
+@numba.njit(cache=True)
+def _largest_magnitude(values: np.ndarray, skip_diagonal_below_row_0: bool) -> float:
+    """Largest |value| (NaN if any is NaN) of a (count + 1, count) array of both steps, without
+    the entries [1 + i, i] (a second step back to the first target) if asked; 1.0 when that is
+    0 or not finite (an all-zero term stays 0)."""
+    biggest = 0.0
+    for r in range(values.shape[0]):
+        for c in range(values.shape[1]):
+            if skip_diagonal_below_row_0 and r == c + 1:
+                continue
+            magnitude = abs(values[r, c])
+            if magnitude > biggest or math.isnan(magnitude):
+                biggest = magnitude
+    return biggest if biggest > 0.0 and math.isfinite(biggest) else 1.0
+
+
+@numba.njit(cache=True)
+def two_step_values(
+    p_uav_ne_m: np.ndarray,
+    p_ne_m: np.ndarray,
+    cov_ne_m2: np.ndarray,
+    rate_coeffs: np.ndarray,
+    ids: np.ndarray,
+    min_distance_m: float,
+    cruise_speed_mps: float,
+    airspeed_mps: float,
+    beta_per_s: float,
+    weights: tuple[float, float, float],
+    normalize_by_max: bool,
+    reference_scales: tuple[float, float, float],
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The values of eqs. (14)-(17) of every first target i and second target j != i.
+
+    Args:
+        p_uav_ne_m: (2,) UAV north/east position, m.
+        p_ne_m: (K, 2) target positions, m; cov_ne_m2: (K, 2, 2) their covariances, m^2.
+        rate_coeffs: (K, 2, M) variance-rate polynomials (:func:`growth_integral`).
+        ids: (K,) target ids, for ties between second targets (the lower id wins).
+        min_distance_m, cruise_speed_mps, airspeed_mps, beta_per_s: as in PathPlannerConfig.
+        weights: (w1, w2, w3).
+        normalize_by_max: TermNormalization.MAX; else the fixed ``reference_scales``, the
+            divisors (|P|, 1/d, integral) of the three terms.
+
+    Returns:
+        f1 (K,) of eq. (14); f2 (K, K) of eq. (16), [i, j] (meaningless at j = i); the best
+        second target's index of each first target (-1 if K = 1); t_ui (K,) of eq. (15), s.
+    """
+    count = p_ne_m.shape[0]
+    # Both steps in one (count + 1, count) layout: row 0 is the first step to target i (column
+    # i), row 1 + i the second step i -> j (column j).
+    distances = np.empty((count + 1, count))
+    horizons = np.empty((count + 1, count))
+    for i in range(count):
+        dn, de = p_ne_m[i, 0] - p_uav_ne_m[0], p_ne_m[i, 1] - p_uav_ne_m[1]
+        distances[0, i] = max(math.sqrt(dn * dn + de * de), min_distance_m)
+        horizons[0, i] = distances[0, i] / cruise_speed_mps  # eq. (15)
+    for i in range(count):
+        for j in range(count):
+            dn, de = p_ne_m[j, 0] - p_ne_m[i, 0], p_ne_m[j, 1] - p_ne_m[i, 1]
+            distances[1 + i, j] = max(math.sqrt(dn * dn + de * de), min_distance_m)
+            horizons[1 + i, j] = (distances[0, i] + distances[1 + i, j]) / airspeed_mps  # eq. (17)
+    det = np.empty(count)  # |P| of each 2x2
+    for i in range(count):
+        det[i] = cov_ne_m2[i, 0, 0] * cov_ne_m2[i, 1, 1] - cov_ne_m2[i, 0, 1] * cov_ne_m2[i, 1, 0]
+    growth = growth_integral(rate_coeffs, horizons)  # [i, j]: target j's integral to t_uj
+    inv_distances = 1.0 / distances
+
+    if normalize_by_max:  # over every candidate of the decision, both steps together
+        det_scale = _largest_magnitude(det.reshape(1, count), False)
+        inv_distance_scale = _largest_magnitude(inv_distances, True)
+        growth_scale = _largest_magnitude(growth, True)
+    else:
+        det_scale, inv_distance_scale, growth_scale = reference_scales
+    w1, w2, w3 = weights
+    # eq. (14) in row 0 and the bracket of eq. (16) below it, each term normalised
+    terms = np.empty((count + 1, count))
+    for r in range(count + 1):
+        for j in range(count):
+            terms[r, j] = (w1 * det[j] / det_scale + w2 / distances[r, j] / inv_distance_scale
+                           + w3 * growth[r, j] / growth_scale)
+    second = np.exp(-beta_per_s * horizons[1:]) * terms[1:]  # eq. (16)
+    best_second = np.full(count, -1)
+    for i in range(count):  # eq. (13): f2 maximised over j != i; ties keep the lower id
+        for j in range(count):
+            if j == i:
+                continue
+            b = best_second[i]
+            if b < 0 or second[i, j] > second[i, b] or (second[i, j] == second[i, b] and ids[j] < ids[b]):
+                best_second[i] = j
+    return terms[0].copy(), second, best_second, horizons[0].copy()
 
 
 def plan_path(
@@ -230,84 +341,36 @@ def plan_path(
     keep = [k for k, i in enumerate(ids) if i not in excluded]
     if not keep:
         return None
-    ids_kept = [ids[k] for k in keep]
-    p = np.asarray(p_ne_m, float).reshape(len(ids), 2)[keep]
-    v = np.asarray(v_ne_mps, float).reshape(len(ids), 2)[keep]
-    cov = np.asarray(cov_ne_m2, float).reshape(len(ids), 2, 2)[keep]
+    p = np.asarray(p_ne_m, float).reshape(len(ids), 2)
+    v = np.asarray(v_ne_mps, float).reshape(len(ids), 2)
+    cov = np.asarray(cov_ne_m2, float).reshape(len(ids), 2, 2)
     rates = np.asarray(rate_coeffs, float)
-    rates = (rates[..., None] if rates.ndim == 2 else rates)[keep]
-    count = len(keep)
-
-    # Both steps in one (count + 1, count) layout: row 0 is the first step to target i (column i),
-    # row 1 + i the second step i -> j (column j). Each term of eqs. (14) and (16) is then one
-    # array expression, with the arithmetic of each element as it would be on its own.
-    d_first = np.maximum(_norms(p - np.asarray(p_uav_ne_m, float).reshape(2)), config.min_distance_m)
-    distances = np.empty((count + 1, count))
-    distances[0] = d_first
-    distances[1:] = np.maximum(_norms(p[:, None, :] - p[None, :, :]), config.min_distance_m)
-    horizons = np.empty((count + 1, count))
-    horizons[0] = d_first / config.cruise_speed_mps  # eq. (15)
-    horizons[1:] = (d_first[:, None] + distances[1:]) / config.airspeed_mps  # eq. (17), [i, j]
-    det = cov[:, 0, 0] * cov[:, 1, 1] - cov[:, 0, 1] * cov[:, 1, 0]  # |P| of each 2x2
-    growth = growth_integral(rates, horizons)  # [i, j]: target j's integral to t_uj
-
-    candidates = ~np.eye(count + 1, count, -1, dtype=bool)  # every first step, pairs j != i
-    det_scale, inv_distance_scale, growth_scale = _term_scales(
-        config, det, (1.0 / distances)[candidates], growth[candidates])
-    w1, w2, w3 = config.w_uncertainty, config.w_proximity, config.w_growth
-    # eq. (14) in row 0 and the bracket of eq. (16) below it, each term normalised
-    terms = (w1 * det[None, :] / det_scale + w2 / distances / inv_distance_scale
-             + w3 * growth / growth_scale)
-    f2 = np.exp(-config.beta_per_s * horizons[1:]) * terms[1:]  # eq. (16)
-    t_first = horizons[0]
+    rates = rates[..., None] if rates.ndim == 2 else rates
+    if len(keep) < len(ids):
+        ids, p, v, cov, rates = [ids[k] for k in keep], p[keep], v[keep], cov[keep], rates[keep]
+    fixed = (config.reference_det_m4, 1.0 / config.reference_distance_m, config.reference_growth_m4_per_s)
+    first_values, second_values, best_second, t_first = two_step_values(
+        np.asarray(p_uav_ne_m, float).reshape(2), p, cov, rates, np.array(ids), config.min_distance_m,
+        config.cruise_speed_mps, config.airspeed_mps, config.beta_per_s,
+        (config.w_uncertainty, config.w_proximity, config.w_growth),
+        config.normalization is TermNormalization.MAX, fixed)
     aim = p + v * t_first[:, None] if config.aim is AimPoint.ARRIVAL else p
 
     # plain floats for the per-option bookkeeping (the same values as the arrays hold)
-    first_values, second_values = terms[0].tolist(), f2.tolist()
+    first, second, best = first_values.tolist(), second_values.tolist(), best_second.tolist()
     arrival_s, aims = t_first.tolist(), aim.tolist()
     options = []
-    for i in range(count):
-        if count > 1:
-            # eq. (13): f1 + f2 maximised over j != i; ties keep the lower id
-            best_j = min((j for j in range(count) if j != i),
-                         key=lambda j: (-second_values[i][j], ids_kept[j]))
-            second_id, second_value = ids_kept[best_j], second_values[i][best_j]
-        else:
-            second_id, second_value = None, 0.0
+    for i, j in enumerate(best):
         options.append(
             PathOption(
-                target_id=ids_kept[i],
-                second_target_id=second_id,
-                value=first_values[i] + second_value,
-                first_step_value=first_values[i],
-                second_step_value=second_value,
+                target_id=ids[i],
+                second_target_id=ids[j] if j >= 0 else None,
+                value=first[i] + (second[i][j] if j >= 0 else 0.0),
+                first_step_value=first[i],
+                second_step_value=second[i][j] if j >= 0 else 0.0,
                 arrival_time_s=arrival_s[i],
                 aim_point_ne_m=(aims[i][0], aims[i][1]),
             )
         )
     options.sort(key=lambda o: (-o.value, o.target_id))
     return PathPlan(ranked=tuple(options))
-
-
-def _norms(vectors: np.ndarray) -> np.ndarray:
-    """Euclidean norms along the last axis (``np.linalg.norm(vectors, axis=-1)``)."""
-    return np.sqrt(np.add.reduce(vectors * vectors, axis=-1))
-
-
-def _term_scales(
-    config: PathPlannerConfig,
-    det: np.ndarray,
-    inv_distances: np.ndarray,
-    growths: np.ndarray,
-) -> tuple[float, float, float]:
-    """Divisors of the |P|, 1/d and integral terms over every candidate of the decision, first
-    and second steps together (see the module docstring)."""
-    if config.normalization is TermNormalization.FIXED:
-        return (config.reference_det_m4, 1.0 / config.reference_distance_m,
-                config.reference_growth_m4_per_s)
-
-    def largest(values: np.ndarray) -> float:
-        biggest = float(np.abs(values).max()) if values.size else 0.0
-        return biggest if biggest > 0.0 and math.isfinite(biggest) else 1.0  # all-zero term stays 0
-
-    return largest(det), largest(inv_distances), largest(growths)

@@ -11,6 +11,26 @@ from gcs import path_planner as pp
 ORIGIN = np.zeros(2)
 
 
+def _reference_growth_integral(rate_coeffs, horizon_s):
+    """The numpy closed form the compiled kernel replaced: (K, 2, M), (..., K) -> (..., K)."""
+    coeffs = np.asarray(rate_coeffs, float)
+    m = coeffs.shape[2]
+    product = np.zeros((coeffs.shape[0], 2 * m - 1))  # per target, np.convolve(Pdot_n, Pdot_e)
+    for i in range(m):
+        product[:, i : i + m] += coeffs[:, 0, i, None] * coeffs[:, 1, :]
+    powers = np.arange(1, product.shape[1] + 1)
+    horizon = np.asarray(horizon_s, float)[..., None]
+    return np.sum(product * horizon**powers / powers, axis=-1)
+
+
+def _reference_variance_rate_coefficients(cov, q):
+    coeffs = np.empty((cov.shape[0], 2, 3))
+    coeffs[:, :, 0] = 2.0 * cov[:, (0, 1), (2, 3)]
+    coeffs[:, :, 1] = 2.0 * cov[:, (2, 3), (2, 3)]
+    coeffs[:, :, 2] = q
+    return coeffs
+
+
 def _plan(p, dets_or_covs, rates=None, velocities=None, excluded=frozenset(), ids=None, **config):
     p = np.asarray(p, float)
     covs = np.array([np.diag([d, 1.0]) if np.isscalar(d) else d for d in dets_or_covs], float)
@@ -103,8 +123,24 @@ def test_growth_integral_matches_quadrature():
         rate_n = np.polynomial.Polynomial(coeffs[k, 0])
         rate_e = np.polynomial.Polynomial(coeffs[k, 1])
         expected, _ = integrate.quad(lambda t: rate_n(t) * rate_e(t), 0.0, horizon[k])
-        assert pp.growth_integral(coeffs, horizon)[k] == pytest.approx(expected, rel=1e-10)
-    assert pp.growth_integral(coeffs[1:, :, :1], np.array([4.0]))[0] == pytest.approx(24.0)
+        assert pp.growth_integral(coeffs, horizon[None])[0, k] == pytest.approx(expected, rel=1e-10)
+    assert pp.growth_integral(coeffs[1:, :, :1], np.array([[4.0]]))[0, 0] == pytest.approx(24.0)
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_growth_integral_and_rates_match_the_numpy_reference(seed):
+    rng = np.random.default_rng(seed)
+    count, m = 1 + seed % 6, 1 + seed % 3
+    coeffs = rng.normal(0.0, 10.0, (count, 2, m))
+    horizons = rng.uniform(0.0, 60.0, (count + 1, count))
+    horizons[0, 0] = 0.0  # zero horizon: zero integral
+    np.testing.assert_allclose(pp.growth_integral(coeffs, horizons),
+                               _reference_growth_integral(coeffs, horizons), rtol=1e-12, atol=1e-9)
+    assert pp.growth_integral(coeffs, horizons)[0, 0] == 0.0
+    a = rng.normal(size=(count, 4, 4))
+    cov4 = a @ a.transpose(0, 2, 1)
+    np.testing.assert_array_equal(pp.variance_rate_coefficients(cov4, 0.3),
+                                  _reference_variance_rate_coefficients(cov4, 0.3))
 
 
 def test_variance_rate_coefficients_match_propagated_covariance():
@@ -165,7 +201,8 @@ def _values_step_by_step(p_uav, p, cov, rates, config):
     d_pair = np.maximum(np.linalg.norm(p[:, None, :] - p[None, :, :], axis=-1), config.min_distance_m)
     t_second = (d_first[:, None] + d_pair) / config.airspeed_mps
     det = cov[:, 0, 0] * cov[:, 1, 1] - cov[:, 0, 1] * cov[:, 1, 0]
-    growth_first, growth_second = pp.growth_integral(rates, t_first), pp.growth_integral(rates, t_second)
+    growth_first = _reference_growth_integral(rates, t_first)
+    growth_second = _reference_growth_integral(rates, t_second)
     pairs = ~np.eye(len(p), dtype=bool)
     det_scale = np.abs(det).max()
     inv_scale = max(np.abs(1.0 / d_first).max(), np.abs(1.0 / d_pair[pairs]).max())
@@ -194,7 +231,8 @@ def test_both_steps_in_one_layout_equal_each_step_on_its_own(count):
         for option in plan.ranked:
             i, j = option.target_id, option.second_target_id
             assert j == min((c for c in range(count) if c != i), key=lambda c: -f2[i, c])
-            assert option.first_step_value == f1[i]  # exactly: the same arithmetic
-            assert option.second_step_value == f2[i, j]
+            # the same formulas; only the order of rounding may differ (compiled vs numpy)
+            assert option.first_step_value == pytest.approx(f1[i], rel=1e-12, abs=1e-15)
+            assert option.second_step_value == pytest.approx(f2[i, j], rel=1e-12, abs=1e-15)
             assert option.arrival_time_s == t_first[i]
             assert option.aim_point_ne_m == tuple(p[i] + v[i] * t_first[i])
