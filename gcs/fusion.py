@@ -31,9 +31,12 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Literal, Protocol
 
+import numba
 import numpy as np
 
 from scipy.optimize import minimize_scalar
+
+from gcs.small_matrix import congruence
 
 from protocol.validation import asymmetry_4x4, is_positive_definite_4x4
 
@@ -164,26 +167,47 @@ class Fuser(Protocol):
         ...
 
 
-def predict_cv(
-    estimate: TrackEstimate, t_s: float, sigma_accel_mps2: float
+@numba.njit(cache=True)
+def constant_velocity_prediction(
+    p_ne: np.ndarray, v_ne: np.ndarray, cov4: np.ndarray, dt_s: float, sigma_accel_mps2: float
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Constant-velocity prediction of an estimate to ``t_s``: (s (4,), P (4, 4)).
+    """(s (4,), P (4, 4)): the state [p, v] and covariance ``cov4`` predicted over ``dt_s``.
 
-    s <- F s, P <- F P F^T + Q(|dt|), Q white-noise acceleration (the same model as the EKF's).
-    Going back in time (dt < 0) is allowed; the noise is still added.
+    s = F [p, v],  P = F P F^T + Q(|dt|),  F = [[I, dt I], [0, I]], Q white-noise acceleration
+    of spectral density q = sigma_a^2 per axis: q [[|dt|^3/3, dt |dt|/2], [dt |dt|/2, |dt|]]
+    (the same model as the EKF's; going back in time, dt < 0, still adds the noise).
+    ``p_ne`` (2,) m, ``v_ne`` (2,) m/s, ``cov4`` (4, 4), ``dt_s`` s, ``sigma_accel_mps2`` m/s^2.
     """
-    dt = float(t_s) - estimate.t_s
-    F = np.eye(4)
-    F[0, 2] = F[1, 3] = dt
-    a = abs(dt)
+    a = abs(dt_s)
     q = sigma_accel_mps2**2
+    F = np.eye(4)
+    F[0, 2] = F[1, 3] = dt_s
     Q = np.zeros((4, 4))
     for i in range(2):
         Q[i, i] = q * a**3 / 3.0
-        Q[i, i + 2] = Q[i + 2, i] = q * dt * a / 2.0
+        Q[i, i + 2] = Q[i + 2, i] = q * dt_s * a / 2.0
         Q[i + 2, i + 2] = q * a
-    # s- = F s ;  P- = F P F' + Q
-    return F @ estimate.state, F @ estimate.cov4 @ F.T + Q
+    # s- = F s
+    s = np.array([p_ne[0] + dt_s * v_ne[0], p_ne[1] + dt_s * v_ne[1], v_ne[0], v_ne[1]])
+    # P- = F P F' + Q
+    return s, congruence(F, cov4) + Q
+
+
+@numba.njit(cache=True)
+def log_abs_det(P: np.ndarray, size: int) -> float:
+    """log |det P[:size, :size]| of a square float array (numpy's slogdet, LU factorisation)."""
+    return np.linalg.slogdet(P[:size, :size])[1]
+
+
+def predict_cv(
+    estimate: TrackEstimate, t_s: float, sigma_accel_mps2: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Constant-velocity prediction of an estimate to ``t_s``: (s (4,), P (4, 4)), new arrays.
+
+    See :func:`constant_velocity_prediction`; dt = t_s - estimate.t_s may be negative.
+    """
+    return constant_velocity_prediction(estimate.p_ne, estimate.v_ne, estimate.cov4,
+                                        float(t_s) - estimate.t_s, float(sigma_accel_mps2))
 
 
 def _common(
@@ -199,8 +223,7 @@ def _common(
 
 
 def _logdet(P: np.ndarray, block: Block) -> float:
-    sub = P if block == "pos_vel" else P[:2, :2]
-    return float(np.linalg.slogdet(sub)[1])
+    return log_abs_det(P, 4 if block == "pos_vel" else 2)
 
 
 def _fused(target_id: int, s: np.ndarray, P: np.ndarray, t: float, sources, weights):

@@ -67,6 +67,8 @@ import math
 import numba
 import numpy as np
 
+from gcs.small_matrix import congruence, matmul
+
 DIM_X = 5
 DIM_Z = 3
 IDX_POS = slice(0, 2)
@@ -133,19 +135,6 @@ def process_noise(dt_s: float, sigma_accel_mps2: float, sigma_range_rate_mps: fl
 
 
 @numba.njit(cache=True)
-def _matmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a @ b for small 2-D float arrays (n, m) @ (m, k), by loops: at 5x5, a BLAS call costs
-    more than the arithmetic."""
-    out = np.zeros((a.shape[0], b.shape[1]))
-    for i in range(a.shape[0]):
-        for k in range(a.shape[1]):
-            a_ik = a[i, k]
-            for j in range(b.shape[1]):
-                out[i, j] += a_ik * b[k, j]
-    return out
-
-
-@numba.njit(cache=True)
 def predict_interval(
     x: np.ndarray,
     P: np.ndarray,
@@ -179,7 +168,7 @@ def predict_interval(
         x = x + dt_sub * y
         F = np.eye(DIM_X) + dt_sub * A
         # eq. (9) with the dt^2 A P A' term: P- = F P F' + Q_d
-        P = _matmul(_matmul(F, P), F.T) + Q
+        P = congruence(F, P) + Q
     return x, P
 
 
@@ -211,19 +200,19 @@ def ekf_update(
     symmetrised, 0.5 (P+ + P+^T).
     """
     H = measurement_jacobian(x, los_ned)
-    PHt = _matmul(P, H.T)
+    PHt = matmul(P, H.T)
     # S = H P H' + R
-    S = _matmul(H, PHt) + R
+    S = matmul(H, PHt) + R
     S_inv = np.linalg.inv(S)
     # y = z - h(x) ;  NIS = y' S^-1 y
     y = z - measurement_function(x, los_ned)
     nis = y @ (S_inv @ y)
     # K = P H' S^-1 ;  x+ = x + K y
-    K = _matmul(PHt, S_inv)
+    K = matmul(PHt, S_inv)
     x_post = x + K @ y
     # eq. (10), Joseph form: P+ = (I - K H) P (I - K H)' + K R K'
-    I_KH = np.eye(DIM_X) - _matmul(K, H)
-    P_post = _matmul(_matmul(I_KH, P), I_KH.T) + _matmul(_matmul(K, R), K.T)
+    I_KH = np.eye(DIM_X) - matmul(K, H)
+    P_post = congruence(I_KH, P) + congruence(K, R)
     return nis, x_post, 0.5 * (P_post + P_post.T)
 
 

@@ -10,6 +10,7 @@ from gcs.fusion import (
     MinDetFuser,
     TrackEstimate,
     ci_pair,
+    log_abs_det,
     predict_cv,
 )
 
@@ -100,6 +101,47 @@ def test_estimates_are_predicted_to_a_common_time():
     assert fused.t_s == 3.0 and fused.sources == (2,)
     # at an explicit later time both are predicted
     assert MinDetFuser().fuse([old, new], t_s=4.0).p_ne[0] == pytest.approx(15.0)
+
+
+def _reference_predict_cv(p, v, cov, dt, sigma_a):
+    """The numpy prediction the compiled kernel replaced."""
+    F = np.eye(4)
+    F[0, 2] = F[1, 3] = dt
+    a, q = abs(dt), sigma_a**2
+    Q = np.zeros((4, 4))
+    for i in range(2):
+        Q[i, i] = q * a**3 / 3.0
+        Q[i, i + 2] = Q[i + 2, i] = q * dt * a / 2.0
+        Q[i + 2, i + 2] = q * a
+    return F @ np.concatenate([p, v]), F @ cov @ F.T + Q
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_prediction_matches_the_numpy_reference(seed):
+    rng = np.random.default_rng(300 + seed)
+    est = _estimate(rng, 1, t=5.0, cov=_random_spd(rng, scale=10.0 ** rng.uniform(-3, 4)))
+    t = 5.0 + [0.0, 0.1, -0.4, 12.0, 300.0][seed % 5]  # no time, forwards, backwards, long
+    s, P = predict_cv(est, t, 0.5)
+    s_ref, P_ref = _reference_predict_cv(est.p_ne, est.v_ne, est.cov4, t - 5.0, 0.5)
+    np.testing.assert_allclose(s, s_ref, rtol=1e-14, atol=1e-12)
+    np.testing.assert_allclose(P, P_ref, rtol=1e-12, atol=1e-13 * np.abs(P_ref).max())
+    if t == 5.0:
+        np.testing.assert_array_equal(P, est.cov4)
+        np.testing.assert_array_equal(s, est.state)
+    assert P.flags.writeable and not np.shares_memory(P, est.cov4)
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_log_abs_det_is_numpys_slogdet(seed):
+    rng = np.random.default_rng(400 + seed)
+    P = _random_spd(rng, scale=10.0 ** rng.uniform(-6, 6))
+    if seed % 3 == 0:  # nearly singular: one direction known to 1e-7
+        u = rng.normal(size=4)
+        u /= np.linalg.norm(u)
+        P = np.eye(4) * 1e-14 + 9.0 * (np.eye(4) - np.outer(u, u))
+    for size in (2, 4):
+        expected = np.linalg.slogdet(P[:size, :size])[1]
+        assert log_abs_det(P, size) == pytest.approx(expected, rel=1e-12, abs=1e-12)
 
 
 @pytest.mark.parametrize("fuser", FUSERS, ids=["min_det", "ci_det", "ci_trace"])
