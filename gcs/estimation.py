@@ -55,6 +55,8 @@ from gcs.target_model import (
     predict_interval,
     range_from_position,
     range_rate,
+    shared_estimate,
+    shared_estimates,
     state_with_range,
 )
 from protocol.validation import is_positive_definite_4x4
@@ -284,11 +286,16 @@ class TargetFilter:
         """Covariance (4, 4) of [pn, pe, vn, ve]."""
         return self._P[IDX_PV, IDX_PV].copy()
 
+    def shared_estimate(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(p (2,) m, v (2,) m/s, cov (4, 4) symmetrised) of [pn, pe, vn, ve]: what the team
+        shares of this estimate, as new arrays (:func:`gcs.target_model.shared_estimate`)."""
+        return shared_estimate(self._x, self._P)
+
     @staticmethod
-    def stacked_states(filters: Sequence[TargetFilter]) -> tuple[np.ndarray, np.ndarray]:
-        """(x (K, 5), P (K, 5, 5)) of K filters, stacked (copies): one array each instead of
-        K copies of every part (a tracker reads all its filters at every plan)."""
-        return np.array([f._x for f in filters]), np.array([f._P for f in filters])
+    def stacked_shared_estimates(filters: Sequence[TargetFilter]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`shared_estimate` of K filters, stacked: (p (K, 2), v (K, 2), cov (K, 4, 4));
+        a tracker reads all its filters at every plan."""
+        return shared_estimates(np.array([f._x for f in filters]), np.array([f._P for f in filters]))
 
     @property
     def last_observed_s(self) -> float | None:

@@ -216,6 +216,28 @@ def ekf_update(
     return nis, x_post, 0.5 * (P_post + P_post.T)
 
 
+@numba.njit(cache=True)
+def shared_estimate(x: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(p_ne (2,) m, v_ne (2,) m/s, cov (4, 4)): the [pn, pe, vn, ve] part of a state x (5,),
+    P (5, 5) that the team shares (Algorithm 1), as new arrays; cov = 0.5 (P_4 + P_4^T)."""
+    cov = np.empty((4, 4))
+    for i in range(4):
+        for j in range(4):
+            cov[i, j] = 0.5 * (P[i, j] + P[j, i])
+    return x[IDX_POS].copy(), x[IDX_VEL].copy(), cov
+
+
+@numba.njit(cache=True)
+def shared_estimates(x: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`shared_estimate` of K states x (K, 5), P (K, 5, 5), stacked: (p_ne (K, 2),
+    v_ne (K, 2), cov (K, 4, 4))."""
+    count = x.shape[0]
+    p_ne, v_ne, cov = np.empty((count, 2)), np.empty((count, 2)), np.empty((count, 4, 4))
+    for k in range(count):
+        p_ne[k], v_ne[k], cov[k] = shared_estimate(x[k], P[k])
+    return p_ne, v_ne, cov
+
+
 def range_from_position(
     x: np.ndarray, P: np.ndarray, p_uav_ned: np.ndarray, sigma_floor_m: float
 ) -> tuple[np.ndarray, np.ndarray]:

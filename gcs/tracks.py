@@ -161,10 +161,9 @@ class TrackBank:
 
     def own_estimate(self, target_id: int) -> TrackEstimate:
         filt = self.filters[target_id]
-        cov = filt.cov_pos_vel
-        # the filter's properties are copies: the estimate may keep them without copying again
-        return TrackEstimate.of_fresh_arrays(target_id, filt.position_ne, filt.velocity_ne,
-                                             0.5 * (cov + cov.T), filt.t_s, self.own_sysid)
+        # new arrays: the estimate may keep them without copying again
+        p_ne, v_ne, cov = filt.shared_estimate()
+        return TrackEstimate.of_fresh_arrays(target_id, p_ne, v_ne, cov, filt.t_s, self.own_sysid)
 
     def fuse(self, target_id: int, peers: Sequence[TrackEstimate], fuser: Fuser, pose: ReportedPose,
              own: TrackEstimate | None = None) -> bool:
@@ -186,15 +185,9 @@ class TrackBank:
 
     def knowledge(self) -> Knowledge:
         filters = [self.filters[t] for t in self.target_ids]
-        x, P = TargetFilter.stacked_states(filters)
-        cov = P[:, :4, :4]
-        return Knowledge(
-            t_s=max(f.t_s for f in filters),
-            target_ids=self.target_ids,
-            p_ne_m=np.ascontiguousarray(x[:, :2]),
-            v_ne_mps=np.ascontiguousarray(x[:, 2:4]),
-            cov_pos_vel=0.5 * (cov + np.transpose(cov, (0, 2, 1))),
-        )
+        p_ne, v_ne, cov = TargetFilter.stacked_shared_estimates(filters)
+        return Knowledge(t_s=max(f.t_s for f in filters), target_ids=self.target_ids,
+                         p_ne_m=p_ne, v_ne_mps=v_ne, cov_pos_vel=cov)
 
     def _count(self, outcome: str) -> None:
         self.outcomes[outcome] = self.outcomes.get(outcome, 0) + 1

@@ -337,15 +337,20 @@ def test_predict_all_is_predict_of_each_filter():
     TargetFilter.predict_all(filters, 1.2, np.array([0.0, np.nan, -100.0]), v_uav)  # all at 1.2: no-op
 
 
-def test_stacked_states_are_copies_of_each_filter_state():
+def test_stacked_shared_estimates_are_copies_of_each_filter_state():
     filters = [_tracking_filter(t_s=0.1 * k)[0] for k in range(3)]
     filters[1].adopt(np.array([90.0, 60.0]), np.array([1.0, -2.0]), np.diag([9.0, 4.0, 1.0, 2.0]),
                      np.array([0.0, 0.0, -100.0]))
-    x, P = TargetFilter.stacked_states(filters)
-    assert x.shape == (3, 5) and P.shape == (3, 5, 5)
+    filters[2]._P[0, 1] += 1e-9  # not exactly symmetric
+    p, v, cov = TargetFilter.stacked_shared_estimates(filters)
+    assert p.shape == (3, 2) and v.shape == (3, 2) and cov.shape == (3, 4, 4)
     for k, f in enumerate(filters):
-        assert x[k].tobytes() == f.x.tobytes() and P[k].tobytes() == f.P.tobytes()
-    x[0, 0] = P[0, 0, 0] = -1.0
+        c = f.cov_pos_vel
+        assert p[k].tobytes() == f.position_ne.tobytes() and v[k].tobytes() == f.velocity_ne.tobytes()
+        assert cov[k].tobytes() == (0.5 * (c + c.T)).tobytes()  # the numpy symmetrisation
+        single = f.shared_estimate()
+        assert all(a.tobytes() == b.tobytes() for a, b in zip(single, (p[k], v[k], cov[k])))
+    p[0, 0] = cov[0, 0, 0] = -1.0
     assert filters[0].x[0] != -1.0 and filters[0].P[0, 0] != -1.0
 
 
@@ -354,8 +359,9 @@ def test_state_properties_are_copies_that_estimates_may_keep():
     view into the filter's state would make the estimate change with the filter, and the freeze
     would make the filter's own state read-only."""
     f, _ = _tracking_filter()
-    for arr in (f.position_ne, f.velocity_ne, f.cov_pos_vel):
-        assert arr.flags.owndata and arr.flags.writeable
+    for arr in (f.position_ne, f.velocity_ne, f.cov_pos_vel, *f.shared_estimate()):
+        # (the compiled kernel's arrays are owned by a numba buffer: owndata is False for them)
+        assert arr.flags.writeable and arr.base is not f._x and arr.base is not f._P
         assert not np.shares_memory(arr, f._x) and not np.shares_memory(arr, f._P)
     frozen = f.position_ne
     frozen.setflags(write=False)
