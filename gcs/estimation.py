@@ -454,16 +454,15 @@ class TargetFilter:
         L is re-derived as ||p_t - p_u||, with variance and cross-covariances J P J^T and J P
         from the adopted position covariance (:func:`gcs.target_model.range_from_position`).
         """
-        _, cov = _check_values(cov4, (4, 4), "cov4")
-        if not _is_symmetric_positive_definite_4x4(cov):
+        cov_checked, cov_values = _check_values(cov4, (4, 4), "cov4")
+        if not _is_symmetric_positive_definite_4x4(cov_values):
             raise ValueError("cov4 must be symmetric positive definite")
-        _, p = _check_values(p_ne, (2,), "p_ne")
-        _, v = _check_values(v_ne, (2,), "v_ne")
-        p_uav, p_uav_values = _check_values(p_uav_ned, (3,), "p_uav_ned")
-        self._set_state(*state_with_range(p, v, cov, p_uav_values, self.config.range_sigma_floor_m))
+        p_uav = _read_only(_check(p_uav_ned, (3,), "p_uav_ned"))
+        self._set_state(*state_with_range(_check(p_ne, (2,), "p_ne"), _check(v_ne, (2,), "v_ne"),
+                                          cov_checked, p_uav, self.config.range_sigma_floor_m))
         if t_s is not None:
             self._t_s = float(t_s)
-        self._p_uav = _read_only(p_uav)
+        self._p_uav = p_uav
         if v_uav_ned is not None:
             self._v_uav = _read_only(_check(v_uav_ned, (3,), "v_uav_ned"))
         self._consecutive_rejections = 0

@@ -243,48 +243,38 @@ def range_from_position(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Reset L to ||p_t - p_u|| and its covariance rows to match the position covariance.
 
-    L = ||p_t - p_u|| with p_t = [pn, pe, 0]; J = dL/dx = [dp_n / L, dp_e / L, 0, 0, 0];
-    P_Lx = J P, P_LL = J P J^T + sigma_floor^2. Returns new (x (5,), P (5, 5)).
+    :func:`state_with_range` of the state's [p, v] and covariance block: new (x (5,), P (5, 5)).
     """
-    x = np.array(x, float)
-    P = np.array(P, float)
-    L, cross, var_L = _range_terms(
-        float(x[0]), float(x[1]), [float(c) for c in p_uav_ned], P[0, :4].tolist(), P[1, :4].tolist(),
-        sigma_floor_m)
-    x[IDX_L] = L
-    P[IDX_L, :4] = P[:4, IDX_L] = cross
-    P[IDX_L, IDX_L] = var_L
-    return x, P
+    x, P = np.asarray(x, float), np.asarray(P, float)
+    return state_with_range(x[IDX_POS], x[IDX_VEL], P[IDX_PV, IDX_PV], np.asarray(p_uav_ned, float),
+                            float(sigma_floor_m))
 
 
+@numba.njit(cache=True)
 def state_with_range(
-    p_ne: list[float], v_ne: list[float], cov4: list[float], p_uav_ned: list[float], sigma_floor_m: float
+    p_ne: np.ndarray, v_ne: np.ndarray, cov4: np.ndarray, p_uav_ned: np.ndarray, sigma_floor_m: float
 ) -> tuple[np.ndarray, np.ndarray]:
     """(x (5,), P (5, 5)) of a position-velocity estimate, L derived from the position.
 
-    The result of :func:`range_from_position` for x = [p, v, 0] and P = [[cov4, 0], [0, 0]],
-    built at once from Python floats (``cov4`` is the 16 entries of the (4, 4) row by row):
-    the same operations, without building and copying the intermediate arrays (a test
-    compares the two). A tracker adopts a fused estimate for most targets at every plan.
+    ``p_ne`` (2,) m, ``v_ne`` (2,) m/s, ``cov4`` (4, 4) of [pn, pe, vn, ve], ``p_uav_ned`` (3,) m,
+    ``sigma_floor_m`` m. With p_t = [pn, pe, 0]:
+
+        L = ||p_t - p_u||,   J = dL/d[p, v] = [dp_n / L, dp_e / L, 0, 0],
+        P_Lx = J P_4,   P_LL = J P_4 J^T + sigma_floor^2,
+
+    L floored at MIN_RANGE_M. A tracker adopts a fused estimate for most targets at every plan.
     """
-    row0, row1, row2, row3 = cov4[0:4], cov4[4:8], cov4[8:12], cov4[12:16]
-    L, cross, var_L = _range_terms(p_ne[0], p_ne[1], p_uav_ned, row0, row1, sigma_floor_m)
-    c0, c1, c2, c3 = cross
-    x = np.array([*p_ne, *v_ne, L])
-    # one flat list, reshaped: numpy reads it faster than 5 nested rows
-    P = np.array([*row0, c0, *row1, c1, *row2, c2, *row3, c3, c0, c1, c2, c3, var_L]).reshape(DIM_X, DIM_X)
-    return x, P
-
-
-def _range_terms(
-    pn: float, pe: float, p_uav_ned: list[float], P_row0: list[float], P_row1: list[float],
-    sigma_floor_m: float,
-) -> tuple[float, list[float], float]:
-    """(L, P_Lx = J P_4 (4 floats), P_LL) of :func:`range_from_position`, in Python floats,
-    from the target position and the first two rows of P's [p, v] block (4 floats each)."""
-    un, ue, ud = p_uav_ned
-    dn, de = pn - un, pe - ue  # dp = p_t - p_u with p_t = [pn, pe, 0]
+    dn, de = p_ne[0] - p_uav_ned[0], p_ne[1] - p_uav_ned[1]  # dp = p_t - p_u
+    ud = p_uav_ned[2]
     L = max(math.sqrt(dn * dn + de * de + ud * ud), MIN_RANGE_M)
     jn, je = dn / L, de / L  # J[0:2]; the rest of J is zero
-    cross = [jn * a + je * b for a, b in zip(P_row0, P_row1)]  # J P_4 (4,)
-    return L, cross, jn * cross[0] + je * cross[1] + sigma_floor_m**2  # J P_4 J^T
+    x = np.empty(DIM_X)
+    x[0], x[1], x[2], x[3], x[IDX_L] = p_ne[0], p_ne[1], v_ne[0], v_ne[1], L
+    P = np.empty((DIM_X, DIM_X))
+    P[:4, :4] = cov4
+    for i in range(4):
+        # P_Lx = J P_4
+        P[IDX_L, i] = P[i, IDX_L] = jn * cov4[0, i] + je * cov4[1, i]
+    # P_LL = J P_4 J' + sigma_floor^2
+    P[IDX_L, IDX_L] = jn * P[IDX_L, 0] + je * P[IDX_L, 1] + sigma_floor_m**2
+    return x, P

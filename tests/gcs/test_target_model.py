@@ -245,8 +245,20 @@ def test_ekf_update_of_an_exact_measurement_does_not_move():
     assert np.all(np.linalg.eigvalsh(P_new) > 0.0) and np.all(np.diag(P_new) <= np.diag(P))
 
 
+def _reference_range_from_position(x, P, p_u, sigma_floor_m):
+    """L and its covariance rows from the position, in numpy (the form the kernel replaced)."""
+    x, P = np.array(x, float), np.array(P, float)
+    dp = np.array([x[0], x[1], 0.0]) - p_u
+    x[4] = max(math.sqrt(dp[0] * dp[0] + dp[1] * dp[1] + dp[2] * dp[2]), MIN_RANGE_M)
+    J = np.array([dp[0] / x[4], dp[1] / x[4]])
+    cross = J[0] * P[0, :4] + J[1] * P[1, :4]  # J P_4
+    P[4, :4] = P[:4, 4] = cross
+    P[4, 4] = J[0] * cross[0] + J[1] * cross[1] + sigma_floor_m**2
+    return x, P
+
+
 @pytest.mark.parametrize("seed", range(10))
-def test_state_with_range_has_the_bits_of_range_from_position(seed):
+def test_state_with_range_has_the_bits_of_the_numpy_reference(seed):
     rng = np.random.default_rng(seed)
     p_ne, v_ne = rng.normal(0.0, 200.0, 2), rng.normal(0.0, 5.0, 2)
     m = rng.normal(0.0, 3.0, (4, 4))
@@ -254,11 +266,13 @@ def test_state_with_range_has_the_bits_of_range_from_position(seed):
     p_u = np.array([*rng.normal(0.0, 200.0, 2), -100.0])
     if seed == 0:
         p_u = np.array([p_ne[0], p_ne[1], -0.5])  # below MIN_RANGE_M
-    x0 = np.zeros(5)
-    x0[:2], x0[2:4] = p_ne, v_ne
-    P0 = np.zeros((5, 5))
+    x0 = np.concatenate([p_ne, v_ne, [rng.uniform(0, 500)]])
+    P0 = rng.normal(0.0, 1.0, (5, 5))  # the old L row and column are replaced whole
     P0[:4, :4] = cov4
-    x_ref, P_ref = range_from_position(x0, P0, p_u, 1.0)
-    x, P = state_with_range(p_ne.tolist(), v_ne.tolist(), cov4.ravel().tolist(), p_u.tolist(), 1.0)
+    x_ref, P_ref = _reference_range_from_position(x0, P0, p_u, 1.0)
+    x, P = state_with_range(p_ne, v_ne, cov4, _read_only(p_u), 1.0)
     assert x.tobytes() == x_ref.tobytes()
     assert P.tobytes() == P_ref.tobytes()
+    x2, P2 = range_from_position(x0, P0, p_u.tolist(), 1.0)
+    assert x2.tobytes() == x_ref.tobytes() and P2.tobytes() == P_ref.tobytes()
+    assert not np.shares_memory(P2, P0) and not np.shares_memory(x2, x0)
