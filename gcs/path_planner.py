@@ -211,9 +211,10 @@ def growth_integral(rate_coeffs: np.ndarray, horizon_s: np.ndarray) -> np.ndarra
     for r in range(horizon_s.shape[0]):
         for k in range(count):
             horizon = horizon_s[r, k]
-            total = 0.0
+            total, horizon_power = 0.0, horizon  # T^power, by products (pow costs far more)
             for power in range(1, 2 * m):  # the term of t^(power - 1)
-                total += product[k, power - 1] * horizon ** float(power) / power
+                total += product[k, power - 1] * horizon_power / power
+                horizon_power *= horizon
             integral[r, k] = total
     return integral
 
