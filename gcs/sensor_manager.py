@@ -41,6 +41,7 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from vehicle_sim.frames import (
@@ -424,23 +425,32 @@ def search_aim_point(
         step: index of the dwell (any integer; the pattern repeats).
 
     Returns:
-        (2,) north/east aim point, m.
+        (2,) north/east aim point, m (a new array).
     """
-    p = np.asarray(p_ne_m, float).reshape(2)
-    cov = np.asarray(cov_ne_m2, float).reshape(2, 2)
-    eig = np.linalg.eigvalsh(0.5 * (cov + cov.T))
+    return _search_aim_point(np.asarray(p_ne_m, float).reshape(2),
+                             np.asarray(cov_ne_m2, float).reshape(2, 2), float(footprint_half_m), int(step))
+
+
+@numba.njit(cache=True)
+def _search_aim_point(p_ne_m: np.ndarray, cov_ne_m2: np.ndarray, footprint_half_m: float,
+                      step: int) -> np.ndarray:
+    """:func:`search_aim_point` of float arrays (2,), (2, 2), compiled: a new (2,) array. The
+    eigenvalues and the Cholesky factor are LAPACK's, as numpy's are."""
+    cov = 0.5 * (cov_ne_m2 + cov_ne_m2.T)
+    eig = np.linalg.eigvalsh(cov)
     sigma_major, sigma_minor = math.sqrt(max(eig[1], 0.0)), math.sqrt(max(eig[0], 0.0))
     spread = SEARCH_SPREAD_SIGMA
     # area(2-sigma ellipse) / area(footprint disc) = (2 s1)(2 s2) / h^2
     ratio = (spread * sigma_major) * (spread * sigma_minor) / max(footprint_half_m, 1e-6) ** 2
     n = int(min(MAX_SEARCH_POINTS, max(1, math.ceil(ratio))))
     if n == 1:
-        return p
-    k = int(step) % n
+        return p_ne_m.copy()
+    k = step % n
     r = math.sqrt((k + 0.5) / n)
     angle = k * math.pi * (3.0 - math.sqrt(5.0))  # golden angle, 137.5 deg
     try:
-        L = np.linalg.cholesky(0.5 * (cov + cov.T))
-    except np.linalg.LinAlgError:
-        return p
-    return p + spread * L @ np.array([r * math.cos(angle), r * math.sin(angle)])
+        L = np.linalg.cholesky(cov)
+    except Exception:  # not positive definite
+        return p_ne_m.copy()
+    # p + 2 L [r cos(k phi), r sin(k phi)]
+    return p_ne_m + (spread * L) @ np.array([r * math.cos(angle), r * math.sin(angle)])

@@ -210,6 +210,40 @@ def test_search_aim_points_fill_the_two_sigma_ellipse():
     assert np.linalg.norm(points.mean(axis=0) - p) < 0.5 * sigma_e
 
 
+def _reference_search_aim_point(p, cov, footprint_half_m, step):
+    """The numpy implementation the compiled kernel replaced."""
+    eig = np.linalg.eigvalsh(0.5 * (cov + cov.T))
+    sigma_major, sigma_minor = math.sqrt(max(eig[1], 0.0)), math.sqrt(max(eig[0], 0.0))
+    ratio = (2.0 * sigma_major) * (2.0 * sigma_minor) / max(footprint_half_m, 1e-6) ** 2
+    n = int(min(sm.MAX_SEARCH_POINTS, max(1, math.ceil(ratio))))
+    if n == 1:
+        return p
+    k = int(step) % n
+    r, angle = math.sqrt((k + 0.5) / n), k * math.pi * (3.0 - math.sqrt(5.0))
+    try:
+        L = np.linalg.cholesky(0.5 * (cov + cov.T))
+    except np.linalg.LinAlgError:
+        return p
+    return p + 2.0 * L @ np.array([r * math.cos(angle), r * math.sin(angle)])
+
+
+@pytest.mark.parametrize("seed", range(30))
+def test_search_aim_point_matches_the_numpy_reference(seed):
+    rng = np.random.default_rng(500 + seed)
+    p = rng.normal(0.0, 300.0, 2)
+    a = rng.normal(size=(2, 2))
+    cov = a @ a.T * 10.0 ** rng.uniform(0, 4) + rng.normal(0.0, 1e-3, (2, 2))  # not quite symmetric
+    if seed % 5 == 1:
+        cov = np.array([[900.0, 1200.0], [1200.0, 900.0]])  # indefinite: no Cholesky factor
+    elif seed % 5 == 2:
+        cov = np.array([[900.0, 0.0], [0.0, 0.0]])  # singular
+    half = rng.uniform(5.0, 80.0)
+    step = int(rng.integers(-20, 40))
+    aim = sm.search_aim_point(p, cov, half, step)
+    np.testing.assert_allclose(aim, _reference_search_aim_point(p, cov, half, step), rtol=1e-13, atol=1e-10)
+    assert not np.shares_memory(aim, p)
+
+
 def test_detection_probability_scales_each_eq12_gain():
     # Addition to the paper: a searched target's gain is weighted by the probability it is there.
     p = np.array([[100.0, 0.0], [100.0, 400.0]])
