@@ -351,7 +351,7 @@ def plan_path(
         ids, p, v, cov, rates = [ids[k] for k in keep], p[keep], v[keep], cov[keep], rates[keep]
     fixed = (config.reference_det_m4, 1.0 / config.reference_distance_m, config.reference_growth_m4_per_s)
     first_values, second_values, best_second, t_first = two_step_values(
-        np.asarray(p_uav_ne_m, float).reshape(2), p, cov, rates, np.array(ids), config.min_distance_m,
+        np.array(p_uav_ne_m, float).reshape(2), p, cov, rates, np.array(ids), config.min_distance_m,
         config.cruise_speed_mps, config.airspeed_mps, config.beta_per_s,
         (config.w_uncertainty, config.w_proximity, config.w_growth),
         config.normalization is TermNormalization.MAX, fixed)

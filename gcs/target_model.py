@@ -54,10 +54,11 @@ update (:func:`ekf_update`) is the EKF's in Joseph form,
 
 (stable for any gain, also one that is not optimal), then symmetrised.
 
-Compiled. The functions of the motion and measurement model, :func:`predict_interval` and
-:func:`ekf_update` are numba kernels (``njit``, cached on disk, no fastmath): a filter step is a
-few dozen operations on 5x5 matrices, where numpy's cost per call is many times the
-arithmetic. They are pure functions of float64 arrays and floats, and return new arrays.
+Compiled. Every function here but :func:`range_from_position` (a wrapper) is a numba kernel
+(``njit``, cached on disk, no fastmath): a filter step is a few dozen operations on 5x5 matrices,
+where numpy's cost per call is many times the arithmetic. They are pure functions of float64
+arrays and floats, and return new arrays. The numpy and filterpy forms they replaced are kept in
+``tests/gcs/test_target_model.py`` as the reference they are tested against.
 """
 
 from __future__ import annotations
@@ -244,9 +245,10 @@ def range_from_position(
     """Reset L to ||p_t - p_u|| and its covariance rows to match the position covariance.
 
     :func:`state_with_range` of the state's [p, v] and covariance block: new (x (5,), P (5, 5)).
+    (The UAV position is copied: one argument type for the kernel whatever the caller holds.)
     """
     x, P = np.asarray(x, float), np.asarray(P, float)
-    return state_with_range(x[IDX_POS], x[IDX_VEL], P[IDX_PV, IDX_PV], np.asarray(p_uav_ned, float),
+    return state_with_range(x[IDX_POS], x[IDX_VEL], P[IDX_PV, IDX_PV], np.array(p_uav_ned, float),
                             float(sigma_floor_m))
 
 

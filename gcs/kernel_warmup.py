@@ -1,0 +1,52 @@
+"""Readying the compiled (numba) kernels before a real-time loop needs them.
+
+numba compiles a kernel at its first call for each combination of argument types (dtype, rank,
+layout, read-only or not), or loads that compilation from its cache on disk (``__pycache__``
+beside the source, invalidated whenever the source file changes). Loading takes milliseconds;
+compiling takes seconds per kernel. A live tracker that met a new combination inside its loop
+would stall for the whole of a short run, so :class:`gcs.tracks.TrackBank` calls :func:`warm_up`
+when it is built (before the tracker reports that it is up): every kernel of the tracker's path
+is called once with the argument types that path passes. Afterwards, each call is one dispatch
+to a compiled kernel (a few microseconds for all of them).
+
+The types listed here are those the wrappers produce (``tests/gcs/test_kernel_warmup.py`` runs
+the tracker's paths and checks that none adds a compilation); the values are arbitrary.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from gcs import fusion, path_planner, sensor_manager, target_model
+
+
+def _read_only(arr: np.ndarray) -> np.ndarray:
+    arr.setflags(write=False)
+    return arr
+
+
+def warm_up() -> None:
+    """Compile, or load from numba's cache, every kernel for the tracker's argument types."""
+    x, P = np.array([100.0, 50.0, 3.0, -2.0, 150.0]), np.eye(5)
+    p_uav, v_uav = _read_only(np.array([0.0, 0.0, -100.0])), _read_only(np.array([12.0, 0.0, 0.0]))
+    los = _read_only(np.array([0.6, 0.0, 0.8]))
+    # filters (gcs.estimation): prediction, update, out-of-sequence range rate, states
+    target_model.predict_interval(x, P, 0.1, p_uav, v_uav, 0.1, 0.5, 0.5, np.inf)
+    target_model.ekf_update(x, P, p_uav, _read_only(np.eye(3)), los)
+    target_model.range_rate(x, p_uav, v_uav)
+    target_model.shared_estimate(x, P)
+    target_model.shared_estimates(x[None], P[None])
+    target_model.range_from_position(x, P, p_uav, 1.0)  # (the adopted covariance is a block)
+    target_model.state_with_range(x[:2].copy(), x[2:4].copy(), np.eye(4), p_uav, 1.0)
+    # fusion (Algorithm 1): estimates hold read-only arrays
+    p_ne, v_ne, cov4 = (_read_only(a) for a in (x[:2].copy(), x[2:4].copy(), np.eye(4)))
+    fusion.constant_velocity_prediction(p_ne, v_ne, cov4, 0.1, 0.5)
+    fusion.log_abs_det(np.eye(4), 4)
+    # path (eqs. 13-17) over the bank's knowledge: covariance blocks of the stacked (K, 4, 4)
+    stacked = np.eye(4)[None].repeat(2, axis=0)
+    rates = path_planner.variance_rate_coefficients(stacked, 0.25)
+    path_planner.two_step_values(np.zeros(2), np.array([[0.0, 100.0], [100.0, 0.0]]), stacked[:, :2, :2],
+                                 rates, np.array([1, 2]), 10.0, 13.0, 13.0, 0.05, (1.0, 1.0, 1.0), True,
+                                 (1.0, 1.0, 1.0))
+    # gimbal: the search pattern's aim point, from one target's rows of the knowledge
+    sensor_manager.search_aim_point(np.zeros((1, 2))[0], stacked[0, :2, :2], 30.0, 0)

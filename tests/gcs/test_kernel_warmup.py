@@ -1,0 +1,48 @@
+"""The warm-up readies every kernel for the argument types the tracker's paths pass them."""
+
+import numba
+import numpy as np
+import pytest
+
+from gcs import fusion, path_planner, sensor_manager, target_model
+from gcs.estimation import FilterConfig, TargetFilter
+from gcs.kernel_warmup import warm_up
+from gcs.measurement import LosMeasurement, measurement_covariance
+from tools import lockstep
+from vehicle_sim.scenario import load_scenario
+
+
+def _kernels():
+    return {f"{module.__name__}.{name}": obj for module in (target_model, fusion, path_planner, sensor_manager)
+            for name, obj in vars(module).items() if isinstance(obj, numba.core.registry.CPUDispatcher)}
+
+
+def _signatures():
+    return {name: set(kernel.signatures) for name, kernel in _kernels().items()}
+
+
+def _filter_paths():
+    """The filter's data-dependent branches, which a short lockstep run may not reach: a long
+    gap (range reset), an out-of-sequence measurement, a lost target's re-initialisation."""
+    p_uav, v_uav = np.array([0.0, 0.0, -100.0]), np.array([12.0, 0.0, 0.0])
+    filt = TargetFilter.from_cue(1, 0.0, np.array([100.0, 0.0]), 20.0, p_uav, v_uav, FilterConfig())
+    filt.predict(5.0, p_uav + 5.0 * v_uav, v_uav)
+    los = np.array([100.0, 0.0, 100.0]) - (p_uav + 5.0 * v_uav)
+    los /= np.linalg.norm(los)
+    R = measurement_covariance(los, 140.0, 0.01, 2.0)
+    z = p_uav + 4.8 * v_uav
+    filt.update(LosMeasurement(4.8, los, z, v_uav, R))  # 0.2 s behind the filter
+    filt._consecutive_rejections = FilterConfig().max_consecutive_rejections  # counts as lost
+    filt.update(LosMeasurement(5.0, los, z, v_uav, R))
+
+
+@pytest.mark.slow
+def test_the_tracker_paths_compile_nothing_after_the_warm_up():
+    warm_up()
+    before = _signatures()  # (kernels called only from other kernels may show none: loaded from cache)
+    scenario = load_scenario()
+    for method in ("cooperative", "independent"):
+        lockstep.run_once(scenario, 1, method, 10.0)
+    _filter_paths()
+    added = {name: sigs - before[name] for name, sigs in _signatures().items() if sigs - before[name]}
+    assert not added
