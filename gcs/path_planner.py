@@ -362,13 +362,14 @@ def plan_path(
     arrival_s, aims = t_first.tolist(), aim.tolist()
     options = []
     for i, j in enumerate(best):
+        second_value = second[i][j] if j >= 0 else 0.0  # j < 0: i is the only candidate
         options.append(
             PathOption(
                 target_id=ids[i],
                 second_target_id=ids[j] if j >= 0 else None,
-                value=first[i] + (second[i][j] if j >= 0 else 0.0),
+                value=first[i] + second_value,
                 first_step_value=first[i],
-                second_step_value=second[i][j] if j >= 0 else 0.0,
+                second_step_value=second_value,
                 arrival_time_s=arrival_s[i],
                 aim_point_ne_m=(aims[i][0], aims[i][1]),
             )
