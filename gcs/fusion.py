@@ -36,7 +36,6 @@ import numpy as np
 
 from scipy.optimize import minimize_scalar
 
-from gcs.small_matrix import congruence
 
 from protocol.validation import asymmetry_4x4, is_positive_definite_4x4
 
@@ -180,17 +179,24 @@ def constant_velocity_prediction(
     """
     a = abs(dt_s)
     q = sigma_accel_mps2**2
-    F = np.eye(4)
-    F[0, 2] = F[1, 3] = dt_s
-    Q = np.zeros((4, 4))
-    for i in range(2):
-        Q[i, i] = q * a**3 / 3.0
-        Q[i, i + 2] = Q[i + 2, i] = q * dt_s * a / 2.0
-        Q[i + 2, i + 2] = q * a
     # s- = F s
     s = np.array([p_ne[0] + dt_s * v_ne[0], p_ne[1] + dt_s * v_ne[1], v_ne[0], v_ne[1]])
-    # P- = F P F' + Q
-    return s, congruence(F, cov4) + Q
+    # P- = F P F' + Q, by blocks of P = [[A, B], [C, D]] (2x2 each; F's blocks are I and dt I):
+    # F P F' = [[A + dt (B + C) + dt^2 D, B + dt D], [C + dt D, D]]
+    P = np.empty((4, 4))
+    for i in range(2):
+        for j in range(2):
+            d = cov4[i + 2, j + 2]
+            P[i, j] = cov4[i, j] + dt_s * (cov4[i, j + 2] + cov4[i + 2, j]) + dt_s * dt_s * d
+            P[i, j + 2] = cov4[i, j + 2] + dt_s * d
+            P[i + 2, j] = cov4[i + 2, j] + dt_s * d
+            P[i + 2, j + 2] = d
+    for i in range(2):
+        P[i, i] += q * a**3 / 3.0
+        P[i, i + 2] += q * dt_s * a / 2.0
+        P[i + 2, i] += q * dt_s * a / 2.0
+        P[i + 2, i + 2] += q * a
+    return s, P
 
 
 @numba.njit(cache=True)

@@ -68,7 +68,6 @@ import math
 import numba
 import numpy as np
 
-from gcs.small_matrix import congruence, matmul
 
 DIM_X = 5
 DIM_Z = 3
@@ -78,6 +77,32 @@ IDX_PV = slice(0, 4)
 IDX_L = 4
 MIN_RANGE_M = 1.0
 """Floor on L in the L' denominator (the model is singular at L = 0)."""
+
+
+# ---------------------------------------------------------------------------- small products
+# A 5x5 product is about a hundred multiply-adds; called from compiled code, BLAS costs more in its
+# call than in that arithmetic, so the kernels multiply by plain loops (each entry the sum of its
+# products in the order of the inner index). They live here, beside their only callers: numba
+# checks a cached kernel against its own source file only, so a kernel must not call a kernel of
+# another module (an edit there would leave this file's cached kernels stale).
+
+
+@numba.njit(cache=True)
+def _matmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a @ b for 2-D float arrays a (n, m) and b (m, k): a new (n, k) array."""
+    out = np.zeros((a.shape[0], b.shape[1]))
+    for i in range(a.shape[0]):
+        for k in range(a.shape[1]):
+            a_ik = a[i, k]
+            for j in range(b.shape[1]):
+                out[i, j] += a_ik * b[k, j]
+    return out
+
+
+@numba.njit(cache=True)
+def _congruence(F: np.ndarray, P: np.ndarray) -> np.ndarray:
+    """F P F^T for F (n, m) and P (m, m): a new (n, n) array (a covariance through a linear map)."""
+    return _matmul(_matmul(F, P), F.T)
 
 
 @numba.njit(cache=True)
@@ -169,7 +194,7 @@ def predict_interval(
         x = x + dt_sub * y
         F = np.eye(DIM_X) + dt_sub * A
         # eq. (9) with the dt^2 A P A' term: P- = F P F' + Q_d
-        P = congruence(F, P) + Q
+        P = _congruence(F, P) + Q
     return x, P
 
 
@@ -201,19 +226,19 @@ def ekf_update(
     symmetrised, 0.5 (P+ + P+^T).
     """
     H = measurement_jacobian(x, los_ned)
-    PHt = matmul(P, H.T)
+    PHt = _matmul(P, H.T)
     # S = H P H' + R
-    S = matmul(H, PHt) + R
+    S = _matmul(H, PHt) + R
     S_inv = np.linalg.inv(S)
     # y = z - h(x) ;  NIS = y' S^-1 y
     y = z - measurement_function(x, los_ned)
     nis = y @ (S_inv @ y)
     # K = P H' S^-1 ;  x+ = x + K y
-    K = matmul(PHt, S_inv)
+    K = _matmul(PHt, S_inv)
     x_post = x + K @ y
     # eq. (10), Joseph form: P+ = (I - K H) P (I - K H)' + K R K'
-    I_KH = np.eye(DIM_X) - matmul(K, H)
-    P_post = congruence(I_KH, P) + congruence(K, R)
+    I_KH = np.eye(DIM_X) - _matmul(K, H)
+    P_post = _congruence(I_KH, P) + _congruence(K, R)
     return nis, x_post, 0.5 * (P_post + P_post.T)
 
 
