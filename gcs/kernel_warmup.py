@@ -4,12 +4,15 @@ numba compiles a kernel at its first call for each combination of argument types
 layout, read-only or not), or loads that compilation from its cache on disk (``__pycache__``
 beside the source, invalidated whenever the source file changes). Loading takes milliseconds;
 compiling takes seconds per kernel. A live tracker that met a new combination inside its loop
-would stall for the whole of a short run, so :class:`gcs.tracks.TrackBank` calls :func:`warm_up`
-when it is built (before the tracker reports that it is up): every kernel of the tracker's path
-is called once with the argument types that path passes. Afterwards, each call is one dispatch
-to a compiled kernel (a few microseconds for all of them).
+would stall for the whole of a short run, so :class:`gcs.tracker.TrackerNode` calls
+:func:`warm_up` when it is built (before the tracker reports that it is up): every kernel of the
+tracker's path is called once with the argument types that path passes - the filters', fusion's
+and the planners' kernels directly, the road search's through its public methods on a one-block
+road network. Afterwards, each call is one dispatch to a compiled kernel (a few microseconds for
+all of them; about 0.3 s in a fresh process that loads them from the cache; tens of seconds on a
+cold cache, once per checkout).
 
-The types listed here are those the wrappers produce (``tests/gcs/test_kernel_warmup.py`` runs
+The types used here are those the wrappers produce (``tests/gcs/test_kernel_warmup.py`` runs
 the tracker's paths and checks that none adds a compilation); the values are arbitrary.
 """
 
@@ -18,6 +21,10 @@ from __future__ import annotations
 import numpy as np
 
 from gcs import fusion, path_planner, sensor_manager, target_model
+from gcs.pose_history import ReportedPose
+from gcs.road_search import RoadHypotheses, RoadNetwork, RoadSearchConfig
+from gcs.search_view import camera_view_mask
+from gcs.sensor_manager import CameraGeometry
 
 
 def _read_only(arr: np.ndarray) -> np.ndarray:
@@ -50,3 +57,22 @@ def warm_up() -> None:
                                  (1.0, 1.0, 1.0))
     # gimbal: the search pattern's aim point, from one target's rows of the knowledge
     sensor_manager.search_aim_point(np.zeros((1, 2))[0], stacked[0, :2, :2], 30.0, 0)
+    _warm_up_road_search()
+
+
+def _warm_up_road_search() -> None:
+    """The road hypotheses' kernels (gcs.road_kernels) and the view test's, through the calls
+    :class:`gcs.target_search.TargetSearch` makes, on one 100 m block with two targets."""
+    corners = _read_only(np.array([[0.0, 0.0], [0.0, 100.0], [100.0, 100.0], [100.0, 0.0]]))  # as the map's
+    network = RoadNetwork(corners, [[1, 3], [0, 2], [1, 3], [0, 2]])
+    hypotheses = RoadHypotheses(network, 2, RoadSearchConfig(max_hypotheses=8))
+    cov4 = np.diag([400.0, 400.0, 4.0, 4.0])
+    for k in range(2):
+        hypotheses.seed(k, np.array([50.0, 0.0, 0.0, 5.0]), cov4, 5.0)
+    hypotheses.propagate(0.1)
+    pose = ReportedPose(0.0, np.array([50.0, 0.0, -100.0]), np.array([13.0, 0.0, 0.0]),
+                        0.0, 0.0, 0.0, 0.0, -1.2)
+    camera = CameraGeometry(0.7, 640, 480, 250.0)
+    in_view = camera_view_mask(hypotheses.positions(), pose, camera, None, 0.9)
+    hypotheses.apply_miss(in_view)
+    hypotheses.moments()

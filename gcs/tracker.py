@@ -39,6 +39,7 @@ import numpy as np
 
 from gcs import decisions
 from gcs.config import TrackerSetup
+from gcs.kernel_warmup import warm_up
 from gcs.peer_guard import PeerGuard, RoadPoints
 from gcs.pose_history import PoseHistory, ReportedPose
 from gcs.search_view import camera_view_mask
@@ -104,6 +105,7 @@ class TrackerNode:
     """The cooperative tracker of one UAV; see the module docstring."""
 
     def __init__(self, setup: TrackerSetup) -> None:
+        warm_up()  # the compiled kernels, ready before any real-time loop (gcs.kernel_warmup)
         self.setup = setup
         self.sysid = setup.sysid
         self.cooperative = setup.mode is messages.CooptrackMode.COOPERATIVE
@@ -478,10 +480,9 @@ class TrackerNode:
             flags |= messages.EstimateFlags.OWN_OBSERVATION.value
         if filt.last_observed_s is None or self.now_s - filt.last_observed_s > 1.0:
             flags |= messages.EstimateFlags.COASTING.value
-        cov = filt.cov_pos_vel
         # the own estimate (TrackBank.own_estimate), checked once: by the message itself
-        typed = messages.TargetEstimate(filt.t_s, target_id, filt.position_ne, filt.velocity_ne,
-                                        0.5 * (cov + cov.T), filt.last_observed_s, flags)
+        p_ne, v_ne, cov = filt.shared_estimate()
+        typed = messages.TargetEstimate(filt.t_s, target_id, p_ne, v_ne, cov, filt.last_observed_s, flags)
         return typed.to_mavlink(self.setup.origin)
 
     def _status(self) -> Any:

@@ -19,7 +19,6 @@ import numpy as np
 
 from gcs.estimation import FilterConfig, TargetFilter, UpdateOutcome
 from gcs.fusion import Fuser, TrackEstimate, predict_cv
-from gcs.kernel_warmup import warm_up
 from gcs.measurement import AngleNoise, GeometryError, ground_fix, los_measurement
 from gcs.pose_history import ReportedPose
 
@@ -98,7 +97,6 @@ class TrackBank:
         self._max_range_m = max_range_m
         self.filters: dict[int, TargetFilter] = {}
         self.outcomes: dict[str, int] = {}
-        warm_up()  # compiled kernels ready before any real-time loop (gcs.kernel_warmup)
 
     @property
     def started(self) -> bool:

@@ -155,9 +155,14 @@ def run(args: argparse.Namespace) -> int:
 def _run_team(args, scenario, duration_s, key_file, out, logs, children, relay, monitor, stop, radio) -> int:
     from protocol.units import GeoOrigin
     from tools.live_monitor import LiveMonitor
+    from tools.lockstep import LockstepRun
     from vehicle_sim.targets import TargetTruth
     from vehicle_sim.world import City
 
+    # Built once here, a lockstep run's vehicles and trackers compile every kernel (numba) into
+    # the on-disk cache, so the children load them in a few tenths of a second before they report
+    # their ports; on a cold cache (a fresh clone) compiling takes tens of seconds, once.
+    LockstepRun(scenario, args.seed, args.method)
     common = ["--seed", str(args.seed), "--speedup", str(args.speedup)]
     if args.scenario is not None:
         common += ["--scenario", str(args.scenario)]

@@ -1,10 +1,14 @@
 """The warm-up readies every kernel for the argument types the tracker's paths pass them."""
 
+import json
+import subprocess
+import sys
+
 import numba
 import numpy as np
 import pytest
 
-from gcs import fusion, path_planner, sensor_manager, target_model
+from gcs import fusion, path_planner, road_kernels, search_view, sensor_manager, target_model
 from gcs.estimation import FilterConfig, TargetFilter
 from gcs.kernel_warmup import warm_up
 from gcs.measurement import LosMeasurement, measurement_covariance
@@ -13,7 +17,8 @@ from vehicle_sim.scenario import load_scenario
 
 
 def _kernels():
-    return {f"{module.__name__}.{name}": obj for module in (target_model, fusion, path_planner, sensor_manager)
+    return {f"{module.__name__}.{name}": obj for module in (target_model, fusion, path_planner, sensor_manager,
+                                                                   road_kernels, search_view)
             for name, obj in vars(module).items() if isinstance(obj, numba.core.registry.CPUDispatcher)}
 
 
@@ -36,13 +41,25 @@ def _filter_paths():
     filt.update(LosMeasurement(5.0, los, z, v_uav, R))
 
 
-@pytest.mark.slow
-def test_the_tracker_paths_compile_nothing_after_the_warm_up():
+def _compiled_after_the_warm_up() -> dict[str, list[str]]:
+    """The kernel signatures that the tracker's paths add after :func:`warm_up`, by kernel."""
     warm_up()
     before = _signatures()  # (kernels called only from other kernels may show none: loaded from cache)
     scenario = load_scenario()
     for method in ("cooperative", "independent"):
         lockstep.run_once(scenario, 1, method, 10.0)
     _filter_paths()
-    added = {name: sigs - before[name] for name, sigs in _signatures().items() if sigs - before[name]}
-    assert not added
+    return {name: sorted(map(str, sigs - before[name])) for name, sigs in _signatures().items()
+            if sigs - before[name]}
+
+
+@pytest.mark.slow
+def test_the_tracker_paths_compile_nothing_after_the_warm_up():
+    """In a fresh interpreter: in this one, other tests have compiled signatures already."""
+    result = subprocess.run([sys.executable, __file__], capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert json.loads(result.stdout.splitlines()[-1]) == {}
+
+
+if __name__ == "__main__":
+    print(json.dumps(_compiled_after_the_warm_up()))

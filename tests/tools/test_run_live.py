@@ -74,6 +74,7 @@ def test_dead_child_is_reported(tmp_path):
     )
     try:
         tracker_pid = _wait_for_child(process.pid, "tracker")
+        _wait_for_bytes(tmp_path / "tracker1.tlog")  # it is up and talking
         os.kill(tracker_pid, signal.SIGKILL)
         _, stderr = process.communicate(timeout=60)
     finally:
@@ -85,6 +86,14 @@ def test_dead_child_is_reported(tmp_path):
     assert (tmp_path / "tracker1.tlog").stat().st_size > 0 and (tmp_path / "truth.tlog").exists()
 
 
+def _wait_for_bytes(path: Path, timeout_s: float = 60.0) -> None:
+    """Poll until the file at ``path`` holds something (a child's log: it has started its loop)."""
+    deadline = time.monotonic() + timeout_s
+    while not (path.exists() and path.stat().st_size > 0):
+        assert time.monotonic() < deadline, f"{path.name} stayed empty for {timeout_s} s"
+        time.sleep(0.05)
+
+
 def _wait_for_child(parent_pid: int, word: str, timeout_s: float = 30.0) -> int:
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
@@ -94,8 +103,6 @@ def _wait_for_child(parent_pid: int, word: str, timeout_s: float = 30.0) -> int:
             except OSError:
                 continue
             if word.encode() in cmdline and b"--tlog" in cmdline:
-                # give it time to open its sockets and start talking
-                time.sleep(2.0)
                 return int(pid)
         time.sleep(0.2)
     raise AssertionError(f"no {word} child of {parent_pid}")

@@ -1,0 +1,19 @@
+"""Settings of the tools tests.
+
+Several of them start vehicle and tracker processes that run on the wall clock. Each such child
+readies its compiled (numba) kernels before it reports its port (:mod:`gcs.kernel_warmup`,
+``VehicleSim``), which takes a few tenths of a second from numba's on-disk cache but tens of
+seconds on a cold cache (a fresh clone, or a kernel's source just edited): longer than some of
+these runs. So the session fills the cache once, here, before any child starts.
+"""
+
+import pytest
+
+from tools.lockstep import LockstepRun
+from vehicle_sim.scenario import load_scenario
+
+
+@pytest.fixture(scope="session", autouse=True)
+def compiled_kernels() -> None:
+    """Build one lockstep run: its vehicles and trackers ready every kernel as they are built."""
+    LockstepRun(load_scenario(), 1, "cooperative")
