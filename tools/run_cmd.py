@@ -162,7 +162,10 @@ def _run_team(args, scenario, duration_s, key_file, out, logs, children, relay, 
     # Built once here, a lockstep run's vehicles and trackers compile every kernel (numba) into
     # the on-disk cache, so the children load them in a few tenths of a second before they report
     # their ports; on a cold cache (a fresh clone) compiling takes tens of seconds, once.
+    started = time.monotonic()
     LockstepRun(scenario, args.seed, args.method)
+    if time.monotonic() - started > 5.0:
+        print(f"compiled the kernels in {time.monotonic() - started:.0f} s (once: numba caches them)", flush=True)
     common = ["--seed", str(args.seed), "--speedup", str(args.speedup)]
     if args.scenario is not None:
         common += ["--scenario", str(args.scenario)]

@@ -10,7 +10,7 @@ of the default scenario and, every 0.5 s after the first 2 s, counts:
   (road hypotheses own its estimate), or a tracked target that is out of range, occluded, or in
   plain view but not detected.
 
-Usage: python bench/coverage.py [RUNS] [PROCESSES]. Prints a table; asserts nothing.
+Usage: python bench/camera_coverage.py [RUNS] [PROCESSES]. Prints a table; asserts nothing.
 """
 
 from __future__ import annotations
