@@ -10,6 +10,7 @@ import math
 import operator
 from typing import Any
 
+import numba
 import numpy as np
 
 FLOAT32_MAX = float(np.finfo(np.float32).max)
@@ -79,34 +80,81 @@ def check_time(value: Any, name: str) -> float:
     return check_float(value, name, 0.0, 2.0**64 / 1e6 - 1)
 
 
+COVARIANCE_OK, NOT_FINITE, ASYMMETRIC, NOT_PSD = range(4)
+"""What :func:`covariance_fault` finds, in the order it looks."""
+
+
 def check_covariance(value: Any) -> np.ndarray:
     """4x4 symmetric positive semi-definite covariance (symmetrised; float32 round-off allowed).
 
-    Positive semi-definite within the tolerance: the smallest eigenvalue is at least
-    ``-1e-5 * scale``, i.e. ``cov + 1e-5 * scale * I`` is positive definite, which one
-    closed-form factorisation decides (:func:`is_positive_definite_4x4`).
+    A read-only float64 copy of ``value``; the checks are those of :func:`covariance_fault`.
     """
     try:
-        cov = np.array(value, dtype=float)
+        cov = np.array(value, dtype=float, order="C")  # the one layout the kernel is compiled for
     except (TypeError, ValueError) as exc:
         raise MessageError(f"cov must be a 4x4 matrix of numbers, got {value!r}") from exc
-    flat = cov.ravel().tolist() if cov.shape == (4, 4) else None
-    if flat is None or not all_within_float32(flat):
+    fault = covariance_fault(cov) if cov.shape == (4, 4) else NOT_FINITE
+    if fault == NOT_FINITE:
         raise MessageError(f"cov must be a finite 4x4 matrix, got shape {cov.shape}")
-    scale = max(max(flat), -min(flat), 1e-30)  # the largest |entry|
-    asymmetry = asymmetry_4x4(flat)
-    if asymmetry > 1e-6 * scale:
+    if fault == ASYMMETRIC:
         raise MessageError("cov must be symmetric")
-    if asymmetry > 0.0:  # an exactly symmetric matrix is its own symmetrisation
-        cov = 0.5 * (cov + cov.T)
-        flat = cov.ravel().tolist()
-    tolerance = 1e-5 * scale
-    for diagonal in (0, 5, 10, 15):
-        flat[diagonal] += tolerance
-    if not is_positive_definite_4x4(flat):
+    if fault == NOT_PSD:
         raise MessageError("cov must be positive semi-definite")
     cov.setflags(write=False)
     return cov
+
+
+@numba.njit(cache=True)
+def covariance_fault(cov: np.ndarray) -> int:
+    """Check a (4, 4) float64 covariance and symmetrise it in place; returns a fault code.
+
+    With s = max |c_ij| (at least 1e-30), in this order:
+
+    - NOT_FINITE unless every entry is within [-FLOAT32_MAX, FLOAT32_MAX] (NaN fails);
+    - ASYMMETRIC if max |c_ij - c_ji| > 1e-6 s; otherwise C <- (C + C') / 2 (only if C != C');
+    - NOT_PSD unless C + 1e-5 s I is positive definite, i.e. the smallest eigenvalue of C is
+      at least -1e-5 s (float32 round-off on the wire). Decided by the pivots d_j of the
+      factorisation C + 1e-5 s I = L D L' (unit lower-triangular L), every one > 0; only the
+      lower triangle is read, as LAPACK's ``potrf`` does.
+
+    Otherwise COVARIANCE_OK. The arithmetic is :func:`asymmetry_4x4` and
+    :func:`is_positive_definite_4x4`, operation for operation.
+    """
+    largest, smallest = -np.inf, np.inf
+    for i in range(4):
+        for j in range(4):
+            entry = cov[i, j]
+            if not -FLOAT32_MAX <= entry <= FLOAT32_MAX:
+                return NOT_FINITE
+            largest, smallest = max(largest, entry), min(smallest, entry)
+    scale = max(largest, -smallest, 1e-30)  # the largest |entry|
+    asymmetry = 0.0
+    for i in range(4):
+        for j in range(i + 1, 4):
+            asymmetry = max(asymmetry, abs(cov[i, j] - cov[j, i]))
+    if asymmetry > 1e-6 * scale:
+        return ASYMMETRIC
+    if asymmetry > 0.0:  # an exactly symmetric matrix is its own symmetrisation
+        for i in range(4):
+            for j in range(i + 1, 4):
+                cov[i, j] = cov[j, i] = 0.5 * (cov[i, j] + cov[j, i])
+    tolerance = 1e-5 * scale
+    d0 = cov[0, 0] + tolerance
+    if not d0 > 0.0:
+        return NOT_PSD
+    a10, a20, a30 = cov[1, 0], cov[2, 0], cov[3, 0]
+    l10, l20, l30 = a10 / d0, a20 / d0, a30 / d0
+    d1 = (cov[1, 1] + tolerance) - l10 * a10
+    if not d1 > 0.0:
+        return NOT_PSD
+    b21, b31 = cov[2, 1] - l20 * a10, cov[3, 1] - l30 * a10  # d1 * l21, d1 * l31
+    l21, l31 = b21 / d1, b31 / d1
+    d2 = (cov[2, 2] + tolerance) - l20 * a20 - l21 * b21
+    if not d2 > 0.0:
+        return NOT_PSD
+    b32 = cov[3, 2] - l30 * a20 - l31 * b21  # d2 * l32
+    d3 = (cov[3, 3] + tolerance) - l30 * a30 - l31 * b31 - (b32 / d2) * b32
+    return COVARIANCE_OK if d3 > 0.0 else NOT_PSD
 
 
 def asymmetry_4x4(flat: list[float]) -> float:
