@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 DEG_E7 = 1e7
@@ -157,15 +158,33 @@ def _geodetic_to_ecef(lat_rad: float, lon_rad: float, alt_m: float) -> tuple[flo
 
 
 def _ecef_to_geodetic(x: float, y: float, z: float) -> tuple[float, float, float]:
-    """ECEF metres to WGS-84 (lat rad, lon rad, alt m); fixed-point iteration on latitude, which
-    converges to far below a millimetre in five rounds near the Earth's surface."""
-    lon = math.atan2(y, x)
-    p = math.hypot(x, y)
-    lat = math.atan2(z, p * (1.0 - WGS84_E2))
+    """ECEF metres to WGS-84 (lat rad, lon rad, alt m).
+
+    Longitude is atan2(y, x); latitude and height come from :func:`_latitude_and_height` at the
+    distance p = hypot(x, y) from the polar axis (CPython's ``math.hypot``: numba's rounds
+    differently in the last bit).
+    """
+    lat, alt = _latitude_and_height(math.hypot(x, y), z)
+    return lat, math.atan2(y, x), alt
+
+
+@numba.njit(cache=True)
+def _latitude_and_height(p_m: float, z_m: float) -> tuple[float, float]:
+    """WGS-84 geodetic latitude (rad) and ellipsoidal height (m) of the ECEF point at distance
+    ``p_m`` from the polar axis and height ``z_m`` above the equatorial plane.
+
+    Fixed-point iteration on latitude, from phi = atan2(z, p (1 - e^2)), with the prime vertical
+    radius N = a / sqrt(1 - e^2 sin^2 phi):
+
+        h = p / cos(phi) - N,    phi <- atan2(z, p (1 - e^2 N / (N + h)))
+
+    which converges to far below a millimetre in five rounds near the Earth's surface.
+    """
+    lat = math.atan2(z_m, p_m * (1.0 - WGS84_E2))
     alt = 0.0
     for _ in range(5):
         sl = math.sin(lat)
         n = WGS84_A_M / math.sqrt(1.0 - WGS84_E2 * sl * sl)
-        alt = p / math.cos(lat) - n
-        lat = math.atan2(z, p * (1.0 - WGS84_E2 * n / (n + alt)))
-    return lat, lon, alt
+        alt = p_m / math.cos(lat) - n
+        lat = math.atan2(z_m, p_m * (1.0 - WGS84_E2 * n / (n + alt)))
+    return lat, alt

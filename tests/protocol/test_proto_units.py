@@ -79,3 +79,35 @@ def test_geodetic_conversion_matches_pymap3d():
         assert alt == pytest.approx(ref[2], abs=1e-4)
         back = pymap3d.geodetic2ned(lat, lon, alt, origin.lat_deg, origin.lon_deg, origin.alt_m)
         np.testing.assert_allclose(origin.to_ned(lat, lon, alt), back, atol=1e-4)
+
+
+def reference_ecef_to_geodetic(x: float, y: float, z: float) -> tuple[float, float, float]:
+    """The conversion as it was before the compiled latitude iteration (all in Python)."""
+    lon = math.atan2(y, x)
+    p = math.hypot(x, y)
+    lat = math.atan2(z, p * (1.0 - units.WGS84_E2))
+    alt = 0.0
+    for _ in range(5):
+        sl = math.sin(lat)
+        n = units.WGS84_A_M / math.sqrt(1.0 - units.WGS84_E2 * sl * sl)
+        alt = p / math.cos(lat) - n
+        lat = math.atan2(z, p * (1.0 - units.WGS84_E2 * n / (n + alt)))
+    return lat, lon, alt
+
+
+def test_compiled_geodetic_conversion_is_bit_identical(origin):
+    rng = np.random.default_rng(11)
+    near = np.array(origin._frame()[0]) + rng.normal(size=(20000, 3)) * 3000.0  # the scenario
+    anywhere = rng.normal(size=(20000, 3)) * 6.4e6
+    edges = [(0.0, 0.0, 6356752.3), (0.0, 0.0, -6356752.3), (6378137.0, 0.0, 0.0), (-6378137.0, -0.0, 0.0),
+             (1e-300, 1e-300, 6.4e6), (6378137.0, 1e-9, -0.0)]
+    for x, y, z in [*near.tolist(), *anywhere.tolist(), *edges]:
+        assert _outcome(units._ecef_to_geodetic, x, y, z) == _outcome(reference_ecef_to_geodetic, x, y, z)
+
+
+def _outcome(convert, *xyz) -> str:
+    """repr of the result, or the exception's type (on the polar axis N + h is 0)."""
+    try:
+        return repr(convert(*xyz))
+    except ArithmeticError as exc:
+        return type(exc).__name__
