@@ -99,14 +99,16 @@ class GeoOrigin:
         if not -180.0 <= self.lon_deg <= 180.0:
             raise ValueError(f"lon_deg must be within [-180, 180], got {self.lon_deg}")
 
-    def _frame(self) -> tuple[tuple[float, float, float], tuple[tuple[float, float, float], ...]]:
-        """The origin's ECEF position (m) and the rows of the ECEF -> NED rotation (cached)."""
+    def _frame(self) -> tuple[tuple[float, float, float], tuple[tuple[float, float, float], ...], np.ndarray]:
+        """The origin's ECEF position (m), the rows of the ECEF -> NED rotation, and both as the
+        (4, 3) array :func:`_ned_from_geodetic` takes (cached)."""
         cached = self.__dict__.get("_frame_cache")
         if cached is None:
             lat, lon = math.radians(self.lat_deg), math.radians(self.lon_deg)
             sl, cl, so, co = math.sin(lat), math.cos(lat), math.sin(lon), math.cos(lon)
             rows = ((-sl * co, -sl * so, cl), (-so, co, 0.0), (-cl * co, -cl * so, -sl))
-            cached = (_geodetic_to_ecef(lat, lon, self.alt_m), rows)
+            origin_ecef = _geodetic_to_ecef(lat, lon, self.alt_m)
+            cached = (origin_ecef, rows, np.array([origin_ecef, *rows]))
             object.__setattr__(self, "_frame_cache", cached)
         return cached
 
@@ -115,10 +117,8 @@ class GeoOrigin:
         alt = self.alt_m if alt_m is None else alt_m
         if not (-90.0 <= lat_deg <= 90.0 and -180.0 <= lon_deg <= 180.0 and math.isfinite(alt)):
             raise ValueError(f"not a geodetic position: lat {lat_deg} deg, lon {lon_deg} deg, alt {alt} m")
-        (x0, y0, z0), rows = self._frame()
-        x, y, z = _geodetic_to_ecef(math.radians(lat_deg), math.radians(lon_deg), alt)
-        dx, dy, dz = x - x0, y - y0, z - z0
-        return np.array([r[0] * dx + r[1] * dy + r[2] * dz for r in rows])
+        frame = self._frame()[2]
+        return _ned_from_geodetic(math.radians(lat_deg), math.radians(lon_deg), float(alt), frame)
 
     def to_geodetic(self, ned_m: np.ndarray) -> tuple[float, float, float]:
         """NED metres (``[n, e]`` means ground level, down = 0) to ``(lat_deg, lon_deg, alt_m)``."""
@@ -130,7 +130,7 @@ class GeoOrigin:
             values = (values[0], values[1], 0.0)
         if len(values) != 3 or not all(map(math.isfinite, values)):
             raise ValueError(f"ned_m must be 2 or 3 finite values, got {ned_m!r}")
-        (x0, y0, z0), rows = self._frame()
+        (x0, y0, z0), rows, _ = self._frame()
         n, e, d = values
         # the rotation is orthonormal: ECEF offset = R^T [n, e, d]
         x = x0 + rows[0][0] * n + rows[1][0] * e + rows[2][0] * d
@@ -149,12 +149,30 @@ class GeoOrigin:
         return self.to_ned(e7_to_deg(lat_e7), e7_to_deg(lon_e7))[:2]
 
 
+@numba.njit(cache=True)
 def _geodetic_to_ecef(lat_rad: float, lon_rad: float, alt_m: float) -> tuple[float, float, float]:
-    """WGS-84 geodetic to Earth-centred Earth-fixed metres."""
+    """WGS-84 geodetic to Earth-centred Earth-fixed metres:
+
+        x = (N + h) cos(phi) cos(lambda),  y = (N + h) cos(phi) sin(lambda),  z = (N (1 - e^2) + h) sin(phi)
+
+    with the prime vertical radius of curvature N = a / sqrt(1 - e^2 sin^2 phi).
+    """
     sl, cl = math.sin(lat_rad), math.cos(lat_rad)
-    n = WGS84_A_M / math.sqrt(1.0 - WGS84_E2 * sl * sl)  # prime vertical radius of curvature
+    n = WGS84_A_M / math.sqrt(1.0 - WGS84_E2 * sl * sl)
     return ((n + alt_m) * cl * math.cos(lon_rad), (n + alt_m) * cl * math.sin(lon_rad),
             (n * (1.0 - WGS84_E2) + alt_m) * sl)
+
+
+@numba.njit(cache=True)
+def _ned_from_geodetic(lat_rad: float, lon_rad: float, alt_m: float, frame: np.ndarray) -> np.ndarray:
+    """NED metres of a geodetic point: R (p_ecef - p0_ecef), with ``frame`` the (4, 3) array of
+    the origin's ECEF position p0 (row 0) and the rows of the ECEF -> NED rotation R (rows 1-3)."""
+    x, y, z = _geodetic_to_ecef(lat_rad, lon_rad, alt_m)
+    dx, dy, dz = x - frame[0, 0], y - frame[0, 1], z - frame[0, 2]
+    ned = np.empty(3)
+    for i in range(3):
+        ned[i] = frame[i + 1, 0] * dx + frame[i + 1, 1] * dy + frame[i + 1, 2] * dz
+    return ned
 
 
 def _ecef_to_geodetic(x: float, y: float, z: float) -> tuple[float, float, float]:

@@ -111,3 +111,37 @@ def _outcome(convert, *xyz) -> str:
         return repr(convert(*xyz))
     except ArithmeticError as exc:
         return type(exc).__name__
+
+
+def reference_to_ned(origin: GeoOrigin, lat_deg: float, lon_deg: float, alt_m: float) -> np.ndarray:
+    """GeoOrigin.to_ned as it was before the compiled kernels (all in Python)."""
+
+    def geodetic_to_ecef(lat_rad, lon_rad, h_m):
+        sl, cl = math.sin(lat_rad), math.cos(lat_rad)
+        n = units.WGS84_A_M / math.sqrt(1.0 - units.WGS84_E2 * sl * sl)
+        return ((n + h_m) * cl * math.cos(lon_rad), (n + h_m) * cl * math.sin(lon_rad),
+                (n * (1.0 - units.WGS84_E2) + h_m) * sl)
+
+    lat0, lon0 = math.radians(origin.lat_deg), math.radians(origin.lon_deg)
+    sl, cl, so, co = math.sin(lat0), math.cos(lat0), math.sin(lon0), math.cos(lon0)
+    rows = ((-sl * co, -sl * so, cl), (-so, co, 0.0), (-cl * co, -cl * so, -sl))
+    x0, y0, z0 = geodetic_to_ecef(lat0, lon0, origin.alt_m)
+    x, y, z = geodetic_to_ecef(math.radians(lat_deg), math.radians(lon_deg), alt_m)
+    dx, dy, dz = x - x0, y - y0, z - z0
+    return np.array([r[0] * dx + r[1] * dy + r[2] * dz for r in rows])
+
+
+@pytest.mark.parametrize("where", [(47.397742, 8.545594, 488.0), (-33.9, 151.2, -20.0), (90.0, 180.0, 0.0),
+                                   (-90.0, -180.0, 1e4), (0.0, -0.0, 0.0)])
+def test_compiled_ned_conversion_is_bit_identical(where):
+    origin = GeoOrigin(*where)
+    rng = np.random.default_rng(5)
+    offsets = rng.normal(size=(5000, 3)) * [0.05, 0.05, 200.0]
+    points = [(min(90.0, max(-90.0, origin.lat_deg + dn)), min(180.0, max(-180.0, origin.lon_deg + de)),
+               origin.alt_m + du) for dn, de, du in offsets.tolist()]
+    points += [(-90.0, -180.0, 0.0), (90.0, 180.0, -0.0), (0.0, 0.0, 1e5),
+               (origin.lat_deg, origin.lon_deg, origin.alt_m)]
+    for lat, lon, alt in points:
+        assert origin.to_ned(lat, lon, alt).tobytes() == reference_to_ned(origin, lat, lon, alt).tobytes()
+    assert origin.to_ned(origin.lat_deg, origin.lon_deg, 0).tobytes() == origin.to_ned(
+        origin.lat_deg, origin.lon_deg, 0.0).tobytes()  # an int altitude reads as its float
