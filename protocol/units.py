@@ -7,8 +7,10 @@ ellipsoid; altitudes are ellipsoidal heights in metres.
 
 :class:`GeoOrigin` converts with its own closed-form WGS-84 geodetic <-> ECEF <-> NED arithmetic
 (scalar ``math``, the origin's ECEF position and rotation computed once): it is called for every
-message a tracker sends, and pymap3d's general array code costs about 0.25 ms a call. The tests
-check it against pymap3d to well under a millimetre.
+message a tracker sends and receives, and pymap3d's general array code costs about 0.25 ms a call.
+The scalar work is compiled with numba (same operations in the same order as CPython, so the
+same bits; :mod:`protocol.kernel_warmup` readies it). The tests check it against pymap3d to well
+under a millimetre.
 """
 
 from __future__ import annotations
