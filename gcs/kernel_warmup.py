@@ -8,9 +8,9 @@ would stall for the whole of a short run, so :class:`gcs.tracker.TrackerNode` ca
 :func:`warm_up` when it is built (before the tracker reports that it is up): every kernel of the
 tracker's path is called once with the argument types that path passes - the filters', fusion's
 and the planners' kernels directly, the road search's through its public methods on a one-block
-road network. Afterwards, each call is one dispatch to a compiled kernel (a few microseconds for
-all of them; about 0.3 s in a fresh process that loads them from the cache; tens of seconds on a
-cold cache, once per checkout).
+road network, the messages' through :func:`protocol.kernel_warmup.warm_up`. Afterwards, each call
+is one dispatch to a compiled kernel (a few microseconds for all of them; about 0.3 s in a fresh
+process that loads them from the cache; tens of seconds on a cold cache, once per checkout).
 
 The types used here are those the wrappers produce (``tests/gcs/test_kernel_warmup.py`` runs
 the tracker's paths and checks that none adds a compilation); the values are arbitrary.
@@ -25,6 +25,7 @@ from gcs.pose_history import ReportedPose
 from gcs.road_search import RoadHypotheses, RoadNetwork, RoadSearchConfig
 from gcs.search_view import camera_view_mask
 from gcs.sensor_manager import CameraGeometry
+from protocol import kernel_warmup as protocol_kernels
 
 
 def _read_only(arr: np.ndarray) -> np.ndarray:
@@ -58,6 +59,7 @@ def warm_up() -> None:
     # gimbal: the search pattern's aim point, from one target's rows of the knowledge
     sensor_manager.search_aim_point(np.zeros((1, 2))[0], stacked[0, :2, :2], 30.0, 0)
     _warm_up_road_search()
+    protocol_kernels.warm_up()  # the team messages' covariance check and geodetic conversions
 
 
 def _warm_up_road_search() -> None:

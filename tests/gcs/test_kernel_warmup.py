@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from gcs import fusion, path_planner, road_kernels, search_view, sensor_manager, target_model
+from protocol import units, validation
 from gcs.estimation import FilterConfig, TargetFilter
 from gcs.kernel_warmup import warm_up
 from gcs.measurement import LosMeasurement, measurement_covariance
@@ -18,7 +19,7 @@ from vehicle_sim.scenario import load_scenario
 
 def _kernels():
     return {f"{module.__name__}.{name}": obj for module in (target_model, fusion, path_planner, sensor_manager,
-                                                                   road_kernels, search_view)
+                                                                   road_kernels, search_view, units, validation)
             for name, obj in vars(module).items() if isinstance(obj, numba.core.registry.CPUDispatcher)}
 
 
