@@ -100,19 +100,45 @@ def _in_range_and_image(ground_ned_m, p_camera_ned_m, rot_ned_from_cam, max_rang
 
 def heaviest_cluster(points_ne_m: np.ndarray, weights: np.ndarray, radius_m) -> np.ndarray:
     """(M,) bool members of the heaviest cluster: the hypotheses within ``radius_m`` (scalar or
-    (M,), the radius around each candidate centre) of the centre whose disc holds most weight."""
+    (M,), the radius around each candidate centre) of the centre whose disc holds most weight.
+
+    Centre ``c``'s cluster is ``{j : d_cj^2 <= r_c^2}`` with the squared distance written as
+    ``d_cj^2 = (|p_c|^2 + |p_j|^2) - 2 p_c . p_j``; its weight is ``sum w_j`` over it, and the
+    first centre of largest weight wins. No hypotheses (M = 0): an empty mask.
+
+    The products ``p_c . p_j`` and the cluster weights are BLAS products, as the numpy
+    formulation had them, and decide the same: hypotheses sit on a grid, so many pairs are
+    exactly ``r`` apart and the rounding of ``p_c . p_j`` decides them; branches of equal weight
+    give clusters of equal weight, which the rounding of the sums orders. A direct
+    ``|p_j - p_c|^2``, or a tolerance that counts every pair on the radius in, changes those
+    decisions, and made the search systematically worse.
+    """
     p = np.asarray(points_ne_m, float).reshape(-1, 2)
-    w = np.asarray(weights, float).reshape(-1)
+    if p.shape[0] == 0:
+        return np.zeros(0, bool)
     radius = np.asarray(radius_m, float)
-    radius2 = (radius * radius)[:, None] if radius.ndim else float(radius * radius)  # row c: r_c^2
-    sq = np.add.reduce(p * p, axis=1)
-    # squared distances (M, M): |a|^2 + |b|^2 - 2 a.b, in place (M^2 temporaries dominate)
-    twice_dot = p @ p.T
-    twice_dot *= 2.0
-    d2 = np.add.outer(sq, sq)
-    d2 -= twice_dot
-    inside = d2 <= radius2  # row c: members of the cluster centred on c
-    return inside[int(np.argmax(inside @ w))]
+    if radius.ndim == 0:
+        radius = np.full(p.shape[0], float(radius))
+    inside = _disc_membership(p, radius, p @ p.T)  # row c: members of the cluster centred on c
+    return inside[int(np.argmax(inside @ np.asarray(weights, float).reshape(-1)))] > 0.0
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _disc_membership(points_ne_m, radius_m, dot_m2):
+    """(M, M) 1.0 where point ``j`` lies in the disc of radius ``r_c`` about point ``c``, else
+    0.0: ``(|p_c|^2 + |p_j|^2) - 2 p_c . p_j <= r_c^2``, from ``points_ne_m`` (M, 2),
+    ``radius_m`` (M,) and ``dot_m2`` (M, M) the products ``p_c . p_j``."""
+    count = points_ne_m.shape[0]
+    squares = np.empty(count)  # |p|^2
+    for j in range(count):
+        squares[j] = points_ne_m[j, 0] * points_ne_m[j, 0] + points_ne_m[j, 1] * points_ne_m[j, 1]
+    inside = np.zeros((count, count))
+    for c in range(count):
+        radius2_m2 = radius_m[c] * radius_m[c]
+        for j in range(count):
+            if (squares[c] + squares[j]) - 2.0 * dot_m2[c, j] <= radius2_m2:
+                inside[c, j] = 1.0
+    return inside
 
 
 def search_aim_point(

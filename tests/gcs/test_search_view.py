@@ -99,6 +99,44 @@ def test_heaviest_cluster_equals_brute_force_distances():
         np.testing.assert_array_equal(sv.heaviest_cluster(p, w, 40.0), inside[np.argmax(inside @ w)])
 
 
+def _gram_heaviest_cluster(p, w, radius):
+    """The numpy formulation the kernel replaced: squared distances |a|^2 + |b|^2 - 2 a.b."""
+    radius = np.asarray(radius, float)
+    radius2 = (radius * radius)[:, None] if radius.ndim else float(radius * radius)
+    sq = np.add.reduce(p * p, axis=1)
+    twice_dot = p @ p.T
+    twice_dot *= 2.0
+    d2 = np.add.outer(sq, sq)
+    d2 -= twice_dot
+    inside = d2 <= radius2
+    return inside[int(np.argmax(inside @ w))]
+
+
+@pytest.mark.parametrize("count", [1, 2, 7, 50, 128, 300])
+def test_heaviest_cluster_equals_the_gram_formulation(count):
+    rng = np.random.default_rng(count)
+    for _ in range(10):
+        p = rng.uniform(-300.0, 300.0, (count, 2))
+        w = rng.random(count)
+        for radius in (rng.uniform(10.0, 80.0, count), 40.0):
+            np.testing.assert_array_equal(sv.heaviest_cluster(p, w, radius), _gram_heaviest_cluster(p, w, radius))
+
+
+@pytest.mark.parametrize("count", [40, 128, 200])
+def test_heaviest_cluster_decides_grid_pairs_on_the_radius_as_the_gram_formulation(count):
+    # hypotheses on a 5 m grid far from the origin: many pairs exactly 40 m apart, each decided
+    # by the rounding of the Gram formula, which the kernel must reproduce
+    rng = np.random.default_rng(count)
+    for _ in range(10):
+        p = rng.integers(-12, 12, (count, 2)) * 5.0 + np.array([1234.5, -987.5])
+        w = rng.random(count)
+        on_radius = np.isclose(np.hypot(*(p[:, None] - p[None]).transpose(2, 0, 1)), 40.0)
+        assert on_radius.any()
+        for row in range(0, count, 7):
+            ws = np.where(np.arange(count) == row, 1e3, w)  # every row's cluster wins once
+            np.testing.assert_array_equal(sv.heaviest_cluster(p, ws, 40.0), _gram_heaviest_cluster(p, ws, 40.0))
+
+
 def test_camera_view_mask_edge_cases():
     pose = ReportedPose(0.0, np.array([0.0, 0.0, -100.0]), np.zeros(3), 0.0, 0.0, 0.0, 0.0, -math.pi / 2)
 
@@ -120,6 +158,7 @@ def test_camera_view_mask_edge_cases():
 
 
 def test_heaviest_cluster_edge_cases():
+    assert sv.heaviest_cluster(np.zeros((0, 2)), np.zeros(0), 40.0).shape == (0,)
     one = sv.heaviest_cluster(np.array([[3.0, 4.0]]), np.array([0.2]), 1.0)
     np.testing.assert_array_equal(one, [True])
     # two equal clusters 100 m apart: the first centre wins the tie
