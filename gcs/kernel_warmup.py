@@ -23,7 +23,7 @@ import numpy as np
 from gcs import fusion, path_planner, sensor_manager, target_model
 from gcs.pose_history import ReportedPose
 from gcs.road_search import RoadHypotheses, RoadNetwork, RoadSearchConfig
-from gcs.search_view import camera_view_mask
+from gcs.search_view import camera_view_mask, heaviest_cluster
 from gcs.sensor_manager import CameraGeometry
 from protocol import kernel_warmup as protocol_kernels
 
@@ -78,3 +78,5 @@ def _warm_up_road_search() -> None:
     in_view = camera_view_mask(hypotheses.positions(), pose, camera, None, 0.9)
     hypotheses.apply_miss(in_view)
     hypotheses.moments()
+    rows = hypotheses.rows(0)  # the aim points' clusters (TargetSearch.path_aim_point)
+    heaviest_cluster(hypotheses.positions(rows), hypotheses.w[rows], 40.0)
