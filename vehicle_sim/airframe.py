@@ -34,8 +34,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from vehicle_sim.frames import wrap_pi
-from vehicle_sim.scenario import GRAVITY_MPS2, UavConfig
+from vehicle_sim import physics
+from vehicle_sim.scenario import UavConfig
 
 
 @dataclass(frozen=True, eq=False)
@@ -64,38 +64,12 @@ def step_kinematics(
     state: AirframeState, roll_cmd_rad: float, dt_s: float, config: UavConfig
 ) -> AirframeState:
     """Advance eq. (7) with the coordinated turn and roll lag by ``dt_s``."""
-    dn, de, yaw_end, roll_end = kinematics_increment(
-        state.yaw_rad, state.roll_rad, state.airspeed_mps, roll_cmd_rad, dt_s, config
+    dn, de, yaw_end, roll_end = physics.kinematics_increment(
+        state.yaw_rad, state.roll_rad, state.airspeed_mps, roll_cmd_rad, dt_s,
+        math.radians(config.max_bank_deg), config.roll_time_constant_s,
     )
     p = state.p_ned_m + np.array([dn, de, 0.0])  # pd' = 0: altitude hold
     return AirframeState(p, yaw_end, roll_end, state.pitch_rad, state.airspeed_mps)
-
-
-def kinematics_increment(
-    yaw_rad: float, roll_rad: float, airspeed_mps: float, roll_cmd_rad: float, dt_s: float, config: UavConfig
-) -> tuple[float, float, float, float]:
-    """:func:`step_kinematics` on plain floats: (dn_m, de_m, yaw_end_rad (wrapped), roll_end_rad)."""
-    phi_max = math.radians(config.max_bank_deg)
-    roll_cmd = min(max(roll_cmd_rad, -phi_max), phi_max)
-    tau = config.roll_time_constant_s
-    decay = math.exp(-dt_s / tau)
-    roll_end = roll_cmd + (roll_rad - roll_cmd) * decay
-    # mean roll over the step of the exact exponential response
-    if dt_s > 0.0:
-        roll_mean = roll_cmd + (roll_rad - roll_cmd) * tau * (1.0 - decay) / dt_s
-    else:
-        roll_mean = roll_end
-    va = airspeed_mps
-    yaw_rate = GRAVITY_MPS2 * math.tan(roll_mean) / va  # coordinated turn
-    yaw0 = yaw_rad
-    yaw1 = yaw0 + yaw_rate * dt_s
-    if abs(yaw_rate * dt_s) < 1e-9:
-        dn, de = va * dt_s * math.cos(yaw0), va * dt_s * math.sin(yaw0)
-    else:  # exact arc of eq. (7) at constant yaw rate
-        radius = va / yaw_rate
-        dn = radius * (math.sin(yaw1) - math.sin(yaw0))
-        de = radius * (math.cos(yaw0) - math.cos(yaw1))
-    return dn, de, wrap_pi(yaw1), roll_end
 
 
 def orbit_roll_command(
@@ -108,35 +82,10 @@ def orbit_roll_command(
     """Bank command (rad, unsaturated) of the vector-field orbit, B&M eq. (10.13)."""
     center = np.asarray(center_ned_m, float)
     p = state.p_ned_m
-    return orbit_bank_command(
-        float(p[0]), float(p[1]), state.yaw_rad, state.airspeed_mps,
-        float(center[0]), float(center[1]), radius_m, clockwise, config,
+    return physics.orbit_bank_command(
+        float(p[0]), float(p[1]), state.yaw_rad, state.airspeed_mps, float(center[0]), float(center[1]),
+        radius_m, 1.0 if clockwise else -1.0, config.orbit_gain, config.course_gain,
     )
-
-
-def orbit_bank_command(
-    north_m: float,
-    east_m: float,
-    yaw_rad: float,
-    airspeed_mps: float,
-    center_north_m: float,
-    center_east_m: float,
-    radius_m: float,
-    clockwise: bool,
-    config: UavConfig,
-) -> float:
-    """:func:`orbit_roll_command` on plain floats (the UAV's north/east, yaw and airspeed)."""
-    lam = 1.0 if clockwise else -1.0
-    rel_n, rel_e = north_m - center_north_m, east_m - center_east_m
-    dist_m = math.hypot(rel_n, rel_e)
-    bearing = math.atan2(rel_e, rel_n)
-    approach = math.atan(config.orbit_gain * (dist_m - radius_m) / radius_m)
-    course_cmd = bearing + lam * (0.5 * math.pi + approach)  # B&M eq. (10.13)
-    course_err = wrap_pi(course_cmd - yaw_rad)
-    va = airspeed_mps
-    fade = max(0.0, 1.0 - abs(dist_m - radius_m) / radius_m)
-    feed_forward = lam * math.atan(va * va / (GRAVITY_MPS2 * radius_m)) * fade
-    return config.course_gain * course_err + feed_forward
 
 
 class GuidanceMode(enum.Enum):
@@ -224,28 +173,49 @@ class Airframe:
     def roll_command_rad(self) -> float:
         """The current guidance bank command (rad, before the bank limit)."""
         center = self.center_ned_m
-        return orbit_bank_command(
-            self._north_m, self._east_m, self._yaw_rad, self._airspeed_mps,
-            float(center[0]), float(center[1]), self.radius_m, self.clockwise, self.config,
+        return physics.orbit_bank_command(
+            self._north_m, self._east_m, self._yaw_rad, self._airspeed_mps, float(center[0]),
+            float(center[1]), self.radius_m, 1.0 if self.clockwise else -1.0,
+            self.config.orbit_gain, self.config.course_gain,
         )
 
     def step(self, dt_s: float) -> None:
         """Advance ``dt_s`` seconds: failsafe check, guidance, kinematics (read :attr:`state`)."""
         if dt_s < 0.0:
             raise ValueError(f"dt_s must be >= 0, got {dt_s}")
-        if (
-            self.mode is GuidanceMode.WAYPOINT
-            and self.t_s - self.last_command_s >= self.config.command_timeout_s
-        ):
+        vector = self.to_vector()
+        physics.airframe_step(vector, dt_s)
+        self.from_vector(vector)
+
+    def to_vector(self) -> np.ndarray:
+        """State, orbit and parameters as the float vector of :mod:`vehicle_sim.physics`."""
+        v = np.empty(physics.AIRFRAME_SIZE)
+        v[physics.NORTH_M : physics.TIME_S] = (
+            self._north_m, self._east_m, self._down_m, self._yaw_rad, self.roll_rad, self.pitch_rad,
+            self._airspeed_mps,
+        )
+        v[physics.TIME_S], v[physics.LAST_COMMAND_S] = self.t_s, self.last_command_s
+        v[physics.WAYPOINT_MODE] = 1.0 if self.mode is GuidanceMode.WAYPOINT else 0.0
+        v[physics.CENTER_N_M : physics.RADIUS_M] = self.center_ned_m
+        v[physics.RADIUS_M], v[physics.DIRECTION] = self.radius_m, 1.0 if self.clockwise else -1.0
+        c = self.config
+        v[physics.MAX_BANK_RAD :] = (
+            math.radians(c.max_bank_deg), c.roll_time_constant_s, c.orbit_gain, c.course_gain,
+            c.command_timeout_s, c.loiter_radius_m,
+        )
+        return v
+
+    def from_vector(self, vector: np.ndarray) -> None:
+        """Take the state from a vector of :meth:`to_vector` advanced by :mod:`vehicle_sim.physics`
+        (its parameters unchanged); a failsafe switch there is taken too."""
+        v = vector.tolist()
+        self._north_m, self._east_m, self._yaw_rad, self.roll_rad = (
+            v[physics.NORTH_M], v[physics.EAST_M], v[physics.YAW_RAD], v[physics.ROLL_RAD]
+        )
+        self.t_s = v[physics.TIME_S]
+        self._state = None
+        if self.mode is GuidanceMode.WAYPOINT and v[physics.WAYPOINT_MODE] == 0.0:
             self.mode = GuidanceMode.FAILSAFE_LOITER
-            self.center_ned_m = np.array(self.state.p_ned_m, float)
-            self.radius_m = self.config.loiter_radius_m
+            self.center_ned_m = np.array(v[physics.CENTER_N_M : physics.RADIUS_M])
+            self.radius_m = v[physics.RADIUS_M]
             self.clockwise = True
-        if dt_s > 0.0:
-            dn, de, self._yaw_rad, self.roll_rad = kinematics_increment(
-                self._yaw_rad, self.roll_rad, self._airspeed_mps, self.roll_command_rad(), dt_s, self.config
-            )
-            self._north_m += dn
-            self._east_m += de  # pd' = 0: altitude hold
-            self._state = None
-            self.t_s += dt_s

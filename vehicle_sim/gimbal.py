@@ -19,7 +19,9 @@ from __future__ import annotations
 import enum
 import math
 
-from vehicle_sim import frames
+import numpy as np
+
+from vehicle_sim import physics
 from vehicle_sim.frames import wrap_pi
 from vehicle_sim.scenario import GimbalConfig
 
@@ -27,10 +29,6 @@ from vehicle_sim.scenario import GimbalConfig
 class MountMode(enum.Enum):
     BODY = "body"
     STABILIZED = "stabilized"
-
-
-def _slew(current: float, target: float, max_step: float) -> float:
-    return current + min(max(target - current, -max_step), max_step)
 
 
 class Gimbal:
@@ -76,20 +74,23 @@ class Gimbal:
 
     def target_angles_rad(self, roll_rad: float, pitch_rad: float) -> tuple[float, float]:
         """Body-relative (az, el) the gimbal is slewing to, after the angle limits."""
-        if self.mode is MountMode.STABILIZED:
-            az, el = frames.mount_to_body_angles(self._cmd_a, self._cmd_b, roll_rad, pitch_rad)
-        else:
-            az, el = self._cmd_a, self._cmd_b
-        return self._clip_az(az), self._clip_el(el)
+        return physics.gimbal_target(self.to_vector(), roll_rad, pitch_rad)
 
     def step(self, dt_s: float, roll_rad: float = 0.0, pitch_rad: float = 0.0) -> tuple[float, float]:
         """Slew for ``dt_s`` seconds given the body roll and pitch; returns true (az, el) in rad."""
-        az_target, el_target = self.target_angles_rad(roll_rad, pitch_rad)
-        max_step = self.max_rate_rps * dt_s
-        if self.continuous_az:
-            short_way = wrap_pi(az_target - self.az_rad)
-            self.az_rad = wrap_pi(self.az_rad + min(max(short_way, -max_step), max_step))
-        else:
-            self.az_rad = self._clip_az(_slew(self.az_rad, az_target, max_step))
-        self.el_rad = self._clip_el(_slew(self.el_rad, el_target, max_step))
+        vector = self.to_vector()
+        physics.gimbal_step(vector, dt_s, roll_rad, pitch_rad)
+        self.from_vector(vector)
         return self.az_rad, self.el_rad
+
+    def to_vector(self) -> np.ndarray:
+        """Angles, command and limits as the float vector of :mod:`vehicle_sim.physics`."""
+        return np.array([
+            self.az_rad, self.el_rad, 1.0 if self.mode is MountMode.STABILIZED else 0.0,
+            self._cmd_a, self._cmd_b, self.az_min_rad, self.az_max_rad, self.el_min_rad,
+            self.el_max_rad, 1.0 if self.continuous_az else 0.0, self.max_rate_rps,
+        ])
+
+    def from_vector(self, vector: np.ndarray) -> None:
+        """Take the angles from a vector of :meth:`to_vector` advanced by :mod:`vehicle_sim.physics`."""
+        self.az_rad, self.el_rad = float(vector[physics.AZ_RAD]), float(vector[physics.EL_RAD])

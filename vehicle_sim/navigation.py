@@ -18,6 +18,7 @@ import math
 
 import numpy as np
 
+from vehicle_sim import physics
 from vehicle_sim.frames import wrap_pi
 from vehicle_sim.pose import Pose
 from vehicle_sim.scenario import NavigationConfig
@@ -31,14 +32,13 @@ N_CHANNELS = 8
 
 _DRAWS_PER_STEP = 2 * N_CHANNELS + 3  # bias drive, white noise, velocity white noise
 _STEPS_PER_BLOCK = 250  # normals are drawn for this many steps at once (5 s at 50 Hz)
-_MAX_CACHED_STEPS = 64  # distinct step lengths whose Gauss-Markov factors are kept
 
 
 class NavErrors:
     """Error state of one vehicle's navigation sensors.
 
-    ``rng`` is this model's own stream from construction on: :meth:`step` draws its normals from
-    it in blocks of many steps (the same numbers in the same order as one draw per step), so
+    ``rng`` is this model's own stream from construction on: its normals are drawn in blocks of
+    many steps (:meth:`drawn_normals`) (the same numbers in the same order as one draw per step), so
     nothing else may draw from it.
     """
 
@@ -66,23 +66,27 @@ class NavErrors:
         self._normals = np.zeros((0, _DRAWS_PER_STEP))  # drawn ahead, one row per step
         self._next_row = 0
         self._row: np.ndarray | None = None  # the latest step's normals (white noise scaled when read)
-        self._factors: dict[float, tuple[np.ndarray, np.ndarray]] = {}  # by step length (s)
 
     def step(self, dt_s: float) -> None:
         """Advance the biases by ``dt_s`` and redraw the white noise (fixed draw count)."""
-        a, drive_sigma = self._markov_factors(dt_s)
-        z = self._step_normals()
-        self.bias = a * self.bias + drive_sigma * z[:N_CHANNELS]
-        self._row = z
+        normals, row = self.drawn_normals()
+        physics.markov_step(self.bias, self.time_constant_s, self.bias_sigma, normals[row], dt_s)
+        self.rows_used(row + 1)
 
-    def _step_normals(self) -> np.ndarray:
-        """The next step's normals: bias drive, white noise and velocity noise, in that order."""
+    def drawn_normals(self) -> tuple[np.ndarray, int]:
+        """The normals drawn ahead, one row per step (bias drive, white noise, velocity noise, in
+        that order), and the next unused row; an exhausted block is replaced by the next one."""
         if self._next_row == self._normals.shape[0]:
             self._normals = self._rng.normal(size=(_STEPS_PER_BLOCK, _DRAWS_PER_STEP))
             self._next_row = 0
-        z = self._normals[self._next_row]
-        self._next_row += 1
-        return z
+        return self._normals, self._next_row
+
+    def rows_used(self, next_row: int) -> None:
+        """Steps up to row ``next_row`` of :meth:`drawn_normals` were taken (the biases advanced in
+        place by :func:`vehicle_sim.physics.markov_step`): the last one is the latest white noise."""
+        if next_row > self._next_row:
+            self._row = self._normals[next_row - 1]
+            self._next_row = next_row
 
     def _scale_latest_white(self) -> None:
         """Scale the latest step's white-noise normals (done only when the noise is read)."""
@@ -102,20 +106,6 @@ class NavErrors:
         """(3,) GPS velocity white noise of the latest step (m/s)."""
         self._scale_latest_white()
         return self._velocity_white
-
-    def _markov_factors(self, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
-        """(a, sigma sqrt(1 - a^2)) of the first-order Gauss-Markov step, a = exp(-dt / tau).
-
-        Kept per ``dt_s``: grid instants are multiples of steps, so their differences take only a
-        handful of values, each a rounding away from the physics step.
-        """
-        factors = self._factors.get(dt_s)
-        if factors is None:
-            if len(self._factors) >= _MAX_CACHED_STEPS:
-                self._factors.clear()
-            a = np.exp(-dt_s / self.time_constant_s)
-            factors = self._factors[dt_s] = (a, self.bias_sigma * np.sqrt(1.0 - a * a))
-        return factors
 
     @property
     def total(self) -> np.ndarray:

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vehicle_sim import frames
+from vehicle_sim import frames, physics
 from vehicle_sim.airframe import Airframe, AirframeState, GuidanceMode
 from vehicle_sim.camera import Camera, Detection
 from vehicle_sim.frames import wrap_pi
@@ -29,7 +29,7 @@ from vehicle_sim.scenario import Scenario
 from vehicle_sim.targets import TargetTruth
 from vehicle_sim.world import City
 
-_EPS_S = 1e-9
+_EPS_S = physics.GRID_EPS_S
 
 
 @dataclass(frozen=True, eq=False)
@@ -96,6 +96,12 @@ class VehicleSim:
         self.camera.visibility(pose, p_targets, self.city)
         self.city.line_of_sight_many(pose.p_ned_m, p_targets)
         frames.body_to_mount_angles(pose.gimbal_az_rad, pose.gimbal_el_rad, pose.roll_rad, pose.pitch_rad)
+        nav = self.nav
+        physics.advance(  # a limit before the start: returns at once, nothing drawn or changed
+            self.airframe.to_vector(), self.gimbal.to_vector(), nav.bias, nav.time_constant_s,
+            nav.bias_sigma, np.zeros((0, 1)), 0, self._k_phys, self.scenario.sim.physics_step_s, self.t_s,
+            0.0, -1.0,
+        )
 
     # ---- commands (take effect from the next grid instant) ----
     def command_waypoint(self, p_ned_m: np.ndarray, loiter_radius_m: float | None = None) -> None:
@@ -115,41 +121,36 @@ class VehicleSim:
         return Pose(s.p_ned_m, s.roll_rad, s.pitch_rad, s.yaw_rad, self.gimbal.az_rad, self.gimbal.el_rad)
 
     # ---- time ----
-    def _grid(self) -> tuple[float, float, float]:
-        sim = self.scenario.sim
-        return (
-            self._k_phys * sim.physics_step_s,
-            self.camera.frame_time_s(self._n_frame),
-            self._m_tel / sim.telemetry_rate_hz,
-        )
-
-    def _advance_to(self, t_s: float) -> None:
-        dt = t_s - self.t_s
-        if dt <= 0.0:
-            return
-        airframe = self.airframe
-        self.gimbal.step(dt, airframe.roll_rad, airframe.pitch_rad)
-        airframe.step(dt)
-        self.nav.step(dt)
-        self.t_s = t_s
-
     def step(self, t_s: float) -> StepEvents:
-        """Advance to the last grid instant <= ``t_s``; return the telemetry and frames on the way."""
+        """Advance to the last grid instant <= ``t_s``; return the telemetry and frames on the way.
+
+        The physics between two frame or telemetry instants runs in one compiled call
+        (:func:`vehicle_sim.physics.advance`) on the vectors of the airframe and the gimbal.
+        """
         telemetry: list[TelemetrySample] = []
         camera_frames: list[CameraFrame] = []
+        t_limit = t_s + _EPS_S
+        airframe_vector, gimbal_vector = self.airframe.to_vector(), self.gimbal.to_vector()
+        nav = self.nav
         while True:
-            t_phys, t_frame, t_tel = self._grid()
-            t_next = min(t_phys, t_frame, t_tel)
-            if t_next > t_s + _EPS_S:
+            t_frame = self.camera.frame_time_s(self._n_frame)
+            t_tel = self._m_tel / self.scenario.sim.telemetry_rate_hz
+            normals, row = nav.drawn_normals()
+            status, row, self._k_phys, self.t_s, t_next = physics.advance(
+                airframe_vector, gimbal_vector, nav.bias, nav.time_constant_s, nav.bias_sigma, normals,
+                row, self._k_phys, self.scenario.sim.physics_step_s, self.t_s, min(t_frame, t_tel), t_limit,
+            )
+            nav.rows_used(row)
+            if status == physics.NEED_NORMALS:
+                continue
+            self.airframe.from_vector(airframe_vector)
+            self.gimbal.from_vector(gimbal_vector)
+            if status == physics.PAST_LIMIT:
                 break
-            self._advance_to(t_next)
-            if t_phys <= t_next + _EPS_S:
-                self._k_phys += 1
             is_frame, is_sample = t_frame <= t_next + _EPS_S, t_tel <= t_next + _EPS_S
-            if is_frame or is_sample:
-                # a frame and a sample at the same instant share the (immutable) poses
-                pose = self.true_pose()
-                reported = self.nav.reported_pose(pose)
+            # a frame and a sample at the same instant share the (immutable) poses
+            pose = self.true_pose()
+            reported = self.nav.reported_pose(pose)
             if is_frame:
                 camera_frames.append(self._capture(t_next, pose, reported))
                 self._n_frame += 1
