@@ -39,7 +39,7 @@ class NavErrors:
 
     ``rng`` is this model's own stream from construction on: its normals are drawn in blocks of
     many steps (:meth:`drawn_normals`) (the same numbers in the same order as one draw per step), so
-    nothing else may draw from it.
+    nothing else may draw from it.  :attr:`bias` (8,) is advanced in place.
     """
 
     def __init__(self, config: NavigationConfig, rng: np.random.Generator) -> None:
