@@ -24,6 +24,8 @@ Modes: ``WAYPOINT`` orbits the last commanded waypoint; if no command has come f
 ``command_timeout_s`` the guidance switches to ``FAILSAFE_LOITER`` about the position where the
 timeout happened (a lost ground-station link).  Before the first command it is in ``FAILSAFE_LOITER``
 about the start position.
+
+The arithmetic is compiled, in :mod:`vehicle_sim.physics`.
 """
 
 from __future__ import annotations
@@ -97,8 +99,9 @@ class Airframe:
     """One UAV: kinematic state, commanded orbit and failsafe, advanced by :meth:`step`.
 
     Time is simulation time, advanced only by ``step``; a command is stamped with the current
-    simulation time.  The kinematic state is kept as plain floats between steps (the 50 Hz loop
-    needs no arrays); :attr:`state` builds the :class:`AirframeState` when it is read.
+    simulation time.  The kinematic state is kept as plain floats; :attr:`state` builds the
+    :class:`AirframeState` when it is read, :meth:`to_vector` packs state, orbit and parameters for
+    the compiled step of :mod:`vehicle_sim.physics` and :meth:`from_vector` takes the result back.
     """
 
     def __init__(self, config: UavConfig, initial: AirframeState, t0_s: float = 0.0) -> None:

@@ -12,6 +12,7 @@ Command modes (:class:`MountMode`):
   :func:`vehicle_sim.frames.mount_to_body_angles`.
 
 The angles reported are the true ones; encoder errors are added in :mod:`vehicle_sim.navigation`.
+The slew is compiled, in :mod:`vehicle_sim.physics`.
 """
 
 from __future__ import annotations
