@@ -54,6 +54,7 @@ from typing import Any
 
 import numpy as np
 
+from protocol import kernel_warmup as protocol_kernels
 from protocol import messages
 from protocol.units import GeoOrigin
 from vehicle_sim import commands, services, signed_commands
@@ -138,6 +139,7 @@ class VehicleNode:
     ) -> None:
         if not 1 <= int(sysid) <= 255:
             raise ValueError(f"sysid must be in 1..255, got {sysid}")
+        protocol_kernels.warm_up()  # the telemetry's geodetic kernels, ready before any real-time loop
         self.sysid = int(sysid)
         self.m = mavlink_module
         self.scenario = scenario
