@@ -33,9 +33,7 @@ from typing import TYPE_CHECKING, Literal, Protocol
 
 import numba
 import numpy as np
-
 from scipy.optimize import minimize_scalar
-
 
 from protocol.validation import asymmetry_4x4, is_positive_definite_4x4
 
