@@ -43,6 +43,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from tools.cli import EXIT_OK, EXIT_USAGE
+from tools.runtime import positive_float
 
 logger = logging.getLogger(__name__)
 
@@ -91,7 +92,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "estimates (tools/liar.py; default 0)")
     parser.add_argument("--no-peer-guard", action="store_true",
                         help="switch off the defence against overconfident peers (gcs/peer_guard.py)")
-    parser.add_argument("--duration", type=float, default=None,
+    parser.add_argument("--duration", type=positive_float, default=None,
                         help="simulated seconds per run (default: the scenario's, 100 s)")
     parser.add_argument("--methods", default="independent,cooperative",
                         help="comma-separated methods to run (default: independent,cooperative)")
@@ -214,7 +215,7 @@ def write_runs_csv(path: Path, records) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from tools import report
-    from tools.metrics import summarize
+    from tools.metrics import SAMPLE_PERIOD_S, summarize
     from vehicle_sim.scenario import ScenarioError, load_scenario
 
     try:
@@ -237,6 +238,10 @@ def run(args: argparse.Namespace) -> int:
               "independent,cooperative", file=sys.stderr)
         return EXIT_USAGE
     duration_s = scenario.sim.duration_s if args.duration is None else args.duration
+    if duration_s < SAMPLE_PERIOD_S:
+        print(f"cooptrack experiment: a run of {duration_s:g} s has no error samples; "
+              f"--duration must be at least {SAMPLE_PERIOD_S:g} s", file=sys.stderr)
+        return EXIT_USAGE
     specs = _specs(args, args.scenario, duration_s, methods, channel)
     sweep_specs = _sweep_specs(args, args.scenario, duration_s, losses)
     all_specs = specs + [s for group in sweep_specs.values() for s in group]

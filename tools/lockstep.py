@@ -21,6 +21,7 @@ target and the team's best (smallest covariance determinant), giving a
 from __future__ import annotations
 
 import contextlib
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -37,7 +38,7 @@ from protocol.tlog import TlogWriter
 from protocol.units import GeoOrigin
 from tools.channel import PositionOf
 from tools.liar import LyingPeer
-from tools.metrics import ConflictCounts, RunRecord
+from tools.metrics import SAMPLE_PERIOD_S, ConflictCounts, RunRecord
 from vehicle_sim.node import VehicleNode
 from vehicle_sim.scenario import Scenario
 from vehicle_sim.targets import TargetTruth
@@ -207,13 +208,16 @@ class LockstepRun:
         team = errors_a[best, np.arange(errors_a.shape[1])]
         return errors_a, team, np.array(nees)
 
-    def run(self, duration_s: float, sample_period_s: float = 0.5,
+    def run(self, duration_s: float, sample_period_s: float = SAMPLE_PERIOD_S,
             record_trajectories: bool = False) -> RunRecord:
         step_s = self.scenario.tracker.plan_period_s
-        n_steps = int(round(duration_s / step_s))
+        n_steps = int(round(duration_s / step_s)) if math.isfinite(duration_s) else 0
         sample_every = max(1, int(round(sample_period_s / step_s)))
         times, own, team, nees, uav_ne, target_ne = [], [], [], [], [], []
         try:
+            if n_steps < sample_every:
+                raise ValueError(f"a run of {duration_s} s is shorter than one sample period "
+                                 f"({sample_every * step_s:g} s): it would have no error samples")
             for i in range(n_steps + 1):
                 t_s = i * step_s
                 self.step(t_s)
@@ -269,7 +273,7 @@ def run_once(
     method: str,
     duration_s: float,
     *,
-    sample_period_s: float = 0.5,
+    sample_period_s: float = SAMPLE_PERIOD_S,
     record_trajectories: bool = False,
     **kwargs,
 ) -> RunRecord:

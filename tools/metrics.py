@@ -21,6 +21,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import stats
 
+SAMPLE_PERIOD_S = 0.5
+"""Default interval (simulated s) between two samples of a run's errors and NEES."""
+
 
 @dataclass(frozen=True)
 class ConflictCounts:

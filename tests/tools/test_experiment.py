@@ -85,3 +85,15 @@ def test_lying_peer_flags_reach_the_runs(tmp_path):
     assert np.mean(unguarded.own_abs_error_m) > np.mean(guarded.own_abs_error_m) + 30.0
     assert cli.main(["experiment", "--runs", "1", "--duration", "5", "--jobs", "1", "--liars", "-1",
                      "--out", str(tmp_path)]) == 2
+
+
+def test_duration_without_a_sample_is_a_usage_error(tmp_path, capsys):
+    out = tmp_path / "out"
+    assert cli.main(["experiment", "--runs", "1", "--duration", "0.2", "--jobs", "1", "--out", str(out)]) == 2
+    assert "--duration must be at least 0.5 s" in capsys.readouterr().err
+    for bad in ("0", "-5", "nan"):
+        with pytest.raises(SystemExit) as exit_info:  # argparse refuses it
+            cli.main(["experiment", "--runs", "1", "--duration", bad, "--out", str(out)])
+        assert exit_info.value.code == 2
+        assert "must be a positive number" in capsys.readouterr().err
+    assert not out.exists()

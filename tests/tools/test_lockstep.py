@@ -73,3 +73,11 @@ def test_run_record_counts_search_starts(scenario):
     assert all(s["seeded"] >= 1 for s in starts)
     outcomes = rec.extra["filter_outcomes"]
     assert sum(o.get("ACCEPTED", 0) for o in outcomes) > 0
+
+
+@pytest.mark.parametrize("duration_s", [0.0, 0.2, float("nan")])
+def test_run_shorter_than_one_sample_is_refused_and_closes_its_logs(scenario, tmp_path, duration_s):
+    run = LockstepRun(scenario, 1, "cooperative", tlog_dir=tmp_path)
+    with pytest.raises(ValueError, match="shorter than one sample period"):
+        run.run(duration_s)
+    assert all(u.tlog.closed for u in run.uavs)
