@@ -95,6 +95,47 @@ def advance(target, a, b, cls, s, u, w, dt_s, length_m, next_nodes):
 
 # ---------------------------------------------------------------------------- merging and pruning
 
+RADIX_SPAN_LIMIT = 1 << 48
+"""Keys of :func:`stable_argsort` within [0, this) are radix-sorted (at most six 8-bit passes)."""
+
+
+@numba.njit(cache=True, error_model="numpy")
+def stable_argsort(key):
+    """``np.argsort(key, kind="mergesort")`` of an int64 array: the order that sorts ``key``,
+    equal keys in input order. A stable sort's order is unique, so any stable sort gives it.
+
+    Keys in ``[0, RADIX_SPAN_LIMIT)`` (the merge keys: a few million) go by a least significant
+    digit radix sort of ``key - min(key)``, 8 bits a pass, each pass a stable counting sort
+    (O(M + 256)); other keys by the merge sort.
+    """
+    order = np.arange(key.size)
+    if key.size < 2:
+        return order
+    low, high = key.min(), key.max()
+    if low < 0 or high >= RADIX_SPAN_LIMIT:
+        return np.argsort(key, kind="mergesort")
+    span = high - low
+    spare = np.empty(key.size, np.int64)
+    start = np.empty(256, np.int64)  # first output position of each digit value
+    shift = 0
+    while shift == 0 or (span >> shift) > 0:
+        start[:] = 0
+        for h in range(key.size):
+            start[((key[h] - low) >> shift) & 255] += 1
+        position = 0
+        for digit in range(256):  # counts -> first positions
+            count = start[digit]
+            start[digit] = position
+            position += count
+        for i in range(key.size):
+            h = order[i]
+            digit = ((key[h] - low) >> shift) & 255
+            spare[start[digit]] = h
+            start[digit] += 1
+        order, spare = spare, order
+        shift += 8
+    return order
+
 
 @numba.njit(cache=True, error_model="numpy")
 def merge_cells(target, a, b, cls, s, u, w, node_count, cell_count, class_count, merge_length_m):
@@ -114,7 +155,7 @@ def merge_cells(target, a, b, cls, s, u, w, node_count, cell_count, class_count,
         cell = min(np.int64(s[h] / merge_length_m), cell_count - 1)
         target_segment = (target[h] * node_count + a[h]) * node_count + b[h]
         key[h] = (target_segment * cell_count + cell) * class_count + cls[h]
-    order = np.argsort(key, kind="mergesort")  # stable: a group's rows stay in input order
+    order = stable_argsort(key)  # a group's rows stay in input order
     first = np.empty(s.size, np.int64)  # first input row of each group
     w_sum, ws_sum, wu_sum = np.zeros(s.size), np.zeros(s.size), np.zeros(s.size)
     group = -1

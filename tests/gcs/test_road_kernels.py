@@ -181,6 +181,19 @@ def test_merge_cells_of_one_row_and_of_none(city_network):
     _assert_rows_equal(kernels.merge_cells(*empty, n, 50, CLASS_COUNT, 5.0), empty)
 
 
+@pytest.mark.parametrize("seed", range(3))
+def test_stable_argsort_equals_the_merge_sort(seed):
+    # spans of the radix passes (one to six), past the radix range, negative keys, many ties
+    rng = np.random.default_rng(seed)
+    for count in (0, 1, 2, 3, 17, 300, 2000):
+        for span in (1, 2, 7, 255, 256, 1 << 20, 1 << 40, kernels.RADIX_SPAN_LIMIT, 1 << 62):
+            for offset in (0, 12345, -span // 2, -(1 << 62)):
+                key = rng.integers(0, span, count) + offset
+                np.testing.assert_array_equal(kernels.stable_argsort(key), np.argsort(key, kind="mergesort"))
+    edges = np.array([0, kernels.RADIX_SPAN_LIMIT - 1, 0, kernels.RADIX_SPAN_LIMIT - 1, 5])
+    np.testing.assert_array_equal(kernels.stable_argsort(edges), [0, 2, 4, 1, 3])
+
+
 @pytest.mark.parametrize("seed", range(4))
 @pytest.mark.parametrize("max_hypotheses", [1, 20, 128])
 def test_prune_equals_the_lexsort(seed, max_hypotheses):
