@@ -80,3 +80,5 @@ def _warm_up_road_search() -> None:
     hypotheses.moments()
     rows = hypotheses.rows(0)  # the aim points' clusters (TargetSearch.path_aim_point)
     heaviest_cluster(hypotheses.positions(rows), hypotheses.w[rows], 40.0)
+    hypotheses.seed(1, np.array([50.0, 0.0, 0.0, 5.0]), cov4, 5.0)  # positions of fresh seeds
+    hypotheses.positions()

@@ -350,3 +350,26 @@ def mixture_moments(target, w, positions, velocities, intrinsic_cov, lost, diffu
                 mixed_cov[k, i, j] = ((1.0 - lost[k]) * (cov_h + to_mean[i] * to_mean[j])
                                       + lost[k] * (diffuse_cov[k, i, j] + to_diffuse[i] * to_diffuse[j]))
     return mixed_mean, mixed_cov
+
+
+# ---------------------------------------------------------------------------- one time update
+
+
+@numba.njit(cache=True, error_model="numpy")
+def propagate(target, a, b, cls, s, u, w, dt_s, length_m, next_nodes, cell_count, class_count,
+              merge_length_m, min_relative_weight, max_hypotheses, target_count, node_ne_m, direction):
+    """The rows ``dt_s`` s later, merged and pruned (gcs.road_search, propagation, merging and
+    pruning): :func:`advance`, then :func:`merge_cells` (``node_count`` the rows of
+    ``length_m``), then :func:`prune`, with the kept rows' :func:`road_states`.
+
+    Returns:
+        (target, a, b, cls, s, u, w) of the kept rows; dropped (K,) the fraction of each target's
+        weight that pruning dropped; positions (M', 2) and velocities (M', 2) of the kept rows.
+    """
+    target, a, b, cls, s, u, w = advance(target, a, b, cls, s, u, w, dt_s, length_m, next_nodes)
+    target, a, b, cls, s, u, w = merge_cells(target, a, b, cls, s, u, w, length_m.shape[0],
+                                             cell_count, class_count, merge_length_m)
+    target, a, b, cls, s, u, w, _, dropped = prune(target, a, b, cls, s, u, w, target_count,
+                                                   min_relative_weight, max_hypotheses)
+    positions, velocities = road_states(a, b, s, u, node_ne_m, direction)
+    return target, a, b, cls, s, u, w, dropped, positions, velocities

@@ -324,18 +324,20 @@ class RoadHypotheses:
 
     # ---------------------------------------------------------------- time update
     def propagate(self, dt_s: float) -> None:
-        """Advance every hypothesis ``dt_s`` along the roads, branching at intersections."""
+        """Advance every hypothesis ``dt_s`` along the roads, branching at intersections, then
+        merge and prune them (module docstring)."""
         if dt_s <= 0.0 or self.s.size == 0:
             return
         self.age_s[self.active] += dt_s
         net, cfg = self.network, self.config
-        rows = road_kernels.advance(self.target, self.a, self.b, self.cls, self.s, self.u, self.w,
-                                    float(dt_s), net.length_table_m, net.next_nodes)
-        rows = road_kernels.merge_cells(*rows, len(net.node_ne_m), self._merge_cell_count,
-                                        len(cfg.speed_factors), float(cfg.merge_length_m))
+        *rows, dropped, positions, velocities = road_kernels.propagate(
+            self.target, self.a, self.b, self.cls, self.s, self.u, self.w, float(dt_s),
+            net.length_table_m, net.next_nodes, self._merge_cell_count, len(cfg.speed_factors),
+            float(cfg.merge_length_m), float(cfg.min_relative_weight), int(cfg.max_hypotheses),
+            self.target_count, net.node_ne_m, net.direction_table)
         self.target, self.a, self.b, self.cls, self.s, self.u, self.w = rows
-        self._moved()
-        self._prune()
+        self.lost += (1.0 - self.lost) * dropped
+        self._positions, self._velocities = _read_only(positions), _read_only(velocities)
 
     # ---------------------------------------------------------------- negative information
     def apply_miss(self, in_view: np.ndarray) -> None:

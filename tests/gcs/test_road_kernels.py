@@ -161,6 +161,24 @@ def test_advance_turns_back_at_dead_ends_and_keeps_no_rows_empty():
     _assert_rows_equal(kernels.advance(*empty, 1.0, net.length_table_m, net.next_nodes), empty)
 
 
+@pytest.mark.parametrize("seed", range(4))
+@pytest.mark.parametrize("dt_s", [0.1, 3.0, 40.0])
+@pytest.mark.parametrize("max_hypotheses", [5, 128])
+def test_propagate_equals_advance_merge_prune_and_states(city_network, seed, dt_s, max_hypotheses):
+    net = city_network
+    rows = _random_rows(net, np.random.default_rng(seed), 300, target_count=3, edges=40)
+    cells = int(math.ceil(net.max_length_m / 5.0)) + 1
+    got = kernels.propagate(*rows, dt_s, net.length_table_m, net.next_nodes, cells, CLASS_COUNT, 5.0,
+                            1e-4, max_hypotheses, 4, net.node_ne_m, net.direction_table)
+    moved = _reference_advance(*rows, dt_s, net)
+    merged = _reference_merge(*moved, len(net.node_ne_m), cells, 5.0)
+    *kept, _, dropped = _reference_prune(*merged, 4, 1e-4, max_hypotheses)
+    _, a, b, _, s, u, _ = kept
+    expected = (*kept, dropped, net.point_ne(a, b, s), u[:, None] * net.direction(a, b))
+    _assert_rows_equal(got, expected)
+    assert got[7][3] == 0.0  # target 3 has no rows
+
+
 # ------------------------------------------------------------------ merging and pruning
 @pytest.mark.parametrize("seed", range(4))
 def test_merge_cells_equals_unique_and_bincount(city_network, seed):
