@@ -24,6 +24,7 @@ from gcs import fusion, path_planner, sensor_manager, target_model
 from gcs.pose_history import ReportedPose
 from gcs.road_search import RoadHypotheses, RoadNetwork, RoadSearchConfig
 from gcs.search_view import camera_view_mask, heaviest_cluster
+from gcs.search_view import reachable
 from gcs.sensor_manager import CameraGeometry
 from protocol import kernel_warmup as protocol_kernels
 
@@ -82,3 +83,6 @@ def _warm_up_road_search() -> None:
     heaviest_cluster(hypotheses.positions(rows), hypotheses.w[rows], 40.0)
     hypotheses.seed(1, np.array([50.0, 0.0, 0.0, 5.0]), cov4, 5.0)  # positions of fresh seeds
     hypotheses.positions()
+    fresh = hypotheses.positions(hypotheses.rows(0))  # new (writable) points: a re-seed's, the peers' claims
+    camera_view_mask(fresh, pose, camera, None, 0.9)
+    reachable(fresh, pose.p_ned_m, camera, None)  # the search aims (TargetSearch.aim_point)

@@ -60,32 +60,33 @@ def camera_view_mask(
     (the pinhole projection of :mod:`vehicle_sim.frames`, with the reported attitude and gimbal
     angles), within ``camera.max_range_m`` slant range, and in line of sight on the map.
     """
-    ground = _on_ground(points_ne_m)
+    p = np.asarray(points_ne_m, float).reshape(-1, 2)
     rot = rot_ned_from_camera(pose.roll_rad, pose.pitch_rad, pose.yaw_rad,
                               pose.gimbal_az_rad, pose.gimbal_el_rad)
-    mask = _in_range_and_image(ground, np.asarray(pose.p_ned_m, float), rot,
+    mask = _in_range_and_image(p, np.asarray(pose.p_ned_m, float), rot,
                                float(camera.max_range_m), float(camera.focal_length_px),
                                image_margin * 0.5 * camera.image_width_px,
                                image_margin * 0.5 * camera.image_height_px)
     if line_of_sight_many is not None and mask.any():
         seen = np.flatnonzero(mask)
-        mask[seen] = line_of_sight_many(pose.p_ned_m, ground[seen])
+        mask[seen] = line_of_sight_many(pose.p_ned_m, _on_ground(p[seen]))
     return mask
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _in_range_and_image(ground_ned_m, p_camera_ned_m, rot_ned_from_cam, max_range_m,
+def _in_range_and_image(points_ne_m, p_camera_ned_m, rot_ned_from_cam, max_range_m,
                         focal_length_px, half_width_px, half_height_px):
-    """(M,) True where a point of ``ground_ned_m`` (M, 3) is within ``max_range_m`` of the camera
-    at ``p_camera_ned_m`` (3,) and projects inside the half image: with ``(x, y, z) = R^T (p -
-    p_cam)`` (``R`` = ``rot_ned_from_cam`` (3, 3), camera axes), ``z > 1e-6``,
-    ``|f x / z| <= half_width_px`` and ``|f y / z| <= half_height_px`` (``f`` the focal length,
-    px). The range test comes first: most points fail it, and skip the projection."""
-    mask = np.zeros(ground_ned_m.shape[0], np.bool_)
+    """(M,) True where a ground point (north/east ``points_ne_m`` (M, 2), down 0) is within
+    ``max_range_m`` of the camera at ``p_camera_ned_m`` (3,) and projects inside the half image:
+    with ``(x, y, z) = R^T (p - p_cam)`` (``R`` = ``rot_ned_from_cam`` (3, 3), camera axes),
+    ``z > 1e-6``, ``|f x / z| <= half_width_px`` and ``|f y / z| <= half_height_px`` (``f`` the
+    focal length, px). The range test comes first: most points fail it, and skip the projection."""
+    mask = np.zeros(points_ne_m.shape[0], np.bool_)
     rel, rel_cam = np.empty(3), np.empty(3)
-    for m in range(ground_ned_m.shape[0]):
-        for i in range(3):
-            rel[i] = ground_ned_m[m, i] - p_camera_ned_m[i]
+    for m in range(points_ne_m.shape[0]):
+        for i in range(2):
+            rel[i] = points_ne_m[m, i] - p_camera_ned_m[i]
+        rel[2] = 0.0 - p_camera_ned_m[2]
         if not np.sqrt(rel[0] * rel[0] + rel[1] * rel[1] + rel[2] * rel[2]) <= max_range_m:
             continue
         for j in range(3):  # R^T (p - p_cam)
@@ -171,13 +172,25 @@ def reachable(
     """(reach (M,) bool, slant (M,) m) of ground points from the UAV: within camera range and in
     line of sight (:func:`search_aim_point`). Each point's answer depends on that point alone."""
     p_uav = np.asarray(p_uav_ned_m, float).reshape(3)
-    ground = _on_ground(points_ne_m)
-    slant = row_norms(ground - p_uav)
+    p = np.asarray(points_ne_m, float).reshape(-1, 2)
+    slant = _slant_ranges(p, float(p_uav[0]), float(p_uav[1]), float(p_uav[2]))
     reach = slant <= camera.max_range_m
     if line_of_sight_many is not None and reach.any():
         idx = np.flatnonzero(reach)
-        reach[idx] = line_of_sight_many(p_uav, ground[idx])
+        reach[idx] = line_of_sight_many(p_uav, _on_ground(p[idx]))
     return reach, slant
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _slant_ranges(points_ne_m, uav_n_m, uav_e_m, uav_d_m):
+    """(M,) distance from the UAV at ``(uav_n_m, uav_e_m, uav_d_m)`` to each ground point (north/
+    east ``points_ne_m`` (M, 2), down 0), m: :func:`row_norms` of ``ground - p_uav``, its squares
+    summed in axis order."""
+    slant = np.empty(points_ne_m.shape[0])
+    for m in range(points_ne_m.shape[0]):
+        north, east, down = points_ne_m[m, 0] - uav_n_m, points_ne_m[m, 1] - uav_e_m, 0.0 - uav_d_m
+        slant[m] = np.sqrt((north * north + east * east) + down * down)
+    return slant
 
 
 def reachable_cluster(

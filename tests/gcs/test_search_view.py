@@ -35,6 +35,34 @@ def test_search_aim_point_takes_the_heaviest_reachable_cluster():
     assert sv.search_aim_point(p[4:], w[4:], np.array([0.0, 0.0, -100.0]), CAMERA, None) is None
 
 
+def _reference_reachable(points_ne_m, p_uav_ned_m, camera, los):
+    """reachable's numpy formulation: the row norms of ``ground - p_uav``, then the line of sight
+    of the points in range."""
+    ground = np.column_stack([points_ne_m, np.zeros(len(points_ne_m))])
+    slant = sv.row_norms(ground - p_uav_ned_m)
+    reach = slant <= camera.max_range_m
+    if los is not None and reach.any():
+        reach[reach] = los(p_uav_ned_m, ground[reach])
+    return reach, slant
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_reachable_equals_the_row_norms_and_line_of_sight(seed):
+    city, points = _city_points(seed)
+    rng = np.random.default_rng(seed)
+    for los in (city.line_of_sight_many, None):
+        for _ in range(10):
+            p_uav = np.array([*points[rng.integers(len(points))] + rng.normal(0.0, 80.0, 2),
+                              -rng.uniform(50.0, 150.0)])
+            got = sv.reachable(points, p_uav, CAMERA, los)
+            expected = _reference_reachable(points, p_uav, CAMERA, los)
+            for g, e in zip(got, expected):
+                np.testing.assert_array_equal(g, e)
+            assert got[0].any() and not got[0].all()
+    reach, slant = sv.reachable(np.zeros((0, 2)), np.array([0.0, 0.0, -100.0]), CAMERA, None)
+    assert reach.shape == slant.shape == (0,)
+
+
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_camera_view_mask_equals_the_pinhole_projection_point_by_point(seed):
     city, points = _city_points(seed)
