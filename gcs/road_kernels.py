@@ -187,16 +187,22 @@ def prune(target, a, b, cls, s, u, w, target_count, min_relative_weight, max_hyp
     before = np.zeros(target_count)
     for h in range(w.size):
         before[target[h]] += w[h]
-    # stable by target (a counting sort) of the rows stable by weight: lexsort((-w, target))
-    by_weight = np.argsort(-w, kind="mergesort")
+    # lexsort((-w, target)): the rows by target (a stable counting sort), then each target's
+    # run stably by weight (the order of one stable sort by weight, restricted to the run)
     run_start = np.zeros(target_count + 1, np.int64)  # run_start[k]: first position of target k
     for h in range(w.size):
         run_start[target[h] + 1] += 1
     run_start = np.cumsum(run_start)
     order, filled = np.empty(w.size, np.int64), run_start[:-1].copy()
-    for h in by_weight:
+    for h in range(w.size):
         order[filled[target[h]]] = h
         filled[target[h]] += 1
+    negative_w = np.empty(w.size)
+    for k in range(target_count):
+        run = order[run_start[k]:run_start[k + 1]]
+        for i in range(run.size):
+            negative_w[i] = -w[run[i]]
+        run[:] = run[np.argsort(negative_w[:run.size], kind="mergesort")]
     kept = np.empty(w.size, np.int64)
     count = 0
     for k in range(target_count):

@@ -224,6 +224,19 @@ def test_prune_equals_the_lexsort(seed, max_hypotheses):
     assert got[-1][5] == 0.0
 
 
+@pytest.mark.parametrize("seed", range(3))
+def test_prune_orders_ties_zeros_and_nan_as_the_lexsort(seed):
+    # each target's run sorted apart must give the one stable sort's order: many equal weights,
+    # +0 and -0 (equal), and NaN (last) in shuffled targets
+    rng = np.random.default_rng(seed)
+    w = rng.choice([0.5, 0.25, 0.0, -0.0, 1e-3, np.nan], size=300)
+    rows = _rows_of(rng.integers(4, size=300), w)
+    got = kernels.prune(*rows, 4, 0.0, 300)
+    order = np.lexsort((-w, rows[0]))
+    kept = order[~np.isnan(w[order])]  # NaN fails the floor; the rest of each run is kept
+    np.testing.assert_array_equal(got[7], kept)
+
+
 def test_prune_edge_cases():
     # one row; one target; all but the heaviest under the floor; equal weights; all zero; none
     cases = [
