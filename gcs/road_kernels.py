@@ -95,6 +95,47 @@ def advance(target, a, b, cls, s, u, w, dt_s, length_m, next_nodes):
 
 # ---------------------------------------------------------------------------- merging and pruning
 
+RADIX_SPAN_LIMIT = 1 << 48
+"""Keys of :func:`stable_argsort` within [0, this) are radix-sorted (at most six 8-bit passes)."""
+
+
+@numba.njit(cache=True, error_model="numpy")
+def stable_argsort(key):
+    """``np.argsort(key, kind="mergesort")`` of an int64 array: the order that sorts ``key``,
+    equal keys in input order. A stable sort's order is unique, so any stable sort gives it.
+
+    Keys in ``[0, RADIX_SPAN_LIMIT)`` (the merge keys: a few million) go by a least significant
+    digit radix sort of ``key - min(key)``, 8 bits a pass, each pass a stable counting sort
+    (O(M + 256)); other keys by the merge sort.
+    """
+    order = np.arange(key.size)
+    if key.size < 2:
+        return order
+    low, high = key.min(), key.max()
+    if low < 0 or high >= RADIX_SPAN_LIMIT:
+        return np.argsort(key, kind="mergesort")
+    span = high - low
+    spare = np.empty(key.size, np.int64)
+    start = np.empty(256, np.int64)  # first output position of each digit value
+    shift = 0
+    while shift == 0 or (span >> shift) > 0:
+        start[:] = 0
+        for h in range(key.size):
+            start[((key[h] - low) >> shift) & 255] += 1
+        position = 0
+        for digit in range(256):  # counts -> first positions
+            count = start[digit]
+            start[digit] = position
+            position += count
+        for i in range(key.size):
+            h = order[i]
+            digit = ((key[h] - low) >> shift) & 255
+            spare[start[digit]] = h
+            start[digit] += 1
+        order, spare = spare, order
+        shift += 8
+    return order
+
 
 @numba.njit(cache=True, error_model="numpy")
 def merge_cells(target, a, b, cls, s, u, w, node_count, cell_count, class_count, merge_length_m):
@@ -114,7 +155,7 @@ def merge_cells(target, a, b, cls, s, u, w, node_count, cell_count, class_count,
         cell = min(np.int64(s[h] / merge_length_m), cell_count - 1)
         target_segment = (target[h] * node_count + a[h]) * node_count + b[h]
         key[h] = (target_segment * cell_count + cell) * class_count + cls[h]
-    order = np.argsort(key, kind="mergesort")  # stable: a group's rows stay in input order
+    order = stable_argsort(key)  # a group's rows stay in input order
     first = np.empty(s.size, np.int64)  # first input row of each group
     w_sum, ws_sum, wu_sum = np.zeros(s.size), np.zeros(s.size), np.zeros(s.size)
     group = -1
@@ -146,16 +187,22 @@ def prune(target, a, b, cls, s, u, w, target_count, min_relative_weight, max_hyp
     before = np.zeros(target_count)
     for h in range(w.size):
         before[target[h]] += w[h]
-    # stable by target (a counting sort) of the rows stable by weight: lexsort((-w, target))
-    by_weight = np.argsort(-w, kind="mergesort")
+    # lexsort((-w, target)): the rows by target (a stable counting sort), then each target's
+    # run stably by weight (the order of one stable sort by weight, restricted to the run)
     run_start = np.zeros(target_count + 1, np.int64)  # run_start[k]: first position of target k
     for h in range(w.size):
         run_start[target[h] + 1] += 1
     run_start = np.cumsum(run_start)
     order, filled = np.empty(w.size, np.int64), run_start[:-1].copy()
-    for h in by_weight:
+    for h in range(w.size):
         order[filled[target[h]]] = h
         filled[target[h]] += 1
+    negative_w = np.empty(w.size)
+    for k in range(target_count):
+        run = order[run_start[k]:run_start[k + 1]]
+        for i in range(run.size):
+            negative_w[i] = -w[run[i]]
+        run[:] = run[np.argsort(negative_w[:run.size], kind="mergesort")]
     kept = np.empty(w.size, np.int64)
     count = 0
     for k in range(target_count):
@@ -309,3 +356,26 @@ def mixture_moments(target, w, positions, velocities, intrinsic_cov, lost, diffu
                 mixed_cov[k, i, j] = ((1.0 - lost[k]) * (cov_h + to_mean[i] * to_mean[j])
                                       + lost[k] * (diffuse_cov[k, i, j] + to_diffuse[i] * to_diffuse[j]))
     return mixed_mean, mixed_cov
+
+
+# ---------------------------------------------------------------------------- one time update
+
+
+@numba.njit(cache=True, error_model="numpy")
+def propagate(target, a, b, cls, s, u, w, dt_s, length_m, next_nodes, cell_count, class_count,
+              merge_length_m, min_relative_weight, max_hypotheses, target_count, node_ne_m, direction):
+    """The rows ``dt_s`` s later, merged and pruned (gcs.road_search, propagation, merging and
+    pruning): :func:`advance`, then :func:`merge_cells` (``node_count`` the rows of
+    ``length_m``), then :func:`prune`, with the kept rows' :func:`road_states`.
+
+    Returns:
+        (target, a, b, cls, s, u, w) of the kept rows; dropped (K,) the fraction of each target's
+        weight that pruning dropped; positions (M', 2) and velocities (M', 2) of the kept rows.
+    """
+    target, a, b, cls, s, u, w = advance(target, a, b, cls, s, u, w, dt_s, length_m, next_nodes)
+    target, a, b, cls, s, u, w = merge_cells(target, a, b, cls, s, u, w, length_m.shape[0],
+                                             cell_count, class_count, merge_length_m)
+    target, a, b, cls, s, u, w, _, dropped = prune(target, a, b, cls, s, u, w, target_count,
+                                                   min_relative_weight, max_hypotheses)
+    positions, velocities = road_states(a, b, s, u, node_ne_m, direction)
+    return target, a, b, cls, s, u, w, dropped, positions, velocities

@@ -161,6 +161,24 @@ def test_advance_turns_back_at_dead_ends_and_keeps_no_rows_empty():
     _assert_rows_equal(kernels.advance(*empty, 1.0, net.length_table_m, net.next_nodes), empty)
 
 
+@pytest.mark.parametrize("seed", range(4))
+@pytest.mark.parametrize("dt_s", [0.1, 3.0, 40.0])
+@pytest.mark.parametrize("max_hypotheses", [5, 128])
+def test_propagate_equals_advance_merge_prune_and_states(city_network, seed, dt_s, max_hypotheses):
+    net = city_network
+    rows = _random_rows(net, np.random.default_rng(seed), 300, target_count=3, edges=40)
+    cells = int(math.ceil(net.max_length_m / 5.0)) + 1
+    got = kernels.propagate(*rows, dt_s, net.length_table_m, net.next_nodes, cells, CLASS_COUNT, 5.0,
+                            1e-4, max_hypotheses, 4, net.node_ne_m, net.direction_table)
+    moved = _reference_advance(*rows, dt_s, net)
+    merged = _reference_merge(*moved, len(net.node_ne_m), cells, 5.0)
+    *kept, _, dropped = _reference_prune(*merged, 4, 1e-4, max_hypotheses)
+    _, a, b, _, s, u, _ = kept
+    expected = (*kept, dropped, net.point_ne(a, b, s), u[:, None] * net.direction(a, b))
+    _assert_rows_equal(got, expected)
+    assert got[7][3] == 0.0  # target 3 has no rows
+
+
 # ------------------------------------------------------------------ merging and pruning
 @pytest.mark.parametrize("seed", range(4))
 def test_merge_cells_equals_unique_and_bincount(city_network, seed):
@@ -181,6 +199,19 @@ def test_merge_cells_of_one_row_and_of_none(city_network):
     _assert_rows_equal(kernels.merge_cells(*empty, n, 50, CLASS_COUNT, 5.0), empty)
 
 
+@pytest.mark.parametrize("seed", range(3))
+def test_stable_argsort_equals_the_merge_sort(seed):
+    # spans of the radix passes (one to six), past the radix range, negative keys, many ties
+    rng = np.random.default_rng(seed)
+    for count in (0, 1, 2, 3, 17, 300, 2000):
+        for span in (1, 2, 7, 255, 256, 1 << 20, 1 << 40, kernels.RADIX_SPAN_LIMIT, 1 << 62):
+            for offset in (0, 12345, -span // 2, -(1 << 62)):
+                key = rng.integers(0, span, count) + offset
+                np.testing.assert_array_equal(kernels.stable_argsort(key), np.argsort(key, kind="mergesort"))
+    edges = np.array([0, kernels.RADIX_SPAN_LIMIT - 1, 0, kernels.RADIX_SPAN_LIMIT - 1, 5])
+    np.testing.assert_array_equal(kernels.stable_argsort(edges), [0, 2, 4, 1, 3])
+
+
 @pytest.mark.parametrize("seed", range(4))
 @pytest.mark.parametrize("max_hypotheses", [1, 20, 128])
 def test_prune_equals_the_lexsort(seed, max_hypotheses):
@@ -191,6 +222,19 @@ def test_prune_equals_the_lexsort(seed, max_hypotheses):
     got = kernels.prune(*rows, 6, 1e-4, max_hypotheses)  # target 5 has no rows
     _assert_rows_equal(got, _reference_prune(*rows, 6, 1e-4, max_hypotheses))
     assert got[-1][5] == 0.0
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_prune_orders_ties_zeros_and_nan_as_the_lexsort(seed):
+    # each target's run sorted apart must give the one stable sort's order: many equal weights,
+    # +0 and -0 (equal), and NaN (last) in shuffled targets
+    rng = np.random.default_rng(seed)
+    w = rng.choice([0.5, 0.25, 0.0, -0.0, 1e-3, np.nan], size=300)
+    rows = _rows_of(rng.integers(4, size=300), w)
+    got = kernels.prune(*rows, 4, 0.0, 300)
+    order = np.lexsort((-w, rows[0]))
+    kept = order[~np.isnan(w[order])]  # NaN fails the floor; the rest of each run is kept
+    np.testing.assert_array_equal(got[7], kept)
 
 
 def test_prune_edge_cases():
