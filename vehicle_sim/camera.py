@@ -107,19 +107,25 @@ class Camera:
         capture_time_s: float,
         frame_number: int,
     ) -> tuple[Detection, ...]:
-        """Detections of one frame taken from the TRUE ``pose`` at ``capture_time_s``."""
-        vis = self.visibility(pose, p_targets_ned_m, city)
-        k = vis.visible.size
+        """Detections of one frame taken from the TRUE ``pose`` at ``capture_time_s``.
+
+        The same detector as :meth:`visibility` followed by the luck and the pixel noise, in one
+        compiled call (:func:`_detect_targets`); the line of sight is tested for every target.
+        """
+        p = _as_points(p_targets_ned_m)
+        k = p.shape[0]
+        in_sight = np.ones(k, dtype=bool) if city is None else city.line_of_sight_many(pose.p_ned_m, p)
         luck = rng.random(k)  # fixed draw count per frame (common random numbers)
         unit_noise = rng.normal(0.0, 1.0, (k, 2))
-        sigma_px = self.config.pixel_noise_px
-        detections = []
-        for i in np.flatnonzero(vis.visible & (luck < self.config.detection_probability)):
-            x_noisy = float(vis.x_px[i]) + float(unit_noise[i, 0]) * sigma_px
-            y_noisy = float(vis.y_px[i]) + float(unit_noise[i, 1]) * sigma_px
-            if abs(x_noisy) <= self.half_width_px and abs(y_noisy) <= self.half_height_px:  # in_image
-                detections.append(Detection(float(capture_time_s), int(frame_number), int(i), x_noisy, y_noisy))
-        return tuple(detections)
+        c = self.config
+        target_ids, x_px, y_px = _detect_targets(
+            p, pose.p_ned_m, pose.rot_ned_from_camera(), self.f_px, self.half_width_px, self.half_height_px,
+            c.range_m, in_sight, luck, c.detection_probability, unit_noise, c.pixel_noise_px,
+        )
+        t_s, n = float(capture_time_s), int(frame_number)
+        return tuple(
+            Detection(t_s, n, i, x, y) for i, x, y in zip(target_ids.tolist(), x_px.tolist(), y_px.tolist())
+        )
 
 
 def _as_points(p_ned_m: np.ndarray) -> np.ndarray:
@@ -165,3 +171,52 @@ def _project_targets(
         range_m[k] = math.sqrt(dn * dn + de * de + dd * dd)  # np.linalg.norm's order of additions
         in_range[k] = range_m[k] <= max_range_m
     return x_px, y_px, depth_m, range_m, in_image, in_range
+
+
+@numba.njit(cache=True)
+def _detect_targets(
+    p_targets_ned_m: np.ndarray,
+    p_uav_ned_m: np.ndarray,
+    rot_ned_from_camera: np.ndarray,
+    f_px: float,
+    half_width_px: float,
+    half_height_px: float,
+    max_range_m: float,
+    in_sight: np.ndarray,
+    luck: np.ndarray,
+    detection_probability: float,
+    unit_noise: np.ndarray,
+    pixel_noise_px: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The detector of one frame (module docstring), with the arithmetic of :func:`_project_targets`.
+
+    Target k is detected when it is visible (in front of the camera with its pixel in the image,
+    within ``max_range_m``, ``in_sight[k]``) and lucky (``luck[k]`` < ``detection_probability``),
+    and its noisy pixel (x, y) + ``pixel_noise_px`` ``unit_noise[k]`` is still in the image.
+
+    p_targets_ned_m: (K, 3), p_uav_ned_m: (3,) metres; rot_ned_from_camera (3, 3) (eq. 5); in_sight
+    (K,) bool; luck (K,) uniform and unit_noise (K, 2) standard normal draws.
+    Returns the detected target indices (D,) and their noisy x_px, y_px (D,), in index order.
+    """
+    rel_ned = p_targets_ned_m - p_uav_ned_m  # (K, 3)
+    rel_cam = rel_ned @ rot_ned_from_camera  # rows: R^T (p_k - p_u)
+    n = rel_ned.shape[0]
+    target_ids, x_noisy, y_noisy = np.empty(n, dtype=np.int64), np.empty(n), np.empty(n)
+    count = 0
+    for k in range(n):
+        depth_m = rel_cam[k, 2]
+        if not depth_m > 1e-9:  # behind the camera
+            continue
+        x_px = f_px * rel_cam[k, 0] / depth_m
+        y_px = f_px * rel_cam[k, 1] / depth_m
+        dn, de, dd = rel_ned[k, 0], rel_ned[k, 1], rel_ned[k, 2]
+        range_m = math.sqrt(dn * dn + de * de + dd * dd)  # np.linalg.norm's order of additions
+        in_image = abs(x_px) <= half_width_px and abs(y_px) <= half_height_px
+        if not (in_image and range_m <= max_range_m and in_sight[k] and luck[k] < detection_probability):
+            continue
+        x_px += unit_noise[k, 0] * pixel_noise_px
+        y_px += unit_noise[k, 1] * pixel_noise_px
+        if abs(x_px) <= half_width_px and abs(y_px) <= half_height_px:  # the noisy pixel in the image
+            target_ids[count], x_noisy[count], y_noisy[count] = k, x_px, y_px
+            count += 1
+    return target_ids[:count], x_noisy[:count], y_noisy[:count]

@@ -89,11 +89,12 @@ class VehicleSim:
     def _load_compiled_code(self) -> None:
         """Run the compiled (numba) paths once, on the start pose: loading them from numba's cache
         and binding scipy's BLAS takes a few tenths of a second, which a wall-clock runner must not
-        spend inside its first step (it starts its clock after building the vehicle).  No random
-        numbers are drawn and no state changes."""
+        spend inside its first step (it starts its clock after building the vehicle).  The vehicle's
+        generators draw nothing (the detector draws from a throwaway one) and no state changes."""
         pose = self.true_pose()
         p_targets = self.truth.positions_ned_at(0.0)
         self.camera.visibility(pose, p_targets, self.city)
+        self.camera.detect(pose, p_targets, self.city, np.random.default_rng(0), 0.0, 0)
         self.city.line_of_sight_many(pose.p_ned_m, p_targets)
         frames.body_to_mount_angles(pose.gimbal_az_rad, pose.gimbal_el_rad, pose.roll_rad, pose.pitch_rad)
         nav = self.nav

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from vehicle_sim import frames
-from vehicle_sim.camera import Camera
+from vehicle_sim.camera import Camera, Detection
 from vehicle_sim.pose import Pose
 from vehicle_sim.scenario import load_scenario
 from vehicle_sim.world import City
@@ -169,6 +169,50 @@ def test_detect_is_the_vectorized_detector_bit_for_bit(scenario):
         got = camera.detect(pose, p_targets, city, np.random.default_rng(seed), 0.1 * frame, frame)
         expected = _vectorized_detect(camera, pose, p_targets, city, np.random.default_rng(seed), 0.1 * frame, frame)
         assert [(d.capture_time_s, d.frame_number, d.target_id, d.x_px, d.y_px) for d in got] == expected
+        seen += len(got)
+    assert seen > 100
+
+
+def _loop_detect(camera, pose, p_targets, city, rng, t_s, frame):
+    """The detector as a Python loop over the visible targets of Camera.visibility (its former form)."""
+    vis = camera.visibility(pose, p_targets, city)
+    k = vis.visible.size
+    luck = rng.random(k)
+    unit_noise = rng.normal(0.0, 1.0, (k, 2))
+    sigma_px = camera.config.pixel_noise_px
+    out = []
+    for i in np.flatnonzero(vis.visible & (luck < camera.config.detection_probability)):
+        x_noisy = float(vis.x_px[i]) + float(unit_noise[i, 0]) * sigma_px
+        y_noisy = float(vis.y_px[i]) + float(unit_noise[i, 1]) * sigma_px
+        if abs(x_noisy) <= camera.half_width_px and abs(y_noisy) <= camera.half_height_px:
+            out.append(Detection(float(t_s), int(frame), int(i), x_noisy, y_noisy))
+    return tuple(out)
+
+
+@pytest.mark.parametrize("with_city", [True, False])
+def test_detect_is_the_loop_over_visibility_bit_for_bit(scenario, with_city):
+    """Random poses and targets all around (behind, out of range, occluded, noisy pixels pushed off
+    the image), NaN targets, one target given as (3,), none; the generator ends in the same state."""
+    camera = Camera(dataclasses.replace(scenario.camera, pixel_noise_px=25.0))
+    city = City(scenario.city) if with_city else None
+    rng = np.random.default_rng(31)
+    seen = 0
+    for frame in range(600):
+        p_uav = np.array([*rng.uniform(-300, 300, 2), -rng.uniform(20, 150)])
+        k = int(rng.integers(0, 9))
+        p_targets = np.column_stack([p_uav[:2] + rng.uniform(-220, 220, (k, 2)), rng.uniform(-30, 0, k)])
+        if k and frame % 7 == 0:
+            p_targets[rng.integers(k), rng.integers(3)] = np.nan
+        aim = p_targets[0] if k and np.isfinite(p_targets[0]).all() else np.array([0.0, 0.0, 0.0])
+        az, el = frames.gimbal_angles_for_target(aim, p_uav, 0.0, 0.0, 0.0)
+        pose = Pose(p_uav, *rng.normal(0, 0.1, 3), az + rng.normal(0, 0.3), el + rng.normal(0, 0.2))
+        if k == 1 and frame % 2:
+            p_targets = p_targets[0]  # one point as (3,)
+        seed = int(rng.integers(1 << 30))
+        a, b = np.random.default_rng(seed), np.random.default_rng(seed)
+        got = camera.detect(pose, p_targets, city, a, 0.1 * frame, frame)
+        assert got == _loop_detect(camera, pose, p_targets, city, b, 0.1 * frame, frame)
+        assert a.random() == b.random()
         seen += len(got)
     assert seen > 100
 
