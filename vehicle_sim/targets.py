@@ -38,7 +38,7 @@ class _Route:
         frac = float(rng.random())
         nodes = city.roads.node_ne_m
         start = nodes[a] + frac * (nodes[b] - nodes[a])
-        self._points: list[np.ndarray] = [start, nodes[b].copy()]
+        self._points: list[tuple[float, float]] = [tuple(start.tolist()), tuple(nodes[b].tolist())]
         self._times_s: list[float] = [0.0, float(np.linalg.norm(nodes[b] - start)) / speed_mps]
         self._prev_node, self._node = a, b
 
@@ -49,7 +49,7 @@ class _Route:
         nxt = nbrs[int(self._rng.integers(len(nbrs)))]
         nodes = self._city.roads.node_ne_m
         length_m = float(np.linalg.norm(nodes[nxt] - nodes[self._node]))
-        self._points.append(nodes[nxt].copy())
+        self._points.append(tuple(nodes[nxt].tolist()))
         self._times_s.append(self._times_s[-1] + length_m / self._speed_mps)
         self._prev_node, self._node = self._node, nxt
 
@@ -59,7 +59,7 @@ class _Route:
             self._extend()
         # segment k runs from points[k] (time times[k]) to points[k+1]; at a corner take the next.
         k = bisect.bisect_right(self._times_s, t_s) - 1
-        (n0, e0), (n1, e1) = self._points[k].tolist(), self._points[k + 1].tolist()
+        (n0, e0), (n1, e1) = self._points[k], self._points[k + 1]
         t0, t1 = self._times_s[k], self._times_s[k + 1]
         v_n, v_e = (n1 - n0) / (t1 - t0), (e1 - e0) / (t1 - t0)
         return n0 + v_n * (t_s - t0), e0 + v_e * (t_s - t0), v_n, v_e
@@ -82,7 +82,7 @@ class TargetTruth:
             _Route(city, config.speed_mps, np.random.default_rng([self.seed, TARGET_STREAM, k]))
             for k in range(config.count)
         ]
-        self._latest: tuple[float, np.ndarray, np.ndarray] | None = None  # (t_s, positions, velocities)
+        self._latest: tuple[float, np.ndarray] | None = None  # (t_s, (K, 4) north, east, v_north, v_east)
         self._latest_ned: tuple[tuple, np.ndarray] | None = None  # (the _latest it was built from, (K, 3))
 
     @property
@@ -95,28 +95,27 @@ class TargetTruth:
         Every vehicle's camera asks for the same frame instants, so the latest answer is kept
         and handed out again (as copies) for the same ``t_s``.
         """
-        _, positions, velocities = self._latest_state(t_s)
-        return positions.copy(), velocities.copy()
+        states = self._latest_state(t_s)[1]
+        return states[:, :2].copy(), states[:, 2:].copy()
 
-    def _latest_state(self, t_s: float) -> tuple[float, np.ndarray, np.ndarray]:
-        """(t_s, positions, velocities) kept for the latest ``t_s`` (not to be modified)."""
+    def _latest_state(self, t_s: float) -> tuple[float, np.ndarray]:
+        """(t_s, (K, 4) positions and velocities north/east) kept for the latest ``t_s`` (not to be
+        modified)."""
         if not t_s >= 0.0:
             raise ValueError(f"target truth is defined for t >= 0 s, got {t_s}")
         t_s = float(t_s)
         if self._latest is None or self._latest[0] != t_s:
-            self._latest = (t_s, *self._compute_state(t_s))
+            states = np.array([route.state_at(t_s) for route in self._routes], float).reshape(self.count, 4)
+            self._latest = (t_s, states)
         return self._latest
-
-    def _compute_state(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
-        states = np.array([route.state_at(t_s) for route in self._routes], float).reshape(self.count, 4)
-        return np.ascontiguousarray(states[:, :2]), np.ascontiguousarray(states[:, 2:])
 
     def positions_ned_at(self, t_s: float) -> np.ndarray:
         """(K, 3) NED positions on the ground (down = 0) at ``t_s``; read-only, kept for the latest
         ``t_s`` like :meth:`state_at` (every camera asks for the same instants)."""
         latest = self._latest_state(t_s)
         if self._latest_ned is None or self._latest_ned[0] is not latest:
-            positions_ned = np.column_stack([latest[1], np.zeros(self.count)])
+            positions_ned = np.zeros((self.count, 3))
+            positions_ned[:, :2] = latest[1][:, :2]
             positions_ned.setflags(write=False)
             self._latest_ned = (latest, positions_ned)
         return self._latest_ned[1]

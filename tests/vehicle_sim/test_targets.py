@@ -98,3 +98,29 @@ def test_identical_in_another_process(scenario, city):
         mine_p, mine_v = truth.state_at(t)
         np.testing.assert_array_equal(mine_p, np.array(p))
         np.testing.assert_array_equal(mine_v, np.array(v))
+
+
+def _reference_state(truth, t_s):
+    """The route arithmetic on numpy corner points (the former form): (K, 4) north, east, v_north, v_east."""
+    rows = []
+    for route in truth._routes:
+        corners, times = route.corners_until(t_s)
+        k = int(np.searchsorted(times, t_s, side="right")) - 1
+        (n0, e0), (n1, e1) = corners[k].tolist(), corners[k + 1].tolist()
+        t0, t1 = float(times[k]), float(times[k + 1])
+        v_n, v_e = (n1 - n0) / (t1 - t0), (e1 - e0) / (t1 - t0)
+        rows.append((n0 + v_n * (t_s - t0), e0 + v_e * (t_s - t0), v_n, v_e))
+    return np.array(rows)
+
+
+def test_state_and_ned_positions_are_the_route_arithmetic_bit_for_bit(scenario, city):
+    truth = TargetTruth(city, scenario.targets, SEED)
+    for t in [*TIMES, *np.arange(0.0, 60.0, 0.1).tolist(), 12.5, 0.0]:
+        expected = _reference_state(truth, t)
+        positions, velocities = truth.state_at(t)
+        np.testing.assert_array_equal(positions, expected[:, :2])
+        np.testing.assert_array_equal(velocities, expected[:, 2:])
+        ned = truth.positions_ned_at(t)
+        np.testing.assert_array_equal(ned, np.column_stack([expected[:, :2], np.zeros(len(expected))]))
+        assert not ned.flags.writeable and positions.flags.writeable and positions.flags.c_contiguous
+        assert truth.positions_ned_at(t) is ned  # kept for the latest instant
