@@ -131,15 +131,22 @@ class VehicleSim:
         telemetry: list[TelemetrySample] = []
         camera_frames: list[CameraFrame] = []
         t_limit = t_s + _EPS_S
-        airframe_vector, gimbal_vector = self.airframe.to_vector(), self.gimbal.to_vector()
+        physics_step_s = self.scenario.sim.physics_step_s
+        vectors: tuple[np.ndarray, np.ndarray] | None = None
         nav = self.nav
         while True:
             t_frame = self.camera.frame_time_s(self._n_frame)
             t_tel = self._m_tel / self.scenario.sim.telemetry_rate_hz
+            t_event = min(t_frame, t_tel)
+            if min(self._k_phys * physics_step_s, t_event) > t_limit:
+                break  # the next grid instant is past the limit: advance() would stop before it
+            if vectors is None:
+                vectors = self.airframe.to_vector(), self.gimbal.to_vector()
+            airframe_vector, gimbal_vector = vectors
             normals, row = nav.drawn_normals()
             status, row, self._k_phys, self.t_s, t_next = physics.advance(
                 airframe_vector, gimbal_vector, nav.bias, nav.time_constant_s, nav.bias_sigma, normals,
-                row, self._k_phys, self.scenario.sim.physics_step_s, self.t_s, min(t_frame, t_tel), t_limit,
+                row, self._k_phys, physics_step_s, self.t_s, t_event, t_limit,
             )
             nav.rows_used(row)
             if status == physics.NEED_NORMALS:
