@@ -47,6 +47,7 @@ from __future__ import annotations
 
 import logging
 import math
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from functools import partial
 from types import ModuleType
@@ -157,6 +158,7 @@ class VehicleNode:
         self.stats = NodeStats()
         self.last_refusal = ""
         self.builder = TelemetryBuilder(mavlink_module, scenario, self.origin)
+        self._stream_builders = self._stream_builder_table()
         self.info = NodeInfo(self)
         self.streams = StreamSchedule(self.info.default_intervals_s(), 1.0 / scenario.sim.telemetry_rate_hz)
         self.params = build_params(self)
@@ -328,26 +330,26 @@ class VehicleNode:
 
     def stream_message(self, msg_id: int, sample: TelemetrySample) -> Any:
         """The message of stream ``msg_id`` for one telemetry sample."""
+        build = self._stream_builders.get(msg_id)
+        if build is None:
+            raise KeyError(f"no stream for message {msg_id}")
+        return build(sample)
+
+    def _stream_builder_table(self) -> dict[int, Callable[[TelemetrySample], Any]]:
+        """The builder of each stream's message from a telemetry sample, by message id."""
         b, m = self.builder, self.m
-        if msg_id == m.MAVLINK_MSG_ID_HEARTBEAT:
-            return b.heartbeat(commands.plane_mode(sample.mode))
-        if msg_id == m.MAVLINK_MSG_ID_SYS_STATUS:
-            return b.sys_status(self.stats.comm_errors)
-        if msg_id == m.MAVLINK_MSG_ID_SYSTEM_TIME:
-            return b.system_time(sample.time_s, self.boot_unix_time_s)
-        if msg_id == m.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
-            return b.global_position_int(sample)
-        if msg_id == m.MAVLINK_MSG_ID_GPS_RAW_INT:
-            return b.gps_raw_int(sample)
-        if msg_id == m.MAVLINK_MSG_ID_ATTITUDE:
-            return b.attitude(sample)
-        if msg_id == m.MAVLINK_MSG_ID_VFR_HUD:
-            return b.vfr_hud(sample)
-        if msg_id == m.MAVLINK_MSG_ID_GIMBAL_DEVICE_ATTITUDE_STATUS:
-            return b.gimbal_device_attitude_status(sample.time_s, sample.reported_pose)
-        if msg_id == m.MAVLINK_MSG_ID_MOUNT_STATUS:
-            return b.mount_status(sample.reported_pose)
-        raise KeyError(f"no stream for message {msg_id}")
+        return {
+            m.MAVLINK_MSG_ID_HEARTBEAT: lambda sample: b.heartbeat(commands.plane_mode(sample.mode)),
+            m.MAVLINK_MSG_ID_SYS_STATUS: lambda sample: b.sys_status(self.stats.comm_errors),
+            m.MAVLINK_MSG_ID_SYSTEM_TIME: lambda sample: b.system_time(sample.time_s, self.boot_unix_time_s),
+            m.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: b.global_position_int,
+            m.MAVLINK_MSG_ID_GPS_RAW_INT: b.gps_raw_int,
+            m.MAVLINK_MSG_ID_ATTITUDE: b.attitude,
+            m.MAVLINK_MSG_ID_VFR_HUD: b.vfr_hud,
+            m.MAVLINK_MSG_ID_GIMBAL_DEVICE_ATTITUDE_STATUS:
+                lambda sample: b.gimbal_device_attitude_status(sample.time_s, sample.reported_pose),
+            m.MAVLINK_MSG_ID_MOUNT_STATUS: lambda sample: b.mount_status(sample.reported_pose),
+        }
 
     # ------------------------------------------------------------------ time
     def step(self, t_s: float) -> list[Any]:
@@ -366,7 +368,8 @@ class VehicleNode:
             for sample in events.telemetry:
                 while frames and frames[0].capture_time_s < sample.time_s - 1e-9:
                     out += self._detections(frames.pop(0))
-                out += [self.stream_message(i, sample) for i in self.streams.due(sample.time_s)]
+                builders = self._stream_builders
+                out += [builders[i](sample) for i in self.streams.due(sample.time_s)]
                 self._last_sample = sample
             for frame in frames:
                 out += self._detections(frame)

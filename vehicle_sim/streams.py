@@ -111,7 +111,9 @@ def _cdeg_heading(yaw_rad: float) -> int:
 
 
 def _clamp_int(value: float, lo: int, hi: int) -> int:
-    return int(min(max(round(value), lo), hi))
+    """``value`` rounded to the nearest integer (halves to even), clamped to [lo, hi] (lo <= hi)."""
+    rounded = round(value)
+    return lo if rounded < lo else hi if rounded > hi else int(rounded)
 
 
 def mount_angles(pose: Pose) -> tuple[float, float]:
@@ -203,9 +205,11 @@ class TelemetryBuilder:
         pose, v = s.reported_pose, s.reported_velocity_ned_mps
         lat, lon, alt_mm, rel_mm = self._geodetic(pose)
         # cm/s, from Python floats: rounding a numpy scalar costs several times more (same value)
-        vx, vy, vz = (_clamp_int(c * 100.0, -32768, 32767) for c in v.tolist())
+        vn, ve, vd = v.tolist()
         return self.m.MAVLink_global_position_int_message(
-            self._ms(s.time_s), lat, lon, alt_mm, rel_mm, vx, vy, vz, _cdeg_heading(pose.yaw_rad)
+            self._ms(s.time_s), lat, lon, alt_mm, rel_mm, _clamp_int(vn * 100.0, -32768, 32767),
+            _clamp_int(ve * 100.0, -32768, 32767), _clamp_int(vd * 100.0, -32768, 32767),
+            _cdeg_heading(pose.yaw_rad),
         )
 
     def gps_raw_int(self, s: TelemetrySample) -> Any:
@@ -245,7 +249,7 @@ class TelemetryBuilder:
         q = frames.euler_to_quaternion(0.0, pitch, yaw)
         nan = float("nan")
         return m.MAVLink_gimbal_device_attitude_status_message(
-            0, 0, self._ms(t_s), m.GIMBAL_DEVICE_FLAGS_YAW_IN_VEHICLE_FRAME, [float(c) for c in q],
+            0, 0, self._ms(t_s), m.GIMBAL_DEVICE_FLAGS_YAW_IN_VEHICLE_FRAME, list(q),
             nan, nan, nan, 0, float(pose.yaw_rad), nan, GIMBAL_DEVICE_ID,
         )
 

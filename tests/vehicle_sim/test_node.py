@@ -268,3 +268,62 @@ def test_stream_rounding_of_python_floats_is_that_of_numpy_scalars(value):
 
     v = np.array([value])
     assert _clamp_int(v.tolist()[0] * 100.0, -32768, 32767) == _clamp_int(v[0] * 100.0, -32768, 32767)
+
+
+@pytest.mark.parametrize("lo, hi", [(-32768, 32767), (0, 65534), (0, 2**32 - 1), (5, 5)])
+def test_stream_clamp_is_min_max_of_the_rounded_value(lo, hi):
+    from vehicle_sim.streams import _clamp_int
+
+    values = [0.0, -0.0, 0.5, 1.5, -2.5, 12.345, 4.0, 5.0, 6.0, 1e12, -1e12, 32767.5, -32768.5, 65534.4,
+              2.0**32, 7, -3, 10**20, np.float64(2.5), np.float64(-40000.0), np.float32(1.5)]
+    for value in values:
+        expected = int(min(max(round(value), lo), hi))
+        got = _clamp_int(value, lo, hi)
+        assert got == expected and type(got) is int
+    for bad in (float("nan"), float("inf"), -float("inf")):
+        with pytest.raises((ValueError, OverflowError)) as old:
+            int(min(max(round(bad), lo), hi))
+        with pytest.raises(old.type):
+            _clamp_int(bad, lo, hi)
+
+
+def _stream_message_by_comparisons(node, msg_id, sample):
+    """The former dispatch of VehicleNode.stream_message: one comparison per stream."""
+    b, m = node.builder, node.m
+    if msg_id == m.MAVLINK_MSG_ID_HEARTBEAT:
+        from vehicle_sim import commands
+        return b.heartbeat(commands.plane_mode(sample.mode))
+    if msg_id == m.MAVLINK_MSG_ID_SYS_STATUS:
+        return b.sys_status(node.stats.comm_errors)
+    if msg_id == m.MAVLINK_MSG_ID_SYSTEM_TIME:
+        return b.system_time(sample.time_s, node.boot_unix_time_s)
+    if msg_id == m.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
+        return b.global_position_int(sample)
+    if msg_id == m.MAVLINK_MSG_ID_GPS_RAW_INT:
+        return b.gps_raw_int(sample)
+    if msg_id == m.MAVLINK_MSG_ID_ATTITUDE:
+        return b.attitude(sample)
+    if msg_id == m.MAVLINK_MSG_ID_VFR_HUD:
+        return b.vfr_hud(sample)
+    if msg_id == m.MAVLINK_MSG_ID_GIMBAL_DEVICE_ATTITUDE_STATUS:
+        return b.gimbal_device_attitude_status(sample.time_s, sample.reported_pose)
+    if msg_id == m.MAVLINK_MSG_ID_MOUNT_STATUS:
+        return b.mount_status(sample.reported_pose)
+    raise KeyError(f"no stream for message {msg_id}")
+
+
+def test_stream_messages_are_the_former_dispatch_byte_for_byte(wire, node, mav):
+    from protocol.codec import Codec
+
+    node.boot_unix_time_s = 1.7e9
+    _run(wire, 3.0)
+    node.stats.malformed += 3  # SYS_STATUS errors_comm
+    ours, theirs = Codec(node.sysid, 1), Codec(node.sysid, 1)
+    for _ in range(3):
+        _run(wire, 0.7)
+        for msg_id in node.streams.msg_ids:
+            got = node.stream_message(msg_id, node.last_sample)
+            expected = _stream_message_by_comparisons(node, msg_id, node.last_sample)
+            assert ours.encode(got) == theirs.encode(expected), msg_id
+    with pytest.raises(KeyError, match="no stream for message 42"):
+        node.stream_message(42, node.last_sample)
