@@ -59,7 +59,8 @@ class AirframeState:
     @property
     def velocity_ned_mps(self) -> np.ndarray:
         """Ground velocity (eq. 7)."""
-        return self.airspeed_mps * np.array([math.cos(self.yaw_rad), math.sin(self.yaw_rad), 0.0])
+        va = self.airspeed_mps
+        return np.array([va * math.cos(self.yaw_rad), va * math.sin(self.yaw_rad), va * 0.0])
 
 
 def step_kinematics(

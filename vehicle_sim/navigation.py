@@ -126,9 +126,10 @@ class NavErrors:
 
     def reported_pose(self, true_pose: Pose) -> Pose:
         """The pose the telemetry reports: truth plus the current errors (truth untouched)."""
-        e = self.total
+        e = self.total.tolist()  # Python floats: the same sums as the array's
+        north, east, down = true_pose.p_ned_m.tolist()
         return Pose(
-            p_ned_m=true_pose.p_ned_m + e[_GPS],
+            p_ned_m=np.array([north + e[0], east + e[1], down + e[2]]),
             roll_rad=float(true_pose.roll_rad + e[3]),
             pitch_rad=float(true_pose.pitch_rad + e[4]),
             yaw_rad=wrap_pi(float(true_pose.yaw_rad + e[5])),

@@ -152,3 +152,14 @@ def test_float_state_loop_is_the_array_functions_bit_for_bit(uav, clockwise):
         got = af.state
         np.testing.assert_array_equal(got.p_ned_m, reference.p_ned_m)
         assert (got.yaw_rad, got.roll_rad, got.pitch_rad) == (reference.yaw_rad, reference.roll_rad, reference.pitch_rad)
+
+
+def test_velocity_is_the_airspeed_times_the_unit_heading_bit_for_bit():
+    rng = np.random.default_rng(9)
+    for airspeed, yaw in [*zip(rng.uniform(0.1, 40.0, 200), rng.uniform(-4.0, 4.0, 200)), (13.0, 0.0),
+                          (13.0, math.pi), (1e-300, 1.0), (np.float64(13.0), np.float64(-2.0))]:
+        state = AirframeState(np.zeros(3), yaw_rad=yaw, airspeed_mps=airspeed)
+        expected = airspeed * np.array([math.cos(yaw), math.sin(yaw), 0.0])
+        got = state.velocity_ned_mps
+        np.testing.assert_array_equal(got, expected)
+        assert np.signbit(got).tolist() == np.signbit(expected).tolist() and got.dtype == np.float64

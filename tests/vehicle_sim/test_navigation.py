@@ -114,3 +114,34 @@ def test_block_draws_are_the_per_step_draws(nav_cfg):
         if k % 7 == 0:
             np.testing.assert_array_equal(e.white, e.white_sigma * z[8:16])
             np.testing.assert_array_equal(e.velocity_white_mps, nav_cfg.gps_velocity_sigma_mps * z[16:])
+
+
+def _array_reported_pose(nav, true_pose):
+    """The reported pose with the errors as array operations (the former form)."""
+    from vehicle_sim.frames import wrap_pi
+
+    e = nav.total
+    return Pose(
+        p_ned_m=true_pose.p_ned_m + e[0:3],
+        roll_rad=float(true_pose.roll_rad + e[3]),
+        pitch_rad=float(true_pose.pitch_rad + e[4]),
+        yaw_rad=wrap_pi(float(true_pose.yaw_rad + e[5])),
+        gimbal_az_rad=wrap_pi(float(true_pose.gimbal_az_rad + e[6])),
+        gimbal_el_rad=float(true_pose.gimbal_el_rad + e[7]),
+    )
+
+
+def test_reported_pose_is_the_array_sums_bit_for_bit(nav_cfg):
+    rng = np.random.default_rng(5)
+    nav = NavErrors(nav_cfg, np.random.default_rng(6))
+    for k in range(300):
+        nav.step(0.02)
+        scale = 1e-300 if k % 50 == 0 else 1e4 if k % 50 == 1 else 300.0  # tiny and huge positions too
+        truth = Pose(rng.normal(0, scale, 3), *rng.uniform(-3.2, 3.2, 5))
+        if k % 3 == 0:
+            truth = Pose(truth.p_ned_m, np.float64(0.3), 0.0, math.pi, -math.pi, -1.0)  # numpy scalar, wrap edges
+        got, expected = nav.reported_pose(truth), _array_reported_pose(nav, truth)
+        np.testing.assert_array_equal(got.p_ned_m, expected.p_ned_m)
+        assert not got.p_ned_m.flags.writeable
+        for name in ("roll_rad", "pitch_rad", "yaw_rad", "gimbal_az_rad", "gimbal_el_rad"):
+            assert getattr(got, name) == getattr(expected, name) and type(getattr(got, name)) is float, name
