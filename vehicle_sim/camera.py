@@ -28,6 +28,13 @@ from vehicle_sim.pose import Pose
 from vehicle_sim.scenario import CameraConfig
 from vehicle_sim.world import City
 
+_GRAZE_M = 1e-6
+"""Segments overlapping a box for less than this (m) are not blocked: vehicle_sim.world's value
+(a test checks), repeated for the compiled detector."""
+
+_NO_BOXES = np.zeros((0, 3))
+_NO_BOXES.setflags(write=False)
+
 
 @dataclass(frozen=True)
 class Detection:
@@ -110,17 +117,17 @@ class Camera:
         """Detections of one frame taken from the TRUE ``pose`` at ``capture_time_s``.
 
         The same detector as :meth:`visibility` followed by the luck and the pixel noise, in one
-        compiled call (:func:`_detect_targets`); the line of sight is tested for every target.
+        compiled call (:func:`_detect_targets`).
         """
         p = _as_points(p_targets_ned_m)
         k = p.shape[0]
-        in_sight = np.ones(k, dtype=bool) if city is None else city.line_of_sight_many(pose.p_ned_m, p)
         luck = rng.random(k)  # fixed draw count per frame (common random numbers)
         unit_noise = rng.normal(0.0, 1.0, (k, 2))
         c = self.config
+        boxes = (_NO_BOXES, _NO_BOXES) if city is None else (city.box_min_ned_m, city.box_max_ned_m)
         target_ids, x_px, y_px = _detect_targets(
             p, pose.p_ned_m, pose.rot_ned_from_camera(), self.f_px, self.half_width_px, self.half_height_px,
-            c.range_m, in_sight, luck, c.detection_probability, unit_noise, c.pixel_noise_px,
+            c.range_m, *boxes, luck, c.detection_probability, unit_noise, c.pixel_noise_px,
         )
         t_s, n = float(capture_time_s), int(frame_number)
         return tuple(
@@ -182,7 +189,8 @@ def _detect_targets(
     half_width_px: float,
     half_height_px: float,
     max_range_m: float,
-    in_sight: np.ndarray,
+    box_min_ned_m: np.ndarray,
+    box_max_ned_m: np.ndarray,
     luck: np.ndarray,
     detection_probability: float,
     unit_noise: np.ndarray,
@@ -191,11 +199,14 @@ def _detect_targets(
     """The detector of one frame (module docstring), with the arithmetic of :func:`_project_targets`.
 
     Target k is detected when it is visible (in front of the camera with its pixel in the image,
-    within ``max_range_m``, ``in_sight[k]``) and lucky (``luck[k]`` < ``detection_probability``),
-    and its noisy pixel (x, y) + ``pixel_noise_px`` ``unit_noise[k]`` is still in the image.
+    within ``max_range_m``, in sight: :func:`_segment_clear` of the buildings) and lucky
+    (``luck[k]`` < ``detection_probability``), and its noisy pixel (x, y) + ``pixel_noise_px``
+    ``unit_noise[k]`` is still in the image.  The line of sight is tested last, for the lucky targets
+    in the image and in range only (the outcome does not depend on the order of the tests).
 
-    p_targets_ned_m: (K, 3), p_uav_ned_m: (3,) metres; rot_ned_from_camera (3, 3) (eq. 5); in_sight
-    (K,) bool; luck (K,) uniform and unit_noise (K, 2) standard normal draws.
+    p_targets_ned_m: (K, 3), p_uav_ned_m: (3,) metres; rot_ned_from_camera (3, 3) (eq. 5); buildings
+    as (B, 3) min and max corners (:class:`~vehicle_sim.world.City`); luck (K,) uniform and
+    unit_noise (K, 2) standard normal draws.
     Returns the detected target indices (D,) and their noisy x_px, y_px (D,), in index order.
     """
     rel_ned = p_targets_ned_m - p_uav_ned_m  # (K, 3)
@@ -212,7 +223,9 @@ def _detect_targets(
         dn, de, dd = rel_ned[k, 0], rel_ned[k, 1], rel_ned[k, 2]
         range_m = math.sqrt(dn * dn + de * de + dd * dd)  # np.linalg.norm's order of additions
         in_image = abs(x_px) <= half_width_px and abs(y_px) <= half_height_px
-        if not (in_image and range_m <= max_range_m and in_sight[k] and luck[k] < detection_probability):
+        if not (in_image and range_m <= max_range_m and luck[k] < detection_probability):
+            continue
+        if not _segment_clear(p_uav_ned_m, p_targets_ned_m[k], box_min_ned_m, box_max_ned_m):
             continue
         x_px += unit_noise[k, 0] * pixel_noise_px
         y_px += unit_noise[k, 1] * pixel_noise_px
@@ -220,3 +233,49 @@ def _detect_targets(
             target_ids[count], x_noisy[count], y_noisy[count] = k, x_px, y_px
             count += 1
     return target_ids[:count], x_noisy[:count], y_noisy[:count]
+
+
+@numba.njit(cache=True)
+def _segment_clear(
+    p_from_ned_m: np.ndarray, p_to_ned_m: np.ndarray, box_min: np.ndarray, box_max: np.ndarray
+) -> bool:
+    """Whether the segment between two (3,) NED points is blocked by no box ([B, 3] min/max corners):
+    the arithmetic of :func:`vehicle_sim.world._segments_clear` for one segment, repeated here because
+    a cached kernel may call only the kernels of its own file (a test checks the two agree)."""
+    start = (p_from_ned_m[0], p_from_ned_m[1], p_from_ned_m[2])
+    end = (p_to_ned_m[0], p_to_ned_m[1], p_to_ned_m[2])
+    for b in range(box_min.shape[0]):
+        lo = (box_min[b, 0], box_min[b, 1], box_min[b, 2])
+        hi = (box_max[b, 0], box_max[b, 1], box_max[b, 2])
+        if _box_blocks_segment(start, end, lo, hi):
+            return False
+    return True
+
+
+@numba.njit(cache=True)
+def _box_blocks_segment(
+    start: tuple[float, float, float],
+    end: tuple[float, float, float],
+    lo: tuple[float, float, float],
+    hi: tuple[float, float, float],
+) -> bool:
+    """Whether the segment start -> end overlaps the box [lo, hi] for more than _GRAZE_M: the slab
+    method of :func:`vehicle_sim.world._box_blocks_segment` (Kay & Kajiya 1986; Williams et al. 2005),
+    the same operations in the same order."""
+    for axis in range(3):
+        if lo[axis] > max(start[axis], end[axis]) or hi[axis] < min(start[axis], end[axis]):
+            return False
+    t_enter, t_exit = 0.0, 1.0
+    for axis in range(3):
+        d = end[axis] - start[axis]
+        rel_lo, rel_hi = lo[axis] - start[axis], hi[axis] - start[axis]
+        if d == 0.0:
+            if not (rel_lo < 0.0 and rel_hi > 0.0):
+                return False  # parallel to the slab and outside it
+            continue
+        t1, t2 = rel_lo / d, rel_hi / d
+        t_enter = max(t_enter, min(t1, t2))
+        t_exit = min(t_exit, max(t1, t2))
+    d0, d1, d2 = end[0] - start[0], end[1] - start[1], end[2] - start[2]
+    length_m = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)  # np.linalg.norm's order of additions
+    return (t_exit - t_enter) * length_m > _GRAZE_M

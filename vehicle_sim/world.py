@@ -14,7 +14,8 @@ Geometry (local NED metres, origin at the city centre, ground at down = 0, up is
 
 Line of sight is the exact slab test of a segment against every axis-aligned box (Kay & Kajiya
 1986; Williams et al. 2005), compiled (numba) as one loop over segments and buildings.  Grazing
-contact (an overlap shorter than a micrometre) does not block.
+contact (an overlap shorter than a micrometre) does not block.  The camera's compiled detector
+(:mod:`vehicle_sim.camera`) repeats the slab test; a test checks that the two agree.
 """
 
 from __future__ import annotations

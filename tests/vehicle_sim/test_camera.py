@@ -265,3 +265,32 @@ def test_projection_of_one_point_and_of_none(camera):
     assert x.shape == (1,) and depth[0] == pytest.approx(100.0)
     vis = camera.visibility(pose, np.zeros((0, 3)), None)
     assert vis.x_px.shape == vis.visible.shape == (0,)
+
+
+def test_the_detector_line_of_sight_is_the_city_one():
+    """camera._segment_clear repeats vehicle_sim.world's slab test: random segments against
+    overlapping boxes (some on integer faces), the slab edge cases, NaN, zero length, no boxes."""
+    from vehicle_sim import camera as camera_module
+    from vehicle_sim import world
+
+    assert camera_module._GRAZE_M == world._GRAZE_M
+    rng = np.random.default_rng(17)
+    lo = rng.uniform(-60, 40, (40, 3))
+    hi = lo + rng.uniform(0.5, 30, (40, 3))
+    lo[:10], hi[:10] = np.round(lo[:10]), np.round(hi[:10]) + 1.0
+    p0, p1 = rng.uniform(-80, 80, (3000, 3)), rng.uniform(-80, 80, (3000, 3))
+    p1[:300] = np.round(p1[:300])
+    p0[300:400, 1] = p1[300:400, 1]  # axis-parallel
+    p0[400:410] = p1[400:410]  # zero length
+    p0[410:420, 2] = np.nan
+    edge = [([0, -5, -5], [0, 15, -5]), ([1e-9, -5, -5], [1e-9, 15, -5]), ([-5, 5, -5], [5, -5, -5]),
+            ([-5, 5 + 1e-7, -5], [5, -5 + 1e-7, -5]), ([-5, 5 + 1e-5, -5], [5, -5 + 1e-5, -5]),
+            ([10, 5, -5], [20, 5, -5]), ([-5, 5, -5], [0, 5, -5])]
+    p0 = np.vstack([p0, [a for a, _ in edge]])
+    p1 = np.vstack([p1, [b for _, b in edge]])
+    lo, hi = np.vstack([lo, [[0, 0, -10]]]), np.vstack([hi, [[10, 10, 0]]])
+    for boxes in ((lo, hi), (lo[:0], hi[:0])):
+        expected = world._segments_clear(p0, p1, *boxes)
+        got = [camera_module._segment_clear(a, b, *boxes) for a, b in zip(p0, p1)]
+        assert got == expected.tolist()
+        assert 0.05 < 1.0 - expected.mean() < 0.8 if len(boxes[0]) else expected.all()
