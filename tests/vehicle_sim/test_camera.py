@@ -294,3 +294,16 @@ def test_the_detector_line_of_sight_is_the_city_one():
         got = [camera_module._segment_clear(a, b, *boxes) for a, b in zip(p0, p1)]
         assert got == expected.tolist()
         assert 0.05 < 1.0 - expected.mean() < 0.8 if len(boxes[0]) else expected.all()
+
+
+def test_the_detector_rotation_is_the_frames_one_bit_for_bit():
+    from vehicle_sim import camera as camera_module
+
+    rng = np.random.default_rng(23)
+    angles = [*rng.uniform(-4.0, 4.0, (2000, 5)), np.zeros(5), np.full(5, math.pi), np.full(5, -math.pi / 2),
+              np.array([1e-300, -0.0, 7.0, -1e3, 0.5])]
+    for roll, pitch, yaw, az, el in angles:
+        got = camera_module._rot_ned_from_camera(roll, pitch, yaw, az, el)
+        expected = frames.rot_ned_from_camera(roll, pitch, yaw, az, el)
+        np.testing.assert_array_equal(got, expected)
+        assert np.signbit(got).tolist() == np.signbit(expected).tolist()
