@@ -109,3 +109,17 @@ def test_gimbal_follows_mount_command(world):
     pitch, yaw = body_to_mount_angles(p.gimbal_az_rad, p.gimbal_el_rad, p.roll_rad, p.pitch_rad)
     assert math.degrees(pitch) == pytest.approx(-45.0, abs=0.5)
     assert math.degrees(yaw) == pytest.approx(90.0, abs=0.5)
+
+
+@pytest.mark.slow
+def test_a_built_vehicle_compiles_nothing_while_it_flies_and_detects():
+    """In a fresh interpreter (in this one, other tests have compiled signatures already)."""
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    probe = Path(__file__).with_name("_warmup_probe.py")
+    result = subprocess.run([sys.executable, str(probe)], capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert json.loads(result.stdout.splitlines()[-1]) == {}
