@@ -59,8 +59,13 @@ class AirframeState:
     @property
     def velocity_ned_mps(self) -> np.ndarray:
         """Ground velocity (eq. 7)."""
-        va = self.airspeed_mps
-        return np.array([va * math.cos(self.yaw_rad), va * math.sin(self.yaw_rad), va * 0.0])
+        return ground_velocity_ned_mps(self.airspeed_mps, self.yaw_rad)
+
+
+def ground_velocity_ned_mps(airspeed_mps: float, yaw_rad: float) -> np.ndarray:
+    """Ground velocity (m/s) of eq. (7) with no wind: Va (cos psi, sin psi, 0)."""
+    va = airspeed_mps
+    return np.array([va * math.cos(yaw_rad), va * math.sin(yaw_rad), va * 0.0])
 
 
 def step_kinematics(
@@ -128,6 +133,24 @@ class Airframe:
         self._yaw_rad, self._airspeed_mps = float(state.yaw_rad), float(state.airspeed_mps)
         self.roll_rad, self.pitch_rad = float(state.roll_rad), float(state.pitch_rad)
         self._state: AirframeState | None = state
+
+    @property
+    def yaw_rad(self) -> float:
+        """Course (rad), as :attr:`state`."""
+        return self._yaw_rad
+
+    @property
+    def airspeed_mps(self) -> float:
+        """Airspeed (m/s), as :attr:`state`."""
+        return self._airspeed_mps
+
+    def position_ned_m(self) -> np.ndarray:
+        """A new (3,) array of the NED position (m), as :attr:`state` (without building it)."""
+        return np.array([self._north_m, self._east_m, self._down_m])
+
+    def velocity_ned_mps(self) -> np.ndarray:
+        """Ground velocity (m/s), as :attr:`state` (without building it)."""
+        return ground_velocity_ned_mps(self._airspeed_mps, self._yaw_rad)
 
     def command_waypoint(
         self, p_ned_m: np.ndarray, loiter_radius_m: float | None = None, clockwise: bool = True

@@ -118,8 +118,8 @@ class VehicleSim:
         return self.airframe.state
 
     def true_pose(self) -> Pose:
-        s = self.airframe.state
-        return Pose(s.p_ned_m, s.roll_rad, s.pitch_rad, s.yaw_rad, self.gimbal.az_rad, self.gimbal.el_rad)
+        a = self.airframe
+        return Pose(a.position_ned_m(), a.roll_rad, a.pitch_rad, a.yaw_rad, self.gimbal.az_rad, self.gimbal.el_rad)
 
     # ---- time ----
     def step(self, t_s: float) -> StepEvents:
@@ -174,16 +174,16 @@ class VehicleSim:
         return CameraFrame(t_s, self._n_frame, pose, reported_pose, detections)
 
     def _sample(self, t_s: float, pose: Pose, reported_pose: Pose) -> TelemetrySample:
-        s = self.airframe.state
-        v = s.velocity_ned_mps
+        a = self.airframe
+        v = a.velocity_ned_mps()
         return TelemetrySample(
             time_s=t_s,
             true_pose=pose,
             reported_pose=reported_pose,
             true_velocity_ned_mps=v,
             reported_velocity_ned_mps=self.nav.reported_velocity_ned_mps(v),
-            airspeed_mps=s.airspeed_mps,
-            mode=self.airframe.mode,
+            airspeed_mps=a.airspeed_mps,
+            mode=a.mode,
         )
 
 

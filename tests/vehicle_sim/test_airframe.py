@@ -163,3 +163,18 @@ def test_velocity_is_the_airspeed_times_the_unit_heading_bit_for_bit():
         got = state.velocity_ned_mps
         np.testing.assert_array_equal(got, expected)
         assert np.signbit(got).tolist() == np.signbit(expected).tolist() and got.dtype == np.float64
+
+
+def test_float_accessors_are_the_state_ones_bit_for_bit(uav):
+    start = AirframeState(np.array([np.float64(12.25), 7, -100.0]), np.float64(0.7), airspeed_mps=13)
+    af = Airframe(uav, start)
+    af.command_waypoint(np.array([-40.0, 75.0, -100.0]))
+    for k in range(300):
+        if k == 150:
+            af.set_airspeed(15.5)
+        state = af.state
+        np.testing.assert_array_equal(af.position_ned_m(), state.p_ned_m)
+        np.testing.assert_array_equal(af.velocity_ned_mps(), state.velocity_ned_mps)
+        assert (af.yaw_rad, af.airspeed_mps) == (state.yaw_rad, state.airspeed_mps)
+        assert af.position_ned_m().flags.writeable and af.position_ned_m() is not af.position_ned_m()
+        af.step(0.02)
