@@ -28,6 +28,13 @@ from vehicle_sim.pose import Pose
 from vehicle_sim.scenario import CameraConfig
 from vehicle_sim.world import City
 
+_GRAZE_M = 1e-6
+"""Segments overlapping a box for less than this (m) are not blocked: vehicle_sim.world's value
+(a test checks), repeated for the compiled detector."""
+
+_NO_BOXES = np.zeros((0, 3))
+_NO_BOXES.setflags(write=False)
+
 
 @dataclass(frozen=True)
 class Detection:
@@ -107,19 +114,26 @@ class Camera:
         capture_time_s: float,
         frame_number: int,
     ) -> tuple[Detection, ...]:
-        """Detections of one frame taken from the TRUE ``pose`` at ``capture_time_s``."""
-        vis = self.visibility(pose, p_targets_ned_m, city)
-        k = vis.visible.size
+        """Detections of one frame taken from the TRUE ``pose`` at ``capture_time_s``.
+
+        The same detector as :meth:`visibility` followed by the luck and the pixel noise, in one
+        compiled call (:func:`_detect_targets`).
+        """
+        p = _as_points(p_targets_ned_m)
+        k = p.shape[0]
         luck = rng.random(k)  # fixed draw count per frame (common random numbers)
         unit_noise = rng.normal(0.0, 1.0, (k, 2))
-        sigma_px = self.config.pixel_noise_px
-        detections = []
-        for i in np.flatnonzero(vis.visible & (luck < self.config.detection_probability)):
-            x_noisy = float(vis.x_px[i]) + float(unit_noise[i, 0]) * sigma_px
-            y_noisy = float(vis.y_px[i]) + float(unit_noise[i, 1]) * sigma_px
-            if abs(x_noisy) <= self.half_width_px and abs(y_noisy) <= self.half_height_px:  # in_image
-                detections.append(Detection(float(capture_time_s), int(frame_number), int(i), x_noisy, y_noisy))
-        return tuple(detections)
+        c = self.config
+        boxes = (_NO_BOXES, _NO_BOXES) if city is None else (city.box_min_ned_m, city.box_max_ned_m)
+        target_ids, x_px, y_px = _detect_targets(
+            p, pose.p_ned_m, pose.roll_rad, pose.pitch_rad, pose.yaw_rad, pose.gimbal_az_rad, pose.gimbal_el_rad,
+            self.f_px, self.half_width_px, self.half_height_px, c.range_m, *boxes, luck,
+            c.detection_probability, unit_noise, c.pixel_noise_px,
+        )
+        t_s, n = float(capture_time_s), int(frame_number)
+        return tuple(
+            Detection(t_s, n, i, x, y) for i, x, y in zip(target_ids.tolist(), x_px.tolist(), y_px.tolist())
+        )
 
 
 def _as_points(p_ned_m: np.ndarray) -> np.ndarray:
@@ -165,3 +179,135 @@ def _project_targets(
         range_m[k] = math.sqrt(dn * dn + de * de + dd * dd)  # np.linalg.norm's order of additions
         in_range[k] = range_m[k] <= max_range_m
     return x_px, y_px, depth_m, range_m, in_image, in_range
+
+
+@numba.njit(cache=True)
+def _detect_targets(
+    p_targets_ned_m: np.ndarray,
+    p_uav_ned_m: np.ndarray,
+    roll_rad: float,
+    pitch_rad: float,
+    yaw_rad: float,
+    gimbal_az_rad: float,
+    gimbal_el_rad: float,
+    f_px: float,
+    half_width_px: float,
+    half_height_px: float,
+    max_range_m: float,
+    box_min_ned_m: np.ndarray,
+    box_max_ned_m: np.ndarray,
+    luck: np.ndarray,
+    detection_probability: float,
+    unit_noise: np.ndarray,
+    pixel_noise_px: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The detector of one frame (module docstring): the camera rotation of
+    :func:`_rot_ned_from_camera` (eq. 5) and the projection arithmetic of :func:`_project_targets`.
+
+    Target k is detected when it is visible (in front of the camera with its pixel in the image,
+    within ``max_range_m``, in sight: :func:`_segment_clear` of the buildings) and lucky
+    (``luck[k]`` < ``detection_probability``), and its noisy pixel (x, y) + ``pixel_noise_px``
+    ``unit_noise[k]`` is still in the image.  The line of sight is tested last, for the lucky targets
+    in the image and in range only (the outcome does not depend on the order of the tests).
+
+    p_targets_ned_m: (K, 3), p_uav_ned_m: (3,) metres; the pose's attitude and gimbal angles (rad,
+    :class:`~vehicle_sim.pose.Pose`); buildings as (B, 3) min and max corners
+    (:class:`~vehicle_sim.world.City`); luck (K,) uniform and unit_noise (K, 2) standard normal draws.
+    Returns the detected target indices (D,) and their noisy x_px, y_px (D,), in index order.
+    """
+    rot_ned_from_camera = _rot_ned_from_camera(roll_rad, pitch_rad, yaw_rad, gimbal_az_rad, gimbal_el_rad)
+    rel_ned = p_targets_ned_m - p_uav_ned_m  # (K, 3)
+    rel_cam = rel_ned @ rot_ned_from_camera  # rows: R^T (p_k - p_u)
+    n = rel_ned.shape[0]
+    target_ids, x_noisy, y_noisy = np.empty(n, dtype=np.int64), np.empty(n), np.empty(n)
+    count = 0
+    for k in range(n):
+        depth_m = rel_cam[k, 2]
+        if not depth_m > 1e-9:  # behind the camera
+            continue
+        x_px = f_px * rel_cam[k, 0] / depth_m
+        y_px = f_px * rel_cam[k, 1] / depth_m
+        dn, de, dd = rel_ned[k, 0], rel_ned[k, 1], rel_ned[k, 2]
+        range_m = math.sqrt(dn * dn + de * de + dd * dd)  # np.linalg.norm's order of additions
+        in_image = abs(x_px) <= half_width_px and abs(y_px) <= half_height_px
+        if not (in_image and range_m <= max_range_m and luck[k] < detection_probability):
+            continue
+        if not _segment_clear(p_uav_ned_m, p_targets_ned_m[k], box_min_ned_m, box_max_ned_m):
+            continue
+        x_px += unit_noise[k, 0] * pixel_noise_px
+        y_px += unit_noise[k, 1] * pixel_noise_px
+        if abs(x_px) <= half_width_px and abs(y_px) <= half_height_px:  # the noisy pixel in the image
+            target_ids[count], x_noisy[count], y_noisy[count] = k, x_px, y_px
+            count += 1
+    return target_ids[:count], x_noisy[:count], y_noisy[:count]
+
+
+@numba.njit(cache=True)
+def _segment_clear(
+    p_from_ned_m: np.ndarray, p_to_ned_m: np.ndarray, box_min: np.ndarray, box_max: np.ndarray
+) -> bool:
+    """Whether the segment between two (3,) NED points is blocked by no box ([B, 3] min/max corners):
+    the arithmetic of :func:`vehicle_sim.world._segments_clear` for one segment, repeated here because
+    a cached kernel may call only the kernels of its own file (a test checks the two agree)."""
+    start = (p_from_ned_m[0], p_from_ned_m[1], p_from_ned_m[2])
+    end = (p_to_ned_m[0], p_to_ned_m[1], p_to_ned_m[2])
+    for b in range(box_min.shape[0]):
+        lo = (box_min[b, 0], box_min[b, 1], box_min[b, 2])
+        hi = (box_max[b, 0], box_max[b, 1], box_max[b, 2])
+        if _box_blocks_segment(start, end, lo, hi):
+            return False
+    return True
+
+
+@numba.njit(cache=True)
+def _box_blocks_segment(
+    start: tuple[float, float, float],
+    end: tuple[float, float, float],
+    lo: tuple[float, float, float],
+    hi: tuple[float, float, float],
+) -> bool:
+    """Whether the segment start -> end overlaps the box [lo, hi] for more than _GRAZE_M: the slab
+    method of :func:`vehicle_sim.world._box_blocks_segment` (Kay & Kajiya 1986; Williams et al. 2005),
+    the same operations in the same order."""
+    for axis in range(3):
+        if lo[axis] > max(start[axis], end[axis]) or hi[axis] < min(start[axis], end[axis]):
+            return False
+    t_enter, t_exit = 0.0, 1.0
+    for axis in range(3):
+        d = end[axis] - start[axis]
+        rel_lo, rel_hi = lo[axis] - start[axis], hi[axis] - start[axis]
+        if d == 0.0:
+            if not (rel_lo < 0.0 and rel_hi > 0.0):
+                return False  # parallel to the slab and outside it
+            continue
+        t1, t2 = rel_lo / d, rel_hi / d
+        t_enter = max(t_enter, min(t1, t2))
+        t_exit = min(t_exit, max(t1, t2))
+    d0, d1, d2 = end[0] - start[0], end[1] - start[1], end[2] - start[2]
+    length_m = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)  # np.linalg.norm's order of additions
+    return (t_exit - t_enter) * length_m > _GRAZE_M
+
+
+@numba.njit(cache=True)
+def _rot_ned_from_camera(
+    roll_rad: float, pitch_rad: float, yaw_rad: float, az_rad: float, el_rad: float
+) -> np.ndarray:
+    """R_b^i R_g^b R_c^g, camera axes to NED (eq. 5): :func:`vehicle_sim.frames.rot_ned_from_camera`
+    with the same matrices and BLAS products, repeated because a cached kernel may call only the
+    kernels of its own file (a test checks the two agree bit for bit)."""
+    cph, sph = math.cos(roll_rad), math.sin(roll_rad)
+    cth, sth = math.cos(pitch_rad), math.sin(pitch_rad)
+    cps, sps = math.cos(yaw_rad), math.sin(yaw_rad)
+    body_from_ned = np.array(  # eq. (6)
+        [
+            [cth * cps, cth * sps, -sth],
+            [sph * sth * cps - cph * sps, sph * sth * sps + cph * cps, sph * cth],
+            [cph * sth * cps + sph * sps, cph * sth * sps - sph * cps, cph * cth],
+        ]
+    )
+    caz, saz = math.cos(az_rad), math.sin(az_rad)
+    cel, sel = math.cos(el_rad), math.sin(el_rad)
+    rot_z = np.array([[caz, saz, 0.0], [-saz, caz, 0.0], [0.0, 0.0, 1.0]])
+    rot_y = np.array([[cel, 0.0, -sel], [0.0, 1.0, 0.0], [sel, 0.0, cel]])
+    rot_ned_from_body, rot_body_from_gimbal = body_from_ned.T, (rot_y @ rot_z).T
+    return rot_ned_from_body @ rot_body_from_gimbal @ frames.ROT_GIMBAL_FROM_CAMERA

@@ -89,11 +89,12 @@ class VehicleSim:
     def _load_compiled_code(self) -> None:
         """Run the compiled (numba) paths once, on the start pose: loading them from numba's cache
         and binding scipy's BLAS takes a few tenths of a second, which a wall-clock runner must not
-        spend inside its first step (it starts its clock after building the vehicle).  No random
-        numbers are drawn and no state changes."""
+        spend inside its first step (it starts its clock after building the vehicle).  The vehicle's
+        generators draw nothing (the detector draws from a throwaway one) and no state changes."""
         pose = self.true_pose()
         p_targets = self.truth.positions_ned_at(0.0)
         self.camera.visibility(pose, p_targets, self.city)
+        self.camera.detect(pose, p_targets, self.city, np.random.default_rng(0), 0.0, 0)
         self.city.line_of_sight_many(pose.p_ned_m, p_targets)
         frames.body_to_mount_angles(pose.gimbal_az_rad, pose.gimbal_el_rad, pose.roll_rad, pose.pitch_rad)
         nav = self.nav
@@ -117,8 +118,8 @@ class VehicleSim:
         return self.airframe.state
 
     def true_pose(self) -> Pose:
-        s = self.airframe.state
-        return Pose(s.p_ned_m, s.roll_rad, s.pitch_rad, s.yaw_rad, self.gimbal.az_rad, self.gimbal.el_rad)
+        a = self.airframe
+        return Pose(a.position_ned_m(), a.roll_rad, a.pitch_rad, a.yaw_rad, self.gimbal.az_rad, self.gimbal.el_rad)
 
     # ---- time ----
     def step(self, t_s: float) -> StepEvents:
@@ -130,15 +131,22 @@ class VehicleSim:
         telemetry: list[TelemetrySample] = []
         camera_frames: list[CameraFrame] = []
         t_limit = t_s + _EPS_S
-        airframe_vector, gimbal_vector = self.airframe.to_vector(), self.gimbal.to_vector()
+        physics_step_s = self.scenario.sim.physics_step_s
+        vectors: tuple[np.ndarray, np.ndarray] | None = None
         nav = self.nav
         while True:
             t_frame = self.camera.frame_time_s(self._n_frame)
             t_tel = self._m_tel / self.scenario.sim.telemetry_rate_hz
+            t_event = min(t_frame, t_tel)
+            if min(self._k_phys * physics_step_s, t_event) > t_limit:
+                break  # the next grid instant is past the limit: advance() would stop before it
+            if vectors is None:
+                vectors = self.airframe.to_vector(), self.gimbal.to_vector()
+            airframe_vector, gimbal_vector = vectors
             normals, row = nav.drawn_normals()
             status, row, self._k_phys, self.t_s, t_next = physics.advance(
                 airframe_vector, gimbal_vector, nav.bias, nav.time_constant_s, nav.bias_sigma, normals,
-                row, self._k_phys, self.scenario.sim.physics_step_s, self.t_s, min(t_frame, t_tel), t_limit,
+                row, self._k_phys, physics_step_s, self.t_s, t_event, t_limit,
             )
             nav.rows_used(row)
             if status == physics.NEED_NORMALS:
@@ -166,16 +174,16 @@ class VehicleSim:
         return CameraFrame(t_s, self._n_frame, pose, reported_pose, detections)
 
     def _sample(self, t_s: float, pose: Pose, reported_pose: Pose) -> TelemetrySample:
-        s = self.airframe.state
-        v = s.velocity_ned_mps
+        a = self.airframe
+        v = a.velocity_ned_mps()
         return TelemetrySample(
             time_s=t_s,
             true_pose=pose,
             reported_pose=reported_pose,
             true_velocity_ned_mps=v,
             reported_velocity_ned_mps=self.nav.reported_velocity_ned_mps(v),
-            airspeed_mps=s.airspeed_mps,
-            mode=self.airframe.mode,
+            airspeed_mps=a.airspeed_mps,
+            mode=a.mode,
         )
 
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from vehicle_sim import frames
-from vehicle_sim.camera import Camera
+from vehicle_sim.camera import Camera, Detection
 from vehicle_sim.pose import Pose
 from vehicle_sim.scenario import load_scenario
 from vehicle_sim.world import City
@@ -173,6 +173,50 @@ def test_detect_is_the_vectorized_detector_bit_for_bit(scenario):
     assert seen > 100
 
 
+def _loop_detect(camera, pose, p_targets, city, rng, t_s, frame):
+    """The detector as a Python loop over the visible targets of Camera.visibility (its former form)."""
+    vis = camera.visibility(pose, p_targets, city)
+    k = vis.visible.size
+    luck = rng.random(k)
+    unit_noise = rng.normal(0.0, 1.0, (k, 2))
+    sigma_px = camera.config.pixel_noise_px
+    out = []
+    for i in np.flatnonzero(vis.visible & (luck < camera.config.detection_probability)):
+        x_noisy = float(vis.x_px[i]) + float(unit_noise[i, 0]) * sigma_px
+        y_noisy = float(vis.y_px[i]) + float(unit_noise[i, 1]) * sigma_px
+        if abs(x_noisy) <= camera.half_width_px and abs(y_noisy) <= camera.half_height_px:
+            out.append(Detection(float(t_s), int(frame), int(i), x_noisy, y_noisy))
+    return tuple(out)
+
+
+@pytest.mark.parametrize("with_city", [True, False])
+def test_detect_is_the_loop_over_visibility_bit_for_bit(scenario, with_city):
+    """Random poses and targets all around (behind, out of range, occluded, noisy pixels pushed off
+    the image), NaN targets, one target given as (3,), none; the generator ends in the same state."""
+    camera = Camera(dataclasses.replace(scenario.camera, pixel_noise_px=25.0))
+    city = City(scenario.city) if with_city else None
+    rng = np.random.default_rng(31)
+    seen = 0
+    for frame in range(600):
+        p_uav = np.array([*rng.uniform(-300, 300, 2), -rng.uniform(20, 150)])
+        k = int(rng.integers(0, 9))
+        p_targets = np.column_stack([p_uav[:2] + rng.uniform(-220, 220, (k, 2)), rng.uniform(-30, 0, k)])
+        if k and frame % 7 == 0:
+            p_targets[rng.integers(k), rng.integers(3)] = np.nan
+        aim = p_targets[0] if k and np.isfinite(p_targets[0]).all() else np.array([0.0, 0.0, 0.0])
+        az, el = frames.gimbal_angles_for_target(aim, p_uav, 0.0, 0.0, 0.0)
+        pose = Pose(p_uav, *rng.normal(0, 0.1, 3), az + rng.normal(0, 0.3), el + rng.normal(0, 0.2))
+        if k == 1 and frame % 2:
+            p_targets = p_targets[0]  # one point as (3,)
+        seed = int(rng.integers(1 << 30))
+        a, b = np.random.default_rng(seed), np.random.default_rng(seed)
+        got = camera.detect(pose, p_targets, city, a, 0.1 * frame, frame)
+        assert got == _loop_detect(camera, pose, p_targets, city, b, 0.1 * frame, frame)
+        assert a.random() == b.random()
+        seen += len(got)
+    assert seen > 100
+
+
 def _reference_visibility(camera, pose, p_targets, city):
     """The former numpy visibility: projection, range, image and range tests, line of sight."""
     p = np.atleast_2d(np.asarray(p_targets, float))
@@ -221,3 +265,45 @@ def test_projection_of_one_point_and_of_none(camera):
     assert x.shape == (1,) and depth[0] == pytest.approx(100.0)
     vis = camera.visibility(pose, np.zeros((0, 3)), None)
     assert vis.x_px.shape == vis.visible.shape == (0,)
+
+
+def test_the_detector_line_of_sight_is_the_city_one():
+    """camera._segment_clear repeats vehicle_sim.world's slab test: random segments against
+    overlapping boxes (some on integer faces), the slab edge cases, NaN, zero length, no boxes."""
+    from vehicle_sim import camera as camera_module
+    from vehicle_sim import world
+
+    assert camera_module._GRAZE_M == world._GRAZE_M
+    rng = np.random.default_rng(17)
+    lo = rng.uniform(-60, 40, (40, 3))
+    hi = lo + rng.uniform(0.5, 30, (40, 3))
+    lo[:10], hi[:10] = np.round(lo[:10]), np.round(hi[:10]) + 1.0
+    p0, p1 = rng.uniform(-80, 80, (3000, 3)), rng.uniform(-80, 80, (3000, 3))
+    p1[:300] = np.round(p1[:300])
+    p0[300:400, 1] = p1[300:400, 1]  # axis-parallel
+    p0[400:410] = p1[400:410]  # zero length
+    p0[410:420, 2] = np.nan
+    edge = [([0, -5, -5], [0, 15, -5]), ([1e-9, -5, -5], [1e-9, 15, -5]), ([-5, 5, -5], [5, -5, -5]),
+            ([-5, 5 + 1e-7, -5], [5, -5 + 1e-7, -5]), ([-5, 5 + 1e-5, -5], [5, -5 + 1e-5, -5]),
+            ([10, 5, -5], [20, 5, -5]), ([-5, 5, -5], [0, 5, -5])]
+    p0 = np.vstack([p0, [a for a, _ in edge]])
+    p1 = np.vstack([p1, [b for _, b in edge]])
+    lo, hi = np.vstack([lo, [[0, 0, -10]]]), np.vstack([hi, [[10, 10, 0]]])
+    for boxes in ((lo, hi), (lo[:0], hi[:0])):
+        expected = world._segments_clear(p0, p1, *boxes)
+        got = [camera_module._segment_clear(a, b, *boxes) for a, b in zip(p0, p1)]
+        assert got == expected.tolist()
+        assert 0.05 < 1.0 - expected.mean() < 0.8 if len(boxes[0]) else expected.all()
+
+
+def test_the_detector_rotation_is_the_frames_one_bit_for_bit():
+    from vehicle_sim import camera as camera_module
+
+    rng = np.random.default_rng(23)
+    angles = [*rng.uniform(-4.0, 4.0, (2000, 5)), np.zeros(5), np.full(5, math.pi), np.full(5, -math.pi / 2),
+              np.array([1e-300, -0.0, 7.0, -1e3, 0.5])]
+    for roll, pitch, yaw, az, el in angles:
+        got = camera_module._rot_ned_from_camera(roll, pitch, yaw, az, el)
+        expected = frames.rot_ned_from_camera(roll, pitch, yaw, az, el)
+        np.testing.assert_array_equal(got, expected)
+        assert np.signbit(got).tolist() == np.signbit(expected).tolist()
