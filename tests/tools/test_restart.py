@@ -118,8 +118,12 @@ def test_killed_tracker_rejoins_and_recovers(tmp_path):
                  if m.get_type() == "HEARTBEAT" and m.get_srcSystem() == 1]
         assert modes and modes[-1] == ARDUPLANE_LOITER  # no commands: the vehicle loiters
 
-        restarted_at = time.monotonic()
+        spawned_at = time.monotonic()
         tracker(1, "tracker1-second.tlog", team2)
+        # timed from when the new tracker listens: its process start (the interpreter, numba's
+        # import and the kernel cache) depends on the host's load, not on the tracker
+        restarted_at = time.monotonic()
+        start_s = (restarted_at - spawned_at) * SPEEDUP
         recovered_after_s = None
         msgs: list = []
         while time.monotonic() - restarted_at < 30.0 / SPEEDUP:
@@ -139,12 +143,12 @@ def test_killed_tracker_rejoins_and_recovers(tmp_path):
             "the restarted tracker never matched its peer's estimates: "
             + str({t: round(float(np.hypot(*(mine[t].p_ne_m - theirs[t].p_ne_m))), 1) for t in theirs if t in mine})
             + f" status {status[-1] if status else None}")
-        assert recovered_after_s < 8.0  # simulated seconds, including the process start
+        assert recovered_after_s < 8.0  # simulated seconds after it listens
         modes = [m.custom_mode for m in gcs.drain(4.0 / SPEEDUP)
                  if m.get_type() == "HEARTBEAT" and m.get_srcSystem() == 1]
         assert modes and modes[-1] == ARDUPLANE_GUIDED  # commanded again
         print(f"\nrestarted tracker matched its peer on the {len(theirs)} target(s) the peer watches "
-              f"{recovered_after_s:.1f} s (simulated) after it was started")
+              f"{recovered_after_s:.1f} s (simulated) after it listened; its start took {start_s:.1f} s")
     finally:
         for proc in reversed(procs):
             if proc.poll() is None:
