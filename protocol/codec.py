@@ -52,6 +52,8 @@ IFLAG_SIGNED = 0x01
 #: Largest possible MAVLink 2 frame: header + 255 payload + CRC + signature block.
 MAX_FRAME_LEN = HEADER_LEN_V2 + 255 + CRC_LEN + sig.SIGNATURE_BLOCK_LEN
 _HEADER_V2 = struct.Struct("<BBBBBBBHB")
+_OK, _SHORT, _MALFORMED, _UNKNOWN_ID, _BAD_CRC = "ok", "short", "malformed", "unknown_id", "bad_crc"
+"""The verdicts of :meth:`Codec._check_v2`."""
 
 
 class EncodeError(ValueError):
@@ -95,10 +97,12 @@ def is_signed(msg: Any) -> bool:
     return bool(msg.get_signed())
 
 
-def _message_from_frame(module: ModuleType, cls: type, frame: bytearray) -> Any:
+def _message_from_frame(module: ModuleType, cls: type, frame: bytearray, signed: bool = False,
+                        link_id: int | None = None) -> Any:
     """The pymavlink message of a MAVLink 2 frame whose length, CRC and signature the codec has
     checked: what the generated ``MAVLink.decode`` builds (same fields, same ``_header``,
-    ``_msgbuf``, ``_payload`` and ``_crc``), without checking the frame a second time."""
+    ``_msgbuf``, ``_payload`` and ``_crc``), with ``_signed`` and ``_link_id`` as given, without
+    checking the frame a second time."""
     payload_len, incompat, compat, seq, sysid, compid = frame[1:7]
     crc_end = HEADER_LEN_V2 + payload_len
     unpacker = cls.unpacker
@@ -107,13 +111,39 @@ def _message_from_frame(module: ModuleType, cls: type, frame: bytearray) -> Any:
     else:  # MAVLink 2 drops the payload's trailing zeros: put them back
         values = unpacker.unpack(bytes(frame[HEADER_LEN_V2:crc_end]).ljust(unpacker.size, b"\0"))
     msg = cls(*_constructor_arguments(cls)(values))
-    msg._signed = False
+    msg._signed = signed
+    msg._link_id = link_id
     msg._msgbuf = frame
     msg._payload = frame[6:crc_end]
     msg._crc = frame[crc_end] | (frame[crc_end + 1] << 8)
     msg_id = frame[7] | (frame[8] << 8) | (frame[9] << 16)
     msg._header = module.MAVLink_header(msg_id, incompat, compat, payload_len, seq, sysid, compid)
     return msg
+
+
+@functools.lru_cache(maxsize=None)
+def checksum_function(module: ModuleType) -> Callable[[bytes | bytearray, int], int]:
+    """``checksum(covered, crc_extra)``: the X.25 CRC (CRC-16/MCRF4XX) of ``covered`` closed by
+    the message's CRC_EXTRA byte, i.e. ``module.x25crc(covered + bytes((crc_extra,))).crc``.
+
+    Two calls of the generated module's C primitive (``mcrf4xx``, from fastcrc) when it has
+    one; its pure-Python ``x25crc`` otherwise.
+    """
+    mcrf4xx = getattr(module, "mcrf4xx", None)
+    extra_bytes = tuple(bytes((extra,)) for extra in range(256))
+    if mcrf4xx is None:
+        def checksum(covered: bytes | bytearray, crc_extra: int) -> int:
+            return module.x25crc(bytes(covered) + extra_bytes[crc_extra]).crc
+    else:
+        def checksum(covered: bytes | bytearray, crc_extra: int) -> int:
+            return mcrf4xx(extra_bytes[crc_extra], mcrf4xx(covered, 0xFFFF))
+    return checksum
+
+
+@functools.lru_cache(maxsize=None)
+def _has_char_fields(cls: type) -> bool:
+    """Whether a generated class has char fields (its ``__init__`` and ``pack`` convert them)."""
+    return any(c in cls.unpacker.format for c in "cs")
 
 
 @functools.lru_cache(maxsize=None)
@@ -129,15 +159,28 @@ def _constructor_arguments(cls: type) -> Callable[[tuple], Sequence[Any]]:
     """A function from the unpacked payload values of ``cls`` to its constructor's arguments.
 
     A class of plain numbers (no arrays, no chars: most messages, all of the hot ones) only
-    needs its values reordered, which one ``itemgetter`` does; every other class goes through
-    :func:`_arguments_by_layout`. ``tests/protocol/test_proto_codec.py`` checks both against
-    pymavlink's own decoder for every message of the dialect.
+    needs its values reordered, which one ``itemgetter`` does; a class of numbers and number
+    arrays takes its arrays as slices in the same ``itemgetter`` (:func:`_arguments_with_arrays`);
+    every other class goes through :func:`_arguments_by_layout`.
+    ``tests/protocol/test_proto_codec.py`` checks all three against pymavlink's own decoder for
+    every message of the dialect.
     """
     layout = _field_layout(cls)
-    plain = all(length == 1 for _, length in layout) and not any(c in cls.unpacker.format for c in "cs")
-    if plain and len(layout) > 1:
-        return operator.itemgetter(*(tip for tip, _ in layout))
-    return functools.partial(_arguments_by_layout, layout)
+    if _has_char_fields(cls) or len(layout) < 2:
+        return functools.partial(_arguments_by_layout, layout)
+    arrays = tuple(i for i, (_, length) in enumerate(layout) if length != 1)
+    pick = operator.itemgetter(*(tip if length == 1 else slice(tip, tip + length) for tip, length in layout))
+    return functools.partial(_arguments_with_arrays, pick, arrays) if arrays else pick
+
+
+def _arguments_with_arrays(pick: operator.itemgetter, arrays: tuple[int, ...], values: tuple) -> list[Any]:
+    """The constructor arguments from the unpacked values of a class of numbers and number
+    arrays: ``pick`` reorders them (an array as a tuple slice), the arguments at ``arrays`` then
+    become lists, as :func:`_arguments_by_layout` makes them."""
+    arguments = list(pick(values))
+    for i in arrays:
+        arguments[i] = list(arguments[i])
+    return arguments
 
 
 @functools.lru_cache(maxsize=None)
@@ -147,7 +190,7 @@ def _payload_values(cls: type) -> Callable[[Any], Sequence[Any]] | None:
     ``[n - 1]``, so a short array raises IndexError as there). None for a class with char fields,
     which ``pack`` encodes itself. ``tests/protocol/test_proto_codec.py`` checks the frames
     against pymavlink's ``pack`` for every message of the dialect."""
-    if any(c in cls.unpacker.format for c in "cs"):
+    if _has_char_fields(cls):
         return None
     names, lengths = tuple(cls.ordered_fieldnames), tuple(cls.lengths)
     fields = operator.attrgetter(*names) if len(names) > 1 else (lambda msg: (getattr(msg, names[0]),))
@@ -206,6 +249,8 @@ class Codec:
         self._last_tx_timestamp = -1
         self._streams = sig.StreamTimestamps()
         self._buf = bytearray()
+        self._classes: dict[int, type] = self.module.mavlink_map
+        self._checksum = checksum_function(self.module)
 
     # ------------------------------------------------------------------ encoding
     def encode(self, msg: Any) -> bytes:
@@ -218,51 +263,46 @@ class Codec:
         # that shadows the class's message id on the instance.
         get_id = getattr(msg, "get_msgId", None)
         msg_id = get_id() if callable(get_id) else None
-        cls = self.module.mavlink_map.get(msg_id) if isinstance(msg_id, int) else None
+        cls = self._classes.get(msg_id) if isinstance(msg_id, int) else None
         if cls is None or getattr(msg, "crc_extra", None) != cls.crc_extra:
             raise EncodeError(f"{type(msg).__name__} is not a message of the cooptrack dialect")
         payload_values = _payload_values(cls)
         self.mav.seq = self._seq
         try:
             if payload_values is None:  # a class with char fields: its generated pack
-                frame = bytearray(msg.pack(self.mav))
+                packet = msg.pack(self.mav)
             else:
-                frame = self._frame(msg, msg_id, cls, cls.unpacker.pack(*payload_values(msg)))
+                packet = self._frame(msg, msg_id, cls, cls.unpacker.pack(*payload_values(msg)))
         except (struct.error, TypeError, ValueError, IndexError, OverflowError) as exc:
             raise EncodeError(f"cannot encode {msg.get_type()}: {exc}") from exc
         if self.signing is not None:
-            frame = bytearray(self._sign(frame, cls.crc_extra))
+            packet = self._sign(bytearray(packet), cls.crc_extra)
             msg._signed = True
             msg._link_id = self.signing.link_id
-        msg._msgbuf = frame
+        msg._msgbuf = bytearray(packet)
         self._seq = (self._seq + 1) % 256
         self.stats.packets_sent += 1
-        return bytes(frame)
+        return packet
 
-    def _frame(self, msg: Any, msg_id: int, cls: type, payload: bytes) -> bytearray:
+    def _frame(self, msg: Any, msg_id: int, cls: type, payload: bytes) -> bytes:
         """The unsigned MAVLink 2 frame of a serialised payload, as the generated ``pack`` builds
         it (trailing zeros dropped, one byte kept; CRC closed by CRC_EXTRA), and the message's
         ``_header``, ``_payload`` and ``_crc`` set as ``pack`` sets them."""
         payload = payload.rstrip(b"\0") or payload[:1]
         header = _HEADER_V2.pack(MAGIC_V2, len(payload), 0, 0, self._seq, self.system_id,
                                  self.component_id, msg_id & 0xFFFF, msg_id >> 16)
-        frame = bytearray(header)
-        frame += payload
-        crc = self.module.x25crc(frame[1:] + bytes((cls.crc_extra,))).crc
-        frame += crc.to_bytes(2, "little")
+        crc = self._checksum(header[1:] + payload, cls.crc_extra)
         msg._header = self.module.MAVLink_header(msg_id, 0, 0, len(payload), self._seq,
                                                  self.system_id, self.component_id)
         msg._payload = payload
         msg._crc = crc
-        return frame
+        return header + payload + crc.to_bytes(2, "little")
 
     def _sign(self, frame: bytearray, crc_extra: int) -> bytes:
         """Set the signed flag, recompute the CRC and append the signature block."""
         assert self.signing is not None
         frame[2] |= IFLAG_SIGNED
-        crc = self.module.x25crc(bytes(frame[1:-CRC_LEN]))
-        crc.accumulate(bytes([crc_extra]))
-        frame[-CRC_LEN:] = struct.pack("<H", crc.crc)
+        frame[-CRC_LEN:] = struct.pack("<H", self._checksum(frame[1:-CRC_LEN], crc_extra))
         timestamp = max(self._last_tx_timestamp + 1, int(self.signing.timestamp_source()))
         timestamp = min(timestamp, sig.MAX_TIMESTAMP)
         self._last_tx_timestamp = timestamp
@@ -277,10 +317,9 @@ class Codec:
         record, a bus packet): an incomplete frame at the end is counted as malformed and
         skipped instead of awaited, so the internal buffer is empty afterwards.
         """
-        self._buf += data
+        buf = self._buf + data if self._buf else bytes(data)
         out: list[Any] = []
         pos = 0
-        buf = self._buf
         while pos < len(buf):
             start = self._find_start(buf, pos)
             if start < 0:
@@ -300,11 +339,11 @@ class Codec:
             pos += consumed
             if msg is not None:
                 out.append(msg)
-        del buf[:pos]
+        self._buf = bytearray(buf[pos:])
         return out
 
     @staticmethod
-    def _find_start(buf: bytearray, pos: int) -> int:
+    def _find_start(buf: bytes | bytearray, pos: int) -> int:
         if buf[pos] == MAGIC_V2 or buf[pos] == MAGIC_V1:  # the usual case: a frame starts here
             return pos
         v2 = buf.find(MAGIC_V2, pos)
@@ -313,7 +352,7 @@ class Codec:
             return v2
         return v1
 
-    def _try_frame(self, buf: bytearray, pos: int, final: bool) -> tuple[int, Any] | None:
+    def _try_frame(self, buf: bytes | bytearray, pos: int, final: bool) -> tuple[int, Any] | None:
         """Examine the candidate frame at ``pos``.
 
         Returns ``None`` to wait for more bytes, ``(0, None)`` if there is no valid frame here,
@@ -322,55 +361,56 @@ class Codec:
         if buf[pos] == MAGIC_V1:
             return self._try_v1(buf, pos, final)
         verdict, length, cls = self._check_v2(buf, pos)
-        if verdict == "short":
-            return self._incomplete(final)
-        if verdict != "ok":
-            if verdict == "malformed":
+        if verdict is not _OK:
+            if verdict is _SHORT:
+                return self._incomplete(final)
+            if verdict is _MALFORMED:
                 self.stats.malformed += 1
-            elif verdict == "unknown_id":
+            elif verdict is _UNKNOWN_ID:
                 self.stats.unknown_id += 1
             else:
                 self.stats.bad_crc += 1
             return 0, None
-        frame = bytes(buf[pos : pos + length])
+        frame = bytearray(buf[pos : pos + length])
         signed = bool(frame[2] & IFLAG_SIGNED)
-        msg_id = frame[7] | (frame[8] << 8) | (frame[9] << 16)
-        sysid, compid = frame[5], frame[6]
-        verified = self._admit(frame, signed, msg_id, sysid, compid)
-        if verified is None:
-            return length, None
-        msg = self._decode(frame, cls)
+        if signed or self.signing is not None:
+            msg_id = frame[7] | (frame[8] << 8) | (frame[9] << 16)
+            verified = self._admit(bytes(frame), signed, msg_id, frame[5], frame[6])
+            if verified is None:
+                return length, None
+        else:  # what _admit decides for an unsigned frame without a signing configuration
+            self.stats.accepted_unsigned += 1
+            verified = False
+        msg = self._decode(frame, cls, verified)
         if msg is None:
             return length, None
-        msg._signed = verified
-        msg._link_id = frame[-sig.SIGNATURE_BLOCK_LEN] if verified else None
         self.stats.packets_ok += 1
         return length, msg
 
-    def _check_v2(self, buf: bytearray, pos: int) -> tuple[str, int, Any]:
+    def _check_v2(self, buf: bytes | bytearray, pos: int) -> tuple[str, int, Any]:
         """(verdict, length, class) of the MAVLink 2 candidate frame at ``pos``, counting nothing.
 
         Verdicts: ``"short"`` (the buffer ends first), ``"malformed"`` (unknown incompatibility
         flags), ``"unknown_id"``, ``"bad_crc"`` or ``"ok"`` (a complete frame of a known message
-        with a good checksum; the signature is not checked here).
+        with a good checksum; the signature is not checked here). They are the module's
+        constants (``_OK``, ...), so callers may compare with ``is``.
         """
         available = len(buf) - pos
         if available < HEADER_LEN_V2:
-            return "short", 0, None
+            return _SHORT, 0, None
         payload_len, incompat = buf[pos + 1], buf[pos + 2]
         if incompat & ~IFLAG_SIGNED:
-            return "malformed", 0, None
-        signed = bool(incompat & IFLAG_SIGNED)
-        length = HEADER_LEN_V2 + payload_len + CRC_LEN + (sig.SIGNATURE_BLOCK_LEN if signed else 0)
+            return _MALFORMED, 0, None
+        length = HEADER_LEN_V2 + payload_len + CRC_LEN + (sig.SIGNATURE_BLOCK_LEN if incompat else 0)
         if available < length:
-            return "short", length, None
-        cls = self.module.mavlink_map.get(buf[pos + 7] | (buf[pos + 8] << 8) | (buf[pos + 9] << 16))
+            return _SHORT, length, None
+        cls = self._classes.get(buf[pos + 7] | (buf[pos + 8] << 8) | (buf[pos + 9] << 16))
         if cls is None:
-            return "unknown_id", length, None
+            return _UNKNOWN_ID, length, None
         crc_end = pos + HEADER_LEN_V2 + payload_len
-        if not self._crc_ok(bytes(buf[pos + 1 : crc_end]), bytes(buf[crc_end : crc_end + CRC_LEN]), cls.crc_extra):
-            return "bad_crc", length, cls
-        return "ok", length, cls
+        if self._checksum(buf[pos + 1 : crc_end], cls.crc_extra) != buf[crc_end] | (buf[crc_end + 1] << 8):
+            return _BAD_CRC, length, cls
+        return _OK, length, cls
 
     def _incomplete(self, final: bool) -> tuple[int, Any] | None:
         if not final:
@@ -404,9 +444,8 @@ class Codec:
         logger.debug("dropped a MAVLink 1 frame (msg id %d)", buf[pos + 5])
         return length, None
 
-    def _crc_ok(self, covered: bytes, crc_bytes: bytes, crc_extra: int) -> bool:
-        crc = self.module.x25crc(covered + bytes((crc_extra,)))  # CRC_EXTRA closes the checksum
-        return crc.crc == int.from_bytes(crc_bytes, "little")
+    def _crc_ok(self, covered: bytes | bytearray, crc_bytes: bytes | bytearray, crc_extra: int) -> bool:
+        return self._checksum(covered, crc_extra) == int.from_bytes(crc_bytes, "little")
 
     def _admit(self, frame: bytes, signed: bool, msg_id: int, sysid: int, compid: int) -> bool | None:
         """Apply the signing policy. Returns None to reject, else whether it was verified."""
@@ -434,11 +473,12 @@ class Codec:
         self._streams.accept(stream, timestamp)
         return True
 
-    def _decode(self, frame: bytes, cls: type) -> Any | None:
+    def _decode(self, frame: bytearray, cls: type, verified: bool) -> Any | None:
         """Unpack the payload with pymavlink's generated class ``cls`` (length, CRC and signature
-        already handled: :func:`_message_from_frame`)."""
+        already handled: :func:`_message_from_frame`); ``verified``: its signature was checked."""
+        link_id = frame[-sig.SIGNATURE_BLOCK_LEN] if verified else None
         try:
-            return _message_from_frame(self.module, cls, bytearray(frame))
+            return _message_from_frame(self.module, cls, frame, verified, link_id)
         except Exception as exc:  # struct.error, a generated constructor's TypeError, ...
             self.stats.malformed += 1
             logger.debug("undecodable frame: %s", exc)

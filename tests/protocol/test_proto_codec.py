@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import functools
 import math
 import operator
 import struct
+import types
 
 import numpy as np
 import pytest
@@ -430,3 +432,78 @@ def test_a_short_array_field_is_an_encode_error():
     msg.covariance = [0.0] * 9
     with pytest.raises(EncodeError, match="TARGET_ESTIMATE"):
         Codec(1, 1).encode(msg)
+
+
+def _reference_message_from_frame(cls, frame: bytearray, signed: bool, link_id):
+    """The decoder the codec had before its constructor-argument fast paths: every class
+    through the general layout, the attributes set one by one after construction."""
+    payload_len, incompat, compat, seq, sysid, compid = frame[1:7]
+    crc_end = 10 + payload_len
+    values = cls.unpacker.unpack(bytes(frame[10:crc_end]).ljust(cls.unpacker.size, b"\0")[: cls.unpacker.size])
+    msg = cls(*codec_module._arguments_by_layout(codec_module._field_layout(cls), values))
+    msg._signed = False
+    msg._msgbuf = frame
+    msg._payload = frame[6:crc_end]
+    msg._crc = frame[crc_end] | (frame[crc_end + 1] << 8)
+    msg_id = frame[7] | (frame[8] << 8) | (frame[9] << 16)
+    msg._header = MOD.MAVLink_header(msg_id, incompat, compat, payload_len, seq, sysid, compid)
+    msg._signed = signed
+    msg._link_id = link_id
+    return msg
+
+
+@pytest.mark.parametrize("trailing_zeros", [0, 5, 1000])
+def test_decoded_messages_hold_the_reference_decoders_attributes_in_its_order(trailing_zeros):
+    """Every attribute of every decoded message (fields, header, buffers, signing state), in
+    the order the reference decoder leaves them, with the same types and values."""
+    rng = np.random.default_rng(100 + trailing_zeros)
+    for cls in MOD.mavlink_map.values():
+        frame = bytearray(_random_frame(cls, rng, trailing_zeros))
+        for signed, link_id in ((False, None), (True, 7)):
+            try:
+                expected = _reference_message_from_frame(cls, bytearray(frame), signed, link_id)
+            except MOD.MAVError:  # random bytes a generated constructor refuses
+                break
+            got = codec_module._message_from_frame(MOD, cls, bytearray(frame), signed, link_id)
+            assert [(k, type(v), repr(v)) for k, v in vars(got).items() if k != "_header"] == \
+                [(k, type(v), repr(v)) for k, v in vars(expected).items() if k != "_header"], cls.msgname
+            assert list(vars(got.get_header()).items()) == list(vars(expected.get_header()).items())
+
+
+def test_array_argument_layouts_agree_with_the_general_layout():
+    """The slicing itemgetter of number classes with arrays equals the general layout's result
+    (arrays as lists, the same element values and order)."""
+    with_arrays = [cls for cls in MOD.mavlink_map.values()
+                   if isinstance(codec_module._constructor_arguments(cls), functools.partial)
+                   and codec_module._constructor_arguments(cls).func is codec_module._arguments_with_arrays]
+    assert MOD.MAVLink_target_estimate_message in with_arrays
+    for cls in with_arrays:
+        values = tuple(range(len(cls.unpacker.unpack(bytes(cls.unpacker.size)))))
+        got = codec_module._constructor_arguments(cls)(values)
+        expected = codec_module._arguments_by_layout(codec_module._field_layout(cls), values)
+        assert [(type(a), a) for a in got] == [(type(a), a) for a in expected], cls.msgname
+
+
+@pytest.mark.parametrize("with_fastcrc", [True, False])
+def test_checksum_function_is_x25crc_closed_by_crc_extra(with_fastcrc):
+    """The codec's checksum (fastcrc's mcrf4xx when the generated module has it, x25crc
+    otherwise) equals ``x25crc(covered + bytes((crc_extra,))).crc`` on random and edge inputs."""
+    module = types.ModuleType("dialect_without_fastcrc")
+    module.x25crc, module.mcrf4xx = MOD.x25crc, None
+    checksum = codec_module.checksum_function(MOD if with_fastcrc else module)
+    assert MOD.mcrf4xx is not None  # pymavlink depends on fastcrc: the fast variant is the one used
+    rng = np.random.default_rng(5)
+    samples = [b"", b"\0", b"\xff" * 300] + [rng.integers(0, 256, rng.integers(1, 300), dtype=np.uint8).tobytes()
+                                            for _ in range(200)]
+    for i, covered in enumerate(samples):
+        crc_extra = (i * 37) % 256
+        expected = MOD.x25crc(covered + bytes((crc_extra,))).crc
+        assert checksum(covered, crc_extra) == checksum(bytearray(covered), crc_extra) == expected
+
+
+def test_feed_takes_bytes_bytearray_and_memoryview_alike():
+    frames = b"".join(_valid_frame(i) for i in range(3))
+    for data in (frames, bytearray(frames), memoryview(frames)):
+        rx = Codec(2, 1)
+        got = rx.feed(data[:25]) + rx.feed(data[25:], end_of_packet=True)
+        assert [raw_bytes(m) for m in got] == [_valid_frame(i) for i in range(3)] and rx.buffered == 0
