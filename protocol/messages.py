@@ -26,15 +26,21 @@ from protocol import units
 from protocol.dialect import mavlink_module
 from protocol.units import GeoOrigin
 from protocol.validation import (
+    COVARIANCE_OK,
     MessageError,
     RemoteMessageError,
+    all_within_float32,
     check_covariance,
     check_float,
     check_int,
     check_time,
     check_vector,
     cov_to_upper,
+    estimate_arrays,
+    frozen,
+    received_estimate_fault,
     upper_to_cov,
+    upper_values,
 )
 
 NO_TARGET = 65535  #: "no target" in target id fields
@@ -82,6 +88,14 @@ class _Typed:
     @classmethod
     def _from_fields(cls, msg: Any, origin: GeoOrigin | None) -> Any:
         raise NotImplementedError
+
+    @classmethod
+    def _unchecked(cls, **fields: Any) -> Any:
+        """A message of fields checked already (arrays read-only), without ``__post_init__``:
+        what the constructor would make of them, given in the order of the dataclass fields."""
+        message = object.__new__(cls)
+        vars(message).update(fields)
+        return message
 
 
 def _need(origin: GeoOrigin | None) -> GeoOrigin:
@@ -143,14 +157,18 @@ class TargetEstimate(_Typed):
     flags: EstimateFlags = EstimateFlags.NONE
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "time_s", check_time(self.time_s, "time_s"))
-        object.__setattr__(self, "target_id", _target(self.target_id, "target_id"))
-        object.__setattr__(self, "p_ne_m", check_vector(self.p_ne_m, "p_ne_m", 2))
-        object.__setattr__(self, "v_ne_mps", check_vector(self.v_ne_mps, "v_ne_mps", 2))
-        object.__setattr__(self, "cov", check_covariance(self.cov))
-        if self.last_observed_s is not None:
-            object.__setattr__(self, "last_observed_s", check_time(self.last_observed_s, "last_observed_s"))
-        object.__setattr__(self, "flags", _ESTIMATE_FLAGS[check_int(int(self.flags), "flags", 0, 7)])
+        time_s = check_time(self.time_s, "time_s")
+        target_id = _target(self.target_id, "target_id")
+        arrays = estimate_arrays(self.p_ne_m, self.v_ne_mps, self.cov)  # float64 arrays: one check
+        if arrays is None:  # anything else converts, or fails, check by check
+            arrays = (check_vector(self.p_ne_m, "p_ne_m", 2), check_vector(self.v_ne_mps, "v_ne_mps", 2),
+                      check_covariance(self.cov))
+        last = self.last_observed_s
+        vars(self).update(
+            time_s=time_s, target_id=target_id, p_ne_m=arrays[0], v_ne_mps=arrays[1], cov=arrays[2],
+            last_observed_s=None if last is None else check_time(last, "last_observed_s"),
+            flags=_ESTIMATE_FLAGS[check_int(int(self.flags), "flags", 0, 7)],
+        )
 
     def to_mavlink(self, origin: GeoOrigin | None = None) -> Any:
         lat, lon = _need(origin).ne_to_e7(self.p_ne_m)
@@ -163,10 +181,22 @@ class TargetEstimate(_Typed):
 
     @classmethod
     def _from_fields(cls, m: Any, origin: GeoOrigin | None) -> TargetEstimate:
+        """The fields converted in the constructor's order of arguments, then checked: the
+        arrays by one compiled check (:func:`~protocol.validation.received_estimate_fault`),
+        which sends anything it refuses, or any unusual type, through the constructor's own
+        checks and their errors; the scalars as the constructor checks them, in its order."""
         last = None if m.last_observed_usec == 0 else units.us_to_s(m.last_observed_usec)
-        return cls(
-            units.us_to_s(m.time_usec), m.target_id, _need(origin).e7_to_ne(m.lat, m.lon),
-            [m.vn, m.ve], upper_to_cov(m.covariance), last, _ESTIMATE_FLAGS[m.flags & 7],
+        time_s, target_id = units.us_to_s(m.time_usec), m.target_id
+        p_ne, vn, ve = _need(origin).e7_to_ne(m.lat, m.lon), m.vn, m.ve
+        upper, flags = upper_values(m.covariance), _ESTIMATE_FLAGS[m.flags & 7]
+        v_ne, cov = np.empty(2), np.empty((4, 4))
+        if (type(vn) is not float or type(ve) is not float or type(m.covariance) is not list
+                or received_estimate_fault(p_ne, vn, ve, upper, v_ne, cov) != COVARIANCE_OK):
+            return cls(time_s, target_id, p_ne, [vn, ve], upper_to_cov(upper), last, flags)
+        return cls._unchecked(
+            time_s=check_time(time_s, "time_s"), target_id=_target(target_id, "target_id"),
+            p_ne_m=frozen(p_ne), v_ne_mps=frozen(v_ne), cov=frozen(cov),
+            last_observed_s=None if last is None else check_time(last, "last_observed_s"), flags=flags,
         )
 
 
@@ -184,13 +214,13 @@ class PathClaim(_Typed):
     waypoint_ne_m: np.ndarray  #: (2,) planned waypoint, north/east about the origin
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "time_s", check_time(self.time_s, "time_s"))
-        object.__setattr__(self, "epoch", check_int(self.epoch, "epoch", 0, 2**32 - 1))
-        object.__setattr__(self, "target_id", _target(self.target_id, "target_id", True))
-        object.__setattr__(self, "cost", check_float(self.cost, "cost"))
-        object.__setattr__(self, "rank", check_int(self.rank, "rank", 0, 255))
-        object.__setattr__(self, "second_target_id", _target(self.second_target_id, "second_target_id", True))
-        object.__setattr__(self, "waypoint_ne_m", check_vector(self.waypoint_ne_m, "waypoint_ne_m", 2))
+        vars(self).update(
+            time_s=check_time(self.time_s, "time_s"), epoch=check_int(self.epoch, "epoch", 0, 2**32 - 1),
+            target_id=_target(self.target_id, "target_id", True), cost=check_float(self.cost, "cost"),
+            rank=check_int(self.rank, "rank", 0, 255),
+            second_target_id=_target(self.second_target_id, "second_target_id", True),
+            waypoint_ne_m=check_vector(self.waypoint_ne_m, "waypoint_ne_m", 2),
+        )
 
     def to_mavlink(self, origin: GeoOrigin | None = None) -> Any:
         lat, lon = _need(origin).ne_to_e7(self.waypoint_ne_m)
@@ -201,9 +231,18 @@ class PathClaim(_Typed):
 
     @classmethod
     def _from_fields(cls, m: Any, origin: GeoOrigin | None) -> PathClaim:
-        return cls(
-            units.us_to_s(m.time_usec), m.epoch, m.target_id, m.cost, m.rank, m.second_target_id,
-            _need(origin).e7_to_ne(m.waypoint_lat, m.waypoint_lon),
+        """The fields converted in the constructor's order of arguments, then checked as it
+        checks them; the waypoint, a new array of two floats, needs no copy."""
+        time_s, epoch, target_id, cost, rank, second = (
+            units.us_to_s(m.time_usec), m.epoch, m.target_id, m.cost, m.rank, m.second_target_id)
+        waypoint = _need(origin).e7_to_ne(m.waypoint_lat, m.waypoint_lon)
+        if not all_within_float32(waypoint.tolist()):  # checked last: the constructor's error
+            return cls(time_s, epoch, target_id, cost, rank, second, waypoint)
+        return cls._unchecked(
+            time_s=check_time(time_s, "time_s"), epoch=check_int(epoch, "epoch", 0, 2**32 - 1),
+            target_id=_target(target_id, "target_id", True), cost=check_float(cost, "cost"),
+            rank=check_int(rank, "rank", 0, 255), second_target_id=_target(second, "second_target_id", True),
+            waypoint_ne_m=frozen(waypoint),
         )
 
 

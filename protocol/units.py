@@ -26,6 +26,7 @@ WGS84_A_M = 6378137.0
 WGS84_F = 1.0 / 298.257223563
 WGS84_E2 = WGS84_F * (2.0 - WGS84_F)
 INT32_MIN, INT32_MAX = -(2**31), 2**31 - 1
+FLOAT64 = np.dtype(np.float64)
 
 
 def _finite(value: float, name: str) -> float:
@@ -124,20 +125,23 @@ class GeoOrigin:
 
     def to_geodetic(self, ned_m: np.ndarray) -> tuple[float, float, float]:
         """NED metres (``[n, e]`` means ground level, down = 0) to ``(lat_deg, lon_deg, alt_m)``."""
-        try:
-            values = tuple(map(float, ned_m.ravel().tolist() if isinstance(ned_m, np.ndarray) else ned_m))
-        except (TypeError, ValueError):
-            values = ()
+        if type(ned_m) is np.ndarray and ned_m.dtype is FLOAT64:  # its values are floats already
+            values = ned_m.ravel().tolist()
+        else:
+            try:
+                values = list(map(float, ned_m.ravel().tolist() if isinstance(ned_m, np.ndarray) else ned_m))
+            except (TypeError, ValueError):
+                values = []
         if len(values) == 2:
-            values = (values[0], values[1], 0.0)
+            values.append(0.0)
         if len(values) != 3 or not all(map(math.isfinite, values)):
             raise ValueError(f"ned_m must be 2 or 3 finite values, got {ned_m!r}")
-        (x0, y0, z0), rows, _ = self._frame()
+        (x0, y0, z0), ((r00, r01, r02), (r10, r11, r12), (r20, r21, r22)), _ = self._frame()
         n, e, d = values
         # the rotation is orthonormal: ECEF offset = R^T [n, e, d]
-        x = x0 + rows[0][0] * n + rows[1][0] * e + rows[2][0] * d
-        y = y0 + rows[0][1] * n + rows[1][1] * e + rows[2][1] * d
-        z = z0 + rows[0][2] * n + rows[1][2] * e + rows[2][2] * d
+        x = x0 + r00 * n + r10 * e + r20 * d
+        y = y0 + r01 * n + r11 * e + r21 * d
+        z = z0 + r02 * n + r12 * e + r22 * d
         lat, lon, alt = _ecef_to_geodetic(x, y, z)
         return math.degrees(lat), math.degrees(lon), alt
 
@@ -147,8 +151,14 @@ class GeoOrigin:
         return deg_to_e7(lat), deg_to_e7(lon)
 
     def e7_to_ne(self, lat_e7: int, lon_e7: int) -> np.ndarray:
-        """``(lat, lon)`` degE7 to north/east metres at the origin's altitude, shape (2,)."""
-        return self.to_ned(e7_to_deg(lat_e7), e7_to_deg(lon_e7))[:2]
+        """``(lat, lon)`` degE7 to north/east metres at the origin's altitude, shape (2,): the
+        first two components of :meth:`to_ned`, computed without the third."""
+        lat_deg, lon_deg = e7_to_deg(lat_e7), e7_to_deg(lon_e7)
+        if not (-90.0 <= lat_deg <= 90.0 and -180.0 <= lon_deg <= 180.0):
+            return self.to_ned(lat_deg, lon_deg)[:2]  # raises its error
+        ne = np.empty(2)
+        _geodetic_to_local(math.radians(lat_deg), math.radians(lon_deg), self.alt_m, self._frame()[2], ne)
+        return ne
 
 
 @numba.njit(cache=True)
@@ -169,12 +179,18 @@ def _geodetic_to_ecef(lat_rad: float, lon_rad: float, alt_m: float) -> tuple[flo
 def _ned_from_geodetic(lat_rad: float, lon_rad: float, alt_m: float, frame: np.ndarray) -> np.ndarray:
     """NED metres of a geodetic point: R (p_ecef - p0_ecef), with ``frame`` the (4, 3) array of
     the origin's ECEF position p0 (row 0) and the rows of the ECEF -> NED rotation R (rows 1-3)."""
+    ned = np.empty(3)
+    _geodetic_to_local(lat_rad, lon_rad, alt_m, frame, ned)
+    return ned
+
+
+@numba.njit(cache=True)
+def _geodetic_to_local(lat_rad: float, lon_rad: float, alt_m: float, frame: np.ndarray, out: np.ndarray) -> None:
+    """The first ``len(out)`` (2 or 3) NED components of :func:`_ned_from_geodetic`, into ``out``."""
     x, y, z = _geodetic_to_ecef(lat_rad, lon_rad, alt_m)
     dx, dy, dz = x - frame[0, 0], y - frame[0, 1], z - frame[0, 2]
-    ned = np.empty(3)
-    for i in range(3):
-        ned[i] = frame[i + 1, 0] * dx + frame[i + 1, 1] * dy + frame[i + 1, 2] * dz
-    return ned
+    for i in range(out.shape[0]):
+        out[i] = frame[i + 1, 0] * dx + frame[i + 1, 1] * dy + frame[i + 1, 2] * dz
 
 
 def _ecef_to_geodetic(x: float, y: float, z: float) -> tuple[float, float, float]:

@@ -14,6 +14,7 @@ import numba
 import numpy as np
 
 FLOAT32_MAX = float(np.finfo(np.float32).max)
+FLOAT64 = np.dtype(np.float64)
 _UPPER = np.triu_indices(4)  # row-major upper triangle: c00 c01 c02 c03 c11 c12 c13 c22 c23 c33
 _FULL_FROM_UPPER = np.array([[list(zip(*_UPPER)).index((min(i, j), max(i, j))) for j in range(4)]
                              for i in range(4)])
@@ -43,6 +44,8 @@ def check_float(value: Any, name: str, lo: float = -FLOAT32_MAX, hi: float = FLO
 
 
 def check_int(value: Any, name: str, lo: int, hi: int) -> int:
+    if type(value) is int and lo <= value <= hi:  # the usual case: nothing to convert
+        return value
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
         raise MessageError(f"{name} must be an int, got {value!r}")
     if not lo <= int(value) <= hi:
@@ -157,6 +160,65 @@ def covariance_fault(cov: np.ndarray) -> int:
     return COVARIANCE_OK if d3 > 0.0 else NOT_PSD
 
 
+def estimate_arrays(p_ne: Any, v_ne: Any, cov: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """``(check_vector(p_ne, .., 2), check_vector(v_ne, .., 2), check_covariance(cov))`` in one
+    compiled check (:func:`estimate_fault`), for the arguments a tracker passes: ndarrays of
+    numpy's own float64 dtype (``is FLOAT64``: an unpickled array has an equal copy, which the
+    kernel's dispatch is slow to type) and shapes (2,), (2,) and (4, 4), copied as those
+    functions copy them.
+
+    None for any other arguments, or if a check fails: the caller then runs those functions,
+    which convert the arguments or raise their errors.
+    """
+    for value, shape in ((p_ne, (2,)), (v_ne, (2,)), (cov, (4, 4))):
+        if type(value) is not np.ndarray or value.dtype is not FLOAT64 or value.shape != shape:
+            return None
+    p_ne, v_ne, cov = p_ne.copy(), v_ne.copy(), cov.copy()
+    if estimate_fault(p_ne, v_ne, cov) != COVARIANCE_OK:
+        return None
+    return frozen(p_ne), frozen(v_ne), frozen(cov)
+
+
+def frozen(array: np.ndarray) -> np.ndarray:
+    """``array``, made read-only in place."""
+    array.setflags(write=False)
+    return array
+
+
+@numba.njit(cache=True)
+def estimate_fault(p_ne: np.ndarray, v_ne: np.ndarray, cov: np.ndarray) -> int:
+    """NOT_FINITE unless the two values of each of ``p_ne`` and ``v_ne`` are within the float32
+    range (NaN fails), as :func:`check_vector` asks; otherwise :func:`covariance_fault` of
+    ``cov`` (4, 4), which it symmetrises in place."""
+    for i in range(2):
+        if not (-FLOAT32_MAX <= p_ne[i] <= FLOAT32_MAX and -FLOAT32_MAX <= v_ne[i] <= FLOAT32_MAX):
+            return NOT_FINITE
+    return covariance_fault(cov)
+
+
+@numba.njit(cache=True)
+def received_estimate_fault(p_ne: np.ndarray, vn: float, ve: float, upper: np.ndarray, v_ne: np.ndarray,
+                            cov: np.ndarray) -> int:
+    """:func:`estimate_fault` of a received estimate: ``v_ne`` (2,) is filled with (vn, ve) and
+    ``cov`` (4, 4) with the symmetric matrix of its 10 upper-triangle values ``upper`` (entry
+    + 0.0, as :func:`upper_to_cov`) first."""
+    v_ne[0], v_ne[1] = vn, ve
+    k = 0
+    for i in range(4):
+        for j in range(i, 4):
+            cov[i, j] = cov[j, i] = upper[k] + 0.0
+            k += 1
+    return estimate_fault(p_ne, v_ne, cov)
+
+
+def upper_values(upper: Any) -> np.ndarray:
+    """The 10 upper-triangle entries as a float64 array: the check :func:`upper_to_cov` makes."""
+    values = np.asarray(upper, dtype=float)
+    if values.shape != (10,):
+        raise MessageError(f"covariance needs 10 values, got {values.shape}")
+    return values
+
+
 def asymmetry_4x4(flat: list[float]) -> float:
     """max |a_ij - a_ji| of a 4x4 matrix given as its 16 entries, row-major."""
     return max(abs(flat[1] - flat[4]), abs(flat[2] - flat[8]), abs(flat[3] - flat[12]),
@@ -212,7 +274,4 @@ def cov_to_upper(cov: np.ndarray) -> list[float]:
 
 def upper_to_cov(upper: Any) -> np.ndarray:
     """The 10 upper-triangle entries, row-major -> full symmetric 4x4."""
-    values = np.asarray(upper, dtype=float)
-    if values.shape != (10,):
-        raise MessageError(f"covariance needs 10 values, got {values.shape}")
-    return values[_FULL_FROM_UPPER] + 0.0  # + 0.0: a -0.0 entry reads as 0.0, as it always has
+    return upper_values(upper)[_FULL_FROM_UPPER] + 0.0  # + 0.0: a -0.0 entry reads as 0.0, as it always has
