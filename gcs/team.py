@@ -54,6 +54,21 @@ class Plausibility:
     max_speed_mps: float = 60.0
 
 
+def exceeds_speed(v_ne_mps: np.ndarray, limit_mps: float) -> bool:
+    """Whether the speed ``np.hypot(vn, ve)`` of a (2,) velocity exceeds ``limit_mps``.
+
+    A speed whose square vn^2 + ve^2 is under (0.999999 limit)^2 is decided without the ufunc
+    (about a microsecond on two floats): the square's rounding, a few units in the last place,
+    cannot bridge a relative margin of 1e-6, so the answer is np.hypot's. Everything else,
+    including a non-positive limit, is np.hypot's comparison itself.
+    """
+    vn, ve = v_ne_mps.tolist()
+    bound = 0.999999 * limit_mps
+    if limit_mps > 0.0 and vn * vn + ve * ve < bound * bound:
+        return False
+    return bool(np.hypot(vn, ve) > limit_mps)
+
+
 class TeamState:
     """Latest estimates and claims of every peer, with the counters of what was dropped."""
 
@@ -115,7 +130,7 @@ class TeamState:
             self._reject(f"TARGET_ESTIMATE from {sysid}: unknown target {est.target_id}")
         elif max(map(abs, est.p_ne_m.tolist())) > limit:
             self._reject(f"TARGET_ESTIMATE from {sysid}: position {est.p_ne_m} outside the map")
-        elif np.hypot(*est.v_ne_mps.tolist()) > self.limits.max_speed_mps:  # floats unpack faster
+        elif exceeds_speed(est.v_ne_mps, self.limits.max_speed_mps):
             self._reject(f"TARGET_ESTIMATE from {sysid}: speed {np.hypot(*est.v_ne_mps):.0f} m/s")
         else:
             try:

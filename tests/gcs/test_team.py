@@ -1,0 +1,44 @@
+"""TeamState's checks of received estimates: the speed limit against np.hypot."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from gcs.team import Plausibility, TeamState, exceeds_speed
+from protocol import messages as M
+from protocol.units import GeoOrigin
+
+F32_MAX = float(np.finfo(np.float32).max)
+
+
+def test_exceeds_speed_is_hypots_comparison():
+    """Random speeds, speeds a few ulps either side of the limit, huge, tiny and odd limits."""
+    rng = np.random.default_rng(3)
+    limits = [60.0, 1.0, 1e-300, 0.0, -5.0, 1e200, math.inf, 3.0 * (1 - 1e-7)]
+    velocities = [*rng.normal(size=(3000, 2)) * 40.0, [F32_MAX, F32_MAX], [-F32_MAX, 0.0], [1e-200, 1e-200],
+                  [0.0, -0.0], [3.0, 4.0]]
+    for limit in limits:
+        for scale in (0.999999, 1 - 1e-7, 1.0, 1 + 1e-15, 1.00001):
+            angle = rng.uniform(0, 2 * math.pi)
+            r = limit * scale if math.isfinite(limit) else 1.0
+            velocities.append([r * math.cos(angle), r * math.sin(angle)])
+            velocities.append([np.nextafter(r, 0.0), 0.0])
+            velocities.append([0.0, np.nextafter(r, math.inf)])
+    for limit in limits:
+        for v in velocities:
+            v = np.array(v, dtype=float)
+            assert exceeds_speed(v, limit) == bool(np.hypot(*v) > limit), (v, limit)
+    assert exceeds_speed(np.array([30.0, 40.0]), 50.0) is False  # exactly at the limit: not above
+    assert exceeds_speed(np.array([30.0, 40.000001]), 50.0) is True
+
+
+def test_too_fast_an_estimate_is_counted_and_dropped():
+    origin = GeoOrigin(47.0, 8.0, 400.0)
+    for speed, kept in ((59.9, True), (60.1, False)):
+        team = TeamState(1, origin, (3,), Plausibility(map_half_size_m=1000.0, max_speed_mps=60.0))
+        est = M.TargetEstimate(5.0, 3, [10.0, 20.0], [speed * 0.6, speed * 0.8], np.eye(4))
+        team.on_message(est.to_mavlink(origin), 2, 5.0)
+        assert team.counters.rejected_implausible == (0 if kept else 1)
+        assert len(team.peer_estimates(3, 5.0, 10.0)) == (1 if kept else 0)
