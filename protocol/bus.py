@@ -61,6 +61,15 @@ class Delivery:
     packet: bytes = field(compare=False, repr=False)
     sent_s: float = field(compare=False)
 
+    @classmethod
+    def _of(cls, t_s: float, order: tuple[int, int, int], src: str, dst: str, packet: bytes,
+            sent_s: float) -> Delivery:
+        """``Delivery(t_s, order, src, dst, packet, sent_s)``, its fields set as the generated
+        ``__init__`` sets them (it only assigns) without a frozen ``__setattr__`` per field."""
+        delivery = object.__new__(cls)
+        vars(delivery).update(t_s=t_s, order=order, src=src, dst=dst, packet=packet, sent_s=sent_s)
+        return delivery
+
 
 class Bus:
     """Deterministic in-memory bus between named endpoints."""
@@ -116,7 +125,7 @@ class Bus:
                 if not (math.isfinite(t_deliver) and t_deliver >= t_s):
                     raise ValueError(f"channel returned delivery time {t_deliver} before send time {t_s}")
                 order = (seq, self._index[dst_name], copy)
-                delivery = Delivery(float(t_deliver), order, src, dst_name, packet, t_s)
+                delivery = Delivery._of(float(t_deliver), order, src, dst_name, packet, t_s)
                 heapq.heappush(self._queues[dst_name], (delivery.t_s, order, delivery))
                 scheduled += 1
         return scheduled

@@ -124,3 +124,13 @@ def test_two_identical_runs_are_identical():
         return [(d.t_s, d.src, d.dst, d.packet) for d in bus.deliver_until(100.0)]
 
     assert run() == run()
+
+
+def test_the_bus_builds_deliveries_as_the_constructor_does():
+    args = (0.25, (3, 1, 0), "t1", "t2", b"\xfd\x01", 0.125)
+    fast, reference = Delivery._of(*args), Delivery(*args)
+    assert list(vars(fast).items()) == list(vars(reference).items())
+    assert fast == reference and hash(fast) == hash(reference) and repr(fast) == repr(reference)
+    assert not fast < reference and fast < Delivery(0.25, (3, 2, 0), "t1", "t3", b"", 0.125)
+    with pytest.raises(AttributeError):
+        fast.t_s = 1.0  # still frozen
