@@ -317,6 +317,10 @@ class Codec:
         record, a bus packet): an incomplete frame at the end is counted as malformed and
         skipped instead of awaited, so the internal buffer is empty afterwards.
         """
+        if end_of_packet and not self._buf and self.signing is None:
+            single = self._single_frame(data)
+            if single is not None:
+                return single
         buf = self._buf + data if self._buf else bytes(data)
         out: list[Any] = []
         pos = 0
@@ -341,6 +345,26 @@ class Codec:
                 out.append(msg)
         self._buf = bytearray(buf[pos:])
         return out
+
+    def _single_frame(self, packet: bytes) -> list[Any] | None:
+        """The outcome of feeding a whole packet that is exactly one unsigned MAVLink 2 frame of
+        a known message with a good checksum (the bus's and a UDP link's usual packet), to a
+        codec without signing and without buffered bytes: what the general loop of :meth:`feed`
+        would return and count. None, having counted nothing, for any other packet."""
+        if len(packet) < HEADER_LEN_V2 + CRC_LEN or packet[0] != MAGIC_V2 or packet[2] != 0:
+            return None
+        crc_end = HEADER_LEN_V2 + packet[1]
+        if len(packet) != crc_end + CRC_LEN:
+            return None
+        cls = self._classes.get(packet[7] | (packet[8] << 8) | (packet[9] << 16))
+        if cls is None or self._checksum(packet[1:crc_end], cls.crc_extra) != packet[crc_end] | (packet[crc_end + 1] << 8):
+            return None
+        self.stats.accepted_unsigned += 1
+        msg = self._decode(bytearray(packet), cls, False)
+        if msg is None:
+            return []
+        self.stats.packets_ok += 1
+        return [msg]
 
     @staticmethod
     def _find_start(buf: bytes | bytearray, pos: int) -> int:

@@ -139,7 +139,7 @@ class TargetDetection(_Typed):
         return cls(units.us_to_s(m.time_usec), m.frame_number, m.target_id, m.x_px, m.y_px, m.camera_id)
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, eq=False, init=False)
 class TargetEstimate(_Typed):
     """TARGET_ESTIMATE: position/velocity estimate and covariance of [n, e, vn, ve].
 
@@ -156,18 +156,21 @@ class TargetEstimate(_Typed):
     last_observed_s: float | None = None
     flags: EstimateFlags = EstimateFlags.NONE
 
-    def __post_init__(self) -> None:
-        time_s = check_time(self.time_s, "time_s")
-        target_id = _target(self.target_id, "target_id")
-        arrays = estimate_arrays(self.p_ne_m, self.v_ne_mps, self.cov)  # float64 arrays: one check
+    def __init__(self, time_s: float, target_id: int, p_ne_m: Any, v_ne_mps: Any, cov: Any,
+                 last_observed_s: float | None = None, flags: EstimateFlags | int = EstimateFlags.NONE) -> None:
+        """Checks every field, in order, and keeps the checked values (arrays as read-only
+        float64 copies); raises MessageError. Written out, with the dataclass's field order and
+        defaults (the tests compare them): a generated ``__init__`` would first set every field
+        unchecked, one frozen ``__setattr__`` at a time."""
+        time_s = check_time(time_s, "time_s")
+        target_id = _target(target_id, "target_id")
+        arrays = estimate_arrays(p_ne_m, v_ne_mps, cov)  # float64 arrays: one check
         if arrays is None:  # anything else converts, or fails, check by check
-            arrays = (check_vector(self.p_ne_m, "p_ne_m", 2), check_vector(self.v_ne_mps, "v_ne_mps", 2),
-                      check_covariance(self.cov))
-        last = self.last_observed_s
+            arrays = (check_vector(p_ne_m, "p_ne_m", 2), check_vector(v_ne_mps, "v_ne_mps", 2), check_covariance(cov))
         vars(self).update(
             time_s=time_s, target_id=target_id, p_ne_m=arrays[0], v_ne_mps=arrays[1], cov=arrays[2],
-            last_observed_s=None if last is None else check_time(last, "last_observed_s"),
-            flags=_ESTIMATE_FLAGS[check_int(int(self.flags), "flags", 0, 7)],
+            last_observed_s=None if last_observed_s is None else check_time(last_observed_s, "last_observed_s"),
+            flags=_ESTIMATE_FLAGS[check_int(int(flags), "flags", 0, 7)],
         )
 
     def to_mavlink(self, origin: GeoOrigin | None = None) -> Any:
@@ -200,7 +203,7 @@ class TargetEstimate(_Typed):
         )
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, eq=False, init=False)
 class PathClaim(_Typed):
     """PATH_CLAIM: ranked path target choice for one decision epoch (eq. 13 value)."""
 
@@ -213,13 +216,16 @@ class PathClaim(_Typed):
     second_target_id: int
     waypoint_ne_m: np.ndarray  #: (2,) planned waypoint, north/east about the origin
 
-    def __post_init__(self) -> None:
+    def __init__(self, time_s: float, epoch: int, target_id: int, cost: float, rank: int, second_target_id: int,
+                 waypoint_ne_m: Any) -> None:
+        """Checks every field, in order, and keeps the checked values; raises MessageError.
+        Written out for the reason :class:`TargetEstimate`'s is."""
         vars(self).update(
-            time_s=check_time(self.time_s, "time_s"), epoch=check_int(self.epoch, "epoch", 0, 2**32 - 1),
-            target_id=_target(self.target_id, "target_id", True), cost=check_float(self.cost, "cost"),
-            rank=check_int(self.rank, "rank", 0, 255),
-            second_target_id=_target(self.second_target_id, "second_target_id", True),
-            waypoint_ne_m=check_vector(self.waypoint_ne_m, "waypoint_ne_m", 2),
+            time_s=check_time(time_s, "time_s"), epoch=check_int(epoch, "epoch", 0, 2**32 - 1),
+            target_id=_target(target_id, "target_id", True), cost=check_float(cost, "cost"),
+            rank=check_int(rank, "rank", 0, 255),
+            second_target_id=_target(second_target_id, "second_target_id", True),
+            waypoint_ne_m=check_vector(waypoint_ne_m, "waypoint_ne_m", 2),
         )
 
     def to_mavlink(self, origin: GeoOrigin | None = None) -> Any:

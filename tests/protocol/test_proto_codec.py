@@ -507,3 +507,25 @@ def test_feed_takes_bytes_bytearray_and_memoryview_alike():
         rx = Codec(2, 1)
         got = rx.feed(data[:25]) + rx.feed(data[25:], end_of_packet=True)
         assert [raw_bytes(m) for m in got] == [_valid_frame(i) for i in range(3)] and rx.buffered == 0
+
+
+def test_whole_packet_fast_path_returns_and_counts_what_the_general_loop_does(monkeypatch):
+    """Packets of one frame (every message), and packets that only look like one: bad CRC,
+    unknown id, truncated, one byte too many, signed, unknown flags, MAVLink 1, garbage, empty."""
+    rng = np.random.default_rng(8)
+    packets = []
+    for cls in MOD.mavlink_map.values():
+        frame = _random_frame(cls, rng, int(rng.integers(0, 3)))
+        packets += [frame, frame[:-1], frame + b"\0", frame[:-2] + bytes([frame[-2] ^ 1, frame[-1]])]
+    base = _valid_frame(3)
+    packets += [base[:2] + b"\x01" + base[3:], base[:2] + b"\x02" + base[3:], base[:7] + b"\xff\xff\xff" + base[10:],
+                b"", b"\xfd", b"\xfe" + base[1:], rng.integers(0, 256, 40, dtype=np.uint8).tobytes(), base + base]
+    fast, general = Codec(2, 1), Codec(2, 1)
+    monkeypatch.setattr(general, "_single_frame", lambda packet: None)
+    for packet in packets:
+        got, expected = fast.feed(packet, end_of_packet=True), general.feed(packet, end_of_packet=True)
+        assert [repr(sorted((k, repr(v)) for k, v in vars(m).items() if k != "_header")) for m in got] == \
+            [repr(sorted((k, repr(v)) for k, v in vars(m).items() if k != "_header")) for m in expected]
+        assert [vars(m.get_header()) for m in got] == [vars(m.get_header()) for m in expected]
+        assert fast.stats == general.stats and fast.buffered == general.buffered == 0
+    assert fast.stats.packets_ok > 250 and fast.stats.bad_crc > 250

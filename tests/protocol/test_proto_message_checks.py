@@ -255,3 +255,30 @@ def test_to_geodetic_is_the_reference(rng, origin):
         got, expected = (_outcome(lambda: {"r": origin.to_geodetic(ned)}),
                          _outcome(lambda: {"r": reference_to_geodetic(origin, ned)}))
         assert got == expected
+
+
+@pytest.mark.parametrize("cls", [M.TargetEstimate, M.PathClaim])
+def test_written_out_constructors_take_the_dataclass_fields(cls):
+    """Names, order and defaults of the hand-written ``__init__`` are the dataclass fields'."""
+    import dataclasses
+    import inspect
+
+    params = list(inspect.signature(cls.__init__).parameters.values())[1:]
+    fields = dataclasses.fields(cls)
+    assert [p.name for p in params] == [f.name for f in fields]
+    for param, field in zip(params, fields):
+        expected = inspect.Parameter.empty if field.default is dataclasses.MISSING else field.default
+        assert param.default is expected and param.kind is inspect.Parameter.POSITIONAL_OR_KEYWORD
+    assert not hasattr(cls, "__post_init__")
+
+
+def test_messages_stay_frozen_and_keyword_constructible(rng):
+    est = M.TargetEstimate(time_s=1.0, target_id=2, p_ne_m=[1.0, 2.0], v_ne_mps=[0.0, 0.0], cov=np.eye(4),
+                           flags=1)
+    claim = M.PathClaim(time_s=1.0, epoch=3, target_id=2, cost=1.5, rank=0, second_target_id=M.NO_TARGET,
+                        waypoint_ne_m=(1.0, 2.0))
+    assert est.flags is M.EstimateFlags.OWN_OBSERVATION and claim.waypoint_ne_m.tolist() == [1.0, 2.0]
+    for message, name in ((est, "time_s"), (claim, "cost")):
+        with pytest.raises(AttributeError):
+            setattr(message, name, 0.0)
+    assert "TargetEstimate(time_s=1.0, target_id=2" in repr(est)
