@@ -125,7 +125,7 @@ class GeoOrigin:
 
     def to_geodetic(self, ned_m: np.ndarray) -> tuple[float, float, float]:
         """NED metres (``[n, e]`` means ground level, down = 0) to ``(lat_deg, lon_deg, alt_m)``."""
-        if type(ned_m) is np.ndarray and ned_m.dtype is FLOAT64:  # its values are floats already
+        if type(ned_m) is np.ndarray and (ned_m.dtype is FLOAT64 or ned_m.dtype == FLOAT64):  # floats already
             values = ned_m.ravel().tolist()
         else:
             try:

@@ -162,21 +162,25 @@ def covariance_fault(cov: np.ndarray) -> int:
 
 def estimate_arrays(p_ne: Any, v_ne: Any, cov: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
     """``(check_vector(p_ne, .., 2), check_vector(v_ne, .., 2), check_covariance(cov))`` in one
-    compiled check (:func:`estimate_fault`), for the arguments a tracker passes: ndarrays of
-    numpy's own float64 dtype (``is FLOAT64``: an unpickled array has an equal copy, which the
-    kernel's dispatch is slow to type) and shapes (2,), (2,) and (4, 4), copied as those
-    functions copy them.
+    compiled check (:func:`estimate_fault`), for the arguments a tracker passes: native
+    float64 ndarrays of shapes (2,), (2,) and (4, 4), copied as those functions copy them.
 
     None for any other arguments, or if a check fails: the caller then runs those functions,
     which convert the arguments or raise their errors.
     """
     for value, shape in ((p_ne, (2,)), (v_ne, (2,)), (cov, (4, 4))):
-        if type(value) is not np.ndarray or value.dtype is not FLOAT64 or value.shape != shape:
+        if type(value) is not np.ndarray or value.shape != shape or not is_float64(value):
             return None
     p_ne, v_ne, cov = p_ne.copy(), v_ne.copy(), cov.copy()
     if estimate_fault(p_ne, v_ne, cov) != COVARIANCE_OK:
         return None
     return frozen(p_ne), frozen(v_ne), frozen(cov)
+
+
+def is_float64(array: np.ndarray) -> bool:
+    """Whether an array's dtype is native float64. Usually numpy's own dtype object; arrays
+    made by a kernel loaded from numba's cache carry an equal copy of it."""
+    return array.dtype is FLOAT64 or array.dtype == FLOAT64
 
 
 def frozen(array: np.ndarray) -> np.ndarray:

@@ -11,6 +11,7 @@ edge and hostile inputs.
 from __future__ import annotations
 
 import math
+import pickle
 
 import numpy as np
 import pytest
@@ -144,9 +145,14 @@ def test_built_estimates_are_the_reference(rng):
         (1.0, True, np.zeros(2), np.zeros(2), covs[4], None, 0),
         (math.nan, 2, np.zeros(2), np.zeros(2), covs[4], None, 0),
     ]
+    unpickled = pickle.loads(pickle.dumps((np.array([1.0, 2.0]), np.array([0.5, 0.5]), covs[5])))
+    assert unpickled[0].dtype is not V.FLOAT64  # an equal copy of numpy's dtype, as from numba's cache
+    big_endian = (np.array([1.0, 2.0], dtype=">f8"), np.zeros(2), covs[5])
+    cases += [(1.0, 2, *unpickled, None, 0), (1.0, 2, *big_endian, None, 0)]
     for args in cases:
         assert _outcome(M.TargetEstimate, *args) == _outcome(reference_estimate_fields, *args)
     assert V.estimate_arrays(cases[0][2], cases[0][3], covs[0]) is not None  # the usual case is compiled
+    assert V.estimate_arrays(*unpickled) is not None and V.estimate_arrays(*big_endian) is None
 
 
 def test_the_input_arrays_are_copied_not_frozen_or_symmetrised(rng):
@@ -250,7 +256,8 @@ def test_to_geodetic_is_the_reference(rng, origin):
     inputs = [*rng.normal(size=(2000, 2)) * 3000.0, *rng.normal(size=(500, 3)) * 3000.0]
     inputs += [[1.0, 2.0], (1, 2), [1.0, 2.0, 3.0], np.array([1, 2]), np.array([1.0, 2.0], dtype=np.float32),
                np.array([[1.0, 2.0]]), np.zeros(4), [math.nan, 0.0], np.array([math.inf, 0.0]), "ab", None, 5.0,
-               np.array([-0.0, 0.0]), np.array([1e300, 0.0])]
+               np.array([-0.0, 0.0]), np.array([1e300, 0.0]), np.array([1.0, 2.0], dtype=">f8"),
+               pickle.loads(pickle.dumps(np.array([3.0, -4.0])))]
     for ned in inputs:
         got, expected = (_outcome(lambda: {"r": origin.to_geodetic(ned)}),
                          _outcome(lambda: {"r": reference_to_geodetic(origin, ned)}))
