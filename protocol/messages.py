@@ -91,8 +91,8 @@ class _Typed:
 
     @classmethod
     def _unchecked(cls, **fields: Any) -> Any:
-        """A message of fields checked already (arrays read-only), without ``__post_init__``:
-        what the constructor would make of them, given in the order of the dataclass fields."""
+        """A message of fields checked already (arrays read-only), without the constructor's
+        checks: what it would make of them, given in the order of the dataclass fields."""
         message = object.__new__(cls)
         vars(message).update(fields)
         return message
