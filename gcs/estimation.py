@@ -282,6 +282,11 @@ class TargetFilter:
         return float(self._x[IDX_L])
 
     @property
+    def cov_pos(self) -> np.ndarray:
+        """Covariance (2, 2) of [pn, pe] (a copy)."""
+        return self._P[IDX_POS, IDX_POS].copy()
+
+    @property
     def cov_pos_vel(self) -> np.ndarray:
         """Covariance (4, 4) of [pn, pe, vn, ve]."""
         return self._P[IDX_PV, IDX_PV].copy()

@@ -27,6 +27,7 @@ Two fusers with the same interface (:class:`Fuser`):
 from __future__ import annotations
 
 import math
+import sys
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Literal, Protocol
@@ -56,6 +57,36 @@ def _frozen_in_place(arr: np.ndarray, shape: tuple[int, ...], name: str) -> np.n
         raise ValueError(f"{name} must be a finite array of shape {shape}, got {arr.shape}")
     arr.setflags(write=False)
     return arr
+
+
+def det_2x2(matrix: np.ndarray) -> float:
+    """``np.linalg.det`` of a finite (2, 2) float array, to the last bit, in Python floats.
+
+    numpy factorises A = P L U with LAPACK's ``getrf`` (partial pivoting: the row with the larger
+    |a_i0| is the pivot, the first one on a tie; the multiplier is a_10 times the reciprocal of
+    the pivot, l = a_10 (1 / u_00), and u_11 = a_11 - l a_01) and returns the determinant from
+    the factors as ``slogdet`` does: sign * exp(log|u_00| + log|u_11|). The same operations here;
+    a zero pivot (a singular matrix) gives 0.0 and an overflow +-inf, as numpy's do. A subnormal
+    pivot, which LAPACK does not scale by its reciprocal, is left to numpy. Tested against numpy.
+    """
+    (a, b), (c, d) = matrix.tolist()
+    sign = 1.0
+    if abs(c) > abs(a):  # the second row is the pivot: one row swap
+        a, b, c, d = c, d, a, b
+        sign = -1.0
+    if a == 0.0:
+        return 0.0
+    if abs(a) < sys.float_info.min:
+        return float(np.linalg.det(matrix))
+    multiplier = c * (1.0 / a)
+    u11 = d - multiplier * b
+    if u11 == 0.0:
+        return 0.0
+    sign = sign * math.copysign(1.0, a) * math.copysign(1.0, u11)
+    try:
+        return sign * math.exp(math.log(abs(a)) + math.log(abs(u11)))
+    except OverflowError:  # numpy's exp gives inf
+        return sign * math.inf
 
 
 def _checked_covariance(cov: np.ndarray) -> np.ndarray:

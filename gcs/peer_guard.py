@@ -116,9 +116,17 @@ class PeerGuard:
     view_misses: dict[tuple[int, int], int] = field(default_factory=dict)
     """Per (peer sysid, target id): frames in a row our camera contradicted the peer's claim."""
 
+    def compares_with_own(self, own_last_observed_s: float | None, t_s: float) -> bool:
+        """Whether :meth:`screen` compares the peers with the own estimate (the consistency gate,
+        layer 2): the guard is enabled and this tracker observed the target itself within
+        ``recent_observation_s`` of ``t_s``."""
+        cfg = self.config
+        return (cfg.enabled and own_last_observed_s is not None
+                and t_s - own_last_observed_s <= cfg.recent_observation_s)
+
     def screen(
         self,
-        own: TrackEstimate,
+        own: TrackEstimate | None,
         own_last_observed_s: float | None,
         peers: list[TrackEstimate],
         t_s: float,
@@ -126,14 +134,18 @@ class PeerGuard:
     ) -> list[TrackEstimate]:
         """The peer estimates Algorithm 1 may use, floored; the rest are counted in ``rejected``.
 
-        ``peer_observed_s``: per peer sysid, when it last observed the target itself (its
-        estimate says; None: never). Without it every peer counts as observing the target.
+        ``own``: this tracker's estimate of the target; it may be None where
+        :meth:`compares_with_own` is False (it is not read then). ``peer_observed_s``: per peer
+        sysid, when it last observed the target itself (its estimate says; None: never). Without
+        it every peer counts as observing the target.
         """
         cfg = self.config
         if not cfg.enabled:
             return list(peers)
         floor = _covariance_floor(cfg.floor_m, cfg.floor_mps)
-        watching = own_last_observed_s is not None and t_s - own_last_observed_s <= cfg.recent_observation_s
+        watching = self.compares_with_own(own_last_observed_s, t_s)
+        if watching and own is None and peers:
+            raise ValueError("screen compares the peers with the own estimate: pass it")
         gate = chi2_quantile(cfg.gate_probability, 2)
         accepted = []
         for peer in peers:

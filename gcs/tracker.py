@@ -31,6 +31,7 @@ from __future__ import annotations
 import enum
 import logging
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import partial
 from typing import Any
@@ -39,6 +40,8 @@ import numpy as np
 
 from gcs import decisions
 from gcs.config import TrackerSetup
+from gcs.estimation import TargetFilter
+from gcs.fusion import det_2x2
 from gcs.kernel_warmup import warm_up
 from gcs.peer_guard import PeerGuard, RoadPoints
 from gcs.pose_history import PoseHistory, ReportedPose
@@ -277,16 +280,18 @@ class TrackerNode:
             for target_id in setup.target_ids:
                 peers = self.team.peer_estimates(target_id, now, setup.peer_estimate_max_age_s)
                 own_filter = self.tracks.filters[target_id]
-                own = self.tracks.own_estimate(target_id)
                 peers = [p for p in peers if not self.guard.is_banned(p.source_sysid, now)]
                 peer_observed_s = {p.source_sysid: self.team.peer_last_observed_s(p.source_sysid, target_id)
                                    for p in peers}
+                # the own estimate only where the guard compares with it; else fuse builds it if needed
+                own = (self.tracks.own_estimate(target_id)
+                       if peers and self.guard.compares_with_own(own_filter.last_observed_s, now) else None)
                 peers = self.guard.screen(own, own_filter.last_observed_s, peers, now, peer_observed_s)
                 view_claims += [(p.source_sysid, target_id, p.p_ne + (now - p.t_s) * p.v_ne) for p in peers
                                 if self.guard.claims_observation(peer_observed_s, p.source_sysid, now)]
                 seen_s = -math.inf
                 if self.search is not None:
-                    peers, seen_s = self._fresh_peers(target_id, peers, now, own_filter.cov_pos_vel)
+                    peers, seen_s = self._fresh_peers(target_id, peers, now, own_filter, peer_observed_s)
                 fused = self.tracks.fuse(target_id, peers, setup.fuser, pose_now, own=own)
                 if fused and self.search is not None:
                     self._peer_observed_s[target_id] = seen_s
@@ -351,26 +356,28 @@ class TrackerNode:
         for sysid, target_id, _ in claims:
             self.guard.check_view(sysid, target_id, (sysid, target_id) in contradicted, self.now_s)
 
-    def _fresh_peers(self, target_id: int, peers: list, now: float, own_cov: np.ndarray) -> tuple[list, float]:
+    def _fresh_peers(self, target_id: int, peers: list, now: float, own_filter: TargetFilter,
+                     peer_observed_s: Mapping[int, float | None]) -> tuple[list, float]:
         """The peers' estimates of a target that they observed themselves within ``coast_s``,
         and the latest such observation (s). With road search, a peer's coasting estimate is
         only a moment-matched image of hypotheses this tracker keeps as well; adopting it would
         replace the multi-modal set by one Gaussian. The exception is a coasting estimate far
         better than ours (position |P| ten times smaller), as a tracker restarted mid-mission has
-        only its aged cue: the peers' coasting estimates then carry the team's knowledge."""
-        if not peers:
-            return [], -math.inf
+        only its aged cue: the peers' coasting estimates then carry the team's knowledge.
+        ``peer_observed_s``: per peer sysid, when it last observed the target (its estimate says).
+        """
         coast_s = self.setup.road_search.coast_s
-        # every determinant in one call (the same factorisation per matrix as one at a time)
-        own_det, *peer_dets = np.linalg.det(
-            np.array([own_cov[:2, :2]] + [est.cov4[:2, :2] for est in peers])).tolist()
+        own_det = None  # |P| of our position block, once a coasting peer asks for it
         fresh, latest = [], -math.inf
-        for est, peer_det in zip(peers, peer_dets):
-            seen = self.team.peer_last_observed_s(est.source_sysid, target_id)
+        for est in peers:
+            seen = peer_observed_s[est.source_sysid]
             if seen is not None and now - seen <= coast_s:
                 fresh.append(est)
                 latest = max(latest, seen)
-            elif peer_det < COASTING_ADOPTION_RATIO * own_det:
+                continue
+            if own_det is None:
+                own_det = det_2x2(own_filter.cov_pos)
+            if det_2x2(est.cov4[:2, :2]) < COASTING_ADOPTION_RATIO * own_det:
                 fresh.append(est)
         return fresh, latest
 

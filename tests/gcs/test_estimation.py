@@ -359,7 +359,8 @@ def test_state_properties_are_copies_that_estimates_may_keep():
     view into the filter's state would make the estimate change with the filter, and the freeze
     would make the filter's own state read-only."""
     f, _ = _tracking_filter()
-    for arr in (f.position_ne, f.velocity_ne, f.cov_pos_vel, *f.shared_estimate()):
+    assert f.cov_pos.tobytes() == f.cov_pos_vel[:2, :2].tobytes()
+    for arr in (f.position_ne, f.velocity_ne, f.cov_pos, f.cov_pos_vel, *f.shared_estimate()):
         # (the compiled kernel's arrays are owned by a numba buffer: owndata is False for them)
         assert arr.flags.writeable and arr.base is not f._x and arr.base is not f._P
         assert not np.shares_memory(arr, f._x) and not np.shares_memory(arr, f._P)

@@ -10,6 +10,7 @@ from gcs.fusion import (
     MinDetFuser,
     TrackEstimate,
     ci_pair,
+    det_2x2,
     log_abs_det,
     predict_cv,
 )
@@ -227,3 +228,40 @@ def test_the_floored_estimate_adds_the_floor_and_keeps_the_rest():
     assert not floored.cov4.flags.writeable and type(floored) is TrackEstimate
     assert {k: v for k, v in vars(floored).items() if k != "cov4"} == \
         {k: v for k, v in vars(est).items() if k != "cov4"}
+
+
+def _bits(x: float) -> bytes:
+    return np.float64(x).tobytes()
+
+
+def test_det_2x2_is_numpys_det_to_the_last_bit_at_every_scale():
+    rng = np.random.default_rng(11)
+    for low, high in ((-5, 5), (-40, 40), (-720, 700), (-720, -690)):  # the last: subnormal pivots
+        matrices = rng.normal(size=(4000, 2, 2)) * np.exp(rng.uniform(low, high, size=(4000, 2, 2)))
+        with np.errstate(all="ignore"):
+            expected = np.linalg.det(matrices).tolist()
+        assert [_bits(det_2x2(m)) for m in matrices] == [_bits(d) for d in expected]
+
+
+def test_det_2x2_is_numpys_det_of_covariances():
+    rng = np.random.default_rng(12)
+    factors = rng.normal(size=(4000, 2, 3))
+    covariances = factors @ factors.transpose(0, 2, 1) * np.exp(rng.uniform(-20, 40, size=(4000, 1, 1)))
+    expected = np.linalg.det(covariances).tolist()
+    assert [_bits(det_2x2(c)) for c in covariances] == [_bits(d) for d in expected]
+
+
+@pytest.mark.parametrize("matrix", [
+    [[0.0, 0.0], [0.0, 0.0]], [[-0.0, 1.0], [0.0, 1.0]], [[1.0, 2.0], [2.0, 4.0]],  # singular
+    [[3.0, 1.0], [0.0, 0.0]], [[0.0, 1.0], [0.0, 2.0]], [[0.0, 1.0], [1.0, 0.0]],
+    [[2.0, 3.0], [2.0, 5.0]], [[2.0, 3.0], [-2.0, 5.0]], [[-2.0, 3.0], [2.0, 5.0]],  # pivot ties
+    [[1e200, 0.0], [0.0, 1e200]], [[-1e200, 0.0], [0.0, 1e200]],  # overflow
+    [[1e154, 1.0], [1.0, 1e154]], [[1e-200, 0.0], [0.0, 1e-200]],  # near overflow, underflow
+    [[5e-324, 0.0], [0.0, 1.0]], [[3e-310, 2.0], [-2.9e-310, 1.0]], [[5e-324, 0.0], [1e-320, 1.0]],
+    [[2.2250738585072014e-308, 1.0], [1e-308, 3.0]],  # the smallest normal pivot
+])
+def test_det_2x2_edge_cases_are_numpys(matrix):
+    matrix = np.array(matrix)
+    with np.errstate(all="ignore"):
+        expected = float(np.linalg.det(matrix))
+    assert _bits(det_2x2(matrix)) == _bits(expected)

@@ -36,6 +36,24 @@ def test_nothing_to_compare_when_we_do_not_watch():
     assert guard.rejected == 0
 
 
+@pytest.mark.parametrize("last_observed_s, enabled, compares", [
+    (9.8, True, True), (9.0, True, True), (8.9, True, False), (None, True, False), (9.8, False, False),
+])
+def test_the_guard_compares_with_the_own_estimate_only_when_watching(last_observed_s, enabled, compares):
+    guard = PeerGuard(GuardConfig(enabled=enabled, recent_observation_s=1.0))
+    assert guard.compares_with_own(last_observed_s, 10.0) is compares
+
+
+def test_screen_needs_no_own_estimate_when_it_does_not_compare():
+    liar = _est([300, 100], 0.01, 9)
+    with_own, without_own = PeerGuard(), PeerGuard()
+    (screened,) = with_own.screen(_est([100, 100], 3.0, 1), 2.0, [liar], 10.0)
+    (same,) = without_own.screen(None, 2.0, [liar], 10.0)
+    assert same.cov4.tobytes() == screened.cov4.tobytes() and vars(with_own) == vars(without_own)
+    with pytest.raises(ValueError, match="own estimate"):
+        PeerGuard().screen(None, 9.8, [liar], 10.0)
+
+
 def test_repeated_lies_ban_the_peer_everywhere():
     guard = PeerGuard(GuardConfig(max_strikes=3, ban_s=30.0))
     own = _est([100, 100], 3.0, 1)

@@ -6,6 +6,8 @@ import numpy as np
 import pytest
 
 from gcs.config import tracker_setup
+from gcs.estimation import TargetFilter
+from gcs.fusion import TrackEstimate
 from gcs.tracker import Link, TrackerNode
 from protocol import messages
 from protocol.codec import Codec
@@ -224,3 +226,48 @@ def test_plans_and_shares_every_plan_period(scenario, monkeypatch):
     run.close()
     np.testing.assert_allclose(np.diff(plan_times), 0.1, atol=1e-9)
     assert len(plan_times) >= 300
+
+
+def _fresh_peers_reference(node, target_id, peers, now, own_cov):
+    """TrackerNode._fresh_peers as it was: every determinant by np.linalg.det in one call, and the
+    peers' observation times asked of the team."""
+    if not peers:
+        return [], -math.inf
+    coast_s = node.setup.road_search.coast_s
+    own_det, *peer_dets = np.linalg.det(
+        np.array([own_cov[:2, :2]] + [est.cov4[:2, :2] for est in peers])).tolist()
+    fresh, latest = [], -math.inf
+    for est, peer_det in zip(peers, peer_dets):
+        seen = node.team.peer_last_observed_s(est.source_sysid, target_id)
+        if seen is not None and now - seen <= coast_s:
+            fresh.append(est)
+            latest = max(latest, seen)
+        elif peer_det < 0.1 * own_det:
+            fresh.append(est)
+    return fresh, latest
+
+
+def test_fresh_peers_are_those_of_the_numpy_determinants(scenario):
+    node = _node(scenario)
+    rng = np.random.default_rng(3)
+    coast_s = node.setup.road_search.coast_s
+    for trial in range(300):
+        now = 50.0
+        factor = rng.normal(size=(5, 5))
+        P = factor @ factor.T * np.exp(rng.uniform(-3, 6)) + 1e-3 * np.eye(5)
+        own_filter = TargetFilter(1, np.array([0.0, 0.0, 0.0, 0.0, 100.0]), P, now,
+                                  np.array([0.0, 0.0, -100.0]), np.zeros(3))
+        peers = []
+        for sysid in range(2, 2 + rng.integers(0, 4)):
+            f = rng.normal(size=(4, 4))
+            if trial % 3 == 0:  # peers ten times better than us or near it: the ratio's both sides
+                cov = P[:4, :4] * rng.choice([0.0999, 0.1, 0.1001, 0.01, 1.0]) + 1e-9 * np.eye(4)
+            else:
+                cov = f @ f.T * np.exp(rng.uniform(-4, 6)) + 1e-3 * np.eye(4)
+            peers.append(TrackEstimate(1, rng.normal(size=2), rng.normal(size=2), 0.5 * (cov + cov.T), now, sysid))
+            seen = rng.choice([None, now - 0.5 * coast_s, now - coast_s, now - 2.0 * coast_s])
+            node.team._last_observed_s[(sysid, 1)] = None if seen is None else float(seen)
+        observed = {p.source_sysid: node.team.peer_last_observed_s(p.source_sysid, 1) for p in peers}
+        fresh, latest = node._fresh_peers(1, peers, now, own_filter, observed)
+        expected, expected_latest = _fresh_peers_reference(node, 1, peers, now, own_filter.cov_pos_vel)
+        assert [id(p) for p in fresh] == [id(p) for p in expected] and latest == expected_latest
