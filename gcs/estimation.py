@@ -51,6 +51,7 @@ from gcs.target_model import (
     IDX_POS,
     IDX_PV,
     IDX_VEL,
+    checked_state_with_range,
     ekf_update,
     predict_interval,
     range_from_position,
@@ -459,18 +460,42 @@ class TargetFilter:
         L is re-derived as ||p_t - p_u||, with variance and cross-covariances J P J^T and J P
         from the adopted position covariance (:func:`gcs.target_model.range_from_position`).
         """
-        cov_checked, cov_values = _check_values(cov4, (4, 4), "cov4")
-        if not _is_symmetric_positive_definite_4x4(cov_values):
-            raise ValueError("cov4 must be symmetric positive definite")
-        p_uav = _read_only(_check(p_uav_ned, (3,), "p_uav_ned"))
-        self._set_state(*state_with_range(_check(p_ne, (2,), "p_ne"), _check(v_ne, (2,), "v_ne"),
-                                          cov_checked, p_uav, self.config.range_sigma_floor_m))
+        x, P, p_uav = self._adopted_state(p_ne, v_ne, cov4, p_uav_ned)
+        self._set_state(x, P)
         if t_s is not None:
             self._t_s = float(t_s)
         self._p_uav = p_uav
         if v_uav_ned is not None:
             self._v_uav = _read_only(_check(v_uav_ned, (3,), "v_uav_ned"))
         self._consecutive_rejections = 0
+
+    def _adopted_state(self, p_ne, v_ne, cov4, p_uav_ned) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(x (5,), P (5, 5), the UAV position read-only) of the estimate :meth:`adopt` takes.
+
+        The checks and the state are one kernel (:func:`gcs.target_model.checked_state_with_range`);
+        what it refuses is checked again one argument at a time (:meth:`_adopted_state_in_order`),
+        which raises the ValueError of the first wrong one.
+        """
+        floor_m = self.config.range_sigma_floor_m
+        try:
+            p, v, cov, p_uav = (np.array(a, dtype=float, order="C") for a in (p_ne, v_ne, cov4, p_uav_ned))
+        except (TypeError, ValueError, OverflowError):
+            return self._adopted_state_in_order(p_ne, v_ne, cov4, p_uav_ned)
+        if p.shape == (2,) and v.shape == (2,) and cov.shape == (4, 4) and p_uav.shape == (3,):
+            ok, x, P = checked_state_with_range(p, v, cov, _read_only(p_uav), floor_m)
+            if ok:
+                return x, P, p_uav
+        return self._adopted_state_in_order(p_ne, v_ne, cov4, p_uav_ned)
+
+    def _adopted_state_in_order(self, p_ne, v_ne, cov4, p_uav_ned) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`_adopted_state` by Python checks in the order cov4, p_uav_ned, p_ne, v_ne."""
+        cov_checked, cov_values = _check_values(cov4, (4, 4), "cov4")
+        if not _is_symmetric_positive_definite_4x4(cov_values):
+            raise ValueError("cov4 must be symmetric positive definite")
+        p_uav = _read_only(_check(p_uav_ned, (3,), "p_uav_ned"))
+        x, P = state_with_range(_check(p_ne, (2,), "p_ne"), _check(v_ne, (2,), "v_ne"), cov_checked,
+                                p_uav, self.config.range_sigma_floor_m)
+        return x, P, p_uav
 
     # ----------------------------------------------------------------- internals
     def _set_state(self, x: np.ndarray, P: np.ndarray) -> None:

@@ -46,6 +46,7 @@ def warm_up() -> None:
     target_model.shared_estimates(x[None], P[None])
     target_model.range_from_position(x, P, p_uav, 1.0)  # (the adopted covariance is a block)
     target_model.state_with_range(x[:2].copy(), x[2:4].copy(), np.eye(4), p_uav, 1.0)
+    target_model.checked_state_with_range(x[:2].copy(), x[2:4].copy(), np.eye(4), p_uav, 1.0)  # adopt
     # fusion (Algorithm 1): estimates hold read-only arrays
     p_ne, v_ne, cov4 = (_read_only(a) for a in (x[:2].copy(), x[2:4].copy(), np.eye(4)))
     fusion.constant_velocity_prediction(p_ne, v_ne, cov4, 0.1, 0.5)

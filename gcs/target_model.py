@@ -305,3 +305,59 @@ def state_with_range(
     # P_LL = J P_4 J' + sigma_floor^2
     P[IDX_L, IDX_L] = jn * P[IDX_L, 0] + je * P[IDX_L, 1] + sigma_floor_m**2
     return x, P
+
+
+@numba.njit(cache=True)
+def checked_state_with_range(
+    p_ne: np.ndarray, v_ne: np.ndarray, cov4: np.ndarray, p_uav_ned: np.ndarray, sigma_floor_m: float
+) -> tuple[bool, np.ndarray, np.ndarray]:
+    """(ok, x (5,), P (5, 5)): :func:`state_with_range` of an estimate a filter adopts, if it
+    passes the adoption's checks (:meth:`gcs.estimation.TargetFilter.adopt`); else ok is False
+    and x, P are meaningless.
+
+    The checks: every entry of the arrays is finite; ``cov4`` is symmetric as ``np.allclose(C,
+    C')`` tests it, |c_ij - c_ji| <= 1e-8 + 1e-5 |c_ji| both ways, and positive definite by
+    the pivots of C = L D L' (lower triangle), with the operations of
+    :func:`protocol.validation.is_positive_definite_4x4`.
+    """
+    for i in range(2):
+        if not (math.isfinite(p_ne[i]) and math.isfinite(v_ne[i])):
+            return False, np.empty(0), np.empty((0, 0))
+    for i in range(3):
+        if not math.isfinite(p_uav_ned[i]):
+            return False, np.empty(0), np.empty((0, 0))
+    for i in range(4):
+        for j in range(4):
+            if not math.isfinite(cov4[i, j]):
+                return False, np.empty(0), np.empty((0, 0))
+    for i in range(4):
+        for j in range(i + 1, 4):
+            upper, lower = cov4[i, j], cov4[j, i]
+            if abs(upper - lower) > 1e-8 + 1e-5 * min(abs(upper), abs(lower)):
+                return False, np.empty(0), np.empty((0, 0))
+    if not _is_positive_definite_lower_4x4(cov4):
+        return False, np.empty(0), np.empty((0, 0))
+    x, P = state_with_range(p_ne, v_ne, cov4, p_uav_ned, sigma_floor_m)
+    return True, x, P
+
+
+@numba.njit(cache=True)
+def _is_positive_definite_lower_4x4(a: np.ndarray) -> bool:
+    """Whether the symmetric (4, 4) ``a``, of which the lower triangle is read, is positive
+    definite: every pivot d_j of A = L D L' is > 0 (NaN fails). The operations of
+    :func:`protocol.validation.is_positive_definite_4x4`, in its order."""
+    d0 = a[0, 0]
+    if not d0 > 0.0:
+        return False
+    l10, l20, l30 = a[1, 0] / d0, a[2, 0] / d0, a[3, 0] / d0
+    d1 = a[1, 1] - l10 * a[1, 0]
+    if not d1 > 0.0:
+        return False
+    b21, b31 = a[2, 1] - l20 * a[1, 0], a[3, 1] - l30 * a[1, 0]  # d1 * l21, d1 * l31
+    l21, l31 = b21 / d1, b31 / d1
+    d2 = a[2, 2] - l20 * a[2, 0] - l21 * b21
+    if not d2 > 0.0:
+        return False
+    b32 = a[3, 2] - l30 * a[2, 0] - l31 * b21  # d2 * l32
+    d3 = a[3, 3] - l30 * a[3, 0] - l31 * b31 - (b32 / d2) * b32
+    return d3 > 0.0

@@ -388,3 +388,72 @@ def test_config_and_inputs_are_validated():
     f, p_uav = _tracking_filter()
     with pytest.raises(ValueError, match="cov4"):
         f.adopt(np.zeros(2), np.zeros(2), np.zeros((4, 4)), p_uav)
+
+
+def _adopted_reference(filt, p_ne, v_ne, cov4, p_uav_ned):
+    """The state TargetFilter.adopt took before its checks were compiled: every argument checked
+    in Python, in the order cov4, p_uav_ned, p_ne, v_ne (kept as the reference)."""
+    from gcs.estimation import _check, _check_values, _is_symmetric_positive_definite_4x4
+    from gcs.target_model import state_with_range
+
+    cov_checked, cov_values = _check_values(cov4, (4, 4), "cov4")
+    if not _is_symmetric_positive_definite_4x4(cov_values):
+        raise ValueError("cov4 must be symmetric positive definite")
+    p_uav = _check(p_uav_ned, (3,), "p_uav_ned")
+    return state_with_range(_check(p_ne, (2,), "p_ne"), _check(v_ne, (2,), "v_ne"), cov_checked,
+                            p_uav, filt.config.range_sigma_floor_m), p_uav
+
+
+def _adoption_inputs(rng):
+    """(p_ne, v_ne, cov4, p_uav_ned) valid, near the tests' limits, and wrong in every way."""
+    factor = rng.normal(size=(4, 4))
+    cov = factor @ factor.T * np.exp(rng.uniform(-5, 8)) + 1e-6 * np.eye(4)
+    args = [rng.normal(0, 100, 2), rng.normal(0, 5, 2), cov, rng.normal(0, 100, 3)]
+    case = rng.integers(0, 12)
+    k = rng.integers(0, 4)
+    if case == 1:  # a non-finite entry in one argument (or more)
+        for j in {k, rng.integers(0, 4)}:
+            a = np.array(args[j], float)
+            a.flat[rng.integers(0, a.size)] = rng.choice([np.nan, np.inf, -np.inf])
+            args[j] = a
+    elif case == 2:  # a wrong shape
+        args[k] = np.zeros(rng.choice([1, 4, 5]))
+    elif case == 3:  # asymmetric, at and beyond allclose's tolerance
+        c = args[2].copy()
+        c[0, 1] = c[1, 0] * (1 + rng.choice([0.5e-5, 2e-5])) + rng.choice([0.0, 1e-8, 3e-8])
+        args[2] = c
+    elif case == 4:  # not positive definite: semi-definite, indefinite
+        c = args[2].copy()
+        c[3, 3] = c[3, :3] @ np.linalg.solve(c[:3, :3], c[:3, 3]) * rng.choice([1.0, 0.999, 1 - 1e-15])
+        args[2] = c
+    elif case == 5:  # something that is not an array of numbers
+        args[k] = ("ab", None, {}, [[1, 2], [3]])[rng.integers(0, 4)]
+    elif case == 6:  # lists, ints, transposed views: converted as before
+        args = [args[0].tolist(), [1, 2], args[2].T, args[3].tolist()]
+    elif case == 7:  # a non-finite and a wrong shape: the first in the check order raises
+        args[2] = np.full((4, 4), np.nan)
+        args[rng.integers(0, 4)] = np.zeros(7)
+    return args
+
+
+def test_adopt_takes_the_state_and_raises_the_errors_of_the_python_checks():
+    rng = np.random.default_rng(21)
+    base, _ = _tracking_filter()
+    outcomes = set()
+    for _ in range(3000):
+        args = _adoption_inputs(rng)
+        filt = TargetFilter(base.target_id, base.x, base.P, base.t_s, base._p_uav, base._v_uav, base.config)
+        try:
+            (x, P), p_uav = _adopted_reference(filt, *args)
+        except Exception as exc:  # noqa: BLE001 - the reference decides which error is right
+            with pytest.raises(type(exc)) as raised:
+                filt.adopt(*args)
+            assert str(raised.value) == str(exc)
+            assert filt.x.tobytes() == base.x.tobytes()  # nothing adopted
+            outcomes.add(type(exc).__name__)
+            continue
+        filt.adopt(*args)
+        assert filt.x.tobytes() == x.tobytes() and filt.P.tobytes() == P.tobytes()
+        assert filt._p_uav.tobytes() == p_uav.tobytes() and not filt._p_uav.flags.writeable
+        outcomes.add("adopted")
+    assert {"adopted", "ValueError", "TypeError"} <= outcomes
