@@ -67,6 +67,9 @@ timestamp would otherwise freeze the pose history in the future)."""
 MAX_ALTITUDE_M = 5000.0
 COASTING_ADOPTION_RATIO = 0.1
 """Rate (Hz) of the estimates Method 1 writes to its tlog and monitor (it has no team link)."""
+OWN_OBSERVATION_FLAG = messages.EstimateFlags.OWN_OBSERVATION.value
+COASTING_FLAG = messages.EstimateFlags.COASTING.value
+"""The bits of a TARGET_ESTIMATE's flags (messages.EstimateFlags), as ints."""
 
 
 SCHEDULE_TOLERANCE_S = 1e-6
@@ -326,8 +329,10 @@ class TrackerNode:
             self._next_gimbal_s += setup.gimbal_hold_s
             out += self._choose_gimbal(pose, knowledge)
         out += self._aim_mount(pose, knowledge)
-        if self.cooperative:
-            out += [Outgoing(Link.TEAM, self._estimate_message(t)) for t in setup.target_ids]
+        if self.cooperative:  # the filters are as the knowledge read them: its rows are their estimates
+            out += [Outgoing(Link.TEAM, self._estimate_message(
+                target_id, (knowledge.p_ne_m[k], knowledge.v_ne_mps[k], knowledge.cov_pos_vel[k])))
+                for k, target_id in enumerate(knowledge.target_ids)]
         return out
 
     def _check_peer_views(self, view_pose: ReportedPose, claims: list[tuple[int, int, np.ndarray]]) -> None:
@@ -480,15 +485,19 @@ class TrackerNode:
             out.append(Outgoing(Link.TEAM, claim.to_mavlink(origin)))
         return out
 
-    def _estimate_message(self, target_id: int) -> Any:
+    def _estimate_message(self, target_id: int,
+                          shared: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> Any:
+        """TARGET_ESTIMATE of the own filter of a target. ``shared``: the filter's shared estimate
+        (p, v, cov), if the caller holds it (:meth:`TrackBank.knowledge`'s rows, the filter
+        unchanged since)."""
         filt = self.tracks.filters[target_id]
         flags = 0  # the bits of messages.EstimateFlags, as an int: IntFlag arithmetic is slow
         if filt.last_observed_s is not None:
-            flags |= messages.EstimateFlags.OWN_OBSERVATION.value
+            flags |= OWN_OBSERVATION_FLAG
         if filt.last_observed_s is None or self.now_s - filt.last_observed_s > 1.0:
-            flags |= messages.EstimateFlags.COASTING.value
+            flags |= COASTING_FLAG
         # the own estimate (TrackBank.own_estimate), checked once: by the message itself
-        p_ne, v_ne, cov = filt.shared_estimate()
+        p_ne, v_ne, cov = filt.shared_estimate() if shared is None else shared
         typed = messages.TargetEstimate(filt.t_s, target_id, p_ne, v_ne, cov, filt.last_observed_s, flags)
         return typed.to_mavlink(self.setup.origin)
 

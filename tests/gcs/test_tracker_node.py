@@ -271,3 +271,17 @@ def test_fresh_peers_are_those_of_the_numpy_determinants(scenario):
         fresh, latest = node._fresh_peers(1, peers, now, own_filter, observed)
         expected, expected_latest = _fresh_peers_reference(node, 1, peers, now, own_filter.cov_pos_vel)
         assert [id(p) for p in fresh] == [id(p) for p in expected] and latest == expected_latest
+
+
+def test_estimate_messages_from_the_knowledge_rows_are_those_from_the_filters(scenario):
+    run = LockstepRun(scenario, 4, "cooperative")
+    for i in range(60):
+        run.step(0.1 * i)
+    for uav in run.uavs:
+        node = uav.tracker
+        k = node.tracks.knowledge()
+        codec_a, codec_b = Codec(node.sysid, 191), Codec(node.sysid, 191)
+        for row, target_id in enumerate(k.target_ids):
+            rows = (k.p_ne_m[row], k.v_ne_mps[row], k.cov_pos_vel[row])
+            assert (codec_a.encode(node._estimate_message(target_id, rows))
+                    == codec_b.encode(node._estimate_message(target_id)))
