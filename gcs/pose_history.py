@@ -97,8 +97,10 @@ class PoseHistory:
     @property
     def latest_time_s(self) -> float | None:
         """Latest time at which every series has a sample (None until all three have one)."""
-        times = [s.latest_time for s in (self._position, self._attitude, self._mount)]
-        return None if any(t is None for t in times) else min(times)
+        position, attitude, mount = self._position.times, self._attitude.times, self._mount.times
+        if not (position and attitude and mount):
+            return None
+        return min(position[-1], attitude[-1], mount[-1])
 
     def pose_at(self, time_s: float) -> ReportedPose | None:
         """The reported pose at ``time_s``, or None where the telemetry does not cover it."""

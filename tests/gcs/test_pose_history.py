@@ -52,3 +52,19 @@ def test_out_of_order_samples_are_dropped():
     history = _filled()
     assert history.add_position(0.25, [999.0, 0, 0], [0, 0, 0]) is False
     assert history.pose_at(0.25).p_ned_m[0] == pytest.approx(13.0 * 0.25)
+
+
+def test_latest_time_is_the_earliest_of_the_series_latest_samples():
+    rng = np.random.default_rng(2)
+    for _ in range(200):
+        history = PoseHistory()
+        series = [history._position, history._attitude, history._mount]
+        adders = (lambda t: history.add_position(t, [0, 0, -100], [0, 0, 0]),
+                  lambda t: history.add_attitude(t, 0.0, 0.0, 0.0),
+                  lambda t: history.add_mount(t, 0.0, 0.0))
+        for k in rng.permutation(3)[: rng.integers(0, 4)]:  # some series, maybe none, filled
+            for t in np.sort(rng.uniform(0.0, 10.0, rng.integers(1, 5))).tolist():
+                adders[k](t)
+        latest = [s.latest_time for s in series]  # the reference: every series, then the minimum
+        expected = None if any(t is None for t in latest) else min(latest)
+        assert history.latest_time_s == expected
