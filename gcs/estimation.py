@@ -54,6 +54,7 @@ from gcs.target_model import (
     checked_state_with_range,
     ekf_update,
     predict_interval,
+    predict_intervals,
     range_from_position,
     range_rate,
     shared_estimate,
@@ -349,6 +350,8 @@ class TargetFilter:
 
         As with :meth:`predict`, the UAV state is checked only if some filter is behind ``t_s``.
         The checked arrays are made read-only and shared by the filters (none writes to them).
+        Filters of one config are predicted by one kernel call
+        (:func:`gcs.target_model.predict_intervals`, each row as :meth:`predict` would).
         """
         t_s = float(t_s)
         behind = [filt for filt in filters if t_s - filt._t_s > 0.0]
@@ -356,8 +359,18 @@ class TargetFilter:
             return
         p_uav = _read_only(_check(p_uav_ned, (3,), "p_uav_ned"))
         v_uav = _read_only(_check(v_uav_ned, (3,), "v_uav_ned"))
-        for filt in behind:
-            filt._advance(t_s, p_uav, v_uav)
+        cfg = behind[0].config
+        if len(behind) == 1 or any(filt.config is not cfg for filt in behind):
+            for filt in behind:
+                filt._advance(t_s, p_uav, v_uav)
+            return
+        dts = [t_s - filt._t_s for filt in behind]
+        # eq. (9), sub-stepped, of every filter (gcs.target_model.predict_intervals)
+        xs, Ps = predict_intervals(np.array([filt._x for filt in behind]), np.array([filt._P for filt in behind]),
+                                   np.array(dts), p_uav, v_uav, cfg.max_substep_s, cfg.sigma_accel_mps2,
+                                   cfg.sigma_range_rate_mps, cfg.velocity_tau_s)
+        for filt, dt, x, P in zip(behind, dts, xs, Ps):  # rows that only this filter holds
+            filt._take_prediction(t_s, dt, x, P, p_uav, v_uav)
 
     def _advance(self, t_s: float, p_uav: np.ndarray, v_uav: np.ndarray) -> None:
         """:meth:`predict` for ``t_s`` after the filter time and checked, read-only UAV arrays."""
@@ -366,6 +379,13 @@ class TargetFilter:
         # eq. (9), sub-stepped (gcs.target_model.predict_interval)
         x, P = predict_interval(self._x, self._P, dt, p_uav, v_uav, cfg.max_substep_s,
                                 cfg.sigma_accel_mps2, cfg.sigma_range_rate_mps, cfg.velocity_tau_s)
+        self._take_prediction(t_s, dt, x, P, p_uav, v_uav)
+
+    def _take_prediction(self, t_s: float, dt: float, x: np.ndarray, P: np.ndarray, p_uav: np.ndarray,
+                         v_uav: np.ndarray) -> None:
+        """Take the state ``x``, ``P`` predicted over ``dt`` to ``t_s`` (:meth:`_advance`); after a
+        gap longer than ``range_reset_gap_s``, L is derived from the position again."""
+        cfg = self.config
         if dt > cfg.range_reset_gap_s:
             x, P = range_from_position(x, P, p_uav, cfg.range_sigma_floor_m)
         self._set_state(x, P)

@@ -40,6 +40,7 @@ def warm_up() -> None:
     los = _read_only(np.array([0.6, 0.0, 0.8]))
     # filters (gcs.estimation): prediction, update, out-of-sequence range rate, states
     target_model.predict_interval(x, P, 0.1, p_uav, v_uav, 0.1, 0.5, 0.5, np.inf)
+    target_model.predict_intervals(x[None], P[None], np.array([0.1]), p_uav, v_uav, 0.1, 0.5, 0.5, np.inf)  # all
     target_model.ekf_update(x, P, p_uav, _read_only(np.eye(3)), los)
     target_model.range_rate(x, p_uav, v_uav)
     target_model.shared_estimate(x, P)

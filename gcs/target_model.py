@@ -243,6 +243,29 @@ def ekf_update(
 
 
 @numba.njit(cache=True)
+def predict_intervals(
+    x: np.ndarray,
+    P: np.ndarray,
+    dt_s: np.ndarray,
+    p_uav_end_ned: np.ndarray,
+    v_uav_ned: np.ndarray,
+    max_substep_s: float,
+    sigma_accel_mps2: float,
+    sigma_range_rate_mps: float,
+    velocity_tau_s: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`predict_interval` of K states x (K, 5), P (K, 5, 5), each over its own
+    ``dt_s[k]`` (K,) and from the same UAV state, stacked: (x (K, 5), P (K, 5, 5)). A tracker
+    predicts all its filters to every plan."""
+    count = x.shape[0]
+    x_out, P_out = np.empty((count, DIM_X)), np.empty((count, DIM_X, DIM_X))
+    for k in range(count):
+        x_out[k], P_out[k] = predict_interval(x[k], P[k], dt_s[k], p_uav_end_ned, v_uav_ned, max_substep_s,
+                                              sigma_accel_mps2, sigma_range_rate_mps, velocity_tau_s)
+    return x_out, P_out
+
+
+@numba.njit(cache=True)
 def shared_estimate(x: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(p_ne (2,) m, v_ne (2,) m/s, cov (4, 4)): the [pn, pe, vn, ve] part of a state x (5,),
     P (5, 5) that the team shares (Algorithm 1), as new arrays; cov = 0.5 (P_4 + P_4^T)."""

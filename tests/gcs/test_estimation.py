@@ -457,3 +457,25 @@ def test_adopt_takes_the_state_and_raises_the_errors_of_the_python_checks():
         assert filt._p_uav.tobytes() == p_uav.tobytes() and not filt._p_uav.flags.writeable
         outcomes.add("adopted")
     assert {"adopted", "ValueError", "TypeError"} <= outcomes
+
+
+def test_predict_all_in_one_kernel_call_is_predict_of_each_filter_on_random_states():
+    rng = np.random.default_rng(31)
+    configs = [FilterConfig(), FilterConfig(velocity_tau_s=8.0, max_substep_s=0.05)]
+    for trial in range(40):
+        p_uav, v_uav = rng.normal(0, 100, 3) - [0, 0, 150], rng.normal(0, 10, 3)
+        specs = []
+        for _ in range(rng.integers(1, 7)):
+            factor = rng.normal(size=(5, 5))
+            P = factor @ factor.T * np.exp(rng.uniform(-2, 4)) + 0.1 * np.eye(5)
+            x = np.concatenate([rng.normal(0, 200, 2), rng.normal(0, 5, 2), [rng.uniform(100, 400)]])
+            config = configs[0] if trial % 2 else configs[rng.integers(0, 2)]  # one config, or mixed
+            specs.append((x, P, 10.0 - rng.choice([0.0, 0.05, 0.1, 0.35, 1.5, -0.2]), config))
+        batch = [TargetFilter(1, x, P, t, p_uav, v_uav, c) for x, P, t, c in specs]
+        single = [TargetFilter(1, x, P, t, p_uav, v_uav, c) for x, P, t, c in specs]
+        TargetFilter.predict_all(batch, 10.0, p_uav, v_uav)
+        for f in single:
+            f.predict(10.0, p_uav, v_uav)
+        for f, g in zip(batch, single):
+            assert f.t_s == g.t_s and f.x.tobytes() == g.x.tobytes() and f.P.tobytes() == g.P.tobytes()
+            assert f._p_uav.tobytes() == g._p_uav.tobytes() and f._v_uav.tobytes() == g._v_uav.tobytes()
