@@ -167,7 +167,9 @@ class TrackEstimate:
         """
         cov = self.cov4 + floor4
         cov.setflags(write=False)
-        return self._unchecked(**{**vars(self), "cov4": cov})
+        floored = object.__new__(type(self))  # as _unchecked, from this estimate's fields
+        vars(floored).update(vars(self), cov4=cov)
+        return floored
 
 
 @dataclass(frozen=True)

@@ -157,7 +157,8 @@ class TrackerNode:
     # ------------------------------------------------------------------ input
     def handle(self, msg: Any, link: Link, t_s: float) -> list[Outgoing]:
         """Take one decoded message. Never raises on bad content: it is counted and dropped."""
-        self.now_s = max(self.now_s, t_s)
+        if t_s > self.now_s:  # max(now, t_s)
+            self.now_s = t_s
         if link is Link.TEAM:
             if self.cooperative:
                 self.team.on_message(msg, msg.get_srcSystem(), self.now_s)
@@ -181,12 +182,12 @@ class TrackerNode:
             t_s = self._telemetry_time(msg.time_boot_ms)
             p = self.setup.origin.to_ned(msg.lat * 1e-7, msg.lon * 1e-7,
                                          self.setup.origin.alt_m + msg.relative_alt * 1e-3)
-            v = np.array([msg.vx, msg.vy, msg.vz]) * 1e-2
+            v = (msg.vx * 1e-2, msg.vy * 1e-2, msg.vz * 1e-2)  # cm/s, ints
             limit = self.setup.plausibility.map_half_size_m + self.setup.plausibility.map_margin_m
-            north_m, east_m, down_m = p.tolist()
+            north_m, east_m, down_m = p_m = p.tolist()
             if max(abs(north_m), abs(east_m)) > limit or not -MAX_ALTITUDE_M <= down_m <= 0.0:
                 raise ValueError(f"vehicle position {p} is outside the mission area")
-            self.poses.add_position(t_s, p, v)
+            self.poses.add_position(t_s, p_m, v)
         elif kind == "ATTITUDE":
             t_s = self._telemetry_time(msg.time_boot_ms)
             angles = (msg.roll, msg.pitch, msg.yaw)

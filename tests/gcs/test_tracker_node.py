@@ -285,3 +285,16 @@ def test_estimate_messages_from_the_knowledge_rows_are_those_from_the_filters(sc
             rows = (k.p_ne_m[row], k.v_ne_mps[row], k.cov_pos_vel[row])
             assert (codec_a.encode(node._estimate_message(target_id, rows))
                     == codec_b.encode(node._estimate_message(target_id)))
+
+
+def test_reported_velocity_is_the_wire_centimetres_per_second_scaled_as_numpy_does(scenario):
+    node = _node(scenario)
+    lat, lon = node.setup.origin.lat_deg, node.setup.origin.lon_deg
+    velocities = [(1234, -567, 89), (-32768, 32767, 0), (7, -3, -1)]
+    for i, (vx, vy, vz) in enumerate(velocities):
+        msg = MAV.MAVLink_global_position_int_message(100 * (i + 1), round(lat * 1e7), round(lon * 1e7), 0,
+                                                      100_000, vx, vy, vz, 0)
+        node.handle(_from(msg, node.sysid, 1), Link.VEHICLE, 0.1 * (i + 1))
+        stored = node.poses._position.values[-1][3:]
+        assert stored == tuple((np.array([vx, vy, vz]) * 1e-2).tolist())  # the former conversion
+    assert node.counters.rejected_implausible == 0
