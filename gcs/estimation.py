@@ -312,7 +312,7 @@ class TargetFilter:
     @property
     def is_lost(self) -> bool:
         """True when the next measurement would re-initialise the filter (module docstring)."""
-        (a, b), (_, d) = self._P[IDX_POS, IDX_POS]
+        (a, b), (_, d) = self._P[IDX_POS, IDX_POS].tolist()
         major_var = 0.5 * (a + d) + float(np.hypot(0.5 * (a - d), b))  # 2x2 largest eigenvalue
         return (
             major_var > self.config.lost_sigma_m**2

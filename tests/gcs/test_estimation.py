@@ -479,3 +479,18 @@ def test_predict_all_in_one_kernel_call_is_predict_of_each_filter_on_random_stat
         for f, g in zip(batch, single):
             assert f.t_s == g.t_s and f.x.tobytes() == g.x.tobytes() and f.P.tobytes() == g.P.tobytes()
             assert f._p_uav.tobytes() == g._p_uav.tobytes() and f._v_uav.tobytes() == g._v_uav.tobytes()
+
+
+def test_is_lost_takes_the_largest_position_variance_as_numpy_computes_it():
+    rng = np.random.default_rng(41)
+    config = FilterConfig(lost_sigma_m=10.0)
+    for _ in range(2000):
+        factor = rng.normal(size=(5, 5))
+        P = factor @ factor.T * np.exp(rng.uniform(0, 6)) + 1e-3 * np.eye(5)
+        if rng.random() < 0.3:  # the major axis at the threshold, on one side or the other
+            scale = np.diag([math.sqrt(100.0 / np.linalg.eigvalsh(P[:2, :2])[-1])] * 2 + [1.0] * 3)
+            P = scale @ P @ scale
+        filt = TargetFilter(1, np.array([0.0, 0.0, 0.0, 0.0, 100.0]), P, 0.0, np.zeros(3), np.zeros(3), config)
+        (a, b), (_, d) = P[:2, :2]  # the reference: numpy scalars
+        major_var = 0.5 * (a + d) + float(np.hypot(0.5 * (a - d), b))
+        assert filt.is_lost is bool(major_var > config.lost_sigma_m**2)
