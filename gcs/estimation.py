@@ -51,8 +51,10 @@ from gcs.target_model import (
     IDX_POS,
     IDX_PV,
     IDX_VEL,
+    checked_state_with_range,
     ekf_update,
     predict_interval,
+    predict_intervals,
     range_from_position,
     range_rate,
     shared_estimate,
@@ -282,6 +284,11 @@ class TargetFilter:
         return float(self._x[IDX_L])
 
     @property
+    def cov_pos(self) -> np.ndarray:
+        """Covariance (2, 2) of [pn, pe] (a copy)."""
+        return self._P[IDX_POS, IDX_POS].copy()
+
+    @property
     def cov_pos_vel(self) -> np.ndarray:
         """Covariance (4, 4) of [pn, pe, vn, ve]."""
         return self._P[IDX_PV, IDX_PV].copy()
@@ -305,7 +312,7 @@ class TargetFilter:
     @property
     def is_lost(self) -> bool:
         """True when the next measurement would re-initialise the filter (module docstring)."""
-        (a, b), (_, d) = self._P[IDX_POS, IDX_POS]
+        (a, b), (_, d) = self._P[IDX_POS, IDX_POS].tolist()
         major_var = 0.5 * (a + d) + float(np.hypot(0.5 * (a - d), b))  # 2x2 largest eigenvalue
         return (
             major_var > self.config.lost_sigma_m**2
@@ -343,6 +350,8 @@ class TargetFilter:
 
         As with :meth:`predict`, the UAV state is checked only if some filter is behind ``t_s``.
         The checked arrays are made read-only and shared by the filters (none writes to them).
+        Filters of one config are predicted by one kernel call
+        (:func:`gcs.target_model.predict_intervals`, each row as :meth:`predict` would).
         """
         t_s = float(t_s)
         behind = [filt for filt in filters if t_s - filt._t_s > 0.0]
@@ -350,8 +359,18 @@ class TargetFilter:
             return
         p_uav = _read_only(_check(p_uav_ned, (3,), "p_uav_ned"))
         v_uav = _read_only(_check(v_uav_ned, (3,), "v_uav_ned"))
-        for filt in behind:
-            filt._advance(t_s, p_uav, v_uav)
+        cfg = behind[0].config
+        if len(behind) == 1 or any(filt.config is not cfg for filt in behind):
+            for filt in behind:
+                filt._advance(t_s, p_uav, v_uav)
+            return
+        dts = [t_s - filt._t_s for filt in behind]
+        # eq. (9), sub-stepped, of every filter (gcs.target_model.predict_intervals)
+        xs, Ps = predict_intervals(np.array([filt._x for filt in behind]), np.array([filt._P for filt in behind]),
+                                   np.array(dts), p_uav, v_uav, cfg.max_substep_s, cfg.sigma_accel_mps2,
+                                   cfg.sigma_range_rate_mps, cfg.velocity_tau_s)
+        for filt, dt, x, P in zip(behind, dts, xs, Ps):  # rows that only this filter holds
+            filt._take_prediction(t_s, dt, x, P, p_uav, v_uav)
 
     def _advance(self, t_s: float, p_uav: np.ndarray, v_uav: np.ndarray) -> None:
         """:meth:`predict` for ``t_s`` after the filter time and checked, read-only UAV arrays."""
@@ -360,6 +379,13 @@ class TargetFilter:
         # eq. (9), sub-stepped (gcs.target_model.predict_interval)
         x, P = predict_interval(self._x, self._P, dt, p_uav, v_uav, cfg.max_substep_s,
                                 cfg.sigma_accel_mps2, cfg.sigma_range_rate_mps, cfg.velocity_tau_s)
+        self._take_prediction(t_s, dt, x, P, p_uav, v_uav)
+
+    def _take_prediction(self, t_s: float, dt: float, x: np.ndarray, P: np.ndarray, p_uav: np.ndarray,
+                         v_uav: np.ndarray) -> None:
+        """Take the state ``x``, ``P`` predicted over ``dt`` to ``t_s`` (:meth:`_advance`); after a
+        gap longer than ``range_reset_gap_s``, L is derived from the position again."""
+        cfg = self.config
         if dt > cfg.range_reset_gap_s:
             x, P = range_from_position(x, P, p_uav, cfg.range_sigma_floor_m)
         self._set_state(x, P)
@@ -454,18 +480,42 @@ class TargetFilter:
         L is re-derived as ||p_t - p_u||, with variance and cross-covariances J P J^T and J P
         from the adopted position covariance (:func:`gcs.target_model.range_from_position`).
         """
-        cov_checked, cov_values = _check_values(cov4, (4, 4), "cov4")
-        if not _is_symmetric_positive_definite_4x4(cov_values):
-            raise ValueError("cov4 must be symmetric positive definite")
-        p_uav = _read_only(_check(p_uav_ned, (3,), "p_uav_ned"))
-        self._set_state(*state_with_range(_check(p_ne, (2,), "p_ne"), _check(v_ne, (2,), "v_ne"),
-                                          cov_checked, p_uav, self.config.range_sigma_floor_m))
+        x, P, p_uav = self._adopted_state(p_ne, v_ne, cov4, p_uav_ned)
+        self._set_state(x, P)
         if t_s is not None:
             self._t_s = float(t_s)
         self._p_uav = p_uav
         if v_uav_ned is not None:
             self._v_uav = _read_only(_check(v_uav_ned, (3,), "v_uav_ned"))
         self._consecutive_rejections = 0
+
+    def _adopted_state(self, p_ne, v_ne, cov4, p_uav_ned) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(x (5,), P (5, 5), the UAV position read-only) of the estimate :meth:`adopt` takes.
+
+        The checks and the state are one kernel (:func:`gcs.target_model.checked_state_with_range`);
+        what it refuses is checked again one argument at a time (:meth:`_adopted_state_in_order`),
+        which raises the ValueError of the first wrong one.
+        """
+        floor_m = self.config.range_sigma_floor_m
+        try:
+            p, v, cov, p_uav = (np.array(a, dtype=float, order="C") for a in (p_ne, v_ne, cov4, p_uav_ned))
+        except (TypeError, ValueError, OverflowError):
+            return self._adopted_state_in_order(p_ne, v_ne, cov4, p_uav_ned)
+        if p.shape == (2,) and v.shape == (2,) and cov.shape == (4, 4) and p_uav.shape == (3,):
+            ok, x, P = checked_state_with_range(p, v, cov, _read_only(p_uav), floor_m)
+            if ok:
+                return x, P, p_uav
+        return self._adopted_state_in_order(p_ne, v_ne, cov4, p_uav_ned)
+
+    def _adopted_state_in_order(self, p_ne, v_ne, cov4, p_uav_ned) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`_adopted_state` by Python checks in the order cov4, p_uav_ned, p_ne, v_ne."""
+        cov_checked, cov_values = _check_values(cov4, (4, 4), "cov4")
+        if not _is_symmetric_positive_definite_4x4(cov_values):
+            raise ValueError("cov4 must be symmetric positive definite")
+        p_uav = _read_only(_check(p_uav_ned, (3,), "p_uav_ned"))
+        x, P = state_with_range(_check(p_ne, (2,), "p_ne"), _check(v_ne, (2,), "v_ne"), cov_checked,
+                                p_uav, self.config.range_sigma_floor_m)
+        return x, P, p_uav
 
     # ----------------------------------------------------------------- internals
     def _set_state(self, x: np.ndarray, P: np.ndarray) -> None:

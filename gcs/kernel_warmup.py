@@ -41,12 +41,14 @@ def warm_up() -> None:
     los = _read_only(np.array([0.6, 0.0, 0.8]))
     # filters (gcs.estimation): prediction, update, out-of-sequence range rate, states
     target_model.predict_interval(x, P, 0.1, p_uav, v_uav, 0.1, 0.5, 0.5, np.inf)
+    target_model.predict_intervals(x[None], P[None], np.array([0.1]), p_uav, v_uav, 0.1, 0.5, 0.5, np.inf)  # all
     target_model.ekf_update(x, P, p_uav, _read_only(np.eye(3)), los)
     target_model.range_rate(x, p_uav, v_uav)
     target_model.shared_estimate(x, P)
     target_model.shared_estimates(x[None], P[None])
     target_model.range_from_position(x, P, p_uav, 1.0)  # (the adopted covariance is a block)
     target_model.state_with_range(x[:2].copy(), x[2:4].copy(), np.eye(4), p_uav, 1.0)
+    target_model.checked_state_with_range(x[:2].copy(), x[2:4].copy(), np.eye(4), p_uav, 1.0)  # adopt
     # fusion (Algorithm 1): estimates hold read-only arrays
     p_ne, v_ne, cov4 = (_read_only(a) for a in (x[:2].copy(), x[2:4].copy(), np.eye(4)))
     fusion.constant_velocity_prediction(p_ne, v_ne, cov4, 0.1, 0.5)

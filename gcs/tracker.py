@@ -31,6 +31,7 @@ from __future__ import annotations
 import enum
 import logging
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import partial
 from typing import Any
@@ -39,6 +40,8 @@ import numpy as np
 
 from gcs import decisions
 from gcs.config import TrackerSetup
+from gcs.estimation import TargetFilter
+from gcs.fusion import det_2x2
 from gcs.kernel_warmup import warm_up
 from gcs.peer_guard import PeerGuard, RoadPoints
 from gcs.pose_history import PoseHistory, ReportedPose
@@ -64,6 +67,9 @@ timestamp would otherwise freeze the pose history in the future)."""
 MAX_ALTITUDE_M = 5000.0
 COASTING_ADOPTION_RATIO = 0.1
 """Rate (Hz) of the estimates Method 1 writes to its tlog and monitor (it has no team link)."""
+OWN_OBSERVATION_FLAG = messages.EstimateFlags.OWN_OBSERVATION.value
+COASTING_FLAG = messages.EstimateFlags.COASTING.value
+"""The bits of a TARGET_ESTIMATE's flags (messages.EstimateFlags), as ints."""
 
 
 SCHEDULE_TOLERANCE_S = 1e-6
@@ -151,7 +157,8 @@ class TrackerNode:
     # ------------------------------------------------------------------ input
     def handle(self, msg: Any, link: Link, t_s: float) -> list[Outgoing]:
         """Take one decoded message. Never raises on bad content: it is counted and dropped."""
-        self.now_s = max(self.now_s, t_s)
+        if t_s > self.now_s:  # max(now, t_s)
+            self.now_s = t_s
         if link is Link.TEAM:
             if self.cooperative:
                 self.team.on_message(msg, msg.get_srcSystem(), self.now_s)
@@ -175,12 +182,12 @@ class TrackerNode:
             t_s = self._telemetry_time(msg.time_boot_ms)
             p = self.setup.origin.to_ned(msg.lat * 1e-7, msg.lon * 1e-7,
                                          self.setup.origin.alt_m + msg.relative_alt * 1e-3)
-            v = np.array([msg.vx, msg.vy, msg.vz]) * 1e-2
+            v = (msg.vx * 1e-2, msg.vy * 1e-2, msg.vz * 1e-2)  # cm/s, ints
             limit = self.setup.plausibility.map_half_size_m + self.setup.plausibility.map_margin_m
-            north_m, east_m, down_m = p.tolist()
+            north_m, east_m, down_m = p_m = p.tolist()
             if max(abs(north_m), abs(east_m)) > limit or not -MAX_ALTITUDE_M <= down_m <= 0.0:
                 raise ValueError(f"vehicle position {p} is outside the mission area")
-            self.poses.add_position(t_s, p, v)
+            self.poses.add_position(t_s, p_m, v)
         elif kind == "ATTITUDE":
             t_s = self._telemetry_time(msg.time_boot_ms)
             angles = (msg.roll, msg.pitch, msg.yaw)
@@ -277,16 +284,18 @@ class TrackerNode:
             for target_id in setup.target_ids:
                 peers = self.team.peer_estimates(target_id, now, setup.peer_estimate_max_age_s)
                 own_filter = self.tracks.filters[target_id]
-                own = self.tracks.own_estimate(target_id)
                 peers = [p for p in peers if not self.guard.is_banned(p.source_sysid, now)]
                 peer_observed_s = {p.source_sysid: self.team.peer_last_observed_s(p.source_sysid, target_id)
                                    for p in peers}
+                # the own estimate only where the guard compares with it; else fuse builds it if needed
+                own = (self.tracks.own_estimate(target_id)
+                       if peers and self.guard.compares_with_own(own_filter.last_observed_s, now) else None)
                 peers = self.guard.screen(own, own_filter.last_observed_s, peers, now, peer_observed_s)
                 view_claims += [(p.source_sysid, target_id, p.p_ne + (now - p.t_s) * p.v_ne) for p in peers
                                 if self.guard.claims_observation(peer_observed_s, p.source_sysid, now)]
                 seen_s = -math.inf
                 if self.search is not None:
-                    peers, seen_s = self._fresh_peers(target_id, peers, now, own_filter.cov_pos_vel)
+                    peers, seen_s = self._fresh_peers(target_id, peers, now, own_filter, peer_observed_s)
                 fused = self.tracks.fuse(target_id, peers, setup.fuser, pose_now, own=own)
                 if fused and self.search is not None:
                     self._peer_observed_s[target_id] = seen_s
@@ -321,8 +330,10 @@ class TrackerNode:
             self._next_gimbal_s += setup.gimbal_hold_s
             out += self._choose_gimbal(pose, knowledge)
         out += self._aim_mount(pose, knowledge)
-        if self.cooperative:
-            out += [Outgoing(Link.TEAM, self._estimate_message(t)) for t in setup.target_ids]
+        if self.cooperative:  # the filters are as the knowledge read them: its rows are their estimates
+            out += [Outgoing(Link.TEAM, self._estimate_message(
+                target_id, (knowledge.p_ne_m[k], knowledge.v_ne_mps[k], knowledge.cov_pos_vel[k])))
+                for k, target_id in enumerate(knowledge.target_ids)]
         return out
 
     def _check_peer_views(self, view_pose: ReportedPose, claims: list[tuple[int, int, np.ndarray]]) -> None:
@@ -351,26 +362,28 @@ class TrackerNode:
         for sysid, target_id, _ in claims:
             self.guard.check_view(sysid, target_id, (sysid, target_id) in contradicted, self.now_s)
 
-    def _fresh_peers(self, target_id: int, peers: list, now: float, own_cov: np.ndarray) -> tuple[list, float]:
+    def _fresh_peers(self, target_id: int, peers: list, now: float, own_filter: TargetFilter,
+                     peer_observed_s: Mapping[int, float | None]) -> tuple[list, float]:
         """The peers' estimates of a target that they observed themselves within ``coast_s``,
         and the latest such observation (s). With road search, a peer's coasting estimate is
         only a moment-matched image of hypotheses this tracker keeps as well; adopting it would
         replace the multi-modal set by one Gaussian. The exception is a coasting estimate far
         better than ours (position |P| ten times smaller), as a tracker restarted mid-mission has
-        only its aged cue: the peers' coasting estimates then carry the team's knowledge."""
-        if not peers:
-            return [], -math.inf
+        only its aged cue: the peers' coasting estimates then carry the team's knowledge.
+        ``peer_observed_s``: per peer sysid, when it last observed the target (its estimate says).
+        """
         coast_s = self.setup.road_search.coast_s
-        # every determinant in one call (the same factorisation per matrix as one at a time)
-        own_det, *peer_dets = np.linalg.det(
-            np.array([own_cov[:2, :2]] + [est.cov4[:2, :2] for est in peers])).tolist()
+        own_det = None  # |P| of our position block, once a coasting peer asks for it
         fresh, latest = [], -math.inf
-        for est, peer_det in zip(peers, peer_dets):
-            seen = self.team.peer_last_observed_s(est.source_sysid, target_id)
+        for est in peers:
+            seen = peer_observed_s[est.source_sysid]
             if seen is not None and now - seen <= coast_s:
                 fresh.append(est)
                 latest = max(latest, seen)
-            elif peer_det < COASTING_ADOPTION_RATIO * own_det:
+                continue
+            if own_det is None:
+                own_det = det_2x2(own_filter.cov_pos)
+            if det_2x2(est.cov4[:2, :2]) < COASTING_ADOPTION_RATIO * own_det:
                 fresh.append(est)
         return fresh, latest
 
@@ -473,15 +486,19 @@ class TrackerNode:
             out.append(Outgoing(Link.TEAM, claim.to_mavlink(origin)))
         return out
 
-    def _estimate_message(self, target_id: int) -> Any:
+    def _estimate_message(self, target_id: int,
+                          shared: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> Any:
+        """TARGET_ESTIMATE of the own filter of a target. ``shared``: the filter's shared estimate
+        (p, v, cov), if the caller holds it (:meth:`TrackBank.knowledge`'s rows, the filter
+        unchanged since)."""
         filt = self.tracks.filters[target_id]
         flags = 0  # the bits of messages.EstimateFlags, as an int: IntFlag arithmetic is slow
         if filt.last_observed_s is not None:
-            flags |= messages.EstimateFlags.OWN_OBSERVATION.value
+            flags |= OWN_OBSERVATION_FLAG
         if filt.last_observed_s is None or self.now_s - filt.last_observed_s > 1.0:
-            flags |= messages.EstimateFlags.COASTING.value
+            flags |= COASTING_FLAG
         # the own estimate (TrackBank.own_estimate), checked once: by the message itself
-        p_ne, v_ne, cov = filt.shared_estimate()
+        p_ne, v_ne, cov = filt.shared_estimate() if shared is None else shared
         typed = messages.TargetEstimate(filt.t_s, target_id, p_ne, v_ne, cov, filt.last_observed_s, flags)
         return typed.to_mavlink(self.setup.origin)
 
