@@ -23,10 +23,11 @@ import numpy as np
 from gcs import fusion, path_planner, sensor_manager, target_model
 from gcs.pose_history import ReportedPose
 from gcs.road_search import RoadHypotheses, RoadNetwork, RoadSearchConfig
-from gcs.search_view import camera_view_mask, heaviest_cluster
-from gcs.search_view import reachable
+from gcs.search_view import camera_view_mask, heaviest_cluster, reachable
 from gcs.sensor_manager import CameraGeometry
 from protocol import kernel_warmup as protocol_kernels
+from vehicle_sim.frames import rot_ned_from_body
+from vehicle_sim.world import segments_hit_boxes
 
 
 def _read_only(arr: np.ndarray) -> np.ndarray:
@@ -63,6 +64,11 @@ def warm_up() -> None:
     sensor_manager.search_aim_point(np.zeros((1, 2))[0], stacked[0, :2, :2], 30.0, 0)
     _warm_up_road_search()
     protocol_kernels.warm_up()  # the team messages' covariance check and geodetic conversions
+    # the vehicle_sim kernels the tracker calls from Python: the map's line of sight (read-only
+    # buildings, new points), and the body rotation of the gimbal angles for a target
+    box = _read_only(np.array([[10.0, 10.0, -20.0]]))
+    segments_hit_boxes(np.zeros((1, 3)), np.ones((1, 3)), box, _read_only(box + 1.0))
+    rot_ned_from_body(0.0, 0.0, 0.0)
 
 
 def _warm_up_road_search() -> None:

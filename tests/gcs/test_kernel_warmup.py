@@ -1,4 +1,4 @@
-"""The warm-up readies every kernel for the argument types the tracker's paths pass them."""
+"""The warm-ups ready every kernel for the argument types the tracker's and the vehicle's paths pass them."""
 
 import json
 import subprocess
@@ -14,12 +14,15 @@ from gcs.estimation import FilterConfig, TargetFilter
 from gcs.kernel_warmup import warm_up
 from gcs.measurement import LosMeasurement, measurement_covariance
 from tools import lockstep
+from vehicle_sim import camera, frames, physics, world
 from vehicle_sim.scenario import load_scenario
+
+MODULES = (target_model, fusion, path_planner, sensor_manager, road_kernels, search_view, units, validation,
+           camera, frames, physics, world)
 
 
 def _kernels():
-    return {f"{module.__name__}.{name}": obj for module in (target_model, fusion, path_planner, sensor_manager,
-                                                                   road_kernels, search_view, units, validation)
+    return {f"{module.__name__}.{name}": obj for module in MODULES
             for name, obj in vars(module).items() if isinstance(obj, numba.core.registry.CPUDispatcher)}
 
 
@@ -43,10 +46,12 @@ def _filter_paths():
 
 
 def _compiled_after_the_warm_up() -> dict[str, list[str]]:
-    """The kernel signatures that the tracker's paths add after :func:`warm_up`, by kernel."""
+    """The kernel signatures that the tracker's and the vehicle's paths add after their warm-ups
+    (:func:`warm_up`, and the vehicle's when it is built), by kernel."""
     warm_up()
-    before = _signatures()  # (kernels called only from other kernels may show none: loaded from cache)
     scenario = load_scenario()
+    lockstep.LockstepRun(scenario, 1, "cooperative").close()  # builds (and warms) vehicles and trackers
+    before = _signatures()  # (kernels called only from other kernels may show none: loaded from cache)
     for method in ("cooperative", "independent"):
         lockstep.run_once(scenario, 1, method, 10.0)
     _filter_paths()
