@@ -71,6 +71,12 @@ class Delivery:
         return delivery
 
 
+def _check_delivery_time(t_deliver: float, t_s: float) -> None:
+    """ValueError unless a channel's delivery time is finite and not before the send time."""
+    if not (math.isfinite(t_deliver) and t_deliver >= t_s):
+        raise ValueError(f"channel returned delivery time {t_deliver} before send time {t_s}")
+
+
 class Bus:
     """Deterministic in-memory bus between named endpoints."""
 
@@ -105,15 +111,20 @@ class Bus:
         Returns the number of copies scheduled for delivery. Raises ``KeyError`` for an unknown
         endpoint and ``ValueError`` if the channel returns a time before ``t_s``.
         """
-        self._require(src)
+        index = self._index
+        if src not in index:
+            self._require(src)
         if dst == BROADCAST:
-            targets = [name for name in self._index if name != src]
+            targets = [name for name in index if name != src]
         else:
-            self._require(dst)
+            if dst not in index:
+                self._require(dst)
             targets = [dst]
         seq = self._send_seq
-        self._send_seq += 1
+        self._send_seq = seq + 1
         packet = bytes(packet)
+        if type(self.channel) is PerfectChannel:
+            return self._send_perfect(src, targets, packet, t_s, seq)
         scheduled = 0
         for dst_name in targets:
             self.sent += 1
@@ -122,18 +133,41 @@ class Bus:
                 self.lost += 1
                 continue
             for copy, t_deliver in enumerate(times):
-                if not (math.isfinite(t_deliver) and t_deliver >= t_s):
-                    raise ValueError(f"channel returned delivery time {t_deliver} before send time {t_s}")
-                order = (seq, self._index[dst_name], copy)
-                delivery = Delivery._of(float(t_deliver), order, src, dst_name, packet, t_s)
-                heapq.heappush(self._queues[dst_name], (delivery.t_s, order, delivery))
+                self._schedule(src, dst_name, packet, t_s, t_deliver, (seq, index[dst_name], copy))
                 scheduled += 1
         return scheduled
 
+    def _send_perfect(self, src: str, targets: list[str], packet: bytes, t_s: float, seq: int) -> int:
+        """:meth:`send` over a :class:`PerfectChannel`: one copy per target, all due at the
+        ``t_s + latency_s`` its ``transmit`` returns, checked once; the same counts."""
+        if not targets:
+            return 0
+        self.sent += 1  # the first copy is counted before its time is checked, as in send
+        t_deliver = t_s + self.channel.latency_s
+        _check_delivery_time(t_deliver, t_s)
+        t_deliver = float(t_deliver)
+        index, queues = self._index, self._queues
+        for dst_name in targets:
+            order = (seq, index[dst_name], 0)
+            delivery = Delivery._of(t_deliver, order, src, dst_name, packet, t_s)
+            heapq.heappush(queues[dst_name], (t_deliver, order, delivery))
+        self.sent += len(targets) - 1
+        return len(targets)
+
+    def _schedule(self, src: str, dst: str, packet: bytes, t_s: float, t_deliver: float,
+                  order: tuple[int, int, int]) -> None:
+        """Queue one copy due at ``t_deliver`` (checked by :func:`_check_delivery_time`)."""
+        _check_delivery_time(t_deliver, t_s)
+        delivery = Delivery._of(float(t_deliver), order, src, dst, packet, t_s)
+        heapq.heappush(self._queues[dst], (delivery.t_s, order, delivery))
+
     def receive(self, endpoint: str, t_s: float) -> list[Delivery]:
         """Pop every delivery for ``endpoint`` due at or before ``t_s``, in order."""
-        self._require(endpoint)
-        queue = self._queues[endpoint]
+        queue = self._queues.get(endpoint)
+        if queue is None:
+            self._require(endpoint)
+        if not queue or queue[0][0] > t_s:
+            return []
         out: list[Delivery] = []
         while queue and queue[0][0] <= t_s:
             out.append(heapq.heappop(queue)[2])

@@ -134,3 +134,44 @@ def test_the_bus_builds_deliveries_as_the_constructor_does():
     assert not fast < reference and fast < Delivery(0.25, (3, 2, 0), "t1", "t3", b"", 0.125)
     with pytest.raises(AttributeError):
         fast.t_s = 1.0  # still frozen
+
+
+class _DelegatingChannel:
+    """A PerfectChannel behind another type: the bus takes its general per-copy path."""
+
+    def __init__(self, latency_s=0.0):
+        self.inner = PerfectChannel(latency_s)
+
+    def transmit(self, src, dst, t_s, packet):
+        return self.inner.transmit(src, dst, t_s, packet)
+
+
+def _outcome(bus, action):
+    try:
+        result = action(bus)
+    except (ValueError, KeyError) as exc:
+        result = (type(exc), str(exc))
+    return result, bus.sent, bus.lost, bus.delivered, bus.pending()
+
+
+@pytest.mark.parametrize("latency_s", [0.0, 0.05, 1e300])
+def test_the_perfect_channel_path_matches_the_general_path(latency_s):
+    """Deliveries, their order, the counters and the errors (times that are not finite, unknown
+    endpoints, a broadcast with nobody to hear it) are those of the per-copy channel loop."""
+    sends = [("a", "b", 0.0), ("b", BROADCAST, 0.1), ("c", BROADCAST, 0.1), ("a", "c", 0.0),
+             ("a", "b", float("nan")), ("b", BROADCAST, float("inf")), ("a", "x", 1.0), ("x", "a", 1.0),
+             ("a", "b", 2), ("c", "a", 1e308)]
+    buses = [_bus("a", "b", "c", channel=PerfectChannel(latency_s)), _bus("a", "b", "c", channel=_DelegatingChannel(latency_s))]
+    lonely = [_bus("a", channel=PerfectChannel(latency_s)), _bus("a", channel=_DelegatingChannel(latency_s))]
+    assert _outcome(lonely[0], lambda b: b.send("a", BROADCAST, b"p", float("nan"))) == \
+        _outcome(lonely[1], lambda b: b.send("a", BROADCAST, b"p", float("nan")))
+    for k, (src, dst, t_s) in enumerate(sends):
+        fast, general = (_outcome(bus, lambda b: b.send(src, dst, bytearray([k]), t_s)) for bus in buses)
+        assert fast == general
+    assert buses[0].pending() > 0
+    for t_s in (0.0, 0.1, float("nan"), 5.0, float("inf")):
+        for endpoint in ("a", "b", "c", "x"):
+            fast, general = (_outcome(bus, lambda b: [[(k, type(v), v) for k, v in vars(d).items()]
+                                                      for d in b.receive(endpoint, t_s)]) for bus in buses)
+            assert fast == general
+    assert buses[0].pending() == buses[1].pending() == 0
