@@ -51,7 +51,11 @@ CRC_LEN = 2
 IFLAG_SIGNED = 0x01
 #: Largest possible MAVLink 2 frame: header + 255 payload + CRC + signature block.
 MAX_FRAME_LEN = HEADER_LEN_V2 + 255 + CRC_LEN + sig.SIGNATURE_BLOCK_LEN
-_HEADER_V2 = struct.Struct("<BBBBBBBHB")
+_MAGIC_V2_BYTE = bytes((MAGIC_V2,))
+_HEADER_V2_AFTER_MAGIC = struct.Struct("<BBBBBBHB")
+"""A MAVLink 2 header after its start byte: length, incompat and compat flags, seq, system,
+component, the message id's low 16 and high 8 bits."""
+_CRC = struct.Struct("<H")
 _OK, _SHORT, _MALFORMED, _UNKNOWN_ID, _BAD_CRC = "ok", "short", "malformed", "unknown_id", "bad_crc"
 """The verdicts of :meth:`Codec._check_v2`."""
 
@@ -103,22 +107,28 @@ def _message_from_frame(module: ModuleType, cls: type, frame: bytearray, signed:
     checked: what the generated ``MAVLink.decode`` builds (same fields, same ``_header``,
     ``_msgbuf``, ``_payload`` and ``_crc``), with ``_signed`` and ``_link_id`` as given, without
     checking the frame a second time."""
-    payload_len, incompat, compat, seq, sysid, compid = frame[1:7]
+    payload_len, incompat, compat, seq, sysid, compid, id_low, id_middle, id_high = frame[1:HEADER_LEN_V2]
     crc_end = HEADER_LEN_V2 + payload_len
-    unpacker = cls.unpacker
+    unpacker, arguments = _unpacking(cls)
     if payload_len >= unpacker.size:
         values = unpacker.unpack_from(frame, HEADER_LEN_V2)
     else:  # MAVLink 2 drops the payload's trailing zeros: put them back
         values = unpacker.unpack(bytes(frame[HEADER_LEN_V2:crc_end]).ljust(unpacker.size, b"\0"))
-    msg = cls(*_constructor_arguments(cls)(values))
+    msg = cls(*arguments(values))
     msg._signed = signed
     msg._link_id = link_id
     msg._msgbuf = frame
     msg._payload = frame[6:crc_end]
     msg._crc = frame[crc_end] | (frame[crc_end + 1] << 8)
-    msg_id = frame[7] | (frame[8] << 8) | (frame[9] << 16)
+    msg_id = id_low | (id_middle << 8) | (id_high << 16)
     msg._header = module.MAVLink_header(msg_id, incompat, compat, payload_len, seq, sysid, compid)
     return msg
+
+
+@functools.lru_cache(maxsize=None)
+def _unpacking(cls: type) -> tuple[struct.Struct, Callable[[tuple], Sequence[Any]]]:
+    """``cls.unpacker`` and :func:`_constructor_arguments` of a generated message class."""
+    return cls.unpacker, _constructor_arguments(cls)
 
 
 @functools.lru_cache(maxsize=None)
@@ -210,6 +220,19 @@ def _payload_values(cls: type) -> Callable[[Any], Sequence[Any]] | None:
     return values
 
 
+@dataclass(frozen=True)
+class _Packer:
+    """What :meth:`Codec.encode` needs of a message class: its ``unpacker``'s ``pack`` and
+    :func:`_payload_values` (None for a class with char fields)."""
+
+    pack: Callable[..., bytes]
+    payload_values: Callable[[Any], Sequence[Any]] | None
+
+    @classmethod
+    def of(cls, message_class: type) -> _Packer:
+        return cls(message_class.unpacker.pack, _payload_values(message_class))
+
+
 def _arguments_by_layout(layout: tuple[tuple[int, int], ...], values: tuple) -> list[Any]:
     """The constructor arguments from the unpacked values, for any generated class: arrays
     become lists, char fields lose their zero padding."""
@@ -251,6 +274,8 @@ class Codec:
         self._buf = bytearray()
         self._classes: dict[int, type] = self.module.mavlink_map
         self._checksum = checksum_function(self.module)
+        self._header_class: type = self.module.MAVLink_header
+        self._packers: dict[type, _Packer] = {}
 
     # ------------------------------------------------------------------ encoding
     def encode(self, msg: Any) -> bytes:
@@ -266,13 +291,16 @@ class Codec:
         cls = self._classes.get(msg_id) if isinstance(msg_id, int) else None
         if cls is None or getattr(msg, "crc_extra", None) != cls.crc_extra:
             raise EncodeError(f"{type(msg).__name__} is not a message of the cooptrack dialect")
-        payload_values = _payload_values(cls)
+        packer = self._packers.get(cls)
+        if packer is None:
+            packer = self._packers[cls] = _Packer.of(cls)
         self.mav.seq = self._seq
         try:
-            if payload_values is None:  # a class with char fields: its generated pack
+            if packer.payload_values is None:  # a class with char fields: its generated pack
                 packet = msg.pack(self.mav)
             else:
-                packet = self._frame(msg, msg_id, cls, cls.unpacker.pack(*payload_values(msg)))
+                payload = packer.pack(*packer.payload_values(msg))
+                packet = self._frame(msg, msg_id, cls.crc_extra, payload)
         except (struct.error, TypeError, ValueError, IndexError, OverflowError) as exc:
             raise EncodeError(f"cannot encode {msg.get_type()}: {exc}") from exc
         if self.signing is not None:
@@ -284,19 +312,19 @@ class Codec:
         self.stats.packets_sent += 1
         return packet
 
-    def _frame(self, msg: Any, msg_id: int, cls: type, payload: bytes) -> bytes:
+    def _frame(self, msg: Any, msg_id: int, crc_extra: int, payload: bytes) -> bytes:
         """The unsigned MAVLink 2 frame of a serialised payload, as the generated ``pack`` builds
         it (trailing zeros dropped, one byte kept; CRC closed by CRC_EXTRA), and the message's
         ``_header``, ``_payload`` and ``_crc`` set as ``pack`` sets them."""
         payload = payload.rstrip(b"\0") or payload[:1]
-        header = _HEADER_V2.pack(MAGIC_V2, len(payload), 0, 0, self._seq, self.system_id,
-                                 self.component_id, msg_id & 0xFFFF, msg_id >> 16)
-        crc = self._checksum(header[1:] + payload, cls.crc_extra)
-        msg._header = self.module.MAVLink_header(msg_id, 0, 0, len(payload), self._seq,
-                                                 self.system_id, self.component_id)
+        length, seq = len(payload), self._seq
+        covered = _HEADER_V2_AFTER_MAGIC.pack(length, 0, 0, seq, self.system_id, self.component_id,
+                                              msg_id & 0xFFFF, msg_id >> 16) + payload
+        crc = self._checksum(covered, crc_extra)
+        msg._header = self._header_class(msg_id, 0, 0, length, seq, self.system_id, self.component_id)
         msg._payload = payload
         msg._crc = crc
-        return header + payload + crc.to_bytes(2, "little")
+        return _MAGIC_V2_BYTE + covered + _CRC.pack(crc)
 
     def _sign(self, frame: bytearray, crc_extra: int) -> bytes:
         """Set the signed flag, recompute the CRC and append the signature block."""
@@ -351,19 +379,23 @@ class Codec:
         a known message with a good checksum (the bus's and a UDP link's usual packet), to a
         codec without signing and without buffered bytes: what the general loop of :meth:`feed`
         would return and count. None, having counted nothing, for any other packet."""
-        if len(packet) < HEADER_LEN_V2 + CRC_LEN or packet[0] != MAGIC_V2 or packet[2] != 0:
+        length = len(packet)
+        if length < HEADER_LEN_V2 + CRC_LEN or packet[0] != MAGIC_V2 or packet[2] != 0:
             return None
         crc_end = HEADER_LEN_V2 + packet[1]
-        if len(packet) != crc_end + CRC_LEN:
+        if length != crc_end + CRC_LEN:
             return None
         cls = self._classes.get(packet[7] | (packet[8] << 8) | (packet[9] << 16))
         if cls is None or self._checksum(packet[1:crc_end], cls.crc_extra) != packet[crc_end] | (packet[crc_end + 1] << 8):
             return None
-        self.stats.accepted_unsigned += 1
-        msg = self._decode(bytearray(packet), cls, False)
-        if msg is None:
+        stats = self.stats
+        stats.accepted_unsigned += 1
+        try:
+            msg = _message_from_frame(self.module, cls, bytearray(packet))
+        except Exception as exc:  # as in _decode
+            self._undecodable(exc)
             return []
-        self.stats.packets_ok += 1
+        stats.packets_ok += 1
         return [msg]
 
     @staticmethod
@@ -504,9 +536,13 @@ class Codec:
         try:
             return _message_from_frame(self.module, cls, frame, verified, link_id)
         except Exception as exc:  # struct.error, a generated constructor's TypeError, ...
-            self.stats.malformed += 1
-            logger.debug("undecodable frame: %s", exc)
+            self._undecodable(exc)
             return None
+
+    def _undecodable(self, exc: Exception) -> None:
+        """Count a frame whose payload the generated class could not take."""
+        self.stats.malformed += 1
+        logger.debug("undecodable frame: %s", exc)
 
     def reset(self) -> None:
         """Drop any partial frame held from earlier ``feed`` calls (counted as skipped bytes)."""
