@@ -61,9 +61,9 @@ class _Uav:
     tlog: TlogWriter | None = None
 
 
-def _record(uav: _Uav, t_s: float, packet: bytes) -> None:
-    if uav.tlog is not None:
-        uav.tlog.write(TLOG_EPOCH_US + int(round(t_s * 1e6)), packet)
+def _tlog_time_us(t_s: float) -> int:
+    """The tlog timestamp (Unix us) of simulated time ``t_s``."""
+    return TLOG_EPOCH_US + int(round(t_s * 1e6))
 
 
 def _search_starts(tracker: TrackerNode) -> dict[str, int]:
@@ -166,28 +166,31 @@ class LockstepRun:
             self.vehicle_bus.send(name, f"t{uav.vehicle.sysid}", uav.vehicle_codec.encode(msg), t_s)
         if self._truth_tlog is not None and uav is self.uavs[0]:
             for msg in uav.vehicle.truth_messages(t_s):
-                self._truth_tlog.write(TLOG_EPOCH_US + int(round(t_s * 1e6)), self._truth_codec.encode(msg))
+                self._truth_tlog.write(_tlog_time_us(t_s), self._truth_codec.encode(msg))
 
     def _step_tracker(self, uav: _Uav, t_s: float) -> None:
-        sysid = uav.tracker.sysid
-        tracker = uav.tracker
-        for delivery in self.vehicle_bus.receive(f"t{sysid}", t_s):
-            _record(uav, t_s, delivery.packet)
-            for msg in uav.tracker_codec.feed(delivery.packet, end_of_packet=True):
-                tracker.handle(msg, Link.VEHICLE, t_s)
-        for delivery in self.team_bus.receive(f"t{sysid}", t_s):
-            _record(uav, t_s, delivery.packet)
-            for msg in uav.team_codec.feed(delivery.packet, end_of_packet=True):
-                tracker.handle(msg, Link.TEAM, t_s)
+        tracker, tlog = uav.tracker, uav.tlog
+        name = f"t{tracker.sysid}"
+        time_us = _tlog_time_us(t_s)
+        for bus, codec, link in ((self.vehicle_bus, uav.tracker_codec, Link.VEHICLE),
+                                 (self.team_bus, uav.team_codec, Link.TEAM)):
+            for delivery in bus.receive(name, t_s):
+                packet = delivery.packet
+                if tlog is not None:
+                    tlog.write(time_us, packet)
+                for msg in codec.feed(packet, end_of_packet=True):
+                    tracker.handle(msg, link, t_s)
         for out in tracker.tick(t_s):
-            if out.link is Link.VEHICLE:
+            link = out.link
+            if link is Link.VEHICLE:
                 packet = uav.tracker_codec.encode(out.message)
-                self.vehicle_bus.send(f"t{sysid}", f"v{sysid}", packet, t_s)
+                self.vehicle_bus.send(name, f"v{tracker.sysid}", packet, t_s)
             else:
                 packet = uav.team_codec.encode(out.message)
-                if out.link is Link.TEAM:
-                    self.team_bus.send(f"t{sysid}", BROADCAST, packet, t_s)
-            _record(uav, t_s, packet)
+                if link is Link.TEAM:
+                    self.team_bus.send(name, BROADCAST, packet, t_s)
+            if tlog is not None:
+                tlog.write(time_us, packet)
 
     # ------------------------------------------------------------------ measuring
     def sample(self, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
