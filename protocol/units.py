@@ -148,12 +148,14 @@ class GeoOrigin:
     def ne_to_e7(self, ne_m: np.ndarray) -> tuple[int, int]:
         """Ground-level north/east metres to ``(lat, lon)`` in degE7."""
         lat, lon, _ = self.to_geodetic(ne_m)
-        return deg_to_e7(lat), deg_to_e7(lon)
+        if -180.0 <= lat <= 180.0 and -180.0 <= lon <= 180.0:  # floats that fit int32 degE7
+            return round(lat * DEG_E7), round(lon * DEG_E7)  # deg_to_e7 of each
+        return deg_to_e7(lat), deg_to_e7(lon)  # raises its error
 
     def e7_to_ne(self, lat_e7: int, lon_e7: int) -> np.ndarray:
         """``(lat, lon)`` degE7 to north/east metres at the origin's altitude, shape (2,): the
         first two components of :meth:`to_ned`, computed without the third."""
-        lat_deg, lon_deg = e7_to_deg(lat_e7), e7_to_deg(lon_e7)
+        lat_deg, lon_deg = lat_e7 / DEG_E7, lon_e7 / DEG_E7  # e7_to_deg of each
         if not (-90.0 <= lat_deg <= 90.0 and -180.0 <= lon_deg <= 180.0):
             return self.to_ned(lat_deg, lon_deg)[:2]  # raises its error
         ne = np.empty(2)

@@ -145,3 +145,42 @@ def test_compiled_ned_conversion_is_bit_identical(where):
         assert origin.to_ned(lat, lon, alt).tobytes() == reference_to_ned(origin, lat, lon, alt).tobytes()
     assert origin.to_ned(origin.lat_deg, origin.lon_deg, 0).tobytes() == origin.to_ned(
         origin.lat_deg, origin.lon_deg, 0.0).tobytes()  # an int altitude reads as its float
+
+
+def _reference_ne_to_e7(origin: GeoOrigin, ne_m) -> tuple[int, int]:
+    """GeoOrigin.ne_to_e7 through deg_to_e7 for both angles."""
+    lat, lon, _ = origin.to_geodetic(ne_m)
+    return units.deg_to_e7(lat), units.deg_to_e7(lon)
+
+
+def _reference_e7_to_ne(origin: GeoOrigin, lat_e7: int, lon_e7: int) -> np.ndarray:
+    """GeoOrigin.e7_to_ne through e7_to_deg and to_ned."""
+    return origin.to_ned(units.e7_to_deg(lat_e7), units.e7_to_deg(lon_e7))[:2]
+
+
+def _either(convert, *args) -> str:
+    """repr (bytes for arrays) of the result, or the exception's type and message."""
+    try:
+        result = convert(*args)
+    except (ValueError, OverflowError) as exc:
+        return f"{type(exc).__name__}: {exc}"
+    return repr(result.tobytes()) if isinstance(result, np.ndarray) else repr(result)
+
+
+@pytest.mark.parametrize("where", [(47.397742, 8.545594, 488.0), (-33.9, 151.2, -20.0), (89.9, 179.9, 0.0),
+                                   (-90.0, -180.0, 1e4), (0.0, -0.0, 0.0)])
+def test_degE7_conversions_match_their_reference(where):
+    """ne_to_e7 and e7_to_ne equal the conversions they are made of, on random offsets, far
+    points, the edges of the ranges and values that do not convert (the same errors)."""
+    origin = GeoOrigin(*where)
+    rng = np.random.default_rng(21)
+    offsets = [*(rng.normal(size=(3000, 2)) * 5000.0).tolist(), *(rng.normal(size=(300, 2)) * 2e7).tolist(),
+               [0.0, 0.0], [-0.0, 0.0], [1e308, 1e308], [float("nan"), 0.0], [0.0, float("inf")], [1e-300, -1e-300]]
+    for ne in offsets:
+        assert _either(origin.ne_to_e7, np.array(ne)) == _either(_reference_ne_to_e7, origin, np.array(ne))
+    lat0, lon0 = units.deg_to_e7(origin.lat_deg), units.deg_to_e7(origin.lon_deg)
+    e7s = [(lat0 + int(dn), lon0 + int(de)) for dn, de in (rng.normal(size=(3000, 2)) * 1e5).tolist()]
+    e7s += [(900000000, 1800000000), (-900000000, -1800000000), (900000001, 0), (0, -1800000001), (0, 0),
+            (2**31 - 1, -(2**31)), (10**30, 0)]
+    for lat_e7, lon_e7 in e7s:
+        assert _either(origin.e7_to_ne, lat_e7, lon_e7) == _either(_reference_e7_to_ne, origin, lat_e7, lon_e7)
