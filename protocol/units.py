@@ -126,7 +126,7 @@ class GeoOrigin:
     def to_geodetic(self, ned_m: np.ndarray) -> tuple[float, float, float]:
         """NED metres (``[n, e]`` means ground level, down = 0) to ``(lat_deg, lon_deg, alt_m)``."""
         if type(ned_m) is np.ndarray and (ned_m.dtype is FLOAT64 or ned_m.dtype == FLOAT64):  # floats already
-            values = ned_m.ravel().tolist()
+            values = (ned_m if ned_m.ndim == 1 else ned_m.ravel()).tolist()
         else:
             try:
                 values = list(map(float, ned_m.ravel().tolist() if isinstance(ned_m, np.ndarray) else ned_m))
@@ -134,7 +134,8 @@ class GeoOrigin:
                 values = []
         if len(values) == 2:
             values.append(0.0)
-        if len(values) != 3 or not all(map(math.isfinite, values)):
+        finite = math.isfinite
+        if len(values) != 3 or not (finite(values[0]) and finite(values[1]) and finite(values[2])):
             raise ValueError(f"ned_m must be 2 or 3 finite values, got {ned_m!r}")
         (x0, y0, z0), ((r00, r01, r02), (r10, r11, r12), (r20, r21, r22)), _ = self._frame()
         n, e, d = values

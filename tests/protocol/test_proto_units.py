@@ -184,3 +184,39 @@ def test_degE7_conversions_match_their_reference(where):
             (2**31 - 1, -(2**31)), (10**30, 0)]
     for lat_e7, lon_e7 in e7s:
         assert _either(origin.e7_to_ne, lat_e7, lon_e7) == _either(_reference_e7_to_ne, origin, lat_e7, lon_e7)
+
+
+def _reference_to_geodetic(origin: GeoOrigin, ned_m) -> tuple[float, float, float]:
+    """GeoOrigin.to_geodetic with its input read through ravel() and checked by all()."""
+    if type(ned_m) is np.ndarray and ned_m.dtype == np.float64:
+        values = ned_m.ravel().tolist()
+    else:
+        try:
+            values = list(map(float, ned_m.ravel().tolist() if isinstance(ned_m, np.ndarray) else ned_m))
+        except (TypeError, ValueError):
+            values = []
+    if len(values) == 2:
+        values.append(0.0)
+    if len(values) != 3 or not all(map(math.isfinite, values)):
+        raise ValueError(f"ned_m must be 2 or 3 finite values, got {ned_m!r}")
+    (x0, y0, z0), ((r00, r01, r02), (r10, r11, r12), (r20, r21, r22)), _ = origin._frame()
+    n, e, d = values
+    x = x0 + r00 * n + r10 * e + r20 * d
+    y = y0 + r01 * n + r11 * e + r21 * d
+    z = z0 + r02 * n + r12 * e + r22 * d
+    lat, lon, alt = units._ecef_to_geodetic(x, y, z)
+    return math.degrees(lat), math.degrees(lon), alt
+
+
+def test_to_geodetic_matches_its_reference_for_every_kind_of_input():
+    origin = GeoOrigin(47.397742, 8.545594, 488.0)
+    rng = np.random.default_rng(4)
+    inputs = [np.array(v) for v in (rng.normal(size=(500, 3)) * 3000.0).tolist()]
+    inputs += [np.array(v) for v in (rng.normal(size=(500, 2)) * 3000.0).tolist()]
+    grid = np.arange(12.0).reshape(3, 4)
+    inputs += [np.array([[1.0, 2.0]]), np.array([[1.0], [2.0], [3.0]]), grid[:, 0], grid[0, ::2], grid[0, :3],
+               np.array([1, 2]), np.array([1.0, 2.0], dtype=np.float32), [1.0, 2.0], (1, 2, 3), [1.0, 2.0, 3.0, 4.0],
+               np.array([float("nan"), 0.0]), np.array([0.0, 0.0, float("inf")]), [0.0, float("-inf")],
+               np.zeros(0), np.zeros(1), np.array(5.0), "ab", ["x", 1.0], None, np.array([1e308, 1e308, 0.0])]
+    for ned in inputs:
+        assert _either(origin.to_geodetic, ned) == _either(_reference_to_geodetic, origin, ned)
