@@ -162,8 +162,9 @@ class LockstepRun:
         for delivery in self.vehicle_bus.receive(name, t_s):
             for msg in uav.vehicle_codec.feed(delivery.packet, end_of_packet=True):
                 replies += uav.vehicle.handle(msg, t_s)
+        tracker_name, encode, send = f"t{uav.vehicle.sysid}", uav.vehicle_codec.encode, self.vehicle_bus.send
         for msg in replies + uav.vehicle.step(t_s):
-            self.vehicle_bus.send(name, f"t{uav.vehicle.sysid}", uav.vehicle_codec.encode(msg), t_s)
+            send(name, tracker_name, encode(msg), t_s)
         if self._truth_tlog is not None and uav is self.uavs[0]:
             for msg in uav.vehicle.truth_messages(t_s):
                 self._truth_tlog.write(_tlog_time_us(t_s), self._truth_codec.encode(msg))
