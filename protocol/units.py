@@ -126,7 +126,7 @@ class GeoOrigin:
     def to_geodetic(self, ned_m: np.ndarray) -> tuple[float, float, float]:
         """NED metres (``[n, e]`` means ground level, down = 0) to ``(lat_deg, lon_deg, alt_m)``."""
         if type(ned_m) is np.ndarray and (ned_m.dtype is FLOAT64 or ned_m.dtype == FLOAT64):  # floats already
-            values = ned_m.ravel().tolist()
+            values = (ned_m if ned_m.ndim == 1 else ned_m.ravel()).tolist()
         else:
             try:
                 values = list(map(float, ned_m.ravel().tolist() if isinstance(ned_m, np.ndarray) else ned_m))
@@ -134,7 +134,8 @@ class GeoOrigin:
                 values = []
         if len(values) == 2:
             values.append(0.0)
-        if len(values) != 3 or not all(map(math.isfinite, values)):
+        finite = math.isfinite
+        if len(values) != 3 or not (finite(values[0]) and finite(values[1]) and finite(values[2])):
             raise ValueError(f"ned_m must be 2 or 3 finite values, got {ned_m!r}")
         (x0, y0, z0), ((r00, r01, r02), (r10, r11, r12), (r20, r21, r22)), _ = self._frame()
         n, e, d = values
@@ -148,12 +149,14 @@ class GeoOrigin:
     def ne_to_e7(self, ne_m: np.ndarray) -> tuple[int, int]:
         """Ground-level north/east metres to ``(lat, lon)`` in degE7."""
         lat, lon, _ = self.to_geodetic(ne_m)
-        return deg_to_e7(lat), deg_to_e7(lon)
+        if -180.0 <= lat <= 180.0 and -180.0 <= lon <= 180.0:  # floats that fit int32 degE7
+            return round(lat * DEG_E7), round(lon * DEG_E7)  # deg_to_e7 of each
+        return deg_to_e7(lat), deg_to_e7(lon)  # raises its error
 
     def e7_to_ne(self, lat_e7: int, lon_e7: int) -> np.ndarray:
         """``(lat, lon)`` degE7 to north/east metres at the origin's altitude, shape (2,): the
         first two components of :meth:`to_ned`, computed without the third."""
-        lat_deg, lon_deg = e7_to_deg(lat_e7), e7_to_deg(lon_e7)
+        lat_deg, lon_deg = lat_e7 / DEG_E7, lon_e7 / DEG_E7  # e7_to_deg of each
         if not (-90.0 <= lat_deg <= 90.0 and -180.0 <= lon_deg <= 180.0):
             return self.to_ned(lat_deg, lon_deg)[:2]  # raises its error
         ne = np.empty(2)
