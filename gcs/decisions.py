@@ -14,7 +14,7 @@ node wires time, messages and the vehicle.
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -76,21 +76,17 @@ def decide_path(
     """
     rates = variance_rate_coefficients(knowledge.cov_pos_vel, accel_psd_m2_per_s3)
     plan = plan_path(p_uav_ne_m, knowledge.target_ids, knowledge.p_ne_m, knowledge.v_ne_mps,
-                     knowledge.cov_ne_m2, rates, config)
+                     knowledge.cov_ne_m2, rates, config,
+                     committed_target_id=current_target_id, commitment=commitment)
     if plan is None:
         return None
     ranked = plan.ranked
-    if current_target_id is not None and commitment > 0.0:
-        ranked = tuple(sorted(
-            (replace(o, value=o.value * (1.0 + commitment)) if o.target_id == current_target_id else o
-             for o in ranked),
-            key=lambda o: (-o.value, o.target_id),
-        ))
-    shared = tuple(ranked[:MAX_SHARED_PATH_OPTIONS])
+    shared = ranked[:MAX_SHARED_PATH_OPTIONS]
     if not peer_claims:
         return PathDecision(ranked[0], shared, frozenset())
     # Resolve from exactly what goes on the wire: values as float32.
-    wire_bids = [dc.PathBid(o.target_id, float(np.float32(o.value))) for o in shared]
+    wire_values = np.array([o.value for o in shared], np.float32).tolist()
+    wire_bids = [dc.PathBid(o.target_id, value) for o, value in zip(shared, wire_values)]
     assignment = dc.resolve_paths(own_sysid, wire_bids, peer_claims, now_s, deconfliction)
     target = assignment.own_target_id
     option = next((o for o in ranked if o.target_id == target), None)

@@ -320,6 +320,8 @@ def plan_path(
     rate_coeffs: np.ndarray,
     config: PathPlannerConfig = PathPlannerConfig(),
     excluded_ids: Collection[int] = frozenset(),
+    committed_target_id: int | None = None,
+    commitment: float = 0.0,
 ) -> PathPlan | None:
     """Rank first targets by the best two-step value of eq. (13).
 
@@ -333,6 +335,9 @@ def plan_path(
             array is a constant rate per target, m^2/s.
         config: weights, speeds and normalisation.
         excluded_ids: targets that may be neither first nor second target (e.g. held by peers).
+        committed_target_id, commitment: when both are given (commitment > 0), the option of
+            that first target has its value multiplied by ``1 + commitment`` and the options are
+            ranked again (hysteresis, :func:`gcs.decisions.decide_path`); its step values stay.
 
     Returns:
         The plan, or None when no target is eligible.
@@ -355,24 +360,35 @@ def plan_path(
         config.cruise_speed_mps, config.airspeed_mps, config.beta_per_s,
         (config.w_uncertainty, config.w_proximity, config.w_growth),
         config.normalization is TermNormalization.MAX, fixed)
-    aim = p + v * t_first[:, None] if config.aim is AimPoint.ARRIVAL else p
 
     # plain floats for the per-option bookkeeping (the same values as the arrays hold)
     first, second, best = first_values.tolist(), second_values.tolist(), best_second.tolist()
-    arrival_s, aims = t_first.tolist(), aim.tolist()
-    options = []
-    for i, j in enumerate(best):
-        second_value = second[i][j] if j >= 0 else 0.0  # j < 0: i is the only candidate
-        options.append(
-            PathOption(
-                target_id=ids[i],
-                second_target_id=ids[j] if j >= 0 else None,
-                value=first[i] + second_value,
-                first_step_value=first[i],
-                second_step_value=second_value,
-                arrival_time_s=arrival_s[i],
-                aim_point_ne_m=(aims[i][0], aims[i][1]),
-            )
-        )
-    options.sort(key=lambda o: (-o.value, o.target_id))
-    return PathPlan(ranked=tuple(options))
+    arrival_s = t_first.tolist()
+    if config.aim is AimPoint.ARRIVAL:  # p + v t_ui, elementwise
+        aims = [(pn + vn * t, pe + ve * t) for (pn, pe), (vn, ve), t in zip(p.tolist(), v.tolist(), arrival_s)]
+    else:
+        aims = [(pn, pe) for pn, pe in p.tolist()]
+    second_step = [second[i][j] if j >= 0 else 0.0 for i, j in enumerate(best)]  # j < 0: i is alone
+    values = [f1 + f2 for f1, f2 in zip(first, second_step)]
+    # best value first, ties: lower id (a stable sort: equal keys keep their order)
+    order = sorted(range(len(ids)), key=[(-value, i) for value, i in zip(values, ids)].__getitem__)
+    if committed_target_id is not None and commitment > 0.0:
+        values = [value * (1.0 + commitment) if ids[i] == committed_target_id else value
+                  for i, value in enumerate(values)]
+        order.sort(key=[(-value, i) for value, i in zip(values, ids)].__getitem__)
+    return PathPlan(ranked=tuple(
+        _path_option(ids[i], ids[best[i]] if best[i] >= 0 else None, values[i], first[i],
+                     second_step[i], arrival_s[i], aims[i])
+        for i in order))
+
+
+def _path_option(target_id: int, second_target_id: int | None, value: float, first_step_value: float,
+                 second_step_value: float, arrival_time_s: float,
+                 aim_point_ne_m: tuple[float, float]) -> PathOption:
+    """``PathOption(...)`` of these fields, built without the frozen dataclass's per-field
+    ``object.__setattr__`` (PathOption has no ``__post_init__``: the result is the same)."""
+    option = object.__new__(PathOption)
+    vars(option).update(target_id=target_id, second_target_id=second_target_id, value=value,
+                        first_step_value=first_step_value, second_step_value=second_step_value,
+                        arrival_time_s=arrival_time_s, aim_point_ne_m=aim_point_ne_m)
+    return option

@@ -1,6 +1,7 @@
 """Two-step path planner (eqs. 13-17) in constructed cases and against hand computation."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -236,3 +237,66 @@ def test_both_steps_in_one_layout_equal_each_step_on_its_own(count):
             assert option.second_step_value == pytest.approx(f2[i, j], rel=1e-12, abs=1e-15)
             assert option.arrival_time_s == t_first[i]
             assert option.aim_point_ne_m == tuple(p[i] + v[i] * t_first[i])
+
+
+def _reference_plan_path(p_uav, target_ids, p_ne, v_ne, cov_ne, rate_coeffs, config, committed_id,
+                         commitment):
+    """The ranking that plan_path replaced: PathOptions in target order, sorted, and the
+    commitment applied afterwards by ``dataclasses.replace`` and a second sort."""
+    ids = [int(i) for i in target_ids]
+    p, v = np.asarray(p_ne, float), np.asarray(v_ne, float)
+    rates = np.asarray(rate_coeffs, float)
+    rates = rates[..., None] if rates.ndim == 2 else rates
+    fixed = (config.reference_det_m4, 1.0 / config.reference_distance_m, config.reference_growth_m4_per_s)
+    first, second, best, t_first = pp.two_step_values(
+        np.array(p_uav, float), p, np.asarray(cov_ne, float), rates, np.array(ids), config.min_distance_m,
+        config.cruise_speed_mps, config.airspeed_mps, config.beta_per_s,
+        (config.w_uncertainty, config.w_proximity, config.w_growth),
+        config.normalization is pp.TermNormalization.MAX, fixed)
+    aim = p + v * t_first[:, None] if config.aim is pp.AimPoint.ARRIVAL else p
+    options = []
+    for i, j in enumerate(best.tolist()):
+        second_value = second.tolist()[i][j] if j >= 0 else 0.0
+        options.append(pp.PathOption(ids[i], ids[j] if j >= 0 else None, first.tolist()[i] + second_value,
+                                     first.tolist()[i], second_value, t_first.tolist()[i],
+                                     tuple(aim.tolist()[i])))
+    options.sort(key=lambda o: (-o.value, o.target_id))
+    if committed_id is not None and commitment > 0.0:
+        options = sorted((replace(o, value=o.value * (1.0 + commitment)) if o.target_id == committed_id else o
+                          for o in options), key=lambda o: (-o.value, o.target_id))
+    return tuple(options)
+
+
+def _option_bits(option):
+    return [(name, np.array(value, float).tobytes() if isinstance(value, (float, tuple)) else value)
+            for name, value in vars(option).items()]
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_ranking_and_commitment_match_the_reference(seed):
+    rng = np.random.default_rng(seed)
+    count = int(rng.integers(1, 7))
+    ids = [int(i) for i in rng.choice(20, count, replace=False)]
+    if seed % 5 == 0:
+        ids = [3] * count  # duplicate ids: the order of equal keys
+    p = rng.normal(0.0, 300.0, (count, 2))
+    if seed % 4 == 1:
+        p[:] = p[0]  # identical targets: equal values
+    v = rng.normal(0.0, 5.0, (count, 2))
+    a = rng.normal(0.0, 10.0, (count, 4, 4))
+    cov4 = a @ a.transpose(0, 2, 1) + np.eye(4)
+    if seed % 7 == 3:
+        cov4[0, 0, 0] = np.nan  # a NaN value: the sort's comparisons are all false
+    rates = pp.variance_rate_coefficients(cov4, 0.25)
+    config = pp.PathPlannerConfig(
+        normalization=pp.TermNormalization.MAX if seed % 2 else pp.TermNormalization.FIXED,
+        aim=pp.AimPoint.ARRIVAL if seed % 3 else pp.AimPoint.CURRENT)
+    p_uav = rng.normal(0.0, 300.0, 2)
+    for committed_id, commitment in [(None, 0.2), (ids[-1], 0.0), (ids[-1], 0.2), (ids[0], 5.0),
+                                     (ids[0], float("nan")), (99, 0.2)]:
+        plan = pp.plan_path(p_uav, ids, p, v, cov4[:, :2, :2], rates, config,
+                            committed_target_id=committed_id, commitment=commitment)
+        expected = _reference_plan_path(p_uav, ids, p, v, cov4[:, :2, :2], rates, config, committed_id,
+                                        commitment)
+        assert [_option_bits(o) for o in plan.ranked] == [_option_bits(o) for o in expected]
+        assert all(type(o) is pp.PathOption for o in plan.ranked)
