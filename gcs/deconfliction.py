@@ -183,11 +183,12 @@ def resolve_paths(
     fresh, ignored = fresh_claims(own_sysid, peer_claims, now_s, config.claim_timeout_s,
                                    path_claim_is_valid)
     lists.update({c.sysid: _ranked_bids(c.bids) for c in fresh})
-    pointer = dict.fromkeys(lists, 0)
+    sysids = sorted(lists)
+    pointer = dict.fromkeys(sysids, 0)
     conflicts: list[Conflict] = []
     round_index = 0
     while True:
-        heads = {s: lists[s][pointer[s]] for s in sorted(lists) if pointer[s] < len(lists[s])}
+        heads = {s: lists[s][pointer[s]] for s in sysids if pointer[s] < len(lists[s])}
         bidders_by_target: dict[int, list[int]] = {}
         for sysid, bid in heads.items():
             bidders_by_target.setdefault(bid.target_id, []).append(sysid)
@@ -204,7 +205,7 @@ def resolve_paths(
 
     targets: dict[int, int | None] = {}
     shared = set()
-    for sysid in sorted(lists):
+    for sysid in sysids:
         if pointer[sysid] < len(lists[sysid]):
             targets[sysid] = lists[sysid][pointer[sysid]].target_id
         elif config.surplus is SurplusPolicy.SHARE_BEST and lists[sysid]:
@@ -212,7 +213,7 @@ def resolve_paths(
             shared.add(sysid)
         else:
             targets[sysid] = None
-    return PathAssignment(own_sysid, tuple(sorted(lists)), tuple(conflicts), ignored,
+    return PathAssignment(own_sysid, tuple(sysids), tuple(conflicts), ignored,
                           targets_by_sysid=targets, shared_sysids=frozenset(shared))
 
 
@@ -307,10 +308,16 @@ def _reclaim_orphans(
 
 def _ranked_bids(bids: Iterable[PathBidLike]) -> tuple[PathBid, ...]:
     """Best value first (ties: lower target id), one entry per target."""
-    ordered = sorted((PathBid(int(b.target_id), float(b.value)) for b in bids),
-                     key=lambda b: (-b.value, b.target_id))
+    ordered = sorted(map(_as_path_bid, bids), key=lambda b: (-b.value, b.target_id))
     seen: set[int] = set()
     return tuple(b for b in ordered if not (b.target_id in seen or seen.add(b.target_id)))
+
+
+def _as_path_bid(bid: PathBidLike) -> PathBid:
+    """``PathBid(int(target_id), float(value))``: ``bid`` itself when it is one already."""
+    if type(bid) is PathBid and type(bid.target_id) is int and type(bid.value) is float:
+        return bid
+    return PathBid(int(bid.target_id), float(bid.value))
 
 
 def _distance_to(option: GimbalOptionLike, target_id: int) -> float:

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from gcs import deconfliction as dc
+from gcs import path_planner as pp
 
 Bid = dc.PathBid
 
@@ -314,7 +315,6 @@ def test_a_target_abandoned_by_its_winner_is_reclaimed_by_a_uav_that_still_sees_
 def test_planner_and_sensor_manager_outputs_feed_the_resolvers_directly():
     import math
 
-    from gcs import path_planner as pp
     from gcs import sensor_manager as sm
 
     p = np.array([[150.0, 0.0], [160.0, 15.0], [-300.0, 50.0]])
@@ -335,3 +335,29 @@ def test_planner_and_sensor_manager_outputs_feed_the_resolvers_directly():
     paths = dc.resolve_paths(1, plans[1].ranked, [dc.PathClaim(2, tuple(
         dc.PathBid(o.target_id, o.value) for o in plans[2].ranked), 0.0)], now_s=0.0)
     assert len(set(paths.targets_by_sysid.values())) == 2
+
+
+def _reference_ranked_bids(bids):
+    """The ranking that _ranked_bids replaced: every bid converted to a new PathBid."""
+    ordered = sorted((dc.PathBid(int(b.target_id), float(b.value)) for b in bids),
+                     key=lambda b: (-b.value, b.target_id))
+    seen = set()
+    return tuple(b for b in ordered if not (b.target_id in seen or seen.add(b.target_id)))
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_ranked_bids_match_the_reference(seed):
+    rng = np.random.default_rng(seed)
+    bids = []
+    for _ in range(int(rng.integers(0, 9))):
+        target, value = int(rng.integers(0, 5)), float(rng.choice([rng.normal(), 0.5, np.nan, -0.0]))
+        kind = rng.integers(0, 4)
+        bids.append(dc.PathBid(target, value) if kind == 0 else
+                    dc.PathBid(np.int64(target), np.float64(value)) if kind == 1 else
+                    dc.PathBid(target, np.float32(value)) if kind == 2 else
+                    pp.PathOption(target, None, value, value, 0.0, 1.0, (0.0, 0.0)))
+    got, expected = dc._ranked_bids(bids), _reference_ranked_bids(bids)
+    assert [(type(b), type(b.target_id), b.target_id, type(b.value), np.float64(b.value).tobytes())
+            for b in got] == \
+           [(type(b), type(b.target_id), b.target_id, type(b.value), np.float64(b.value).tobytes())
+            for b in expected]
