@@ -51,6 +51,7 @@ Pure apart from the strike bookkeeping, which the tracker node owns (one guard p
 from __future__ import annotations
 
 import functools
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
@@ -58,7 +59,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from gcs.estimation import chi2_quantile
-from gcs.fusion import TrackEstimate, predict_cv
+from gcs.fusion import TrackEstimate, det_2x2, predict_cv
 
 
 @dataclass(frozen=True)
@@ -147,6 +148,7 @@ class PeerGuard:
         if watching and own is None and peers:
             raise ValueError("screen compares the peers with the own estimate: pass it")
         gate = chi2_quantile(cfg.gate_probability, 2)
+        own_predicted = None  # own at t_s, once a peer is compared with it
         accepted = []
         for peer in peers:
             sysid = peer.source_sysid
@@ -155,12 +157,9 @@ class PeerGuard:
                 continue
             peer = peer.plus_diagonal_floor(floor)
             if watching:
-                s_own, p_own = predict_cv(own, t_s, cfg.sigma_accel_mps2)
-                s_peer, p_peer = predict_cv(peer, t_s, cfg.sigma_accel_mps2)
-                d = s_peer[:2] - s_own[:2]
-                # d' (P_own + P_peer)^-1 d on the position block
-                m = float(d @ np.linalg.solve(p_own[:2, :2] + p_peer[:2, :2], d))
-                if m > gate and float(np.hypot(*d)) > cfg.min_disagreement_m:
+                if own_predicted is None:
+                    own_predicted = predict_cv(own, t_s, cfg.sigma_accel_mps2)
+                if self._fails_gate(own_predicted, predict_cv(peer, t_s, cfg.sigma_accel_mps2), gate):
                     self.rejected += 1
                     if self.claims_observation(peer_observed_s, sysid, t_s):
                         self._strike(sysid, t_s)
@@ -169,6 +168,27 @@ class PeerGuard:
                 self.strikes[sysid] = max(0, self.strikes.get(sysid, 0) - 1)
             accepted.append(peer)
         return accepted
+
+    def _fails_gate(self, own_predicted: tuple[np.ndarray, np.ndarray],
+                    peer_predicted: tuple[np.ndarray, np.ndarray], gate: float) -> bool:
+        """Layer 2 (module docstring) for one peer, both estimates (s, P) predicted to now:
+        the positions differ by more than ``min_disagreement_m`` and beyond the chi-square
+        ``gate``, d' (P_own + P_peer)^-1 d > gate on the position block.
+
+        The quadratic form matters only beyond ``min_disagreement_m``; nearer, it is not
+        computed, but a singular P_own + P_peer raises ``np.linalg.LinAlgError`` as its solve
+        does: :func:`gcs.fusion.det_2x2` meets LAPACK's zero pivots, and where it returns 0 or a
+        non-finite value the solve itself is run.
+        """
+        (s_own, p_own), (s_peer, p_peer) = own_predicted, peer_predicted
+        d = s_peer[:2] - s_own[:2]
+        position_sum = p_own[:2, :2] + p_peer[:2, :2]
+        if not float(np.hypot(*d)) > self.config.min_disagreement_m:
+            det = det_2x2(position_sum)
+            if det == 0.0 or not math.isfinite(det):
+                np.linalg.solve(position_sum, d)  # raises if singular
+            return False
+        return float(d @ np.linalg.solve(position_sum, d)) > gate
 
     def claims_observation(self, peer_observed_s: Mapping[int, float | None] | None, sysid: int,
                            t_s: float) -> bool:

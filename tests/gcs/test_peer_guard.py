@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy.stats import chi2
 
-from gcs.fusion import MinDetFuser, TrackEstimate
+from gcs.fusion import MinDetFuser, TrackEstimate, predict_cv
 from gcs.peer_guard import GuardConfig, PeerGuard
 
 
@@ -189,3 +189,70 @@ def test_an_honest_peer_a_little_off_near_a_wall_is_not_struck():
     run = LockstepRun(load_scenario(), 15, "cooperative")
     run.run(20.0)
     assert all(not u.tracker.guard.strikes.get(2, 0) and not u.tracker.guard.banned_until_s for u in run.uavs)
+
+
+def _reference_screen(guard, own, own_last_observed_s, peers, t_s, peer_observed_s=None):
+    """The screen that PeerGuard.screen replaced: both predictions and the solve for every peer."""
+    cfg = guard.config
+    floor = np.diag([cfg.floor_m**2] * 2 + [cfg.floor_mps**2] * 2)
+    watching = guard.compares_with_own(own_last_observed_s, t_s)
+    gate = chi2.ppf(cfg.gate_probability, 2)
+    accepted = []
+    for peer in peers:
+        sysid = peer.source_sysid
+        if guard.banned_until_s.get(sysid, -np.inf) > t_s:
+            guard.rejected += 1
+            continue
+        peer = peer.plus_diagonal_floor(floor)
+        if watching:
+            s_own, p_own = predict_cv(own, t_s, cfg.sigma_accel_mps2)
+            s_peer, p_peer = predict_cv(peer, t_s, cfg.sigma_accel_mps2)
+            d = s_peer[:2] - s_own[:2]
+            m = float(d @ np.linalg.solve(p_own[:2, :2] + p_peer[:2, :2], d))
+            if m > gate and float(np.hypot(*d)) > cfg.min_disagreement_m:
+                guard.rejected += 1
+                if guard.claims_observation(peer_observed_s, sysid, t_s):
+                    guard._strike(sysid, t_s)
+                continue
+            guard.strikes[sysid] = max(0, guard.strikes.get(sysid, 0) - 1)
+        accepted.append(peer)
+    return accepted
+
+
+def _random_estimate(rng, source, t_s, centre):
+    a = rng.normal(0.0, 1.0, (4, 4)) * 10.0 ** rng.uniform(-3, 2)
+    p = centre + rng.normal(0.0, 1.0, 2) * rng.choice([1.0, 30.0, 60.0, 500.0])
+    return TrackEstimate(1, p, rng.normal(0.0, 3.0, 2), a @ a.T + 1e-6 * np.eye(4), t_s, source)
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_screen_matches_the_reference(seed):
+    rng = np.random.default_rng(seed)
+    config = GuardConfig(max_strikes=3, min_disagreement_m=float(rng.choice([0.0, 40.0])))
+    guard, reference = PeerGuard(config), PeerGuard(config)
+    for step in range(60):
+        t_s = 10.0 + 0.1 * step
+        own = _random_estimate(rng, 1, t_s - rng.uniform(0.0, 2.0), np.zeros(2))
+        peers = [_random_estimate(rng, s, t_s - rng.uniform(0.0, 2.0), own.p_ne)
+                 for s in range(2, 2 + int(rng.integers(0, 4)))]
+        last_seen = float(rng.choice([t_s, t_s - 0.5, t_s - 5.0]))
+        observed = {p.source_sysid: float(rng.choice([t_s, t_s - 3.0])) for p in peers}
+        got = guard.screen(own, last_seen, peers, t_s, observed)
+        expected = _reference_screen(reference, own, last_seen, peers, t_s, observed)
+        assert [(e.source_sysid, e.cov4.tobytes(), e.p_ne.tobytes()) for e in got] == \
+               [(e.source_sysid, e.cov4.tobytes(), e.p_ne.tobytes()) for e in expected]
+        assert (guard.rejected, guard.strikes, guard.banned_until_s) == \
+               (reference.rejected, reference.strikes, reference.banned_until_s)
+    assert guard.rejected > 0
+
+
+@pytest.mark.parametrize("offset_m", [1.0, 100.0])
+def test_a_singular_position_sum_raises_as_the_solve_does(offset_m):
+    singular = np.zeros((4, 4))
+    singular[:2, :2] = 1.0  # [[1, 1], [1, 1]]
+    own = (np.zeros(4), singular)
+    peer = (np.array([offset_m, 0.0, 0.0, 0.0]), np.zeros((4, 4)))
+    with pytest.raises(np.linalg.LinAlgError, match="Singular matrix"):
+        np.linalg.solve(singular[:2, :2], peer[0][:2])
+    with pytest.raises(np.linalg.LinAlgError, match="Singular matrix"):
+        PeerGuard()._fails_gate(own, peer, 13.8)
