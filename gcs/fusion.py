@@ -59,6 +59,10 @@ def _frozen_in_place(arr: np.ndarray, shape: tuple[int, ...], name: str) -> np.n
     return arr
 
 
+_SMALLEST_NORMAL = sys.float_info.min
+"""The smallest positive normal float; LAPACK divides by a smaller pivot instead of scaling by its reciprocal."""
+
+
 def det_2x2(matrix: np.ndarray) -> float:
     """``np.linalg.det`` of a finite (2, 2) float array, to the last bit, in Python floats.
 
@@ -76,13 +80,16 @@ def det_2x2(matrix: np.ndarray) -> float:
         sign = -1.0
     if a == 0.0:
         return 0.0
-    if abs(a) < sys.float_info.min:
+    if abs(a) < _SMALLEST_NORMAL:
         return float(np.linalg.det(matrix))
     multiplier = c * (1.0 / a)
     u11 = d - multiplier * b
     if u11 == 0.0:
         return 0.0
-    sign = sign * math.copysign(1.0, a) * math.copysign(1.0, u11)
+    if a < 0.0:  # sign of u_00 u_11 (either is NaN: the product below is that NaN, whatever the sign)
+        sign = -sign
+    if u11 < 0.0:
+        sign = -sign
     try:
         return sign * math.exp(math.log(abs(a)) + math.log(abs(u11)))
     except OverflowError:  # numpy's exp gives inf

@@ -1,5 +1,8 @@
 """Algorithm 1 (min-det) and covariance intersection behind the same Fuser interface."""
 
+import math
+import sys
+
 import numpy as np
 import pytest
 
@@ -265,3 +268,35 @@ def test_det_2x2_edge_cases_are_numpys(matrix):
     with np.errstate(all="ignore"):
         expected = float(np.linalg.det(matrix))
     assert _bits(det_2x2(matrix)) == _bits(expected)
+
+
+def _reference_det_2x2(matrix):
+    """det_2x2 as it was first written: the sign from math.copysign of both pivots."""
+    (a, b), (c, d) = matrix.tolist()
+    sign = 1.0
+    if abs(c) > abs(a):
+        a, b, c, d = c, d, a, b
+        sign = -1.0
+    if a == 0.0:
+        return 0.0
+    if abs(a) < sys.float_info.min:
+        return float(np.linalg.det(matrix))
+    multiplier = c * (1.0 / a)
+    u11 = d - multiplier * b
+    if u11 == 0.0:
+        return 0.0
+    sign = sign * math.copysign(1.0, a) * math.copysign(1.0, u11)
+    try:
+        return sign * math.exp(math.log(abs(a)) + math.log(abs(u11)))
+    except OverflowError:
+        return sign * math.inf
+
+
+def test_det_2x2_matches_its_first_form_to_the_bit_even_on_non_finite_entries():
+    rng = np.random.default_rng(13)
+    matrices = rng.normal(size=(6000, 2, 2)) * np.exp(rng.uniform(-720, 700, size=(6000, 2, 2)))
+    specials = np.array([np.nan, -np.nan, np.inf, -np.inf, 0.0, -0.0, 1.0, -1.0])
+    mask = rng.random((6000, 2, 2)) < 0.15
+    matrices[mask] = rng.choice(specials, mask.sum())
+    with np.errstate(all="ignore"):
+        assert [_bits(det_2x2(m)) for m in matrices] == [_bits(_reference_det_2x2(m)) for m in matrices]
