@@ -344,7 +344,7 @@ def plan_path(
     """
     ids = [int(i) for i in target_ids]
     excluded = {int(i) for i in excluded_ids}
-    keep = [k for k, i in enumerate(ids) if i not in excluded]
+    keep = [k for k, i in enumerate(ids) if i not in excluded] if excluded else range(len(ids))
     if not keep:
         return None
     p = np.asarray(p_ne_m, float).reshape(len(ids), 2)
