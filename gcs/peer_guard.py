@@ -183,7 +183,7 @@ class PeerGuard:
         (s_own, p_own), (s_peer, p_peer) = own_predicted, peer_predicted
         d = s_peer[:2] - s_own[:2]
         position_sum = p_own[:2, :2] + p_peer[:2, :2]
-        if not float(np.hypot(*d)) > self.config.min_disagreement_m:
+        if not float(np.hypot(*d.tolist())) > self.config.min_disagreement_m:
             det = det_2x2(position_sum)
             if det == 0.0 or not math.isfinite(det):
                 np.linalg.solve(position_sum, d)  # raises if singular
