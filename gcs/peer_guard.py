@@ -51,7 +51,6 @@ Pure apart from the strike bookkeeping, which the tracker node owns (one guard p
 from __future__ import annotations
 
 import functools
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
@@ -59,7 +58,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from gcs.estimation import chi2_quantile
-from gcs.fusion import TrackEstimate, det_2x2, predict_cv
+from gcs.fusion import TrackEstimate, predict_cv
 
 
 @dataclass(frozen=True)
@@ -173,22 +172,18 @@ class PeerGuard:
                     peer_predicted: tuple[np.ndarray, np.ndarray], gate: float) -> bool:
         """Layer 2 (module docstring) for one peer, both estimates (s, P) predicted to now:
         the positions differ by more than ``min_disagreement_m`` and beyond the chi-square
-        ``gate``, d' (P_own + P_peer)^-1 d > gate on the position block.
-
-        The quadratic form matters only beyond ``min_disagreement_m``; nearer, it is not
-        computed, but a singular P_own + P_peer raises ``np.linalg.LinAlgError`` as its solve
-        does: :func:`gcs.fusion.det_2x2` meets LAPACK's zero pivots, and where it returns 0 or a
-        non-finite value the solve itself is run.
+        ``gate``, d' (P_own + P_peer)^-1 d > gate on the position block. The quadratic form is
+        computed only beyond ``min_disagreement_m``, where it matters. A singular P_own + P_peer
+        (a peer's covariance that no noise can explain, as a hostile peer can send) fails.
         """
         (s_own, p_own), (s_peer, p_peer) = own_predicted, peer_predicted
         d = s_peer[:2] - s_own[:2]
-        position_sum = p_own[:2, :2] + p_peer[:2, :2]
         if not float(np.hypot(*d.tolist())) > self.config.min_disagreement_m:
-            det = det_2x2(position_sum)
-            if det == 0.0 or not math.isfinite(det):
-                np.linalg.solve(position_sum, d)  # raises if singular
             return False
-        return float(d @ np.linalg.solve(position_sum, d)) > gate
+        try:
+            return float(d @ np.linalg.solve(p_own[:2, :2] + p_peer[:2, :2], d)) > gate
+        except np.linalg.LinAlgError:
+            return True
 
     def claims_observation(self, peer_observed_s: Mapping[int, float | None] | None, sysid: int,
                            t_s: float) -> bool:

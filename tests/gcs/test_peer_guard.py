@@ -246,13 +246,12 @@ def test_screen_matches_the_reference(seed):
     assert guard.rejected > 0
 
 
-@pytest.mark.parametrize("offset_m", [1.0, 100.0])
-def test_a_singular_position_sum_raises_as_the_solve_does(offset_m):
+@pytest.mark.parametrize(("offset_m", "fails"), [(1.0, False), (100.0, True)])
+def test_a_singular_position_sum_fails_the_gate_beyond_the_minimum_disagreement(offset_m, fails):
     singular = np.zeros((4, 4))
     singular[:2, :2] = 1.0  # [[1, 1], [1, 1]]
     own = (np.zeros(4), singular)
     peer = (np.array([offset_m, 0.0, 0.0, 0.0]), np.zeros((4, 4)))
     with pytest.raises(np.linalg.LinAlgError, match="Singular matrix"):
         np.linalg.solve(singular[:2, :2], peer[0][:2])
-    with pytest.raises(np.linalg.LinAlgError, match="Singular matrix"):
-        PeerGuard()._fails_gate(own, peer, 13.8)
+    assert PeerGuard()._fails_gate(own, peer, 13.8) is fails
