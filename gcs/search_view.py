@@ -120,15 +120,32 @@ def heaviest_cluster(points_ne_m: np.ndarray, weights: np.ndarray, radius_m) -> 
     radius = np.asarray(radius_m, float)
     if radius.ndim == 0:
         radius = np.full(p.shape[0], float(radius))
-    inside = _disc_membership(p, radius, p @ p.T)  # row c: members of the cluster centred on c
+    inside = _disc_membership(p, radius, gram_matrix(p))  # row c: members of the cluster centred on c
     return inside[int(np.argmax(inside @ np.asarray(weights, float).reshape(-1)))] > 0.0
+
+
+def gram_matrix(points: np.ndarray) -> np.ndarray:
+    """(M, M') with M' >= M, C-contiguous: in its first M columns the products ``p_c . p_j`` of the
+    rows of ``points`` (M, 2), ``points @ points.T`` (the same BLAS call, a symmetric rank-k
+    update), written into rows of odd length M'.
+
+    A row of 2^n doubles puts every row of the product, and the column numpy mirrors the
+    computed triangle along, into the same few cache sets, and 128 rows (``max_hypotheses``)
+    then take twice the time of 127 or 129. The row length does not enter the arithmetic: the
+    products are those of ``points @ points.T``, bit for bit.
+    """
+    count = points.shape[0]
+    gram = np.empty((count, count if count % 2 else count + 1))
+    np.matmul(points, points.T, out=gram[:, :count])
+    return gram
 
 
 @numba.njit(cache=True, error_model="numpy")
 def _disc_membership(points_ne_m, radius_m, dot_m2):
     """(M, M) 1.0 where point ``j`` lies in the disc of radius ``r_c`` about point ``c``, else
     0.0: ``(|p_c|^2 + |p_j|^2) - 2 p_c . p_j <= r_c^2``, from ``points_ne_m`` (M, 2),
-    ``radius_m`` (M,) and ``dot_m2`` (M, M) the products ``p_c . p_j``."""
+    ``radius_m`` (M,) and ``dot_m2`` (M, M' >= M) the products ``p_c . p_j`` in its first M
+    columns (:func:`gram_matrix`)."""
     count = points_ne_m.shape[0]
     squares = np.empty(count)  # |p|^2
     for j in range(count):

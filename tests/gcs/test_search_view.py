@@ -165,6 +165,18 @@ def test_heaviest_cluster_decides_grid_pairs_on_the_radius_as_the_gram_formulati
             np.testing.assert_array_equal(sv.heaviest_cluster(p, ws, 40.0), _gram_heaviest_cluster(p, ws, 40.0))
 
 
+def test_gram_matrix_equals_the_product_with_the_transpose():
+    # the same BLAS call as ``p @ p.T`` (its tail blocks round differently from a general
+    # product): every size up to past two 128-row blocks, random and street-grid points
+    rng = np.random.default_rng(9)
+    for count in range(1, 300):
+        grid = rng.integers(-12, 12, (count, 2)) * 5.0 + np.array([1234.5, -987.5])
+        for p in (rng.uniform(-500.0, 500.0, (count, 2)), grid, grid + rng.normal(0.0, 1e-3, (count, 2))):
+            gram = sv.gram_matrix(p)
+            assert gram.flags.c_contiguous and gram.shape[1] % 2 == 1
+            np.testing.assert_array_equal(gram[:, :count], p @ p.T)
+
+
 def test_camera_view_mask_edge_cases():
     pose = ReportedPose(0.0, np.array([0.0, 0.0, -100.0]), np.zeros(3), 0.0, 0.0, 0.0, 0.0, -math.pi / 2)
 
