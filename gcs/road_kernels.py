@@ -200,9 +200,14 @@ def prune(target, a, b, cls, s, u, w, target_count, min_relative_weight, max_hyp
     negative_w = np.empty(w.size)
     for k in range(target_count):
         run = order[run_start[k]:run_start[k + 1]]
+        in_order = True  # heaviest first and no NaN (a miss left the run so): the sort keeps it
         for i in range(run.size):
             negative_w[i] = -w[run[i]]
-        run[:] = run[np.argsort(negative_w[:run.size], kind="mergesort")]
+            previous = negative_w[i - 1] if i > 0 else negative_w[i]
+            if not negative_w[i] >= previous:
+                in_order = False
+        if not in_order:
+            run[:] = run[np.argsort(negative_w[:run.size], kind="mergesort")]
     kept = np.empty(w.size, np.int64)
     count = 0
     for k in range(target_count):

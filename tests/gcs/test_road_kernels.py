@@ -237,6 +237,27 @@ def test_prune_orders_ties_zeros_and_nan_as_the_lexsort(seed):
     np.testing.assert_array_equal(got[7], kept)
 
 
+@pytest.mark.parametrize("seed", range(4))
+def test_prune_of_runs_already_heaviest_first_equals_the_lexsort(seed):
+    # rows as a miss update leaves them: some targets' runs already in order (with ties, +0 and
+    # -0), others not, one with a NaN first or last (a sorted-looking run with NaN is sorted)
+    rng = np.random.default_rng(seed)
+    target = np.repeat(np.arange(6), 40)
+    w = rng.choice([0.5, 0.25, 0.1, 1e-3, 0.0], size=target.size)
+    for k in range(4):
+        run = slice(40 * k, 40 * (k + 1))
+        w[run] = -np.sort(-w[run])
+    w[40 * 2 + 39] = -0.0
+    w[40 * 3] = np.nan
+    w[40 * 4 + 39] = np.nan
+    for shuffled in (np.arange(target.size), rng.permutation(target.size)):
+        rows = _rows_of(target[shuffled], w[shuffled])
+        for cap in (5, 40):
+            _assert_rows_equal(kernels.prune(*rows, 6, 1e-4, cap), _reference_prune(*rows, 6, 1e-4, cap))
+        order = np.lexsort((-w[shuffled], target[shuffled]))
+        np.testing.assert_array_equal(kernels.prune(*rows, 6, 0.0, 40)[7], order[~np.isnan(w[shuffled][order])])
+
+
 def test_prune_edge_cases():
     # one row; one target; all but the heaviest under the floor; equal weights; all zero; none
     cases = [
