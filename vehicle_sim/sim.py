@@ -93,9 +93,7 @@ class VehicleSim:
         generators draw nothing (the detector draws from a throwaway one) and no state changes."""
         pose = self.true_pose()
         p_targets = self.truth.positions_ned_at(0.0)
-        self.camera.visibility(pose, p_targets, self.city)
         self.camera.detect(pose, p_targets, self.city, np.random.default_rng(0), 0.0, 0)
-        self.city.line_of_sight_many(pose.p_ned_m, p_targets)
         frames.body_to_mount_angles(pose.gimbal_az_rad, pose.gimbal_el_rad, pose.roll_rad, pose.pitch_rad)
         nav = self.nav
         physics.advance(  # a limit before the start: returns at once, nothing drawn or changed
