@@ -31,8 +31,24 @@ from gcs.sensor_manager import (
 from gcs.tracks import Knowledge
 
 MAX_SHARED_PATH_OPTIONS = 8
-"""Ranked path targets shared per decision (one PATH_CLAIM each): enough for Algorithm 2 to find
-a next-best target for every UAV of a small team without flooding the link with many targets."""
+"""At most this many ranked path targets are shared per decision (one PATH_CLAIM each): enough for
+Algorithm 2 to find a next-best target for every UAV of a team of eight without flooding the link
+with many targets. A smaller team needs fewer: see :func:`shared_path_options`."""
+
+
+def shared_path_options(participants: int) -> int:
+    """How many ranked path targets a UAV shares when Algorithm 2 runs over ``participants`` UAVs
+    (itself included): ``min(participants, MAX_SHARED_PATH_OPTIONS)``, at least 1.
+
+    No more are ever read. In :func:`gcs.deconfliction.resolve_paths` a target, once contested,
+    stays the head of some UAV's list to the end, and the heads at the end are distinct; so every
+    target a UAV lost is the final target of a different other UAV, a UAV loses at most
+    ``participants - 1`` targets, and it never moves past its first ``participants`` options.
+    Sharing those gives the same resolution, conflicts included, as sharing them all
+    (``tests/gcs/test_deconfliction.py`` checks it); a team of two sends two claims per decision,
+    not one per target.
+    """
+    return max(1, min(int(participants), MAX_SHARED_PATH_OPTIONS))
 
 
 @dataclass(frozen=True)
@@ -65,6 +81,7 @@ def decide_path(
     deconfliction: dc.PathDeconflictionConfig = dc.PathDeconflictionConfig(),
     current_target_id: int | None = None,
     commitment: float = 0.0,
+    participants: int = MAX_SHARED_PATH_OPTIONS,
 ) -> PathDecision | None:
     """Plan (eqs. 13-17) and, with peers, deconflict (Algorithm 2).
 
@@ -73,6 +90,9 @@ def decide_path(
     value that lie in opposite directions, and the UAV reaches neither; a small commitment is the
     usual hysteresis. It is part of the bid, so peers see it (a UAV that is on its way to a target
     values it more).
+
+    ``participants``: the UAVs that may take part in Algorithm 2 (itself included); the decision
+    shares, and resolves with, the first :func:`shared_path_options` of its ranked options.
     """
     rates = variance_rate_coefficients(knowledge.cov_pos_vel, accel_psd_m2_per_s3)
     plan = plan_path(p_uav_ne_m, knowledge.target_ids, knowledge.p_ne_m, knowledge.v_ne_mps,
@@ -81,11 +101,17 @@ def decide_path(
     if plan is None:
         return None
     ranked = plan.ranked
-    shared = ranked[:MAX_SHARED_PATH_OPTIONS]
+    # Resolve from exactly what goes on the wire: values as float32.
+    wire_values = np.array([o.value for o in ranked], np.float32).tolist()
+    shared = ranked
+    count = shared_path_options(participants)
+    if count < len(ranked):
+        # the first ``count`` in the resolver's order of the wire values (float32 can tie values
+        # that float64 ranks apart), kept in the planner's order
+        keep = sorted(sorted(range(len(ranked)), key=lambda i: (-wire_values[i], ranked[i].target_id))[:count])
+        shared, wire_values = tuple(ranked[i] for i in keep), [wire_values[i] for i in keep]
     if not peer_claims:
         return PathDecision(ranked[0], shared, frozenset())
-    # Resolve from exactly what goes on the wire: values as float32.
-    wire_values = np.array([o.value for o in shared], np.float32).tolist()
     wire_bids = [dc.PathBid(o.target_id, value) for o, value in zip(shared, wire_values)]
     assignment = dc.resolve_paths(own_sysid, wire_bids, peer_claims, now_s, deconfliction)
     target = assignment.own_target_id

@@ -8,9 +8,10 @@ other takes its next pose candidate, repeated until no target is covered twice.
 
 **How this converges in a decentralized team.** The paper states the rules pairwise; run naively,
 two trackers that each react to the other's *latest choice* can both back off at once and then both
-come back (an oscillation). Here every tracker shares its *raw ranked options* (path values of
-every first target; every gimbal candidate with its targets and distances), never its post-auction
-choice, and runs the same deterministic resolution over the whole team's options: its own plus the
+come back (an oscillation). Here every tracker shares its *raw ranked options* (the path values of
+its best first targets, as many as the team has UAVs, which is all the resolution can reach, see
+:func:`gcs.decisions.shared_path_options`; every gimbal candidate with its targets and
+distances), never its post-auction choice, and runs the same deterministic resolution over the whole team's options: its own plus the
 fresh claims it holds. The inputs of the resolution do not depend on its outputs, so there is no
 feedback; every tracker holding the same claims computes the same conflict-free assignment, and
 lost or late messages only delay agreement until a fresh claim of every peer has arrived.
@@ -41,7 +42,7 @@ chosen pose sees but nobody claims is handed to one UAV that sees it (same rule)
 pose and so keeps the result conflict-free.
 
 On the wire: PATH_CLAIM has a ``rank`` field, so a tracker sends one message per ranked first
-target each epoch. GIMBAL_CLAIM holds one pose: send one per candidate with the same epoch (the
+target each epoch (its best :func:`gcs.decisions.shared_path_options`). GIMBAL_CLAIM holds one pose: send one per candidate with the same epoch (the
 receiver ranks them by cost). It has no per-target gains, so build the own options with
 ``GimbalOption.from_pose(pose, include_gains=False)`` too; every tracker then resolves from the
 same numbers. A peer heard with one option only is treated as having no other option.

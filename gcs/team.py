@@ -7,8 +7,9 @@ implausible: non-finite values, a covariance that is not symmetric positive defi
 by :mod:`protocol.messages`), an unknown target, a position far outside the map, a time far from
 ours, or a message that claims to come from our own system id.
 
-Claims are shared *whole*: a tracker sends one PATH_CLAIM per ranked path target and one
-GIMBAL_CLAIM per candidate pose, all with the same decision ``epoch``. A receiver groups them by
+Claims are shared *whole*: a tracker sends one PATH_CLAIM per ranked path target (its best, as
+many as the team has UAVs: :func:`gcs.decisions.shared_path_options`) and one GIMBAL_CLAIM per
+candidate pose, all with the same decision ``epoch``. A receiver groups them by
 (sender, epoch); a newer epoch replaces the older one. Every tracker then runs the same
 deterministic resolution over the same ranked lists (see :mod:`gcs.deconfliction`), which is what
 makes the outcome agree across the team. On the wire, GIMBAL_CLAIM's ``cost`` is the natural log

@@ -308,10 +308,13 @@ class TrackerNode:
         knowledge = self.tracks.knowledge()
         out: list[Outgoing] = []
         self._epoch += 1
+        peer_paths = self.team.path_claims() if self.cooperative else None
         path = decisions.decide_path(
             self.sysid, pose.p_ned_m[:2], knowledge, setup.filter_config.sigma_accel_mps2**2,
-            setup.planner, self.team.path_claims() if self.cooperative else None, now,
+            setup.planner, peer_paths, now,
             current_target_id=self.path_target_id, commitment=setup.path_commitment,
+            # the team, and any other peer heard claiming: who may take part in Algorithm 2
+            participants=max(setup.team_size, 1 + len(peer_paths or ())),
         )
         if path is not None:
             if self.cooperative:

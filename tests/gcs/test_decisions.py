@@ -71,3 +71,37 @@ def test_float32_wire_values_round_as_numpy_scalars():
         expected = [np.float64(np.float32(v)).tobytes() for v in values]
         got = [np.float64(v).tobytes() for v in np.array(values, np.float32).tolist()]
     assert got == expected
+
+
+@pytest.mark.parametrize("seed", range(30))
+def test_sharing_as_many_options_as_the_team_has_uavs_decides_as_sharing_all(seed):
+    rng = np.random.default_rng(100 + seed)
+    count = int(rng.integers(1, 9))
+    knowledge = _knowledge(rng, count)
+    p_uav = rng.normal(0.0, 300.0, 2)
+    uavs = int(rng.integers(2, 5))
+    claims = {s: dc.PathClaim(s, tuple(dc.PathBid(t, float(np.float32(rng.uniform(0.0, 3.0))))
+                                       for t in knowledge.target_ids)[:uavs], 0.0)
+              for s in range(2, uavs + 1)}
+    whole = decisions.decide_path(1, p_uav, knowledge, 0.25, PathPlannerConfig(), claims, 0.0)
+    cut = decisions.decide_path(1, p_uav, knowledge, 0.25, PathPlannerConfig(), claims, 0.0,
+                                participants=uavs)
+    assert (cut.option, cut.contested_targets) == (whole.option, whole.contested_targets)
+    assert cut.shared_options == whole.shared_options[:uavs]
+
+
+def test_the_options_shared_are_the_best_of_the_wire_values(monkeypatch):
+    from gcs.path_planner import PathOption, PathPlan
+
+    # 1 + 1e-9 and 1.0 are the same float32: the resolver ranks target 2 first, as receivers do
+    options = tuple(PathOption(t, None, v, v, 0.0, 1.0, (0.0, 0.0))
+                    for t, v in ((7, 1.0 + 1e-9), (2, 1.0), (5, 0.5)))
+    monkeypatch.setattr(decisions, "plan_path", lambda *args, **kwargs: PathPlan(ranked=options))
+    knowledge = _knowledge(np.random.default_rng(0), 3)
+    got = decisions.decide_path(1, np.zeros(2), knowledge, 0.25, PathPlannerConfig(), None, 0.0,
+                                participants=1)
+    assert [o.target_id for o in got.shared_options] == [2]
+    assert got.option.target_id == 7  # alone, the planner's best
+    both = decisions.decide_path(1, np.zeros(2), knowledge, 0.25, PathPlannerConfig(), None, 0.0,
+                                 participants=2)
+    assert [o.target_id for o in both.shared_options] == [7, 2]  # the planner's order

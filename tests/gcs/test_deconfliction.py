@@ -112,6 +112,39 @@ def test_matches_an_independent_greedy_auction(seed):
     assert {s: t for s, t in result.targets_by_sysid.items() if t is not None} == expected
 
 
+@pytest.mark.parametrize("surplus", list(dc.SurplusPolicy))
+@pytest.mark.parametrize("seed", range(40))
+def test_lists_cut_to_the_team_size_resolve_as_the_whole_lists(seed, surplus):
+    """What gcs.decisions.shared_path_options relies on: no UAV reads past its first U options."""
+    from gcs.decisions import shared_path_options
+
+    rng = np.random.default_rng(seed)
+    uav_count, target_count = int(rng.integers(2, 7)), int(rng.integers(1, 12))
+    config = dc.PathDeconflictionConfig(surplus=surplus)
+    lists = {s: sorted(((int(t), float(rng.integers(0, 6))) for t in range(target_count)),
+                       key=lambda b: (-b[1], b[0]))  # ranked as the resolver ranks
+             for s in range(1, uav_count + 1)}  # few distinct values: many ties and chains
+    cut = shared_path_options(uav_count)
+    assert cut == min(uav_count, 8)
+
+    def resolve(keep):
+        claims = [_claim(s, b[:keep]) for s, b in lists.items() if s != 1]
+        return dc.resolve_paths(1, [Bid(*b) for b in lists[1][:keep]], claims, now_s=0.0, config=config)
+
+    whole, shared = resolve(target_count), resolve(cut)
+    assert shared.targets_by_sysid == whole.targets_by_sysid
+    assert shared.conflicts == whole.conflicts
+    assert shared.shared_sysids == whole.shared_sysids
+
+
+def test_one_option_fewer_than_the_team_size_can_change_the_outcome():
+    own, peer = [Bid(3, 0.9), Bid(1, 0.5)], [(3, 0.7), (4, 0.6)]
+    both = dc.resolve_paths(1, own, [_claim(2, peer)], now_s=0.0)
+    first_only = dc.resolve_paths(1, own[:1], [_claim(2, peer[:1])], now_s=0.0)
+    assert both.targets_by_sysid == {1: 3, 2: 4}
+    assert first_only.targets_by_sysid == {1: 3, 2: 3} and first_only.shared_sysids == {2}
+
+
 # ---------------------------------------------------------------- a lossy, late team network
 
 
