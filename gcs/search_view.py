@@ -6,7 +6,7 @@ The geometry half of the road search (:mod:`gcs.road_search` keeps the hypothese
   when it projects inside the image (the pinhole model of :mod:`vehicle_sim.frames`, with the
   reported attitude and gimbal angles), within the camera's range, and in line of sight on the
   known map.
-* **The search aim** (:func:`search_aim_point`, :func:`reachable`, :func:`reachable_cluster`):
+* **The search aim** (:func:`hypothesis_aim_point`, :func:`reachable`, :func:`reachable_cluster`):
   among the hypotheses within camera range and line of sight, the footprint-sized cluster of
   largest weight (:func:`heaviest_cluster`), aimed at its weighted mean.
 
@@ -159,7 +159,7 @@ def _disc_membership(points_ne_m, radius_m, dot_m2):
     return inside
 
 
-def search_aim_point(
+def hypothesis_aim_point(
     points_ne_m: np.ndarray,
     weights: np.ndarray,
     p_uav_ned_m: np.ndarray,
@@ -187,7 +187,7 @@ def reachable(
     line_of_sight_many: LineOfSightMany | None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """(reach (M,) bool, slant (M,) m) of ground points from the UAV: within camera range and in
-    line of sight (:func:`search_aim_point`). Each point's answer depends on that point alone."""
+    line of sight (:func:`hypothesis_aim_point`). Each point's answer depends on that point alone."""
     p_uav = np.asarray(p_uav_ned_m, float).reshape(3)
     p = np.asarray(points_ne_m, float).reshape(-1, 2)
     slant = _slant_ranges(p, float(p_uav[0]), float(p_uav[1]), float(p_uav[2]))
@@ -214,7 +214,7 @@ def reachable_cluster(
     points_ne_m: np.ndarray, weights: np.ndarray, slant_m: np.ndarray, camera: CameraGeometry
 ) -> tuple[np.ndarray, float] | None:
     """(aim (2,), weight) of the heaviest footprint-sized cluster among reachable hypotheses at
-    slant ranges ``slant_m`` (:func:`search_aim_point`); None if there are none."""
+    slant ranges ``slant_m`` (:func:`hypothesis_aim_point`); None if there are none."""
     if weights.size == 0:
         return None
     half_vertical = math.atan(0.5 * camera.image_height_px / camera.focal_length_px)

@@ -195,7 +195,7 @@ class TargetSearch:
     def _reachable_clusters(
         self, targets: Sequence[int], p_uav_ned_m: np.ndarray
     ) -> dict[int, tuple[np.ndarray, float] | None]:
-        """Per target index k: :func:`gcs.search_view.search_aim_point` of its hypotheses (None if
+        """Per target index k: :func:`gcs.search_view.hypothesis_aim_point` of its hypotheses (None if
         it is not searched). The reach of all the targets still to compute is tested at once (one
         line-of-sight query), and the answers are kept until the hypotheses or the UAV move."""
         hyp = self.hypotheses

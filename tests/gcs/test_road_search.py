@@ -250,7 +250,7 @@ def test_gimbal_view_of_all_targets_equals_each_target_alone():
     seen, q = search.gimbal_view(knowledge, p_uav)
     for k in range(5):
         rows = hyp.rows(k)
-        alone = sv.search_aim_point(hyp.positions(rows), hyp.w[rows], p_uav, CAMERA, city.line_of_sight_many)
+        alone = sv.hypothesis_aim_point(hyp.positions(rows), hyp.w[rows], p_uav, CAMERA, city.line_of_sight_many)
         if alone is None:
             assert q[k] == 0.0
         else:

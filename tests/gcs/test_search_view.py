@@ -26,13 +26,13 @@ def _city_points(seed, count=600):
     return city, net.point_ne(a, b, rng.random(count) * net.length_m(a, b))
 
 
-def test_search_aim_point_takes_the_heaviest_reachable_cluster():
+def test_hypothesis_aim_point_takes_the_heaviest_reachable_cluster():
     p = np.array([[0.0, 0.0], [5.0, 0.0], [0.0, 5.0], [120.0, 0.0], [1000.0, 0.0]])
     w = np.array([0.2, 0.2, 0.2, 0.3, 0.1 + 0.0])
-    aim, mass = sv.search_aim_point(p, w, np.array([60.0, 0.0, -100.0]), CAMERA, None)
+    aim, mass = sv.hypothesis_aim_point(p, w, np.array([60.0, 0.0, -100.0]), CAMERA, None)
     np.testing.assert_allclose(aim, [5.0 / 3.0, 5.0 / 3.0])
     assert mass == pytest.approx(0.6)
-    assert sv.search_aim_point(p[4:], w[4:], np.array([0.0, 0.0, -100.0]), CAMERA, None) is None
+    assert sv.hypothesis_aim_point(p[4:], w[4:], np.array([0.0, 0.0, -100.0]), CAMERA, None) is None
 
 
 def _reference_reachable(points_ne_m, p_uav_ned_m, camera, los):
