@@ -5,7 +5,10 @@
 2. Tracker CPU per tick in lockstep (both halves of the work a tracker does every 0.1 s: its
    messages and its tick), at 2 UAVs x 5 targets, 8 x 32 and 32 x 128, over a short run.
 3. Wall time of the full paper experiment: 2 methods x 100 runs x 100 s on every core
-   (``--quick`` runs 2 x 10 runs and scales).
+   (``--quick`` runs 2 x 10 runs and scales), and the CPU its workers used.
+
+First it times a fixed pure-Python loop: shared hosts differ, and drift, by tens of per cent, and
+the figures of two runs compare only through it.
 
 Usage: python bench/run_bench.py [--quick] [--skip-experiment] [--repeats N]
 """
@@ -14,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 import os
 import sys
 import time
@@ -97,14 +101,38 @@ def _one(args):
 def experiment_wall_time(runs: int) -> None:
     jobs = os.cpu_count() or 1
     specs = [(seed, m) for seed in range(1, runs + 1) for m in ("independent", "cooperative")]
+    cpu0 = _children_cpu_s()
     t0 = time.perf_counter()
     with ProcessPoolExecutor(jobs) as pool:
         list(pool.map(_one, specs))
     wall = time.perf_counter() - t0
+    cpu = _children_cpu_s() - cpu0  # the workers have ended: their CPU is counted
     scaled = wall * 100 / runs
-    print(f"  2 methods x {runs} runs x 100 s on {jobs} cores: {wall:.1f} s wall"
+    print(f"  2 methods x {runs} runs x 100 s on {jobs} cores: {wall:.1f} s wall, {cpu:.0f} s CPU in the workers"
           + (f" (x{100 // runs} -> {scaled:.0f} s for 100 runs)" if runs != 100 else ""))
     print(f"  paper experiment estimate: {scaled:.0f} s (bar 300 s, goal 60 s)")
+
+
+def _children_cpu_s() -> float:
+    """User + system CPU (s) of this process's ended children."""
+    import resource
+
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def host_speed(repeats: int = 5) -> None:
+    """CPU time of a fixed pure-Python loop, the fastest of ``repeats``: the same code's figures
+    on two hosts (or on one host at two times) compare through it. Python glue is most of a run's
+    cost, so a run's CPU time scales with this figure more than with anything numpy does."""
+    best = math.inf
+    for _ in range(repeats):
+        t0 = time.process_time()
+        total = 0
+        for i in range(2_000_000):
+            total += i
+        best = min(best, time.process_time() - t0)
+    print(f"  2,000,000 Python additions in {best * 1e3:.0f} ms CPU (the fastest of {repeats})")
 
 
 def main(argv=None) -> int:
@@ -114,6 +142,8 @@ def main(argv=None) -> int:
     parser.add_argument("--repeats", type=int, default=3, help="runs per method for the simulation rate (the fastest counts)")
     args = parser.parse_args(argv)
     print("cooptrack benchmark")
+    print("host speed (the reference for comparing the figures below across hosts):")
+    host_speed()
     print("simulation rate (one core):")
     if args.repeats < 1:
         parser.error("--repeats must be >= 1")

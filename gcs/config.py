@@ -68,6 +68,13 @@ class TrackerSetup:
     status_rate_hz: float
     altitude_m: float
     loiter_radius_m: float
+    estimate_share_period_s: float = 0.0
+    """TARGET_ESTIMATEs go to the team at most this often, at plan instants (0: every plan)."""
+    path_share_period_s: float = 0.0
+    """PATH_CLAIMs likewise (0: every plan)."""
+    gimbal_share_period_s: float = math.inf
+    """A gimbal decision's claims are sent when it is made and, if this is shorter than the hold,
+    again this often until the next (inf: only when made)."""
     peer_estimate_max_age_s: float = 2.0
     path_commitment: float = 0.2
     waypoint_deadband_m: float = 15.0
@@ -152,6 +159,9 @@ def tracker_setup(
         plan_period_s=tr.plan_period_s,
         gimbal_hold_s=tr.gimbal_hold_s,
         status_rate_hz=tr.status_rate_hz,
+        estimate_share_period_s=1.0 / tr.estimate_share_rate_hz,
+        path_share_period_s=1.0 / tr.path_share_rate_hz,
+        gimbal_share_period_s=1.0 / tr.gimbal_share_rate_hz,
         altitude_m=scenario.uavs.altitude_m,
         loiter_radius_m=scenario.uavs.loiter_radius_m,
         road_search=road_search,

@@ -12,9 +12,11 @@ Each tick:
 2. every plan period (0.1 s): all filters are predicted to now; in cooperative mode each target's
    estimate is fused with the peers' (Algorithm 1); the path is planned and deconflicted
    (eqs. 13-17, Algorithm 2) and a guided waypoint is sent when it changes; the estimates and
-   the ranked path options go to the team;
+   the ranked path options go to the team at their share rates (the paper's, and the default:
+   every plan; :mod:`gcs.cadence`);
 3. every hold period (2 s, staggered by system id so the team decides in turn): the gimbal pose is
-   chosen and deconflicted (eqs. 11-12, Algorithm 3) and held; in between the mount is re-aimed
+   chosen, deconflicted (eqs. 11-12, Algorithm 3), shared and held (with a gimbal share rate
+   above one per hold, its claims are sent again in between); in between the mount is re-aimed
    at the pose's centre target as the UAV moves, sweeping the target's 2-sigma ellipse when it is
    wider than the image (a search; an addition to the paper, see ``_aim_mount``);
    with ``setup.road_search`` (an addition to the paper, :mod:`gcs.target_search`), a target out
@@ -39,6 +41,7 @@ from typing import Any
 import numpy as np
 
 from gcs import decisions
+from gcs.cadence import SCHEDULE_TOLERANCE_S, Cadence
 from gcs.config import TrackerSetup
 from gcs.estimation import TargetFilter
 from gcs.fusion import det_2x2
@@ -72,9 +75,9 @@ COASTING_FLAG = messages.EstimateFlags.COASTING.value
 """The bits of a TARGET_ESTIMATE's flags (messages.EstimateFlags), as ints."""
 
 
-SCHEDULE_TOLERANCE_S = 1e-6
-"""A tick this close before a scheduled time counts as on time (tick times such as i * 0.1 and a
-schedule summed in steps of 0.1 differ by rounding; without it every other plan was skipped)."""
+# SCHEDULE_TOLERANCE_S (gcs.cadence): a tick this close before a scheduled time counts as on time
+# (tick times such as i * 0.1 and a schedule summed in steps of 0.1 differ by rounding; without it
+# every other plan was skipped).
 
 
 class Link(enum.Enum):
@@ -138,6 +141,12 @@ class TrackerNode:
         self._next_log_estimates_s = 0.0
         self._next_heartbeat_s = 0.0
         self._epoch = 0
+        self._estimate_share = Cadence(setup.estimate_share_period_s)
+        self._path_share = Cadence(setup.path_share_period_s)
+        # between two gimbal decisions, the held claims again (only when shared more often)
+        self._gimbal_resend = (Cadence(setup.gimbal_share_period_s)
+                               if setup.gimbal_share_period_s < setup.gimbal_hold_s - SCHEDULE_TOLERANCE_S else None)
+        self._gimbal_claims: list[Outgoing] = []
         self._last_waypoint: tuple[np.ndarray, float] | None = None  # (aim point, time sent)
         self._last_mount: tuple[float, float, float] | None = None  # (pitch, yaw, time)
         self.now_s = 0.0
@@ -238,10 +247,11 @@ class TrackerNode:
         if pose is not None and self.now_s + SCHEDULE_TOLERANCE_S >= self._next_plan_s:
             # the next plan time after now; ticks a rounding error early count as on time
             period = self.setup.plan_period_s
-            self._next_plan_s += period * (
-                math.floor((self.now_s + SCHEDULE_TOLERANCE_S - self._next_plan_s) / period) + 1)
+            skipped = math.floor((self.now_s + SCHEDULE_TOLERANCE_S - self._next_plan_s) / period)
+            instant_s = self._next_plan_s + period * skipped  # this plan's scheduled instant
+            self._next_plan_s += period * (skipped + 1)
             if self.client.vehicle_alive(self.now_s):
-                out += self._plan(pose)
+                out += self._plan(pose, instant_s)
         if not self.cooperative and self.tracks.started and self.now_s >= self._next_log_estimates_s:
             # Method 1 shares nothing, but its tlog (and a monitor) still shows what it knows.
             self._next_log_estimates_s = self.now_s + 1.0 / LOG_ESTIMATE_RATE_HZ
@@ -271,7 +281,8 @@ class TrackerNode:
         self._pending_detections = keep
 
     # ------------------------------------------------------------------ decisions
-    def _plan(self, pose: ReportedPose) -> list[Outgoing]:
+    def _plan(self, pose: ReportedPose, instant_s: float) -> list[Outgoing]:
+        """One plan; ``instant_s``: its scheduled instant, for the share cadences."""
         setup = self.setup
         now = self.now_s
         pose_now = self._pose_now(pose)
@@ -320,7 +331,8 @@ class TrackerNode:
             if self.cooperative:
                 self.path_tally.add(path.contested_targets)
                 self.counters.path_conflicts += bool(path.contested_targets)
-                out += self._path_claims(path)
+                if self._path_share.due(instant_s):
+                    out += self._path_claims(path)
             self.path_target_id = path.option.target_id
             aim = path.option.aim_point_ne_m
             if self.search is not None and self.search.is_searching(path.option.target_id):
@@ -331,9 +343,15 @@ class TrackerNode:
             out += self._steer(aim)
         if now >= self._next_gimbal_s:
             self._next_gimbal_s += setup.gimbal_hold_s
-            out += self._choose_gimbal(pose, knowledge)
+            self._gimbal_claims = self._choose_gimbal(pose, knowledge)
+            out += self._gimbal_claims
+            if self._gimbal_resend is not None:
+                self._gimbal_resend.restart(instant_s)
+        elif self._gimbal_claims and self._gimbal_resend is not None and self._gimbal_resend.due(instant_s):
+            out += self._gimbal_claims
         out += self._aim_mount(pose, knowledge)
-        if self.cooperative:  # the filters are as the knowledge read them: its rows are their estimates
+        if self.cooperative and self._estimate_share.due(instant_s):
+            # the filters are as the knowledge read them: its rows are their estimates
             out += [Outgoing(Link.TEAM, self._estimate_message(
                 target_id, (knowledge.p_ne_m[k], knowledge.v_ne_mps[k], knowledge.cov_pos_vel[k])))
                 for k, target_id in enumerate(knowledge.target_ids)]

@@ -305,5 +305,13 @@ def _check_consistency(s: Scenario, source: str) -> None:
         fail("gimbal.az_max_deg", "azimuth span must not exceed 360 deg")
     if s.gimbal.el_min_deg >= s.gimbal.el_max_deg:
         fail("gimbal.el_min_deg", "must be less than gimbal.el_max_deg")
+    tr = s.tracker
+    for name in ("estimate_share_rate_hz", "path_share_rate_hz", "gimbal_share_rate_hz"):
+        if getattr(tr, name) * tr.plan_period_s > 1.0 + 1e-9:
+            fail(f"tracker.{name}", "must not exceed 1/tracker.plan_period_s: the tracker shares "
+                 "when it plans")
+    if tr.gimbal_hold_s > 0.0 and tr.gimbal_share_rate_hz * tr.gimbal_hold_s < 1.0 - 1e-9:
+        fail("tracker.gimbal_share_rate_hz", "must be at least 1/tracker.gimbal_hold_s: every "
+             "gimbal decision is shared when it is made")
     if s.sim.physics_step_s > 1.0 / s.sim.telemetry_rate_hz:
         fail("sim.physics_step_s", "must not exceed the telemetry period 1/sim.telemetry_rate_hz")

@@ -214,10 +214,10 @@ def test_plans_and_shares_every_plan_period(scenario, monkeypatch):
     plan_times = []
     plan = TrackerNode._plan
 
-    def recording_plan(self, pose):
+    def recording_plan(self, pose, instant_s):
         if self.sysid == 1:
             plan_times.append(self.now_s)
-        return plan(self, pose)
+        return plan(self, pose, instant_s)
 
     monkeypatch.setattr(TrackerNode, "_plan", recording_plan)
     run = LockstepRun(scenario, 1, "cooperative")

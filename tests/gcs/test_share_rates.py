@@ -1,0 +1,129 @@
+"""The scenario's share rates (gcs.cadence): what each tracker sends to the team, and when."""
+
+import collections
+import dataclasses
+
+import numpy as np
+import pytest
+
+from gcs.cadence import Cadence
+from tools.lockstep import LockstepRun
+from vehicle_sim.scenario import ScenarioError, load_scenario, parse_scenario
+
+ESTIMATE, PATH, GIMBAL = 61001, 61002, 61003
+
+
+def _with_rates(**rates):
+    s = load_scenario()
+    return dataclasses.replace(s, tracker=dataclasses.replace(s.tracker, **rates))
+
+
+def _team_sends(scenario, duration_s=12.0):
+    """Per (sender, message id): the times it went on the team bus; and tracker 1's PATH_CLAIM
+    epochs and GIMBAL_CLAIM (epoch, time) sent."""
+    run = LockstepRun(scenario, 1, "cooperative")
+    sends = collections.defaultdict(list)
+    gimbal = []
+    send = run.team_bus.send
+
+    def recording_send(src, dst, packet, t_s):
+        msg_id = packet[7] | (packet[8] << 8) | (packet[9] << 16)
+        sends[(src, msg_id)].append(t_s)
+        if src == "t1" and msg_id == GIMBAL:
+            gimbal.append((int.from_bytes(packet[18:22], "little"), t_s))  # epoch after time_usec
+        return send(src, dst, packet, t_s)
+
+    run.team_bus.send = recording_send
+    for i in range(int(round(duration_s / 0.1)) + 1):
+        run.step(i * 0.1)
+    run.close()
+    return sends, gimbal
+
+
+def _instants(times):
+    return sorted(set(np.round(times, 6)))
+
+
+def test_the_default_rates_share_estimates_and_paths_every_plan_and_gimbals_at_decisions():
+    sends, gimbal = _team_sends(load_scenario())
+    for src in ("t1", "t2"):
+        estimates = sends[(src, ESTIMATE)]
+        assert len(estimates) == 5 * len(_instants(estimates))  # every target at each share
+        np.testing.assert_allclose(np.diff(_instants(estimates)), 0.1, atol=1e-6)
+        np.testing.assert_allclose(np.diff(_instants(sends[(src, PATH)])), 0.1, atol=1e-6)
+        assert len(sends[(src, PATH)]) == 2 * len(_instants(sends[(src, PATH)]))  # two UAVs: two claims
+    epochs_by_time = collections.defaultdict(set)
+    for epoch, t in gimbal:
+        epochs_by_time[round(t, 6)].add(epoch)
+    np.testing.assert_allclose(np.diff(sorted(epochs_by_time)), 2.0, atol=1e-6)  # each decision, once
+    assert all(len(e) == 1 for e in epochs_by_time.values())
+
+
+def test_lower_estimate_and_path_rates_share_at_those_rates():
+    sends, _ = _team_sends(_with_rates(estimate_share_rate_hz=2.0, path_share_rate_hz=5.0))
+    for src in ("t1", "t2"):
+        estimates = _instants(sends[(src, ESTIMATE)])
+        np.testing.assert_allclose(np.diff(estimates), 0.5, atol=1e-6)
+        assert len(sends[(src, ESTIMATE)]) == 5 * len(estimates)
+        np.testing.assert_allclose(np.diff(_instants(sends[(src, PATH)])), 0.2, atol=1e-6)
+
+
+def test_a_gimbal_rate_above_the_decision_rate_resends_the_held_claims():
+    _, default = _team_sends(load_scenario())
+    _, gimbal = _team_sends(_with_rates(gimbal_share_rate_hz=2.0))
+    first_decision = min(t for _, t in gimbal)
+    by_epoch = collections.defaultdict(set)
+    for epoch, t in gimbal:
+        by_epoch[epoch].add(round(t, 6))
+    # the same decisions (epochs) as with the default rate, each sent at its decision and then
+    # every 0.5 s until the next one, 2 s later
+    assert sorted(by_epoch) == sorted({e for e, _ in default})
+    for epoch, times in by_epoch.items():
+        times = sorted(times)
+        if times[0] > first_decision and times[0] < 10.0:
+            np.testing.assert_allclose(np.diff(times), 0.5, atol=1e-6)
+            assert len(times) == 4
+
+
+@pytest.mark.parametrize("key, value, why", [
+    ("estimate_share_rate_hz", 20.0, "1/tracker.plan_period_s"),
+    ("path_share_rate_hz", 10.5, "1/tracker.plan_period_s"),
+    ("gimbal_share_rate_hz", 0.25, "1/tracker.gimbal_hold_s"),
+])
+def test_rates_that_cannot_be_honoured_are_refused(key, value, why):
+    text = load_scenario().source
+    with open(text, encoding="utf-8") as f:
+        lines = f.read().splitlines()
+    edited = "\n".join(f"{key} = {value}" if line.split("=")[0].strip() == key else line for line in lines)
+    with pytest.raises(ScenarioError, match=f"tracker.{key}.*{why}"):
+        parse_scenario(edited)
+
+
+def test_a_cadence_is_due_at_every_plan_of_its_period_despite_rounding():
+    cadence = Cadence(0.1)
+    plan, instants = 0.0, []
+    for _ in range(1000):  # a schedule summed in steps of 0.1, as the tracker's
+        instants.append(plan)
+        plan += 0.1
+    assert all(cadence.due(t) for t in instants)
+    assert all(Cadence(0.1).due(i * 0.1) for i in range(3))
+
+
+def test_a_cadence_keeps_its_phase_and_does_not_pile_up_after_a_gap():
+    cadence = Cadence(0.5)
+    due = [round(t, 6) for t in (i * 0.1 for i in range(30)) if cadence.due(t)]
+    assert due == [0.0, 0.5, 1.0, 1.5, 2.0, 2.5]
+    cadence = Cadence(0.5)
+    assert cadence.due(0.0) and cadence.due(3.7)  # late: due once, not seven times
+    assert not cadence.due(3.8) and not cadence.due(3.9) and cadence.due(4.0)
+    cadence.restart(4.1)
+    assert not cadence.due(4.5) and cadence.due(4.6)
+
+
+def test_a_cadence_of_period_zero_is_always_due_and_a_negative_period_is_refused():
+    cadence = Cadence(0.0)
+    assert all(cadence.due(t) for t in (0.0, 0.0, 0.1))
+    with pytest.raises(ValueError):
+        Cadence(-1.0)
+    with pytest.raises(ValueError):
+        Cadence(float("nan"))
