@@ -37,6 +37,13 @@ CUE_VELOCITY_SIGMA_MPS = 1.0
 """1-sigma error of the cue's target velocity per axis, m/s (the briefing says where each target
 was heading; a 5 m/s target's heading known to about 15 degrees)."""
 
+PEER_ESTIMATE_MAX_AGE_S = 2.0
+"""A peer's estimate older than this is not used, whatever the share rate (s)."""
+
+PATH_CLAIM_TIMEOUT_S = 1.0
+"""A peer's path claims older than this are ignored, whatever the share rate (s; Algorithm 2's
+timeout, :class:`gcs.deconfliction.PathDeconflictionConfig`)."""
+
 
 @dataclass(frozen=True, eq=False)
 class TrackerSetup:
@@ -75,7 +82,12 @@ class TrackerSetup:
     gimbal_share_period_s: float = math.inf
     """A gimbal decision's claims are sent when it is made and, if this is shorter than the hold,
     again this often until the next (inf: only when made)."""
-    peer_estimate_max_age_s: float = 2.0
+    peer_estimate_max_age_s: float = PEER_ESTIMATE_MAX_AGE_S
+    """A peer's estimate older than this is not used (:func:`tracker_setup`: at least two of the
+    team's estimate share periods, so one lost share does not silence a peer)."""
+    path_claim_timeout_s: float = PATH_CLAIM_TIMEOUT_S
+    """A peer's path claims older than this are ignored by Algorithm 2 (at least two path share
+    periods, likewise)."""
     path_commitment: float = 0.2
     waypoint_deadband_m: float = 15.0
     waypoint_refresh_s: float = 2.0
@@ -162,6 +174,8 @@ def tracker_setup(
         estimate_share_period_s=1.0 / tr.estimate_share_rate_hz,
         path_share_period_s=1.0 / tr.path_share_rate_hz,
         gimbal_share_period_s=1.0 / tr.gimbal_share_rate_hz,
+        peer_estimate_max_age_s=max(PEER_ESTIMATE_MAX_AGE_S, 2.0 / tr.estimate_share_rate_hz),
+        path_claim_timeout_s=max(PATH_CLAIM_TIMEOUT_S, 2.0 / tr.path_share_rate_hz),
         altitude_m=scenario.uavs.altitude_m,
         loiter_radius_m=scenario.uavs.loiter_radius_m,
         road_search=road_search,

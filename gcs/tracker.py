@@ -41,6 +41,7 @@ from typing import Any
 import numpy as np
 
 from gcs import decisions
+from gcs import deconfliction as dc
 from gcs.cadence import SCHEDULE_TOLERANCE_S, Cadence
 from gcs.config import TrackerSetup
 from gcs.estimation import TargetFilter
@@ -147,6 +148,7 @@ class TrackerNode:
         self._gimbal_resend = (Cadence(setup.gimbal_share_period_s)
                                if setup.gimbal_share_period_s < setup.gimbal_hold_s - SCHEDULE_TOLERANCE_S else None)
         self._gimbal_claims: list[Outgoing] = []
+        self._path_deconfliction = dc.PathDeconflictionConfig(claim_timeout_s=setup.path_claim_timeout_s)
         self._last_waypoint: tuple[np.ndarray, float] | None = None  # (aim point, time sent)
         self._last_mount: tuple[float, float, float] | None = None  # (pitch, yaw, time)
         self.now_s = 0.0
@@ -323,6 +325,7 @@ class TrackerNode:
         path = decisions.decide_path(
             self.sysid, pose.p_ned_m[:2], knowledge, setup.filter_config.sigma_accel_mps2**2,
             setup.planner, peer_paths, now,
+            self._path_deconfliction,
             current_target_id=self.path_target_id, commitment=setup.path_commitment,
             # the team, and any other peer heard claiming: who may take part in Algorithm 2
             participants=max(setup.team_size, 1 + len(peer_paths or ())),

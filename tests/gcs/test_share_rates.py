@@ -127,3 +127,24 @@ def test_a_cadence_of_period_zero_is_always_due_and_a_negative_period_is_refused
         Cadence(-1.0)
     with pytest.raises(ValueError):
         Cadence(float("nan"))
+
+
+@pytest.mark.parametrize("rate_hz, max_age_s, timeout_s", [(10.0, 2.0, 1.0), (1.0, 2.0, 2.0), (0.25, 8.0, 8.0)])
+def test_peers_stay_fresh_for_two_share_periods(rate_hz, max_age_s, timeout_s, monkeypatch):
+    from gcs import decisions
+    from gcs.config import tracker_setup
+    from protocol.dialect import mavlink_module
+    from protocol.messages import CooptrackMode
+
+    scenario = _with_rates(estimate_share_rate_hz=rate_hz, path_share_rate_hz=rate_hz)
+    setup = tracker_setup(scenario, 1, 1, CooptrackMode.COOPERATIVE, mavlink_module())
+    assert (setup.peer_estimate_max_age_s, setup.path_claim_timeout_s) == (max_age_s, timeout_s)
+    timeouts = []
+    decide = decisions.decide_path
+    monkeypatch.setattr(decisions, "decide_path",
+                        lambda *args, **kw: timeouts.append(args[7].claim_timeout_s) or decide(*args, **kw))
+    run = LockstepRun(scenario, 1, "cooperative")
+    for i in range(5):
+        run.step(i * 0.1)
+    run.close()
+    assert timeouts and set(timeouts) == {timeout_s}
