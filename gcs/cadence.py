@@ -16,7 +16,9 @@ from __future__ import annotations
 import math
 
 SCHEDULE_TOLERANCE_S = 1e-6
-"""An instant this close before the due time counts as on time (the tracker's plan schedule)."""
+"""A tick or instant this close before a scheduled time counts as on time, in the tracker's plan
+schedule and in a cadence (tick times such as i * 0.1 and a schedule summed in steps of 0.1
+differ by rounding; without it every other plan was skipped)."""
 
 
 class Cadence:
@@ -36,7 +38,8 @@ class Cadence:
         if next_s is None or period == 0.0 or math.isinf(period):
             self._next_s = instant_s + period
         else:  # the first multiple of the period after this instant: late instants do not pile up
-            self._next_s = next_s + period * (math.floor((instant_s + SCHEDULE_TOLERANCE_S - next_s) / period) + 1)
+            missed = math.floor((instant_s + SCHEDULE_TOLERANCE_S - next_s) / period)
+            self._next_s = next_s + period * (missed + 1)
         return True
 
     def restart(self, instant_s: float) -> None:

@@ -108,7 +108,8 @@ def decide_path(
     if count < len(ranked):
         # the first ``count`` in the resolver's order of the wire values (float32 can tie values
         # that float64 ranks apart), kept in the planner's order
-        keep = sorted(sorted(range(len(ranked)), key=lambda i: (-wire_values[i], ranked[i].target_id))[:count])
+        by_wire = sorted(range(len(ranked)), key=lambda i: (-wire_values[i], ranked[i].target_id))
+        keep = sorted(by_wire[:count])
         shared, wire_values = tuple(ranked[i] for i in keep), [wire_values[i] for i in keep]
     if not peer_claims:
         return PathDecision(ranked[0], shared, frozenset())

@@ -11,10 +11,11 @@ two trackers that each react to the other's *latest choice* can both back off at
 come back (an oscillation). Here every tracker shares its *raw ranked options* (the path values of
 its best first targets, as many as the team has UAVs, which is all the resolution can reach, see
 :func:`gcs.decisions.shared_path_options`; every gimbal candidate with its targets and
-distances), never its post-auction choice, and runs the same deterministic resolution over the whole team's options: its own plus the
-fresh claims it holds. The inputs of the resolution do not depend on its outputs, so there is no
-feedback; every tracker holding the same claims computes the same conflict-free assignment, and
-lost or late messages only delay agreement until a fresh claim of every peer has arrived.
+distances), never its post-auction choice, and runs the same deterministic resolution over the
+whole team's options: its own plus the fresh claims it holds. The inputs of the resolution do
+not depend on its outputs, so there is no feedback; every tracker holding the same claims computes
+the same conflict-free assignment, and lost or late messages only delay agreement until a fresh
+claim of every peer has arrived.
 
 The resolution is the paper's loop over the whole team, in rounds: every UAV proposes its best
 option not yet lost; for each target proposed twice or more the rule picks a winner and every other
@@ -42,10 +43,10 @@ chosen pose sees but nobody claims is handed to one UAV that sees it (same rule)
 pose and so keeps the result conflict-free.
 
 On the wire: PATH_CLAIM has a ``rank`` field, so a tracker sends one message per ranked first
-target each epoch (its best :func:`gcs.decisions.shared_path_options`). GIMBAL_CLAIM holds one pose: send one per candidate with the same epoch (the
-receiver ranks them by cost). It has no per-target gains, so build the own options with
-``GimbalOption.from_pose(pose, include_gains=False)`` too; every tracker then resolves from the
-same numbers. A peer heard with one option only is treated as having no other option.
+target each epoch (its best :func:`gcs.decisions.shared_path_options`). GIMBAL_CLAIM holds one
+pose: send one per candidate with the same epoch (the receiver ranks them by cost). It has no
+per-target gains, so build the own options with ``GimbalOption.from_pose(pose,
+include_gains=False)`` too; every tracker then resolves from the same numbers. A peer heard with one option only is treated as having no other option.
 
 Every tracker computes the team's conflicts, not only its own; count team statistics from one
 tracker, or use the ``own_*`` properties per UAV. Everything is pure.

@@ -76,10 +76,6 @@ COASTING_FLAG = messages.EstimateFlags.COASTING.value
 """The bits of a TARGET_ESTIMATE's flags (messages.EstimateFlags), as ints."""
 
 
-# SCHEDULE_TOLERANCE_S (gcs.cadence): a tick this close before a scheduled time counts as on time
-# (tick times such as i * 0.1 and a schedule summed in steps of 0.1 differ by rounding; without it
-# every other plan was skipped).
-
 
 class Link(enum.Enum):
     VEHICLE = "vehicle"
