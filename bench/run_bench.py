@@ -4,7 +4,8 @@
    runs of each method.
 2. Tracker CPU per tick in lockstep (both halves of the work a tracker does every 0.1 s: its
    messages and its tick), at 2 UAVs x 5 targets, 8 x 32 and 32 x 128, over a short run.
-3. Wall time of the full paper experiment: 2 methods x 100 runs x 100 s on every core
+3. The team link's load in a cooperative run at the default share rates, by message (kbit/s).
+4. Wall time of the full paper experiment: 2 methods x 100 runs x 100 s on every core
    (``--quick`` runs 2 x 10 runs and scales), and the CPU its workers used.
 
 First it times a fixed pure-Python loop: shared hosts differ, and drift, by tens of per cent, and
@@ -50,6 +51,30 @@ def sim_rate(repeats: int) -> None:
         cpu = min(cpus)
         spread = f" (of {repeats}: {min(cpus):.2f}-{max(cpus):.2f} s)" if repeats > 1 else ""
         print(f"  {method:12s} 100 s simulated in {cpu:5.2f} s CPU: {100.0 / cpu:6.1f} sim s per CPU s{spread}")
+
+
+def team_link_load(duration_s: float = 100.0) -> None:
+    """Bytes per second the trackers put on the team link in one cooperative run (seed 1), by
+    message, at the scenario's share rates: what a radio between them must carry."""
+    import collections
+
+    from tools.lockstep import LockstepRun
+
+    run = LockstepRun(_scenario(), 1, "cooperative")
+    sizes: collections.Counter[str] = collections.Counter()
+    names = run.uavs[0].team_codec.module.mavlink_map
+    send = run.team_bus.send
+
+    def counting_send(src, dst, packet, t_s):
+        sizes[names[packet[7] | (packet[8] << 8) | (packet[9] << 16)].msgname] += len(packet)
+        return send(src, dst, packet, t_s)
+
+    run.team_bus.send = counting_send
+    run.run(duration_s)
+    uavs = len(run.uavs)
+    total = 8e-3 * sum(sizes.values()) / duration_s
+    parts = ", ".join(f"{name} {8e-3 * b / duration_s:.1f}" for name, b in sizes.most_common())
+    print(f"  {uavs} UAVs: {total:.1f} kbit/s in all, {total / uavs:.1f} per UAV ({parts})")
 
 
 def tracker_tick_cost(uavs: int, targets: int, duration_s: float) -> None:
@@ -152,6 +177,8 @@ def main(argv=None) -> int:
     tracker_tick_cost(2, 5, 20.0)
     tracker_tick_cost(8, 32, 3.0)
     tracker_tick_cost(32, 128, 0.2)
+    print("team link load (default scenario, seed 1, 100 s):")
+    team_link_load()
     if not args.skip_experiment:
         print("full paper experiment:")
         experiment_wall_time(10 if args.quick else 100)
