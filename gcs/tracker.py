@@ -132,7 +132,7 @@ class TrackerNode:
         self.gimbal_pose = None
         self._pending_detections: list[messages.TargetDetection] = []
         self._dropped_detections = 0
-        self._next_plan_s = 0.0
+        self._plan_schedule = Cadence(setup.plan_period_s, first_s=0.0)
         self._next_gimbal_s = setup.gimbal_hold_s * (self.sysid - 1) / max(1, setup.team_size)
         self._next_status_s = 0.0
         self._next_log_estimates_s = 0.0
@@ -242,14 +242,10 @@ class TrackerNode:
             self.tracks.start(pose)
         if self.tracks.started:
             self._process_detections()
-        if pose is not None and self.now_s + SCHEDULE_TOLERANCE_S >= self._next_plan_s:
-            # the next plan time after now; ticks a rounding error early count as on time
-            period = self.setup.plan_period_s
-            skipped = math.floor((self.now_s + SCHEDULE_TOLERANCE_S - self._next_plan_s) / period)
-            instant_s = self._next_plan_s + period * skipped  # this plan's scheduled instant
-            self._next_plan_s += period * (skipped + 1)
-            if self.client.vehicle_alive(self.now_s):
-                out += self._plan(pose, instant_s)
+        # this plan's scheduled instant; ticks a rounding error early count as on time
+        instant_s = self._plan_schedule.scheduled(self.now_s) if pose is not None else None
+        if instant_s is not None and self.client.vehicle_alive(self.now_s):
+            out += self._plan(pose, instant_s)
         if not self.cooperative and self.tracks.started and self.now_s >= self._next_log_estimates_s:
             # Method 1 shares nothing, but its tlog (and a monitor) still shows what it knows.
             self._next_log_estimates_s = self.now_s + 1.0 / LOG_ESTIMATE_RATE_HZ

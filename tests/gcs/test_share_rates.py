@@ -148,3 +148,12 @@ def test_peers_stay_fresh_for_two_share_periods(rate_hz, max_age_s, timeout_s, m
         run.step(i * 0.1)
     run.close()
     assert timeouts and set(timeouts) == {timeout_s}
+
+
+def test_a_cadence_gives_the_scheduled_instant_a_late_tick_meets():
+    schedule = Cadence(0.1, first_s=0.0)
+    assert schedule.scheduled(0.0) == 0.0
+    assert schedule.scheduled(0.05) is None
+    assert schedule.scheduled(0.1 - 1e-7) == pytest.approx(0.1)  # a rounding error early: on time
+    assert schedule.scheduled(0.43) == pytest.approx(0.4)  # late: the latest instant it meets
+    assert schedule.scheduled(0.45) is None and schedule.scheduled(0.5) == pytest.approx(0.5)
