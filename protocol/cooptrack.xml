@@ -109,5 +109,12 @@
       <field type="float" name="vn" units="m/s">True target velocity, north.</field>
       <field type="float" name="ve" units="m/s">True target velocity, east.</field>
     </message>
+    <message id="61006" name="RUN_MANIFEST">
+      <description>One chunk of a tracker's run manifest: everything a re-run of the tracker needs (seed, scenario, method, whether it signed, software version), a UTF-8 JSON document compressed with zlib (RFC 1950) and cut into chunks. Written at the start of the tracker's tlog; never sent on a link.</description>
+      <field type="uint16_t" name="chunk_index">Index of this chunk, 0 to chunk_count - 1 (dimensionless).</field>
+      <field type="uint16_t" name="chunk_count">Number of chunks in the manifest, at least 1 (dimensionless).</field>
+      <field type="uint8_t" name="length">Number of valid bytes in data, 1 to 240 (dimensionless).</field>
+      <field type="uint8_t[240]" name="data">The chunk's bytes of the compressed manifest (raw bytes, dimensionless); entries past length are 0.</field>
+    </message>
   </messages>
 </mavlink>

@@ -99,11 +99,13 @@ class TlogReader:
     """Iterate ``(t_us, raw_frame)`` over a tlog; see :func:`read_tlog`.
 
     After iteration, ``records`` is the number read and ``trailing_bytes`` how many bytes at the
-    end could not be read as a complete record (0 for an intact log).
+    end could not be read as a complete record (0 for an intact log); a damaged tail is also logged
+    as a warning unless ``warn`` is False (for a caller that reports it itself).
     """
 
-    def __init__(self, path: str | Path):
+    def __init__(self, path: str | Path, warn: bool = True):
         self.path = Path(path)
+        self.warn = warn
         self.records = 0
         self.trailing_bytes = 0
 
@@ -121,16 +123,17 @@ class TlogReader:
             yield t_us, data[offset + 8 : end]
             offset = end
         self.trailing_bytes = len(data) - offset
-        if self.trailing_bytes:
+        if self.trailing_bytes and self.warn:
             logger.warning(
                 "%s: stopped after %d records; %d bytes at the end are truncated or corrupt",
                 self.path, self.records, self.trailing_bytes,
             )
 
 
-def read_tlog(path: str | Path) -> TlogReader:
-    """Records ``(t_us, raw_frame)`` of a tlog, in file order, tolerating a truncated tail."""
-    return TlogReader(path)
+def read_tlog(path: str | Path, warn: bool = True) -> TlogReader:
+    """Records ``(t_us, raw_frame)`` of a tlog, in file order, tolerating a truncated tail
+    (logged as a warning unless ``warn`` is False)."""
+    return TlogReader(path, warn)
 
 
 def read_tlog_messages(path: str | Path, codec: Any) -> Iterator[tuple[int, Any]]:

@@ -43,7 +43,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from tools.cli import EXIT_OK, EXIT_USAGE
-from tools.runtime import positive_float
+from tools.runtime import DEFAULT_SEED, positive_float
 
 logger = logging.getLogger(__name__)
 
@@ -96,7 +96,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="simulated seconds per run (default: the scenario's, 100 s)")
     parser.add_argument("--methods", default="independent,cooperative",
                         help="comma-separated methods to run (default: independent,cooperative)")
-    parser.add_argument("--seed", type=int, default=1, help="seed of run 0; run i uses seed + i (default 1)")
+    parser.add_argument("--seed", type=int, default=DEFAULT_SEED, metavar="K",
+                        help=f"seed of run 0; run i uses seed + i (default {DEFAULT_SEED})")
     parser.add_argument("--jobs", type=int, default=None,
                         help="local worker processes (default: the number of CPU cores)")
     parser.add_argument("--scheduler", default=None,

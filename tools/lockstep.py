@@ -123,6 +123,7 @@ class LockstepRun:
             )
             if tlog_dir is not None:
                 uav.tlog = TlogWriter(Path(tlog_dir) / f"tracker{sysid}.tlog")
+                self._write_manifest(uav.tlog, sysid, tuple(sorted(setup_overrides or ())))
             self.vehicle_bus.add_endpoint(f"v{sysid}")
             self.vehicle_bus.add_endpoint(f"t{sysid}")
             self.team_bus.add_endpoint(f"t{sysid}")
@@ -138,6 +139,16 @@ class LockstepRun:
             self.liars.append((LyingPeer(sysid, self.truth, GeoOrigin(o.lat_deg, o.lon_deg, o.alt_m)),
                                Codec(sysid, 191)))
         self._truth_codec = Codec(1, 1)  # its own sequence numbers: the truth log is not on the wire
+
+    def _write_manifest(self, tlog: TlogWriter, sysid: int, overrides: tuple[str, ...]) -> None:
+        """The run's manifest first in a tracker's tlog (:mod:`tools.run_manifest`)."""
+        from tools.run_manifest import TrackerRun, cooptrack_version
+
+        run = TrackerRun(sysid=sysid, seed=self.seed, method=self.method, scenario=self.scenario,
+                         signed=False, runner="lockstep", version=cooptrack_version(),
+                         tracker_overrides=overrides)
+        for frame in run.frames(Codec(sysid, 191)):  # its own codec: not on a link, no sequence numbers taken
+            tlog.write(_tlog_time_us(0.0), frame)
 
     def position_of(self, endpoint: str, t_s: float) -> np.ndarray | None:
         """True NED position (m) of the UAV behind team endpoint ``"tN"`` (its state at the last

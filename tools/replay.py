@@ -1,9 +1,11 @@
 """``cooptrack replay``: play a tracker's tlog back, into a fresh tracker or onto the network.
 
 ``--rerun``: the tlog holds everything the tracker received (its vehicle's stream, its team's
-messages) and everything it sent. The received packets are fed into a fresh
-:class:`gcs.tracker.TrackerNode` built from the same scenario and seed, and what it sends is
-compared with what was recorded.
+messages) and everything it sent, and at its start the run's manifest (seed, scenario, method,
+:mod:`tools.run_manifest`). The received packets are fed into a fresh
+:class:`gcs.tracker.TrackerNode` built from the recorded scenario and seed, and what it sends is
+compared with what was recorded. ``--seed`` and ``--scenario`` are needed only for a tlog written
+before manifests; given for one that has a manifest, they must agree with it (exit status 2 if not).
 
 * A lockstep tlog (record times from :data:`tools.lockstep.TLOG_EPOCH_US`) is replayed exactly as
   the lockstep runner drove the tracker: per time step, the vehicle's packets, the team's, then
@@ -32,7 +34,7 @@ import time
 from pathlib import Path
 
 from tools.cli import EXIT_FAILED, EXIT_OK, EXIT_USAGE
-from tools.runtime import parse_address, positive_float
+from tools.runtime import DEFAULT_SEED, parse_address, positive_float
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -42,11 +44,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                       help="feed the recorded input into a fresh tracker and compare its output")
     mode.add_argument("--to", type=parse_address, metavar="HOST:PORT",
                       help="stream the tlog's packets to this UDP address at the recorded pace")
-    parser.add_argument("--speed", type=positive_float, default=1.0, metavar="X",
+    parser.add_argument("--speed", type=positive_float, default=None, metavar="X",
                         help="with --to: playback speed factor (default 1)")
     parser.add_argument("--scenario", type=Path, default=None, metavar="FILE",
-                        help="with --rerun: the run's scenario (default: the shipped default)")
-    parser.add_argument("--seed", type=int, default=1, metavar="K", help="with --rerun: the run's seed (default 1)")
+                        help="with --rerun: the run's scenario; only for a tlog without a run manifest "
+                             "(default: the recorded one, else the shipped default)")
+    parser.add_argument("--seed", type=int, default=None, metavar="K",
+                        help=f"with --rerun: the run's seed; only for a tlog without a run manifest "
+                             f"(default: the recorded one, else {DEFAULT_SEED})")
     parser.add_argument("--tolerance-m", type=positive_float, default=5.0, metavar="M",
                         help="live tlogs: largest accepted mean estimate difference, m (default 5)")
 
@@ -54,10 +59,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from protocol.tlog import read_tlog
 
+    if args.rerun and args.speed is not None:
+        print("cooptrack replay: error: --speed applies to --to only: a re-run runs as fast as it can",
+              file=sys.stderr)
+        return EXIT_USAGE
+    if args.to is not None and (args.seed is not None or args.scenario is not None):
+        print("cooptrack replay: error: --seed and --scenario apply to --rerun only", file=sys.stderr)
+        return EXIT_USAGE
     if not args.tlog.is_file():
         print(f"cooptrack replay: {args.tlog}: no such file", file=sys.stderr)
         return EXIT_USAGE
-    reader = read_tlog(args.tlog)
+    reader = read_tlog(args.tlog, warn=False)  # reported below, once
     try:
         records = list(reader)
     except OSError as exc:
@@ -75,14 +87,21 @@ def run(args: argparse.Namespace) -> int:
         print(f"cooptrack replay: error: {args.tlog}: no records", file=sys.stderr)
         return EXIT_USAGE
     if args.to is not None:
-        return _stream(records, args.to, args.speed)
+        return _stream(records, args.to, 1.0 if args.speed is None else args.speed)
     from tools.rerun import RerunError, rerun
+    from tools.run_manifest import ManifestConflict
 
     try:
-        report = rerun(records, args.scenario, args.seed, args.tolerance_m, truncated=bool(reader.trailing_bytes))
+        report = rerun(records, args.tolerance_m, truncated=bool(reader.trailing_bytes), seed=args.seed,
+                       scenario_path=args.scenario, where=str(args.tlog))
     except RerunError as exc:
         print(f"cooptrack replay: {args.tlog}: {exc}", file=sys.stderr)
         return EXIT_USAGE
+    except ManifestConflict as exc:
+        print(f"cooptrack replay: error: {args.tlog}: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    for note in report.notes:
+        print(f"cooptrack replay: note: {note}", file=sys.stderr)
     print(report.text)
     return EXIT_OK if report.ok else EXIT_FAILED
 

@@ -18,6 +18,7 @@ class RerunError(ValueError):
 class RerunReport:
     ok: bool
     text: str
+    notes: tuple[str, ...] = ()  # what the user should know besides the verdict (stderr)
 
 
 def _decode(records):
@@ -46,31 +47,55 @@ def _tracker_identity(decoded) -> tuple[int, str]:
     raise RerunError(f"no TRACKER_STATUS from system {sysid} in it: not a cooptrack tracker's tlog")
 
 
-def rerun(records, scenario_path: Path | None, seed: int, tolerance_m: float,
-          truncated: bool = False) -> RerunReport:
+def rerun(records, tolerance_m: float, truncated: bool = False, *, seed: int | None = None,
+          scenario_path: Path | None = None, where: str = "the tlog") -> RerunReport:
+    """Re-run the tracker of a tlog's ``records`` and compare what it sends with what was recorded.
+
+    Seed, scenario and method come from the tlog's run manifest (:mod:`tools.run_manifest`);
+    ``seed`` and ``scenario_path`` (the ``replay`` flags, None when not given) must agree with it,
+    or stand in for it in a tlog written before manifests. Raises RerunError for a tlog that cannot
+    be re-run and ManifestConflict for a flag that contradicts the record.
+    """
     from gcs.config import tracker_setup
     from gcs.tracker import MAV_COMP_ID_ONBOARD_COMPUTER, TrackerNode
     from protocol.dialect import mavlink_module
+    from protocol.manifest import ManifestError
     from protocol.messages import CooptrackMode
     from tools.lockstep import TLOG_EPOCH_US
-    from vehicle_sim.scenario import ScenarioError, load_scenario
+    from tools.run_manifest import rerun_inputs
+    from tools.runtime import DEFAULT_SEED
+    from vehicle_sim.scenario import ScenarioError
 
     if truncated:  # the last time step may be cut short: compare up to the step before it
         last = records[-1][0]
         records = [r for r in records if r[0] != last]
-    decoded = _decode(records)
-    sysid, method = _tracker_identity(decoded)
     try:
-        scenario = load_scenario(scenario_path)
-    except ScenarioError as exc:
+        recorded, decoded = _split_manifest(_decode(records), where)
+        sysid, status_method = _tracker_identity(decoded)
+        if recorded is not None and recorded.sysid != sysid:
+            raise RerunError(f"its run manifest names tracker {recorded.sysid}, its traffic tracker {sysid}")
+        inputs = rerun_inputs(recorded, seed, scenario_path, DEFAULT_SEED)
+    except (ManifestError, ScenarioError) as exc:
         raise RerunError(str(exc)) from None
+    method = inputs.method or status_method
     mode = CooptrackMode.COOPERATIVE if method == "cooperative" else CooptrackMode.INDEPENDENT
-    node = TrackerNode(tracker_setup(scenario, seed, sysid, mode, mavlink_module()))
+    node = TrackerNode(tracker_setup(inputs.scenario, inputs.seed, sysid, mode, mavlink_module()))
     own = (sysid, MAV_COMP_ID_ONBOARD_COMPUTER)
     lockstep = abs(records[0][0] - TLOG_EPOCH_US) < 86_400_000_000
-    if lockstep:
-        return _rerun_lockstep(node, decoded, own, sysid)
-    return _rerun_live(node, decoded, own, sysid, tolerance_m)
+    run = _rerun_lockstep if lockstep else _rerun_live
+    report = run(node, decoded, own, sysid) if lockstep else run(node, decoded, own, sysid, tolerance_m)
+    return RerunReport(report.ok, report.text, inputs.notes)
+
+
+def _split_manifest(decoded, where: str):
+    """(the recorded TrackerRun or None, the records that are not manifest chunks)."""
+    from protocol.manifest import ManifestAssembler
+    from tools.run_manifest import tracker_run
+
+    assembler = ManifestAssembler()
+    rest = [rec for rec in decoded if not assembler.feed(rec[2])]
+    document = assembler.document()
+    return (tracker_run(document, where) if document is not None else None), rest
 
 
 def _source(msg):

@@ -36,7 +36,9 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from tools.cli import EXIT_FAILED, EXIT_OK, EXIT_USAGE
-from tools.runtime import KeyFileError, StopSignal, load_key_file, positive_float, write_key_file
+from tools.runtime import (
+    DEFAULT_SEED, KeyFileError, StopSignal, load_key_file, positive_float, write_key_file,
+)
 
 if TYPE_CHECKING:
     from tools.channel import DelayLine, RadioChannel
@@ -48,7 +50,7 @@ START_DELAY_S = 0.5
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenario", type=Path, default=None, metavar="FILE",
                         help="scenario TOML file (default: the shipped default scenario)")
-    parser.add_argument("--seed", type=int, default=1, metavar="K", help="run seed (default 1)")
+    parser.add_argument("--seed", type=int, default=DEFAULT_SEED, metavar="K", help=f"run seed (default {DEFAULT_SEED})")
     parser.add_argument("--method", choices=("cooperative", "independent"), default="cooperative",
                         help="Method 2 (cooperative, default) or Method 1 (independent)")
     parser.add_argument("--duration", type=positive_float, default=None, metavar="S",

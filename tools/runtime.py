@@ -11,6 +11,9 @@ from pathlib import Path
 
 from protocol.signing import KEY_LEN
 
+DEFAULT_SEED = 1
+"""The run seed every command uses when none is given (``experiment``: the seed of its first run)."""
+
 
 class KeyFileError(ValueError):
     """A signing key file that is missing, unreadable or not exactly 32 bytes."""

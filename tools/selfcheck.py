@@ -22,8 +22,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def sample_messages() -> list:
-    """One message of each cooptrack type with boundary values (max target id, extreme floats)."""
+    """One message of each cooptrack type with boundary values (max target id, extreme floats):
+    ``(typed message or None, pymavlink message, origin)``; RUN_MANIFEST has no typed class."""
     from protocol import messages as m
+    from protocol.dialect import mavlink_module
+    from protocol.manifest import manifest_messages
     from protocol.units import GeoOrigin
 
     origin = GeoOrigin(40.7608, -111.8910, 1288.0)
@@ -36,7 +39,8 @@ def sample_messages() -> list:
         m.TrackerStatus(1.0, m.CooptrackMode.COOPERATIVE, *([2**32 - 1] * 7), 1000, 5, 1),
         m.TargetTruth(5.0, 0, np.array([123.4, -56.7]), np.array([0.0, 5.0])),
     ]
-    return [(t, t.to_mavlink(origin), origin) for t in typed]
+    manifest = manifest_messages({"seed": 2**32 - 1, "scenario": "x" * 1000}, mavlink_module())
+    return [(t, t.to_mavlink(origin), origin) for t in typed] + [(None, manifest[0], origin)]
 
 
 def _same_fields(a, b) -> list[str]:

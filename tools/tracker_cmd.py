@@ -32,7 +32,7 @@ from pathlib import Path
 
 from tools.cli import EXIT_OK, EXIT_USAGE
 from tools.runtime import (
-    StopSignal, load_run_inputs, parse_address, positive_float, signing_config, sysid,
+    DEFAULT_SEED, StopSignal, load_run_inputs, parse_address, positive_float, signing_config, sysid,
 )
 
 logger = logging.getLogger(__name__)
@@ -47,8 +47,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="UDP address the vehicle listens on")
     parser.add_argument("--scenario", type=Path, default=None, metavar="FILE",
                         help="scenario TOML file (default: the shipped default scenario)")
-    parser.add_argument("--seed", type=int, default=0, metavar="K",
-                        help="run seed (the target cues come from it; use the vehicles' seed)")
+    parser.add_argument("--seed", type=int, default=DEFAULT_SEED, metavar="K",
+                        help=f"run seed (the target cues come from it; use the vehicles' seed; default {DEFAULT_SEED})")
     parser.add_argument("--team-listen", type=parse_address, default=("127.0.0.1", 0), metavar="HOST:PORT",
                         help="UDP address of the team link (default 127.0.0.1:0: the OS chooses; "
                              "the first line of stdout says which)")
@@ -128,6 +128,8 @@ def run(args: argparse.Namespace) -> int:
     setup = tracker_setup(scenario, args.seed, args.sysid, mode, mavlink_module())
     node = TrackerNode(setup)
     tlog = TlogWriter(args.tlog) if args.tlog is not None else None
+    if tlog is not None:
+        _write_manifest(tlog, args, scenario, signed=key is not None)
     # Commands to the vehicle are signed; its telemetry is taken signed or not (a vehicle started
     # without the key streams unsigned) unless --vehicle-signed. The team link takes signed traffic only.
     vehicle_codec = Codec(args.sysid, MAV_COMP_ID_ONBOARD_COMPUTER,
@@ -161,6 +163,20 @@ def run(args: argparse.Namespace) -> int:
             tlog.close()
         stop.close()
     return EXIT_OK
+
+
+def _write_manifest(tlog, args, scenario, signed: bool) -> None:
+    """The run's manifest first in the tlog, so ``cooptrack replay --rerun`` needs no flags."""
+    from gcs.tracker import MAV_COMP_ID_ONBOARD_COMPUTER
+    from protocol.codec import Codec
+    from protocol.udp_link import wall_clock_us
+    from tools.run_manifest import TrackerRun, cooptrack_version
+
+    run = TrackerRun(sysid=args.sysid, seed=args.seed, method=args.method, scenario=scenario,
+                     signed=signed, runner="live", version=cooptrack_version())
+    # a codec of its own: the manifest is not on any link and must not move the links' sequence numbers
+    for frame in run.frames(Codec(args.sysid, MAV_COMP_ID_ONBOARD_COMPUTER)):
+        tlog.write(wall_clock_us(), frame)
 
 
 def _loop(node, vehicle_link, team_link, monitor_link, args, tlog, stop, team_codec) -> None:

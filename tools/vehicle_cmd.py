@@ -34,7 +34,7 @@ from protocol.dialect import mavlink_module
 from protocol.tlog import TlogWriter
 from protocol.udp_link import UdpLink, wall_clock_us
 from tools.runtime import (
-    StopSignal, load_run_inputs, parse_address, positive_float, signing_config, sysid,
+    DEFAULT_SEED, StopSignal, load_run_inputs, parse_address, positive_float, signing_config, sysid,
 )
 from vehicle_sim.node import COMPONENT_ID, VehicleNode
 
@@ -49,8 +49,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="MAVLink system id of this vehicle, 1..255; UAV index = sysid - 1")
     parser.add_argument("--scenario", type=Path, default=None, metavar="FILE",
                         help="scenario TOML file (default: the shipped default scenario)")
-    parser.add_argument("--seed", type=int, default=0, metavar="K",
-                        help="run seed: start positions, target routes, sensor noise (integer, default 0)")
+    parser.add_argument("--seed", type=int, default=DEFAULT_SEED, metavar="K",
+                        help=f"run seed: start positions, target routes, sensor noise (integer, default {DEFAULT_SEED})")
     parser.add_argument("--listen", type=parse_address, default=None, metavar="HOST:PORT",
                         help="UDP address to bind (default 127.0.0.1:14560+10*(sysid-1); "
                              "port 0 lets the OS choose, printed on the first line of stdout)")

@@ -7915,6 +7915,7 @@ MAVLINK_MSG_ID_PATH_CLAIM = 61002
 MAVLINK_MSG_ID_GIMBAL_CLAIM = 61003
 MAVLINK_MSG_ID_TRACKER_STATUS = 61004
 MAVLINK_MSG_ID_TARGET_TRUTH = 61005
+MAVLINK_MSG_ID_RUN_MANIFEST = 61006
 MAVLINK_MSG_ID_SENSOR_OFFSETS = 150
 MAVLINK_MSG_ID_SET_MAG_OFFSETS = 151
 MAVLINK_MSG_ID_MEMINFO = 152
@@ -8496,6 +8497,51 @@ class MAVLink_target_truth_message(MAVLink_message):
 # Define name on the class for backwards compatibility (it is now msgname).
 # Done with setattr to hide the class variable from mypy.
 setattr(MAVLink_target_truth_message, "name", mavlink_msg_deprecated_name_property())
+
+
+class MAVLink_run_manifest_message(MAVLink_message):
+    """
+    One chunk of a tracker's run manifest: everything a re-run of the
+    tracker needs (seed, scenario, method, whether it signed, software
+    version), a UTF-8 JSON document compressed with zlib (RFC 1950)
+    and cut into chunks. Written at the start of the tracker's tlog;
+    never sent on a link.
+    """
+
+    id = MAVLINK_MSG_ID_RUN_MANIFEST
+    msgname = "RUN_MANIFEST"
+    fieldnames = ["chunk_index", "chunk_count", "length", "data"]
+    ordered_fieldnames = ["chunk_index", "chunk_count", "length", "data"]
+    fieldtypes = ["uint16_t", "uint16_t", "uint8_t", "uint8_t"]
+    fielddisplays_by_name: Dict[str, str] = {}
+    fieldenums_by_name: Dict[str, str] = {}
+    fieldunits_by_name: Dict[str, str] = {}
+    native_format = bytearray(b"<HHBB")
+    orders = [0, 1, 2, 3]
+    lengths = [1, 1, 1, 240]
+    array_lengths = [0, 0, 0, 240]
+    crc_extra = 51
+    unpacker = struct.Struct("<HHB240B")
+    instance_field = None
+    instance_offset = -1
+
+    def __init__(self, chunk_index: int, chunk_count: int, length: int, data: Sequence[int]):
+        MAVLink_message.__init__(self, MAVLink_run_manifest_message.id, MAVLink_run_manifest_message.msgname)
+        self._fieldnames = MAVLink_run_manifest_message.fieldnames
+        self._instance_field = MAVLink_run_manifest_message.instance_field
+        self._instance_offset = MAVLink_run_manifest_message.instance_offset
+        self.chunk_index = chunk_index
+        self.chunk_count = chunk_count
+        self.length = length
+        self.data = data
+
+    def pack(self, mav: "MAVLink", force_mavlink1: bool = False) -> bytes:
+        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.chunk_index, self.chunk_count, self.length, self.data[0], self.data[1], self.data[2], self.data[3], self.data[4], self.data[5], self.data[6], self.data[7], self.data[8], self.data[9], self.data[10], self.data[11], self.data[12], self.data[13], self.data[14], self.data[15], self.data[16], self.data[17], self.data[18], self.data[19], self.data[20], self.data[21], self.data[22], self.data[23], self.data[24], self.data[25], self.data[26], self.data[27], self.data[28], self.data[29], self.data[30], self.data[31], self.data[32], self.data[33], self.data[34], self.data[35], self.data[36], self.data[37], self.data[38], self.data[39], self.data[40], self.data[41], self.data[42], self.data[43], self.data[44], self.data[45], self.data[46], self.data[47], self.data[48], self.data[49], self.data[50], self.data[51], self.data[52], self.data[53], self.data[54], self.data[55], self.data[56], self.data[57], self.data[58], self.data[59], self.data[60], self.data[61], self.data[62], self.data[63], self.data[64], self.data[65], self.data[66], self.data[67], self.data[68], self.data[69], self.data[70], self.data[71], self.data[72], self.data[73], self.data[74], self.data[75], self.data[76], self.data[77], self.data[78], self.data[79], self.data[80], self.data[81], self.data[82], self.data[83], self.data[84], self.data[85], self.data[86], self.data[87], self.data[88], self.data[89], self.data[90], self.data[91], self.data[92], self.data[93], self.data[94], self.data[95], self.data[96], self.data[97], self.data[98], self.data[99], self.data[100], self.data[101], self.data[102], self.data[103], self.data[104], self.data[105], self.data[106], self.data[107], self.data[108], self.data[109], self.data[110], self.data[111], self.data[112], self.data[113], self.data[114], self.data[115], self.data[116], self.data[117], self.data[118], self.data[119], self.data[120], self.data[121], self.data[122], self.data[123], self.data[124], self.data[125], self.data[126], self.data[127], self.data[128], self.data[129], self.data[130], self.data[131], self.data[132], self.data[133], self.data[134], self.data[135], self.data[136], self.data[137], self.data[138], self.data[139], self.data[140], self.data[141], self.data[142], self.data[143], self.data[144], self.data[145], self.data[146], self.data[147], self.data[148], self.data[149], self.data[150], self.data[151], self.data[152], self.data[153], self.data[154], self.data[155], self.data[156], self.data[157], self.data[158], self.data[159], self.data[160], self.data[161], self.data[162], self.data[163], self.data[164], self.data[165], self.data[166], self.data[167], self.data[168], self.data[169], self.data[170], self.data[171], self.data[172], self.data[173], self.data[174], self.data[175], self.data[176], self.data[177], self.data[178], self.data[179], self.data[180], self.data[181], self.data[182], self.data[183], self.data[184], self.data[185], self.data[186], self.data[187], self.data[188], self.data[189], self.data[190], self.data[191], self.data[192], self.data[193], self.data[194], self.data[195], self.data[196], self.data[197], self.data[198], self.data[199], self.data[200], self.data[201], self.data[202], self.data[203], self.data[204], self.data[205], self.data[206], self.data[207], self.data[208], self.data[209], self.data[210], self.data[211], self.data[212], self.data[213], self.data[214], self.data[215], self.data[216], self.data[217], self.data[218], self.data[219], self.data[220], self.data[221], self.data[222], self.data[223], self.data[224], self.data[225], self.data[226], self.data[227], self.data[228], self.data[229], self.data[230], self.data[231], self.data[232], self.data[233], self.data[234], self.data[235], self.data[236], self.data[237], self.data[238], self.data[239]), force_mavlink1=force_mavlink1)
+
+
+# Define name on the class for backwards compatibility (it is now msgname).
+# Done with setattr to hide the class variable from mypy.
+setattr(MAVLink_run_manifest_message, "name", mavlink_msg_deprecated_name_property())
 
 
 class MAVLink_sensor_offsets_message(MAVLink_message):
@@ -22548,6 +22594,7 @@ mavlink_map: Dict[int, Type[MAVLink_message]] = {
     MAVLINK_MSG_ID_GIMBAL_CLAIM: MAVLink_gimbal_claim_message,
     MAVLINK_MSG_ID_TRACKER_STATUS: MAVLink_tracker_status_message,
     MAVLINK_MSG_ID_TARGET_TRUTH: MAVLink_target_truth_message,
+    MAVLINK_MSG_ID_RUN_MANIFEST: MAVLink_run_manifest_message,
     MAVLINK_MSG_ID_SENSOR_OFFSETS: MAVLink_sensor_offsets_message,
     MAVLINK_MSG_ID_SET_MAG_OFFSETS: MAVLink_set_mag_offsets_message,
     MAVLINK_MSG_ID_MEMINFO: MAVLink_meminfo_message,
@@ -23456,6 +23503,38 @@ class MAVLink(object):
 
         """
         self.send(self.target_truth_encode(time_usec, target_id, lat, lon, north_m, east_m, vn, ve), force_mavlink1=force_mavlink1)
+
+    def run_manifest_encode(self, chunk_index: int, chunk_count: int, length: int, data: Sequence[int]) -> MAVLink_run_manifest_message:
+        """
+        One chunk of a tracker's run manifest: everything a re-run of the
+        tracker needs (seed, scenario, method, whether it signed,
+        software version), a UTF-8 JSON document compressed with zlib
+        (RFC 1950) and cut into chunks. Written at the start of the
+        tracker's tlog; never sent on a link.
+
+        chunk_index               : Index of this chunk, 0 to chunk_count - 1 (dimensionless). (type:uint16_t)
+        chunk_count               : Number of chunks in the manifest, at least 1 (dimensionless). (type:uint16_t)
+        length                    : Number of valid bytes in data, 1 to 240 (dimensionless). (type:uint8_t)
+        data                      : The chunk's bytes of the compressed manifest (raw bytes, dimensionless); entries past length are 0. (type:uint8_t)
+
+        """
+        return MAVLink_run_manifest_message(chunk_index, chunk_count, length, data)
+
+    def run_manifest_send(self, chunk_index: int, chunk_count: int, length: int, data: Sequence[int], force_mavlink1: bool = False) -> None:
+        """
+        One chunk of a tracker's run manifest: everything a re-run of the
+        tracker needs (seed, scenario, method, whether it signed,
+        software version), a UTF-8 JSON document compressed with zlib
+        (RFC 1950) and cut into chunks. Written at the start of the
+        tracker's tlog; never sent on a link.
+
+        chunk_index               : Index of this chunk, 0 to chunk_count - 1 (dimensionless). (type:uint16_t)
+        chunk_count               : Number of chunks in the manifest, at least 1 (dimensionless). (type:uint16_t)
+        length                    : Number of valid bytes in data, 1 to 240 (dimensionless). (type:uint8_t)
+        data                      : The chunk's bytes of the compressed manifest (raw bytes, dimensionless); entries past length are 0. (type:uint8_t)
+
+        """
+        self.send(self.run_manifest_encode(chunk_index, chunk_count, length, data), force_mavlink1=force_mavlink1)
 
     def sensor_offsets_encode(self, mag_ofs_x: int, mag_ofs_y: int, mag_ofs_z: int, mag_declination: float, raw_press: int, raw_temp: int, gyro_cal_x: float, gyro_cal_y: float, gyro_cal_z: float, accel_cal_x: float, accel_cal_y: float, accel_cal_z: float) -> MAVLink_sensor_offsets_message:
         """

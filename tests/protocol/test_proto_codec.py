@@ -74,8 +74,17 @@ def _truth(v):
     }[v]
 
 
+def _manifest(v):
+    return {
+        "max": MOD.MAVLink_run_manifest_message(65535, 65535, 255, [255] * 240),
+        "min": MOD.MAVLink_run_manifest_message(1, 1, 1, [1] + [0] * 239),
+        "zero": MOD.MAVLink_run_manifest_message(0, 0, 0, [0] * 240),
+    }[v]
+
+
 BUILDERS = {"TARGET_DETECTION": _detection, "TARGET_ESTIMATE": _estimate, "PATH_CLAIM": _path,
-            "GIMBAL_CLAIM": _gimbal, "TRACKER_STATUS": _status, "TARGET_TRUTH": _truth}
+            "GIMBAL_CLAIM": _gimbal, "TRACKER_STATUS": _status, "TARGET_TRUTH": _truth,
+            "RUN_MANIFEST": _manifest}
 
 # Wire bytes of one typical message of each type, sysid 7, compid 1, seq 0, unsigned. If one of
 # these fails, a field changed type, order, name or CRC_EXTRA: that breaks every peer and log.
@@ -90,6 +99,7 @@ GOLDEN_VALUES = {
     "TRACKER_STATUS": lambda: MOD.MAVLink_tracker_status_message(
         23_000_000, 1, 1000, 2, 3, 4, 500, 6, 7, 5, 4, 1),
     "TARGET_TRUTH": lambda: MOD.MAVLink_target_truth_message(24_000_000, 3, 473977420, 85455940, 10.5, -20.25, 1.0, -0.5),
+    "RUN_MANIFEST": lambda: MOD.MAVLink_run_manifest_message(1, 3, 4, [1, 2, 3, 4] + [0] * 236),
 }
 GOLDEN_HEX = {
     "TARGET_DETECTION": "fd17000000070148ee0015cd5b07000000002a000000000048c100209643070001df1e",
@@ -116,6 +126,8 @@ GOLDEN_HEX = {
         "fd2100000007014dee0000366e01000000004c52401c44f41705000028410000a2c10000803f0000"
         "00bf038662"
     ),
+    # payload cut after its last non-zero byte (MAVLink 2): index 1, count 3, length 4, data 01020304
+    "RUN_MANIFEST": "fd0900000007014eee0001000300040102030436a2",
 }
 
 

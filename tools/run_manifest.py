@@ -1,0 +1,136 @@
+"""A tracker's run manifest: what its tlog records about the run, so a re-run needs no flags.
+
+Both runners write it at the start of every tracker tlog (``cooptrack tracker --tlog`` and the
+lockstep runner's ``tlog_dir``) as RUN_MANIFEST chunks (:mod:`protocol.manifest`). The document::
+
+    {"format": 1,                          # this layout
+     "cooptrack_version": "0.2.0",
+     "runner": "live" | "lockstep",
+     "sysid": 1, "seed": 7, "method": "cooperative" | "independent",
+     "signed": true,                       # whether the tracker had a signing key (never the key)
+     "scenario": {"name": "default.toml",  # the file it came from
+                  "sha256": "...",         # digest of the canonical text below
+                  "toml": "..."},          # vehicle_sim.scenario_text.scenario_toml
+     "tracker_overrides": []}              # TrackerSetup fields a lockstep run replaced
+
+:func:`rerun_inputs` turns a manifest (or its absence, in a tlog written before manifests) and the
+``replay`` flags into the seed, scenario and method of the re-run; a flag that contradicts the
+record is a :class:`ManifestConflict`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+from protocol.manifest import ManifestError, manifest_messages
+from vehicle_sim.scenario import Scenario, ScenarioError, load_scenario, parse_scenario
+from vehicle_sim.scenario_text import scenario_digest, scenario_toml
+
+MANIFEST_FORMAT = 1
+METHODS = ("cooperative", "independent")
+
+
+class ManifestConflict(ValueError):
+    """A ``replay`` flag that contradicts what the tlog records."""
+
+
+def cooptrack_version() -> str:
+    """The installed cooptrack's version ("unknown" when run from a tree that is not installed)."""
+    try:
+        return metadata.version("cooptrack")
+    except metadata.PackageNotFoundError:
+        return "unknown"
+
+
+@dataclass(frozen=True)
+class TrackerRun:
+    """Everything a re-run of one tracker needs to know about the run it re-runs."""
+
+    sysid: int
+    seed: int
+    method: str
+    scenario: Scenario
+    signed: bool
+    runner: str
+    version: str
+    tracker_overrides: tuple[str, ...] = ()
+
+    def document(self) -> dict[str, Any]:
+        source = self.scenario.source
+        return {
+            "format": MANIFEST_FORMAT, "cooptrack_version": self.version, "runner": self.runner,
+            "sysid": self.sysid, "seed": self.seed, "method": self.method, "signed": self.signed,
+            "scenario": {"name": Path(source).name if source else "", "sha256": scenario_digest(self.scenario),
+                         "toml": scenario_toml(self.scenario)},
+            "tracker_overrides": list(self.tracker_overrides),
+        }
+
+    def frames(self, codec: Any) -> list[bytes]:
+        """The manifest as encoded RUN_MANIFEST frames (``codec`` is a :class:`protocol.codec.Codec`)."""
+        from protocol.dialect import mavlink_module
+
+        return [codec.encode(msg) for msg in manifest_messages(self.document(), mavlink_module())]
+
+
+def tracker_run(document: dict[str, Any], where: str) -> TrackerRun:
+    """The :class:`TrackerRun` a manifest describes; ManifestError names what is wrong."""
+    try:
+        if document["format"] != MANIFEST_FORMAT:
+            raise ManifestError(f"{where}: run manifest format {document['format']!r} is not "
+                                f"{MANIFEST_FORMAT}: this cooptrack cannot read it")
+        recorded = document["scenario"]
+        scenario = parse_scenario(recorded["toml"], source=f"{where} (recorded scenario {recorded['name']})")
+        if scenario_digest(scenario) != recorded["sha256"]:
+            raise ManifestError(f"{where}: the recorded scenario does not match its recorded digest")
+        method, seed, sysid = document["method"], document["seed"], document["sysid"]
+        if method not in METHODS or not isinstance(seed, int) or not isinstance(sysid, int):
+            raise ManifestError(f"{where}: run manifest has an invalid method, seed or sysid")
+        return TrackerRun(sysid=sysid, seed=seed, method=method, scenario=scenario,
+                          signed=bool(document["signed"]), runner=str(document["runner"]),
+                          version=str(document["cooptrack_version"]),
+                          tracker_overrides=tuple(document.get("tracker_overrides", ())))
+    except (KeyError, TypeError) as exc:
+        raise ManifestError(f"{where}: run manifest lacks or garbles {exc}") from None
+    except ScenarioError as exc:
+        raise ManifestError(str(exc)) from None
+
+
+@dataclass(frozen=True)
+class RerunInputs:
+    seed: int
+    scenario: Scenario
+    method: str | None  # None: take it from the tlog's TRACKER_STATUS
+    notes: tuple[str, ...]  # what the user should know (printed on stderr)
+
+
+def rerun_inputs(recorded: TrackerRun | None, seed_flag: int | None, scenario_flag: Path | None,
+                 default_seed: int) -> RerunInputs:
+    """Seed, scenario and method of a re-run: the recorded ones, checked against the flags.
+
+    Raises ManifestConflict for a flag that contradicts the record, ScenarioError for a
+    ``--scenario`` that does not load.
+    """
+    flag_scenario = load_scenario(scenario_flag) if scenario_flag is not None else None
+    if recorded is None:
+        seed = default_seed if seed_flag is None else seed_flag
+        scenario = flag_scenario if flag_scenario is not None else load_scenario()
+        note = (f"the tlog has no run manifest (written before cooptrack 0.2.0): re-running with seed "
+                f"{seed} and scenario {Path(scenario.source).name}; pass the run's --seed and --scenario")
+        return RerunInputs(seed, scenario, None, (note,))
+    if seed_flag is not None and seed_flag != recorded.seed:
+        raise ManifestConflict(f"the tlog records seed {recorded.seed}; --seed {seed_flag} contradicts "
+                               f"it (leave --seed out to use the recorded one)")
+    if flag_scenario is not None and scenario_digest(flag_scenario) != scenario_digest(recorded.scenario):
+        raise ManifestConflict(f"--scenario {scenario_flag} is not the scenario the tlog records "
+                               f"({recorded.scenario.source}); leave --scenario out to use the recorded one")
+    if recorded.tracker_overrides:
+        raise ManifestConflict(f"the run replaced tracker settings ({', '.join(recorded.tracker_overrides)}) "
+                               f"that the manifest does not carry: it cannot be re-run from its tlog")
+    notes = []
+    if recorded.version != cooptrack_version():
+        notes.append(f"recorded by cooptrack {recorded.version}, re-run by {cooptrack_version()}: "
+                     f"a difference may come from the change of version")
+    return RerunInputs(recorded.seed, recorded.scenario, recorded.method, tuple(notes))
