@@ -42,6 +42,7 @@ class LiveMonitor:
         self._own: list[np.ndarray] = []
         self._team: list[np.ndarray] = []
         self._nees: list[np.ndarray] = []
+        self._first_uav_estimates: list[list[list[float]]] = []
 
     def on_message(self, msg) -> None:
         sysid = msg.get_srcSystem()
@@ -90,6 +91,12 @@ class LiveMonitor:
         self._own.append(err)
         self._team.append(err[best, np.arange(err.shape[1])])
         self._nees.append(nees)
+        first = self.views[self.uav_ids[0]].estimates
+        self._first_uav_estimates.append([first[t].p_ne_m.tolist() for t in self.target_ids])
+
+    def first_uav_estimates(self) -> dict:
+        """The first UAV's own estimates at each sample (for Fig. 4): times and (T, K, 2) north/east."""
+        return {"times_s": list(self._times), "estimate_ne_m": list(self._first_uav_estimates)}
 
     def status_table(self, t_s: float) -> str:
         lines = [f"cooptrack run: {self.method}, t = {t_s:6.1f} s"]
@@ -120,17 +127,17 @@ class LiveMonitor:
     def record(self, seed: int, plan_period_s: float, gimbal_hold_s: float) -> RunRecord | None:
         """The run's samples. Conflicts come from each tracker's last TRACKER_STATUS counters
         (decisions with a conflict) over the number of decisions its periods imply; the
-        per-target split is not on the wire, so live histograms are empty (lockstep has them)."""
+        per-target split is not on the wire, so it is not measured (lockstep has it)."""
         if not self._times:
             return None
-        K, end = len(self.target_ids), self._times[-1]
+        end = self._times[-1]
 
         def counts(attr: str, period_s: float) -> tuple[ConflictCounts, ...]:
             out = []
             for u in self.uav_ids:
                 status = self.views[u].status
                 conflicts = getattr(status, attr) if status is not None else 0
-                out.append(ConflictCounts(max(conflicts, int(end / period_s)), conflicts, (0,) * K, 0))
+                out.append(ConflictCounts(max(conflicts, int(end / period_s)), conflicts, None, 0))
             return tuple(out)
 
         return RunRecord(

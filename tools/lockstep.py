@@ -37,6 +37,7 @@ from protocol.messages import CooptrackMode
 from protocol.tlog import TlogWriter
 from protocol.units import GeoOrigin
 from tools.channel import PositionOf
+from tools.figure_data import city_layout
 from tools.liar import LyingPeer
 from tools.metrics import SAMPLE_PERIOD_S, ConflictCounts, RunRecord
 from vehicle_sim.node import VehicleNode
@@ -228,7 +229,7 @@ class LockstepRun:
         step_s = self.scenario.tracker.plan_period_s
         n_steps = int(round(duration_s / step_s)) if math.isfinite(duration_s) else 0
         sample_every = max(1, int(round(sample_period_s / step_s)))
-        times, own, team, nees, uav_ne, target_ne = [], [], [], [], [], []
+        times, own, team, nees, uav_ne, target_ne, estimate_ne = [], [], [], [], [], [], []
         try:
             if n_steps < sample_every:
                 raise ValueError(f"a run of {duration_s} s is shorter than one sample period "
@@ -245,6 +246,7 @@ class LockstepRun:
                     if record_trajectories:
                         uav_ne.append([u.vehicle.sim.state.p_ned_m[:2].tolist() for u in self.uavs])
                         target_ne.append(self.truth.state_at(t_s)[0].tolist())
+                        estimate_ne.append(self.uavs[0].tracker.tracks.knowledge().p_ne_m.tolist())
         finally:
             self.close()
         extra = {"filter_outcomes": [dict(u.tracker.tracks.outcomes) for u in self.uavs],
@@ -253,7 +255,8 @@ class LockstepRun:
                  "team_link": {"sent": self.team_bus.sent, "lost": self.team_bus.lost,
                                "delivered": self.team_bus.delivered}}
         if record_trajectories:
-            extra["trajectories"] = {"times_s": times, "uav_ne_m": uav_ne, "target_ne_m": target_ne}
+            extra["trajectories"] = {"times_s": times, "uav_ne_m": uav_ne, "target_ne_m": target_ne,
+                                     "estimate_ne_m": estimate_ne, "city": city_layout(self.city)}
         return RunRecord(
             method=self.method,
             seed=self.seed,

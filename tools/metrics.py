@@ -31,8 +31,9 @@ class ConflictCounts:
 
     decisions: int = 0
     decisions_with_conflict: int = 0
-    per_target: tuple[int, ...] = ()
-    """Decisions in which target k (index k) was contested."""
+    per_target: tuple[int, ...] | None = ()
+    """Decisions in which target k (index k) was contested; None when not measured (a live run:
+    TRACKER_STATUS carries each tracker's totals only)."""
     multi_target: int = 0
     """Decisions in which two or more targets were contested (Fig. 6, last column)."""
 
@@ -75,7 +76,11 @@ def _conflict_fraction(counts: Iterable[ConflictCounts]) -> float:
     return with_conflict / decisions if decisions else 0.0
 
 
-def _conflict_histogram(counts: Iterable[ConflictCounts], target_count: int) -> dict:
+def _conflict_histogram(counts: Iterable[ConflictCounts], target_count: int) -> dict | None:
+    """Figs. 6-7: conflicts per target over the runs and UAVs; None if they were not measured."""
+    counts = list(counts)
+    if counts and all(c.per_target is None for c in counts):
+        return None
     per_target = np.zeros(target_count, dtype=int)
     multi = 0
     for c in counts:

@@ -20,7 +20,7 @@ PAPER_TABLE_I = {
 }
 PAPER_TABLE_II = {"independent": (51.02, 63.01), "cooperative": (11.75, 12.78)}
 """Table II of the paper; Method 2's north value is the mean of its Table I (11.75 m): the
-printed 12.65 m is a typo (DESIGN.md section 6)."""
+printed 12.65 m is a typo (docs/architecture.md#metrics)."""
 
 LABELS = {"independent": "M1 (independent)", "cooperative": "M2 (cooperative)"}
 
@@ -29,10 +29,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("results", type=Path, help="an experiment's output folder (with summary.json)")
 
 
+def runs_phrase(summary: dict) -> str:
+    """"100 runs of 100 s", "1 run of 19 s (interrupted: 100 s planned)"."""
+    runs = summary["runs"]
+    text = f"{runs} run{'' if runs == 1 else 's'} of {summary['duration_s']:.0f} s"
+    if summary.get("interrupted"):
+        text += f" (interrupted: {summary.get('planned_duration_s', float('nan')):.0f} s planned)"
+    return text
+
+
 def tables_markdown(summary: dict) -> str:
     methods = summary["methods"]
-    lines = [f"Table I: mean absolute geolocation error per target (m), {summary['runs']} runs of "
-             f"{summary['duration_s']:.0f} s, each UAV's own estimate", ""]
+    lines = [f"Table I: mean absolute geolocation error per target (m), {runs_phrase(summary)}, "
+             f"each UAV's own estimate", ""]
     targets = [t["target"] for t in next(iter(methods.values()))["per_target"]]
     lines.append("| | " + " | ".join(f"target {t}" for t in targets) + " |")
     lines.append("|---|" + "---|" * len(targets))
@@ -40,23 +49,56 @@ def tables_markdown(summary: dict) -> str:
         for axis in ("north", "east"):
             values = " | ".join(f"{t[f'mean_abs_{axis}_m']:.2f}" for t in m["per_target"])
             lines.append(f"| {axis} {LABELS.get(name, name)} | {values} |")
-    lines += ["", "Table II: average total error (m): the mean of the per-target means", "",
-              "| | own estimate | team's best estimate | paper | difference (own) |",
-              "|---|---|---|---|---|"]
-    for axis_i, axis in enumerate(("north", "east")):
-        for name, m in methods.items():
-            paper = PAPER_TABLE_II.get(name, (float("nan"),) * 2)[axis_i]
-            diff = ""
-            if name == "cooperative" and "improvement_pct" in summary:
-                diff = f"{summary['improvement_pct'][axis]:.1f} %"
-            lines.append(f"| {axis} {LABELS.get(name, name)} | {m[f'mean_abs_{axis}_m']:.2f} | "
-                         f"{m[f'team_mean_abs_{axis}_m']:.2f} | {paper:.2f} | {diff} |")
+    lines += ["", "Table II: average total error (m): the mean of the per-target means", ""]
+    lines += _table_ii(summary)
     lines += ["", "| | ANEES (95% bounds) | gimbal conflicts | path conflicts |", "|---|---|---|---|"]
     for name, m in methods.items():
         lo, hi = m["nees_bounds"]
         lines.append(f"| {LABELS.get(name, name)} | {m['anees']:.2f} [{lo:.2f}, {hi:.2f}] | "
                      f"{100 * m['gimbal_conflict_fraction']:.0f} % | {100 * m['path_conflict_fraction']:.0f} % |")
+    if _conflicts_per_target_missing(summary):
+        lines += ["", NO_CONFLICT_FIGURES]
     return "\n".join(lines)
+
+
+NO_CONFLICT_FIGURES = ("Figs. 6-7 (conflicts per target) are not drawn for a live run: each tracker's "
+                       "TRACKER_STATUS carries its conflict totals only (the table above); "
+                       "`cooptrack experiment` measures and draws the split per target.")
+
+
+def _conflicts_per_target_missing(summary: dict) -> bool:
+    coop = summary["methods"].get("cooperative")
+    return coop is not None and coop.get("gimbal_conflict_histogram", {}) is None
+
+
+def _table_ii(summary: dict) -> list[str]:
+    """Table II's rows; the difference column only when both methods ran."""
+    with_difference = "improvement_pct" in summary
+    lines = ["| | own estimate | team's best estimate | paper |" + (" difference (own) |" if with_difference else ""),
+             "|---|---|---|---|" + ("---|" if with_difference else "")]
+    for axis_i, axis in enumerate(("north", "east")):
+        for name, m in summary["methods"].items():
+            paper = PAPER_TABLE_II.get(name, (float("nan"),) * 2)[axis_i]
+            row = (f"| {axis} {LABELS.get(name, name)} | {m[f'mean_abs_{axis}_m']:.2f} | "
+                   f"{m[f'team_mean_abs_{axis}_m']:.2f} | {paper:.2f} |")
+            if with_difference:
+                diff = f"{summary['improvement_pct'][axis]:.1f} %" if name == "cooperative" else "-"
+                row += f" {diff} |"
+            lines.append(row)
+    return lines
+
+
+def headline(summary: dict) -> list[str]:
+    """One line per method: Table II's figures, for the end of a run."""
+    lines = []
+    for name, m in summary["methods"].items():
+        lines.append(f"{LABELS.get(name, name)}, {runs_phrase(summary)}: own error {m['mean_abs_north_m']:.1f} m "
+                     f"north, {m['mean_abs_east_m']:.1f} m east; team's best {m['team_mean_abs_north_m']:.1f} / "
+                     f"{m['team_mean_abs_east_m']:.1f} m; ANEES {m['anees']:.2f}")
+    if "improvement_pct" in summary:
+        pct = summary["improvement_pct"]
+        lines.append(f"cooperation's gain (own estimate): {pct['north']:.1f} % north, {pct['east']:.1f} % east")
+    return lines
 
 
 def write_tables(summary: dict, out: Path) -> None:
@@ -100,17 +142,8 @@ def write_figures(summary: dict, trajectories: dict, out: Path) -> list[Path]:
 
     sample = trajectories.get("cooperative") or next((t for t in trajectories.values() if t), None)
     if sample:
-        fig, ax = plt.subplots(figsize=(6, 6))
-        uav, tgt = np.array(sample["uav_ne_m"]), np.array(sample["target_ne_m"])
-        for k in range(tgt.shape[1]):
-            ax.plot(tgt[:, k, 1], tgt[:, k, 0], "-", lw=1, label=f"target {k + 1}")
-            ax.plot(tgt[0, k, 1], tgt[0, k, 0], "o", color=ax.lines[-1].get_color())
-        for u in range(uav.shape[1]):
-            ax.plot(uav[:, u, 1], uav[:, u, 0], "--", lw=1.2, label=f"UAV {u + 1}")
-            ax.plot(uav[0, u, 1], uav[0, u, 0], "s", color=ax.lines[-1].get_color())
-        ax.set(xlabel="east (m)", ylabel="north (m)", title="Fig. 4: trajectories of a sample run")
-        ax.set_aspect("equal")
-        ax.legend(fontsize=7, loc="best")
+        fig, ax = plt.subplots(figsize=(8.5, 6.5))
+        _draw_trajectories(ax, sample)
         save(fig, "fig4_trajectories.png")
 
     fig, axes = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
@@ -128,7 +161,7 @@ def write_figures(summary: dict, trajectories: dict, out: Path) -> list[Path]:
     for key, title, name in (("gimbal_conflict_histogram", "Fig. 6: gimbal pose conflicts", "fig6_gimbal_conflicts.png"),
                              ("path_conflict_histogram", "Fig. 7: path conflicts", "fig7_path_conflicts.png")):
         m = methods.get("cooperative")
-        if m is None:
+        if m is None or m[key] is None:  # not measured (a live run): see NO_CONFLICT_FIGURES
             continue
         hist = m[key]
         counts = list(hist["per_target"]) + ([hist["multi_target"]] if key.startswith("gimbal") else [])
@@ -148,6 +181,47 @@ def write_figures(summary: dict, trajectories: dict, out: Path) -> list[Path]:
     ax.legend()
     save(fig, "nees.png")
     return written
+
+
+def _draw_trajectories(ax, sample: dict) -> None:
+    """Fig. 4: the city, the true tracks (circle: a target's start, square: a UAV's), and the first
+    UAV's own estimates (dots)."""
+    import numpy as np
+    from matplotlib.patches import Rectangle
+
+    city = sample.get("city")
+    if city:
+        coords, width = city["street_coords_m"], city["street_width_m"]
+        lo, hi = coords[0] - width / 2, coords[-1] + width / 2
+        for c in coords:  # streets: pale bands both ways (x east, y north)
+            ax.add_patch(Rectangle((lo, c - width / 2), hi - lo, width, color="0.93", lw=0, zorder=0))
+            ax.add_patch(Rectangle((c - width / 2, lo), width, hi - lo, color="0.93", lw=0, zorder=0))
+        top = max((b[4] for b in city["buildings"]), default=1.0) or 1.0
+        for n0, e0, n1, e1, height in city["buildings"]:
+            shade = str(round(0.82 - 0.32 * height / top, 2))  # taller is darker
+            ax.add_patch(Rectangle((e0, n0), e1 - e0, n1 - n0, color=shade, lw=0, zorder=0))
+        ax.set_xlim(lo, hi)
+        ax.set_ylim(lo, hi)
+    uav, tgt = np.array(sample["uav_ne_m"]), np.array(sample["target_ne_m"])
+    estimates = np.array(sample.get("estimate_ne_m") or [])
+    for k in range(tgt.shape[1]):
+        line, = ax.plot(tgt[:, k, 1], tgt[:, k, 0], "-", lw=1.2, label=f"target {k + 1}")
+        ax.plot(tgt[0, k, 1], tgt[0, k, 0], "o", color=line.get_color())
+        if estimates.size:
+            ax.plot(estimates[:, k, 1], estimates[:, k, 0], ".", ms=2.5, alpha=0.6, color=line.get_color())
+    for u in range(uav.shape[1]):
+        line, = ax.plot(uav[:, u, 1], uav[:, u, 0], "--", lw=1.0, color="k" if u == 0 else "0.35",
+                        label=f"UAV {u + 1}")
+        ax.plot(uav[0, u, 1], uav[0, u, 0], "s", color=line.get_color())
+    ax.plot([], [], "o", color="0.4", label="start of a target")
+    ax.plot([], [], "s", color="0.4", label="start of a UAV")
+    if estimates.size:
+        ax.plot([], [], ".", color="0.4", label="UAV 1's own estimates")
+    if city:
+        ax.add_patch(Rectangle((0, 0), 0, 0, color="0.6", label="buildings (darker: taller)"))
+    ax.set(xlabel="east (m)", ylabel="north (m)", title="Fig. 4: trajectories of a sample run")
+    ax.set_aspect("equal")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
 
 
 def run(args: argparse.Namespace) -> int:

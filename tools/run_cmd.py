@@ -9,8 +9,13 @@ same wall-clock instant (``--start-at``), so the team shares one simulated time.
 
 At the end (``--duration`` simulated seconds) or on Ctrl-C, every child is stopped with SIGTERM
 and DIR receives: ``tracker<N>.tlog`` per tracker, ``truth.tlog``, ``summary.json`` (runs = 1),
-the tables and figures, and ``logs/`` with each child's stderr. A child that dies early is
-reported with its exit status and the end of its stderr, and the run exits with status 1.
+the tables and figures, and ``logs/`` with each child's stderr; the last lines printed are Table
+II's figures. A child that dies early is reported with its exit status and the end of its stderr,
+and the run exits with status 1. An interrupted run (SIGINT, SIGTERM) keeps what it measured:
+``summary.json`` says ``"interrupted": true`` with the simulated seconds it covered
+(``duration_s``) and those planned (``planned_duration_s``), the tables say so, and the exit status
+is the shell's 128 + the signal (130 for Ctrl-C). Children stopped by that shutdown (a terminal's
+Ctrl-C reaches them too) are not failures.
 
 ``--loss``, ``--latency-ms`` and ``--jitter-ms`` make the relay a lossy radio: each forwarded copy
 goes through a :class:`tools.channel.RadioChannel` (the lockstep model), in simulated time; delayed
@@ -23,10 +28,12 @@ and no team message carries the sender's position, so it cannot know how far apa
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
 import select
+import signal
 import socket
 import subprocess
 import sys
@@ -45,6 +52,9 @@ if TYPE_CHECKING:
 
 START_DELAY_S = 0.5
 """Wall seconds between telling the vehicles to start (every child is up) and t = 0."""
+STOP_GRACE_S = 5.0
+"""After a Ctrl-C (which reaches the children too), wall seconds they get to finish their logs
+before they are sent SIGTERM."""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -78,6 +88,12 @@ class Child:
     name: str
     process: subprocess.Popen
     stderr_path: Path
+    stopped: bool = False  # told to stop by this run's own shutdown
+
+    def ended_normally(self) -> bool:
+        """Exited 0, or was stopped by the run's shutdown (SIGTERM, or a terminal's SIGINT)."""
+        code = self.process.returncode
+        return code == 0 or (self.stopped and code in (-signal.SIGTERM, -signal.SIGINT))
 
     def stderr_tail(self, lines: int = 12) -> str:
         try:
@@ -94,9 +110,11 @@ def _spawn(name: str, argv: list[str], logs: Path, stdin=subprocess.DEVNULL) -> 
     return Child(name, process, stderr_path)
 
 
-def _port_from_first_line(child: Child, timeout_s: float = 30.0) -> int:
+def _port_from_first_line(child: Child, stop: StopSignal, timeout_s: float = 30.0) -> int:
     """The port printed on a child's first line ('... listening on HOST:PORT')."""
-    ready, _, _ = select.select([child.process.stdout], [], [], timeout_s)
+    ready, _, _ = select.select([child.process.stdout, stop.read_fd], [], [], timeout_s)
+    if stop.requested:
+        raise RunInterrupted("interrupted while the team was starting: nothing was run")
     line = child.process.stdout.readline() if ready else ""
     try:
         return int(line.strip().rsplit(":", 1)[1])
@@ -110,6 +128,16 @@ class ChildFailed(RuntimeError):
         self.child = child
 
 
+class RunInterrupted(RuntimeError):
+    """A signal came before the team's clock started."""
+
+
+def _report_failed(child: Child, what: str) -> None:
+    tail = child.stderr_tail()
+    detail = f"--- end of its stderr ---\n{tail}" if tail.strip() else "(its stderr is empty)"
+    print(f"cooptrack run: {child.name} {what}\n{detail}", file=sys.stderr)
+
+
 def _udp_socket() -> socket.socket:
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", 0))
@@ -119,6 +147,7 @@ def _udp_socket() -> socket.socket:
 
 def run(args: argparse.Namespace) -> int:
     from tools.channel import ChannelConfigError, channel_from_spec, is_perfect
+    from tools.kernel_cache import ready_kernels
     from vehicle_sim.scenario import ScenarioError, load_scenario
 
     try:
@@ -139,16 +168,24 @@ def run(args: argparse.Namespace) -> int:
         key_file.unlink(missing_ok=True)
         write_key_file(key_file, os.urandom(32))
     duration_s = args.duration if args.duration is not None else scenario.sim.duration_s
+    try:  # compiled here once into numba's on-disk cache, the kernels load in tenths of a second in each child
+        ready_kernels(scenario, args.seed, args.method, lambda line: print(line, flush=True))
+    except KeyboardInterrupt:
+        print("cooptrack run: interrupted while readying the kernels: nothing was run", file=sys.stderr)
+        return 128 + signal.SIGINT
     children: list[Child] = []
     relay, monitor = _udp_socket(), _udp_socket()
     stop = StopSignal()
     try:
         return _run_team(args, scenario, duration_s, key_file, out, logs, children, relay, monitor, stop, radio)
     except ChildFailed as exc:
-        print(f"cooptrack run: {exc}\n--- end of its stderr ---\n{exc.child.stderr_tail()}", file=sys.stderr)
+        _report_failed(exc.child, str(exc).removeprefix(exc.child.name + " "))
         return EXIT_FAILED
+    except RunInterrupted as exc:
+        print(f"cooptrack run: {exc}", file=sys.stderr)
+        return stop.exit_status
     finally:
-        _stop_children(children)
+        _stop_children(children, STOP_GRACE_S if stop.requested else 0.0)
         relay.close()
         monitor.close()
         stop.close()
@@ -157,17 +194,9 @@ def run(args: argparse.Namespace) -> int:
 def _run_team(args, scenario, duration_s, key_file, out, logs, children, relay, monitor, stop, radio) -> int:
     from protocol.units import GeoOrigin
     from tools.live_monitor import LiveMonitor
-    from tools.lockstep import LockstepRun
     from vehicle_sim.targets import TargetTruth
     from vehicle_sim.world import City
 
-    # Built once here, a lockstep run's vehicles and trackers compile every kernel (numba) into
-    # the on-disk cache, so the children load them in a few tenths of a second before they report
-    # their ports; on a cold cache (a fresh clone) compiling takes tens of seconds, once.
-    started = time.monotonic()
-    LockstepRun(scenario, args.seed, args.method)
-    if time.monotonic() - started > 5.0:
-        print(f"compiled the kernels in {time.monotonic() - started:.0f} s (once: numba caches them)", flush=True)
     common = ["--seed", str(args.seed), "--speedup", str(args.speedup)]
     if args.scenario is not None:
         common += ["--scenario", str(args.scenario)]
@@ -179,7 +208,7 @@ def _run_team(args, scenario, duration_s, key_file, out, logs, children, relay, 
                                            "--truth-log", str(out / f"truth{sysid}.part.tlog"), *common],
                        logs, stdin=subprocess.PIPE)
         children.append(child)
-        vehicle_ports.append(_port_from_first_line(child))
+        vehicle_ports.append(_port_from_first_line(child, stop))
     relay_port, monitor_port = relay.getsockname()[1], monitor.getsockname()[1]
     for sysid in range(1, n + 1):
         child = _spawn(f"tracker{sysid}", [
@@ -188,7 +217,7 @@ def _run_team(args, scenario, duration_s, key_file, out, logs, children, relay, 
             "--team-peer", f"127.0.0.1:{relay_port}", "--monitor", f"127.0.0.1:{monitor_port}",
             "--key-file", str(key_file), "--vehicle-signed", "--duration", str(duration_s + 1.5), *common], logs)
         children.append(child)
-        _port_from_first_line(child)
+        _port_from_first_line(child, stop)
     start_at = time.time() + START_DELAY_S  # every child is up: start the team's clock together
     for child in children[:n]:
         child.process.stdin.write(f"{start_at!r}\n")
@@ -198,25 +227,44 @@ def _run_team(args, scenario, duration_s, key_file, out, logs, children, relay, 
     city = City(scenario.city)
     watcher = LiveMonitor(TargetTruth(city, scenario.targets, args.seed), origin, n,
                           scenario.targets.count, args.method)
+    span = RunSpan(planned_s=duration_s)
     try:
-        interrupted = _loop(args, duration_s, start_at, children, relay, monitor, stop, watcher, radio)
+        _loop(args, duration_s, start_at, children, relay, monitor, stop, watcher, radio, span)
     except ChildFailed:
         # a child died: stop the others and keep what the run has measured so far
         _stop_children(children)
-        _write_results(args, scenario, duration_s, out, watcher, n)
+        _write_results(args, scenario, span, out, watcher, n)
         raise
-    _stop_children(children)
-    dead = [c for c in children if c.process.returncode not in (0, None)]
-    written = _write_results(args, scenario, duration_s, out, watcher, n)
-    for child in dead:
-        print(f"cooptrack run: {child.name} exited with status {child.process.returncode}\n"
-              f"--- end of its stderr ---\n{child.stderr_tail()}", file=sys.stderr)
-    print(f"results in {out}/" + (" (interrupted)" if interrupted else ""))
-    return EXIT_FAILED if dead or not written else EXIT_OK
+    _stop_children(children, STOP_GRACE_S if span.interrupted else 0.0)
+    failed = [c for c in children if not c.ended_normally()]
+    summary = _write_results(args, scenario, span, out, watcher, n)
+    for child in failed:
+        _report_failed(child, f"exited with status {child.process.returncode}")
+    if summary is not None:
+        from tools.report import headline
+
+        print("\n".join(headline(summary)))
+    print(f"results in {out}/" + (f" (interrupted at t = {span.simulated_s:.1f} s)" if span.interrupted else ""))
+    if failed or summary is None:
+        return EXIT_FAILED
+    return stop.exit_status if span.interrupted else EXIT_OK
 
 
-def _loop(args, duration_s, start_at, children, relay, monitor, stop, watcher, radio=None) -> bool:
-    """Relay (through ``radio``, None = perfect), monitor and draw until the end; True if interrupted."""
+@dataclass
+class RunSpan:
+    """How much of the planned run was simulated."""
+
+    planned_s: float
+    simulated_s: float = 0.0
+    interrupted: bool = False
+
+    def reached(self, now_s: float) -> None:
+        self.simulated_s = min(self.planned_s, max(self.simulated_s, now_s))
+
+
+def _loop(args, duration_s, start_at, children, relay, monitor, stop, watcher, radio, span: RunSpan) -> None:
+    """Relay (through ``radio``, None = perfect), monitor and draw until the end or a signal;
+    ``span`` follows the simulated time."""
     from protocol.codec import Codec
     from tools.channel import DelayLine
 
@@ -227,11 +275,12 @@ def _loop(args, duration_s, start_at, children, relay, monitor, stop, watcher, r
     tty = sys.stdout.isatty() and not args.quiet
     while not stop.requested:
         now_s = (time.time() - start_at) * args.speedup
+        span.reached(now_s)
         _flush(relay, delayed, now_s)
         if now_s >= duration_s + 0.2:
-            return False
+            return
         for child in children:
-            if child.process.poll() is not None:
+            if child.process.poll() is not None and not stop.requested:
                 raise ChildFailed(child, f"died with exit status {child.process.returncode}")
         timeout_s = 0.05
         if (due_s := delayed.next_due()) is not None:  # wake up for the next delayed team packet
@@ -256,7 +305,7 @@ def _loop(args, duration_s, start_at, children, relay, monitor, stop, watcher, r
             table = watcher.status_table(max(0.0, now_s))
             print(("\x1b[H\x1b[2J" + table) if tty else table, flush=True)
             next_draw = now_s + (1.0 * args.speedup if tty else 10.0)
-    return True
+    span.interrupted = True
 
 
 def _forward(relay: socket.socket, trackers: set, channel: RadioChannel | None = None,
@@ -298,7 +347,14 @@ def _send(relay: socket.socket, data: bytes, peer: tuple[str, int]) -> None:
         pass  # a tracker that went away: the radio does not care
 
 
-def _stop_children(children: list[Child]) -> None:
+def _stop_children(children: list[Child], grace_s: float = 0.0) -> None:
+    """Stop every child still running: after ``grace_s`` wall seconds to end by itself (it may
+    have had the same Ctrl-C), SIGTERM, and SIGKILL 10 s later."""
+    deadline = time.monotonic() + grace_s
+    for child in children:
+        child.stopped = child.stopped or child.process.poll() is None
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            child.process.wait(timeout=max(0.0, deadline - time.monotonic()))
     for child in reversed(children):  # trackers first, then vehicles
         if child.process.poll() is None:
             child.process.terminate()
@@ -313,10 +369,14 @@ def _stop_children(children: list[Child]) -> None:
             child.process.stdout.close()
 
 
-def _write_results(args, scenario, duration_s, out, watcher, n) -> bool:
+def _write_results(args, scenario, span: RunSpan, out, watcher, n) -> dict | None:
+    """summary.json, the tables and figures of what was measured; the summary, or None if there
+    was nothing to summarize."""
     from tools import report
+    from tools.figure_data import city_layout
     from tools.metrics import summarize
     from tools.truth_log import merge_truth_logs, trajectories_from_truth_log
+    from vehicle_sim.world import City
 
     parts = [out / f"truth{i}.part.tlog" for i in range(1, n + 1)]
     merge_truth_logs([p for p in parts if p.exists()], out / "truth.tlog")
@@ -324,12 +384,17 @@ def _write_results(args, scenario, duration_s, out, watcher, n) -> bool:
     if record is None:
         print("cooptrack run: no estimates were received from every tracker; no summary written",
               file=sys.stderr)
-        return False
+        return None
     summary = summarize({args.method: [record]}, Path(scenario.source).name if scenario.source else "default",
-                        duration_s, args.seed)
+                        span.simulated_s, args.seed)
+    summary.update(interrupted=span.interrupted, planned_duration_s=span.planned_s)
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
-    trajectories = {args.method: trajectories_from_truth_log(out / "truth.tlog", scenario)}
+    sample = trajectories_from_truth_log(out / "truth.tlog", scenario)
+    if sample is not None:
+        sample.update(city=city_layout(City(scenario.city)),
+                      estimate_ne_m=watcher.first_uav_estimates()["estimate_ne_m"])
+    trajectories = {args.method: sample}
     (out / "trajectories.json").write_text(json.dumps(trajectories))
     report.write_tables(summary, out)
     report.write_figures(summary, trajectories, out)
-    return True
+    return summary

@@ -77,6 +77,7 @@ class StopSignal:
 
     def __init__(self) -> None:
         self.requested = False
+        self.signum: int | None = None  # the first signal received
         self.read_fd, self.write_fd = os.pipe()
         os.set_blocking(self.read_fd, False)
         os.set_blocking(self.write_fd, False)
@@ -84,10 +85,18 @@ class StopSignal:
 
     def _on_signal(self, signum: int, frame: object) -> None:
         self.requested = True
+        if self.signum is None:
+            self.signum = signum
         try:
             os.write(self.write_fd, b"x")
         except OSError:
             pass
+
+    @property
+    def exit_status(self) -> int:
+        """What a shell expects of a program stopped by the signal: 128 + its number (130 for
+        SIGINT); 0 if none came."""
+        return 0 if self.signum is None else 128 + self.signum
 
     def close(self) -> None:
         for sig, old in self._old.items():

@@ -1,0 +1,75 @@
+"""Readying the compiled (numba) kernels before a live run, and saying so while it happens.
+
+The first run of a checkout compiles every kernel (about 80 s on a 2-core machine); numba keeps
+the result in ``__pycache__`` beside each source file, and later processes load it in under a
+second. :func:`ready_kernels` finds out beforehand whether there is anything to compile (a cached
+kernel's index file is missing: a fresh checkout, or an edited source), says so before it starts,
+and reports each stage as it finishes, so a first ``make demo`` is not silent for a minute.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from collections.abc import Callable
+
+KERNEL_PACKAGES = ("protocol", "vehicle_sim", "gcs")
+SLOW_S = 5.0
+"""A stage that takes longer than this compiled something, whatever the index files said."""
+
+
+def cached_kernels() -> list:
+    """Every numba dispatcher with an on-disk cache in the project's imported modules."""
+    from numba.core.dispatcher import Dispatcher
+
+    kernels = []
+    for name, module in list(sys.modules.items()):
+        if name.split(".")[0] not in KERNEL_PACKAGES:
+            continue
+        for value in list(vars(module).values()):
+            if isinstance(value, Dispatcher) and value.__module__ == name and value._cache is not None:
+                kernels.append(value)
+    return kernels
+
+
+def is_cold(kernel) -> bool:
+    """True if ``kernel`` has no cache index on disk yet (numba will compile it at its first call).
+    Reads numba's cache locator, a private attribute: a numba without it counts as cold."""
+    index_path = getattr(getattr(kernel._cache, "_cache_file", None), "_index_path", None)
+    return index_path is None or not os.path.exists(index_path)
+
+
+def ready_kernels(scenario, seed: int, method: str, say: Callable[[str], None]) -> float:
+    """Compile (or load) every kernel a live team uses, telling ``say`` what happens; seconds taken."""
+    from gcs import kernel_warmup as tracker_kernels
+    from protocol import kernel_warmup as message_kernels
+    from tools.lockstep import LockstepRun
+
+    kernels = cached_kernels()
+    cold = sum(map(is_cold, kernels))
+    if cold:
+        say(f"compiling the numerical kernels ({cold} of {len(kernels)}), once for this checkout: "
+            f"about a minute on 2 cores; numba caches them for every later run")
+    def the_team() -> None:
+        run = LockstepRun(scenario, seed, method)  # the vehicles ready their own kernels
+        sim = run.uavs[0].vehicle.sim
+        # off the live path (benchmarks and tests use it): compiled too, so none is left cold
+        sim.camera.project(sim.true_pose(), run.truth.positions_ned_at(0.0))
+
+    stages: list[tuple[str, Callable[[], object]]] = [
+        ("messages and geodesy", message_kernels.warm_up),
+        ("tracker: filters, fusion, planners, road search", tracker_kernels.warm_up),
+        ("vehicles, city and the whole team", the_team),
+    ]
+    started = time.monotonic()
+    for index, (label, stage) in enumerate(stages, 1):
+        stage_started = time.monotonic()
+        stage()
+        took = time.monotonic() - stage_started
+        if cold or took > SLOW_S:
+            say(f"  [{index}/{len(stages)}] {label}: {took:.0f} s")
+    total = time.monotonic() - started
+    if cold or total > SLOW_S:
+        say(f"kernels ready in {total:.0f} s")
+    return total
