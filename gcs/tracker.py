@@ -72,6 +72,7 @@ MAX_ALTITUDE_M = 5000.0
 COASTING_ADOPTION_RATIO = 0.1
 """Rate (Hz) of the estimates Method 1 writes to its tlog and monitor (it has no team link)."""
 OWN_OBSERVATION_FLAG = messages.EstimateFlags.OWN_OBSERVATION.value
+FUSED_FLAG = messages.EstimateFlags.FUSED.value
 COASTING_FLAG = messages.EstimateFlags.COASTING.value
 """The bits of a TARGET_ESTIMATE's flags (messages.EstimateFlags), as ints."""
 
@@ -511,6 +512,8 @@ class TrackerNode:
         flags = 0  # the bits of messages.EstimateFlags, as an int: IntFlag arithmetic is slow
         if filt.last_observed_s is not None:
             flags |= OWN_OBSERVATION_FLAG
+        if target_id in self.tracks.fused_ids:
+            flags |= FUSED_FLAG
         if filt.last_observed_s is None or self.now_s - filt.last_observed_s > 1.0:
             flags |= COASTING_FLAG
         # the own estimate (TrackBank.own_estimate), checked once: by the message itself

@@ -97,6 +97,9 @@ class TrackBank:
         self._max_range_m = max_range_m
         self.filters: dict[int, TargetFilter] = {}
         self.outcomes: dict[str, int] = {}
+        self.fused_ids: set[int] = set()
+        """Targets whose estimate took in a peer's (Algorithm 1 adopted a fusion): information,
+        once fused, stays in the estimate (TARGET_ESTIMATE's FUSED flag)."""
 
     @property
     def started(self) -> bool:
@@ -181,6 +184,7 @@ class TrackBank:
             return False
         self.filters[target_id].adopt(fused.p_ne, fused.v_ne, fused.cov4, pose.p_ned_m,
                                       t_s=pose.time_s, v_uav_ned=pose.v_ned_mps)
+        self.fused_ids.add(target_id)
         return True
 
     def knowledge(self) -> Knowledge:

@@ -7,6 +7,7 @@ import math
 import os
 import signal
 import stat
+import sys
 from pathlib import Path
 
 from protocol.signing import KEY_LEN
@@ -61,8 +62,22 @@ def load_key_file(path: Path) -> bytes:
         raise KeyFileError(f"{path}: cannot read the key file: {exc.strerror}") from None
     if len(key) != KEY_LEN:
         raise KeyFileError(f"{path}: a signing key file holds exactly {KEY_LEN} raw bytes, "
-                           f"this one has {len(key)} (make one with 'cooptrack keygen {path}')")
+                           f"this one has {len(key)} (replace it with 'cooptrack keygen --force {path}')")
+    if (warning := key_permission_warning(path)) is not None:
+        print(f"cooptrack: warning: {warning}", file=sys.stderr)
     return key
+
+
+def key_permission_warning(path: Path) -> str | None:
+    """Why a key file's mode is unsafe (readable or writable by group or others), as ssh warns; or None."""
+    try:
+        mode = stat.S_IMODE(os.stat(path).st_mode)
+    except OSError:
+        return None
+    if not mode & 0o077:
+        return None
+    return (f"{path} is open to other users (mode {mode:04o}): whoever can read it can command the "
+            f"team and impersonate its trackers; make it private with 'chmod 600 {path}'")
 
 
 def write_key_file(path: Path, key: bytes) -> None:

@@ -298,3 +298,23 @@ def test_reported_velocity_is_the_wire_centimetres_per_second_scaled_as_numpy_do
         stored = node.poses._position.values[-1][3:]
         assert stored == tuple((np.array([vx, vy, vz]) * 1e-2).tolist())  # the former conversion
     assert node.counters.rejected_implausible == 0
+
+
+@pytest.mark.parametrize("method", ["cooperative", "independent"])
+def test_fused_flag_goes_through_the_wire(scenario, tmp_path, method):
+    """TARGET_ESTIMATE's FUSED flag (COOPTRACK_ESTIMATE_FLAGS = 2) is set exactly on the estimates
+    of targets into which the tracker has fused a peer's estimate, read back from its tlog."""
+    from protocol.tlog import read_tlog_messages
+
+    run = LockstepRun(scenario, 5, method, tlog_dir=tmp_path)
+    run.run(8.0)
+    tracker = run.uavs[0].tracker
+    first_fused_s: dict[int, float] = {}
+    for _, msg in read_tlog_messages(tmp_path / "tracker1.tlog", Codec(255, 190)):
+        if msg.get_type() == "TARGET_ESTIMATE" and msg.get_srcSystem() == 1 and msg.flags & 2:
+            first_fused_s.setdefault(msg.target_id, msg.time_usec * 1e-6)
+    assert set(first_fused_s) == tracker.tracks.fused_ids
+    if method == "independent":
+        assert first_fused_s == {} and tracker.counters.estimates_fused == 0
+    else:
+        assert tracker.counters.estimates_fused > 0 and len(first_fused_s) >= 1

@@ -86,10 +86,10 @@ def test_dead_child_is_reported(tmp_path):
     assert (tmp_path / "tracker1.tlog").stat().st_size > 0 and (tmp_path / "truth.tlog").exists()
 
 
-def _wait_for_bytes(path: Path, timeout_s: float = 60.0) -> None:
-    """Poll until the file at ``path`` holds something (a child's log: it has started its loop)."""
+def _wait_for_bytes(path: Path, timeout_s: float = 60.0, min_bytes: int = 1) -> None:
+    """Poll until the file at ``path`` holds ``min_bytes`` (a child's log: it has started its loop)."""
     deadline = time.monotonic() + timeout_s
-    while not (path.exists() and path.stat().st_size > 0):
+    while not (path.exists() and path.stat().st_size >= min_bytes):
         assert time.monotonic() < deadline, f"{path.name} stayed empty for {timeout_s} s"
         time.sleep(0.05)
 
@@ -106,3 +106,26 @@ def _wait_for_child(parent_pid: int, word: str, timeout_s: float = 30.0) -> int:
                 return int(pid)
         time.sleep(0.2)
     raise AssertionError(f"no {word} child of {parent_pid}")
+
+
+def test_ctrl_c_keeps_what_was_measured_and_says_so(tmp_path):
+    """A terminal's Ctrl-C reaches the whole process group: the run and its children."""
+    process = subprocess.Popen(
+        [sys.executable, "-m", "tools.cli", "run", "--out", str(tmp_path), "--quiet",
+         "--duration", "60", "--speedup", "2"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+    )
+    try:
+        _wait_for_bytes(tmp_path / "tracker2.tlog", min_bytes=200_000)  # seconds of estimates
+        os.killpg(process.pid, signal.SIGINT)
+        stdout, stderr = process.communicate(timeout=60)
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+    assert process.returncode == 130, stderr
+    assert "exited with status" not in stderr and "end of its stderr" not in stderr, stderr
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["interrupted"] is True and summary["planned_duration_s"] == 60.0
+    assert 0.0 < summary["duration_s"] < 60.0
+    assert "(interrupted: 60 s planned)" in (tmp_path / "tables.md").read_text()
+    assert "interrupted at t = " in stdout and "own error" in stdout

@@ -80,7 +80,24 @@ def test_key_length_error_says_how_to_make_one(tmp_path, capsys):
     path = tmp_path / "team.key"
     path.write_bytes(bytes(16))
     assert cli.main(_commands("key", str(path), tmp_path)["vehicle"]) == 2
-    _assert_clear_error(capsys, path, "has 16", f"cooptrack keygen {path}")
+    _assert_clear_error(capsys, path, "has 16", f"cooptrack keygen --force {path}")
+    # the hint's command works as given
+    assert cli.main(["keygen", "--force", str(path)]) == 0
+    assert len(path.read_bytes()) == 32
+
+
+def test_a_key_file_open_to_others_is_warned_about(tmp_path, capsys):
+    from tools.runtime import load_key_file
+
+    path = tmp_path / "team.key"
+    assert cli.main(["keygen", str(path)]) == 0
+    capsys.readouterr()
+    load_key_file(path)
+    assert "warning" not in capsys.readouterr().err  # mode 0600: nothing to say
+    path.chmod(0o644)
+    assert len(load_key_file(path)) == 32  # still accepted, with a warning
+    err = capsys.readouterr().err
+    assert "mode 0644" in err and f"chmod 600 {path}" in err
 
 
 # ---------------------------------------------------------------- tlogs
