@@ -8,7 +8,7 @@ from tools import cli
 def test_selfcheck_passes(capsys):
     assert cli.main(["selfcheck"]) == cli.EXIT_OK
     out = capsys.readouterr().out
-    assert "selfcheck: 13 passed, 0 failed" in out
+    assert "selfcheck: 15 passed, 0 failed" in out
     assert out.count(" ok") == 13
 
 
