@@ -1,6 +1,6 @@
 """One geolocation EKF per target (paper section II-B, eqs. 8-10; Algorithm 1's adoption).
 
-Source: the paper's eqs. (8)-(10); Beard & McLain ch. 13 (DESIGN.md section 4). The model (state
+Source: the paper's eqs. (8)-(10); Beard & McLain ch. 13 (docs/architecture.md#ekf). The model (state
 ``x = [pn, pe, vn, ve, L]``, motion, Jacobians, discretisation) is in :mod:`gcs.target_model`;
 this module adds time keeping, gating, re-initialisation and the peer-adoption path.
 

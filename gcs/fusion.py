@@ -2,7 +2,7 @@
 
 Source: the paper's section III, Algorithm 1; covariance intersection from S. J. Julier and
 J. K. Uhlmann, "A non-divergent estimation algorithm in the presence of unknown correlations",
-Proc. American Control Conference, 1997 (DESIGN.md section 4).
+Proc. American Control Conference, 1997 (docs/architecture.md#fusion).
 
 Every estimate is of the shared state s = [pn, pe, vn, ve] (m, m/s) with covariance P (4, 4); the
 range L of each UAV's filter is private to that UAV and never shared. Before fusing, each estimate

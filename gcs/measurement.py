@@ -1,7 +1,7 @@
 """Line-of-sight measurements and their noise, for the geolocation EKF (paper section II-B).
 
 Source: the paper's eqs. (3)-(5) and (10); Beard & McLain, *Small Unmanned Aircraft*, ch. 13
-(DESIGN.md section 4).
+(docs/architecture.md#measurement-noise).
 
 A detection at pixel ``(eps_x, eps_y)`` taken from the vehicle's *reported* pose gives the unit line
 of sight in NED, ``l_i = R_b^i R_g^b R_c^g l_c`` (eqs. 3-5, computed by :mod:`vehicle_sim.frames`).

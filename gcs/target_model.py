@@ -1,7 +1,7 @@
 """Motion and measurement model of the geolocation EKF (paper eqs. 8-10), as pure functions.
 
-Source: the paper's section II-B; Beard & McLain, *Small Unmanned Aircraft*, ch. 13 (DESIGN.md
-section 4). :mod:`gcs.estimation` wraps these in a stateful per-target filter.
+Source: the paper's section II-B; Beard & McLain, *Small Unmanned Aircraft*, ch. 13
+(docs/architecture.md#ekf). :mod:`gcs.estimation` wraps these in a stateful per-target filter.
 
 State (eq. 8), shape (5,):
 

@@ -1,4 +1,4 @@
-"""The tracker node: one per vehicle, sans-IO (paper Fig. 2, DESIGN.md section 1).
+"""The tracker node: one per vehicle, sans-IO (paper Fig. 2, docs/architecture.md#nodes-and-runners).
 
 ``handle(msg, link, t_s)`` takes one decoded MAVLink message from the vehicle link or the team
 link; ``tick(t_s)`` runs whatever is due. Both return :class:`Outgoing` messages for the runner to

@@ -6,7 +6,7 @@ runner while the vehicle is silent) and return MAVLink messages to send to the v
 * Waypoints are MAV_CMD_DO_REPOSITION in COMMAND_INT (x/y degE7, z altitude above home, p2 bit 0
   MAV_DO_REPOSITION_FLAGS_CHANGE_MODE, p3 loiter radius), gimbal poses MAV_CMD_DO_MOUNT_CONTROL in
   COMMAND_LONG (p1 pitch deg earth frame, p3 yaw deg body frame, p7 MAV_MOUNT_MODE_MAVLINK_TARGETING),
-  DESIGN.md section 5.
+  docs/architecture.md#vehicle-conventions.
 * One command of each kind is in flight at a time; a newer one replaces it. Without a COMMAND_ACK
   within ``ack_timeout_s`` it is sent again (``confirmation`` counts the retries, as the MAVLink
   command protocol asks) up to ``max_retries`` times. DENIED, FAILED and UNSUPPORTED are final.

@@ -1,9 +1,9 @@
 """The one place for MAVLink unit conversions and geodetic <-> local NED.
 
 MAVLink carries integers in scaled units (degE7, mm, cdeg, us); the rest of cooptrack uses SI
-floats in a local NED frame about the scenario origin (DESIGN.md section 3). Every conversion at
-the MAVLink boundary goes through these functions. Geodetic conversion is on the WGS-84
-ellipsoid; altitudes are ellipsoidal heights in metres.
+floats in a local NED frame about the scenario origin (docs/architecture.md#frames-and-units). Every
+conversion at the MAVLink boundary goes through these functions. Geodetic conversion is on the
+WGS-84 ellipsoid; altitudes are ellipsoidal heights in metres.
 
 :class:`GeoOrigin` converts with its own closed-form WGS-84 geodetic <-> ECEF <-> NED arithmetic
 (scalar ``math``, the origin's ECEF position and rotation computed once): it is called for every

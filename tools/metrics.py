@@ -1,4 +1,4 @@
-"""How we judge the tracker (DESIGN.md section 6): errors, NEES and conflict statistics.
+"""How we judge the tracker (docs/architecture.md#metrics): errors, NEES and conflict statistics.
 
 One lockstep run of one method gives a :class:`RunRecord`; :func:`summarize` turns the records of
 an experiment into the ``summary.json`` contract of the experiment command.

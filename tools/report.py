@@ -20,7 +20,7 @@ PAPER_TABLE_I = {
 }
 PAPER_TABLE_II = {"independent": (51.02, 63.01), "cooperative": (11.75, 12.78)}
 """Table II of the paper; Method 2's north value is the mean of its Table I (11.75 m): the
-printed 12.65 m is a typo (DESIGN.md section 6)."""
+printed 12.65 m is a typo (docs/architecture.md#metrics)."""
 
 LABELS = {"independent": "M1 (independent)", "cooperative": "M2 (cooperative)"}
 

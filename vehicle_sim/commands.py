@@ -2,7 +2,7 @@
 
 Both forms are normalised to a :class:`Command` (p1..p7; for COMMAND_INT p5/p6 are the integer x/y,
 p7 is z, and ``frame`` is set). :func:`execute` returns the MAV_RESULT and any messages to send
-after the COMMAND_ACK. Results follow ArduPilot (DESIGN.md section 5):
+after the COMMAND_ACK. Results follow ArduPilot (docs/architecture.md#vehicle-conventions):
 
 ======================================  ================================================================
 MAV_CMD_DO_MOUNT_CONTROL (205)          p1 pitch deg (earth frame), p2 roll deg, p3 yaw deg (body

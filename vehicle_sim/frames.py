@@ -1,6 +1,6 @@
 """Coordinate frames and the pinhole camera of the paper (section II-A, eqs. 1-6).
 
-Frames (DESIGN.md section 3):
+Frames (docs/architecture.md#frames-and-units):
 
 * inertial ``i``: local NED metres about the scenario origin; ground is ``down = 0``.
 * body ``b``: x forward, y right, z down; attitude (roll phi, pitch theta, yaw psi), eq. (6).
@@ -162,8 +162,9 @@ def mount_to_body_angles(
     """Body-relative gimbal (az, el) for an ArduPilot-style mount command.
 
     MAV_CMD_DO_MOUNT_CONTROL gives pitch in the earth frame (about the horizon) and yaw in the body
-    frame (DESIGN.md section 5). The optical axis is therefore, in the heading-aligned level frame,
-    (cos p cos y, cos p sin y, -sin p); it is rotated into the body by the roll and pitch of the UAV.
+    frame (docs/architecture.md#vehicle-conventions). The optical axis is therefore, in the
+    heading-aligned level frame, (cos p cos y, cos p sin y, -sin p); it is rotated into the body by
+    the roll and pitch of the UAV.
     """
     cp, sp = math.cos(mount_pitch_rad), math.sin(mount_pitch_rad)
     ln, le, ld = cp * math.cos(mount_yaw_rad), cp * math.sin(mount_yaw_rad), -sp  # level frame

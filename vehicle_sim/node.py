@@ -5,7 +5,7 @@ clock: runners feed it received messages with ``handle(msg, t_s)``, advance it w
 and send whatever both return (pymavlink message objects; encode them with
 ``protocol.codec.Codec(sysid, 1)``). Times are simulated seconds since boot.
 
-Identity (DESIGN.md section 5): component 1 of its own sysid; HEARTBEAT at 1 Hz with
+Identity (docs/architecture.md#vehicle-conventions): component 1 of its own sysid; HEARTBEAT at 1 Hz with
 MAV_TYPE_FIXED_WING, MAV_AUTOPILOT_ARDUPILOTMEGA, base mode custom + guided + stabilize + armed,
 custom mode ArduPlane GUIDED (15) while it follows commands and LOITER (12) before the first
 command or after the lost-link failsafe; MAV_STATE_ACTIVE. The failsafe

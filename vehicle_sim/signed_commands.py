@@ -17,7 +17,8 @@ which (``require_signed_commands=True``) then obeys only messages whose signatur
   MISSION_CLEAR_ALL, FILE_TRANSFER_PROTOCOL, REQUEST_DATA_STREAM. The allow-list is of read-only
   messages, so a handler added later is refused unsigned unless it is listed here. The sender still
   gets the answer its protocol waits for, so it stops retrying: COMMAND_ACK DENIED (every command
-  gets an ACK, DESIGN.md section 5), PARAM_VALUE with the value still in force, MISSION_ACK DENIED.
+  gets an ACK, docs/architecture.md#vehicle-conventions), PARAM_VALUE with the value still in force,
+  MISSION_ACK DENIED.
 """
 
 from __future__ import annotations

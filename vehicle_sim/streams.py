@@ -11,14 +11,15 @@ Two parts, both pure:
   :class:`~vehicle_sim.sim.TelemetrySample`. Everything sent comes from the REPORTED pose
   (navigation errors included); truth goes only to :meth:`TelemetryBuilder.sim_state` (truth log).
 
-Conventions (DESIGN.md sections 3 and 5): local NED about the scenario origin; home is the origin
-on the ground (down = 0), so ``relative_alt`` is ``-down``. The scenario origin altitude is used as
-both the ellipsoidal and the mean-sea-level height (no geoid model: they differ by a constant,
-which does not matter to a local simulation). Gimbal attitude is ArduPilot's mount convention:
-earth-frame pitch, body-frame yaw (:func:`vehicle_sim.frames.body_to_mount_angles` of the
-reported body-relative angles and reported roll/pitch); GIMBAL_DEVICE_ATTITUDE_STATUS carries it
-as the quaternion of (roll 0, pitch, yaw) with GIMBAL_DEVICE_FLAGS_YAW_IN_VEHICLE_FRAME, and a
-tracker recovers the body-relative angles with :func:`vehicle_sim.frames.mount_to_body_angles`.
+Conventions (docs/architecture.md#frames-and-units, #vehicle-conventions): local NED about the
+scenario origin; home is the origin on the ground (down = 0), so ``relative_alt`` is ``-down``. The
+scenario origin altitude is used as both the ellipsoidal and the mean-sea-level height (no geoid
+model: they differ by a constant, which does not matter to a local simulation). Gimbal attitude is
+ArduPilot's mount convention: earth-frame pitch, body-frame yaw
+(:func:`vehicle_sim.frames.body_to_mount_angles` of the reported body-relative angles and reported
+roll/pitch); GIMBAL_DEVICE_ATTITUDE_STATUS carries it as the quaternion of (roll 0, pitch, yaw) with
+GIMBAL_DEVICE_FLAGS_YAW_IN_VEHICLE_FRAME, and a tracker recovers the body-relative angles with
+:func:`vehicle_sim.frames.mount_to_body_angles`.
 """
 
 from __future__ import annotations

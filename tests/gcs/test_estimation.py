@@ -42,7 +42,7 @@ N_RUNS = 50
 # ---------------------------------------------------------------------------------------------
 # Independent truth + noisy-telemetry simulation of one UAV loitering over one ground target. The
 # truth is built with vehicle_sim.frames only (gimbal pointing, pinhole projection); the noise goes
-# into the *reported* pose, never into the truth (DESIGN.md section 4).
+# into the *reported* pose, never into the truth (docs/architecture.md#measurement-noise).
 
 GRAVITY_MPS2 = 9.80665
 
