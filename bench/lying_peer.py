@@ -1,4 +1,4 @@
-"""What one lying peer does to the team (issue 6): cooperative runs with no liar, with a liar and
+"""What one lying peer does to the team: cooperative runs with no liar, with a liar and
 the peer guard on (the default), and with a liar and the guard off. Prints a table; asserts nothing.
 
 Usage: python bench/lying_peer.py [RUNS] [DURATION_S]

@@ -1,7 +1,8 @@
 """The vehicle's reported pose over the last seconds, looked up at a detection's capture time.
 
 A detection is geolocated with the pose the vehicle *reported* at the instant the frame was
-captured, not the latest one (issue: a 13 m/s UAV moves 1.3 m in 0.1 s and turns several degrees).
+captured, not the latest one (it matters: a 13 m/s UAV moves 1.3 m in 0.1 s and turns several
+degrees).
 Position, attitude and gimbal angles arrive in separate telemetry messages, each with its own
 timestamp (vehicle time since boot); each series is kept apart and interpolated linearly, angles
 on the circle.  A query outside the span covered by all three series (beyond a small tolerance)

@@ -65,12 +65,14 @@ MAV_COMP_ID_AUTOPILOT1 = 1
 MAV_TYPE_ONBOARD_CONTROLLER = 18
 MAV_AUTOPILOT_INVALID = 8
 LOG_ESTIMATE_RATE_HZ = 2.0
+"""Rate (Hz) of the estimates Method 1 writes to its tlog and monitor (it has no team link)."""
 MAX_TELEMETRY_LEAD_S = 30.0
 """Telemetry stamped further than this ahead of the vehicle clock is refused (a hostile or corrupt
 timestamp would otherwise freeze the pose history in the future)."""
 MAX_ALTITUDE_M = 5000.0
 COASTING_ADOPTION_RATIO = 0.1
-"""Rate (Hz) of the estimates Method 1 writes to its tlog and monitor (it has no team link)."""
+"""A peer's coasting estimate is adopted when its position |P| is below this fraction of ours
+(:meth:`TrackerNode._fresh_peers`)."""
 OWN_OBSERVATION_FLAG = messages.EstimateFlags.OWN_OBSERVATION.value
 FUSED_FLAG = messages.EstimateFlags.FUSED.value
 COASTING_FLAG = messages.EstimateFlags.COASTING.value

@@ -9,7 +9,7 @@ def test_selfcheck_passes(capsys):
     assert cli.main(["selfcheck"]) == cli.EXIT_OK
     out = capsys.readouterr().out
     assert "selfcheck: 15 passed, 0 failed" in out
-    assert out.count(" ok") == 13
+    assert out.count(" ok") == 15
 
 
 def test_dialect_installs_an_importable_module(tmp_path, capsys):
