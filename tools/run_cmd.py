@@ -40,15 +40,12 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 from tools.cli import EXIT_FAILED, EXIT_OK, EXIT_USAGE
 from tools.runtime import (
     DEFAULT_SEED, KeyFileError, StopSignal, load_key_file, positive_float, write_key_file,
 )
 
-if TYPE_CHECKING:
-    from tools.channel import DelayLine, RadioChannel
 
 START_DELAY_S = 0.5
 """Wall seconds between telling the vehicles to start (every child is up) and t = 0."""
@@ -267,6 +264,8 @@ def _loop(args, duration_s, start_at, children, relay, monitor, stop, watcher, r
     ``span`` follows the simulated time."""
     from protocol.codec import Codec
     from tools.channel import DelayLine
+    from tools.relay import flush as relay_flush
+    from tools.relay import forward as relay_forward
 
     codec = Codec(255, 190)  # decodes signed frames without verifying them: a passive monitor
     trackers: set[tuple[str, int]] = set()
@@ -276,7 +275,7 @@ def _loop(args, duration_s, start_at, children, relay, monitor, stop, watcher, r
     while not stop.requested:
         now_s = (time.time() - start_at) * args.speedup
         span.reached(now_s)
-        _flush(relay, delayed, now_s)
+        relay_flush(relay, delayed, now_s)
         if now_s >= duration_s + 0.2:
             return
         for child in children:
@@ -288,8 +287,8 @@ def _loop(args, duration_s, start_at, children, relay, monitor, stop, watcher, r
         readable, _, _ = select.select([relay, monitor, stop.read_fd], [], [], timeout_s)
         now_s = (time.time() - start_at) * args.speedup
         if relay in readable:
-            _forward(relay, trackers, radio, delayed, now_s)
-        _flush(relay, delayed, now_s)
+            relay_forward(relay, trackers, radio, delayed, now_s)
+        relay_flush(relay, delayed, now_s)
         if monitor in readable:
             while True:
                 try:
@@ -306,45 +305,6 @@ def _loop(args, duration_s, start_at, children, relay, monitor, stop, watcher, r
             print(("\x1b[H\x1b[2J" + table) if tty else table, flush=True)
             next_draw = now_s + (1.0 * args.speedup if tty else 10.0)
     span.interrupted = True
-
-
-def _forward(relay: socket.socket, trackers: set, channel: RadioChannel | None = None,
-             delayed: DelayLine | None = None, now_s: float = 0.0) -> None:
-    """The radio relay: every datagram from a tracker goes to every other tracker heard so far.
-
-    With a ``channel``, each copy's fate comes from ``channel.transmit`` at simulated ``now_s``:
-    lost, sent now, or pushed on ``delayed`` (needed then) to be sent by :func:`_flush`.
-    """
-    while True:
-        try:
-            data, addr = relay.recvfrom(65535)
-        except BlockingIOError:
-            return
-        trackers.add(addr)
-        for peer in trackers:
-            if peer == addr:
-                continue
-            if channel is None:
-                _send(relay, data, peer)
-                continue
-            for due_s in channel.transmit(f"{addr[0]}:{addr[1]}", f"{peer[0]}:{peer[1]}", now_s, data):
-                if due_s <= now_s:
-                    _send(relay, data, peer)
-                else:
-                    delayed.push(due_s, (data, peer))
-
-
-def _flush(relay: socket.socket, delayed: DelayLine, now_s: float) -> None:
-    """Send every delayed copy due by ``now_s``."""
-    for data, peer in delayed.pop_due(now_s):
-        _send(relay, data, peer)
-
-
-def _send(relay: socket.socket, data: bytes, peer: tuple[str, int]) -> None:
-    try:
-        relay.sendto(data, peer)
-    except OSError:
-        pass  # a tracker that went away: the radio does not care
 
 
 def _stop_children(children: list[Child], grace_s: float = 0.0) -> None:

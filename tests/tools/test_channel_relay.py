@@ -14,7 +14,8 @@ from scipy import stats
 from protocol.dialect import register_with_pymavlink
 from tools import cli
 from tools.channel import DelayLine, RadioChannel
-from tools.run_cmd import _flush, _forward, _udp_socket
+from tools.relay import flush, forward
+from tools.run_cmd import _udp_socket
 
 
 @pytest.fixture
@@ -36,7 +37,7 @@ def _relay_until(relay, trackers, channel, delayed, now_s, offered):
     """Forward until the relay has read ``offered`` datagrams in all."""
     while (channel.offered if channel else 0) < offered:
         assert select.select([relay], [], [], 2.0)[0], "the relay heard nothing"
-        _forward(relay, trackers, channel, delayed, now_s)
+        forward(relay, trackers, channel, delayed, now_s)
 
 
 def _join(relay, a, b) -> set:
@@ -45,7 +46,7 @@ def _join(relay, a, b) -> set:
     for sock in (a, b, a):
         sock.sendto(b"hello", relay.getsockname())
         assert select.select([relay], [], [], 2.0)[0]
-        _forward(relay, trackers)
+        forward(relay, trackers)
     assert _drain(b) == [b"hello"] and _drain(a) == [b"hello"]
     return trackers
 
@@ -74,9 +75,9 @@ def test_relay_holds_delayed_packets_until_due(sockets):
     a.sendto(b"late", relay.getsockname())
     _relay_until(relay, trackers, channel, delayed, 10.0, 1)
     assert _drain(b, 0.1) == [] and delayed.next_due() == pytest.approx(10.5)
-    _flush(relay, delayed, 10.4)
+    flush(relay, delayed, 10.4)
     assert _drain(b, 0.1) == []
-    _flush(relay, delayed, 10.5)
+    flush(relay, delayed, 10.5)
     assert _drain(b) == [b"late"] and len(delayed) == 0
 
 
