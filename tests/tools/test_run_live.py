@@ -55,6 +55,18 @@ def test_tlogs_read_with_stock_pymavlink(live_run):
         assert mount_commands > 0
 
 
+def test_a_live_tlog_reruns_with_no_flags(live_run):
+    """The run used seed 2, not the default: the tlog's manifest says so."""
+    out, _ = live_run
+    result = subprocess.run([sys.executable, "-m", "tools.cli", "replay", str(out / "tracker1.tlog"), "--rerun"],
+                            capture_output=True, text=True, check=False)
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert "within the 5 m tolerance" in result.stdout
+    wrong = subprocess.run([sys.executable, "-m", "tools.cli", "replay", str(out / "tracker1.tlog"), "--rerun",
+                            "--seed", "1"], capture_output=True, text=True, check=False)
+    assert wrong.returncode == 2 and "records seed 2" in wrong.stderr
+
+
 def test_truth_log_has_every_target(live_run):
     out, _ = live_run
     mavutil = register_with_pymavlink()
