@@ -16,7 +16,8 @@ import numpy as np
 
 from protocol import messages
 from protocol.units import GeoOrigin
-from tools.metrics import ConflictCounts, RunRecord
+from tools.gospa import gospa
+from tools.metrics import SEEN_WITHIN_S, ConflictCounts, RunRecord
 from vehicle_sim.targets import TargetTruth
 
 
@@ -43,6 +44,8 @@ class LiveMonitor:
         self._team: list[np.ndarray] = []
         self._nees: list[np.ndarray] = []
         self._first_uav_estimates: list[list[list[float]]] = []
+        self._seen: list[list[list[bool]]] = []
+        self._gospa: list[list[tuple[float, float, float]]] = []
 
     def on_message(self, msg) -> None:
         sysid = msg.get_srcSystem()
@@ -91,6 +94,9 @@ class LiveMonitor:
         self._own.append(err)
         self._team.append(err[best, np.arange(err.shape[1])])
         self._nees.append(nees)
+        self._seen.append([[self._observed_within(u, t, t_s, SEEN_WITHIN_S) for t in self.target_ids]
+                           for u in self.uav_ids])
+        self._gospa.append([self._gospa_of(u, t_s) for u in self.uav_ids])
         first = self.views[self.uav_ids[0]].estimates
         self._first_uav_estimates.append([first[t].p_ne_m.tolist() for t in self.target_ids])
 
@@ -121,8 +127,21 @@ class LiveMonitor:
         return "\n".join(lines)
 
     def _watching(self, uav: int, target: int, t_s: float) -> bool:
+        return self._observed_within(uav, target, t_s, 2.0)
+
+    def _observed_within(self, uav: int, target: int, t_s: float, within_s: float) -> bool:
+        """Did ``uav`` say it observed ``target`` itself within ``within_s`` before ``t_s``?"""
         est = self.views[uav].estimates.get(target)
-        return est is not None and est.last_observed_s is not None and t_s - est.last_observed_s < 2.0
+        return est is not None and est.last_observed_s is not None and t_s - est.last_observed_s <= within_s
+
+    def _gospa_of(self, uav: int, t_s: float) -> tuple[float, float, float]:
+        """GOSPA parts of the UAV's latest estimates, each against the truth at its own time."""
+        estimates = self.views[uav].estimates
+        p_est = np.array([estimates[t].p_ne_m for t in self.target_ids])
+        # the truth where each target was when its estimate was made (as errors() scores them)
+        p_true = np.array([self.truth.state_at(estimates[t].time_s)[0][k] for k, t in enumerate(self.target_ids)])
+        g = gospa(p_est, p_true)
+        return g.localisation, g.missed, g.false
 
     def record(self, seed: int, plan_period_s: float, gimbal_hold_s: float) -> RunRecord | None:
         """The run's samples. Conflicts come from each tracker's last TRACKER_STATUS counters
@@ -145,6 +164,8 @@ class LiveMonitor:
             own_abs_error_m=np.transpose(np.array(self._own), (1, 0, 2, 3)),
             team_abs_error_m=np.array(self._team),
             own_nees=np.transpose(np.array(self._nees), (1, 0, 2)),
+            own_seen=np.transpose(np.array(self._seen, bool), (1, 0, 2)),
+            own_gospa_m=np.transpose(np.array(self._gospa, float), (1, 0, 2)),
             gimbal_conflicts=counts("gimbal_conflicts", gimbal_hold_s),
             path_conflicts=counts("path_conflicts", plan_period_s),
         )

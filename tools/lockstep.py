@@ -38,8 +38,9 @@ from protocol.tlog import TlogWriter
 from protocol.units import GeoOrigin
 from tools.channel import PositionOf
 from tools.figure_data import city_layout
+from tools.gospa import gospa
 from tools.liar import LyingPeer
-from tools.metrics import SAMPLE_PERIOD_S, ConflictCounts, RunRecord
+from tools.metrics import SAMPLE_PERIOD_S, SEEN_WITHIN_S, ConflictCounts, RunRecord
 from vehicle_sim.node import VehicleNode
 from vehicle_sim.scenario import Scenario
 from vehicle_sim.targets import TargetTruth
@@ -60,6 +61,17 @@ class _Uav:
     tracker_codec: Codec  # the tracker's end of the vehicle link
     team_codec: Codec  # the tracker's end of the team link
     tlog: TlogWriter | None = None
+
+
+@dataclass(frozen=True)
+class Sample:
+    """The trackers' knowledge at one instant against the truth; U UAVs, K targets."""
+
+    own_abs_error_m: np.ndarray  # (U, K, 2): |north|, |east| error of each UAV's own estimate
+    team_abs_error_m: np.ndarray  # (K, 2): of the team's best (smallest |P|) estimate
+    own_nees: np.ndarray  # (U, K): position NEES
+    own_seen: np.ndarray  # (U, K) bool: observed by the UAV itself within SEEN_WITHIN_S
+    own_gospa_m: np.ndarray  # (U, 3): GOSPA of the UAV's own estimates: localisation, missed, false
 
 
 def _tlog_time_us(t_s: float) -> int:
@@ -206,30 +218,35 @@ class LockstepRun:
                 tlog.write(time_us, packet)
 
     # ------------------------------------------------------------------ measuring
-    def sample(self, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(own |error| (U, K, 2), team-best |error| (K, 2), own NEES (U, K)) at ``t_s``."""
+    def sample(self, t_s: float) -> Sample:
+        """What the trackers know at ``t_s``, against the truth (see :class:`Sample`)."""
         true_p, _ = self.truth.state_at(t_s)
-        errors, nees, logdets = [], [], []
+        errors, nees, logdets, seen, gospas = [], [], [], [], []
         for uav in self.uavs:
-            if not uav.tracker.tracks.started:
+            tracks = uav.tracker.tracks
+            if not tracks.started:
                 raise RuntimeError(f"tracker {uav.tracker.sysid} has no telemetry at {t_s:.1f} s")
-            k = uav.tracker.tracks.knowledge()
+            k = tracks.knowledge()
             err = k.p_ne_m - true_p
             errors.append(np.abs(err))
             cov2 = k.cov_ne_m2
             nees.append(np.einsum("ki,kij,kj->k", err, np.linalg.inv(cov2), err))
             logdets.append(np.linalg.slogdet(k.cov_pos_vel)[1])
+            last = [tracks.filters[t].last_observed_s for t in k.target_ids]
+            seen.append([s is not None and t_s - s <= SEEN_WITHIN_S for s in last])
+            g = gospa(k.p_ne_m, true_p)
+            gospas.append((g.localisation, g.missed, g.false))
         errors_a, logdets_a = np.array(errors), np.array(logdets)
         best = np.argmin(logdets_a, axis=0)  # per target: the UAV with the smallest |P|
         team = errors_a[best, np.arange(errors_a.shape[1])]
-        return errors_a, team, np.array(nees)
+        return Sample(errors_a, team, np.array(nees), np.array(seen, bool), np.array(gospas))
 
     def run(self, duration_s: float, sample_period_s: float = SAMPLE_PERIOD_S,
             record_trajectories: bool = False) -> RunRecord:
         step_s = self.scenario.tracker.plan_period_s
         n_steps = int(round(duration_s / step_s)) if math.isfinite(duration_s) else 0
         sample_every = max(1, int(round(sample_period_s / step_s)))
-        times, own, team, nees, uav_ne, target_ne, estimate_ne = [], [], [], [], [], [], []
+        times, samples, uav_ne, target_ne, estimate_ne = [], [], [], [], []
         try:
             if n_steps < sample_every:
                 raise ValueError(f"a run of {duration_s} s is shorter than one sample period "
@@ -238,11 +255,8 @@ class LockstepRun:
                 t_s = i * step_s
                 self.step(t_s)
                 if i % sample_every == 0 and i > 0:
-                    e, tb, n = self.sample(t_s)
                     times.append(t_s)
-                    own.append(e)
-                    team.append(tb)
-                    nees.append(n)
+                    samples.append(self.sample(t_s))
                     if record_trajectories:
                         uav_ne.append([u.vehicle.sim.state.p_ned_m[:2].tolist() for u in self.uavs])
                         target_ne.append(self.truth.state_at(t_s)[0].tolist())
@@ -261,9 +275,11 @@ class LockstepRun:
             method=self.method,
             seed=self.seed,
             times_s=np.array(times),
-            own_abs_error_m=np.transpose(np.array(own), (1, 0, 2, 3)),
-            team_abs_error_m=np.array(team),
-            own_nees=np.transpose(np.array(nees), (1, 0, 2)),
+            own_abs_error_m=np.stack([s.own_abs_error_m for s in samples], axis=1),
+            team_abs_error_m=np.array([s.team_abs_error_m for s in samples]),
+            own_nees=np.stack([s.own_nees for s in samples], axis=1),
+            own_seen=np.stack([s.own_seen for s in samples], axis=1),
+            own_gospa_m=np.stack([s.own_gospa_m for s in samples], axis=1),
             gimbal_conflicts=tuple(self._counts(u.tracker.gimbal_tally) for u in self.uavs),
             path_conflicts=tuple(self._counts(u.tracker.path_tally) for u in self.uavs),
             extra=extra,

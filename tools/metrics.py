@@ -11,6 +11,11 @@ an experiment into the ``summary.json`` contract of the experiment command.
   the UAVs' estimates at that instant).
 * Consistency: the position NEES e^T P^-1 e (2 dof); ANEES is its mean over UAVs, targets, time
   steps and runs, to be compared with the 95% chi-square interval of a mean of N samples.
+* Coverage: a target is *seen* by a UAV at a sample if that UAV observed it itself within the
+  last :data:`SEEN_WITHIN_S` (``bench/camera_coverage.py``'s rule); the team sees it if any UAV
+  does. Counted over the samples from :data:`COVERAGE_FROM_S` on.
+* GOSPA (:mod:`tools.gospa`, c = 100 m, p = 1, alpha = 2) of each UAV's own estimates against the
+  true positions at each sample: label-free, in metres, split into localisation, missed and false.
 """
 
 from __future__ import annotations
@@ -23,6 +28,10 @@ from scipy import stats
 
 SAMPLE_PERIOD_S = 0.5
 """Default interval (simulated s) between two samples of a run's errors and NEES."""
+SEEN_WITHIN_S = 1.0
+"""A target a UAV observed within this long (simulated s) counts as seen by it."""
+COVERAGE_FROM_S = 2.0
+"""Coverage is counted over the samples from this time on (simulated s)."""
 
 
 @dataclass(frozen=True)
@@ -50,6 +59,8 @@ class RunRecord:
     own_nees: np.ndarray  # (U, T, K): position NEES of each UAV's estimate
     gimbal_conflicts: tuple[ConflictCounts, ...] = ()  # one per UAV
     path_conflicts: tuple[ConflictCounts, ...] = ()  # one per UAV
+    own_seen: np.ndarray | None = None  # (U, T, K) bool: the UAV observed the target within SEEN_WITHIN_S
+    own_gospa_m: np.ndarray | None = None  # (U, T, 3): GOSPA's localisation, missed and false parts
     extra: dict = field(default_factory=dict)
 
     @property
@@ -138,10 +149,36 @@ def summarize_method(records: Sequence[RunRecord]) -> dict:
             "north": own.sum(axis=3)[..., 0].mean(axis=(0, 1)).tolist(),
             "east": own.sum(axis=3)[..., 1].mean(axis=(0, 1)).tolist(),
         },
+        "coverage": coverage_summary(records),
+        "gospa": gospa_summary(records),
         "nees_vs_time": nees.mean(axis=(0, 1, 3)).tolist(),
         "tracker_events_per_uav_run": tracker_events_per_uav_run(records),
         "nees_vs_time_bounds": list(nees_bounds(2, nees.shape[0] * nees.shape[1] * nees.shape[3])),
     }
+
+
+def coverage_summary(records: Sequence[RunRecord]) -> dict | None:
+    """Shares of the targets seen, over the samples from COVERAGE_FROM_S: by the team (any UAV),
+    by each UAV, and how often the team holds 0, 1, 2 or 3+ targets at once. None if not measured."""
+    if any(r.own_seen is None for r in records):
+        return None
+    seen = np.concatenate([np.asarray(r.own_seen, bool)[:, np.asarray(r.times_s) >= COVERAGE_FROM_S]
+                           for r in records], axis=1)  # (U, samples of every run, K)
+    team = seen.any(axis=0)  # (samples, K)
+    held = np.bincount(np.minimum(team.sum(axis=1), 3), minlength=4) / max(1, team.shape[0])
+    return {"team": float(team.mean()), "per_uav": seen.mean(axis=(1, 2)).tolist(),
+            "team_holds_0_1_2_3plus": held.tolist()}
+
+
+def gospa_summary(records: Sequence[RunRecord]) -> dict | None:
+    """Mean GOSPA of the UAVs' own estimates (m) and its parts, and its mean against time."""
+    if any(r.own_gospa_m is None for r in records):
+        return None
+    parts = np.stack([np.asarray(r.own_gospa_m, float) for r in records])  # (R, U, T, 3)
+    total = parts.sum(axis=-1)  # p = 1: the parts add up
+    return {"mean_m": float(total.mean()), "localisation_m": float(parts[..., 0].mean()),
+            "missed_m": float(parts[..., 1].mean()), "false_m": float(parts[..., 2].mean()),
+            "vs_time_m": total.mean(axis=(0, 1)).tolist()}
 
 
 def tracker_events_per_uav_run(records: Sequence[RunRecord]) -> dict[str, float]:

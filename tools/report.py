@@ -51,11 +51,16 @@ def tables_markdown(summary: dict) -> str:
             lines.append(f"| {axis} {LABELS.get(name, name)} | {values} |")
     lines += ["", "Table II: average total error (m): the mean of the per-target means", ""]
     lines += _table_ii(summary)
-    lines += ["", "| | ANEES (95% bounds) | gimbal conflicts | path conflicts |", "|---|---|---|---|"]
+    lines += ["", "| | ANEES (95% bounds) | gimbal conflicts | path conflicts | team sees (coverage) "
+                  "| GOSPA, own estimates (m) |", "|---|---|---|---|---|---|"]
     for name, m in methods.items():
         lo, hi = m["nees_bounds"]
+        coverage, g = m.get("coverage"), m.get("gospa")
+        seen = "-" if coverage is None else f"{100 * coverage['team']:.1f} %"
+        gospa = "-" if g is None else f"{g['mean_m']:.1f}"
         lines.append(f"| {LABELS.get(name, name)} | {m['anees']:.2f} [{lo:.2f}, {hi:.2f}] | "
-                     f"{100 * m['gimbal_conflict_fraction']:.0f} % | {100 * m['path_conflict_fraction']:.0f} % |")
+                     f"{100 * m['gimbal_conflict_fraction']:.0f} % | {100 * m['path_conflict_fraction']:.0f} % | "
+                     f"{seen} | {gospa} |")
     if _conflicts_per_target_missing(summary):
         lines += ["", NO_CONFLICT_FIGURES]
     return "\n".join(lines)

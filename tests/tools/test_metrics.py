@@ -91,3 +91,33 @@ def test_tracker_events_are_averaged_per_uav_and_run():
                       "search.reseeded": 1.0, "search.seeded": 3.0}
     # runs recorded without the counts (records built by hand) give no events, not an error
     assert metrics.summarize_method([_record("cooperative", own, team, nees)])["tracker_events_per_uav_run"] == {}
+
+
+def test_coverage_by_hand():
+    # 2 UAVs, samples at t = 1, 2, 3 s (the first is before COVERAGE_FROM_S), 2 targets
+    seen = np.array([[[True, True], [True, False], [False, False]],
+                     [[True, True], [False, False], [False, True]]])
+    rec = metrics.RunRecord("cooperative", 0, np.array([1.0, 2.0, 3.0]), np.ones((2, 3, 2, 2)),
+                            np.ones((3, 2, 2)), np.ones((2, 3, 2)), own_seen=seen)
+    c = metrics.coverage_summary([rec])
+    # from t = 2 s: the team sees target 1 at 2 s and target 2 at 3 s: 2 of 4 target-samples
+    assert c["team"] == pytest.approx(0.5)
+    assert c["per_uav"] == pytest.approx([0.25, 0.25])
+    assert c["team_holds_0_1_2_3plus"] == pytest.approx([0.0, 1.0, 0.0, 0.0])
+
+
+def test_gospa_summary_by_hand():
+    parts = np.zeros((1, 2, 3))
+    parts[0, 0] = (10.0, 50.0, 0.0)
+    parts[0, 1] = (20.0, 0.0, 50.0)
+    rec = metrics.RunRecord("independent", 0, np.array([1.0, 2.0]), np.ones((1, 2, 1, 2)),
+                            np.ones((2, 1, 2)), np.ones((1, 2, 1)), own_gospa_m=parts)
+    g = metrics.gospa_summary([rec])
+    assert g["mean_m"] == pytest.approx(65.0) and g["vs_time_m"] == pytest.approx([60.0, 70.0])
+    assert (g["localisation_m"], g["missed_m"], g["false_m"]) == pytest.approx((15.0, 25.0, 25.0))
+
+
+def test_records_without_coverage_or_gospa_summarize_to_none():
+    rec = _record("independent", np.ones((1, 2, 1, 2)), np.ones((2, 1, 2)), np.ones((1, 2, 1)))
+    m = metrics.summarize_method([rec])
+    assert m["coverage"] is None and m["gospa"] is None
