@@ -32,6 +32,8 @@ SEEN_WITHIN_S = 1.0
 """A target a UAV observed within this long (simulated s) counts as seen by it."""
 COVERAGE_FROM_S = 2.0
 """Coverage is counted over the samples from this time on (simulated s)."""
+ERROR_WINDOW_S = 100.0
+"""Length of the windows of :func:`error_windows` (simulated s)."""
 
 
 @dataclass(frozen=True)
@@ -149,12 +151,29 @@ def summarize_method(records: Sequence[RunRecord]) -> dict:
             "north": own.sum(axis=3)[..., 0].mean(axis=(0, 1)).tolist(),
             "east": own.sum(axis=3)[..., 1].mean(axis=(0, 1)).tolist(),
         },
+        "error_windows": error_windows(records),
         "coverage": coverage_summary(records),
         "gospa": gospa_summary(records),
         "nees_vs_time": nees.mean(axis=(0, 1, 3)).tolist(),
         "tracker_events_per_uav_run": tracker_events_per_uav_run(records),
         "nees_vs_time_bounds": list(nees_bounds(2, nees.shape[0] * nees.shape[1] * nees.shape[3])),
     }
+
+
+def error_windows(records: Sequence[RunRecord], window_s: float = ERROR_WINDOW_S) -> list[dict]:
+    """Table II's own-estimate error over consecutive windows of ``window_s`` (the first 100 s,
+    the next 100 s, ...): whether a long mission keeps its targets or slowly loses them."""
+    times = np.asarray(records[0].times_s, float)
+    own = np.stack([r.own_abs_error_m for r in records])  # (R, U, T, K, 2)
+    out = []
+    for start in np.arange(0.0, times[-1] if times.size else 0.0, window_s):
+        inside = (times > start) & (times <= start + window_s)
+        if inside.any():
+            mean = own[:, :, inside].mean(axis=(0, 1, 2))  # per target (K, 2), then their mean
+            out.append({"from_s": float(start), "to_s": float(min(start + window_s, times[-1])),
+                        "mean_abs_north_m": float(mean[:, 0].mean()),
+                        "mean_abs_east_m": float(mean[:, 1].mean())})
+    return out
 
 
 def coverage_summary(records: Sequence[RunRecord]) -> dict | None:

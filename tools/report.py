@@ -61,6 +61,7 @@ def tables_markdown(summary: dict) -> str:
         lines.append(f"| {LABELS.get(name, name)} | {m['anees']:.2f} [{lo:.2f}, {hi:.2f}] | "
                      f"{100 * m['gimbal_conflict_fraction']:.0f} % | {100 * m['path_conflict_fraction']:.0f} % | "
                      f"{seen} | {gospa} |")
+    lines += _windows_table(methods)
     if _conflicts_per_target_missing(summary):
         lines += ["", NO_CONFLICT_FIGURES]
     return "\n".join(lines)
@@ -74,6 +75,23 @@ NO_CONFLICT_FIGURES = ("Figs. 6-7 (conflicts per target) are not drawn for a liv
 def _conflicts_per_target_missing(summary: dict) -> bool:
     coop = summary["methods"].get("cooperative")
     return coop is not None and coop.get("gimbal_conflict_histogram", {}) is None
+
+
+def _windows_table(methods: dict) -> list[str]:
+    """Own-estimate error per 100 s window, for runs longer than one window."""
+    windows = {name: m.get("error_windows") or [] for name, m in methods.items()}
+    if max(map(len, windows.values()), default=0) < 2:
+        return []
+    spans = [f"{w['from_s']:.0f}-{w['to_s']:.0f} s" for w in max(windows.values(), key=len)]
+    lines = ["", "Own-estimate error by window (m, north / east)", "",
+             "| | " + " | ".join(spans) + " | last / first |", "|---|" + "---|" * (len(spans) + 1)]
+    for name, rows in windows.items():
+        cells = [f"{w['mean_abs_north_m']:.1f} / {w['mean_abs_east_m']:.1f}" for w in rows]
+        first, last = rows[0], rows[-1]
+        ratio = (f"{last['mean_abs_north_m'] / first['mean_abs_north_m']:.2f} / "
+                 f"{last['mean_abs_east_m'] / first['mean_abs_east_m']:.2f}")
+        lines.append(f"| {LABELS.get(name, name)} | " + " | ".join(cells) + f" | {ratio} |")
+    return lines
 
 
 def _table_ii(summary: dict) -> list[str]:

@@ -121,3 +121,14 @@ def test_records_without_coverage_or_gospa_summarize_to_none():
     rec = _record("independent", np.ones((1, 2, 1, 2)), np.ones((2, 1, 2)), np.ones((1, 2, 1)))
     m = metrics.summarize_method([rec])
     assert m["coverage"] is None and m["gospa"] is None
+
+
+def test_error_windows_by_hand():
+    # 1 UAV, samples at 50, 100, 150, 200, 250 s, 1 target; north errors 1, 3, 10, 20, 40
+    own = np.zeros((1, 5, 1, 2))
+    own[0, :, 0, 0] = [1, 3, 10, 20, 40]
+    rec = metrics.RunRecord("cooperative", 0, np.array([50.0, 100.0, 150.0, 200.0, 250.0]), own,
+                            np.zeros((5, 1, 2)), np.ones((1, 5, 1)))
+    windows = metrics.error_windows([rec])
+    assert [(w["from_s"], w["to_s"]) for w in windows] == [(0.0, 100.0), (100.0, 200.0), (200.0, 250.0)]
+    assert [w["mean_abs_north_m"] for w in windows] == pytest.approx([2.0, 15.0, 40.0])

@@ -77,3 +77,16 @@ def test_fig4_draws_the_city_under_the_tracks(tmp_path):
     plt.close(fig)
     assert {"start of a target", "start of a UAV", "UAV 1's own estimates", "buildings (darker: taller)"} <= set(labels)
     assert len(ax.patches) >= city.n_buildings + 2 * len(layout["street_coords_m"])
+
+
+def test_long_runs_get_an_error_by_window_table():
+    T, K = 6, 3
+    own = np.ones((2, T, K, 2))
+    own[:, 4:] = 3.0  # the last window (200-300 s) is three times the first
+    rec = metrics.RunRecord("cooperative", 1, np.array([50.0, 100.0, 150.0, 200.0, 250.0, 300.0]), own,
+                            np.ones((T, K, 2)), np.ones((2, T, K)))
+    text = report.tables_markdown(metrics.summarize({"cooperative": [rec]}, "d", 300.0, 1))
+    assert "| 0-100 s | 100-200 s | 200-300 s | last / first |" in text
+    assert "| 1.0 / 1.0 | 1.0 / 1.0 | 3.0 / 3.0 | 3.00 / 3.00 |" in text
+    short = report.tables_markdown(metrics.summarize({"cooperative": [_record("cooperative", 1.0)]}, "d", 4.0, 1))
+    assert "by window" not in short
