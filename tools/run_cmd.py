@@ -198,22 +198,23 @@ def _run_team(args, scenario, duration_s, key_file, out, logs, children, relay, 
     if args.scenario is not None:
         common += ["--scenario", str(args.scenario)]
     n = scenario.uavs.count
-    vehicle_ports = []
-    for sysid in range(1, n + 1):
-        child = _spawn(f"vehicle{sysid}", ["vehicle", "--sysid", str(sysid), "--listen", "127.0.0.1:0",
+    print(f"starting the team: {n} vehicle and {n} tracker processes", flush=True)
+    vehicles = [_spawn(f"vehicle{sysid}", ["vehicle", "--sysid", str(sysid), "--listen", "127.0.0.1:0",
                                            "--duration", str(duration_s + 3.0), "--start-on-stdin", "--key-file", str(key_file),
                                            "--truth-log", str(out / f"truth{sysid}.part.tlog"), *common],
                        logs, stdin=subprocess.PIPE)
-        children.append(child)
-        vehicle_ports.append(_port_from_first_line(child, stop))
+                for sysid in range(1, n + 1)]
+    children += vehicles  # each readies its kernels at once; all of them start together
+    vehicle_ports = [_port_from_first_line(child, stop) for child in vehicles]
     relay_port, monitor_port = relay.getsockname()[1], monitor.getsockname()[1]
-    for sysid in range(1, n + 1):
-        child = _spawn(f"tracker{sysid}", [
-            "tracker", "--sysid", str(sysid), "--vehicle", f"127.0.0.1:{vehicle_ports[sysid - 1]}",
-            "--method", args.method, "--tlog", str(out / f"tracker{sysid}.tlog"),
-            "--team-peer", f"127.0.0.1:{relay_port}", "--monitor", f"127.0.0.1:{monitor_port}",
-            "--key-file", str(key_file), "--vehicle-signed", "--duration", str(duration_s + 1.5), *common], logs)
-        children.append(child)
+    trackers = [_spawn(f"tracker{sysid}", [
+        "tracker", "--sysid", str(sysid), "--vehicle", f"127.0.0.1:{vehicle_ports[sysid - 1]}",
+        "--method", args.method, "--tlog", str(out / f"tracker{sysid}.tlog"),
+        "--team-peer", f"127.0.0.1:{relay_port}", "--monitor", f"127.0.0.1:{monitor_port}",
+        "--key-file", str(key_file), "--vehicle-signed", "--duration", str(duration_s + 1.5), *common], logs)
+        for sysid in range(1, n + 1)]
+    children += trackers
+    for child in trackers:
         _port_from_first_line(child, stop)
     start_at = time.time() + START_DELAY_S  # every child is up: start the team's clock together
     for child in children[:n]:
