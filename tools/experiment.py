@@ -36,6 +36,7 @@ import functools
 import json
 import logging
 import math
+import os
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -43,9 +44,46 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from tools.cli import EXIT_OK, EXIT_USAGE
-from tools.runtime import positive_float
+from tools.runtime import (
+    MAX_RUN_DURATION_S, bounded_float, bounded_int, delay_ms, duration, positive_int, probability, seed,
+)
 
 logger = logging.getLogger(__name__)
+
+METHOD_NAMES = ("independent", "cooperative")
+MAX_RUNS = 100_000
+"""Most ``--runs`` per method (the paper's experiment has 100)."""
+MAX_LIARS = 254
+"""Most ``--liars``: each lying peer takes a MAVLink system id after the UAVs' (at most 255)."""
+MAX_JOBS = 1024
+"""Most local worker processes (``--jobs``)."""
+DASK_INSTALL = "pip install -e '.[dask]'"
+"""How to install the optional Dask packages that ``--scheduler`` needs."""
+
+
+class SchedulerError(RuntimeError):
+    """The Dask scheduler of ``--scheduler`` cannot be used (package missing, bad or dead address)."""
+
+
+def method_list(text: str) -> list[str]:
+    """argparse type for ``--methods``: comma-separated method names, in the order given."""
+    methods = list(dict.fromkeys(m.strip() for m in text.split(",") if m.strip()))
+    unknown = [m for m in methods if m not in METHOD_NAMES]
+    if unknown or not methods:
+        raise argparse.ArgumentTypeError(
+            f"must be a comma-separated list of {', '.join(METHOD_NAMES)}, got {text!r}")
+    return methods
+
+
+def probabilities(text: str) -> list[float]:
+    """argparse type for ``--loss-sweep``: comma-separated probabilities, sorted, without repeats."""
+    try:
+        values = sorted({probability(p.strip()) for p in text.split(",") if p.strip()})
+    except argparse.ArgumentTypeError:
+        values = []
+    if not values:
+        raise argparse.ArgumentTypeError(f"must be comma-separated probabilities from 0 to 1, got {text!r}")
+    return values
 
 
 @dataclass(frozen=True)
@@ -86,35 +124,40 @@ def run_spec(spec: RunSpec):
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenario", default=None, help="scenario TOML file (default: the built-in default)")
-    parser.add_argument("--runs", type=int, default=100, help="Monte Carlo runs per method (default 100)")
-    parser.add_argument("--liars", type=int, default=0, metavar="N",
+    parser.add_argument("--runs", type=positive_int(MAX_RUNS), default=100,
+                        help=f"Monte Carlo runs per method, 1 to {MAX_RUNS} (default 100)")
+    parser.add_argument("--liars", type=bounded_int(0, MAX_LIARS), default=0, metavar="N",
                         help="hostile peers on the cooperative team link that report confidently wrong "
                              "estimates (tools/liar.py; default 0)")
     parser.add_argument("--no-peer-guard", action="store_true",
                         help="switch off the defence against overconfident peers (gcs/peer_guard.py)")
-    parser.add_argument("--duration", type=positive_float, default=None,
-                        help="simulated seconds per run (default: the scenario's, 100 s)")
-    parser.add_argument("--methods", default="independent,cooperative",
+    parser.add_argument("--duration", type=duration(MAX_RUN_DURATION_S), default=None,
+                        help=f"simulated seconds per run, at most {MAX_RUN_DURATION_S:g} (default: the "
+                             "scenario's, 100 s)")
+    parser.add_argument("--methods", type=method_list, default="independent,cooperative",
                         help="comma-separated methods to run (default: independent,cooperative)")
-    parser.add_argument("--seed", type=int, default=1, help="seed of run 0; run i uses seed + i (default 1)")
-    parser.add_argument("--jobs", type=int, default=None,
-                        help="local worker processes (default: the number of CPU cores)")
+    parser.add_argument("--seed", type=seed, default=1,
+                        help="seed of run 0, 0 to 2**32 - 1; run i uses seed + i (default 1)")
+    parser.add_argument("--jobs", type=positive_int(MAX_JOBS), default=None,
+                        help=f"local worker processes, 1 to {MAX_JOBS} (default: the number of CPU cores)")
     parser.add_argument("--scheduler", default=None,
-                        help="address of a Dask distributed scheduler (tcp://host:port) to run on instead")
+                        help="address of a Dask distributed scheduler (tcp://host:port) to run on instead "
+                             f"(needs the dask extra: {DASK_INSTALL})")
     parser.add_argument("--out", type=Path, default=Path("results/experiment"),
                         help="output folder (default results/experiment)")
     parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     radio = parser.add_argument_group("team link of the cooperative method (a lossy radio)")
-    radio.add_argument("--loss", type=float, default=0.0, metavar="P",
+    radio.add_argument("--loss", type=probability, default=0.0, metavar="P",
                        help="probability (0 to 1) that each team packet is lost, independently (default 0)")
-    radio.add_argument("--latency-ms", type=float, default=0.0, metavar="MS",
-                       help="fixed team-link delay, simulated milliseconds (default 0)")
-    radio.add_argument("--jitter-ms", type=float, default=0.0, metavar="MS",
+    radio.add_argument("--latency-ms", type=delay_ms, default=0.0, metavar="MS",
+                       help="fixed team-link delay, simulated milliseconds, 0 to 60000 (default 0)")
+    radio.add_argument("--jitter-ms", type=delay_ms, default=0.0, metavar="MS",
                        help="extra random delay, uniform in [0, MS) simulated milliseconds; packets may "
                             "reorder (default 0)")
-    radio.add_argument("--range-m", type=float, default=math.inf, metavar="M",
+    radio.add_argument("--range-m", type=bounded_float(0.0, lo_open=True, unit="m", allow_inf=True),
+                       default=math.inf, metavar="M",
                        help="radio range, metres: packets between UAVs farther apart are lost (default inf)")
-    radio.add_argument("--loss-sweep", default=None, metavar="P1,P2,...",
+    radio.add_argument("--loss-sweep", type=probabilities, default=None, metavar="P1,P2,...",
                        help="also run the cooperative method at each of these losses (e.g. 0,0.1,0.3,0.5) "
                             "and write loss_sweep.csv/.md and fig_loss_sweep.png")
 
@@ -129,18 +172,15 @@ def _specs(args, scenario_path, duration_s, methods, channel=None) -> list[RunSp
 
 
 def _channel_args(args) -> tuple[tuple[float, float, float, float] | None, list[float]]:
-    """(the cooperative team-link spec or None for perfect, the sweep losses); ValueError if bad."""
+    """(the cooperative team-link spec or None for perfect, the sweep losses).
+
+    argparse has checked every value; building each channel once here still catches a
+    combination :class:`tools.channel.RadioChannel` refuses (ChannelConfigError).
+    """
     from tools.channel import channel_from_spec, is_perfect
 
     spec = (args.loss, args.latency_ms / 1e3, args.jitter_ms / 1e3, args.range_m)
-    losses: list[float] = []
-    if args.loss_sweep is not None:
-        try:
-            losses = sorted({float(p) for p in args.loss_sweep.split(",") if p.strip()})
-        except ValueError:
-            raise ValueError(f"--loss-sweep must be comma-separated probabilities, got {args.loss_sweep!r}") from None
-        if not losses:
-            raise ValueError("--loss-sweep needs at least one probability")
+    losses: list[float] = args.loss_sweep or []
     for loss in [args.loss, *losses]:  # validate every channel the runs will build
         channel_from_spec((loss, *spec[1:]), 0, position_of=lambda endpoint, t_s: None)
     return (None if is_perfect(spec) else spec), losses
@@ -164,9 +204,8 @@ def execute(specs: list[RunSpec], jobs: int | None, scheduler: str | None, progr
     """Run every spec; results in the order of ``specs``."""
     results: list = [None] * len(specs)
     if scheduler:
-        from distributed import Client, as_completed as dask_completed
-
-        with Client(scheduler) as client:
+        with _dask_client(scheduler) as client:
+            dask_completed = _distributed().as_completed
             futures = client.map(run_spec, specs, pure=False)
             index = {f.key: i for i, f in enumerate(futures)}
             for done, future in enumerate(dask_completed(futures), 1):
@@ -180,13 +219,33 @@ def execute(specs: list[RunSpec], jobs: int | None, scheduler: str | None, progr
             if progress:
                 progress(i + 1, len(specs))
         return results
-    with ProcessPoolExecutor(max_workers=jobs) as pool:
+    workers = min(jobs or os.cpu_count() or 1, len(specs)) or 1  # no idle processes
+    with ProcessPoolExecutor(max_workers=workers) as pool:
         futures = {pool.submit(run_spec, spec): i for i, spec in enumerate(specs)}
         for done, future in enumerate(as_completed(futures), 1):
             results[futures[future]] = future.result()
             if progress:
                 progress(done, len(specs))
     return results
+
+
+def _distributed():
+    """The ``distributed`` module (an optional dependency); :class:`SchedulerError` if missing."""
+    try:
+        import distributed
+    except ImportError:
+        raise SchedulerError(f"--scheduler needs the Dask 'distributed' package, which is not installed: "
+                             f"{DASK_INSTALL}") from None
+    return distributed
+
+
+def _dask_client(address: str):
+    """A connected ``distributed.Client``; :class:`SchedulerError` if that is not possible."""
+    client_class = _distributed().Client
+    try:
+        return client_class(address)
+    except (OSError, ValueError) as exc:  # OSError: nobody answers; ValueError: not an address
+        raise SchedulerError(f"--scheduler {address}: cannot connect to a Dask scheduler: {exc}") from None
 
 
 def _progress_bar(done: int, total: int, started: list[float]) -> None:
@@ -213,40 +272,54 @@ def write_runs_csv(path: Path, records) -> None:
                              f"{r.own_nees.mean():.3f}"])
 
 
+def _input_problem(args, scenario, duration_s: float) -> str | None:
+    """What is wrong with the options given this scenario (argparse checked each alone), or None."""
+    from tools.metrics import SAMPLE_PERIOD_S
+
+    if args.loss_sweep and set(args.methods) != set(METHOD_NAMES):
+        return "--loss-sweep compares both methods; keep --methods independent,cooperative"
+    if duration_s < SAMPLE_PERIOD_S:
+        return (f"a run of {duration_s:g} s has no error samples; --duration must be at least "
+                f"{SAMPLE_PERIOD_S:g} s")
+    spare_ids = 255 - scenario.uavs.count
+    if args.liars > spare_ids:
+        return (f"--liars {args.liars}: with {scenario.uavs.count} UAVs (uavs.count) at most {spare_ids} "
+                "lying peers fit in the MAVLink system ids 1 to 255")
+    if args.scheduler:
+        try:
+            _distributed()
+        except SchedulerError as exc:
+            return str(exc)
+    return None
+
+
 def run(args: argparse.Namespace) -> int:
     from tools import report
-    from tools.metrics import SAMPLE_PERIOD_S, summarize
+    from tools.channel import ChannelConfigError
+    from tools.metrics import summarize
     from vehicle_sim.scenario import ScenarioError, load_scenario
 
     try:
         scenario = load_scenario(args.scenario)
-    except (ScenarioError, OSError) as exc:
-        print(f"cooptrack experiment: {exc}", file=sys.stderr)
-        return EXIT_USAGE
-    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
-    unknown = [m for m in methods if m not in ("independent", "cooperative")]
-    if unknown or not methods or args.runs < 1 or args.liars < 0:
-        print(f"cooptrack experiment: bad --methods {args.methods!r} or --runs {args.runs}", file=sys.stderr)
-        return EXIT_USAGE
-    try:
         channel, losses = _channel_args(args)
-    except ValueError as exc:
+    except (ScenarioError, ChannelConfigError, OSError) as exc:
         print(f"cooptrack experiment: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    if losses and set(methods) != {"independent", "cooperative"}:
-        print("cooptrack experiment: --loss-sweep compares both methods; keep --methods "
-              "independent,cooperative", file=sys.stderr)
-        return EXIT_USAGE
+    methods = args.methods
     duration_s = scenario.sim.duration_s if args.duration is None else args.duration
-    if duration_s < SAMPLE_PERIOD_S:
-        print(f"cooptrack experiment: a run of {duration_s:g} s has no error samples; "
-              f"--duration must be at least {SAMPLE_PERIOD_S:g} s", file=sys.stderr)
+    problem = _input_problem(args, scenario, duration_s)
+    if problem is not None:
+        print(f"cooptrack experiment: {problem}", file=sys.stderr)
         return EXIT_USAGE
     specs = _specs(args, args.scenario, duration_s, methods, channel)
     sweep_specs = _sweep_specs(args, args.scenario, duration_s, losses)
     all_specs = specs + [s for group in sweep_specs.values() for s in group]
     started = [time.monotonic()]
-    all_records = execute(all_specs, args.jobs, args.scheduler, lambda d, n: _progress_bar(d, n, started))
+    try:
+        all_records = execute(all_specs, args.jobs, args.scheduler, lambda d, n: _progress_bar(d, n, started))
+    except SchedulerError as exc:
+        print(f"cooptrack experiment: {exc}", file=sys.stderr)
+        return EXIT_USAGE
     wall_s = time.monotonic() - started[0]
     records = all_records[:len(specs)]
     by_method = {m: [r for r in records if r.method == m] for m in methods}

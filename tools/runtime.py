@@ -7,6 +7,7 @@ import math
 import os
 import signal
 import stat
+from dataclasses import dataclass
 from pathlib import Path
 
 from protocol.signing import KEY_LEN
@@ -39,15 +40,121 @@ def positive_float(text: str) -> float:
     return value
 
 
-def sysid(text: str) -> int:
-    """argparse type for a MAVLink system id, 1..255."""
-    try:
-        value = int(text)
-    except ValueError:
-        value = -1
-    if not 1 <= value <= 255:
-        raise argparse.ArgumentTypeError(f"sysid must be in 1..255, got {text!r}")
-    return value
+@dataclass(frozen=True)
+class NumberType:
+    """argparse type for a number within bounds; argparse names the option in the error.
+
+    ``kind`` is ``int`` or ``float``. ``lo``/``hi`` are inclusive unless ``lo_open``/``hi_open``
+    (None = unbounded). NaN is always refused; ``inf`` only with ``allow_inf`` (it then means "no
+    limit" and needs no ``hi``). ``unit`` is written after the bounds in the message.
+    Build them with :func:`bounded_float`, :func:`bounded_int` and the helpers below.
+    """
+
+    kind: type
+    lo: float | None = None
+    hi: float | None = None
+    lo_open: bool = False
+    hi_open: bool = False
+    unit: str = ""
+    allow_inf: bool = False
+    noun: str = ""
+
+    def __call__(self, text: str) -> int | float:
+        value = self._parse(text)
+        if value is None or not self.contains(value):
+            raise argparse.ArgumentTypeError(f"must be {self.describe()}, got {text!r}")
+        return value
+
+    def _parse(self, text: str) -> int | float | None:
+        try:
+            value = int(text) if self.kind is int else float(text)
+        except ValueError:
+            return None
+        if self.kind is float and (math.isnan(value) or (math.isinf(value) and not self.allow_inf)):
+            return None
+        return value
+
+    def contains(self, value: float) -> bool:
+        """True if ``value`` is within the bounds (``inf`` passes the upper one with allow_inf)."""
+        lo, hi = self.lo, self.hi
+        if lo is not None and (value <= lo if self.lo_open else value < lo):
+            return False
+        if hi is not None and not math.isinf(value) and (value >= hi if self.hi_open else value > hi):
+            return False
+        return True
+
+    def describe(self) -> str:
+        """What is allowed, for the error message: 'an integer from 1 to 100', 'a number > 0 s'."""
+        noun = self.noun or ("an integer" if self.kind is int else "a number")
+        lo, hi = self.lo, self.hi
+        if lo is not None and hi is not None and not (self.lo_open or self.hi_open):
+            bounds = f"from {_number(lo)} to {_number(hi)}"
+        else:
+            parts = []
+            if lo is not None:
+                parts.append(f"{'>' if self.lo_open else '>='} {_number(lo)}")
+            if hi is not None:
+                parts.append(f"{'<' if self.hi_open else '<='} {_number(hi)}")
+            bounds = " and ".join(parts)
+        text = " ".join(part for part in (noun, bounds, self.unit) if part)
+        return text + (" (inf for no limit)" if self.allow_inf else "")
+
+
+def _number(value: float) -> str:
+    return str(value) if isinstance(value, int) else f"{value:g}"
+
+
+def bounded_float(lo: float | None = None, hi: float | None = None, *, lo_open: bool = False,
+                  hi_open: bool = False, unit: str = "", allow_inf: bool = False,
+                  noun: str = "") -> NumberType:
+    """argparse type for a finite float in [lo, hi] (see :class:`NumberType`)."""
+    return NumberType(float, lo, hi, lo_open, hi_open, unit, allow_inf, noun)
+
+
+def bounded_int(lo: int | None = None, hi: int | None = None, *, unit: str = "",
+                noun: str = "") -> NumberType:
+    """argparse type for an integer in [lo, hi] (see :class:`NumberType`)."""
+    return NumberType(int, lo, hi, unit=unit, noun=noun)
+
+
+def positive_int(hi: int | None = None, *, unit: str = "") -> NumberType:
+    """argparse type for an integer from 1 to ``hi``."""
+    return bounded_int(1, hi, unit=unit)
+
+
+probability = bounded_float(0.0, 1.0, noun="a probability")
+"""argparse type for a probability, 0 to 1."""
+
+MAX_SEED = 2**32 - 1
+seed = bounded_int(0, MAX_SEED, noun="an integer seed")
+"""argparse type for a run seed, 0 to 2**32 - 1 (numpy's SeedSequence takes any such integer)."""
+
+sysid = bounded_int(1, 255, noun="a MAVLink system id")
+"""argparse type for a MAVLink system id, 1 to 255."""
+
+
+def duration(hi_s: float) -> NumberType:
+    """argparse type for a length of simulated time, seconds, > 0 and at most ``hi_s``."""
+    return bounded_float(0.0, hi_s, lo_open=True, unit="s")
+
+
+MAX_RUN_DURATION_S = 86_400.0
+"""Longest run of ``cooptrack experiment`` and ``cooptrack run``: a simulated day (the paper's is 100 s)."""
+
+MAX_NODE_DURATION_S = 30 * 86_400.0
+"""Longest ``--duration`` of one vehicle or tracker (a month; they may also run until stopped)."""
+
+MAX_SPEEDUP = 1000.0
+"""Largest ``--speedup`` of the live commands (simulated seconds per wall second)."""
+
+speedup = bounded_float(0.0, MAX_SPEEDUP, lo_open=True)
+"""argparse type for a live run's speed-up factor, > 0 and at most :data:`MAX_SPEEDUP`."""
+
+MAX_DELAY_MS = 60_000.0
+"""Largest team-link ``--latency-ms`` and ``--jitter-ms`` (a minute: no radio is that slow)."""
+
+delay_ms = bounded_float(0.0, MAX_DELAY_MS, unit="ms")
+"""argparse type for a team-link delay, simulated milliseconds, 0 to :data:`MAX_DELAY_MS`."""
 
 
 def load_key_file(path: Path) -> bytes:
