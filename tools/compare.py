@@ -39,6 +39,7 @@ from pathlib import Path
 from scipy import stats
 
 from tools.cli import EXIT_FAILED, EXIT_OK, EXIT_USAGE
+from tools.runtime import positive_float
 
 ERROR_METRICS = ("mean_abs_north_m", "mean_abs_east_m", "team_mean_abs_north_m", "team_mean_abs_east_m")
 METRICS = ERROR_METRICS + ("anees",)
@@ -63,9 +64,9 @@ class Comparison:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("baseline", type=Path, help="an experiment's output folder (with runs.csv)")
     parser.add_argument("candidate", type=Path, help="the folder to compare with it, same seeds")
-    parser.add_argument("--tolerance-m", type=float, default=5.0,
+    parser.add_argument("--tolerance-m", type=positive_float, default=5.0,
                         help="error difference (m) that does not matter (default 5.0: what 100 runs resolve)")
-    parser.add_argument("--tolerance-anees", type=float, default=0.35,
+    parser.add_argument("--tolerance-anees", type=positive_float, default=0.35,
                         help="ANEES difference that does not matter (default 0.35)")
 
 
@@ -143,9 +144,6 @@ def format_table(rows: list[Comparison]) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    if not (args.tolerance_m > 0.0 and args.tolerance_anees > 0.0):
-        print("cooptrack compare: tolerances must be > 0", file=sys.stderr)
-        return EXIT_USAGE
     try:
         baseline, candidate = read_runs(args.baseline), read_runs(args.candidate)
     except (OSError, ValueError) as exc:

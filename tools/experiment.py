@@ -314,6 +314,12 @@ def run(args: argparse.Namespace) -> int:
     specs = _specs(args, args.scenario, duration_s, methods, channel)
     sweep_specs = _sweep_specs(args, args.scenario, duration_s, losses)
     all_specs = specs + [s for group in sweep_specs.values() for s in group]
+    out = Path(args.out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        print(f"cooptrack experiment: --out {out}: cannot create the folder: {exc.strerror}", file=sys.stderr)
+        return EXIT_USAGE
     started = [time.monotonic()]
     try:
         all_records = execute(all_specs, args.jobs, args.scheduler, lambda d, n: _progress_bar(d, n, started))
@@ -329,8 +335,6 @@ def run(args: argparse.Namespace) -> int:
     summary["team_channel"] = {"loss": args.loss, "latency_s": args.latency_ms / 1e3,
                                "jitter_s": args.jitter_ms / 1e3,
                                "range_m": args.range_m if math.isfinite(args.range_m) else None}
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     sweep_md = ""
     if losses:
         from tools import loss_sweep

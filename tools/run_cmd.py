@@ -36,7 +36,10 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from tools.cli import EXIT_FAILED, EXIT_OK, EXIT_USAGE
-from tools.runtime import KeyFileError, StopSignal, load_key_file, positive_float, write_key_file
+from tools.runtime import (
+    MAX_RUN_DURATION_S, KeyFileError, StopSignal, delay_ms, duration, load_key_file, probability, seed,
+    speedup, write_key_file,
+)
 
 if TYPE_CHECKING:
     from tools.channel import DelayLine, RadioChannel
@@ -48,13 +51,13 @@ START_DELAY_S = 0.5
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenario", type=Path, default=None, metavar="FILE",
                         help="scenario TOML file (default: the shipped default scenario)")
-    parser.add_argument("--seed", type=int, default=1, metavar="K", help="run seed (default 1)")
+    parser.add_argument("--seed", type=seed, default=1, metavar="K", help="run seed, 0 to 2**32 - 1 (default 1)")
     parser.add_argument("--method", choices=("cooperative", "independent"), default="cooperative",
                         help="Method 2 (cooperative, default) or Method 1 (independent)")
-    parser.add_argument("--duration", type=positive_float, default=None, metavar="S",
-                        help="simulated seconds (default: the scenario's, 100 s)")
-    parser.add_argument("--speedup", type=positive_float, default=1.0, metavar="X",
-                        help="simulated seconds per wall second (default 1)")
+    parser.add_argument("--duration", type=duration(MAX_RUN_DURATION_S), default=None, metavar="S",
+                        help=f"simulated seconds, at most {MAX_RUN_DURATION_S:g} (default: the scenario's, 100 s)")
+    parser.add_argument("--speedup", type=speedup, default=1.0, metavar="X",
+                        help="simulated seconds per wall second, at most 1000 (default 1)")
     parser.add_argument("--out", type=Path, default=Path("results/run"), metavar="DIR",
                         help="output folder (default results/run)")
     parser.add_argument("--key-file", type=Path, default=None, metavar="PATH",
@@ -63,11 +66,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no live status table")
     radio = parser.add_argument_group("team radio (applied by the relay; no range limit live, "
                                       "see cooptrack experiment --range-m)")
-    radio.add_argument("--loss", type=float, default=0.0, metavar="P",
+    radio.add_argument("--loss", type=probability, default=0.0, metavar="P",
                        help="probability (0 to 1) that the relay drops each team packet copy (default 0)")
-    radio.add_argument("--latency-ms", type=float, default=0.0, metavar="MS",
-                       help="fixed team-link delay, simulated milliseconds (default 0)")
-    radio.add_argument("--jitter-ms", type=float, default=0.0, metavar="MS",
+    radio.add_argument("--latency-ms", type=delay_ms, default=0.0, metavar="MS",
+                       help="fixed team-link delay, simulated milliseconds, 0 to 60000 (default 0)")
+    radio.add_argument("--jitter-ms", type=delay_ms, default=0.0, metavar="MS",
                        help="extra random delay, uniform in [0, MS) simulated ms; may reorder (default 0)")
 
 
@@ -130,7 +133,11 @@ def run(args: argparse.Namespace) -> int:
         return EXIT_USAGE
     out = Path(args.out)
     logs = out / "logs"
-    logs.mkdir(parents=True, exist_ok=True)
+    try:
+        logs.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        print(f"cooptrack run: error: --out {out}: cannot create the folder: {exc.strerror}", file=sys.stderr)
+        return EXIT_USAGE
     key_file = args.key_file
     if key_file is None:
         key_file = out / "team.key"

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import errno
 import math
 import os
 import signal
@@ -155,6 +156,28 @@ MAX_DELAY_MS = 60_000.0
 
 delay_ms = bounded_float(0.0, MAX_DELAY_MS, unit="ms")
 """argparse type for a team-link delay, simulated milliseconds, 0 to :data:`MAX_DELAY_MS`."""
+
+
+class BindError(RuntimeError):
+    """A live command cannot bind one of its UDP links; the message names the link and address."""
+
+
+def bind_link(command: str, link: str, codec, address: tuple[str, int], tlog=None):
+    """A :class:`protocol.udp_link.UdpLink` bound to ``address``, or :class:`BindError`.
+
+    ``link`` says which one for the message, e.g. ``"the team link (--team-listen)"``.
+    """
+    from protocol.udp_link import UdpLink
+
+    try:
+        return UdpLink(codec, bind=address, tlog=tlog)
+    except (OSError, OverflowError) as exc:
+        why = getattr(exc, "strerror", None) or str(exc)
+        hint = ""
+        if getattr(exc, "errno", None) == errno.EADDRINUSE:
+            hint = " (another process has that port: choose another one, or port 0 to let the OS choose)"
+        raise BindError(f"cooptrack {command}: error: cannot bind {link} to UDP "
+                        f"{address[0]}:{address[1]}: {why}{hint}") from None
 
 
 def load_key_file(path: Path) -> bytes:

@@ -32,10 +32,14 @@ from pathlib import Path
 
 from tools.cli import EXIT_OK, EXIT_USAGE
 from tools.runtime import (
-    StopSignal, load_run_inputs, parse_address, positive_float, signing_config, sysid,
+    MAX_NODE_DURATION_S, BindError, StopSignal, bind_link, duration, load_run_inputs, parse_address, seed,
+    signing_config, speedup, sysid,
 )
 
 logger = logging.getLogger(__name__)
+
+VEHICLE_LINK_BIND = ("127.0.0.1", 0)
+"""Local address of the tracker's end of its vehicle link (the OS chooses the port)."""
 
 TIMESTAMPED = ("GLOBAL_POSITION_INT", "ATTITUDE", "GIMBAL_DEVICE_ATTITUDE_STATUS")
 
@@ -47,8 +51,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="UDP address the vehicle listens on")
     parser.add_argument("--scenario", type=Path, default=None, metavar="FILE",
                         help="scenario TOML file (default: the shipped default scenario)")
-    parser.add_argument("--seed", type=int, default=0, metavar="K",
-                        help="run seed (the target cues come from it; use the vehicles' seed)")
+    parser.add_argument("--seed", type=seed, default=0, metavar="K",
+                        help="run seed, 0 to 2**32 - 1 (the target cues come from it; use the vehicles' seed)")
     parser.add_argument("--team-listen", type=parse_address, default=("127.0.0.1", 0), metavar="HOST:PORT",
                         help="UDP address of the team link (default 127.0.0.1:0: the OS chooses; "
                              "the first line of stdout says which)")
@@ -67,11 +71,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "the vehicle with the same --key-file); default: accept it unsigned")
     parser.add_argument("--monitor", type=parse_address, default=None, metavar="HOST:PORT",
                         help="also send a copy of the shared messages (estimates, claims, status) here")
-    parser.add_argument("--speedup", type=positive_float, default=1.0, metavar="X",
-                        help="simulated seconds per wall second of the vehicle (default 1): used to "
-                             "extrapolate the vehicle's clock between telemetry messages")
-    parser.add_argument("--duration", type=positive_float, default=None, metavar="S",
-                        help="stop after this many simulated seconds (default: until SIGINT/SIGTERM)")
+    parser.add_argument("--speedup", type=speedup, default=1.0, metavar="X",
+                        help="simulated seconds per wall second of the vehicle, at most 1000 (default 1): "
+                             "used to extrapolate the vehicle's clock between telemetry messages")
+    parser.add_argument("--duration", type=duration(MAX_NODE_DURATION_S), default=None, metavar="S",
+                        help=f"stop after this many simulated seconds, at most {MAX_NODE_DURATION_S:g} "
+                             "(default: until SIGINT/SIGTERM)")
 
 
 MAX_CLOCK_JUMP_S = 30.0
@@ -127,17 +132,20 @@ def run(args: argparse.Namespace) -> int:
     mode = CooptrackMode.COOPERATIVE if args.method == "cooperative" else CooptrackMode.INDEPENDENT
     setup = tracker_setup(scenario, args.seed, args.sysid, mode, mavlink_module())
     node = TrackerNode(setup)
-    tlog = TlogWriter(args.tlog) if args.tlog is not None else None
+    try:
+        tlog = TlogWriter(args.tlog) if args.tlog is not None else None
+    except OSError as exc:
+        print(f"cooptrack tracker: error: --tlog {args.tlog}: cannot write it: {exc.strerror}", file=sys.stderr)
+        return EXIT_USAGE
     # Commands to the vehicle are signed; its telemetry is taken signed or not (a vehicle started
     # without the key streams unsigned) unless --vehicle-signed. The team link takes signed traffic only.
     vehicle_codec = Codec(args.sysid, MAV_COMP_ID_ONBOARD_COMPUTER,
                           signing_config(key, 0, require_signed=args.vehicle_signed))
     team_codec = Codec(args.sysid, MAV_COMP_ID_ONBOARD_COMPUTER, signing_config(key, 1, require_signed=True))
     try:
-        vehicle_link = UdpLink(vehicle_codec, bind=("127.0.0.1", 0), tlog=tlog)
-        team_link = UdpLink(team_codec, bind=args.team_listen, tlog=tlog)
-    except (OSError, OverflowError) as exc:
-        print(f"cooptrack tracker: error: cannot bind UDP: {exc}", file=sys.stderr)
+        vehicle_link, team_link = _bind_links(vehicle_codec, team_codec, args.team_listen, tlog)
+    except BindError as exc:
+        print(exc, file=sys.stderr)
         if tlog is not None:
             tlog.close()
         return EXIT_USAGE
@@ -161,6 +169,16 @@ def run(args: argparse.Namespace) -> int:
             tlog.close()
         stop.close()
     return EXIT_OK
+
+
+def _bind_links(vehicle_codec, team_codec, team_listen, tlog):
+    """(vehicle link, team link), both bound; :class:`BindError` naming the one that cannot be."""
+    vehicle_link = bind_link("tracker", "the vehicle link", vehicle_codec, VEHICLE_LINK_BIND, tlog)
+    try:
+        return vehicle_link, bind_link("tracker", "the team link (--team-listen)", team_codec, team_listen, tlog)
+    except BindError:
+        vehicle_link.close()
+        raise
 
 
 def _loop(node, vehicle_link, team_link, monitor_link, args, tlog, stop, team_codec) -> None:

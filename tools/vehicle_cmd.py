@@ -34,7 +34,8 @@ from protocol.dialect import mavlink_module
 from protocol.tlog import TlogWriter
 from protocol.udp_link import UdpLink, wall_clock_us
 from tools.runtime import (
-    StopSignal, load_run_inputs, parse_address, positive_float, signing_config, sysid,
+    MAX_NODE_DURATION_S, BindError, StopSignal, bind_link, bounded_float, duration, load_run_inputs, parse_address,
+    seed, signing_config, speedup, sysid,
 )
 from vehicle_sim.node import COMPONENT_ID, VehicleNode
 
@@ -42,6 +43,8 @@ logger = logging.getLogger(__name__)
 
 EXIT_OK, EXIT_USAGE = 0, 2
 BASE_PORT = 14560  #: vehicle N listens on 14560 + 10 * (N - 1) by default (SITL's spacing)
+MAX_START_WAIT_S = 3600.0
+"""Furthest ahead of now a start time (``--start-at`` or the line on stdin) may be, seconds."""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -49,20 +52,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="MAVLink system id of this vehicle, 1..255; UAV index = sysid - 1")
     parser.add_argument("--scenario", type=Path, default=None, metavar="FILE",
                         help="scenario TOML file (default: the shipped default scenario)")
-    parser.add_argument("--seed", type=int, default=0, metavar="K",
-                        help="run seed: start positions, target routes, sensor noise (integer, default 0)")
+    parser.add_argument("--seed", type=seed, default=0, metavar="K",
+                        help="run seed: start positions, target routes, sensor noise (0 to 2**32 - 1, default 0)")
     parser.add_argument("--listen", type=parse_address, default=None, metavar="HOST:PORT",
                         help="UDP address to bind (default 127.0.0.1:14560+10*(sysid-1); "
                              "port 0 lets the OS choose, printed on the first line of stdout)")
     parser.add_argument("--out", type=parse_address, action="append", default=[], metavar="HOST:PORT",
                         help="also send everything to this UDP address (repeatable)")
-    parser.add_argument("--speedup", type=positive_float, default=1.0, metavar="X",
-                        help="simulated seconds per wall-clock second (default 1)")
-    parser.add_argument("--duration", type=positive_float, default=None, metavar="S",
-                        help="stop after this many simulated seconds (default: run until SIGINT/SIGTERM)")
-    parser.add_argument("--start-at", type=float, default=None, metavar="UNIX_TIME",
-                        help="start simulated time t = 0 at this wall-clock time (Unix seconds), so "
-                             "that the vehicles of a team share one clock (default: at once)")
+    parser.add_argument("--speedup", type=speedup, default=1.0, metavar="X",
+                        help="simulated seconds per wall-clock second, at most 1000 (default 1)")
+    parser.add_argument("--duration", type=duration(MAX_NODE_DURATION_S), default=None, metavar="S",
+                        help=f"stop after this many simulated seconds, at most {MAX_NODE_DURATION_S:g} "
+                             "(default: run until SIGINT/SIGTERM)")
+    parser.add_argument("--start-at", type=bounded_float(0.0, unit="s"), default=None, metavar="UNIX_TIME",
+                        help="start simulated time t = 0 at this wall-clock time (Unix seconds, at most "
+                             f"{MAX_START_WAIT_S:g} s from now), so that the vehicles of a team share one "
+                             "clock (default: at once)")
     parser.add_argument("--start-on-stdin", action="store_true",
                         help="after printing the port, wait for a line on stdin holding the Unix time "
                              "at which t = 0 (how 'cooptrack run' starts a team together)")
@@ -80,15 +85,18 @@ def run(args: argparse.Namespace) -> int:
     if error is not None:
         print(error, file=sys.stderr)
         return EXIT_USAGE
+    if args.start_at is not None and (problem := start_time_problem(args.start_at, time.time())):
+        print(f"cooptrack vehicle: error: --start-at {problem}", file=sys.stderr)
+        return EXIT_USAGE
     listen = args.listen or ("127.0.0.1", BASE_PORT + 10 * (args.sysid - 1))
     # Unsigned frames pass the codec (a watcher's heartbeat registers it as a peer); the node
     # decides what they may do. Bad signatures and replays are dropped here.
     signing = signing_config(key, link_id=0, require_signed=False)
     codec = Codec(args.sysid, COMPONENT_ID, signing)
     try:
-        link = UdpLink(codec, bind=listen)
-    except (OSError, OverflowError) as exc:
-        print(f"cooptrack vehicle: error: cannot bind UDP {listen[0]}:{listen[1]}: {exc}", file=sys.stderr)
+        link = bind_link("vehicle", "its MAVLink link (--listen)", codec, listen)
+    except BindError as exc:
+        print(exc, file=sys.stderr)
         return EXIT_USAGE
     truth_log = None
     stop = StopSignal()
@@ -96,18 +104,21 @@ def run(args: argparse.Namespace) -> int:
         for out in args.out:
             link.add_peer(out)
         if args.truth_log is not None:
-            truth_log = TlogWriter(args.truth_log)
+            try:
+                truth_log = TlogWriter(args.truth_log)
+            except OSError as exc:
+                print(f"cooptrack vehicle: error: --truth-log {args.truth_log}: cannot write it: {exc.strerror}",
+                      file=sys.stderr)
+                return EXIT_USAGE
         boot = args.start_at if args.start_at is not None else time.time()
         node = VehicleNode(args.sysid, scenario, args.seed, mavlink_module(), boot_unix_time_s=boot,
                            require_signed_commands=key is not None)
         print(f"listening on {link.address[0]}:{link.address[1]}", flush=True)
         start_at = args.start_at
         if args.start_on_stdin:
-            line = sys.stdin.readline()
-            try:
-                start_at = float(line)
-            except ValueError:
-                print(f"cooptrack vehicle: error: expected a start time on stdin, got {line!r}", file=sys.stderr)
+            start_at, problem = _read_start_time(sys.stdin.readline())
+            if problem is not None:
+                print(f"cooptrack vehicle: error: {problem}", file=sys.stderr)
                 return EXIT_USAGE
         _wait_for_start(start_at, stop)
         _loop(node, link, truth_log, stop, args.speedup, args.duration)
@@ -127,6 +138,26 @@ def _send(link: UdpLink, messages: list) -> None:
             link.broadcast(msg)
         except EncodeError as exc:  # a node bug must not kill the vehicle
             logger.error("cannot send %s: %s", type(msg).__name__, exc)
+
+
+def start_time_problem(start_at: float, now_s: float) -> str | None:
+    """Why the Unix time ``start_at`` cannot start the clock at wall time ``now_s``, or None."""
+    if not math.isfinite(start_at):
+        return f"{start_at!r} is not a Unix time"
+    ahead_s = start_at - now_s
+    if ahead_s > MAX_START_WAIT_S:
+        return f"{start_at!r} is {ahead_s:.3g} s from now; it must be at most {MAX_START_WAIT_S:g} s ahead"
+    return None
+
+
+def _read_start_time(line: str) -> tuple[float | None, str | None]:
+    """(start time, None) from the line on stdin, or (None, what is wrong with it)."""
+    try:
+        start_at = float(line)
+    except ValueError:
+        return None, f"expected a start time on stdin, got {line!r}"
+    problem = start_time_problem(start_at, time.time())
+    return (None, f"start time on stdin: {problem}") if problem else (start_at, None)
 
 
 def _wait_for_start(start_at: float | None, stop: StopSignal) -> None:
