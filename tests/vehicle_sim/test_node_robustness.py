@@ -74,13 +74,32 @@ def test_mission_messages_with_any_fields(hostile_node, mav, frame, current, x, 
     assert hostile_node.stats.handler_errors == 0
 
 
+def _ground_station_frames(mav) -> list[bytes]:
+    """Encoded requests a ground station (255:190) sends, to hide among random bytes."""
+    gcs = Codec(255, 190)
+    return [gcs.encode(msg) for msg in (
+        mav.MAVLink_heartbeat_message(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3),
+        mav.MAVLink_param_request_list_message(1, 1),
+        mav.MAVLink_mission_request_list_message(1, 1, 0),
+        mav.MAVLink_command_long_message(1, 1, mav.MAV_CMD_REQUEST_MESSAGE, 0,
+                                         mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION, 0, 0, 0, 0, 0, 0),
+    )]
+
+
 @SETTINGS
-@given(data=st.binary(min_size=0, max_size=600))
-def test_garbage_bytes_through_the_codec(hostile_node, data):
-    codec = Codec(200, 1)
-    for msg in codec.feed(data, end_of_packet=True):
-        hostile_node.handle(msg, 1.0)
+@given(prefix=st.binary(max_size=300), frame_index=st.integers(0, 4), suffix=st.binary(max_size=300))
+def test_garbage_bytes_through_the_codec(hostile_node, mav, prefix, frame_index, suffix):
+    """Random bytes, alone (index 4) or around a real frame (which the codec usually still finds,
+    so the node's handlers run): whatever the codec decodes is handled without an error."""
+    frames = _ground_station_frames(mav) + [b""]
+    data = prefix + frames[frame_index] + suffix
+    decoded = Codec(200, 1).feed(data, end_of_packet=True)
+    if frame_index < 4 and not prefix and not suffix:
+        assert len(decoded) == 1  # the frame alone is decoded: the handlers are reached
+    for msg in decoded:
+        _encodable(hostile_node, hostile_node.handle(msg, 1.0))
     hostile_node.step(hostile_node.time_s + 0.1)
+    assert hostile_node.stats.handler_errors == 0
 
 
 @pytest.mark.parametrize("thing", [None, 42, "HEARTBEAT", b"\xfd\x00", object(), [1, 2]])
