@@ -48,3 +48,13 @@ class CooptrackProcess:
         match = re.search(re.escape(label) + r" (\{[^}]*\})", self.stderr())
         assert match, f"no {label!r} in {self.stderr()[-2000:]}"
         return ast.literal_eval(match.group(1))
+
+
+def cli_status(argv: list[str]) -> int:
+    """``tools.cli.main(argv)``'s exit status; argparse refuses bad options with SystemExit(2)."""
+    from tools import cli
+
+    try:
+        return cli.main(argv)
+    except SystemExit as exc:
+        return exc.code if isinstance(exc.code, int) else 1

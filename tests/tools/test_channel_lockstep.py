@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from tests.support import cli_status
 from tools import cli
 from tools.channel import channel_from_spec
 from tools.lockstep import LockstepRun, run_once
@@ -125,15 +126,17 @@ def test_loss_sweep_files(sweep_dir):
 @pytest.mark.parametrize(
     ("flags", "message"),
     [
-        (["--loss", "2"], "loss_probability"),
-        (["--jitter-ms", "-5"], "jitter_s"),
-        (["--range-m", "0"], "range_m"),
-        (["--loss-sweep", "0,lots"], "--loss-sweep"),
-        (["--loss-sweep", "0,1.5"], "loss_probability"),
+        (["--loss", "2"], "argument --loss: must be a probability from 0 to 1, got '2'"),
+        (["--jitter-ms", "-5"], "argument --jitter-ms: must be a number from 0 to 60000 ms, got '-5'"),
+        (["--latency-ms", "nan"], "argument --latency-ms: must be a number from 0 to 60000 ms"),
+        (["--range-m", "0"], "argument --range-m: must be a number > 0 m (inf for no limit), got '0'"),
+        (["--loss-sweep", "0,lots"], "argument --loss-sweep: must be comma-separated probabilities"),
+        (["--loss-sweep", "0,1.5"], "argument --loss-sweep: must be comma-separated probabilities from 0 to 1"),
         (["--loss-sweep", "0,0.5", "--methods", "cooperative"], "--methods"),
     ],
 )
 def test_bad_radio_flags_are_usage_errors(flags, message, tmp_path, capsys):
-    assert cli.main(["experiment", "--runs", "1", "--duration", "1", "--out", str(tmp_path), *flags]) == 2
-    assert message in capsys.readouterr().err
+    assert cli_status(["experiment", "--runs", "1", "--duration", "1", "--out", str(tmp_path), *flags]) == 2
+    err = capsys.readouterr().err
+    assert message in err and "loss_probability" not in err and "Traceback" not in err
     assert not (tmp_path / "summary.json").exists()

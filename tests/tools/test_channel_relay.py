@@ -12,7 +12,7 @@ import pytest
 from scipy import stats
 
 from protocol.dialect import register_with_pymavlink
-from tools import cli
+from tests.support import cli_status
 from tools.channel import DelayLine, RadioChannel
 from tools.run_cmd import _flush, _forward, _udp_socket
 
@@ -90,9 +90,15 @@ def test_relay_with_total_loss_forwards_nothing(sockets):
     assert _drain(a) == []
 
 
-def test_run_refuses_a_bad_loss(tmp_path, capsys):
-    assert cli.main(["run", "--out", str(tmp_path), "--quiet", "--loss", "1.5"]) == 2
-    assert "loss_probability" in capsys.readouterr().err
+@pytest.mark.parametrize(("flag", "value", "allowed"), [
+    ("--loss", "1.5", "a probability from 0 to 1"),
+    ("--latency-ms", "-1", "a number from 0 to 60000 ms"),
+    ("--jitter-ms", "nan", "a number from 0 to 60000 ms"),
+])
+def test_run_refuses_a_bad_radio_flag_by_name(tmp_path, capsys, flag, value, allowed):
+    assert cli_status(["run", "--out", str(tmp_path), "--quiet", flag, value]) == 2
+    assert f"argument {flag}: must be {allowed}, got '{value}'" in capsys.readouterr().err
+    assert not tmp_path.joinpath("team.key").exists()
 
 
 @pytest.mark.slow

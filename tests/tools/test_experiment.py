@@ -4,6 +4,7 @@ import json
 
 import pytest
 
+from tests.support import cli_status
 from tools import cli
 from tools.experiment import RunSpec, execute
 
@@ -83,8 +84,8 @@ def test_lying_peer_flags_reach_the_runs(tmp_path):
     guarded = run_spec(RunSpec(None, 3, "cooperative", 20.0, liars=1))
     unguarded = run_spec(RunSpec(None, 3, "cooperative", 20.0, liars=1, peer_guard=False))
     assert np.mean(unguarded.own_abs_error_m) > np.mean(guarded.own_abs_error_m) + 30.0
-    assert cli.main(["experiment", "--runs", "1", "--duration", "5", "--jobs", "1", "--liars", "-1",
-                     "--out", str(tmp_path)]) == 2
+    assert cli_status(["experiment", "--runs", "1", "--duration", "5", "--jobs", "1", "--liars", "-1",
+                       "--out", str(tmp_path)]) == 2
 
 
 def test_duration_without_a_sample_is_a_usage_error(tmp_path, capsys):
@@ -95,5 +96,5 @@ def test_duration_without_a_sample_is_a_usage_error(tmp_path, capsys):
         with pytest.raises(SystemExit) as exit_info:  # argparse refuses it
             cli.main(["experiment", "--runs", "1", "--duration", bad, "--out", str(out)])
         assert exit_info.value.code == 2
-        assert "must be a positive number" in capsys.readouterr().err
+        assert "argument --duration: must be a number > 0 and <= 86400 s" in capsys.readouterr().err
     assert not out.exists()
