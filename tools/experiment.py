@@ -274,13 +274,16 @@ def write_runs_csv(path: Path, records) -> None:
 
 def _input_problem(args, scenario, duration_s: float) -> str | None:
     """What is wrong with the options given this scenario (argparse checked each alone), or None."""
-    from tools.metrics import SAMPLE_PERIOD_S
+    from tools.lockstep import shortest_run_s
 
     if args.loss_sweep and set(args.methods) != set(METHOD_NAMES):
         return "--loss-sweep compares both methods; keep --methods independent,cooperative"
-    if duration_s < SAMPLE_PERIOD_S:
-        return (f"a run of {duration_s:g} s has no error samples; --duration must be at least "
-                f"{SAMPLE_PERIOD_S:g} s")
+    shortest_s = shortest_run_s(scenario.tracker.plan_period_s)
+    if duration_s < shortest_s:
+        given = "--duration" if args.duration is not None else f"{scenario.source}: sim.duration_s"
+        return (f"a run of {duration_s:g} s has no error samples; {given} must be at least "
+                f"{shortest_s:g} s (one error sample with tracker.plan_period_s = "
+                f"{scenario.tracker.plan_period_s:g} s)")
     spare_ids = 255 - scenario.uavs.count
     if args.liars > spare_ids:
         return (f"--liars {args.liars}: with {scenario.uavs.count} UAVs (uavs.count) at most {spare_ids} "

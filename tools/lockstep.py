@@ -216,7 +216,7 @@ class LockstepRun:
             record_trajectories: bool = False) -> RunRecord:
         step_s = self.scenario.tracker.plan_period_s
         n_steps = int(round(duration_s / step_s)) if math.isfinite(duration_s) else 0
-        sample_every = max(1, int(round(sample_period_s / step_s)))
+        sample_every = _steps_per_sample(sample_period_s, step_s)
         times, own, team, nees, uav_ne, target_ne = [], [], [], [], [], []
         try:
             if n_steps < sample_every:
@@ -269,6 +269,15 @@ class LockstepRun:
                     uav.tlog.close()
         if self._truth_tlog is not None:
             self._truth_tlog.close()
+
+
+def _steps_per_sample(sample_period_s: float, step_s: float) -> int:
+    return max(1, int(round(sample_period_s / step_s)))
+
+
+def shortest_run_s(plan_period_s: float, sample_period_s: float = SAMPLE_PERIOD_S) -> float:
+    """The shortest run (s) with an error sample: one sample period, in whole plan periods."""
+    return _steps_per_sample(sample_period_s, plan_period_s) * plan_period_s
 
 
 def run_once(

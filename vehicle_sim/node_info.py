@@ -30,7 +30,7 @@ from typing import TYPE_CHECKING, Any
 from protocol import units
 from vehicle_sim.frames import focal_length_px
 from vehicle_sim.params import ParamSpec, ParamTable
-from vehicle_sim.scenario import GRAVITY_MPS2
+from vehicle_sim.scenario import AIRSPEED_RANGE_MPS, GIMBAL_RATE_RANGE_DPS, GRAVITY_MPS2
 
 if TYPE_CHECKING:  # pragma: no cover
     from vehicle_sim.node import VehicleNode
@@ -149,14 +149,14 @@ def build_params(node: VehicleNode) -> ParamTable:
     specs = [
         ParamSpec("SYSID_THISMAV", "", float(node.sysid), float(node.sysid), float(node.sysid),
                   "MAVLink system id (read-only: set on the command line)"),
-        ParamSpec("AIRSPEED_CRUISE", "m/s", sc.uavs.airspeed_mps, 5.0, 30.0,
+        ParamSpec("AIRSPEED_CRUISE", "m/s", sc.uavs.airspeed_mps, *AIRSPEED_RANGE_MPS,
                   "cruise airspeed, held constant", apply=sim.airframe.set_airspeed, check=check_airspeed),
         ParamSpec("WP_LOITER_RAD", "m", sc.uavs.loiter_radius_m, 1.0, 32767.0,
                   "default loiter radius (reposition with p3 = 0, LOITER, failsafe)",
                   apply=node.set_default_loiter_radius, check=check_radius),
         ParamSpec("ROLL_LIMIT_DEG", "deg", sc.uavs.max_bank_deg, sc.uavs.max_bank_deg, sc.uavs.max_bank_deg,
                   "bank limit (read-only: fixed by the scenario)"),
-        ParamSpec("SIM_GIMBAL_RATE", "deg/s", g.max_rate_dps, 1.0, 360.0,
+        ParamSpec("SIM_GIMBAL_RATE", "deg/s", g.max_rate_dps, *GIMBAL_RATE_RANGE_DPS,
                   "gimbal slew rate limit per axis", apply=sim.gimbal.set_max_rate_dps),
         ParamSpec("MNT1_PITCH_MIN", "deg", g.el_min_deg, g.el_min_deg, g.el_min_deg, "gimbal limit (read-only)"),
         ParamSpec("MNT1_PITCH_MAX", "deg", g.el_max_deg, g.el_max_deg, g.el_max_deg, "gimbal limit (read-only)"),

@@ -26,6 +26,17 @@ from typing import Any, Literal
 GRAVITY_MPS2 = 9.80665
 """Standard gravity, used by the coordinated-turn relation."""
 
+AIRSPEED_RANGE_MPS = (5.0, 30.0)
+"""Cruise airspeeds the simulated ArduPlane accepts (its AIRSPEED_CRUISE parameter range), m/s."""
+GIMBAL_RATE_RANGE_DPS = (1.0, 360.0)
+"""Gimbal slew rates the simulated gimbal accepts (its SIM_GIMBAL_RATE parameter range), deg/s."""
+MAX_BLOCKS_PER_SIDE = 40
+"""Most city blocks along a side: the trackers' road search holds a table of every pair of the
+(blocks + 1)^2 intersections (16 bytes each: 45 MB per tracker at 40 x 40 blocks)."""
+MAX_ALTITUDE_M = 3000.0
+"""Highest flight altitude: the trackers refuse telemetry above 5000 m (gcs.tracker.MAX_ALTITUDE_M),
+which leaves room for the GPS error."""
+
 
 class ScenarioError(ValueError):
     """A scenario file is unreadable or holds a value the simulation cannot use."""
@@ -55,11 +66,11 @@ class CityConfig:
     """A square grid city centred on the origin (see :mod:`vehicle_sim.world`)."""
 
     size_m: float = _f(0.0, 20000.0, lo_open=True)
-    block_pitch_m: float = _f(0.0, None, lo_open=True)
+    block_pitch_m: float = _f(0.0, None, lo_open=True)  # size_m / block_pitch_m: 1 to MAX_BLOCKS_PER_SIDE
     street_width_m: float = _f(0.0, None, lo_open=True)
     building_setback_m: float = _f(0.0)
-    building_height_min_m: float = _f(0.0)
-    building_height_max_m: float = _f(0.0)
+    building_height_min_m: float = _f(0.0, 1000.0)
+    building_height_max_m: float = _f(0.0, 1000.0)  # the tallest building on Earth is 828 m
     open_block_fraction: float = _f(0.0, 1.0)
     map_seed: int = _f(0)
 
@@ -69,13 +80,15 @@ class UavConfig:
     """Airframe and guidance of every UAV (eq. 7 plus a coordinated turn)."""
 
     count: int = _f(1, 64)
-    altitude_m: float = _f(0.0, None, lo_open=True)
-    airspeed_mps: float = _f(0.0, None, lo_open=True)
+    altitude_m: float = _f(0.0, MAX_ALTITUDE_M, lo_open=True)  # and above city.building_height_max_m
+    airspeed_mps: float = _f(*AIRSPEED_RANGE_MPS)
     max_bank_deg: float = _f(0.0, 80.0, lo_open=True)
     roll_time_constant_s: float = _f(0.0, None, lo_open=True)
     course_gain: float = _f(0.0, None, lo_open=True)
     orbit_gain: float = _f(0.0, None, lo_open=True)
-    loiter_radius_m: float = _f(0.0, None, lo_open=True)
+    # an orbit about a point of the city stays within the trackers' plausibility margin (1000 m,
+    # gcs.team.Plausibility.map_margin_m)
+    loiter_radius_m: float = _f(0.0, 1000.0, lo_open=True)
     command_timeout_s: float = _f(0.0, None, lo_open=True)
 
     @property
@@ -92,7 +105,7 @@ class CameraConfig:
     fov_deg: float = _f(0.0, 180.0, lo_open=True, hi_open=True)
     image_width_px: int = _f(1)
     image_height_px: int = _f(1)
-    frame_rate_hz: float = _f(0.0, None, lo_open=True)
+    frame_rate_hz: float = _f(0.0, 100.0, lo_open=True)
     detection_probability: float = _f(0.0, 1.0, lo_open=True)
     pixel_noise_px: float = _f(0.0)
 
@@ -105,49 +118,53 @@ class GimbalConfig:
     az_max_deg: float = _f(-360.0, 360.0)
     el_min_deg: float = _f(-90.0, 90.0)
     el_max_deg: float = _f(-90.0, 90.0)
-    max_rate_dps: float = _f(0.0, None, lo_open=True)
+    max_rate_dps: float = _f(*GIMBAL_RATE_RANGE_DPS)
 
 
 @dataclass(frozen=True)
 class TargetConfig:
     """Ground targets driving on the road grid."""
 
-    count: int = _f(0, 1000)
-    speed_mps: float = _f(0.0, None, lo_open=True)
+    count: int = _f(1, 1000)
+    speed_mps: float = _f(0.0, 50.0, lo_open=True)  # 180 km/h: ground vehicles in a city
 
 
 @dataclass(frozen=True)
 class NavigationConfig:
-    """Navigation-sensor error models; every error is a Gauss-Markov bias plus white noise."""
+    """Navigation-sensor error models; every error is a Gauss-Markov bias plus white noise.
 
-    gps_markov_sigma_ne_m: float = _f(0.0)
-    gps_markov_sigma_d_m: float = _f(0.0)
+    The upper bounds are far beyond any working sensor (a receiver with 100 m errors, an AHRS
+    30 deg off); beyond them the reported values no longer fit their MAVLink fields.
+    """
+
+    gps_markov_sigma_ne_m: float = _f(0.0, 100.0)
+    gps_markov_sigma_d_m: float = _f(0.0, 100.0)
     gps_time_constant_s: float = _f(0.0, None, lo_open=True)
-    gps_white_sigma_ne_m: float = _f(0.0)
-    gps_white_sigma_d_m: float = _f(0.0)
-    gps_velocity_sigma_mps: float = _f(0.0)
-    attitude_bias_sigma_deg: float = _f(0.0)
+    gps_white_sigma_ne_m: float = _f(0.0, 100.0)
+    gps_white_sigma_d_m: float = _f(0.0, 100.0)
+    gps_velocity_sigma_mps: float = _f(0.0, 10.0)
+    attitude_bias_sigma_deg: float = _f(0.0, 30.0)
     attitude_time_constant_s: float = _f(0.0, None, lo_open=True)
-    attitude_white_sigma_deg: float = _f(0.0)
-    heading_bias_sigma_deg: float = _f(0.0)
-    heading_white_sigma_deg: float = _f(0.0)
-    gimbal_bias_sigma_deg: float = _f(0.0)
+    attitude_white_sigma_deg: float = _f(0.0, 30.0)
+    heading_bias_sigma_deg: float = _f(0.0, 30.0)
+    heading_white_sigma_deg: float = _f(0.0, 30.0)
+    gimbal_bias_sigma_deg: float = _f(0.0, 30.0)
     gimbal_time_constant_s: float = _f(0.0, None, lo_open=True)
-    gimbal_white_sigma_deg: float = _f(0.0)
+    gimbal_white_sigma_deg: float = _f(0.0, 30.0)
 
 
 @dataclass(frozen=True)
 class TrackerConfig:
     """Tracker parameters (section II-C, II-D, III); consumed by gcs/."""
 
-    plan_period_s: float = _f(0.0, None, lo_open=True)
+    plan_period_s: float = _f(0.01, 10.0)
     w1: float = _f(0.0)
     w2: float = _f(0.0)
     w3: float = _f(0.0)
     beta_per_s: float = _f(0.0)
     gimbal_candidates: int = _f(1)
     gimbal_hold_s: float = _f(0.0)
-    cue_position_sigma_m: float = _f(0.0, None, lo_open=True)
+    cue_position_sigma_m: float = _f(0.0, 10000.0, lo_open=True)
     process_accel_sigma_mps2: float = _f(0.0, None, lo_open=True)
     estimate_share_rate_hz: float = _f(0.0, None, lo_open=True)
     path_share_rate_hz: float = _f(0.0, None, lo_open=True)
@@ -160,10 +177,10 @@ class TrackerConfig:
 class SimConfig:
     """Simulation timing."""
 
-    duration_s: float = _f(0.0, None, lo_open=True)
-    physics_step_s: float = _f(0.0, 1.0, lo_open=True)
-    telemetry_rate_hz: float = _f(0.0, None, lo_open=True)
-    monte_carlo_runs: int = _f(1)
+    duration_s: float = _f(0.0, 86400.0, lo_open=True)  # a simulated day, as the CLI's --duration
+    physics_step_s: float = _f(0.001, 1.0)
+    telemetry_rate_hz: float = _f(0.0, 100.0, lo_open=True)
+    monte_carlo_runs: int = _f(1, 100_000)  # as the CLI's --runs
 
 
 @dataclass(frozen=True)
@@ -289,10 +306,16 @@ def _check_consistency(s: Scenario, source: str) -> None:
     blocks = city.size_m / city.block_pitch_m
     if abs(blocks - round(blocks)) > 1e-9 or round(blocks) < 1:
         fail("city.block_pitch_m", f"city.size_m ({city.size_m}) must be a whole number of blocks")
+    if round(blocks) > MAX_BLOCKS_PER_SIDE:
+        fail("city.block_pitch_m", f"{round(blocks)} blocks along a side; at most {MAX_BLOCKS_PER_SIDE} "
+             "(the trackers' road search tables grow as the square of the intersections)")
     if city.street_width_m + 2.0 * city.building_setback_m >= city.block_pitch_m:
         fail("city.street_width_m", "street width plus two setbacks leaves no room for buildings")
     if city.building_height_min_m > city.building_height_max_m:
         fail("city.building_height_min_m", "must not exceed city.building_height_max_m")
+    if s.uavs.altitude_m <= city.building_height_max_m:
+        fail("uavs.altitude_m", f"{s.uavs.altitude_m!r} must be above city.building_height_max_m "
+             f"({city.building_height_max_m!r}): the UAVs fly at a constant altitude over the city")
     if s.uavs.loiter_radius_m < 1.2 * s.uavs.min_turn_radius_m:
         fail(
             "uavs.loiter_radius_m",

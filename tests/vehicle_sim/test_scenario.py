@@ -107,7 +107,7 @@ def test_wrong_type(tmp_path, default_text, start, line, expect):
             "detection_probability = 1.5",
             "camera.detection_probability: 1.5 is out of range",
         ),
-        ("airspeed_mps =", "airspeed_mps = 0", "uavs.airspeed_mps: 0.0 is out of range (0.0, inf]"),
+        ("airspeed_mps =", "airspeed_mps = 0", "uavs.airspeed_mps: 0.0 is out of range [5.0, 30.0]"),
         ("lat_deg =", "lat_deg = 91", "origin.lat_deg"),
         ("pixel_noise_px =", "pixel_noise_px = -1", "camera.pixel_noise_px"),
         ("loiter_radius_m =", "loiter_radius_m = 20.0", "uavs.loiter_radius_m: must be at least"),
@@ -119,6 +119,67 @@ def test_wrong_type(tmp_path, default_text, start, line, expect):
 )
 def test_out_of_range(tmp_path, default_text, start, line, expect):
     assert expect in _broken(tmp_path, _replace(default_text, start, line))
+
+
+@pytest.mark.parametrize(
+    "start,line,expect",
+    [
+        # counts: at least one of everything
+        ("count = 5", "count = 0", "targets.count: 0 is out of range [1, 1000]"),
+        ("count = 5", "count = -3", "targets.count: -3 is out of range [1, 1000]"),
+        ("count = 2", "count = 0", "uavs.count: 0 is out of range [1, 64]"),
+        ("image_width_px =", "image_width_px = 0", "camera.image_width_px: 0 is out of range [1, inf]"),
+        ("gimbal_candidates =", "gimbal_candidates = 0", "tracker.gimbal_candidates: 0 is out of range [1, inf]"),
+        ("monte_carlo_runs =", "monte_carlo_runs = 0", "sim.monte_carlo_runs: 0 is out of range [1, 100000]"),
+        # periods and rates: none zero, none absurdly fast
+        ("plan_period_s =", "plan_period_s = 0", "tracker.plan_period_s: 0.0 is out of range [0.01, 10.0]"),
+        ("physics_step_s =", "physics_step_s = 0", "sim.physics_step_s: 0.0 is out of range [0.001, 1.0]"),
+        ("frame_rate_hz =", "frame_rate_hz = 1e9", "camera.frame_rate_hz: 1000000000.0 is out of range (0.0, 100.0]"),
+        ("telemetry_rate_hz =", "telemetry_rate_hz = 0", "sim.telemetry_rate_hz: 0.0 is out of range (0.0, 100.0]"),
+        ("duration_s =", "duration_s = 1e9", "sim.duration_s: 1000000000.0 is out of range (0.0, 86400.0]"),
+        # what the simulated vehicle's parameters accept
+        ("airspeed_mps =", "airspeed_mps = 40", "uavs.airspeed_mps: 40.0 is out of range [5.0, 30.0]"),
+        ("max_rate_dps =", "max_rate_dps = 1000", "gimbal.max_rate_dps: 1000.0 is out of range [1.0, 360.0]"),
+        ("loiter_radius_m =", "loiter_radius_m = 5000", "uavs.loiter_radius_m: 5000.0 is out of range (0.0, 1000.0]"),
+        # physically absurd values that overflow a message field or a covariance later
+        ("altitude_m =", "altitude_m = 1e9", "uavs.altitude_m: 1000000000.0 is out of range (0.0, 3000.0]"),
+        ("speed_mps = 5.0", "speed_mps = 1e9", "targets.speed_mps: 1000000000.0 is out of range (0.0, 50.0]"),
+        ("gps_velocity_sigma_mps =", "gps_velocity_sigma_mps = 1e9", "navigation.gps_velocity_sigma_mps"),
+        ("heading_bias_sigma_deg =", "heading_bias_sigma_deg = 1e9",
+         "navigation.heading_bias_sigma_deg: 1000000000.0 is out of range [0.0, 30.0]"),
+        ("cue_position_sigma_m =", "cue_position_sigma_m = 1e9", "tracker.cue_position_sigma_m"),
+        # the city and the flight over it
+        ("size_m =", "size_m = 100.0", "city.block_pitch_m: city.size_m (100.0) must be a whole number of blocks"),
+        ("block_pitch_m =", "block_pitch_m = 15.0", "city.block_pitch_m: 50 blocks along a side; at most 40"),
+        ("altitude_m =", "altitude_m = 50.0",
+         "uavs.altitude_m: 50.0 must be above city.building_height_max_m (60.0)"),
+    ],
+)
+def test_values_that_would_break_a_run_later_are_refused(tmp_path, default_text, start, line, expect):
+    assert expect in _broken(tmp_path, _replace(default_text, start, line))
+
+
+def _at_the_edges(default_text, lines):
+    text = default_text
+    for start, line in lines:
+        text = _replace(text, start, line)
+    return parse_scenario(text, source="edges")
+
+
+@pytest.mark.parametrize("lines", [
+    [("count = 2", "count = 1"), ("count = 5", "count = 1"), ("size_m =", "size_m = 125.0")],
+    [(f"{name} =", f"{name} = {value}") for name, value in (
+        ("gps_markov_sigma_ne_m", 100.0), ("gps_markov_sigma_d_m", 100.0), ("gps_white_sigma_ne_m", 100.0),
+        ("gps_white_sigma_d_m", 100.0), ("gps_velocity_sigma_mps", 10.0), ("attitude_bias_sigma_deg", 30.0),
+        ("attitude_white_sigma_deg", 30.0), ("heading_bias_sigma_deg", 30.0), ("heading_white_sigma_deg", 30.0),
+        ("gimbal_bias_sigma_deg", 30.0), ("gimbal_white_sigma_deg", 30.0), ("cue_position_sigma_m", 10000.0),
+        ("speed_mps", 50.0), ("altitude_m", 3000.0), ("loiter_radius_m", 1000.0))],
+], ids=["fewest", "noisiest"])
+def test_a_scenario_at_the_edges_of_the_ranges_runs(default_text, lines):
+    from tools.lockstep import run_once
+
+    record = run_once(_at_the_edges(default_text, lines), 1, "cooperative", 3.0)
+    assert record.times_s.size > 0
 
 
 def test_unreadable_file(tmp_path):
