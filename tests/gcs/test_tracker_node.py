@@ -77,7 +77,9 @@ def test_independent_tracker_ignores_the_team(scenario):
     node = _node(scenario, messages.CooptrackMode.INDEPENDENT)
     node.handle(_from(_estimate(node), 2, 191), Link.TEAM, 0.0)
     assert node.counters.packets_received == 0
-    assert all(out.link is not Link.TEAM for out in node.tick(0.0))
+    out = node.tick(0.0)
+    assert [o.link for o in out if o.message.get_type() == "TRACKER_STATUS"] == [Link.LOG]  # not TEAM
+    assert all(o.link is not Link.TEAM for o in out)
 
 
 def test_other_systems_on_the_vehicle_link_are_ignored(scenario):

@@ -274,7 +274,7 @@ def test_tracker_node_drops_non_finite_vehicle_attitude(scenario):
         h.step()
     assert h.node.counters.rejected_implausible >= 1
     statuses = [o.message for o in h.node.tick(h.t_s + 1.0) if o.message.get_type() == "TRACKER_STATUS"]
-    assert all(s.vehicle_ok for s in statuses)
+    assert statuses and all(s.vehicle_ok for s in statuses)
 
 
 # ---------------------------------------------------------------- real processes, real UDP ports

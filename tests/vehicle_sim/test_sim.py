@@ -91,6 +91,7 @@ def test_nav_errors_do_not_depend_on_commands(world):
     chased, idle = _vehicle(world), _vehicle(world)
     tel_a, _ = _flatten(_chase(chased, truth, 10.0, 0.1, target=1))
     tel_b, _ = _flatten([idle.step(10.0)])
+    assert len(tel_a) == len(tel_b) == 101  # the same samples, 0 to 10 s at 10 Hz: zip compares them all
     for x, y in zip(tel_a, tel_b):
         np.testing.assert_allclose(
             x.reported_pose.p_ned_m - x.true_pose.p_ned_m,

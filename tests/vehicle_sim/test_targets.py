@@ -94,6 +94,7 @@ def test_identical_in_another_process(scenario, city):
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     theirs = json.loads(result.stdout)
     truth = TargetTruth(city, scenario.targets, SEED)
+    assert len(theirs) == len(TIMES)  # zip would stop at the shorter
     for t, (p, v) in zip(TIMES, theirs):
         mine_p, mine_v = truth.state_at(t)
         np.testing.assert_array_equal(mine_p, np.array(p))
