@@ -106,7 +106,8 @@ class CameraConfig:
     image_width_px: int = _f(1)
     image_height_px: int = _f(1)
     frame_rate_hz: float = _f(0.0, 100.0, lo_open=True)
-    detection_probability: float = _f(0.0, 1.0, lo_open=True)
+    # below 1: with 1, one miss would rule out every road-search hypothesis (gcs.road_search)
+    detection_probability: float = _f(0.0, 1.0, lo_open=True, hi_open=True)
     pixel_noise_px: float = _f(0.0)
 
 

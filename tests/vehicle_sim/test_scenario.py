@@ -137,6 +137,8 @@ def test_out_of_range(tmp_path, default_text, start, line, expect):
         ("frame_rate_hz =", "frame_rate_hz = 1e9", "camera.frame_rate_hz: 1000000000.0 is out of range (0.0, 100.0]"),
         ("telemetry_rate_hz =", "telemetry_rate_hz = 0", "sim.telemetry_rate_hz: 0.0 is out of range (0.0, 100.0]"),
         ("duration_s =", "duration_s = 1e9", "sim.duration_s: 1000000000.0 is out of range (0.0, 86400.0]"),
+        ("detection_probability =", "detection_probability = 1.0",
+         "camera.detection_probability: 1.0 is out of range (0.0, 1.0)"),
         # what the simulated vehicle's parameters accept
         ("airspeed_mps =", "airspeed_mps = 40", "uavs.airspeed_mps: 40.0 is out of range [5.0, 30.0]"),
         ("max_rate_dps =", "max_rate_dps = 1000", "gimbal.max_rate_dps: 1000.0 is out of range [1.0, 360.0]"),
