@@ -272,6 +272,27 @@ def write_runs_csv(path: Path, records) -> None:
                              f"{r.own_nees.mean():.3f}"])
 
 
+class ExperimentInputError(ValueError):
+    """The options, the scenario or the output folder cannot make an experiment (exit status 2)."""
+
+
+def _checked_inputs(args):
+    """(scenario, duration s, cooperative channel spec, sweep losses); ExperimentInputError if bad."""
+    from tools.channel import ChannelConfigError
+    from vehicle_sim.scenario import ScenarioError, load_scenario
+
+    try:
+        scenario = load_scenario(args.scenario)
+        channel, losses = _channel_args(args)
+    except (ScenarioError, ChannelConfigError, OSError) as exc:
+        raise ExperimentInputError(str(exc)) from None
+    duration_s = scenario.sim.duration_s if args.duration is None else args.duration
+    problem = _input_problem(args, scenario, duration_s)
+    if problem is not None:
+        raise ExperimentInputError(problem)
+    return scenario, duration_s, channel, losses
+
+
 def _input_problem(args, scenario, duration_s: float) -> str | None:
     """What is wrong with the options given this scenario (argparse checked each alone), or None."""
     from tools.lockstep import shortest_run_s
@@ -296,41 +317,44 @@ def _input_problem(args, scenario, duration_s: float) -> str | None:
     return None
 
 
-def run(args: argparse.Namespace) -> int:
-    from tools import report
-    from tools.channel import ChannelConfigError
-    from tools.metrics import summarize
-    from vehicle_sim.scenario import ScenarioError, load_scenario
-
+def _output_folder(path: Path) -> Path:
     try:
-        scenario = load_scenario(args.scenario)
-        channel, losses = _channel_args(args)
-    except (ScenarioError, ChannelConfigError, OSError) as exc:
-        print(f"cooptrack experiment: {exc}", file=sys.stderr)
-        return EXIT_USAGE
-    methods = args.methods
-    duration_s = scenario.sim.duration_s if args.duration is None else args.duration
-    problem = _input_problem(args, scenario, duration_s)
-    if problem is not None:
-        print(f"cooptrack experiment: {problem}", file=sys.stderr)
-        return EXIT_USAGE
-    specs = _specs(args, args.scenario, duration_s, methods, channel)
-    sweep_specs = _sweep_specs(args, args.scenario, duration_s, losses)
-    all_specs = specs + [s for group in sweep_specs.values() for s in group]
-    out = Path(args.out)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
+        Path(path).mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        print(f"cooptrack experiment: --out {out}: cannot create the folder: {exc.strerror}", file=sys.stderr)
-        return EXIT_USAGE
-    started = [time.monotonic()]
+        raise ExperimentInputError(f"--out {path}: cannot create the folder: {exc.strerror}") from None
+    return Path(path)
+
+
+def run(args: argparse.Namespace) -> int:
     try:
+        scenario, duration_s, channel, losses = _checked_inputs(args)
+        out = _output_folder(args.out)
+        specs = _specs(args, args.scenario, duration_s, args.methods, channel)
+        sweep_specs = _sweep_specs(args, args.scenario, duration_s, losses)
+        all_specs = specs + [s for group in sweep_specs.values() for s in group]
+        started = [time.monotonic()]
         all_records = execute(all_specs, args.jobs, args.scheduler, lambda d, n: _progress_bar(d, n, started))
-    except SchedulerError as exc:
+    except (ExperimentInputError, SchedulerError) as exc:
         print(f"cooptrack experiment: {exc}", file=sys.stderr)
         return EXIT_USAGE
     wall_s = time.monotonic() - started[0]
     records = all_records[:len(specs)]
+    sweep_records = iter(all_records[len(specs):])
+    sweeps = {loss: [next(sweep_records) for _ in group] for loss, group in sweep_specs.items()}
+    _write_results(args, scenario, duration_s, records, sweeps, losses, wall_s, out)
+    print(f"{len(all_records)} runs in {wall_s:.1f} s; results in {out}/")
+    return EXIT_OK
+
+
+def _write_results(args, scenario, duration_s, records, sweeps, losses, wall_s, out: Path) -> None:
+    """summary.json, runs.csv, trajectories.json, the tables, figures and loss sweep; prints the tables.
+
+    ``sweeps``: the cooperative records of each sweep loss other than ``--loss``.
+    """
+    from tools import report
+    from tools.metrics import summarize
+
+    methods = args.methods
     by_method = {m: [r for r in records if r.method == m] for m in methods}
     summary = summarize(by_method, Path(scenario.source).name if scenario.source else "default",
                         duration_s, args.seed)
@@ -342,8 +366,7 @@ def run(args: argparse.Namespace) -> int:
     if losses:
         from tools import loss_sweep
 
-        rest = iter(all_records[len(specs):])
-        coop_by_loss = {loss: [next(rest) for _ in group] for loss, group in sweep_specs.items()}
+        coop_by_loss = dict(sweeps)
         if args.loss in losses:
             coop_by_loss[args.loss] = by_method["cooperative"]
         rows = loss_sweep.sweep_rows(by_method["independent"], coop_by_loss, args.latency_ms / 1e3,
@@ -361,7 +384,3 @@ def run(args: argparse.Namespace) -> int:
     print(report.tables_markdown(summary))
     if sweep_md:
         print(sweep_md)
-    print(f"{len(all_records)} runs in {wall_s:.1f} s; results in {out}/")
-    return EXIT_OK
-
-
