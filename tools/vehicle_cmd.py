@@ -53,7 +53,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenario", type=Path, default=None, metavar="FILE",
                         help="scenario TOML file (default: the shipped default scenario)")
     parser.add_argument("--seed", type=seed, default=0, metavar="K",
-                        help="run seed: start positions, target routes, sensor noise (0 to 2**32 - 1, default 0)")
+                        help="run seed: start positions, target routes, sensor noise (an integer, 0 to 2**32 - 1; "
+                             "default 0)")
     parser.add_argument("--listen", type=parse_address, default=None, metavar="HOST:PORT",
                         help="UDP address to bind (default 127.0.0.1:14560+10*(sysid-1); "
                              "port 0 lets the OS choose, printed on the first line of stdout)")

@@ -89,7 +89,8 @@ def test_tracker_names_the_team_address_it_cannot_bind(capsys, taken_port):
     argv = ["tracker", "--sysid", "1", "--vehicle", "127.0.0.1:9", "--team-listen", f"127.0.0.1:{taken_port}"]
     assert cli_status(argv) == 2
     err = _error(capsys)
-    assert f"cannot bind the team link (--team-listen) to UDP 127.0.0.1:{taken_port}: Address already in use" in err
+    where = f"127.0.0.1:{taken_port}"
+    assert f"cannot bind the team link (--team-listen) to UDP {where}: Address already in use" in err
     assert "port 0 to let the OS choose" in err
 
 

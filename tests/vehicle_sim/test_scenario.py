@@ -134,15 +134,18 @@ def test_out_of_range(tmp_path, default_text, start, line, expect):
         # periods and rates: none zero, none absurdly fast
         ("plan_period_s =", "plan_period_s = 0", "tracker.plan_period_s: 0.0 is out of range [0.01, 10.0]"),
         ("physics_step_s =", "physics_step_s = 0", "sim.physics_step_s: 0.0 is out of range [0.001, 1.0]"),
-        ("frame_rate_hz =", "frame_rate_hz = 1e9", "camera.frame_rate_hz: 1000000000.0 is out of range (0.0, 100.0]"),
-        ("telemetry_rate_hz =", "telemetry_rate_hz = 0", "sim.telemetry_rate_hz: 0.0 is out of range (0.0, 100.0]"),
+        ("frame_rate_hz =", "frame_rate_hz = 1e9",
+         "camera.frame_rate_hz: 1000000000.0 is out of range (0.0, 100.0]"),
+        ("telemetry_rate_hz =", "telemetry_rate_hz = 0",
+         "sim.telemetry_rate_hz: 0.0 is out of range (0.0, 100.0]"),
         ("duration_s =", "duration_s = 1e9", "sim.duration_s: 1000000000.0 is out of range (0.0, 86400.0]"),
         ("detection_probability =", "detection_probability = 1.0",
          "camera.detection_probability: 1.0 is out of range (0.0, 1.0)"),
         # what the simulated vehicle's parameters accept
         ("airspeed_mps =", "airspeed_mps = 40", "uavs.airspeed_mps: 40.0 is out of range [5.0, 30.0]"),
         ("max_rate_dps =", "max_rate_dps = 1000", "gimbal.max_rate_dps: 1000.0 is out of range [1.0, 360.0]"),
-        ("loiter_radius_m =", "loiter_radius_m = 5000", "uavs.loiter_radius_m: 5000.0 is out of range (0.0, 1000.0]"),
+        ("loiter_radius_m =", "loiter_radius_m = 5000",
+         "uavs.loiter_radius_m: 5000.0 is out of range (0.0, 1000.0]"),
         # physically absurd values that overflow a message field or a covariance later
         ("altitude_m =", "altitude_m = 1e9", "uavs.altitude_m: 1000000000.0 is out of range (0.0, 3000.0]"),
         ("speed_mps = 5.0", "speed_mps = 1e9", "targets.speed_mps: 1000000000.0 is out of range (0.0, 50.0]"),
