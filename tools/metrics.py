@@ -184,6 +184,8 @@ def coverage_summary(records: Sequence[RunRecord]) -> dict | None:
     seen = np.concatenate([np.asarray(r.own_seen, bool)[:, np.asarray(r.times_s) >= COVERAGE_FROM_S]
                            for r in records], axis=1)  # (U, samples of every run, K)
     team = seen.any(axis=0)  # (samples, K)
+    if team.shape[0] == 0:  # a run shorter than COVERAGE_FROM_S
+        return None
     held = np.bincount(np.minimum(team.sum(axis=1), 3), minlength=4) / max(1, team.shape[0])
     return {"team": float(team.mean()), "per_uav": seen.mean(axis=(1, 2)).tolist(),
             "team_holds_0_1_2_3plus": held.tolist()}

@@ -34,7 +34,7 @@ import time
 from pathlib import Path
 
 from tools.cli import EXIT_FAILED, EXIT_OK, EXIT_USAGE
-from tools.runtime import DEFAULT_SEED, parse_address, positive_float
+from tools.runtime import DEFAULT_SEED, parse_address, positive_float, seed
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -49,7 +49,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenario", type=Path, default=None, metavar="FILE",
                         help="with --rerun: the run's scenario; only for a tlog without a run manifest "
                              "(default: the recorded one, else the shipped default)")
-    parser.add_argument("--seed", type=int, default=None, metavar="K",
+    parser.add_argument("--seed", type=seed, default=None, metavar="K",
                         help=f"with --rerun: the run's seed; only for a tlog without a run manifest "
                              f"(default: the recorded one, else {DEFAULT_SEED})")
     parser.add_argument("--tolerance-m", type=positive_float, default=5.0, metavar="M",
