@@ -7,6 +7,8 @@ seconds on a cold cache (a fresh clone, or a kernel's source just edited): longe
 these runs. So the session fills the cache once, here, before any child starts.
 """
 
+import socket
+
 import pytest
 
 from tools.lockstep import LockstepRun
@@ -17,3 +19,13 @@ from vehicle_sim.scenario import load_scenario
 def compiled_kernels() -> None:
     """Build one lockstep run: its vehicles and trackers ready every kernel as they are built."""
     LockstepRun(load_scenario(), 1, "cooperative")
+
+
+@pytest.fixture
+def bound_udp_port():
+    """A UDP port on 127.0.0.1 that the test holds bound: nobody else can bind it, and datagrams
+    sent to it just arrive (nobody reads them)."""
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    yield sock.getsockname()[1]
+    sock.close()

@@ -28,7 +28,6 @@ from __future__ import annotations
 import argparse
 import csv
 import math
-import socket
 
 import pytest
 
@@ -92,15 +91,6 @@ def test_the_discovery_finds_the_numeric_options():
 
 
 # ---------------------------------------------------------------- minimal valid command lines
-@pytest.fixture
-def sink():
-    """A local UDP socket for replay --to (nobody reads it; the datagrams just arrive)."""
-    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    sock.bind(("127.0.0.1", 0))
-    yield sock.getsockname()[1]
-    sock.close()
-
-
 def _tiny_tlog(path):
     codec, mav = Codec(1, 1), mavlink_module()
     with TlogWriter(path) as tlog:
@@ -151,10 +141,10 @@ def _status(argv: list[str]) -> int:
 
 # ---------------------------------------------------------------- the test
 @pytest.mark.parametrize(("command", "flag", "value"), _cases())
-def test_absurd_numbers_are_refused_or_run_cleanly(command, flag, value, tmp_path, sink, monkeypatch,
+def test_absurd_numbers_are_refused_or_run_cleanly(command, flag, value, tmp_path, bound_udp_port, monkeypatch,
                                                    capsys, caplog):
     _no_live_loops(monkeypatch)
-    argv = [*_base(command, tmp_path, sink), flag, value]
+    argv = [*_base(command, tmp_path, bound_udp_port), flag, value]
     status = _status(argv)
     err = capsys.readouterr().err
     assert status in (cli.EXIT_OK, cli.EXIT_USAGE), f"{argv}: status {status}\n{err}"
@@ -166,10 +156,10 @@ def test_absurd_numbers_are_refused_or_run_cleanly(command, flag, value, tmp_pat
         assert flag in err, f"{argv}: the message does not name {flag}: {err}"
 
 
-def test_base_command_lines_run(tmp_path, sink, monkeypatch):
+def test_base_command_lines_run(tmp_path, bound_udp_port, monkeypatch):
     """The base command lines are valid: what the test adds to them is what gets refused."""
     _no_live_loops(monkeypatch)
     for command in sorted({command for command, _, _ in numeric_options()}):
         (tmp_path / command).mkdir()
-        base = _base(command, tmp_path / command, sink)
+        base = _base(command, tmp_path / command, bound_udp_port)
         assert _status(base) == cli.EXIT_OK, base

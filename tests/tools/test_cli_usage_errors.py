@@ -4,7 +4,6 @@ and start time."""
 
 from __future__ import annotations
 
-import socket
 import sys
 
 import pytest
@@ -76,28 +75,19 @@ def test_scheduler_that_is_not_an_address_is_a_usage_error(tmp_path, capsys):
 
 
 # ---------------------------------------------------------------- live commands: ports, start time
-@pytest.fixture
-def taken_port():
-    """A UDP port on 127.0.0.1 bound by the test, so nobody else can bind it."""
-    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    sock.bind(("127.0.0.1", 0))
-    yield sock.getsockname()[1]
-    sock.close()
-
-
-def test_tracker_names_the_team_address_it_cannot_bind(capsys, taken_port):
-    argv = ["tracker", "--sysid", "1", "--vehicle", "127.0.0.1:9", "--team-listen", f"127.0.0.1:{taken_port}"]
+def test_tracker_names_the_team_address_it_cannot_bind(capsys, bound_udp_port):
+    argv = ["tracker", "--sysid", "1", "--vehicle", "127.0.0.1:9", "--team-listen", f"127.0.0.1:{bound_udp_port}"]
     assert cli_status(argv) == 2
     err = _error(capsys)
-    where = f"127.0.0.1:{taken_port}"
+    where = f"127.0.0.1:{bound_udp_port}"
     assert f"cannot bind the team link (--team-listen) to UDP {where}: Address already in use" in err
     assert "port 0 to let the OS choose" in err
 
 
-def test_vehicle_names_the_address_it_cannot_bind(capsys, taken_port):
-    assert cli_status(["vehicle", "--sysid", "1", "--listen", f"127.0.0.1:{taken_port}"]) == 2
+def test_vehicle_names_the_address_it_cannot_bind(capsys, bound_udp_port):
+    assert cli_status(["vehicle", "--sysid", "1", "--listen", f"127.0.0.1:{bound_udp_port}"]) == 2
     err = _error(capsys)
-    assert f"cannot bind its MAVLink link (--listen) to UDP 127.0.0.1:{taken_port}: Address already in use" in err
+    assert f"cannot bind its MAVLink link (--listen) to UDP 127.0.0.1:{bound_udp_port}: Address already in use" in err
 
 
 def test_vehicle_refuses_a_start_time_far_in_the_future(capsys):

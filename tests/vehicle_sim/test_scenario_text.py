@@ -32,5 +32,5 @@ def test_a_changed_value_changes_the_digest_and_a_comment_does_not(tmp_path):
 def test_awkward_floats_round_trip():
     scenario = load_scenario()
     odd = dataclasses.replace(scenario, camera=dataclasses.replace(
-        scenario.camera, pixel_noise_px=1e-17, range_m=0.1 + 0.2, frame_rate_hz=3e5))
+        scenario.camera, pixel_noise_px=1e-17, range_m=250.1 + 0.2, frame_rate_hz=100.0 / 3.0))
     assert parse_scenario(scenario_toml(odd)) == odd
