@@ -12,10 +12,12 @@ $(BIN)/python:
 	$(BIN)/python -m pip install --quiet --upgrade pip
 
 $(STAMP_RUN): pyproject.toml | $(BIN)/python
+	@echo "installing cooptrack and its dependencies into $(VENV) (about half a minute)"
 	$(BIN)/python -m pip install --quiet -e .
 	touch $@
 
 $(STAMP_TEST): pyproject.toml | $(BIN)/python
+	@echo "installing cooptrack with its test extras into $(VENV) (about half a minute)"
 	$(BIN)/python -m pip install --quiet -e '.[test]'
 	touch $@ $(STAMP_RUN)
 

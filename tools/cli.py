@@ -38,21 +38,31 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="cooptrack",
         description="Cooperative multi-UAV target tracking over MAVLink.",
+        allow_abbrev=False,
     )
     parser.add_argument(
         "-v", "--verbose", action="count", default=0, help="more log output (-v info, -vv debug)"
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, (module_name, help_text) in _COMMANDS.items():
-        command_parser = sub.add_parser(name, help=help_text, description=help_text)
+        # no abbreviations: "--run 1" must not quietly mean "--runs 1"
+        command_parser = sub.add_parser(name, help=help_text, description=help_text, allow_abbrev=False)
         command_parser.set_defaults(_module=module_name)
         importlib.import_module(module_name).add_arguments(command_parser)
     return parser
 
 
+def _subparsers(parser: argparse.ArgumentParser) -> dict[str, argparse.ArgumentParser]:
+    actions = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    return dict(actions[0].choices) if actions else {}
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args, unknown = parser.parse_known_args(argv)
+    if unknown:  # said by the sub-command's own parser, with its own usage line
+        command_parser = _subparsers(parser).get(args.command, parser)
+        command_parser.error(f"unrecognized arguments: {' '.join(unknown)}")
     if args.command is None:
         parser.print_help()
         return EXIT_USAGE

@@ -143,11 +143,38 @@ def format_table(rows: list[Comparison]) -> str:
     return "\n".join(lines)
 
 
+def experiment_mismatch(baseline: Path, candidate: Path) -> str | None:
+    """Why two experiment folders cannot be paired run by run (their summaries differ in run
+    length or scenario), or None. Folders without a summary.json are not checked."""
+    import json
+
+    summaries = []
+    for folder in (baseline, candidate):
+        try:
+            summaries.append(json.loads((Path(folder) / "summary.json").read_text()))
+        except (OSError, ValueError):
+            return None
+    a, b = summaries
+    for key, what in (("duration_s", "runs of {} s"), ("scenario", "scenario {}")):
+        if a.get(key) != b.get(key):
+            return (f"{baseline} and {candidate} are not the same experiment: {what.format(a.get(key))} "
+                    f"against {what.format(b.get(key))}; pair runs of the same scenario and length")
+    return None
+
+
 def run(args: argparse.Namespace) -> int:
+    for folder in (args.baseline, args.candidate):
+        if not (Path(folder) / "runs.csv").is_file():
+            print(f"cooptrack compare: error: {folder} has no runs.csv: give the output folder of a "
+                  f"'cooptrack experiment' (a live run's folder holds one run, nothing to pair)", file=sys.stderr)
+            return EXIT_USAGE
+    if (mismatch := experiment_mismatch(args.baseline, args.candidate)) is not None:
+        print(f"cooptrack compare: error: {mismatch}", file=sys.stderr)
+        return EXIT_USAGE
     try:
         baseline, candidate = read_runs(args.baseline), read_runs(args.candidate)
     except (OSError, ValueError) as exc:
-        print(f"cooptrack compare: {exc}", file=sys.stderr)
+        print(f"cooptrack compare: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     rows = compare(baseline, candidate, args.tolerance_m, args.tolerance_anees)
     if not rows:

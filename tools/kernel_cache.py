@@ -49,8 +49,9 @@ def ready_kernels(scenario, seed: int, method: str, say: Callable[[str], None]) 
     kernels = cached_kernels()
     cold = sum(map(is_cold, kernels))
     if cold:
-        say(f"compiling the numerical kernels ({cold} of {len(kernels)}), once for this checkout: "
-            f"about a minute on 2 cores; numba caches them for every later run")
+        what = "the numerical kernels" if cold == len(kernels) else f"{cold} of the {len(kernels)} numerical kernels"
+        say(f"compiling {what} once for this checkout, about a minute on 2 cores (numba caches them "
+            f"for every later run)")
     def the_team() -> None:
         run = LockstepRun(scenario, seed, method)  # the vehicles ready their own kernels
         sim = run.uavs[0].vehicle.sim
@@ -64,6 +65,8 @@ def ready_kernels(scenario, seed: int, method: str, say: Callable[[str], None]) 
     ]
     started = time.monotonic()
     for index, (label, stage) in enumerate(stages, 1):
+        if cold:  # before the stage: a stage may take most of the minute
+            say(f"  [{index}/{len(stages)}] {label} ...")
         stage_started = time.monotonic()
         stage()
         took = time.monotonic() - stage_started

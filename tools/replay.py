@@ -66,6 +66,10 @@ def run(args: argparse.Namespace) -> int:
     if args.to is not None and (args.seed is not None or args.scenario is not None):
         print("cooptrack replay: error: --seed and --scenario apply to --rerun only", file=sys.stderr)
         return EXIT_USAGE
+    if args.tlog.is_dir():
+        print(f"cooptrack replay: error: {args.tlog} is a folder: give a tracker's tlog in it "
+              f"(tracker1.tlog, ...)", file=sys.stderr)
+        return EXIT_USAGE
     if not args.tlog.is_file():
         print(f"cooptrack replay: {args.tlog}: no such file", file=sys.stderr)
         return EXIT_USAGE
@@ -79,12 +83,14 @@ def run(args: argparse.Namespace) -> int:
     if problem is not None:
         print(f"cooptrack replay: error: {args.tlog}: {problem}", file=sys.stderr)
         return EXIT_USAGE
-    if reader.trailing_bytes:
+    if reader.trailing_bytes and records:
         print(f"cooptrack replay: {args.tlog} is truncated or corrupt after record {len(records)}: "
               f"replaying its {len(records)} complete records, {reader.trailing_bytes} trailing bytes "
               f"ignored", file=sys.stderr)
     if not records:
-        print(f"cooptrack replay: error: {args.tlog}: no records", file=sys.stderr)
+        cut = (f" (truncated or corrupt: {reader.trailing_bytes} bytes, less than one record)"
+               if reader.trailing_bytes else "")
+        print(f"cooptrack replay: error: {args.tlog}: no records{cut}", file=sys.stderr)
         return EXIT_USAGE
     if args.to is not None:
         return _stream(records, args.to, 1.0 if args.speed is None else args.speed)

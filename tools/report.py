@@ -51,7 +51,8 @@ def tables_markdown(summary: dict) -> str:
             lines.append(f"| {axis} {LABELS.get(name, name)} | {values} |")
     lines += ["", "Table II: average total error (m): the mean of the per-target means", ""]
     lines += _table_ii(summary)
-    lines += ["", "| | ANEES (95% bounds) | gimbal conflicts | path conflicts | team sees (coverage) "
+    lines += ["", "Consistency, conflicts (share of decisions), coverage and GOSPA", "",
+              "| | ANEES (95% bounds) | gimbal conflicts | path conflicts | team sees (coverage) "
                   "| GOSPA, own estimates (m) |", "|---|---|---|---|---|---|"]
     for name, m in methods.items():
         lo, hi = m["nees_bounds"]
@@ -97,7 +98,8 @@ def _windows_table(methods: dict) -> list[str]:
 def _table_ii(summary: dict) -> list[str]:
     """Table II's rows; the difference column only when both methods ran."""
     with_difference = "improvement_pct" in summary
-    lines = ["| | own estimate | team's best estimate | paper |" + (" difference (own) |" if with_difference else ""),
+    lines = ["| | own estimate | team's best estimate | paper (100 runs of 100 s) |"
+             + (" difference (own) |" if with_difference else ""),
              "|---|---|---|---|" + ("---|" if with_difference else "")]
     for axis_i, axis in enumerate(("north", "east")):
         for name, m in summary["methods"].items():
@@ -163,10 +165,11 @@ def write_figures(summary: dict, trajectories: dict, out: Path) -> list[Path]:
         plt.close(fig)
         written.append(path)
 
-    sample = trajectories.get("cooperative") or next((t for t in trajectories.values() if t), None)
-    if sample:
+    method = "cooperative" if trajectories.get("cooperative") else next((m for m, t in trajectories.items() if t), None)
+    if method is not None:
         fig, ax = plt.subplots(figsize=(8.5, 6.5))
-        _draw_trajectories(ax, sample)
+        _draw_trajectories(ax, trajectories[method])
+        ax.set_title(f"Fig. 4: a sample run ({LABELS.get(method, method)}, seed {summary['seed']})")
         save(fig, "fig4_trajectories.png")
 
     fig, axes = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
@@ -185,6 +188,7 @@ def write_figures(summary: dict, trajectories: dict, out: Path) -> list[Path]:
                              ("path_conflict_histogram", "Fig. 7: path conflicts", "fig7_path_conflicts.png")):
         m = methods.get("cooperative")
         if m is None or m[key] is None:  # not measured (a live run): see NO_CONFLICT_FIGURES
+            (out / name).unlink(missing_ok=True)  # an earlier experiment's, in the same folder
             continue
         hist = m[key]
         counts = list(hist["per_target"]) + ([hist["multi_target"]] if key.startswith("gimbal") else [])
@@ -223,15 +227,18 @@ def _draw_trajectories(ax, sample: dict) -> None:
         for n0, e0, n1, e1, height in city["buildings"]:
             shade = str(round(0.82 - 0.32 * height / top, 2))  # taller is darker
             ax.add_patch(Rectangle((e0, n0), e1 - e0, n1 - n0, color=shade, lw=0, zorder=0))
+    uav, tgt = np.array(sample["uav_ne_m"]), np.array(sample["target_ne_m"])
+    if city:  # the whole city, and the UAVs' tracks where they leave it
+        lo, hi = min(lo, uav.min() - 10.0), max(hi, uav.max() + 10.0)
         ax.set_xlim(lo, hi)
         ax.set_ylim(lo, hi)
-    uav, tgt = np.array(sample["uav_ne_m"]), np.array(sample["target_ne_m"])
     estimates = np.array(sample.get("estimate_ne_m") or [])
     for k in range(tgt.shape[1]):
         line, = ax.plot(tgt[:, k, 1], tgt[:, k, 0], "-", lw=1.2, label=f"target {k + 1}")
         ax.plot(tgt[0, k, 1], tgt[0, k, 0], "o", color=line.get_color())
         if estimates.size:
-            ax.plot(estimates[:, k, 1], estimates[:, k, 0], ".", ms=2.5, alpha=0.6, color=line.get_color())
+            ax.plot(estimates[:, k, 1], estimates[:, k, 0], "x", ms=3, mew=0.7, alpha=0.55,
+                    color=line.get_color())
     for u in range(uav.shape[1]):
         line, = ax.plot(uav[:, u, 1], uav[:, u, 0], "--", lw=1.0, color="k" if u == 0 else "0.35",
                         label=f"UAV {u + 1}")
@@ -239,9 +246,11 @@ def _draw_trajectories(ax, sample: dict) -> None:
     ax.plot([], [], "o", color="0.4", label="start of a target")
     ax.plot([], [], "s", color="0.4", label="start of a UAV")
     if estimates.size:
-        ax.plot([], [], ".", color="0.4", label="UAV 1's own estimates")
+        ax.plot([], [], "x", color="0.4", label="UAV 1's own estimates")
     if city:
         ax.add_patch(Rectangle((0, 0), 0, 0, color="0.6", label="buildings (darker: taller)"))
+        ax.add_patch(Rectangle((0, 0), 0, 0, facecolor="white", edgecolor="0.7", label="open blocks"))
+        ax.add_patch(Rectangle((0, 0), 0, 0, color="0.93", label="streets"))
     ax.set(xlabel="east (m)", ylabel="north (m)", title="Fig. 4: trajectories of a sample run")
     ax.set_aspect("equal")
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)

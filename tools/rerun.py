@@ -176,7 +176,8 @@ def _rerun_live(node, decoded, own, sysid, tolerance_m) -> RerunReport:
         return RerunReport(False, "live re-run: no estimates to compare")
     mean, worst = float(np.mean(differences)), float(np.max(differences))
     ok = mean <= tolerance_m and math.isfinite(mean)
-    return RerunReport(ok, f"live re-run of tracker {sysid}: {len(differences)} estimates compared, "
-                           f"position difference mean {mean:.2f} m, largest {worst:.2f} m "
-                           f"({'within' if ok else 'beyond'} the {tolerance_m:g} m tolerance; a live "
-                           f"tracker's clock is not recorded, so it is not reproduced exactly)")
+    verdict = "within" if ok else "beyond"
+    return RerunReport(ok, f"live re-run of tracker {sysid}: {len(differences)} estimates compared, mean "
+                           f"position difference {mean:.2f} m ({verdict} the {tolerance_m:g} m tolerance on "
+                           f"the mean), largest {worst:.2f} m (a live tracker's clock is not recorded, so "
+                           f"it is not reproduced exactly)")

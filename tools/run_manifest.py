@@ -82,7 +82,7 @@ def tracker_run(document: dict[str, Any], where: str) -> TrackerRun:
             raise ManifestError(f"{where}: run manifest format {document['format']!r} is not "
                                 f"{MANIFEST_FORMAT}: this cooptrack cannot read it")
         recorded = document["scenario"]
-        scenario = parse_scenario(recorded["toml"], source=f"{where} (recorded scenario {recorded['name']})")
+        scenario = parse_scenario(recorded["toml"], source=f"the scenario {recorded['name']} recorded in {where}")
         if scenario_digest(scenario) != recorded["sha256"]:
             raise ManifestError(f"{where}: the recorded scenario does not match its recorded digest")
         method, seed, sysid = document["method"], document["seed"], document["sysid"]
@@ -125,7 +125,7 @@ def rerun_inputs(recorded: TrackerRun | None, seed_flag: int | None, scenario_fl
                                f"it (leave --seed out to use the recorded one)")
     if flag_scenario is not None and scenario_digest(flag_scenario) != scenario_digest(recorded.scenario):
         raise ManifestConflict(f"--scenario {scenario_flag} is not the scenario the tlog records "
-                               f"({recorded.scenario.source}); leave --scenario out to use the recorded one")
+                               f"({recorded.scenario.source}): leave --scenario out to use the recorded one")
     if recorded.tracker_overrides:
         raise ManifestConflict(f"the run replaced tracker settings ({', '.join(recorded.tracker_overrides)}) "
                                f"that the manifest does not carry: it cannot be re-run from its tlog")

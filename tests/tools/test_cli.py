@@ -27,3 +27,18 @@ def test_console_script_runs():
     )
     assert result.returncode == 0
     assert "cooptrack" in result.stdout
+
+
+def test_an_unknown_option_is_reported_by_its_sub_command(capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        cli.main(["experiment", "--rnus", "2"])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert "usage: cooptrack experiment" in err and "unrecognized arguments: --rnus 2" in err
+
+
+def test_options_are_not_abbreviated(capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        cli.main(["experiment", "--run", "1"])  # not --runs
+    assert exit_info.value.code == 2
+    assert "unrecognized arguments: --run 1" in capsys.readouterr().err

@@ -93,3 +93,26 @@ def test_a_missing_folder_or_no_common_run_is_a_usage_error(tmp_path, capsys):
     other = _write_runs(tmp_path / "other", _runs(range(10, 12)))
     assert cli.main(["compare", str(good), str(other)]) == cli.EXIT_USAGE
     assert "no (method, seed) in common" in capsys.readouterr().err
+
+
+def test_experiments_of_other_lengths_are_not_paired(tmp_path, capsys):
+    import json
+
+    rows = _runs(range(1, 6))
+    a, b = _write_runs(tmp_path / "a", rows), _write_runs(tmp_path / "b", rows)
+    (a / "summary.json").write_text(json.dumps({"duration_s": 100.0, "scenario": "default.toml"}))
+    (b / "summary.json").write_text(json.dumps({"duration_s": 20.0, "scenario": "default.toml"}))
+    assert cli.main(["compare", str(a), str(b)]) == 2
+    assert "not the same experiment: runs of 100.0 s against runs of 20.0 s" in capsys.readouterr().err
+    (b / "summary.json").write_text(json.dumps({"duration_s": 100.0, "scenario": "default.toml"}))
+    assert cli.main(["compare", str(a), str(b)]) == 0
+
+
+def test_a_folder_without_runs_is_named(tmp_path, capsys):
+    live = tmp_path / "live"
+    live.mkdir()
+    (live / "summary.json").write_text("{}")
+    b = _write_runs(tmp_path / "b", _runs(range(1, 4)))
+    assert cli.main(["compare", str(live), str(b)]) == 2
+    err = capsys.readouterr().err
+    assert f"{live} has no runs.csv" in err and "cooptrack experiment" in err

@@ -120,7 +120,7 @@ def test_empty_and_missing_tlogs(tmp_path, capsys):
     assert _replay(tmp_path / "missing.tlog") == 2
     _assert_clear_error(capsys, tmp_path / "missing.tlog", "no such file")
     assert _replay(tmp_path) == 2
-    _assert_clear_error(capsys, tmp_path, "no such file")
+    _assert_clear_error(capsys, tmp_path, "is a folder")
 
 
 def test_tlog_cut_inside_its_first_record(tmp_path, capsys, tracker_tlog):
