@@ -143,22 +143,32 @@ def format_table(rows: list[Comparison]) -> str:
     return "\n".join(lines)
 
 
-def experiment_mismatch(baseline: Path, candidate: Path) -> str | None:
-    """Why two experiment folders cannot be paired run by run (their summaries differ in run
-    length or scenario), or None. Folders without a summary.json are not checked."""
+def _summaries(baseline: Path, candidate: Path) -> tuple[dict, dict] | None:
     import json
 
-    summaries = []
-    for folder in (baseline, candidate):
-        try:
-            summaries.append(json.loads((Path(folder) / "summary.json").read_text()))
-        except (OSError, ValueError):
-            return None
-    a, b = summaries
-    for key, what in (("duration_s", "runs of {} s"), ("scenario", "scenario {}")):
-        if a.get(key) != b.get(key):
-            return (f"{baseline} and {candidate} are not the same experiment: {what.format(a.get(key))} "
-                    f"against {what.format(b.get(key))}; pair runs of the same scenario and length")
+    try:
+        return tuple(json.loads((Path(f) / "summary.json").read_text()) for f in (baseline, candidate))
+    except (OSError, ValueError):
+        return None  # folders without a readable summary.json are not checked
+
+
+def experiment_mismatch(baseline: Path, candidate: Path) -> str | None:
+    """Why two experiment folders cannot be paired run by run (runs of another length), or None."""
+    summaries = _summaries(baseline, candidate)
+    if summaries is not None and summaries[0].get("duration_s") != summaries[1].get("duration_s"):
+        a, b = (s.get("duration_s") for s in summaries)
+        return (f"{baseline} and {candidate} are not the same experiment: runs of {a} s against runs of "
+                f"{b} s; pair runs of the same length")
+    return None
+
+
+def scenario_note(baseline: Path, candidate: Path) -> str | None:
+    """A note when the two experiments ran different scenarios (then the comparison measures the
+    scenario's effect, which may be the point), or None."""
+    summaries = _summaries(baseline, candidate)
+    if summaries is not None and summaries[0].get("scenario") != summaries[1].get("scenario"):
+        a, b = (s.get("scenario") for s in summaries)
+        return f"note: the scenarios differ ({a} against {b}): the differences include the scenario's effect"
     return None
 
 
@@ -176,6 +186,8 @@ def run(args: argparse.Namespace) -> int:
     except (OSError, ValueError) as exc:
         print(f"cooptrack compare: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
+    if (note := scenario_note(args.baseline, args.candidate)) is not None:
+        print(note)
     rows = compare(baseline, candidate, args.tolerance_m, args.tolerance_anees)
     if not rows:
         print("cooptrack compare: the two experiments have no (method, seed) in common", file=sys.stderr)

@@ -106,6 +106,11 @@ def test_experiments_of_other_lengths_are_not_paired(tmp_path, capsys):
     assert "not the same experiment: runs of 100.0 s against runs of 20.0 s" in capsys.readouterr().err
     (b / "summary.json").write_text(json.dumps({"duration_s": 100.0, "scenario": "default.toml"}))
     assert cli.main(["compare", str(a), str(b)]) == 0
+    # another scenario may be the point of the comparison: said, not refused
+    (b / "summary.json").write_text(json.dumps({"duration_s": 100.0, "scenario": "variant.toml"}))
+    capsys.readouterr()
+    assert cli.main(["compare", str(a), str(b)]) == 0
+    assert "the scenarios differ (default.toml against variant.toml)" in capsys.readouterr().out
 
 
 def test_a_folder_without_runs_is_named(tmp_path, capsys):
