@@ -10,7 +10,8 @@ of the default scenario and, every 0.5 s after the first 2 s, counts:
   (road hypotheses own its estimate), or a tracked target that is out of range, occluded, or in
   plain view but not detected.
 
-Usage: python bench/camera_coverage.py [RUNS] [PROCESSES]. Prints a table; asserts nothing.
+Usage: python -m bench.camera_coverage [RUNS] [PROCESSES], from the project root (it imports
+its neighbours in ``bench/``). Prints a table; asserts nothing.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from multiprocessing import Pool
 
 import numpy as np
 
+from bench.sampled_run import sample_instants
 from tools.lockstep import LockstepRun
 from vehicle_sim.scenario import load_scenario
 
@@ -56,25 +58,15 @@ def _idle_reason(run: LockstepRun, uav, true_p_ne: np.ndarray) -> str:
 
 def _job(args: tuple[int, str]) -> tuple[str, np.ndarray, Counter]:
     seed, method = args
-    scenario = load_scenario()
-    run = LockstepRun(scenario, seed, method)
-    step_s = scenario.tracker.plan_period_s
     seen, idle = [], Counter()
-    try:
-        for i in range(int(round(scenario.sim.duration_s / step_s)) + 1):
-            t_s = i * step_s
-            run.step(t_s)
-            if i % 5 or t_s < 2.0:
-                continue
-            true_p, _ = run.truth.state_at(t_s)
-            row = [_seen(u.tracker, t_s) for u in run.uavs]
-            seen.append(row)
-            for uav, sees in zip(run.uavs, row):
-                idle["samples"] += 1
-                if not sees.any():
-                    idle[_idle_reason(run, uav, true_p)] += 1
-    finally:
-        run.close()
+    for t_s, run in sample_instants(load_scenario(), seed, method):
+        true_p, _ = run.truth.state_at(t_s)
+        row = [_seen(u.tracker, t_s) for u in run.uavs]
+        seen.append(row)
+        for uav, sees in zip(run.uavs, row):
+            idle["samples"] += 1
+            if not sees.any():
+                idle[_idle_reason(run, uav, true_p)] += 1
     return method, np.array(seen), idle
 
 

@@ -13,8 +13,9 @@ the planner of :mod:`bench.bound_planner`, which reads the true target paths, se
 ``command_mount`` and, every 2 s, ``command_waypoint`` (a loiter centre at the scenario's loiter
 radius). A target counts as observed when a simulated camera frame detects it.
 
-Usage: python bench/coverage_bound.py [--scenario FILE] [--seeds 1-8] [--processes 2]
-[--duration S] [--no-buildings] [--tracker]. Prints a table; asserts nothing.
+Usage: python -m bench.coverage_bound [--scenario FILE] [--seeds 1-8] [--processes 2]
+[--duration S] [--no-buildings] [--tracker], from the project root (it imports its neighbours in
+``bench/``). Prints a table; asserts nothing.
 """
 
 from __future__ import annotations

@@ -7,7 +7,8 @@ it gives each bin's share of the samples, its mean error, and its share of the t
 (share x mean / overall mean): whether the error is many targets a little stale or a few lost for
 long. Default scenario, 100 s runs, seeds 1..RUNS.
 
-Usage: python bench/error_budget.py [RUNS] [PROCESSES] [METHOD]. Prints a table; asserts nothing.
+Usage: python -m bench.error_budget [RUNS] [PROCESSES] [METHOD], from the project root (it imports
+its neighbours in ``bench/``). Prints a table; asserts nothing.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from multiprocessing import Pool
 
 import numpy as np
 
-from tools.lockstep import LockstepRun
+from bench.sampled_run import sample_instants
 from vehicle_sim.scenario import load_scenario
 
 BIN_EDGES_S = (0.0, 1.0, 5.0, 15.0, 30.0, 60.0, np.inf)
@@ -27,27 +28,17 @@ BIN_EDGES_S = (0.0, 1.0, 5.0, 15.0, 30.0, 60.0, np.inf)
 def _job(args: tuple[int, str]) -> tuple[np.ndarray, np.ndarray]:
     """(staleness s, |error| m) of every (sample, UAV, target) of one run."""
     seed, method = args
-    scenario = load_scenario()
-    run = LockstepRun(scenario, seed, method)
-    step_s = scenario.tracker.plan_period_s
     stale, error = [], []
-    try:
-        for i in range(int(round(scenario.sim.duration_s / step_s)) + 1):
-            t_s = i * step_s
-            run.step(t_s)
-            if i % 5 or t_s < 2.0:
-                continue
-            true_p, _ = run.truth.state_at(t_s)
-            ids = run.uavs[0].tracker.tracks.target_ids
-            last = np.array([max((u.tracker.tracks.filters[t].last_observed_s or -np.inf) for u in run.uavs)
-                             for t in ids])
-            since = np.where(np.isfinite(last), t_s - last, t_s)  # never observed: since the start
-            for uav in run.uavs:
-                k = uav.tracker.tracks.knowledge()
-                stale.append(since)
-                error.append(np.hypot(*(k.p_ne_m - true_p).T))
-    finally:
-        run.close()
+    for t_s, run in sample_instants(load_scenario(), seed, method):
+        true_p, _ = run.truth.state_at(t_s)
+        ids = run.uavs[0].tracker.tracks.target_ids
+        last = np.array([max((u.tracker.tracks.filters[t].last_observed_s or -np.inf) for u in run.uavs)
+                         for t in ids])
+        since = np.where(np.isfinite(last), t_s - last, t_s)  # never observed: since the start
+        for uav in run.uavs:
+            k = uav.tracker.tracks.knowledge()
+            stale.append(since)
+            error.append(np.hypot(*(k.p_ne_m - true_p).T))
     return np.concatenate(stale), np.concatenate(error)
 
 
