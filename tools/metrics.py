@@ -34,6 +34,9 @@ COVERAGE_FROM_S = 2.0
 """Coverage is counted over the samples from this time on (simulated s)."""
 ERROR_WINDOW_S = 100.0
 """Length of the windows of :func:`error_windows` (simulated s)."""
+FAR_OFF_M = 150.0
+"""An estimate farther than this from the truth (m) says little about where a target is in the
+default 750 m city; :func:`longest_far_off` measures how long estimates stay so."""
 
 
 @dataclass(frozen=True)
@@ -152,6 +155,7 @@ def summarize_method(records: Sequence[RunRecord]) -> dict:
             "east": own.sum(axis=3)[..., 1].mean(axis=(0, 1)).tolist(),
         },
         "error_windows": error_windows(records),
+        "longest_far_off": longest_far_off(records),
         "coverage": coverage_summary(records),
         "gospa": gospa_summary(records),
         "nees_vs_time": nees.mean(axis=(0, 1, 3)).tolist(),
@@ -174,6 +178,31 @@ def error_windows(records: Sequence[RunRecord], window_s: float = ERROR_WINDOW_S
                         "mean_abs_north_m": float(mean[:, 0].mean()),
                         "mean_abs_east_m": float(mean[:, 1].mean())})
     return out
+
+
+def longest_far_off(records: Sequence[RunRecord], far_m: float = FAR_OFF_M) -> dict:
+    """How long an estimate stays far off: for every (run, UAV, target), the longest stretch of
+    consecutive samples whose own-estimate position error exceeds ``far_m``, in seconds (samples
+    times the sample interval). ``max_s`` is the worst of them, ``mean_s`` their mean."""
+    longest = []
+    for r in records:
+        times = np.asarray(r.times_s, float)
+        step_s = float(np.median(np.diff(times))) if times.size > 1 else 0.0
+        far = np.hypot(r.own_abs_error_m[..., 0], r.own_abs_error_m[..., 1]) > far_m  # (U, T, K)
+        for u in range(far.shape[0]):
+            for k in range(far.shape[2]):
+                longest.append(_longest_true_run(far[u, :, k]) * step_s)
+    return {"far_m": far_m, "max_s": float(max(longest, default=0.0)),
+            "mean_s": float(np.mean(longest)) if longest else 0.0}
+
+
+def _longest_true_run(flags: np.ndarray) -> int:
+    """Length of the longest run of consecutive True values."""
+    best = current = 0
+    for flag in flags:
+        current = current + 1 if flag else 0
+        best = max(best, current)
+    return best
 
 
 def coverage_summary(records: Sequence[RunRecord]) -> dict | None:

@@ -51,17 +51,20 @@ def tables_markdown(summary: dict) -> str:
             lines.append(f"| {axis} {LABELS.get(name, name)} | {values} |")
     lines += ["", "Table II: average total error (m): the mean of the per-target means", ""]
     lines += _table_ii(summary)
-    lines += ["", "Consistency, conflicts (share of decisions), coverage and GOSPA", "",
+    lines += ["", "Consistency, conflicts (share of decisions), coverage, GOSPA and the longest time an "
+              "estimate stayed more than 150 m off", "",
               "| | ANEES (95% bounds) | gimbal conflicts | path conflicts | team sees (coverage) "
-                  "| GOSPA, own estimates (m) |", "|---|---|---|---|---|---|"]
+                  "| GOSPA, own estimates (m) | longest far off (s) |", "|---|---|---|---|---|---|---|"]
     for name, m in methods.items():
         lo, hi = m["nees_bounds"]
         coverage, g = m.get("coverage"), m.get("gospa")
         seen = "-" if coverage is None else f"{100 * coverage['team']:.1f} %"
         gospa = "-" if g is None else f"{g['mean_m']:.1f}"
+        far = m.get("longest_far_off")
+        far_off = "-" if far is None else f"{far['max_s']:.1f}"
         lines.append(f"| {LABELS.get(name, name)} | {m['anees']:.2f} [{lo:.2f}, {hi:.2f}] | "
                      f"{100 * m['gimbal_conflict_fraction']:.0f} % | {100 * m['path_conflict_fraction']:.0f} % | "
-                     f"{seen} | {gospa} |")
+                     f"{seen} | {gospa} | {far_off} |")
     lines += _windows_table(methods)
     if _conflicts_per_target_missing(summary):
         lines += ["", NO_CONFLICT_FIGURES]

@@ -132,3 +132,15 @@ def test_error_windows_by_hand():
     windows = metrics.error_windows([rec])
     assert [(w["from_s"], w["to_s"]) for w in windows] == [(0.0, 100.0), (100.0, 200.0), (200.0, 250.0)]
     assert [w["mean_abs_north_m"] for w in windows] == pytest.approx([2.0, 15.0, 40.0])
+
+
+def test_longest_far_off_by_hand():
+    # 1 UAV, 6 samples 0.5 s apart, 2 targets: target 1 is 200 m off at samples 2-4 (3 in a row),
+    # target 2 at samples 0 and 5 (1 each); an error of 150 m exactly is not "farther"
+    own = np.zeros((1, 6, 2, 2))
+    own[0, 2:5, 0, 0] = 200.0
+    own[0, [0, 5], 1, 1] = 160.0
+    own[0, 1, 0, 0] = 150.0
+    rec = metrics.RunRecord("cooperative", 0, np.arange(1, 7) * 0.5, own, np.zeros((6, 2, 2)), np.ones((1, 6, 2)))
+    far = metrics.longest_far_off([rec])
+    assert far == {"far_m": 150.0, "max_s": 1.5, "mean_s": pytest.approx((1.5 + 0.5) / 2)}
