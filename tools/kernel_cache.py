@@ -52,6 +52,7 @@ def ready_kernels(scenario, seed: int, method: str, say: Callable[[str], None]) 
         what = "the numerical kernels" if cold == len(kernels) else f"{cold} of the {len(kernels)} numerical kernels"
         say(f"compiling {what} once for this checkout, about a minute on 2 cores (numba caches them "
             f"for every later run)")
+
     def the_team() -> None:
         run = LockstepRun(scenario, seed, method)  # the vehicles ready their own kernels
         sim = run.uavs[0].vehicle.sim

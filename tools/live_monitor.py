@@ -70,25 +70,34 @@ class LiveMonitor:
     def ready(self) -> bool:
         return all(len(v.estimates) == len(self.target_ids) for v in self.views.values())
 
-    def errors(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(|error| (U, K, 2), position NEES (U, K), log det P (U, K)) of the latest estimates."""
+    def errors(self, positions: dict | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(|error| (U, K, 2), position NEES (U, K), log det P (U, K)) of the latest estimates;
+        ``positions``: :meth:`_positions` of every UAV, if the caller holds them."""
+        positions = positions or {u: self._positions(u) for u in self.uav_ids}
         U, K = len(self.uav_ids), len(self.target_ids)
         err, nees, logdet = np.zeros((U, K, 2)), np.zeros((U, K)), np.zeros((U, K))
         for i, u in enumerate(self.uav_ids):
+            p_est, p_true = positions[u]
             for k, t in enumerate(self.target_ids):
                 est = self.views[u].estimates[t]
-                true_p, _ = self.truth.state_at(est.time_s)
-                e = est.p_ne_m - true_p[k]
+                e = p_est[k] - p_true[k]
                 err[i, k] = np.abs(e)
-                cov2 = est.cov[:2, :2]
-                nees[i, k] = float(e @ np.linalg.solve(cov2, e))
+                nees[i, k] = float(e @ np.linalg.solve(est.cov[:2, :2], e))
                 logdet[i, k] = np.linalg.slogdet(est.cov)[1]
         return err, nees, logdet
+
+    def _positions(self, uav: int) -> tuple[np.ndarray, np.ndarray]:
+        """(K, 2) the UAV's latest estimated positions and the truth at each estimate's own time."""
+        estimates = [self.views[uav].estimates[t] for t in self.target_ids]
+        p_est = np.array([est.p_ne_m for est in estimates])
+        p_true = np.array([self.truth.state_at(est.time_s)[0][k] for k, est in enumerate(estimates)])
+        return p_est, p_true
 
     def sample(self, t_s: float) -> None:
         if not self.ready():
             return
-        err, nees, logdet = self.errors()
+        positions = {u: self._positions(u) for u in self.uav_ids}
+        err, nees, logdet = self.errors(positions)
         best = np.argmin(logdet, axis=0)
         self._times.append(t_s)
         self._own.append(err)
@@ -96,9 +105,8 @@ class LiveMonitor:
         self._nees.append(nees)
         self._seen.append([[self._observed_within(u, t, t_s, SEEN_WITHIN_S) for t in self.target_ids]
                            for u in self.uav_ids])
-        self._gospa.append([self._gospa_of(u, t_s) for u in self.uav_ids])
-        first = self.views[self.uav_ids[0]].estimates
-        self._first_uav_estimates.append([first[t].p_ne_m.tolist() for t in self.target_ids])
+        self._gospa.append([_gospa_parts(*positions[u]) for u in self.uav_ids])
+        self._first_uav_estimates.append(positions[self.uav_ids[0]][0].tolist())
 
     def first_uav_estimates(self) -> dict:
         """The first UAV's own estimates at each sample (for Fig. 4): times and (T, K, 2) north/east."""
@@ -134,15 +142,6 @@ class LiveMonitor:
         est = self.views[uav].estimates.get(target)
         return est is not None and est.last_observed_s is not None and t_s - est.last_observed_s <= within_s
 
-    def _gospa_of(self, uav: int, t_s: float) -> tuple[float, float, float]:
-        """GOSPA parts of the UAV's latest estimates, each against the truth at its own time."""
-        estimates = self.views[uav].estimates
-        p_est = np.array([estimates[t].p_ne_m for t in self.target_ids])
-        # the truth where each target was when its estimate was made (as errors() scores them)
-        p_true = np.array([self.truth.state_at(estimates[t].time_s)[0][k] for k, t in enumerate(self.target_ids)])
-        g = gospa(p_est, p_true)
-        return g.localisation, g.missed, g.false
-
     def record(self, seed: int, plan_period_s: float, gimbal_hold_s: float) -> RunRecord | None:
         """The run's samples. Conflicts come from each tracker's last TRACKER_STATUS counters
         (decisions with a conflict) over the number of decisions its periods imply; the
@@ -169,3 +168,8 @@ class LiveMonitor:
             gimbal_conflicts=counts("gimbal_conflicts", gimbal_hold_s),
             path_conflicts=counts("path_conflicts", plan_period_s),
         )
+
+
+def _gospa_parts(p_est: np.ndarray, p_true: np.ndarray) -> tuple[float, float, float]:
+    g = gospa(p_est, p_true)
+    return g.localisation, g.missed, g.false

@@ -72,6 +72,7 @@ class Sample:
     own_nees: np.ndarray  # (U, K): position NEES
     own_seen: np.ndarray  # (U, K) bool: observed by the UAV itself within SEEN_WITHIN_S
     own_gospa_m: np.ndarray  # (U, 3): GOSPA of the UAV's own estimates: localisation, missed, false
+    own_p_ne_m: np.ndarray  # (U, K, 2): each UAV's own estimated positions
 
 
 def _tlog_time_us(t_s: float) -> int:
@@ -221,7 +222,7 @@ class LockstepRun:
     def sample(self, t_s: float) -> Sample:
         """What the trackers know at ``t_s``, against the truth (see :class:`Sample`)."""
         true_p, _ = self.truth.state_at(t_s)
-        errors, nees, logdets, seen, gospas = [], [], [], [], []
+        errors, nees, logdets, seen, gospas, positions = [], [], [], [], [], []
         for uav in self.uavs:
             tracks = uav.tracker.tracks
             if not tracks.started:
@@ -236,10 +237,11 @@ class LockstepRun:
             seen.append([s is not None and t_s - s <= SEEN_WITHIN_S for s in last])
             g = gospa(k.p_ne_m, true_p)
             gospas.append((g.localisation, g.missed, g.false))
+            positions.append(k.p_ne_m)
         errors_a, logdets_a = np.array(errors), np.array(logdets)
         best = np.argmin(logdets_a, axis=0)  # per target: the UAV with the smallest |P|
         team = errors_a[best, np.arange(errors_a.shape[1])]
-        return Sample(errors_a, team, np.array(nees), np.array(seen, bool), np.array(gospas))
+        return Sample(errors_a, team, np.array(nees), np.array(seen, bool), np.array(gospas), np.array(positions))
 
     def run(self, duration_s: float, sample_period_s: float = SAMPLE_PERIOD_S,
             record_trajectories: bool = False) -> RunRecord:
@@ -260,7 +262,7 @@ class LockstepRun:
                     if record_trajectories:
                         uav_ne.append([u.vehicle.sim.state.p_ned_m[:2].tolist() for u in self.uavs])
                         target_ne.append(self.truth.state_at(t_s)[0].tolist())
-                        estimate_ne.append(self.uavs[0].tracker.tracks.knowledge().p_ne_m.tolist())
+                        estimate_ne.append(samples[-1].own_p_ne_m[0].tolist())
         finally:
             self.close()
         extra = {"filter_outcomes": [dict(u.tracker.tracks.outcomes) for u in self.uavs],

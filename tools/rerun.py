@@ -82,8 +82,10 @@ def rerun(records, tolerance_m: float, truncated: bool = False, *, seed: int | N
     node = TrackerNode(tracker_setup(inputs.scenario, inputs.seed, sysid, mode, mavlink_module()))
     own = (sysid, MAV_COMP_ID_ONBOARD_COMPUTER)
     lockstep = abs(records[0][0] - TLOG_EPOCH_US) < 86_400_000_000
-    run = _rerun_lockstep if lockstep else _rerun_live
-    report = run(node, decoded, own, sysid) if lockstep else run(node, decoded, own, sysid, tolerance_m)
+    if lockstep:
+        report = _rerun_lockstep(node, decoded, own, sysid)
+    else:
+        report = _rerun_live(node, decoded, own, sysid, tolerance_m)
     return RerunReport(report.ok, report.text, inputs.notes)
 
 

@@ -118,3 +118,14 @@ def test_stream_to_udp(lockstep_tlogs, tmp_path):
         assert first[0] == 0xFD
     finally:
         receiver.close()
+
+
+def test_a_damaged_manifest_is_a_clear_error(lockstep_tlogs, tmp_path, capsys):
+    records = list(read_tlog(lockstep_tlogs / "tracker1.tlog"))
+    damaged = tmp_path / "damaged.tlog"
+    with TlogWriter(damaged) as writer:
+        for t, raw in records[1:]:  # the first manifest chunk is gone
+            writer.write(t, raw)
+    assert cli.main(["replay", str(damaged), "--rerun"]) == 2
+    err = capsys.readouterr().err
+    assert "damaged.tlog" in err and "incomplete run manifest" in err and "Traceback" not in err
