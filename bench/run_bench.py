@@ -1,10 +1,11 @@
 """cooptrack benchmark (``make bench``): prints figures, asserts nothing.
 
 1. Simulated seconds per CPU second on one core: the fastest of ``--repeats`` (3) lockstep 100 s
-   runs of each method.
+   runs of each method, and a custody run's CPU over a cooperative run's.
 2. Tracker CPU per tick in lockstep (both halves of the work a tracker does every 0.1 s: its
    messages and its tick), at 2 UAVs x 5 targets, 8 x 32 and 32 x 128, over a short run.
-3. The team link's load in a cooperative run at the default share rates, by message (kbit/s).
+3. The team link's load in a cooperative and a custody run at the default share rates, by
+   message (kbit/s).
 4. Wall time of the full paper experiment: 2 methods x 100 runs x 100 s on every core
    (``--quick`` runs 2 x 10 runs and scales), and the CPU its workers used.
 
@@ -24,6 +25,8 @@ import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 
+from tools.runtime import METHOD_NAMES
+
 
 def _scenario(uavs: int | None = None, targets: int | None = None):
     from vehicle_sim.scenario import load_scenario
@@ -42,7 +45,8 @@ def sim_rate(repeats: int) -> None:
     from tools.lockstep import run_once
 
     s = _scenario()
-    for method in ("independent", "cooperative"):
+    fastest = {}
+    for method in METHOD_NAMES:
         cpus = []
         for _ in range(repeats):
             t0 = time.process_time()
@@ -51,16 +55,18 @@ def sim_rate(repeats: int) -> None:
         cpu = min(cpus)
         spread = f" (of {repeats}: {min(cpus):.2f}-{max(cpus):.2f} s)" if repeats > 1 else ""
         print(f"  {method:12s} 100 s simulated in {cpu:5.2f} s CPU: {100.0 / cpu:6.1f} sim s per CPU s{spread}")
+        fastest[method] = cpu
+    print(f"  a custody run costs {fastest['custody'] / fastest['cooperative']:.2f} x a cooperative run's CPU")
 
 
-def team_link_load(duration_s: float = 100.0) -> None:
-    """Bytes per second the trackers put on the team link in one cooperative run (seed 1), by
+def team_link_load(method: str = "cooperative", duration_s: float = 100.0) -> None:
+    """Bytes per second the trackers put on the team link in one run of ``method`` (seed 1), by
     message, at the scenario's share rates: what a radio between them must carry."""
     import collections
 
     from tools.lockstep import LockstepRun
 
-    run = LockstepRun(_scenario(), 1, "cooperative")
+    run = LockstepRun(_scenario(), 1, method)
     sizes: collections.Counter[str] = collections.Counter()
     names = run.uavs[0].team_codec.module.mavlink_map
     send = run.team_bus.send
@@ -74,7 +80,7 @@ def team_link_load(duration_s: float = 100.0) -> None:
     uavs = len(run.uavs)
     total = 8e-3 * sum(sizes.values()) / duration_s
     parts = ", ".join(f"{name} {8e-3 * b / duration_s:.1f}" for name, b in sizes.most_common())
-    print(f"  {uavs} UAVs: {total:.1f} kbit/s in all, {total / uavs:.1f} per UAV ({parts})")
+    print(f"  {method}, {uavs} UAVs: {total:.1f} kbit/s in all, {total / uavs:.1f} per UAV ({parts})")
 
 
 def tracker_tick_cost(uavs: int, targets: int, duration_s: float) -> None:
@@ -178,7 +184,8 @@ def main(argv=None) -> int:
     tracker_tick_cost(8, 32, 3.0)
     tracker_tick_cost(32, 128, 0.2)
     print("team link load (default scenario, seed 1, 100 s):")
-    team_link_load()
+    team_link_load("cooperative")
+    team_link_load("custody")
     if not args.skip_experiment:
         print("full paper experiment:")
         experiment_wall_time(10 if args.quick else 100)

@@ -13,6 +13,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from gcs.custody import CustodyConfig
 from gcs.estimation import FilterConfig
 from gcs.fusion import CovarianceIntersectionFuser, Fuser, MinDetFuser
 from gcs.measurement import TUNED_BIAS_TAU_S, AngleNoise, ground_fix_covariance
@@ -28,6 +29,19 @@ from vehicle_sim.frames import focal_length_px
 from vehicle_sim.initial import initial_conditions
 from vehicle_sim.scenario import Scenario
 from vehicle_sim.world import City
+
+METHOD_MODES: dict[str, CooptrackMode] = {
+    "independent": CooptrackMode.INDEPENDENT,  # the paper's Method 1
+    "cooperative": CooptrackMode.COOPERATIVE,  # the paper's Method 2
+    "custody": CooptrackMode.CUSTODY,  # beyond the paper: gcs.custody
+}
+"""The methods by the names the command line and the results use, and the tracker mode of each."""
+
+
+def method_name(mode: CooptrackMode) -> str:
+    """The name of a tracker mode's method (:data:`METHOD_MODES`)."""
+    return next(name for name, m in METHOD_MODES.items() if m is mode)
+
 
 VELOCITY_TAU_S = 25.0
 """Correlation time of a target's velocity in the tracker's motion model, s: the time a 5 m/s
@@ -101,6 +115,9 @@ class TrackerSetup:
     (:mod:`gcs.road_search`, an addition to the paper); None: the paper's EKF alone."""
     road_network: RoadNetwork | None = None
     line_of_sight_many: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None
+    custody: CustodyConfig | None = None
+    """The custody planner (:mod:`gcs.custody`, beyond the paper) in place of the paper's path and
+    gimbal decisions; None: the paper's."""
 
 
 def tracker_setup(
@@ -181,4 +198,5 @@ def tracker_setup(
         road_search=road_search,
         road_network=RoadNetwork.from_graph(city.roads),
         line_of_sight_many=city.line_of_sight_many,
+        custody=CustodyConfig() if mode is CooptrackMode.CUSTODY else None,
     )

@@ -44,6 +44,8 @@ from gcs import decisions
 from gcs import deconfliction as dc
 from gcs.cadence import SCHEDULE_TOLERANCE_S, Cadence
 from gcs.config import TrackerSetup
+from gcs.custody import position_sigma_m
+from gcs.custody_planner import CustodyPlanner, CustodyView, ViewGeometry, viewpoint_candidates
 from gcs.estimation import TargetFilter
 from gcs.fusion import det_2x2
 from gcs.kernel_warmup import warm_up
@@ -117,7 +119,8 @@ class TrackerNode:
         warm_up()  # the compiled kernels, ready before any real-time loop (gcs.kernel_warmup)
         self.setup = setup
         self.sysid = setup.sysid
-        self.cooperative = setup.mode is messages.CooptrackMode.COOPERATIVE
+        # the custody method shares and fuses as Method 2 does
+        self.cooperative = setup.mode is not messages.CooptrackMode.INDEPENDENT
         self.mav = setup.mavlink
         self.poses = PoseHistory()
         self.client = VehicleClient(self.mav, self.sysid, setup.origin)
@@ -158,6 +161,16 @@ class TrackerNode:
                 setup.road_network, setup.road_search, setup.camera, setup.line_of_sight_many,
             )
         self._detected_since_plan: set[int] = set()
+        # the custody planner (gcs.custody), when the setup asks for it
+        self.custody: CustodyPlanner | None = None
+        if setup.custody is not None:
+            self.custody = CustodyPlanner(
+                self.sysid, setup.custody,
+                ViewGeometry(setup.altitude_m, setup.loiter_radius_m, setup.camera.max_range_m),
+                viewpoint_candidates(setup.road_network), setup.planner.cruise_speed_mps,
+                setup.line_of_sight_many)
+            self._bid_share = Cadence(setup.custody.bid_period_s)
+            self._viewpoint_schedule = Cadence(setup.custody.viewpoint_period_s)
         self._peer_observed_s: dict[int, float] = {}
         self._road_points: RoadPoints | None = None  # for the peer guard's view check
         if setup.road_network is not None:
@@ -316,6 +329,21 @@ class TrackerNode:
         knowledge = self.tracks.knowledge()
         out: list[Outgoing] = []
         self._epoch += 1
+        if self.custody is not None:
+            out += self._custody_decisions(pose, knowledge, instant_s)
+        else:
+            out += self._paper_decisions(pose, knowledge, instant_s)
+        if self.cooperative and self._estimate_share.due(instant_s):
+            # the filters are as the knowledge read them: its rows are their estimates
+            out += [Outgoing(Link.TEAM, self._estimate_message(
+                target_id, (knowledge.p_ne_m[k], knowledge.v_ne_mps[k], knowledge.cov_pos_vel[k])))
+                for k, target_id in enumerate(knowledge.target_ids)]
+        return out
+
+    def _paper_decisions(self, pose: ReportedPose, knowledge, instant_s: float) -> list[Outgoing]:
+        """The paper's path (eqs. 13-17, Algorithm 2) and gimbal (eqs. 11-12, Algorithm 3)."""
+        setup, now = self.setup, self.now_s
+        out: list[Outgoing] = []
         peer_paths = self.team.path_claims() if self.cooperative else None
         path = decisions.decide_path(
             self.sysid, pose.p_ned_m[:2], knowledge, setup.filter_config.sigma_accel_mps2**2,
@@ -348,12 +376,56 @@ class TrackerNode:
         elif self._gimbal_claims and self._gimbal_resend is not None and self._gimbal_resend.due(instant_s):
             out += self._gimbal_claims
         out += self._aim_mount(pose, knowledge)
-        if self.cooperative and self._estimate_share.due(instant_s):
-            # the filters are as the knowledge read them: its rows are their estimates
-            out += [Outgoing(Link.TEAM, self._estimate_message(
-                target_id, (knowledge.p_ne_m[k], knowledge.v_ne_mps[k], knowledge.cov_pos_vel[k])))
-                for k, target_id in enumerate(knowledge.target_ids)]
         return out
+
+    def _custody_decisions(self, pose: ReportedPose, knowledge, instant_s: float) -> list[Outgoing]:
+        """The custody planner (:mod:`gcs.custody_planner`): bid, allocate, fly to the group's
+        viewpoint, look at the group in turn."""
+        now = self.now_s
+        peer_bids = self.team.custody_bids(now, self.setup.custody.bid_timeout_s) if self.cooperative else {}
+        decision = self.custody.decide(pose.p_ned_m[:2], now, self._custody_view(pose, knowledge), peer_bids,
+                                       reconsider=self._viewpoint_schedule.due(instant_s))
+        out = self._bid_messages() if self.cooperative and self._bid_share.due(instant_s) else []
+        self.path_target_id = decision.path_target_id
+        out += self._steer(decision.viewpoint_ne_m)
+        look = decision.path_target_id if decision.look_target_id is None else decision.look_target_id
+        return out + self._point_at(pose, knowledge, look)
+
+    def _custody_view(self, pose: ReportedPose, knowledge) -> CustodyView:
+        """What the custody planner reads of this tracker's knowledge (:class:`CustodyView`)."""
+        now, ids = self.now_s, knowledge.target_ids
+        where = self._believed_positions(knowledge)
+        p_uav = pose.p_ned_m[:2]
+        lead = np.minimum(np.hypot(*(where - p_uav).T) / self.setup.planner.cruise_speed_mps,
+                          self.setup.custody.max_lead_s)
+        own_seen = {t: self.tracks.filters[t].last_observed_s for t in ids}
+        team_seen = [max((s for s in (own_seen[t], self.team.team_last_observed_s(t)) if s is not None),
+                         default=-math.inf) for t in ids]
+        return CustodyView(
+            target_ids=ids, where_ne_m=where, ahead_ne_m=where + lead[:, None] * knowledge.v_ne_mps,
+            sigma_m=position_sigma_m(knowledge.cov_ne_m2),
+            since_seen_s=np.minimum(now - np.array(team_seen), now),  # never seen: since the start
+            own_seen_s=own_seen, visible=self._visible(pose, where),
+        )
+
+    def _visible(self, pose: ReportedPose, where: np.ndarray) -> np.ndarray:
+        """(K,) whether each believed position is within camera range and in line of sight."""
+        to = np.column_stack([where, np.zeros(len(where))])
+        visible = np.linalg.norm(to - pose.p_ned_m, axis=1) <= self.setup.camera.max_range_m
+        if self.setup.line_of_sight_many is not None and visible.any():
+            visible[visible] = self.setup.line_of_sight_many(pose.p_ned_m, to[visible])
+        return visible
+
+    def _believed_positions(self, knowledge) -> np.ndarray:
+        """(K, 2) where each target most probably is: its estimate, or for a searched target its
+        heaviest cluster of hypotheses (:meth:`TargetSearch.path_aim_point`)."""
+        where = knowledge.p_ne_m.copy()
+        if self.search is not None:
+            radius = self.setup.road_search.cluster_radius_m
+            for k, t in enumerate(knowledge.target_ids):
+                if self.search.is_searching(t):
+                    where[k] = self.search.path_aim_point(t, radius, 0.0)
+        return where
 
     def _check_peer_views(self, view_pose: ReportedPose, claims: list[tuple[int, int, np.ndarray]]) -> None:
         """The peer guard's view check (:mod:`gcs.peer_guard`, layer 4) of the peers' claimed
@@ -467,6 +539,10 @@ class TrackerNode:
         centre = pose_held.centre_target_id
         if not pose_held.target_ids and self.path_target_id is not None:
             centre = self.path_target_id  # nothing reachable: look ahead at where we fly
+        return self._point_at(pose, knowledge, centre)
+
+    def _point_at(self, pose: ReportedPose, knowledge, centre: int) -> list[Outgoing]:
+        """Point the mount at target ``centre`` (see :meth:`_aim_mount`)."""
         k = knowledge.target_ids.index(centre)
         p_ne = knowledge.p_ne_m[k]
         road_aim = None
@@ -505,6 +581,15 @@ class TrackerNode:
             out.append(Outgoing(Link.TEAM, claim.to_mavlink(origin)))
         return out
 
+    def _bid_messages(self) -> list[Outgoing]:
+        """The custody bids as CUSTODY_BIDs, 16 targets to a message."""
+        items = list(self.custody.bids.items())
+        size = messages.MAX_BID_TARGETS
+        return [Outgoing(Link.TEAM, messages.CustodyBid(
+                    self.now_s, tuple(t for t, _ in items[i:i + size]),
+                    tuple(b for _, b in items[i:i + size])).to_mavlink(self.setup.origin))
+                for i in range(0, len(items), size)]
+
     def _estimate_message(self, target_id: int,
                           shared: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> Any:
         """TARGET_ESTIMATE of the own filter of a target. ``shared``: the filter's shared estimate
@@ -525,7 +610,7 @@ class TrackerNode:
 
     def _status(self) -> Any:
         c = self.counters
-        mode = messages.CooptrackMode.COOPERATIVE if self.cooperative else messages.CooptrackMode.INDEPENDENT
+        mode = self.setup.mode
         path_target = messages.NO_TARGET if self.path_target_id is None else self.path_target_id
         status = messages.TrackerStatus(
             self.now_s, mode, c.packets_received, c.rejected_signature, c.rejected_malformed,

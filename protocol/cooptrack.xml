@@ -24,6 +24,9 @@
       <entry value="1" name="COOPTRACK_MODE_COOPERATIVE">
         <description>Method 2: the tracker shares and fuses estimates and deconflicts path and gimbal plans.</description>
       </entry>
+      <entry value="2" name="COOPTRACK_MODE_CUSTODY">
+        <description>The custody method (beyond the paper): the tracker shares and fuses estimates as in Method 2, the team allocates each target to one UAV from CUSTODY_BID messages, and each UAV keeps its own targets in view in turn.</description>
+      </entry>
     </enum>
     <enum name="COOPTRACK_ESTIMATE_FLAGS" bitmask="true">
       <description>Properties of a shared target estimate.</description>
@@ -115,6 +118,13 @@
       <field type="uint16_t" name="chunk_count">Number of chunks in the manifest, at least 1 (dimensionless).</field>
       <field type="uint8_t" name="length">Number of valid bytes in data, 1 to 240 (dimensionless).</field>
       <field type="uint8_t[240]" name="data">The chunk's bytes of the compressed manifest (raw bytes, dimensionless); entries past length are 0.</field>
+    </message>
+    <message id="61007" name="CUSTODY_BID">
+      <description>A tracker's bids for keeping targets in view (the custody method): for each target, the time the sender needs to bring it within its camera's reach, lowered for the targets it keeps. Every tracker assigns the targets to the team from the latest bids of each member (a balanced linear assignment), so the team agrees without negotiation. A team with more than 16 targets sends several messages with the same time.</description>
+      <field type="uint64_t" name="time_usec" units="us">Time of the bids (sender time since boot).</field>
+      <field type="uint8_t" name="target_count">Number of valid entries in target_ids and bids_s, 0 to 16 (dimensionless).</field>
+      <field type="uint16_t[16]" name="target_ids">Targets bid for (dimensionless); entries past target_count are 65535.</field>
+      <field type="float[16]" name="bids_s" units="s">The sender's bid for each target in target_ids, smaller is better (may be negative); entries past target_count are 0.</field>
     </message>
   </messages>
 </mavlink>

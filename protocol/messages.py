@@ -46,13 +46,16 @@ from protocol.validation import (
 NO_TARGET = 65535  #: "no target" in target id fields
 MAX_TARGET_ID = 65534
 MAX_GIMBAL_TARGETS = 16
+MAX_BID_TARGETS = 16
 
 
 class CooptrackMode(enum.IntEnum):
-    """COOPTRACK_MODE: the paper's Method 1 (independent) and Method 2 (cooperative)."""
+    """COOPTRACK_MODE: the paper's Method 1 (independent) and Method 2 (cooperative), and the
+    custody method (beyond the paper, :mod:`gcs.custody`)."""
 
     INDEPENDENT = 0
     COOPERATIVE = 1
+    CUSTODY = 2
 
 
 class EstimateFlags(enum.IntFlag):
@@ -379,9 +382,46 @@ class TargetTruth(_Typed):
         return cls(units.us_to_s(m.time_usec), m.target_id, [m.north_m, m.east_m], [m.vn, m.ve])
 
 
+@dataclass(frozen=True, eq=False)
+class CustodyBid(_Typed):
+    """CUSTODY_BID: a tracker's bid (s, smaller is better) for keeping each of up to 16 targets in
+    view (the custody method, :mod:`gcs.custody`)."""
+
+    MSG_ID: ClassVar[int] = 61007
+    time_s: float
+    target_ids: tuple[int, ...] = ()
+    bids_s: tuple[float, ...] = ()
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "time_s", check_time(self.time_s, "time_s"))
+        ids = tuple(_target(t, "target_ids[]") for t in self.target_ids)
+        bids = tuple(check_float(b, "bids_s[]") for b in self.bids_s)
+        if len(ids) != len(bids) or len(ids) > MAX_BID_TARGETS:
+            raise MessageError(f"target_ids and bids_s need equal length <= {MAX_BID_TARGETS}")
+        if len(set(ids)) != len(ids):
+            raise MessageError(f"target_ids {ids} repeat a target")
+        object.__setattr__(self, "target_ids", ids)
+        object.__setattr__(self, "bids_s", bids)
+
+    def to_mavlink(self, origin: GeoOrigin | None = None) -> Any:
+        pad = MAX_BID_TARGETS - len(self.target_ids)
+        return mavlink_module().MAVLink_custody_bid_message(
+            units.s_to_us(self.time_s), len(self.target_ids),
+            list(self.target_ids) + [NO_TARGET] * pad, list(self.bids_s) + [0.0] * pad,
+        )
+
+    @classmethod
+    def _from_fields(cls, m: Any, origin: GeoOrigin | None) -> CustodyBid:
+        n = m.target_count
+        if n > MAX_BID_TARGETS:
+            raise RemoteMessageError(f"target_count {n} > {MAX_BID_TARGETS}")
+        return cls(units.us_to_s(m.time_usec), tuple(m.target_ids[:n]), tuple(m.bids_s[:n]))
+
+
 TYPED_MESSAGES: dict[int, type] = {
     cls.MSG_ID: cls
-    for cls in (TargetDetection, TargetEstimate, PathClaim, GimbalClaim, TrackerStatus, TargetTruth)
+    for cls in (TargetDetection, TargetEstimate, PathClaim, GimbalClaim, TrackerStatus, TargetTruth,
+                CustodyBid)
 }
 
 

@@ -1,13 +1,14 @@
 """``cooptrack experiment``: the paper's section IV Monte Carlo, lockstep and deterministic.
 
 Run i of every method uses seed ``seed + i``: the same initial positions, target routes and
-sensor-noise draws for Method 1 (independent) and Method 2 (cooperative). Runs are spread over
+sensor-noise draws for Method 1 (independent), Method 2 (cooperative) and the custody method
+(``--methods``; the paper's two by default). Runs are spread over
 ``--jobs`` local processes, or over an existing Dask distributed cluster (``--scheduler``).
 Results go to ``--out``: ``summary.json`` (the contract below), ``runs.csv`` (one row per run and
 method), Tables I and II (markdown and CSV), the figures (see :mod:`tools.report`) and
 ``trajectories.json`` (the sample run of Fig. 4).
 
-The cooperative method's team link can be made lossy (``--loss``, ``--latency-ms``,
+The team link of the cooperative and custody methods can be made lossy (``--loss``, ``--latency-ms``,
 ``--jitter-ms``, ``--range-m``: a :class:`tools.channel.RadioChannel` seeded per run); the
 independent method has no team link. ``--loss-sweep P1,P2,...`` also runs the cooperative method at
 each loss (same seeds, same latency, jitter and range) and writes ``loss_sweep.csv``,
@@ -16,8 +17,12 @@ each loss (same seeds, same latency, jitter and range) and writes ``loss_sweep.c
 summary.json::
 
     {"scenario": str, "runs": int, "duration_s": float, "seed": int,
-     "methods": {"independent": M, "cooperative": M},
-     "improvement_pct": {"north": float, "east": float}}
+     "methods": {"independent": M, "cooperative": M, ...},
+     "improvement_pct": {"north": float, "east": float},
+     "gain_over_independent_pct": {method: {"north": float, "east": float}, ...}}
+
+``improvement_pct`` (Method 2 over Method 1) when both ran; ``gain_over_independent_pct``, every
+method's gain over Method 1, when Method 1 ran with a method beyond the paper's two.
     M = {"mean_abs_north_m", "mean_abs_east_m", "per_target": [...], "team_mean_abs_north_m",
          "team_mean_abs_east_m", "anees", "gimbal_conflict_fraction", "path_conflict_fraction", ...}
 
@@ -45,13 +50,12 @@ from pathlib import Path
 
 from tools.cli import EXIT_OK, EXIT_USAGE
 from tools.runtime import (
-    DEFAULT_SEED, MAX_RUN_DURATION_S, bounded_float, bounded_int, delay_ms, duration, positive_int, probability,
+    DEFAULT_SEED, MAX_RUN_DURATION_S, METHOD_NAMES, PAPER_METHODS, TEAM_LINK_METHODS, bounded_float, bounded_int, delay_ms, duration, positive_int, probability,
     seed,
 )
 
 logger = logging.getLogger(__name__)
 
-METHOD_NAMES = ("independent", "cooperative")
 MAX_RUNS = 100_000
 """Most ``--runs`` per method (the paper's experiment has 100)."""
 MAX_LIARS = 254
@@ -135,8 +139,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--duration", type=duration(MAX_RUN_DURATION_S), default=None,
                         help=f"simulated seconds per run, at most {MAX_RUN_DURATION_S:g} (default: the "
                              "scenario's, 100 s)")
-    parser.add_argument("--methods", type=method_list, default="independent,cooperative",
-                        help="comma-separated methods to run (default: independent,cooperative)")
+    parser.add_argument("--methods", type=method_list, default=",".join(PAPER_METHODS),
+                        help=f"comma-separated methods to run, of {', '.join(METHOD_NAMES)} (default: "
+                             f"the paper's, {','.join(PAPER_METHODS)})")
     parser.add_argument("--seed", type=seed, default=DEFAULT_SEED, metavar="K",
                         help=f"seed of run 0, 0 to 2**32 - 1; run i uses seed + i (default {DEFAULT_SEED})")
     parser.add_argument("--jobs", type=positive_int(MAX_JOBS), default=None,
@@ -166,7 +171,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def _specs(args, scenario_path, duration_s, methods, channel=None) -> list[RunSpec]:
     return [
         RunSpec(scenario_path, args.seed + i, method, duration_s, record_trajectories=(i == 0),
-                channel=channel if method == "cooperative" else None,
+                channel=channel if method in TEAM_LINK_METHODS else None,
                 liars=args.liars if method == "cooperative" else 0, peer_guard=not args.no_peer_guard)
         for i in range(args.runs) for method in methods
     ]
@@ -298,8 +303,8 @@ def _input_problem(args, scenario, duration_s: float) -> str | None:
     """What is wrong with the options given this scenario (argparse checked each alone), or None."""
     from tools.lockstep import shortest_run_s
 
-    if args.loss_sweep and set(args.methods) != set(METHOD_NAMES):
-        return "--loss-sweep compares both methods; keep --methods independent,cooperative"
+    if args.loss_sweep and not set(PAPER_METHODS) <= set(args.methods):
+        return "--loss-sweep compares the paper's methods; --methods must include independent,cooperative"
     shortest_s = shortest_run_s(scenario.tracker.plan_period_s)
     if duration_s < shortest_s:
         given = "--duration" if args.duration is not None else f"{scenario.source}: sim.duration_s"

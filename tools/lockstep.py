@@ -28,12 +28,11 @@ from pathlib import Path
 
 import numpy as np
 
-from gcs.config import tracker_setup
+from gcs.config import METHOD_MODES, tracker_setup
 from gcs.tracker import Link, TrackerNode
 from protocol.bus import BROADCAST, Bus, ChannelModel
 from protocol.codec import Codec
 from protocol.dialect import mavlink_module
-from protocol.messages import CooptrackMode
 from protocol.tlog import TlogWriter
 from protocol.units import GeoOrigin
 from tools.channel import PositionOf
@@ -50,7 +49,7 @@ TLOG_EPOCH_US = 1_767_225_600_000_000
 """Unix time (us) written for simulated t = 0 in lockstep tlogs: 2026-01-01 00:00 UTC, fixed so
 that a lockstep tlog is byte-for-byte reproducible."""
 
-METHODS = {"independent": CooptrackMode.INDEPENDENT, "cooperative": CooptrackMode.COOPERATIVE}
+METHODS = METHOD_MODES
 
 
 @dataclass
@@ -144,8 +143,8 @@ class LockstepRun:
             self.uavs.append(uav)
         self._truth_tlog = TlogWriter(truth_log) if truth_log is not None else None
         self.liars: list[tuple[LyingPeer, Codec]] = []
-        if liars and method != "cooperative":
-            raise ValueError("lying peers only make sense on the cooperative team link")
+        if liars and method == "independent":
+            raise ValueError("lying peers need a team link; Method 1 (independent) has none")
         for j in range(liars):
             sysid = scenario.uavs.count + 1 + j
             self.team_bus.add_endpoint(f"t{sysid}")

@@ -275,4 +275,12 @@ def summarize(
             "north": improvement_pct(ind["team_mean_abs_north_m"], coop["team_mean_abs_north_m"]),
             "east": improvement_pct(ind["team_mean_abs_east_m"], coop["team_mean_abs_east_m"]),
         }
+    others = [name for name in methods if name not in ("independent", "cooperative")]
+    if "independent" in methods and others:
+        ind = methods["independent"]
+        summary["gain_over_independent_pct"] = {
+            name: {axis: improvement_pct(ind[f"mean_abs_{axis}_m"], methods[name][f"mean_abs_{axis}_m"])
+                   for axis in ("north", "east")}
+            for name in methods if name != "independent"
+        }
     return summary

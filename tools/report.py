@@ -22,7 +22,10 @@ PAPER_TABLE_II = {"independent": (51.02, 63.01), "cooperative": (11.75, 12.78)}
 """Table II of the paper; Method 2's north value is the mean of its Table I (11.75 m): the
 printed 12.65 m is a typo (docs/architecture.md#metrics)."""
 
-LABELS = {"independent": "M1 (independent)", "cooperative": "M2 (cooperative)"}
+LABELS = {"independent": "M1 (independent)", "cooperative": "M2 (cooperative)", "custody": "custody"}
+LINE_STYLES = {"independent": "-", "cooperative": "--", "custody": ":"}
+DECONFLICTING_METHODS = ("cooperative",)
+"""The methods that run Algorithms 2 and 3 and so have conflicts to count."""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -62,8 +65,9 @@ def tables_markdown(summary: dict) -> str:
         gospa = "-" if g is None else f"{g['mean_m']:.1f}"
         far = m.get("longest_far_off")
         far_off = "-" if far is None else f"{far['max_s']:.1f}"
-        lines.append(f"| {LABELS.get(name, name)} | {m['anees']:.2f} [{lo:.2f}, {hi:.2f}] | "
-                     f"{100 * m['gimbal_conflict_fraction']:.0f} % | {100 * m['path_conflict_fraction']:.0f} % | "
+        conflicts = (f"{100 * m['gimbal_conflict_fraction']:.0f} % | {100 * m['path_conflict_fraction']:.0f} %"
+                     if name in DECONFLICTING_METHODS else "- | -")
+        lines.append(f"| {LABELS.get(name, name)} | {m['anees']:.2f} [{lo:.2f}, {hi:.2f}] | {conflicts} | "
                      f"{seen} | {gospa} | {far_off} |")
     lines += _windows_table(methods)
     if _conflicts_per_target_missing(summary):
@@ -99,8 +103,10 @@ def _windows_table(methods: dict) -> list[str]:
 
 
 def _table_ii(summary: dict) -> list[str]:
-    """Table II's rows; the difference column only when both methods ran."""
-    with_difference = "improvement_pct" in summary
+    """Table II's rows; the difference from Method 1 only when it ran with another method."""
+    gains = summary.get("gain_over_independent_pct") or (
+        {"cooperative": summary["improvement_pct"]} if "improvement_pct" in summary else {})
+    with_difference = bool(gains)
     lines = ["| | own estimate | team's best estimate | paper (100 runs of 100 s) |"
              + (" difference (own) |" if with_difference else ""),
              "|---|---|---|---|" + ("---|" if with_difference else "")]
@@ -110,7 +116,7 @@ def _table_ii(summary: dict) -> list[str]:
             row = (f"| {axis} {LABELS.get(name, name)} | {m[f'mean_abs_{axis}_m']:.2f} | "
                    f"{m[f'team_mean_abs_{axis}_m']:.2f} | {paper:.2f} |")
             if with_difference:
-                diff = f"{summary['improvement_pct'][axis]:.1f} %" if name == "cooperative" else "-"
+                diff = f"{gains[name][axis]:.1f} %" if name in gains else "-"
                 row += f" {diff} |"
             lines.append(row)
     return lines
@@ -126,6 +132,10 @@ def headline(summary: dict) -> list[str]:
     if "improvement_pct" in summary:
         pct = summary["improvement_pct"]
         lines.append(f"cooperation's gain (own estimate): {pct['north']:.1f} % north, {pct['east']:.1f} % east")
+    custody = (summary.get("gain_over_independent_pct") or {}).get("custody")
+    if custody is not None:
+        lines.append(f"the custody method's gain over M1 (own estimate): {custody['north']:.1f} % north, "
+                     f"{custody['east']:.1f} % east")
     return lines
 
 
@@ -178,7 +188,7 @@ def write_figures(summary: dict, trajectories: dict, out: Path) -> list[Path]:
     fig, axes = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
     for name, m in methods.items():
         t = m["times_s"]
-        style = "-" if name == "independent" else "--"
+        style = LINE_STYLES.get(name, "-.")
         for ax, axis in zip(axes, ("north", "east")):
             ax.plot(t, m["summed_error_vs_time_m"][axis], style, label=LABELS.get(name, name))
             ax.set_ylabel(f"summed {axis} error (m)")

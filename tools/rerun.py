@@ -35,6 +35,7 @@ def _decode(records):
 def _tracker_identity(decoded) -> tuple[int, str]:
     """(sysid, method) of the tracker that wrote the tlog: its vehicle (component 1) is the only
     autopilot in it, and the tracker's own TRACKER_STATUS says its mode."""
+    from gcs.config import method_name
     from protocol.messages import CooptrackMode
 
     sysid = next((m.get_srcSystem() for _, _, m in decoded if m is not None and m.get_srcComponent() == 1), None)
@@ -42,8 +43,10 @@ def _tracker_identity(decoded) -> tuple[int, str]:
         raise RerunError("no vehicle traffic in it: not a cooptrack tracker's tlog")
     for _, _, msg in decoded:
         if msg is not None and msg.get_type() == "TRACKER_STATUS" and msg.get_srcSystem() == sysid:
-            mode = "cooperative" if msg.mode == CooptrackMode.COOPERATIVE else "independent"
-            return sysid, mode
+            try:
+                return sysid, method_name(CooptrackMode(msg.mode))
+            except ValueError:
+                raise RerunError(f"its TRACKER_STATUS names an unknown mode {msg.mode}") from None
     raise RerunError(f"no TRACKER_STATUS from system {sysid} in it: not a cooptrack tracker's tlog")
 
 
@@ -56,11 +59,10 @@ def rerun(records, tolerance_m: float, truncated: bool = False, *, seed: int | N
     or stand in for it in a tlog written before manifests. Raises RerunError for a tlog that cannot
     be re-run and ManifestConflict for a flag that contradicts the record.
     """
-    from gcs.config import tracker_setup
+    from gcs.config import METHOD_MODES, tracker_setup
     from gcs.tracker import MAV_COMP_ID_ONBOARD_COMPUTER, TrackerNode
     from protocol.dialect import mavlink_module
     from protocol.manifest import ManifestError
-    from protocol.messages import CooptrackMode
     from tools.lockstep import TLOG_EPOCH_US
     from tools.run_manifest import rerun_inputs
     from tools.runtime import DEFAULT_SEED
@@ -78,7 +80,7 @@ def rerun(records, tolerance_m: float, truncated: bool = False, *, seed: int | N
     except (ManifestError, ScenarioError) as exc:
         raise RerunError(str(exc)) from None
     method = inputs.method or status_method
-    mode = CooptrackMode.COOPERATIVE if method == "cooperative" else CooptrackMode.INDEPENDENT
+    mode = METHOD_MODES[method]
     node = TrackerNode(tracker_setup(inputs.scenario, inputs.seed, sysid, mode, mavlink_module()))
     own = (sysid, MAV_COMP_ID_ONBOARD_COMPUTER)
     lockstep = abs(records[0][0] - TLOG_EPOCH_US) < 86_400_000_000

@@ -43,7 +43,7 @@ from pathlib import Path
 
 from tools.cli import EXIT_FAILED, EXIT_OK, EXIT_USAGE
 from tools.runtime import (
-    DEFAULT_SEED, MAX_RUN_DURATION_S, KeyFileError, StopSignal, delay_ms, duration, load_key_file, probability,
+    DEFAULT_SEED, METHOD_NAMES, MAX_RUN_DURATION_S, KeyFileError, StopSignal, delay_ms, duration, load_key_file, probability,
     seed, speedup, write_key_file,
 )
 
@@ -60,8 +60,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="scenario TOML file (default: the shipped default scenario)")
     parser.add_argument("--seed", type=seed, default=DEFAULT_SEED, metavar="K",
                         help=f"run seed, 0 to 2**32 - 1 (default {DEFAULT_SEED})")
-    parser.add_argument("--method", choices=("cooperative", "independent"), default="cooperative",
-                        help="Method 2 (cooperative, default) or Method 1 (independent)")
+    parser.add_argument("--method", choices=METHOD_NAMES, default="cooperative",
+                        help="cooperative (Method 2, default), independent (Method 1) or custody (the "
+                             "custody method, gcs/custody.py)")
     parser.add_argument("--duration", type=duration(MAX_RUN_DURATION_S), default=None, metavar="S",
                         help=f"simulated seconds, at most {MAX_RUN_DURATION_S:g} (default: the scenario's, 100 s)")
     parser.add_argument("--speedup", type=speedup, default=1.0, metavar="X",

@@ -26,11 +26,11 @@ from pathlib import Path
 from typing import Any
 
 from protocol.manifest import ManifestError, manifest_messages
+from tools.runtime import METHOD_NAMES
 from vehicle_sim.scenario import Scenario, ScenarioError, load_scenario, parse_scenario
 from vehicle_sim.scenario_text import scenario_digest, scenario_toml
 
 MANIFEST_FORMAT = 1
-METHODS = ("cooperative", "independent")
 
 
 class ManifestConflict(ValueError):
@@ -86,7 +86,7 @@ def tracker_run(document: dict[str, Any], where: str) -> TrackerRun:
         if scenario_digest(scenario) != recorded["sha256"]:
             raise ManifestError(f"{where}: the recorded scenario does not match its recorded digest")
         method, seed, sysid = document["method"], document["seed"], document["sysid"]
-        if method not in METHODS or not isinstance(seed, int) or not isinstance(sysid, int):
+        if method not in METHOD_NAMES or not isinstance(seed, int) or not isinstance(sysid, int):
             raise ManifestError(f"{where}: run manifest has an invalid method, seed or sysid")
         return TrackerRun(sysid=sysid, seed=seed, method=method, scenario=scenario,
                           signed=bool(document["signed"]), runner=str(document["runner"]),

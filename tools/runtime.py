@@ -14,6 +14,16 @@ from pathlib import Path
 
 from protocol.signing import KEY_LEN
 
+METHOD_NAMES = ("independent", "cooperative", "custody")
+"""The methods, by name: the paper's Method 1 and Method 2, and the custody method
+(:mod:`gcs.custody`). The same names, with each one's tracker mode, are
+:data:`gcs.config.METHOD_MODES` (which takes a second to import; the command line needs only the
+names)."""
+PAPER_METHODS = ("independent", "cooperative")
+"""The paper's two methods, which the default experiment compares."""
+TEAM_LINK_METHODS = ("cooperative", "custody")
+"""The methods whose trackers talk over the team link."""
+
 DEFAULT_SEED = 1
 """The run seed every command uses when none is given (``experiment``: the seed of its first run)."""
 

@@ -32,7 +32,7 @@ from pathlib import Path
 
 from tools.cli import EXIT_OK, EXIT_USAGE
 from tools.runtime import (
-    DEFAULT_SEED, MAX_NODE_DURATION_S, BindError, StopSignal, bind_link, duration, load_run_inputs, parse_address,
+    DEFAULT_SEED, METHOD_NAMES, MAX_NODE_DURATION_S, BindError, StopSignal, bind_link, duration, load_run_inputs, parse_address,
     seed, signing_config, speedup, sysid,
 )
 
@@ -59,9 +59,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "the first line of stdout says which)")
     parser.add_argument("--team-peer", type=parse_address, action="append", default=[], metavar="HOST:PORT",
                         help="another tracker's (or the radio relay's) team address (repeatable)")
-    parser.add_argument("--method", choices=("cooperative", "independent"), default="cooperative",
-                        help="cooperative (Method 2, share and deconflict) or independent (Method 1, "
-                             "team link off); default cooperative")
+    parser.add_argument("--method", choices=METHOD_NAMES, default="cooperative",
+                        help="cooperative (Method 2, share and deconflict; default), independent "
+                             "(Method 1, team link off) or custody (the custody method, gcs/custody.py)")
     parser.add_argument("--tlog", type=Path, default=None, metavar="PATH",
                         help="record every packet sent and received on both links (MAVProxy tlog format)")
     parser.add_argument("--key-file", type=Path, default=None, metavar="PATH",
@@ -115,11 +115,10 @@ class VehicleClock:
 
 
 def run(args: argparse.Namespace) -> int:
-    from gcs.config import tracker_setup
+    from gcs.config import METHOD_MODES, tracker_setup
     from gcs.tracker import MAV_COMP_ID_ONBOARD_COMPUTER, TrackerNode
     from protocol.codec import Codec
     from protocol.dialect import mavlink_module
-    from protocol.messages import CooptrackMode
     from protocol.tlog import TlogWriter
     from protocol.udp_link import UdpLink
 
@@ -130,7 +129,7 @@ def run(args: argparse.Namespace) -> int:
     if args.vehicle_signed and key is None:
         print("cooptrack tracker: error: --vehicle-signed needs --key-file", file=sys.stderr)
         return EXIT_USAGE
-    mode = CooptrackMode.COOPERATIVE if args.method == "cooperative" else CooptrackMode.INDEPENDENT
+    mode = METHOD_MODES[args.method]
     setup = tracker_setup(scenario, args.seed, args.sysid, mode, mavlink_module())
     node = TrackerNode(setup)
     try:

@@ -365,8 +365,10 @@ COOPTRACK_MODE_INDEPENDENT = 0
 enums["COOPTRACK_MODE"][0] = EnumEntry("COOPTRACK_MODE_INDEPENDENT", """Method 1: the tracker uses only its own vehicle's detections; team link off.""")
 COOPTRACK_MODE_COOPERATIVE = 1
 enums["COOPTRACK_MODE"][1] = EnumEntry("COOPTRACK_MODE_COOPERATIVE", """Method 2: the tracker shares and fuses estimates and deconflicts path and gimbal plans.""")
-COOPTRACK_MODE_ENUM_END = 2
-enums["COOPTRACK_MODE"][2] = EnumEntry("COOPTRACK_MODE_ENUM_END", """""")
+COOPTRACK_MODE_CUSTODY = 2
+enums["COOPTRACK_MODE"][2] = EnumEntry("COOPTRACK_MODE_CUSTODY", """The custody method (beyond the paper): the tracker shares and fuses estimates as in Method 2, the team allocates each target to one UAV from CUSTODY_BID messages, and each UAV keeps its own targets in view in turn.""")
+COOPTRACK_MODE_ENUM_END = 3
+enums["COOPTRACK_MODE"][3] = EnumEntry("COOPTRACK_MODE_ENUM_END", """""")
 
 # COOPTRACK_ESTIMATE_FLAGS
 enums["COOPTRACK_ESTIMATE_FLAGS"] = Enum()
@@ -7916,6 +7918,7 @@ MAVLINK_MSG_ID_GIMBAL_CLAIM = 61003
 MAVLINK_MSG_ID_TRACKER_STATUS = 61004
 MAVLINK_MSG_ID_TARGET_TRUTH = 61005
 MAVLINK_MSG_ID_RUN_MANIFEST = 61006
+MAVLINK_MSG_ID_CUSTODY_BID = 61007
 MAVLINK_MSG_ID_SENSOR_OFFSETS = 150
 MAVLINK_MSG_ID_SET_MAG_OFFSETS = 151
 MAVLINK_MSG_ID_MEMINFO = 152
@@ -8542,6 +8545,53 @@ class MAVLink_run_manifest_message(MAVLink_message):
 # Define name on the class for backwards compatibility (it is now msgname).
 # Done with setattr to hide the class variable from mypy.
 setattr(MAVLink_run_manifest_message, "name", mavlink_msg_deprecated_name_property())
+
+
+class MAVLink_custody_bid_message(MAVLink_message):
+    """
+    A tracker's bids for keeping targets in view (the custody method):
+    for each target, the time the sender needs to bring it within its
+    camera's reach, lowered for the targets it keeps. Every tracker
+    assigns the targets to the team from the latest bids of each
+    member (a balanced linear assignment), so the team agrees without
+    negotiation. A team with more than 16 targets sends several
+    messages with the same time.
+    """
+
+    id = MAVLINK_MSG_ID_CUSTODY_BID
+    msgname = "CUSTODY_BID"
+    fieldnames = ["time_usec", "target_count", "target_ids", "bids_s"]
+    ordered_fieldnames = ["time_usec", "bids_s", "target_ids", "target_count"]
+    fieldtypes = ["uint64_t", "uint8_t", "uint16_t", "float"]
+    fielddisplays_by_name: Dict[str, str] = {}
+    fieldenums_by_name: Dict[str, str] = {}
+    fieldunits_by_name: Dict[str, str] = {"time_usec": "us", "bids_s": "s"}
+    native_format = bytearray(b"<QfHB")
+    orders = [0, 3, 2, 1]
+    lengths = [1, 16, 16, 1]
+    array_lengths = [0, 16, 16, 0]
+    crc_extra = 95
+    unpacker = struct.Struct("<Q16f16HB")
+    instance_field = None
+    instance_offset = -1
+
+    def __init__(self, time_usec: int, target_count: int, target_ids: Sequence[int], bids_s: Sequence[float]):
+        MAVLink_message.__init__(self, MAVLink_custody_bid_message.id, MAVLink_custody_bid_message.msgname)
+        self._fieldnames = MAVLink_custody_bid_message.fieldnames
+        self._instance_field = MAVLink_custody_bid_message.instance_field
+        self._instance_offset = MAVLink_custody_bid_message.instance_offset
+        self.time_usec = time_usec
+        self.target_count = target_count
+        self.target_ids = target_ids
+        self.bids_s = bids_s
+
+    def pack(self, mav: "MAVLink", force_mavlink1: bool = False) -> bytes:
+        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.time_usec, self.bids_s[0], self.bids_s[1], self.bids_s[2], self.bids_s[3], self.bids_s[4], self.bids_s[5], self.bids_s[6], self.bids_s[7], self.bids_s[8], self.bids_s[9], self.bids_s[10], self.bids_s[11], self.bids_s[12], self.bids_s[13], self.bids_s[14], self.bids_s[15], self.target_ids[0], self.target_ids[1], self.target_ids[2], self.target_ids[3], self.target_ids[4], self.target_ids[5], self.target_ids[6], self.target_ids[7], self.target_ids[8], self.target_ids[9], self.target_ids[10], self.target_ids[11], self.target_ids[12], self.target_ids[13], self.target_ids[14], self.target_ids[15], self.target_count), force_mavlink1=force_mavlink1)
+
+
+# Define name on the class for backwards compatibility (it is now msgname).
+# Done with setattr to hide the class variable from mypy.
+setattr(MAVLink_custody_bid_message, "name", mavlink_msg_deprecated_name_property())
 
 
 class MAVLink_sensor_offsets_message(MAVLink_message):
@@ -22595,6 +22645,7 @@ mavlink_map: Dict[int, Type[MAVLink_message]] = {
     MAVLINK_MSG_ID_TRACKER_STATUS: MAVLink_tracker_status_message,
     MAVLINK_MSG_ID_TARGET_TRUTH: MAVLink_target_truth_message,
     MAVLINK_MSG_ID_RUN_MANIFEST: MAVLink_run_manifest_message,
+    MAVLINK_MSG_ID_CUSTODY_BID: MAVLink_custody_bid_message,
     MAVLINK_MSG_ID_SENSOR_OFFSETS: MAVLink_sensor_offsets_message,
     MAVLINK_MSG_ID_SET_MAG_OFFSETS: MAVLink_set_mag_offsets_message,
     MAVLINK_MSG_ID_MEMINFO: MAVLink_meminfo_message,
@@ -23535,6 +23586,42 @@ class MAVLink(object):
 
         """
         self.send(self.run_manifest_encode(chunk_index, chunk_count, length, data), force_mavlink1=force_mavlink1)
+
+    def custody_bid_encode(self, time_usec: int, target_count: int, target_ids: Sequence[int], bids_s: Sequence[float]) -> MAVLink_custody_bid_message:
+        """
+        A tracker's bids for keeping targets in view (the custody method): for
+        each target, the time the sender needs to bring it within its
+        camera's reach, lowered for the targets it keeps. Every
+        tracker assigns the targets to the team from the latest bids
+        of each member (a balanced linear assignment), so the team
+        agrees without negotiation. A team with more than 16 targets
+        sends several messages with the same time.
+
+        time_usec                 : Time of the bids (sender time since boot). [us] (type:uint64_t)
+        target_count              : Number of valid entries in target_ids and bids_s, 0 to 16 (dimensionless). (type:uint8_t)
+        target_ids                : Targets bid for (dimensionless); entries past target_count are 65535. (type:uint16_t)
+        bids_s                    : The sender's bid for each target in target_ids, smaller is better (may be negative); entries past target_count are 0. [s] (type:float)
+
+        """
+        return MAVLink_custody_bid_message(time_usec, target_count, target_ids, bids_s)
+
+    def custody_bid_send(self, time_usec: int, target_count: int, target_ids: Sequence[int], bids_s: Sequence[float], force_mavlink1: bool = False) -> None:
+        """
+        A tracker's bids for keeping targets in view (the custody method): for
+        each target, the time the sender needs to bring it within its
+        camera's reach, lowered for the targets it keeps. Every
+        tracker assigns the targets to the team from the latest bids
+        of each member (a balanced linear assignment), so the team
+        agrees without negotiation. A team with more than 16 targets
+        sends several messages with the same time.
+
+        time_usec                 : Time of the bids (sender time since boot). [us] (type:uint64_t)
+        target_count              : Number of valid entries in target_ids and bids_s, 0 to 16 (dimensionless). (type:uint8_t)
+        target_ids                : Targets bid for (dimensionless); entries past target_count are 65535. (type:uint16_t)
+        bids_s                    : The sender's bid for each target in target_ids, smaller is better (may be negative); entries past target_count are 0. [s] (type:float)
+
+        """
+        self.send(self.custody_bid_encode(time_usec, target_count, target_ids, bids_s), force_mavlink1=force_mavlink1)
 
     def sensor_offsets_encode(self, mag_ofs_x: int, mag_ofs_y: int, mag_ofs_z: int, mag_declination: float, raw_press: int, raw_temp: int, gyro_cal_x: float, gyro_cal_y: float, gyro_cal_z: float, accel_cal_x: float, accel_cal_y: float, accel_cal_z: float) -> MAVLink_sensor_offsets_message:
         """

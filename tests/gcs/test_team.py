@@ -42,3 +42,29 @@ def test_too_fast_an_estimate_is_counted_and_dropped():
         team.on_message(est.to_mavlink(origin), 2, 5.0)
         assert team.counters.rejected_implausible == (0 if kept else 1)
         assert len(team.peer_estimates(3, 5.0, 10.0)) == (1 if kept else 0)
+
+
+def test_custody_bids_are_kept_per_target_until_they_age():
+    origin = GeoOrigin(47.0, 8.0, 400.0)
+    team = TeamState(1, origin, (1, 2, 3), Plausibility(map_half_size_m=1000.0))
+    team.on_message(M.CustodyBid(5.0, (1, 2), (3.5, -1.0)).to_mavlink(origin), 2, 5.0)
+    team.on_message(M.CustodyBid(6.0, (3,), (7.0,)).to_mavlink(origin), 2, 6.0)  # a second message
+    team.on_message(M.CustodyBid(4.0, (1,), (99.0,)).to_mavlink(origin), 2, 6.0)  # late: older than held
+    assert team.custody_bids(6.0, 3.0) == {2: {1: 3.5, 2: -1.0, 3: 7.0}}
+    assert team.custody_bids(8.5, 3.0) == {2: {3: 7.0}}  # the bids of 5 s are too old at 8.5 s
+    assert team.custody_bids(9.5, 3.0) == {}
+    team.on_message(M.CustodyBid(9.0, (4,), (1.0,)).to_mavlink(origin), 3, 9.0)  # an unknown target
+    assert team.counters.rejected_implausible == 1 and 3 not in team.custody_bids(9.0, 3.0)
+    team.forget_peer(2)
+    team.on_message(M.CustodyBid(9.0, (1,), (2.0,)).to_mavlink(origin), 2, 9.0)
+    assert team.custody_bids(9.0, 3.0) == {2: {1: 2.0}}
+
+
+def test_team_last_observed_is_the_latest_of_the_peers():
+    origin = GeoOrigin(47.0, 8.0, 400.0)
+    team = TeamState(1, origin, (3, 4), Plausibility(map_half_size_m=1000.0))
+    assert team.team_last_observed_s(3) is None
+    for sysid, seen in ((2, 4.0), (3, 6.5), (4, None)):
+        est = M.TargetEstimate(7.0, 3, [10.0, 20.0], [1.0, 0.0], np.eye(4), seen)
+        team.on_message(est.to_mavlink(origin), sysid, 7.0)
+    assert team.team_last_observed_s(3) == 6.5 and team.team_last_observed_s(4) is None

@@ -320,3 +320,29 @@ def test_fused_flag_goes_through_the_wire(scenario, tmp_path, method):
         assert first_fused_s == {} and tracker.counters.estimates_fused == 0
     else:
         assert tracker.counters.estimates_fused > 0 and len(first_fused_s) >= 1
+
+
+def test_custody_trackers_bid_over_the_wire_and_agree_on_the_groups(scenario, tmp_path):
+    """The custody method: CUSTODY_BID once a second on the team link (no PATH_CLAIM or
+    GIMBAL_CLAIM), TRACKER_STATUS in mode CUSTODY, each tracker holding the other's bids as sent,
+    and the two groups a partition of the targets."""
+    from protocol.tlog import read_tlog_messages
+
+    run = LockstepRun(scenario, 2, "custody", tlog_dir=tmp_path)
+    run.run(10.0)
+    sent: dict[str, int] = {}
+    modes = set()
+    for _, msg in read_tlog_messages(tmp_path / "tracker1.tlog", Codec(255, 190)):
+        if msg.get_srcSystem() == 1 and msg.get_srcComponent() == 191:
+            sent[msg.get_type()] = sent.get(msg.get_type(), 0) + 1
+            if msg.get_type() == "TRACKER_STATUS":
+                modes.add(msg.mode)
+    assert modes == {int(messages.CooptrackMode.CUSTODY)}
+    assert 9 <= sent["CUSTODY_BID"] <= 11 and "PATH_CLAIM" not in sent and "GIMBAL_CLAIM" not in sent
+    first, second = (u.tracker for u in run.uavs)
+    # the bids a tracker holds of its peer are the peer's latest, as the peer computed them
+    held = second.team.custody_bids(second.now_s, 3.0)[1]
+    assert set(held) == set(first.custody.bids) and all(np.isfinite(list(held.values())))
+    groups = [first.custody.group, second.custody.group]
+    assert not groups[0] & groups[1] and groups[0] | groups[1] == set(first.tracks.target_ids)
+    assert all(len(g) <= 3 for g in groups)  # balanced: ceil(5 / 2)

@@ -82,9 +82,17 @@ def _manifest(v):
     }[v]
 
 
+def _custody_bid(v):
+    return {
+        "max": MOD.MAVLink_custody_bid_message(U64, 16, [65534] * 16, [F32_MAX] * 16),
+        "min": MOD.MAVLink_custody_bid_message(1, 1, [0] + [65535] * 15, [-F32_MAX] + [0.0] * 15),
+        "zero": MOD.MAVLink_custody_bid_message(0, 0, [0] * 16, [0.0] * 16),
+    }[v]
+
+
 BUILDERS = {"TARGET_DETECTION": _detection, "TARGET_ESTIMATE": _estimate, "PATH_CLAIM": _path,
             "GIMBAL_CLAIM": _gimbal, "TRACKER_STATUS": _status, "TARGET_TRUTH": _truth,
-            "RUN_MANIFEST": _manifest}
+            "RUN_MANIFEST": _manifest, "CUSTODY_BID": _custody_bid}
 
 # Wire bytes of one typical message of each type, sysid 7, compid 1, seq 0, unsigned. If one of
 # these fails, a field changed type, order, name or CRC_EXTRA: that breaks every peer and log.
@@ -100,6 +108,8 @@ GOLDEN_VALUES = {
         23_000_000, 1, 1000, 2, 3, 4, 500, 6, 7, 5, 4, 1),
     "TARGET_TRUTH": lambda: MOD.MAVLink_target_truth_message(24_000_000, 3, 473977420, 85455940, 10.5, -20.25, 1.0, -0.5),
     "RUN_MANIFEST": lambda: MOD.MAVLink_run_manifest_message(1, 3, 4, [1, 2, 3, 4] + [0] * 236),
+    "CUSTODY_BID": lambda: MOD.MAVLink_custody_bid_message(
+        25_000_000, 3, [1, 2, 5] + [65535] * 13, [12.5, -2.0, 0.25] + [0.0] * 13),
 }
 GOLDEN_HEX = {
     "TARGET_DETECTION": "fd17000000070148ee0015cd5b07000000002a000000000048c100209643070001df1e",
@@ -128,6 +138,12 @@ GOLDEN_HEX = {
     ),
     # payload cut after its last non-zero byte (MAVLink 2): index 1, count 3, length 4, data 01020304
     "RUN_MANIFEST": "fd0900000007014eee0001000300040102030436a2",
+    # time 25 s; bids 12.5, -2.0, 0.25 (floats before the uint16 ids: mavgen sorts by size); count 3
+    "CUSTODY_BID": (
+        "fd6900000007014fee0040787d010000000000004841000000c00000803e000000000000000000000000"
+        "00000000000000000000000000000000000000000000000000000000000000000000000000000000"
+        "010002000500ffffffffffffffffffffffffffffffffffffffffffffffffffff0381a8"
+    ),
 }
 
 

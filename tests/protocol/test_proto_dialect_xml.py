@@ -19,6 +19,7 @@ VENDORED = ["ardupilotmega", "common", "standard", "minimal", "uAvionix", "icaro
 EXPECTED_IDS = {
     "TARGET_DETECTION": 61000, "TARGET_ESTIMATE": 61001, "PATH_CLAIM": 61002,
     "GIMBAL_CLAIM": 61003, "TRACKER_STATUS": 61004, "TARGET_TRUTH": 61005, "RUN_MANIFEST": 61006,
+    "CUSTODY_BID": 61007,
 }
 
 

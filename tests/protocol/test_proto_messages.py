@@ -33,8 +33,10 @@ def test_msg_ids_match_generated_module():
         assert MOD.mavlink_map[msg_id].msgname == {
             M.TargetDetection: "TARGET_DETECTION", M.TargetEstimate: "TARGET_ESTIMATE",
             M.PathClaim: "PATH_CLAIM", M.GimbalClaim: "GIMBAL_CLAIM",
-            M.TrackerStatus: "TRACKER_STATUS", M.TargetTruth: "TARGET_TRUTH"}[cls]
+            M.TrackerStatus: "TRACKER_STATUS", M.TargetTruth: "TARGET_TRUTH",
+            M.CustodyBid: "CUSTODY_BID"}[cls]
     assert int(M.CooptrackMode.COOPERATIVE) == MOD.COOPTRACK_MODE_COOPERATIVE
+    assert int(M.CooptrackMode.CUSTODY) == MOD.COOPTRACK_MODE_CUSTODY
     assert int(M.EstimateFlags.FUSED) == MOD.COOPTRACK_ESTIMATE_FLAGS_FUSED
 
 
@@ -146,11 +148,25 @@ def test_truth_round_trip(origin):
     lambda: M.GimbalClaim(0.0, 0, 0.0, 0, 0.0, 0.0, (1, 2), (1.0,)),
     lambda: M.GimbalClaim(0.0, 0, 0.0, 0, 0.0, 0.0, tuple(range(17)), (1.0,) * 17),
     lambda: M.TrackerStatus(0.0, 7),
+    lambda: M.CustodyBid(0.0, (1, 2), (1.0,)),
+    lambda: M.CustodyBid(0.0, tuple(range(17)), (1.0,) * 17),
+    lambda: M.CustodyBid(0.0, (3, 3), (1.0, 2.0)),
+    lambda: M.CustodyBid(0.0, (3,), (math.nan,)),
+    lambda: M.CustodyBid(0.0, (M.NO_TARGET,), (1.0,)),
     lambda: M.TargetTruth(-1.0, 0, [0, 0], [0, 0]),
 ])
 def test_invalid_construction_raises_message_error(make):
     with pytest.raises(M.MessageError):
         make()
+
+
+def test_custody_bid_round_trip(origin):
+    bid = M.CustodyBid(7.5, (3, 1, 2), (12.25, -2.0, 0.0))
+    back = _through_wire(bid, origin)
+    assert (back.time_s, back.target_ids, back.bids_s) == (7.5, (3, 1, 2), (12.25, -2.0, 0.0))
+    full = M.CustodyBid(1.0, tuple(range(16)), tuple(float(i) for i in range(16)))
+    assert _through_wire(full, origin).target_ids == tuple(range(16))
+    assert _through_wire(M.CustodyBid(1.0), origin).target_ids == ()
 
 
 def test_arrays_are_read_only(rng):
@@ -168,6 +184,9 @@ def test_arrays_are_read_only(rng):
     MOD.MAVLink_target_estimate_message(1, 0, 1, 2**31 - 1, 0, 0.0, 0.0, [0.0] * 10, 0),
     MOD.MAVLink_gimbal_claim_message(1, 1, 0.0, 0, 0.0, 0.0, 17, [0] * 16, [0.0] * 16),
     MOD.MAVLink_tracker_status_message(1, 9, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0),
+    MOD.MAVLink_custody_bid_message(1, 17, [1] * 16, [0.0] * 16),
+    MOD.MAVLink_custody_bid_message(1, 2, [4, 4] + [65535] * 14, [1.0, 2.0] + [0.0] * 14),
+    MOD.MAVLink_custody_bid_message(1, 1, [4] + [65535] * 15, [math.inf] + [0.0] * 15),
     MOD.MAVLink_tracker_status_message(1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 2),
 ])
 def test_implausible_received_content_raises_remote_message_error(raw, origin):

@@ -98,3 +98,29 @@ def test_duration_without_a_sample_is_a_usage_error(tmp_path, capsys):
         assert exit_info.value.code == 2
         assert "argument --duration: must be a number > 0 and <= 86400 s" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_the_custody_method_runs_beside_method_1_with_its_gain_and_rows(tmp_path):
+    out = tmp_path / "custody"
+    code = cli.main(["experiment", "--runs", "1", "--duration", "20", "--jobs", "1", "--seed", "3",
+                     "--methods", "independent,custody", "--loss", "0.2", "--no-figures", "--out", str(out)])
+    assert code == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert set(summary["methods"]) == {"independent", "custody"} and "improvement_pct" not in summary
+    ind, custody = summary["methods"]["independent"], summary["methods"]["custody"]
+    gain = summary["gain_over_independent_pct"]["custody"]
+    assert gain["north"] == pytest.approx(100.0 * (1 - custody["mean_abs_north_m"] / ind["mean_abs_north_m"]))
+    assert summary["team_channel"]["loss"] == 0.2  # the custody method talks over the lossy link
+    tables = (out / "tables.md").read_text()
+    assert "| north custody |" in tables and "| custody | " in tables
+    row = next(line for line in tables.splitlines() if line.startswith("| custody | "))
+    assert "| - | - |" in row  # no Algorithm 2 or 3 decisions, so no conflicts to count
+
+
+def test_the_light_method_names_are_the_tracker_modes():
+    from gcs.config import METHOD_MODES
+    from tools.runtime import METHOD_NAMES, PAPER_METHODS, TEAM_LINK_METHODS
+
+    assert tuple(METHOD_MODES) == METHOD_NAMES
+    assert set(PAPER_METHODS) | set(TEAM_LINK_METHODS) == set(METHOD_NAMES)
+    assert [m for m in METHOD_NAMES if METHOD_MODES[m].name.lower() != m] == []

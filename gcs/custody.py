@@ -1,0 +1,259 @@
+"""The custody planner: a method beyond the paper that bounds how long each target goes unseen.
+
+The paper's planner (eqs. 11-17) re-decides the gimbal every 2 s over every target and flies to
+one target at a time; the team then holds about a quarter of its targets and loses the rest for
+tens of seconds (docs/results/error_budget.md: the targets unseen for 30 s or more carry 71 % of
+Method 2's error). The custody planner instead gives every target to one UAV and has each UAV
+keep its own group in view, visiting them in turn:
+
+1. **Team allocation** (:func:`allocate`). Every UAV bids, for each target, the time it needs to
+   bring the target within its camera's reach (its distance beyond ``reach_m``, at cruise speed),
+   lowered for the targets it already keeps so that groups do not flip on small changes. Every
+   UAV solves the same balanced assignment over the team's bids (each UAV keeps at most
+   ``ceil(K / N)`` targets; the minimum total bid, a linear assignment,
+   :func:`scipy.optimize.linear_sum_assignment`), so the team agrees without a round of
+   negotiation, as in market-based task allocation (Dias et al., "Market-based multirobot
+   coordination: a survey and analysis", Proc. IEEE 94(7), 2006). A target whose keeper falls
+   silent goes back to the team at the next bid.
+2. **Where to fly** (:func:`choose_viewpoint`). The loiter point that puts the most need within
+   reach: among the group's predicted positions, their pairwise midpoints and their centroid, the
+   one that maximises the summed need (position standard deviation, m) of the group targets
+   within ``reach_m`` of it, less a small cost for the distance to fly.
+3. **Where to look** (:class:`LookSchedule`). The camera serves the group in turn, the neediest
+   first, as in scheduling a sensor over several targets to bound each one's uncertainty
+   (the "revisit" rule of sensor scheduling; e.g. Hero and Cochran, "Sensor management: past,
+   present, and future", IEEE Sensors J. 11(12), 2011). A look at a target lasts until the target
+   has been seen for ``dwell_s`` and is localised to ``settled_sigma_m``, or until a search finds
+   nothing for ``search_timeout_s``; then the camera moves on to the group target of largest
+   need within reach. A target out of the group's reach is left to the path.
+
+Everything here is pure: the tracker node (:mod:`gcs.tracker`) keeps the state between plans and
+sends and receives the bids (CUSTODY_BID, :mod:`protocol.messages`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+
+@dataclass(frozen=True)
+class CustodyConfig:
+    """Parameters of the custody planner (chosen on seeds 1-20: docs/results/custody.md).
+
+    Fields:
+        reach_m: a UAV's bid for a target is the time to come within this ground distance of it,
+            m (about the camera's ground range at the scenario's altitude, less the loiter orbit).
+        keep_discount: a UAV's bid for a target it keeps is multiplied by this (< 1: hysteresis).
+        keep_bonus_s: and lowered by this, s (so that a target already in reach stays put).
+        bid_period_s: how often a UAV sends its bids, s.
+        bid_timeout_s: a peer's bids older than this are ignored, s.
+        staleness_scale_s, staleness_power: a target's weight in the viewpoint is
+            ``(1 + since / staleness_scale_s) ** staleness_power``, ``since`` the time since the
+            team last observed it, s: a target unseen for 30 s weighs 16 times a fresh one.
+        distance_cost_per_m: the viewpoint's cost of the distance to fly, weight per metre.
+        keep_margin: the viewpoint flown to now scores this much more (hysteresis).
+        viewpoint_period_s: how often the viewpoint is chosen anew (and whenever the group
+            changes), s.
+        max_lead_s: a target is predicted at most this far ahead for the viewpoint, s.
+        dwell_s: a look lasts at least this long once the target is seen, s.
+        settled_sigma_m: a seen target whose position standard deviation is below this is left for
+            a staler one, m.
+        search_timeout_s: a look that sees nothing for this long (from its start, or since the
+            target was last seen) moves on, s.
+        max_look_s: no look lasts longer, s.
+    """
+
+    reach_m: float = 170.0
+    keep_discount: float = 0.8
+    keep_bonus_s: float = 2.0
+    bid_period_s: float = 1.0
+    bid_timeout_s: float = 3.0
+    staleness_scale_s: float = 10.0
+    staleness_power: float = 2.0
+    distance_cost_per_m: float = 0.02
+    keep_margin: float = 0.1
+    viewpoint_period_s: float = 1.0
+    max_lead_s: float = 8.0
+    dwell_s: float = 3.0
+    settled_sigma_m: float = 8.0
+    search_timeout_s: float = 4.0
+    max_look_s: float = 12.0
+
+    def __post_init__(self) -> None:
+        for name in ("reach_m", "bid_period_s", "bid_timeout_s", "staleness_scale_s", "viewpoint_period_s",
+                     "dwell_s", "search_timeout_s", "max_look_s"):
+            if not getattr(self, name) > 0.0:
+                raise ValueError(f"CustodyConfig.{name} must be > 0, got {getattr(self, name)}")
+        if not 0.0 < self.keep_discount <= 1.0:
+            raise ValueError(f"keep_discount must be in (0, 1], got {self.keep_discount}")
+        for name in ("keep_bonus_s", "staleness_power", "distance_cost_per_m", "keep_margin", "max_lead_s",
+                     "settled_sigma_m"):
+            if not getattr(self, name) >= 0.0:
+                raise ValueError(f"CustodyConfig.{name} must be >= 0, got {getattr(self, name)}")
+
+
+def position_sigma_m(cov_ne_m2: np.ndarray) -> np.ndarray:
+    """(K,) the standard deviation of each target's position along its worst axis, m: the square
+    root of the larger eigenvalue of each (2, 2) north/east covariance of ``cov_ne_m2`` (K, 2, 2)."""
+    a, b, d = cov_ne_m2[:, 0, 0], cov_ne_m2[:, 0, 1], cov_ne_m2[:, 1, 1]
+    half_trace = 0.5 * (a + d)
+    root = np.sqrt(np.maximum(0.25 * (a - d) ** 2 + b * b, 0.0))
+    return np.sqrt(np.maximum(half_trace + root, 0.0))
+
+
+def custody_bids(
+    p_uav_ne_m: np.ndarray,
+    target_p_ne_m: np.ndarray,
+    kept: Sequence[bool],
+    speed_mps: float,
+    config: CustodyConfig,
+) -> np.ndarray:
+    """(K,) this UAV's bid for each target, s (smaller is better): the time to bring the target
+    within ``reach_m``, ``max(0, d - reach) / speed``, for the targets it keeps multiplied by
+    ``keep_discount`` and lowered by ``keep_bonus_s`` (may go below zero)."""
+    d = np.hypot(*(np.asarray(target_p_ne_m, float) - np.asarray(p_uav_ne_m, float)[:2]).T)
+    bids = np.maximum(d - config.reach_m, 0.0) / speed_mps
+    kept = np.asarray(kept, bool)
+    bids[kept] = bids[kept] * config.keep_discount - config.keep_bonus_s
+    return bids
+
+
+def allocate(target_ids: Sequence[int], bids: Mapping[int, Mapping[int, float]],
+             capacity: int | None = None) -> dict[int, int]:
+    """The team's balanced assignment of targets to UAVs: ``{target_id: sysid}``.
+
+    ``bids``: per UAV sysid (itself included), its bid per target id (s, smaller is better; a
+    missing bid is a UAV that cannot take that target). Each UAV keeps at most ``ceil(K / N)``
+    targets, and the total bid of the assignment is the least (a linear assignment over each UAV
+    repeated ``ceil(K / N)`` times). The answer depends only on ``bids``, never on the order of
+    the mappings, so every UAV that holds the same bids finds the same assignment. A target no
+    UAV bids for is left out.
+    """
+    uavs = sorted(bids)
+    targets = sorted(int(t) for t in target_ids)
+    if not uavs or not targets:
+        return {}
+    capacity = math.ceil(len(targets) / len(uavs)) if capacity is None else capacity
+    big = 1e9  # "cannot": larger than any bid, finite so the assignment stays feasible
+    cost = np.full((len(uavs) * capacity, len(targets)), big)
+    for i, sysid in enumerate(uavs):
+        row = [float(bids[sysid].get(t, big)) for t in targets]
+        cost[i * capacity:(i + 1) * capacity] = row
+    rows, cols = linear_sum_assignment(cost)
+    return {targets[c]: uavs[r // capacity] for r, c in zip(rows, cols) if cost[r, c] < big}
+
+
+ORBIT_SAMPLES = 4
+"""Points of the loiter orbit, besides its centre, from which a viewpoint's view is tested."""
+
+
+def choose_viewpoint(
+    p_uav_ne_m: np.ndarray,
+    candidates_ne_m: np.ndarray,
+    group_p_ne_m: np.ndarray,
+    group_weight: np.ndarray,
+    altitude_m: float,
+    orbit_radius_m: float,
+    slant_range_m: float,
+    line_of_sight_many: Callable[[np.ndarray, np.ndarray], np.ndarray] | None,
+    config: CustodyConfig,
+    current_ne_m: np.ndarray | None = None,
+) -> np.ndarray | None:
+    """The loiter point (2,) among ``candidates_ne_m`` (C, 2) for a group of targets believed at
+    ``group_p_ne_m`` (G, 2) with weights ``group_weight`` (G,): module docstring, step 2.
+
+    A candidate's view of a target is the fraction of its orbit (the centre and
+    :data:`ORBIT_SAMPLES` points ``orbit_radius_m`` from it, at ``altitude_m``) from which the
+    target is within ``slant_range_m`` and in line of sight (every point counts when
+    ``line_of_sight_many`` is None); its score is the weighted sum of its views less
+    ``distance_cost_per_m`` times the distance to fly, and ``current_ne_m`` (the point flown to
+    now, if among the candidates) scores ``1 + keep_margin`` times its own. None for an empty
+    group or no candidate.
+    """
+    p = np.asarray(group_p_ne_m, float).reshape(-1, 2)
+    c = np.asarray(candidates_ne_m, float).reshape(-1, 2)
+    if p.shape[0] == 0 or c.shape[0] == 0:
+        return None
+    angles = 2.0 * np.pi * np.arange(ORBIT_SAMPLES) / ORBIT_SAMPLES
+    ring = np.concatenate([[[0.0, 0.0]], orbit_radius_m * np.column_stack([np.cos(angles), np.sin(angles)])])
+    eyes = (c[:, None, :] + ring[None, :, :]).reshape(-1, 2)  # (C * S, 2)
+    n_eyes, g = eyes.shape[0], p.shape[0]
+    eye3 = np.column_stack([eyes, np.full(n_eyes, -altitude_m)])
+    tgt3 = np.column_stack([p, np.zeros(g)])
+    frm, to = np.repeat(eye3, g, axis=0), np.tile(tgt3, (n_eyes, 1))
+    seen = np.linalg.norm(to - frm, axis=1) <= slant_range_m
+    if line_of_sight_many is not None and seen.any():
+        seen[seen] = line_of_sight_many(frm[seen], to[seen])
+    view = seen.reshape(c.shape[0], ring.shape[0], g).mean(axis=1)  # (C, G)
+    score = view @ np.asarray(group_weight, float)
+    score = score - config.distance_cost_per_m * np.hypot(*(c - np.asarray(p_uav_ne_m, float)[:2]).T)
+    if current_ne_m is not None:
+        same = np.hypot(*(c - np.asarray(current_ne_m, float)).T) < 1e-6
+        score[same] += config.keep_margin * np.abs(score[same])
+    return c[int(np.argmax(score))]
+
+
+@dataclass(frozen=True)
+class Look:
+    """The camera's current look: at which target, since when, and when it first saw it."""
+
+    target_id: int
+    since_s: float
+    seen_s: float | None = None
+
+
+class LookSchedule:
+    """Which target the camera looks at (module docstring, step 3). Keeps the current look."""
+
+    def __init__(self, config: CustodyConfig) -> None:
+        self.config = config
+        self.look: Look | None = None
+
+    def update(
+        self,
+        now_s: float,
+        candidates: Sequence[int],
+        need_m: Mapping[int, float],
+        last_seen_s: Mapping[int, float | None],
+        priority: Mapping[int, float] | None = None,
+    ) -> int | None:
+        """The target to look at now. ``candidates``: the targets in reach worth a look, in the
+        order ties go; ``need_m``: their position standard deviations, m; ``last_seen_s``: when
+        this UAV last saw each (None: never)."""
+        look = self._observe(self.look, last_seen_s)
+        if look is not None and look.target_id in candidates and not self._done(look, now_s, need_m, last_seen_s):
+            self.look = look
+            return look.target_id
+        if not candidates:
+            self.look = None
+            return None
+        others = [t for t in candidates if look is None or t != look.target_id] or list(candidates)
+        rank = need_m if priority is None else priority
+        best = max(others, key=lambda t: rank[t])
+        self.look = self._observe(Look(best, now_s), last_seen_s)
+        return best
+
+    @staticmethod
+    def _observe(look: Look | None, last_seen_s: Mapping[int, float | None]) -> Look | None:
+        if look is None or look.seen_s is not None:
+            return look
+        seen = last_seen_s.get(look.target_id)
+        if seen is not None and seen >= look.since_s:
+            return Look(look.target_id, look.since_s, seen)
+        return look
+
+    def _done(self, look: Look, now_s: float, need_m: Mapping[int, float],
+              last_seen_s: Mapping[int, float | None]) -> bool:
+        cfg = self.config
+        if now_s - look.since_s >= cfg.max_look_s:
+            return True
+        if look.seen_s is None:
+            return now_s - look.since_s >= cfg.search_timeout_s
+        if now_s - (last_seen_s.get(look.target_id) or look.seen_s) >= cfg.search_timeout_s:
+            return True  # seen, then lost again
+        return now_s - look.seen_s >= cfg.dwell_s and need_m[look.target_id] <= cfg.settled_sigma_m
