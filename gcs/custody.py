@@ -4,7 +4,7 @@ The paper's planner (eqs. 11-17) re-decides the gimbal every 2 s over every targ
 one target at a time; the team then holds about a quarter of its targets and loses the rest for
 tens of seconds (docs/results/error_budget.md: the targets unseen for 30 s or more carry 71 % of
 Method 2's error). The custody planner instead gives every target to one UAV and has each UAV
-keep its own group in view, visiting them in turn:
+fly to where it sees the targets of its group that have gone unseen longest:
 
 1. **Team allocation** (:func:`allocate`). Every UAV bids, for each target, the time it needs to
    bring the target within its camera's reach (its distance beyond ``reach_m``, at cruise speed),
@@ -15,20 +15,22 @@ keep its own group in view, visiting them in turn:
    negotiation, as in market-based task allocation (Dias et al., "Market-based multirobot
    coordination: a survey and analysis", Proc. IEEE 94(7), 2006). A target whose keeper falls
    silent goes back to the team at the next bid.
-2. **Where to fly** (:func:`choose_viewpoint`). The loiter point that puts the most need within
-   reach: among the group's predicted positions, their pairwise midpoints and their centroid, the
-   one that maximises the summed need (position standard deviation, m) of the group targets
-   within ``reach_m`` of it, less a small cost for the distance to fly.
-3. **Where to look** (:class:`LookSchedule`). The camera serves the group in turn, the neediest
-   first, as in scheduling a sensor over several targets to bound each one's uncertainty
-   (the "revisit" rule of sensor scheduling; e.g. Hero and Cochran, "Sensor management: past,
-   present, and future", IEEE Sensors J. 11(12), 2011). A look at a target lasts until the target
-   has been seen for ``dwell_s`` and is localised to ``settled_sigma_m``, or until a search finds
-   nothing for ``search_timeout_s``; then the camera moves on to the group target of largest
-   need within reach. A target out of the group's reach is left to the path.
+2. **Where to fly** (:func:`choose_viewpoint`). Among candidate loiter points (the map's road
+   intersections and street midpoints, and the group's own predicted positions), the one whose
+   orbit sees the most weight of the group: each target's view is the share of points of the
+   orbit within camera range and in line of sight, its weight grows with the time since the team
+   last observed it (``(1 + since / staleness_scale_s) ** staleness_power``), less a small cost
+   for the distance to fly. A target unseen for long pulls the UAV to it; one just seen lets it
+   go.
+3. **Where to look**: the paper's sensor manager (eqs. 11-12, :mod:`gcs.sensor_manager`, with
+   the road search's view of lost targets) and Algorithm 3, as in Method 2. It chooses, every 2 s,
+   the pose that most reduces the uncertainty over all targets; the flight has put the stale ones
+   within its reach. (A schedule that looked at the group's targets in turn, the stalest first,
+   did worse: docs/results/custody.md.)
 
-Everything here is pure: the tracker node (:mod:`gcs.tracker`) keeps the state between plans and
-sends and receives the bids (CUSTODY_BID, :mod:`protocol.messages`).
+Everything here is pure: :mod:`gcs.custody_planner` keeps a UAV's state between plans, and the
+tracker node (:mod:`gcs.tracker`) sends and receives the bids (CUSTODY_BID,
+:mod:`protocol.messages`).
 """
 
 from __future__ import annotations
@@ -43,7 +45,8 @@ from scipy.optimize import linear_sum_assignment
 
 @dataclass(frozen=True)
 class CustodyConfig:
-    """Parameters of the custody planner (chosen on seeds 1-20: docs/results/custody.md).
+    """Parameters of the custody planner (chosen on seeds 101-130, apart from the experiment's
+    seeds 1-100: docs/results/custody.md).
 
     Fields:
         reach_m: a UAV's bid for a target is the time to come within this ground distance of it,
@@ -54,18 +57,12 @@ class CustodyConfig:
         bid_timeout_s: a peer's bids older than this are ignored, s.
         staleness_scale_s, staleness_power: a target's weight in the viewpoint is
             ``(1 + since / staleness_scale_s) ** staleness_power``, ``since`` the time since the
-            team last observed it, s: a target unseen for 30 s weighs 16 times a fresh one.
+            team last observed it, s: a target unseen for 30 s weighs 64 times a fresh one.
         distance_cost_per_m: the viewpoint's cost of the distance to fly, weight per metre.
         keep_margin: the viewpoint flown to now scores this much more (hysteresis).
         viewpoint_period_s: how often the viewpoint is chosen anew (and whenever the group
             changes), s.
         max_lead_s: a target is predicted at most this far ahead for the viewpoint, s.
-        dwell_s: a look lasts at least this long once the target is seen, s.
-        settled_sigma_m: a seen target whose position standard deviation is below this is left for
-            a staler one, m.
-        search_timeout_s: a look that sees nothing for this long (from its start, or since the
-            target was last seen) moves on, s.
-        max_look_s: no look lasts longer, s.
     """
 
     reach_m: float = 170.0
@@ -74,25 +71,19 @@ class CustodyConfig:
     bid_period_s: float = 1.0
     bid_timeout_s: float = 3.0
     staleness_scale_s: float = 10.0
-    staleness_power: float = 2.0
+    staleness_power: float = 3.0
     distance_cost_per_m: float = 0.02
     keep_margin: float = 0.1
     viewpoint_period_s: float = 1.0
     max_lead_s: float = 8.0
-    dwell_s: float = 3.0
-    settled_sigma_m: float = 8.0
-    search_timeout_s: float = 4.0
-    max_look_s: float = 12.0
 
     def __post_init__(self) -> None:
-        for name in ("reach_m", "bid_period_s", "bid_timeout_s", "staleness_scale_s", "viewpoint_period_s",
-                     "dwell_s", "search_timeout_s", "max_look_s"):
+        for name in ("reach_m", "bid_period_s", "bid_timeout_s", "staleness_scale_s", "viewpoint_period_s"):
             if not getattr(self, name) > 0.0:
                 raise ValueError(f"CustodyConfig.{name} must be > 0, got {getattr(self, name)}")
         if not 0.0 < self.keep_discount <= 1.0:
             raise ValueError(f"keep_discount must be in (0, 1], got {self.keep_discount}")
-        for name in ("keep_bonus_s", "staleness_power", "distance_cost_per_m", "keep_margin", "max_lead_s",
-                     "settled_sigma_m"):
+        for name in ("keep_bonus_s", "staleness_power", "distance_cost_per_m", "keep_margin", "max_lead_s"):
             if not getattr(self, name) >= 0.0:
                 raise ValueError(f"CustodyConfig.{name} must be >= 0, got {getattr(self, name)}")
 
@@ -123,8 +114,7 @@ def custody_bids(
     return bids
 
 
-def allocate(target_ids: Sequence[int], bids: Mapping[int, Mapping[int, float]],
-             capacity: int | None = None) -> dict[int, int]:
+def allocate(target_ids: Sequence[int], bids: Mapping[int, Mapping[int, float]]) -> dict[int, int]:
     """The team's balanced assignment of targets to UAVs: ``{target_id: sysid}``.
 
     ``bids``: per UAV sysid (itself included), its bid per target id (s, smaller is better; a
@@ -138,7 +128,7 @@ def allocate(target_ids: Sequence[int], bids: Mapping[int, Mapping[int, float]],
     targets = sorted(int(t) for t in target_ids)
     if not uavs or not targets:
         return {}
-    capacity = math.ceil(len(targets) / len(uavs)) if capacity is None else capacity
+    capacity = math.ceil(len(targets) / len(uavs))
     big = 1e9  # "cannot": larger than any bid, finite so the assignment stays feasible
     cost = np.full((len(uavs) * capacity, len(targets)), big)
     for i, sysid in enumerate(uavs):
@@ -196,64 +186,3 @@ def choose_viewpoint(
         same = np.hypot(*(c - np.asarray(current_ne_m, float)).T) < 1e-6
         score[same] += config.keep_margin * np.abs(score[same])
     return c[int(np.argmax(score))]
-
-
-@dataclass(frozen=True)
-class Look:
-    """The camera's current look: at which target, since when, and when it first saw it."""
-
-    target_id: int
-    since_s: float
-    seen_s: float | None = None
-
-
-class LookSchedule:
-    """Which target the camera looks at (module docstring, step 3). Keeps the current look."""
-
-    def __init__(self, config: CustodyConfig) -> None:
-        self.config = config
-        self.look: Look | None = None
-
-    def update(
-        self,
-        now_s: float,
-        candidates: Sequence[int],
-        need_m: Mapping[int, float],
-        last_seen_s: Mapping[int, float | None],
-        priority: Mapping[int, float] | None = None,
-    ) -> int | None:
-        """The target to look at now. ``candidates``: the targets in reach worth a look, in the
-        order ties go; ``need_m``: their position standard deviations, m; ``last_seen_s``: when
-        this UAV last saw each (None: never)."""
-        look = self._observe(self.look, last_seen_s)
-        if look is not None and look.target_id in candidates and not self._done(look, now_s, need_m, last_seen_s):
-            self.look = look
-            return look.target_id
-        if not candidates:
-            self.look = None
-            return None
-        others = [t for t in candidates if look is None or t != look.target_id] or list(candidates)
-        rank = need_m if priority is None else priority
-        best = max(others, key=lambda t: rank[t])
-        self.look = self._observe(Look(best, now_s), last_seen_s)
-        return best
-
-    @staticmethod
-    def _observe(look: Look | None, last_seen_s: Mapping[int, float | None]) -> Look | None:
-        if look is None or look.seen_s is not None:
-            return look
-        seen = last_seen_s.get(look.target_id)
-        if seen is not None and seen >= look.since_s:
-            return Look(look.target_id, look.since_s, seen)
-        return look
-
-    def _done(self, look: Look, now_s: float, need_m: Mapping[int, float],
-              last_seen_s: Mapping[int, float | None]) -> bool:
-        cfg = self.config
-        if now_s - look.since_s >= cfg.max_look_s:
-            return True
-        if look.seen_s is None:
-            return now_s - look.since_s >= cfg.search_timeout_s
-        if now_s - (last_seen_s.get(look.target_id) or look.seen_s) >= cfg.search_timeout_s:
-            return True  # seen, then lost again
-        return now_s - look.seen_s >= cfg.dwell_s and need_m[look.target_id] <= cfg.settled_sigma_m

@@ -1,11 +1,11 @@
 """One UAV's custody planner: the state between plans and the order of the steps of
-:mod:`gcs.custody` (bid, allocate, choose a viewpoint, schedule the camera).
+:mod:`gcs.custody` (bid, allocate, choose a viewpoint).
 
 The tracker node builds a :class:`CustodyView` of what it knows at each plan (its estimates, the
-road search's clusters, the team's last observations, what is in line of sight now) and asks
-:meth:`CustodyPlanner.decide` where to fly and where to look; it sends :attr:`CustodyPlanner.bids`
-to the team as CUSTODY_BID and hands the peers' bids back in. Pure apart from that state: no
-clock, no messages.
+road search's clusters, the team's last observations) and asks :meth:`CustodyPlanner.decide`
+where to fly; it sends :attr:`CustodyPlanner.bids` to the team as CUSTODY_BID and hands the peers'
+bids back in. The gimbal is the paper's (the tracker's, as in Method 2). Pure apart from that
+state: no clock, no messages.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gcs.custody import CustodyConfig, LookSchedule, allocate, choose_viewpoint, custody_bids
+from gcs.custody import CustodyConfig, allocate, choose_viewpoint, custody_bids
 
 LineOfSightMany = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
@@ -57,9 +57,6 @@ class CustodyView:
             ``max_lead_s`` ahead).
         sigma_m: (K,) the standard deviation of its position along its worst axis, m.
         since_seen_s: (K,) the time since the team (this UAV or a peer) last observed it, s.
-        own_seen_s: when this UAV last observed each target (None: never).
-        visible: (K,) whether its believed position is within camera range and in line of sight
-            from the UAV now.
     """
 
     target_ids: tuple[int, ...]
@@ -67,26 +64,22 @@ class CustodyView:
     ahead_ne_m: np.ndarray
     sigma_m: np.ndarray
     since_seen_s: np.ndarray
-    own_seen_s: Mapping[int, float | None]
-    visible: np.ndarray
 
 
 @dataclass(frozen=True)
 class CustodyDecision:
-    """Where to fly and where to look after one plan.
+    """Where to fly after one plan.
 
     Fields:
         group: the targets this UAV keeps (the team's allocation).
         viewpoint_ne_m: (2,) the loiter point to fly to.
-        look_target_id: the target the camera looks at (None: none in view).
         path_target_id: the group's target of the largest position uncertainty (of all targets
             when the group is empty): the flight's when the group is empty, and the camera looks
-            ahead at it when nothing is in view.
+            ahead at it when its pose holds no target.
     """
 
     group: frozenset[int]
     viewpoint_ne_m: np.ndarray
-    look_target_id: int | None
     path_target_id: int
 
 
@@ -113,15 +106,14 @@ class CustodyPlanner:
         self.candidates_ne_m = np.asarray(viewpoint_candidates_ne_m, float).reshape(-1, 2)
         self.cruise_speed_mps = float(cruise_speed_mps)
         self.line_of_sight_many = line_of_sight_many
-        self.looks = LookSchedule(config)
         self.group: frozenset[int] = frozenset()
         self.bids: dict[int, float] = {}
         self.viewpoint_ne_m: np.ndarray | None = None
 
-    def decide(self, p_uav_ne_m: np.ndarray, now_s: float, view: CustodyView,
+    def decide(self, p_uav_ne_m: np.ndarray, view: CustodyView,
                peer_bids: Mapping[int, Mapping[int, float]], reconsider: bool) -> CustodyDecision:
         """One plan: bid, allocate with the peers' latest bids, and choose where to fly (anew when
-        ``reconsider``, or when the group changed) and where to look."""
+        ``reconsider``, or when the group changed)."""
         ids = view.target_ids
         self._bid(p_uav_ne_m, view)
         team_bids = {**peer_bids, self.sysid: self.bids}
@@ -136,8 +128,7 @@ class CustodyPlanner:
             self.viewpoint_ne_m = view.ahead_ne_m[path_k]
         elif reconsider or changed or self.viewpoint_ne_m is None:
             self.viewpoint_ne_m = self._viewpoint(p_uav_ne_m, view.ahead_ne_m[group], weight[group])
-        look = self._look(now_s, view, group)
-        return CustodyDecision(self.group, self.viewpoint_ne_m, look, ids[path_k])
+        return CustodyDecision(self.group, self.viewpoint_ne_m, ids[path_k])
 
     def _bid(self, p_uav_ne_m: np.ndarray, view: CustodyView) -> None:
         kept = [t in self.group for t in view.target_ids]
@@ -152,12 +143,3 @@ class CustodyPlanner:
         near = (gaps <= g.ground_range_m).any(axis=1)  # within reach of some target of the group
         return choose_viewpoint(p_uav_ne_m, points[near], group_p, weight, g.altitude_m, g.orbit_radius_m,
                                 g.slant_range_m, self.line_of_sight_many, self.config, self.viewpoint_ne_m)
-
-    def _look(self, now_s: float, view: CustodyView, group: list[int]) -> int | None:
-        """The group's targets in view first, else any in view; the stalest first."""
-        ids = view.target_ids
-        candidates = ([ids[k] for k in group if view.visible[k]]
-                      or [t for k, t in enumerate(ids) if view.visible[k]])
-        need = dict(zip(ids, view.sigma_m.tolist()))
-        staleness = dict(zip(ids, view.since_seen_s.tolist()))
-        return self.looks.update(now_s, candidates, need, view.own_seen_s, staleness)

@@ -25,7 +25,9 @@ Each tick:
 4. once a second: TRACKER_STATUS.
 
 Method 1 (independent) is the same node with the team link off: nothing is sent to or taken from
-the team. The tracker speaks as its vehicle's sysid with component 191 (onboard computer).
+the team. The custody method (``setup.custody``, :mod:`gcs.custody_planner`) replaces step 2's
+path (eqs. 13-17, Algorithm 2) with the team's allocation of targets and a viewpoint over the
+UAV's own group, and sends CUSTODY_BIDs once a second instead of PATH_CLAIMs. The tracker speaks as its vehicle's sysid with component 191 (onboard computer).
 """
 
 from __future__ import annotations
@@ -367,54 +369,47 @@ class TrackerNode:
                     path.option.target_id, setup.road_search.cluster_radius_m,
                     min(path.option.arrival_time_s, setup.road_search.max_lead_s))
             out += self._steer(aim)
-        if now >= self._next_gimbal_s:
-            self._next_gimbal_s += setup.gimbal_hold_s
+        return out + self._gimbal_decisions(pose, knowledge, instant_s)
+
+    def _gimbal_decisions(self, pose: ReportedPose, knowledge, instant_s: float) -> list[Outgoing]:
+        """The gimbal (eqs. 11-12, Algorithm 3) every hold period, its claims shared, and the
+        mount re-aimed in between."""
+        out: list[Outgoing] = []
+        if self.now_s >= self._next_gimbal_s:
+            self._next_gimbal_s += self.setup.gimbal_hold_s
             self._gimbal_claims = self._choose_gimbal(pose, knowledge)
             out += self._gimbal_claims
             if self._gimbal_resend is not None:
                 self._gimbal_resend.restart(instant_s)
         elif self._gimbal_claims and self._gimbal_resend is not None and self._gimbal_resend.due(instant_s):
             out += self._gimbal_claims
-        out += self._aim_mount(pose, knowledge)
-        return out
+        return out + self._aim_mount(pose, knowledge)
 
     def _custody_decisions(self, pose: ReportedPose, knowledge, instant_s: float) -> list[Outgoing]:
-        """The custody planner (:mod:`gcs.custody_planner`): bid, allocate, fly to the group's
-        viewpoint, look at the group in turn."""
+        """The custody method (:mod:`gcs.custody_planner`): bid, allocate and fly to the group's
+        viewpoint; the gimbal is the paper's (eqs. 11-12, Algorithm 3), as in Method 2."""
         now = self.now_s
         peer_bids = self.team.custody_bids(now, self.setup.custody.bid_timeout_s) if self.cooperative else {}
-        decision = self.custody.decide(pose.p_ned_m[:2], now, self._custody_view(pose, knowledge), peer_bids,
+        decision = self.custody.decide(pose.p_ned_m[:2], self._custody_view(pose, knowledge), peer_bids,
                                        reconsider=self._viewpoint_schedule.due(instant_s))
         out = self._bid_messages() if self.cooperative and self._bid_share.due(instant_s) else []
         self.path_target_id = decision.path_target_id
         out += self._steer(decision.viewpoint_ne_m)
-        look = decision.path_target_id if decision.look_target_id is None else decision.look_target_id
-        return out + self._point_at(pose, knowledge, look)
+        return out + self._gimbal_decisions(pose, knowledge, instant_s)
 
     def _custody_view(self, pose: ReportedPose, knowledge) -> CustodyView:
         """What the custody planner reads of this tracker's knowledge (:class:`CustodyView`)."""
         now, ids = self.now_s, knowledge.target_ids
         where = self._believed_positions(knowledge)
-        p_uav = pose.p_ned_m[:2]
-        lead = np.minimum(np.hypot(*(where - p_uav).T) / self.setup.planner.cruise_speed_mps,
+        lead = np.minimum(np.hypot(*(where - pose.p_ned_m[:2]).T) / self.setup.planner.cruise_speed_mps,
                           self.setup.custody.max_lead_s)
-        own_seen = {t: self.tracks.filters[t].last_observed_s for t in ids}
-        team_seen = [max((s for s in (own_seen[t], self.team.team_last_observed_s(t)) if s is not None),
-                         default=-math.inf) for t in ids]
+        team_seen = [max((s for s in (self.tracks.filters[t].last_observed_s, self.team.team_last_observed_s(t))
+                          if s is not None), default=-math.inf) for t in ids]
         return CustodyView(
             target_ids=ids, where_ne_m=where, ahead_ne_m=where + lead[:, None] * knowledge.v_ne_mps,
             sigma_m=position_sigma_m(knowledge.cov_ne_m2),
             since_seen_s=np.minimum(now - np.array(team_seen), now),  # never seen: since the start
-            own_seen_s=own_seen, visible=self._visible(pose, where),
         )
-
-    def _visible(self, pose: ReportedPose, where: np.ndarray) -> np.ndarray:
-        """(K,) whether each believed position is within camera range and in line of sight."""
-        to = np.column_stack([where, np.zeros(len(where))])
-        visible = np.linalg.norm(to - pose.p_ned_m, axis=1) <= self.setup.camera.max_range_m
-        if self.setup.line_of_sight_many is not None and visible.any():
-            visible[visible] = self.setup.line_of_sight_many(pose.p_ned_m, to[visible])
-        return visible
 
     def _believed_positions(self, knowledge) -> np.ndarray:
         """(K, 2) where each target most probably is: its estimate, or for a searched target its
@@ -539,10 +534,6 @@ class TrackerNode:
         centre = pose_held.centre_target_id
         if not pose_held.target_ids and self.path_target_id is not None:
             centre = self.path_target_id  # nothing reachable: look ahead at where we fly
-        return self._point_at(pose, knowledge, centre)
-
-    def _point_at(self, pose: ReportedPose, knowledge, centre: int) -> list[Outgoing]:
-        """Point the mount at target ``centre`` (see :meth:`_aim_mount`)."""
         k = knowledge.target_ids.index(centre)
         p_ne = knowledge.p_ne_m[k]
         road_aim = None

@@ -24,8 +24,10 @@ printed 12.65 m is a typo (docs/architecture.md#metrics)."""
 
 LABELS = {"independent": "M1 (independent)", "cooperative": "M2 (cooperative)", "custody": "custody"}
 LINE_STYLES = {"independent": "-", "cooperative": "--", "custody": ":"}
-DECONFLICTING_METHODS = ("cooperative",)
-"""The methods that run Algorithms 2 and 3 and so have conflicts to count."""
+GIMBAL_DECONFLICTING = ("cooperative", "custody")
+PATH_DECONFLICTING = ("cooperative",)
+"""The methods that run Algorithm 3 (the gimbal) and Algorithm 2 (the path), and so have
+conflicts of each kind to count."""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -65,8 +67,9 @@ def tables_markdown(summary: dict) -> str:
         gospa = "-" if g is None else f"{g['mean_m']:.1f}"
         far = m.get("longest_far_off")
         far_off = "-" if far is None else f"{far['max_s']:.1f}"
-        conflicts = (f"{100 * m['gimbal_conflict_fraction']:.0f} % | {100 * m['path_conflict_fraction']:.0f} %"
-                     if name in DECONFLICTING_METHODS else "- | -")
+        gimbal = f"{100 * m['gimbal_conflict_fraction']:.0f} %" if name in GIMBAL_DECONFLICTING else "-"
+        path = f"{100 * m['path_conflict_fraction']:.0f} %" if name in PATH_DECONFLICTING else "-"
+        conflicts = f"{gimbal} | {path}"
         lines.append(f"| {LABELS.get(name, name)} | {m['anees']:.2f} [{lo:.2f}, {hi:.2f}] | {conflicts} | "
                      f"{seen} | {gospa} | {far_off} |")
     lines += _windows_table(methods)
@@ -160,7 +163,9 @@ def write_tables(summary: dict, out: Path) -> None:
 
 
 def write_figures(summary: dict, trajectories: dict, out: Path) -> list[Path]:
-    """Figs. 4-7 and the NEES plot as PNG files in ``out``; returns their paths."""
+    """Figs. 4-7 and the NEES plot as PNG files in ``out``; returns their paths. Fig. 4 is Method 2's
+    sample run (another method's when Method 2 did not run); a method beyond the paper's two gets
+    its own, ``fig4_trajectories_METHOD.png``."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -179,11 +184,14 @@ def write_figures(summary: dict, trajectories: dict, out: Path) -> list[Path]:
         written.append(path)
 
     method = "cooperative" if trajectories.get("cooperative") else next((m for m, t in trajectories.items() if t), None)
-    if method is not None:
+    beyond = [m for m, t in trajectories.items() if t and m not in ("independent", "cooperative") and m != method]
+    for name, file in [(method, "fig4_trajectories.png")] + [(m, f"fig4_trajectories_{m}.png") for m in beyond]:
+        if name is None:
+            continue
         fig, ax = plt.subplots(figsize=(8.5, 6.5))
-        _draw_trajectories(ax, trajectories[method])
-        ax.set_title(f"Fig. 4: a sample run ({LABELS.get(method, method)}, seed {summary['seed']})")
-        save(fig, "fig4_trajectories.png")
+        _draw_trajectories(ax, trajectories[name])
+        ax.set_title(f"Fig. 4: a sample run ({LABELS.get(name, name)}, seed {summary['seed']})")
+        save(fig, file)
 
     fig, axes = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
     for name, m in methods.items():

@@ -1,5 +1,5 @@
 """The custody planner's parts (gcs/custody.py) against independent answers: eigenvalues, a
-brute-force assignment, hand-made views and look schedules."""
+brute-force assignment and hand-made views."""
 
 from __future__ import annotations
 
@@ -12,7 +12,6 @@ import pytest
 
 from gcs.custody import (
     CustodyConfig,
-    LookSchedule,
     allocate,
     choose_viewpoint,
     custody_bids,
@@ -122,38 +121,3 @@ def test_viewpoint_prefers_the_current_one_by_its_margin_and_the_near_one():
     np.testing.assert_array_equal(kept, [0.0, -10.0])
     assert choose_viewpoint(np.zeros(2), candidates, np.zeros((0, 2)), np.zeros(0), 100.0, 40.0, 250.0,
                             None, CONFIG) is None
-
-
-def test_a_look_that_finds_nothing_moves_on_after_the_search_timeout():
-    looks = LookSchedule(CONFIG)
-    priority = {1: 5.0, 2: 3.0}
-    need = {1: 50.0, 2: 50.0}
-    assert looks.update(0.0, [1, 2], need, {1: None, 2: None}, priority) == 1
-    assert looks.update(CONFIG.search_timeout_s - 0.1, [1, 2], need, {1: None, 2: None}, priority) == 1
-    assert looks.update(CONFIG.search_timeout_s, [1, 2], need, {1: None, 2: None}, priority) == 2
-
-
-def test_a_found_target_is_held_for_the_dwell_then_left_once_settled():
-    looks = LookSchedule(CONFIG)
-    priority = {1: 5.0, 2: 3.0}
-    assert looks.update(0.0, [1, 2], {1: 50.0, 2: 50.0}, {1: None, 2: None}, priority) == 1
-    seen = {1: 1.0, 2: None}
-    assert looks.update(1.0, [1, 2], {1: 4.0, 2: 50.0}, seen, priority) == 1
-    t = 1.0 + CONFIG.dwell_s
-    seen = {1: t, 2: None}
-    assert looks.update(t - 0.1, [1, 2], {1: 4.0, 2: 50.0}, seen, priority) == 1  # dwell not over
-    assert looks.update(t, [1, 2], {1: 20.0, 2: 50.0}, seen, priority) == 1  # not settled
-    assert looks.update(t, [1, 2], {1: 4.0, 2: 50.0}, seen, priority) == 2  # settled: the next
-
-
-def test_a_look_ends_when_its_target_leaves_reach_or_after_the_longest_look():
-    looks = LookSchedule(CONFIG)
-    need = {1: 50.0, 2: 50.0}
-    assert looks.update(0.0, [1, 2], need, {}, {1: 2.0, 2: 1.0}) == 1
-    assert looks.update(0.5, [2], need, {}, {1: 2.0, 2: 1.0}) == 2
-    assert looks.update(0.6, [], need, {}) is None
-    long = LookSchedule(CONFIG)
-    for step in range(int(CONFIG.max_look_s * 10) + 1):
-        t = 0.1 * step
-        choice = long.update(t, [1, 2], {1: 50.0, 2: 50.0}, {1: t, 2: None}, {1: 9.0, 2: 1.0})
-    assert choice == 2  # seen all along but never settled: the longest look ends it

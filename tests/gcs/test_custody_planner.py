@@ -1,5 +1,5 @@
 """One UAV's custody planner (gcs/custody_planner.py): two planners agree on the team's groups from
-each other's bids, fly within reach of their own group, and look at the stalest target in view."""
+each other's bids and fly within reach of their own group, its stalest part first."""
 
 from __future__ import annotations
 
@@ -23,12 +23,9 @@ def _near(point, side: str) -> bool:
     return bool((np.hypot(*(pair - np.asarray(point)).T) <= GEOMETRY.ground_range_m).all())
 
 
-def _view(since_s, visible) -> CustodyView:
-    return CustodyView(
-        target_ids=(1, 2, 3, 4), where_ne_m=TARGETS, ahead_ne_m=TARGETS,
-        sigma_m=np.full(4, 30.0), since_seen_s=np.asarray(since_s, float),
-        own_seen_s={1: None, 2: None, 3: None, 4: None}, visible=np.asarray(visible, bool),
-    )
+def _view(since_s, sigma_m=(30.0, 30.0, 30.0, 30.0)) -> CustodyView:
+    return CustodyView(target_ids=(1, 2, 3, 4), where_ne_m=TARGETS, ahead_ne_m=TARGETS,
+                       sigma_m=np.asarray(sigma_m, float), since_seen_s=np.asarray(since_s, float))
 
 
 def _planner(sysid: int) -> CustodyPlanner:
@@ -37,33 +34,30 @@ def _planner(sysid: int) -> CustodyPlanner:
 
 def test_two_planners_agree_on_the_groups_from_each_others_bids():
     planners = {s: _planner(s) for s in UAVS}
-    view = _view([10.0, 10.0, 10.0, 10.0], [False] * 4)
+    view = _view([10.0, 10.0, 10.0, 10.0])
     for _ in range(3):  # a few plans, each with the other's latest bids
         for s, planner in planners.items():
             peer = {o: p.bids for o, p in planners.items() if o != s and p.bids}
-            decision = planner.decide(UAVS[s], 0.0, view, peer, reconsider=True)
+            decision = planner.decide(UAVS[s], view, peer, reconsider=True)
     assert planners[1].group == {1, 2} and planners[2].group == {3, 4}
     assert _near(planners[1].viewpoint_ne_m, "west") and _near(decision.viewpoint_ne_m, "east")
 
 
-def test_alone_a_planner_keeps_every_target_and_looks_at_the_stalest_in_view():
+def test_alone_a_planner_keeps_every_target_and_names_the_most_uncertain():
     planner = _planner(1)
-    decision = planner.decide(UAVS[1], 0.0, _view([1.0, 20.0, 40.0, 5.0], [True, True, False, False]), {},
+    decision = planner.decide(UAVS[1], _view([1.0, 20.0, 40.0, 5.0], (10.0, 50.0, 20.0, 5.0)), {},
                               reconsider=True)
-    assert decision.group == {1, 2, 3, 4}
-    assert decision.look_target_id == 2  # target 3 is staler, but not in view
-    none_in_view = planner.decide(UAVS[1], 0.1, _view([1.0, 20.0, 40.0, 5.0], [False] * 4), {}, reconsider=False)
-    assert none_in_view.look_target_id is None
+    assert decision.group == {1, 2, 3, 4} and decision.path_target_id == 2
 
 
 def test_the_viewpoint_is_kept_between_reconsiderations():
     planner = _planner(1)
-    first = planner.decide(UAVS[1], 0.0, _view([0.0, 0.0, 60.0, 60.0], [False] * 4), {}, reconsider=True)
+    first = planner.decide(UAVS[1], _view([0.0, 0.0, 60.0, 60.0]), {}, reconsider=True)
     assert _near(first.viewpoint_ne_m, "east")  # the stale pair, 1 km away, over the fresh one here
     # the west pair is now far staler; not reconsidered, the flight holds its course
-    held = planner.decide(UAVS[1], 0.1, _view([90.0, 90.0, 0.0, 0.0], [False] * 4), {}, reconsider=False)
+    held = planner.decide(UAVS[1], _view([90.0, 90.0, 0.0, 0.0]), {}, reconsider=False)
     np.testing.assert_array_equal(held.viewpoint_ne_m, first.viewpoint_ne_m)
-    moved = planner.decide(UAVS[1], 1.0, _view([90.0, 90.0, 0.0, 0.0], [False] * 4), {}, reconsider=True)
+    moved = planner.decide(UAVS[1], _view([90.0, 90.0, 0.0, 0.0]), {}, reconsider=True)
     assert _near(moved.viewpoint_ne_m, "west")
 
 

@@ -323,9 +323,9 @@ def test_fused_flag_goes_through_the_wire(scenario, tmp_path, method):
 
 
 def test_custody_trackers_bid_over_the_wire_and_agree_on_the_groups(scenario, tmp_path):
-    """The custody method: CUSTODY_BID once a second on the team link (no PATH_CLAIM or
-    GIMBAL_CLAIM), TRACKER_STATUS in mode CUSTODY, each tracker holding the other's bids as sent,
-    and the two groups a partition of the targets."""
+    """The custody method: CUSTODY_BID once a second on the team link, GIMBAL_CLAIMs (the paper's
+    gimbal) and no PATH_CLAIM, TRACKER_STATUS in mode CUSTODY, each tracker holding the other's
+    bids, and the two groups a partition of the targets."""
     from protocol.tlog import read_tlog_messages
 
     run = LockstepRun(scenario, 2, "custody", tlog_dir=tmp_path)
@@ -338,7 +338,7 @@ def test_custody_trackers_bid_over_the_wire_and_agree_on_the_groups(scenario, tm
             if msg.get_type() == "TRACKER_STATUS":
                 modes.add(msg.mode)
     assert modes == {int(messages.CooptrackMode.CUSTODY)}
-    assert 9 <= sent["CUSTODY_BID"] <= 11 and "PATH_CLAIM" not in sent and "GIMBAL_CLAIM" not in sent
+    assert 9 <= sent["CUSTODY_BID"] <= 11 and "PATH_CLAIM" not in sent and sent["GIMBAL_CLAIM"] >= 5
     first, second = (u.tracker for u in run.uavs)
     # the bids a tracker holds of its peer are the peer's latest, as the peer computed them
     held = second.team.custody_bids(second.now_s, 3.0)[1]

@@ -113,8 +113,10 @@ def test_the_custody_method_runs_beside_method_1_with_its_gain_and_rows(tmp_path
     assert summary["team_channel"]["loss"] == 0.2  # the custody method talks over the lossy link
     tables = (out / "tables.md").read_text()
     assert "| north custody |" in tables and "| custody | " in tables
-    row = next(line for line in tables.splitlines() if line.startswith("| custody | "))
-    assert "| - | - |" in row  # no Algorithm 2 or 3 decisions, so no conflicts to count
+    row = next(line for line in tables.splitlines() if line.startswith("| custody | ")).split(" | ")
+    assert row[2].endswith("%") and row[3] == "-"  # Algorithm 3 runs, Algorithm 2 does not
+    ind_row = next(line for line in tables.splitlines() if line.startswith("| M1 (independent) | ")).split(" | ")
+    assert ind_row[2:4] == ["-", "-"]
 
 
 def test_the_light_method_names_are_the_tracker_modes():
