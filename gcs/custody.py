@@ -14,7 +14,7 @@ fly to where it sees the targets of its group that have gone unseen longest:
    :func:`scipy.optimize.linear_sum_assignment`), so the team agrees without a round of
    negotiation, as in market-based task allocation (Dias et al., "Market-based multirobot
    coordination: a survey and analysis", Proc. IEEE 94(7), 2006). A target whose keeper falls
-   silent goes back to the team at the next bid.
+   silent goes back to the team once its bids are ``bid_timeout_s`` old.
 2. **Where to fly** (:func:`choose_viewpoint`). Among candidate loiter points (the map's road
    intersections and street midpoints, and the group's own predicted positions), the one whose
    orbit sees the most weight of the group: each target's view is the share of points of the
@@ -162,7 +162,8 @@ def choose_viewpoint(
     target is within ``slant_range_m`` and in line of sight (every point counts when
     ``line_of_sight_many`` is None); its score is the weighted sum of its views less
     ``distance_cost_per_m`` times the distance to fly, and ``current_ne_m`` (the point flown to
-    now, if among the candidates) scores ``1 + keep_margin`` times its own. None for an empty
+    now, when it is among the candidates: a fixed one, not a target's moving position) is raised
+    by ``keep_margin`` times the magnitude of its score. None for an empty
     group or no candidate.
     """
     p = np.asarray(group_p_ne_m, float).reshape(-1, 2)

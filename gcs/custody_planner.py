@@ -17,11 +17,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from gcs.custody import CustodyConfig, allocate, choose_viewpoint, custody_bids
+from gcs.road_search import RoadNetwork
 
 LineOfSightMany = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
 
-def viewpoint_candidates(network) -> np.ndarray:
+def viewpoint_candidates(network: RoadNetwork | None) -> np.ndarray:
     """(C, 2) the fixed candidate loiter points of a road network (:class:`gcs.road_search.RoadNetwork`):
     its intersections and the midpoint of each street between two (none without a network)."""
     if network is None:
@@ -74,8 +75,8 @@ class CustodyDecision:
         group: the targets this UAV keeps (the team's allocation).
         viewpoint_ne_m: (2,) the loiter point to fly to.
         path_target_id: the group's target of the largest position uncertainty (of all targets
-            when the group is empty): the flight's when the group is empty, and the camera looks
-            ahead at it when its pose holds no target.
+            when the group is empty): what the flight is mostly for (TRACKER_STATUS reports it as
+            the path target), and where the camera looks when its pose holds no target.
     """
 
     group: frozenset[int]
@@ -111,11 +112,13 @@ class CustodyPlanner:
         self.viewpoint_ne_m: np.ndarray | None = None
 
     def decide(self, p_uav_ne_m: np.ndarray, view: CustodyView,
-               peer_bids: Mapping[int, Mapping[int, float]], reconsider: bool) -> CustodyDecision:
-        """One plan: bid, allocate with the peers' latest bids, and choose where to fly (anew when
-        ``reconsider``, or when the group changed)."""
+               peer_bids: Mapping[int, Mapping[int, float]], rebid: bool, reconsider: bool) -> CustodyDecision:
+        """One plan: bid anew when ``rebid`` (the tracker then sends :attr:`bids`), allocate with
+        the bids the team holds (its own last sent, the peers' last received), and choose where
+        to fly (anew when ``reconsider``, or when the group changed)."""
         ids = view.target_ids
-        self._bid(p_uav_ne_m, view)
+        if rebid or not self.bids:
+            self._bid(p_uav_ne_m, view)
         team_bids = {**peer_bids, self.sysid: self.bids}
         owners = allocate(ids, team_bids)
         group = [k for k, t in enumerate(ids) if owners.get(t) == self.sysid]
@@ -133,10 +136,13 @@ class CustodyPlanner:
     def _bid(self, p_uav_ne_m: np.ndarray, view: CustodyView) -> None:
         kept = [t in self.group for t in view.target_ids]
         bids = custody_bids(p_uav_ne_m, view.where_ne_m, kept, self.cruise_speed_mps, self.config)
-        # as the peers receive them (float32): every tracker allocates from the same numbers
+        # as the peers receive them (float32), and kept until the next are sent: every tracker
+        # allocates from the numbers the others hold
         self.bids = {t: float(np.float32(b)) for t, b in zip(view.target_ids, bids)}
 
     def _viewpoint(self, p_uav_ne_m: np.ndarray, group_p: np.ndarray, weight: np.ndarray) -> np.ndarray:
+        """The loiter point for the group (:func:`gcs.custody.choose_viewpoint`) among the candidates
+        within the camera's ground range of some target of the group."""
         g = self.geometry
         points = np.concatenate([self.candidates_ne_m, group_p])
         gaps = np.hypot(*(points[:, None, :] - group_p[None, :, :]).transpose(2, 0, 1))

@@ -91,7 +91,8 @@ class TeamState:
         self._last_observed_s: dict[tuple[int, int], float | None] = {}
         self._path: dict[int, tuple[int, float, list[PathBid]]] = {}  # sysid -> (epoch, t, bids)
         self._gimbal: dict[int, tuple[int, float, list[GimbalOption]]] = {}
-        self._custody: dict[int, dict[int, tuple[float, float]]] = {}  # sysid -> target -> (t, bid)
+        # sysid -> target -> (sender's time, our time of receipt, bid)
+        self._custody: dict[int, dict[int, tuple[float, float, float]]] = {}
         self.peer_status: dict[int, messages.TrackerStatus] = {}
         self.peer_last_heard_s: dict[int, float] = {}
 
@@ -122,7 +123,7 @@ class TeamState:
         elif isinstance(typed, messages.TrackerStatus):
             self.peer_status[sysid] = typed
         elif isinstance(typed, messages.CustodyBid):
-            self._on_custody_bid(typed, sysid)
+            self._on_custody_bid(typed, sysid, now_s)
 
     def _reject(self, why: str) -> None:
         self.counters.rejected_implausible += 1
@@ -164,7 +165,9 @@ class TeamState:
         option = GimbalOption(claim.target_ids, claim.distances_m, claim.cost, (), centre)
         self._group(self._gimbal, sysid, claim.epoch, claim.time_s, option)
 
-    def _on_custody_bid(self, bid: messages.CustodyBid, sysid: int) -> None:
+    def _on_custody_bid(self, bid: messages.CustodyBid, sysid: int, now_s: float) -> None:
+        """Keep each target's latest bid by the sender's time, with when we received it (our
+        clock: a bid's age is ours to judge, whatever the offset of the sender's clock)."""
         unknown = [t for t in bid.target_ids if t not in self.target_ids]
         if unknown:
             self._reject(f"CUSTODY_BID from {sysid}: unknown targets {unknown}")
@@ -173,7 +176,7 @@ class TeamState:
         for target_id, value in zip(bid.target_ids, bid.bids_s):
             previous = held.get(target_id)
             if previous is None or previous[0] <= bid.time_s:
-                held[target_id] = (bid.time_s, value)
+                held[target_id] = (bid.time_s, now_s, value)
 
     @staticmethod
     def _group(store: dict, sysid: int, epoch: int, time_s: float, item: Any) -> None:
@@ -203,10 +206,11 @@ class TeamState:
         """When peer ``sysid`` last observed the target itself (its latest estimate says), s."""
         return self._last_observed_s.get((sysid, target_id))
 
-    def team_last_observed_s(self, target_id: int) -> float | None:
-        """The latest time any peer says it observed the target itself, s (None: none has)."""
-        times = [t for (_, target), t in self._last_observed_s.items() if target == target_id and t is not None]
-        return max(times, default=None)
+    def peer_observations(self, target_id: int) -> dict[int, float]:
+        """When each peer says it last observed the target itself, s (the peers that never have
+        are left out)."""
+        return {sysid: t for (sysid, target), t in self._last_observed_s.items()
+                if target == target_id and t is not None}
 
     def path_claims(self) -> dict[int, PathClaim]:
         return {s: PathClaim(s, tuple(bids), t) for s, (_, t, bids) in self._path.items()}
@@ -219,9 +223,9 @@ class TeamState:
         }
 
     def custody_bids(self, now_s: float, timeout_s: float) -> dict[int, dict[int, float]]:
-        """Each peer's latest custody bid per target id (s), for the bids made within
-        ``timeout_s``; a peer with no such bid is left out."""
-        fresh = {sysid: {t: value for t, (time_s, value) in held.items() if now_s - time_s <= timeout_s}
+        """Each peer's latest custody bid per target id (s), for the bids received within
+        ``timeout_s`` of ``now_s``; a peer with no such bid is left out."""
+        fresh = {sysid: {t: value for t, (_, received_s, value) in held.items() if now_s - received_s <= timeout_s}
                  for sysid, held in self._custody.items()}
         return {sysid: bids for sysid, bids in fresh.items() if bids}
 

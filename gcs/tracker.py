@@ -388,11 +388,12 @@ class TrackerNode:
     def _custody_decisions(self, pose: ReportedPose, knowledge, instant_s: float) -> list[Outgoing]:
         """The custody method (:mod:`gcs.custody_planner`): bid, allocate and fly to the group's
         viewpoint; the gimbal is the paper's (eqs. 11-12, Algorithm 3), as in Method 2."""
-        now = self.now_s
-        peer_bids = self.team.custody_bids(now, self.setup.custody.bid_timeout_s) if self.cooperative else {}
-        decision = self.custody.decide(pose.p_ned_m[:2], self._custody_view(pose, knowledge), peer_bids,
-                                       reconsider=self._viewpoint_schedule.due(instant_s))
-        out = self._bid_messages() if self.cooperative and self._bid_share.due(instant_s) else []
+        rebid = self._bid_share.due(instant_s)
+        decision = self.custody.decide(
+            pose.p_ned_m[:2], self._custody_view(pose, knowledge),
+            self.team.custody_bids(self.now_s, self.setup.custody.bid_timeout_s),
+            rebid=rebid, reconsider=self._viewpoint_schedule.due(instant_s))
+        out = self._bid_messages() if rebid else []
         self.path_target_id = decision.path_target_id
         out += self._steer(decision.viewpoint_ne_m)
         return out + self._gimbal_decisions(pose, knowledge, instant_s)
@@ -403,13 +404,21 @@ class TrackerNode:
         where = self._believed_positions(knowledge)
         lead = np.minimum(np.hypot(*(where - pose.p_ned_m[:2]).T) / self.setup.planner.cruise_speed_mps,
                           self.setup.custody.max_lead_s)
-        team_seen = [max((s for s in (self.tracks.filters[t].last_observed_s, self.team.team_last_observed_s(t))
-                          if s is not None), default=-math.inf) for t in ids]
+        team_seen = [self._team_last_observed_s(t) for t in ids]
         return CustodyView(
             target_ids=ids, where_ne_m=where, ahead_ne_m=where + lead[:, None] * knowledge.v_ne_mps,
             sigma_m=position_sigma_m(knowledge.cov_ne_m2),
             since_seen_s=np.minimum(now - np.array(team_seen), now),  # never seen: since the start
         )
+
+    def _team_last_observed_s(self, target_id: int) -> float:
+        """When this UAV or a peer the guard does not ban last observed the target itself, s
+        (-inf: never); a peer's claim is taken no later than now."""
+        now = self.now_s
+        own = self.tracks.filters[target_id].last_observed_s
+        times = [min(t, now) for sysid, t in self.team.peer_observations(target_id).items()
+                 if not self.guard.is_banned(sysid, now)]
+        return max(times + ([own] if own is not None else []), default=-math.inf)
 
     def _believed_positions(self, knowledge) -> np.ndarray:
         """(K, 2) where each target most probably is: its estimate, or for a searched target its
@@ -533,7 +542,7 @@ class TrackerNode:
         pose_held = self.gimbal_pose.pose
         centre = pose_held.centre_target_id
         if not pose_held.target_ids and self.path_target_id is not None:
-            centre = self.path_target_id  # nothing reachable: look ahead at where we fly
+            centre = self.path_target_id  # nothing reachable: look at the target the flight is for
         k = knowledge.target_ids.index(centre)
         p_ne = knowledge.p_ne_m[k]
         road_aim = None

@@ -25,7 +25,7 @@
         <description>Method 2: the tracker shares and fuses estimates and deconflicts path and gimbal plans.</description>
       </entry>
       <entry value="2" name="COOPTRACK_MODE_CUSTODY">
-        <description>The custody method (beyond the paper): the tracker shares and fuses estimates as in Method 2, the team allocates each target to one UAV from CUSTODY_BID messages, and each UAV keeps its own targets in view in turn.</description>
+        <description>The custody method (beyond the paper): the tracker shares and fuses estimates as in Method 2, the team allocates each target to one UAV from CUSTODY_BID messages, and each UAV flies to where it sees the targets of its own group that have gone unseen longest; the gimbal is chosen as in Method 2.</description>
       </entry>
     </enum>
     <enum name="COOPTRACK_ESTIMATE_FLAGS" bitmask="true">

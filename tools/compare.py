@@ -24,6 +24,12 @@ one unit in the last place larger left every sampled error of seeds 1 and 2 (bot
 within 6e-14 m of the original; only a seed where some discrete decision (a gate, a choice of
 target) flips diverges, and the pairs of the others are equal to the 3 decimals compared here.
 
+``--methods BASE:CAND`` pairs the baseline's runs of method BASE with the candidate's runs of
+method CAND on the same seeds (the two folders may be one): how a new method is judged against
+an old one, e.g. ``cooptrack compare DIR DIR --methods cooperative:custody``: a "different"
+verdict whose interval lies below zero is the new method's gain (the exit status still says only
+whether the two are identical or equivalent).
+
 Exit status: 0 when every metric is identical or equivalent, 1 otherwise, 2 for unreadable input.
 """
 
@@ -39,7 +45,7 @@ from pathlib import Path
 from scipy import stats
 
 from tools.cli import EXIT_FAILED, EXIT_OK, EXIT_USAGE
-from tools.runtime import positive_float
+from tools.runtime import METHOD_NAMES, positive_float
 
 ERROR_METRICS = ("mean_abs_north_m", "mean_abs_east_m", "team_mean_abs_north_m", "team_mean_abs_east_m")
 METRICS = ERROR_METRICS + ("anees",)
@@ -68,6 +74,26 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="error difference (m) that does not matter (default 5.0: what 100 runs resolve)")
     parser.add_argument("--tolerance-anees", type=positive_float, default=0.35,
                         help="ANEES difference that does not matter (default 0.35)")
+    parser.add_argument("--methods", type=method_pair, default=None, metavar="BASE:CAND",
+                        help="pair the baseline's method BASE with the candidate's method CAND, seed by "
+                             "seed (e.g. cooperative:custody; the folders may be the same)")
+
+
+def method_pair(text: str) -> tuple[str, str]:
+    """argparse type for ``--methods``: two method names joined by a colon."""
+    base, sep, cand = text.partition(":")
+    if not sep or base not in METHOD_NAMES or cand not in METHOD_NAMES:
+        raise argparse.ArgumentTypeError(
+            f"must be BASE:CAND with each one of {', '.join(METHOD_NAMES)}, got {text!r}")
+    return base, cand
+
+
+def select_methods(baseline: dict, candidate: dict, pair: tuple[str, str]) -> tuple[dict, dict]:
+    """The baseline's runs of ``pair[0]`` and the candidate's of ``pair[1]``, both keyed by the
+    label "BASE vs CAND" so that :func:`compare` pairs them by seed."""
+    label = f"{pair[0]} vs {pair[1]}"
+    return ({(label, seed): v for (m, seed), v in baseline.items() if m == pair[0]},
+            {(label, seed): v for (m, seed), v in candidate.items() if m == pair[1]})
 
 
 def read_runs(folder: Path) -> dict[tuple[str, int], dict[str, float]]:
@@ -186,6 +212,8 @@ def run(args: argparse.Namespace) -> int:
     except (OSError, ValueError) as exc:
         print(f"cooptrack compare: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
+    if args.methods is not None:
+        baseline, candidate = select_methods(baseline, candidate, args.methods)
     if (note := scenario_note(args.baseline, args.candidate)) is not None:
         print(note)
     rows = compare(baseline, candidate, args.tolerance_m, args.tolerance_anees)

@@ -152,7 +152,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, default=Path("results/experiment"),
                         help="output folder (default results/experiment)")
     parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
-    radio = parser.add_argument_group("team link of the cooperative method (a lossy radio)")
+    radio = parser.add_argument_group("team link of the cooperative and custody methods (a lossy radio)")
     radio.add_argument("--loss", type=probability, default=0.0, metavar="P",
                        help="probability (0 to 1) that each team packet is lost, independently (default 0)")
     radio.add_argument("--latency-ms", type=delay_ms, default=0.0, metavar="MS",
@@ -172,7 +172,7 @@ def _specs(args, scenario_path, duration_s, methods, channel=None) -> list[RunSp
     return [
         RunSpec(scenario_path, args.seed + i, method, duration_s, record_trajectories=(i == 0),
                 channel=channel if method in TEAM_LINK_METHODS else None,
-                liars=args.liars if method == "cooperative" else 0, peer_guard=not args.no_peer_guard)
+                liars=args.liars if method in TEAM_LINK_METHODS else 0, peer_guard=not args.no_peer_guard)
         for i in range(args.runs) for method in methods
     ]
 

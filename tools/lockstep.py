@@ -96,7 +96,7 @@ class LockstepRun:
 
     ``team_channel``: a :class:`protocol.bus.ChannelModel` (anything with ``transmit``) for the
     team bus, or a factory called once with :meth:`position_of` that returns one; None = perfect.
-    ``liars``: hostile peers on the team link (:class:`tools.liar.LyingPeer`, cooperative only).
+    ``liars``: hostile peers on the team link (:class:`tools.liar.LyingPeer`; the methods with a team link).
     ``setup_overrides``: fields of every tracker's :class:`gcs.config.TrackerSetup` to replace
     (for experiments such as switching the peer guard off).
     """

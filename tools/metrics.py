@@ -281,6 +281,6 @@ def summarize(
         summary["gain_over_independent_pct"] = {
             name: {axis: improvement_pct(ind[f"mean_abs_{axis}_m"], methods[name][f"mean_abs_{axis}_m"])
                    for axis in ("north", "east")}
-            for name in methods if name != "independent"
+            for name in [n for n in methods if n != "independent"]
         }
     return summary

@@ -115,9 +115,9 @@ def _table_ii(summary: dict) -> list[str]:
              "|---|---|---|---|" + ("---|" if with_difference else "")]
     for axis_i, axis in enumerate(("north", "east")):
         for name, m in summary["methods"].items():
-            paper = PAPER_TABLE_II.get(name, (float("nan"),) * 2)[axis_i]
+            paper = f"{PAPER_TABLE_II[name][axis_i]:.2f}" if name in PAPER_TABLE_II else "-"  # not the paper's
             row = (f"| {axis} {LABELS.get(name, name)} | {m[f'mean_abs_{axis}_m']:.2f} | "
-                   f"{m[f'team_mean_abs_{axis}_m']:.2f} | {paper:.2f} |")
+                   f"{m[f'team_mean_abs_{axis}_m']:.2f} | {paper} |")
             if with_difference:
                 diff = f"{gains[name][axis]:.1f} %" if name in gains else "-"
                 row += f" {diff} |"

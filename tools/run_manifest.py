@@ -4,9 +4,9 @@ Both runners write it at the start of every tracker tlog (``cooptrack tracker --
 lockstep runner's ``tlog_dir``) as RUN_MANIFEST chunks (:mod:`protocol.manifest`). The document::
 
     {"format": 1,                          # this layout
-     "cooptrack_version": "0.2.0",
+     "cooptrack_version": "0.3.0",
      "runner": "live" | "lockstep",
-     "sysid": 1, "seed": 7, "method": "cooperative" | "independent",
+     "sysid": 1, "seed": 7, "method": "independent" | "cooperative" | "custody",
      "signed": true,                       # whether the tracker had a signing key (never the key)
      "scenario": {"name": "default.toml",  # the file it came from
                   "sha256": "...",         # digest of the canonical text below

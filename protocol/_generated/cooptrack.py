@@ -366,7 +366,7 @@ enums["COOPTRACK_MODE"][0] = EnumEntry("COOPTRACK_MODE_INDEPENDENT", """Method 1
 COOPTRACK_MODE_COOPERATIVE = 1
 enums["COOPTRACK_MODE"][1] = EnumEntry("COOPTRACK_MODE_COOPERATIVE", """Method 2: the tracker shares and fuses estimates and deconflicts path and gimbal plans.""")
 COOPTRACK_MODE_CUSTODY = 2
-enums["COOPTRACK_MODE"][2] = EnumEntry("COOPTRACK_MODE_CUSTODY", """The custody method (beyond the paper): the tracker shares and fuses estimates as in Method 2, the team allocates each target to one UAV from CUSTODY_BID messages, and each UAV keeps its own targets in view in turn.""")
+enums["COOPTRACK_MODE"][2] = EnumEntry("COOPTRACK_MODE_CUSTODY", """The custody method (beyond the paper): the tracker shares and fuses estimates as in Method 2, the team allocates each target to one UAV from CUSTODY_BID messages, and each UAV flies to where it sees the targets of its own group that have gone unseen longest; the gimbal is chosen as in Method 2.""")
 COOPTRACK_MODE_ENUM_END = 3
 enums["COOPTRACK_MODE"][3] = EnumEntry("COOPTRACK_MODE_ENUM_END", """""")
 

@@ -38,7 +38,7 @@ def test_two_planners_agree_on_the_groups_from_each_others_bids():
     for _ in range(3):  # a few plans, each with the other's latest bids
         for s, planner in planners.items():
             peer = {o: p.bids for o, p in planners.items() if o != s and p.bids}
-            decision = planner.decide(UAVS[s], view, peer, reconsider=True)
+            decision = planner.decide(UAVS[s], view, peer, rebid=True, reconsider=True)
     assert planners[1].group == {1, 2} and planners[2].group == {3, 4}
     assert _near(planners[1].viewpoint_ne_m, "west") and _near(decision.viewpoint_ne_m, "east")
 
@@ -46,19 +46,29 @@ def test_two_planners_agree_on_the_groups_from_each_others_bids():
 def test_alone_a_planner_keeps_every_target_and_names_the_most_uncertain():
     planner = _planner(1)
     decision = planner.decide(UAVS[1], _view([1.0, 20.0, 40.0, 5.0], (10.0, 50.0, 20.0, 5.0)), {},
-                              reconsider=True)
+                              rebid=True, reconsider=True)
     assert decision.group == {1, 2, 3, 4} and decision.path_target_id == 2
 
 
 def test_the_viewpoint_is_kept_between_reconsiderations():
     planner = _planner(1)
-    first = planner.decide(UAVS[1], _view([0.0, 0.0, 60.0, 60.0]), {}, reconsider=True)
+    first = planner.decide(UAVS[1], _view([0.0, 0.0, 60.0, 60.0]), {}, rebid=True, reconsider=True)
     assert _near(first.viewpoint_ne_m, "east")  # the stale pair, 1 km away, over the fresh one here
     # the west pair is now far staler; not reconsidered, the flight holds its course
-    held = planner.decide(UAVS[1], _view([90.0, 90.0, 0.0, 0.0]), {}, reconsider=False)
+    held = planner.decide(UAVS[1], _view([90.0, 90.0, 0.0, 0.0]), {}, rebid=False, reconsider=False)
     np.testing.assert_array_equal(held.viewpoint_ne_m, first.viewpoint_ne_m)
-    moved = planner.decide(UAVS[1], _view([90.0, 90.0, 0.0, 0.0]), {}, reconsider=True)
+    moved = planner.decide(UAVS[1], _view([90.0, 90.0, 0.0, 0.0]), {}, rebid=True, reconsider=True)
     assert _near(moved.viewpoint_ne_m, "west")
+
+
+def test_bids_change_only_when_sent_so_the_team_allocates_from_what_it_holds():
+    planner = _planner(1)
+    planner.decide(UAVS[1], _view([10.0] * 4), {}, rebid=True, reconsider=True)
+    sent = dict(planner.bids)
+    planner.decide(np.array([0.0, 600.0]), _view([10.0] * 4), {}, rebid=False, reconsider=True)
+    assert planner.bids == sent  # moved 1.2 km, but the bids the peers hold are still these
+    planner.decide(np.array([0.0, 600.0]), _view([10.0] * 4), {}, rebid=True, reconsider=True)
+    assert planner.bids != sent and planner.bids[3] < sent[3]
 
 
 def test_viewpoint_candidates_are_the_intersections_and_street_midpoints():

@@ -58,13 +58,16 @@ def test_custody_bids_are_kept_per_target_until_they_age():
     team.forget_peer(2)
     team.on_message(M.CustodyBid(9.0, (1,), (2.0,)).to_mavlink(origin), 2, 9.0)
     assert team.custody_bids(9.0, 3.0) == {2: {1: 2.0}}
+    # a peer whose clock runs 5 s behind ours: its bids age by our clock, from when they came
+    team.on_message(M.CustodyBid(5.0, (2,), (4.0,)).to_mavlink(origin), 4, 10.0)
+    assert team.custody_bids(12.5, 3.0) == {4: {2: 4.0}} and team.custody_bids(13.5, 3.0) == {}
 
 
-def test_team_last_observed_is_the_latest_of_the_peers():
+def test_peer_observations_are_each_peers_latest_claim():
     origin = GeoOrigin(47.0, 8.0, 400.0)
     team = TeamState(1, origin, (3, 4), Plausibility(map_half_size_m=1000.0))
-    assert team.team_last_observed_s(3) is None
+    assert team.peer_observations(3) == {}
     for sysid, seen in ((2, 4.0), (3, 6.5), (4, None)):
         est = M.TargetEstimate(7.0, 3, [10.0, 20.0], [1.0, 0.0], np.eye(4), seen)
         team.on_message(est.to_mavlink(origin), sysid, 7.0)
-    assert team.team_last_observed_s(3) == 6.5 and team.team_last_observed_s(4) is None
+    assert team.peer_observations(3) == {2: 4.0, 3: 6.5} and team.peer_observations(4) == {}

@@ -324,12 +324,27 @@ def test_fused_flag_goes_through_the_wire(scenario, tmp_path, method):
 
 def test_custody_trackers_bid_over_the_wire_and_agree_on_the_groups(scenario, tmp_path):
     """The custody method: CUSTODY_BID once a second on the team link, GIMBAL_CLAIMs (the paper's
-    gimbal) and no PATH_CLAIM, TRACKER_STATUS in mode CUSTODY, each tracker holding the other's
-    bids, and the two groups a partition of the targets."""
+    gimbal) and no PATH_CLAIM, TRACKER_STATUS in mode CUSTODY; at every plan each tracker holds
+    exactly the bids the other allocates with, and the two groups are a partition of the targets
+    but for the odd plan in which a new bid is on its way."""
     from protocol.tlog import read_tlog_messages
 
     run = LockstepRun(scenario, 2, "custody", tlog_dir=tmp_path)
-    run.run(10.0)
+    first, second = (u.tracker for u in run.uavs)
+    plans = disagreements = behind = 0
+    for i in range(201):
+        run.step(0.1 * i)
+        if i < 20:
+            continue
+        plans += 1
+        # tracker 1 steps first: tracker 2 has its bids at once, it has tracker 2's a step later
+        assert second.team.custody_bids(second.now_s, 3.0)[1] == first.custody.bids
+        behind += first.team.custody_bids(first.now_s, 3.0)[2] != second.custody.bids
+        a, b = first.custody.group, second.custody.group
+        disagreements += bool(a & b) or a | b != set(first.tracks.target_ids)
+        assert len(a) <= 3 and len(b) <= 3  # balanced: ceil(5 / 2)
+    assert disagreements <= 0.01 * plans and 0 < behind <= 0.11 * plans  # one plan in ten: a new bid
+    run.close()
     sent: dict[str, int] = {}
     modes = set()
     for _, msg in read_tlog_messages(tmp_path / "tracker1.tlog", Codec(255, 190)):
@@ -338,11 +353,4 @@ def test_custody_trackers_bid_over_the_wire_and_agree_on_the_groups(scenario, tm
             if msg.get_type() == "TRACKER_STATUS":
                 modes.add(msg.mode)
     assert modes == {int(messages.CooptrackMode.CUSTODY)}
-    assert 9 <= sent["CUSTODY_BID"] <= 11 and "PATH_CLAIM" not in sent and sent["GIMBAL_CLAIM"] >= 5
-    first, second = (u.tracker for u in run.uavs)
-    # the bids a tracker holds of its peer are the peer's latest, as the peer computed them
-    held = second.team.custody_bids(second.now_s, 3.0)[1]
-    assert set(held) == set(first.custody.bids) and all(np.isfinite(list(held.values())))
-    groups = [first.custody.group, second.custody.group]
-    assert not groups[0] & groups[1] and groups[0] | groups[1] == set(first.tracks.target_ids)
-    assert all(len(g) <= 3 for g in groups)  # balanced: ceil(5 / 2)
+    assert 19 <= sent["CUSTODY_BID"] <= 21 and "PATH_CLAIM" not in sent and sent["GIMBAL_CLAIM"] >= 10

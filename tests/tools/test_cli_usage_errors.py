@@ -31,7 +31,7 @@ def _error(capsys) -> str:
     ("--seed", "-1", "argument --seed: must be an integer seed from 0 to 4294967295, got '-1'"),
     ("--duration", "1e300", "argument --duration: must be a number > 0 and <= 86400 s, got '1e300'"),
     ("--methods", "independant", "argument --methods: must be a comma-separated list of independent, "
-                                 "cooperative, got 'independant'"),
+                                 "cooperative, custody, got 'independant'"),
 ])
 def test_experiment_blames_only_the_wrong_flag(tmp_path, capsys, flag, value, message):
     assert cli_status(_experiment(tmp_path, flag, value)) == 2

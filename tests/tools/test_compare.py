@@ -5,6 +5,7 @@ import csv
 import numpy as np
 import pytest
 
+from tests.support import cli_status
 from tools import cli
 from tools.compare import METRICS, compare, read_runs
 
@@ -121,3 +122,22 @@ def test_a_folder_without_runs_is_named(tmp_path, capsys):
     assert cli.main(["compare", str(live), str(b)]) == 2
     err = capsys.readouterr().err
     assert f"{live} has no runs.csv" in err and "cooptrack experiment" in err
+
+
+def test_two_methods_of_one_folder_are_paired_by_seed(tmp_path, capsys):
+    seeds = range(1, 31)
+    better = [["custody", *row[1:2], *[round(v - 6.0, 3) for v in row[2:6]], row[6]] for row in _runs(seeds)]
+    folder = _write_runs(tmp_path / "both", _runs(seeds) + better + [["independent", 1, 50.0, 50.0, 40.0, 40.0, 1.8]])
+    assert cli.main(["compare", str(folder), str(folder), "--methods", "cooperative:custody"]) == cli.EXIT_FAILED
+    out = capsys.readouterr().out
+    assert out.count("| cooperative vs custody | ") == len(METRICS)
+    assert "| cooperative vs custody | mean_abs_north_m | 30 |" in out and "-6.00 [-6.00, -6.00] | different" in out
+    assert "| identical |" in out  # the ANEES column is the same in both
+    assert "independent" not in out
+
+
+@pytest.mark.parametrize("pair", ["cooperative", "cooperative:", "coop:custody", "a:b:c"])
+def test_a_bad_method_pair_is_a_usage_error(tmp_path, capsys, pair):
+    folder = _write_runs(tmp_path / "x", _runs(range(1, 3)))
+    assert cli_status(["compare", str(folder), str(folder), "--methods", pair]) == cli.EXIT_USAGE
+    assert "argument --methods: must be BASE:CAND" in capsys.readouterr().err

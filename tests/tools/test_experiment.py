@@ -112,7 +112,7 @@ def test_the_custody_method_runs_beside_method_1_with_its_gain_and_rows(tmp_path
     assert gain["north"] == pytest.approx(100.0 * (1 - custody["mean_abs_north_m"] / ind["mean_abs_north_m"]))
     assert summary["team_channel"]["loss"] == 0.2  # the custody method talks over the lossy link
     tables = (out / "tables.md").read_text()
-    assert "| north custody |" in tables and "| custody | " in tables
+    assert "| north custody |" in tables and "| custody | " in tables and "nan" not in tables
     row = next(line for line in tables.splitlines() if line.startswith("| custody | ")).split(" | ")
     assert row[2].endswith("%") and row[3] == "-"  # Algorithm 3 runs, Algorithm 2 does not
     ind_row = next(line for line in tables.splitlines() if line.startswith("| M1 (independent) | ")).split(" | ")
