@@ -354,3 +354,23 @@ def test_custody_trackers_bid_over_the_wire_and_agree_on_the_groups(scenario, tm
                 modes.add(msg.mode)
     assert modes == {int(messages.CooptrackMode.CUSTODY)}
     assert 19 <= sent["CUSTODY_BID"] <= 21 and "PATH_CLAIM" not in sent and sent["GIMBAL_CLAIM"] >= 10
+
+
+def test_the_custody_view_takes_no_last_observation_from_a_banned_or_future_claim(scenario):
+    """How long a target has gone unseen, as the custody planner reads it: the latest of the own
+    and the peers' observations, without a banned peer's and with a claim from the future taken
+    as now."""
+    from gcs.pose_history import ReportedPose
+
+    node = _node(scenario, messages.CooptrackMode.CUSTODY)
+    node.tracks.start(ReportedPose(0.0, np.array([0.0, 0.0, -100.0]), np.zeros(3), 0.0, 0.0, 0.0, 0.0, -0.5))
+    for sysid, seen in ((2, 3.0), (3, 4.0)):
+        est = messages.TargetEstimate(4.0, 1, np.array([10.0, 20.0]), np.zeros(2), np.eye(4), seen)
+        node.handle(_from(est.to_mavlink(node.setup.origin), sysid, 191), Link.TEAM, 4.0)
+    node.now_s = 5.0
+    assert node._team_last_observed_s(1) == 4.0 and node._team_last_observed_s(2) == -math.inf
+    node.guard.banned_until_s[3] = 100.0
+    assert node._team_last_observed_s(1) == 3.0
+    future = messages.TargetEstimate(5.0, 1, np.array([10.0, 20.0]), np.zeros(2), np.eye(4), 9.0)
+    node.handle(_from(future.to_mavlink(node.setup.origin), 2, 191), Link.TEAM, 5.0)
+    assert node._team_last_observed_s(1) == 5.0
