@@ -14,7 +14,7 @@ the planner of :mod:`bench.bound_planner`, which reads the true target paths, se
 radius). A target counts as observed when a simulated camera frame detects it.
 
 Usage: python -m bench.coverage_bound [--scenario FILE] [--seeds 1-8] [--processes 2]
-[--duration S] [--no-buildings] [--tracker], from the project root (it imports its neighbours in
+[--duration S] [--no-buildings] [--tracker] [--methods M1,M2], from the project root (it imports its neighbours in
 ``bench/``). Prints a table; asserts nothing.
 """
 
@@ -34,6 +34,7 @@ from bench.bound_planner import (
     PlannerConfig, candidate_centres, centre_holds, choose_aim, choose_team_centres, rollout,
 )
 from tools.metrics import SAMPLE_PERIOD_S, SEEN_WITHIN_S, coverage_summary
+from tools.runtime import METHOD_NAMES
 from vehicle_sim.initial import uav_start_state, vehicle_rng
 from vehicle_sim.physics import GRAVITY_MPS2
 from vehicle_sim.pose import Pose
@@ -205,6 +206,8 @@ def main(argv: list[str] | None = None) -> int:
                              "no buildings")
     parser.add_argument("--tracker", action="store_true",
                         help="also run the cooperative tracker (a lockstep run) on the same seeds, for comparison")
+    parser.add_argument("--methods", default="",
+                        help="also run these tracker methods, comma-separated (e.g. cooperative,custody)")
     args = parser.parse_args(argv)
     try:
         scenario = load_scenario(args.scenario)
@@ -215,7 +218,12 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     duration_s = scenario.sim.duration_s if args.duration is None else args.duration
     seeds = args.seeds
-    who = ["bound"] + (["cooperative"] if args.tracker else [])
+    methods = [m for m in args.methods.split(",") if m] or (["cooperative"] if args.tracker else [])
+    unknown = [m for m in methods if m not in METHOD_NAMES]
+    if unknown:
+        print(f"coverage_bound: unknown methods {unknown}; of {', '.join(METHOD_NAMES)}", file=sys.stderr)
+        return 2
+    who = ["bound"] + methods
     jobs = [(w, scenario, s, duration_s) for s in seeds for w in who]
     with Pool(args.processes) as pool:
         results = pool.map(_job, jobs)
