@@ -24,6 +24,7 @@ from multiprocessing import Pool
 import numpy as np
 
 from bench.coverage_bound import fly_bound
+from bench.sampled_run import runs_processes_method
 from tools.metrics import SEEN_WITHIN_S
 from vehicle_sim.scenario import load_scenario
 
@@ -70,9 +71,7 @@ def _span(lo: float, hi: float) -> str:
 
 
 def main(argv: list[str]) -> int:
-    runs = int(argv[0]) if argv else 30
-    processes = int(argv[1]) if len(argv) > 1 else 2
-    method = argv[2] if len(argv) > 2 else "custody"
+    runs, processes, method = runs_processes_method(argv, 30, "custody")
     seeds = range(1, runs + 1)
     with Pool(processes) as pool:
         measured = pool.map(_method_job, [(s, method) for s in seeds])

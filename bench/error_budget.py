@@ -18,7 +18,7 @@ from multiprocessing import Pool
 
 import numpy as np
 
-from bench.sampled_run import sample_instants
+from bench.sampled_run import runs_processes_method, sample_instants
 from vehicle_sim.scenario import load_scenario
 
 BIN_EDGES_S = (0.0, 1.0, 5.0, 15.0, 30.0, 60.0, np.inf)
@@ -43,9 +43,7 @@ def _job(args: tuple[int, str]) -> tuple[np.ndarray, np.ndarray]:
 
 
 def main(argv: list[str]) -> int:
-    runs = int(argv[0]) if argv else 30
-    processes = int(argv[1]) if len(argv) > 1 else 2
-    method = argv[2] if len(argv) > 2 else "cooperative"
+    runs, processes, method = runs_processes_method(argv, 30)
     with Pool(processes) as pool:
         results = pool.map(_job, [(seed, method) for seed in range(1, runs + 1)])
     stale = np.concatenate([s for s, _ in results])

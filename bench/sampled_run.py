@@ -16,6 +16,12 @@ SAMPLE_EVERY_STEPS = 5
 FIRST_SAMPLE_S = 2.0
 
 
+def runs_processes_method(argv: list[str], runs: int, method: str = "cooperative") -> tuple[int, int, str]:
+    """The studies' command line, ``[RUNS] [PROCESSES] [METHOD]``, with these defaults (2 processes)."""
+    return (int(argv[0]) if argv else runs, int(argv[1]) if len(argv) > 1 else 2,
+            argv[2] if len(argv) > 2 else method)
+
+
 def sample_instants(scenario: Scenario, seed: int, method: str) -> Iterator[tuple[float, LockstepRun]]:
     """Step a :class:`LockstepRun` through the scenario's duration; yield ``(t_s, run)`` right
     after each step at a sample instant. The run is closed when the iteration ends."""

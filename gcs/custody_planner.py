@@ -124,13 +124,14 @@ class CustodyPlanner:
         group = [k for k, t in enumerate(ids) if owners.get(t) == self.sysid]
         changed = frozenset(ids[k] for k in group) != self.group
         self.group = frozenset(ids[k] for k in group)
-        weight = (1.0 + view.since_seen_s / self.config.staleness_scale_s) ** self.config.staleness_power
         members = group if group else list(range(len(ids)))
         path_k = max(members, key=lambda k: view.sigma_m[k])
         if not group:
             self.viewpoint_ne_m = view.ahead_ne_m[path_k]
         elif reconsider or changed or self.viewpoint_ne_m is None:
-            self.viewpoint_ne_m = self._viewpoint(p_uav_ne_m, view.ahead_ne_m[group], weight[group])
+            since = view.since_seen_s[group]
+            weight = (1.0 + since / self.config.staleness_scale_s) ** self.config.staleness_power
+            self.viewpoint_ne_m = self._viewpoint(p_uav_ne_m, view.ahead_ne_m[group], weight)
         return CustodyDecision(self.group, self.viewpoint_ne_m, ids[path_k])
 
     def _bid(self, p_uav_ne_m: np.ndarray, view: CustodyView) -> None:

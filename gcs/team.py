@@ -209,8 +209,9 @@ class TeamState:
     def peer_observations(self, target_id: int) -> dict[int, float]:
         """When each peer says it last observed the target itself, s (the peers that never have
         are left out)."""
-        return {sysid: t for (sysid, target), t in self._last_observed_s.items()
-                if target == target_id and t is not None}
+        held = ((sysid, self._last_observed_s.get((sysid, target_id)))
+                for sysid in self._estimates_of_target.get(target_id, {}))
+        return {sysid: t for sysid, t in held if t is not None}
 
     def path_claims(self) -> dict[int, PathClaim]:
         return {s: PathClaim(s, tuple(bids), t) for s, (_, t, bids) in self._path.items()}

@@ -49,7 +49,6 @@ TLOG_EPOCH_US = 1_767_225_600_000_000
 """Unix time (us) written for simulated t = 0 in lockstep tlogs: 2026-01-01 00:00 UTC, fixed so
 that a lockstep tlog is byte-for-byte reproducible."""
 
-METHODS = METHOD_MODES
 
 
 @dataclass
@@ -113,8 +112,8 @@ class LockstepRun:
         tlog_dir: Path | None = None,
         truth_log: Path | None = None,
     ) -> None:
-        if method not in METHODS:
-            raise ValueError(f"method must be one of {sorted(METHODS)}, got {method!r}")
+        if method not in METHOD_MODES:
+            raise ValueError(f"method must be one of {sorted(METHOD_MODES)}, got {method!r}")
         self.scenario, self.seed, self.method = scenario, int(seed), method
         mav = mavlink_module()
         self.city = City(scenario.city)
@@ -124,7 +123,7 @@ class LockstepRun:
         self.vehicle_bus, self.team_bus = Bus(), Bus(team_channel)
         self.uavs: list[_Uav] = []
         for sysid in range(1, scenario.uavs.count + 1):
-            setup = tracker_setup(scenario, seed, sysid, METHODS[method], mav, self.city)
+            setup = tracker_setup(scenario, seed, sysid, METHOD_MODES[method], mav, self.city)
             if setup_overrides:
                 setup = replace(setup, **setup_overrides)
             uav = _Uav(
