@@ -39,7 +39,8 @@ from itertools import combinations
 import numba
 import numpy as np
 
-from vehicle_sim import frames, physics
+from mission import frames
+from vehicle_sim import physics
 from vehicle_sim.camera import Camera
 from vehicle_sim.pose import Pose
 from vehicle_sim.world import City

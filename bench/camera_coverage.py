@@ -24,7 +24,7 @@ import numpy as np
 
 from bench.sampled_run import sample_instants
 from tools.lockstep import LockstepRun
-from vehicle_sim.scenario import load_scenario
+from mission.scenario import load_scenario
 
 FRESH_S = 1.0
 """A target observed within this long counts as seen, s."""

@@ -21,7 +21,7 @@ from scipy import stats
 
 from tools.lockstep import run_once
 from tools.metrics import summarize_method
-from vehicle_sim.scenario import load_scenario
+from mission.scenario import load_scenario
 
 DEFAULT_COMMITMENT = 0.2
 

@@ -38,8 +38,8 @@ from tools.runtime import METHOD_NAMES
 from vehicle_sim.initial import uav_start_state, vehicle_rng
 from vehicle_sim.physics import GRAVITY_MPS2
 from vehicle_sim.pose import Pose
-from vehicle_sim.scenario import Scenario, ScenarioError, load_scenario, parse_scenario
-from vehicle_sim.scenario_text import scenario_toml
+from mission.scenario import Scenario, ScenarioError, load_scenario, parse_scenario
+from mission.scenario_text import scenario_toml
 from vehicle_sim.sim import VehicleSim
 from vehicle_sim.targets import TargetTruth
 from vehicle_sim.world import City

@@ -26,7 +26,7 @@ import numpy as np
 from bench.coverage_bound import fly_bound
 from bench.sampled_run import runs_processes_method
 from tools.metrics import SEEN_WITHIN_S
-from vehicle_sim.scenario import load_scenario
+from mission.scenario import load_scenario
 
 BIN_EDGES_S = (0.0, 1.0, 5.0, 15.0, 30.0, 60.0, np.inf)
 

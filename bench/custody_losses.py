@@ -19,7 +19,7 @@ from multiprocessing import Pool
 import numpy as np
 
 from tools.lockstep import LockstepRun
-from vehicle_sim.scenario import load_scenario
+from mission.scenario import load_scenario
 
 HELD_WITHIN_S = 1.0
 FAR_M = 230.0

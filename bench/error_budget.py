@@ -19,7 +19,7 @@ from multiprocessing import Pool
 import numpy as np
 
 from bench.sampled_run import runs_processes_method, sample_instants
-from vehicle_sim.scenario import load_scenario
+from mission.scenario import load_scenario
 
 BIN_EDGES_S = (0.0, 1.0, 5.0, 15.0, 30.0, 60.0, np.inf)
 """Time since the team's last own observation of a target, s."""

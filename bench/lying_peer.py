@@ -14,7 +14,7 @@ import numpy as np
 
 from gcs.peer_guard import GuardConfig
 from tools.lockstep import run_once
-from vehicle_sim.scenario import load_scenario
+from mission.scenario import load_scenario
 
 CASES = {
     "no liar": {"liars": 0},

@@ -29,7 +29,7 @@ from tools.runtime import METHOD_NAMES
 
 
 def _scenario(uavs: int | None = None, targets: int | None = None):
-    from vehicle_sim.scenario import load_scenario
+    from mission.scenario import load_scenario
 
     s = load_scenario()
     if uavs is not None:

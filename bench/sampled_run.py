@@ -9,7 +9,7 @@ from __future__ import annotations
 from collections.abc import Iterator
 
 from tools.lockstep import LockstepRun
-from vehicle_sim.scenario import Scenario
+from mission.scenario import Scenario
 
 SAMPLE_EVERY_STEPS = 5
 """Plan steps between two samples (5 x 0.1 s = 0.5 s)."""

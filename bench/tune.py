@@ -31,7 +31,7 @@ from typing import Any
 import tools.lockstep as lockstep
 from gcs.config import tracker_setup
 from tools.metrics import summarize
-from vehicle_sim.scenario import load_scenario
+from mission.scenario import load_scenario
 
 
 def _replace(obj: Any, changes: dict) -> Any:

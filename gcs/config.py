@@ -1,8 +1,9 @@
 """Everything a tracker node needs, built once from a scenario: :class:`TrackerSetup`.
 
-The tracker knows what a real team would know before take-off: the map (buildings, for line of
-sight), its camera and gimbal, the navigation-error levels its vehicle suffers (for R), the planner
-weights, and the mission's target cues. It never sees the truth.
+The tracker knows what a real team would know before take-off: the scenario file's values for its
+team, camera, gimbal and planner, the map (:class:`mission.city_map.CityMap`: roads, and buildings
+for line of sight), the navigation-error levels its vehicle suffers (for R), and the mission cue
+(:class:`mission.cue.Cue`). It never sees the truth, and it imports nothing of the simulator.
 """
 
 from __future__ import annotations
@@ -22,13 +23,13 @@ from gcs.peer_guard import GuardConfig
 from gcs.road_search import RoadNetwork, RoadSearchConfig
 from gcs.sensor_manager import CameraGeometry, GimbalLimits, SensorManagerConfig
 from gcs.team import Plausibility
-from gcs.tracks import angle_noise_from_navigation, target_cues
+from gcs.tracks import angle_noise_from_navigation
 from protocol.messages import CooptrackMode
 from protocol.units import GeoOrigin
-from vehicle_sim.frames import focal_length_px
-from vehicle_sim.initial import initial_conditions
-from vehicle_sim.scenario import Scenario
-from vehicle_sim.world import City
+from mission.city_map import CityMap
+from mission.cue import Cue
+from mission.frames import focal_length_px
+from mission.scenario import Scenario
 
 METHOD_MODES: dict[str, CooptrackMode] = {
     "independent": CooptrackMode.INDEPENDENT,  # the paper's Method 1
@@ -47,10 +48,6 @@ VELOCITY_TAU_S = 25.0
 """Correlation time of a target's velocity in the tracker's motion model, s: the time a 5 m/s
 target takes to drive one 125 m block of the default city, after which it may have turned."""
 
-CUE_VELOCITY_SIGMA_MPS = 1.0
-"""1-sigma error of the cue's target velocity per axis, m/s (the briefing says where each target
-was heading; a 5 m/s target's heading known to about 15 degrees)."""
-
 PEER_ESTIMATE_MAX_AGE_S = 2.0
 """A peer's estimate older than this is not used, whatever the share rate (s)."""
 
@@ -68,11 +65,7 @@ class TrackerSetup:
     mavlink: Any
     origin: GeoOrigin
     team_size: int
-    target_ids: tuple[int, ...]
-    cues_p_ne_m: np.ndarray
-    cues_v_ne_mps: np.ndarray
-    cue_sigma_m: float
-    cue_velocity_sigma_mps: float
+    cue: Cue
     f_px: float
     angle_noise: AngleNoise
     filter_config: FilterConfig
@@ -119,17 +112,22 @@ class TrackerSetup:
     """The custody planner (:mod:`gcs.custody`, beyond the paper) in place of the paper's path and
     gimbal decisions; None: the paper's."""
 
+    @property
+    def target_ids(self) -> tuple[int, ...]:
+        """The targets the tracker tracks: the cue's."""
+        return self.cue.target_ids
+
 
 def tracker_setup(
     scenario: Scenario,
-    seed: int,
+    cue: Cue,
+    city: CityMap,
     sysid: int,
     mode: CooptrackMode,
     mavlink: Any,
-    city: City | None = None,
 ) -> TrackerSetup:
-    """The tracker of UAV ``sysid`` (1-based) for run ``seed`` of ``scenario``."""
-    city = City(scenario.city) if city is None else city
+    """The tracker of UAV ``sysid`` (1-based) of a team flying ``scenario`` over the map ``city``,
+    briefed with ``cue``."""
     tr, cam, nav = scenario.tracker, scenario.camera, scenario.navigation
     f_px = focal_length_px(cam.image_width_px, math.radians(cam.fov_deg))
     noise = angle_noise_from_navigation(nav, cam.pixel_noise_px, 1.0 / cam.frame_rate_hz, TUNED_BIAS_TAU_S)
@@ -142,10 +140,6 @@ def tracker_setup(
         if tr.fusion == "covariance_intersection"
         else MinDetFuser(tr.process_accel_sigma_mps2)
     )
-    start = initial_conditions(scenario, seed, city)
-    cues_p, cues_v = target_cues(start.target_p_ne_m, start.target_v_ne_mps,
-                                 tr.cue_position_sigma_m, CUE_VELOCITY_SIGMA_MPS, seed)
-
     def measurement_information(p_target_ne: np.ndarray, p_uav_ned: np.ndarray) -> np.ndarray:
         p_target = np.array([p_target_ne[0], p_target_ne[1], 0.0])
         return np.linalg.inv(ground_fix_covariance(p_target, p_uav_ned, sigma_theta, sigma_gps))
@@ -161,11 +155,7 @@ def tracker_setup(
         mavlink=mavlink,
         origin=GeoOrigin(scenario.origin.lat_deg, scenario.origin.lon_deg, scenario.origin.alt_m),
         team_size=scenario.uavs.count,
-        target_ids=tuple(range(1, scenario.targets.count + 1)),
-        cues_p_ne_m=cues_p,
-        cues_v_ne_mps=cues_v,
-        cue_sigma_m=tr.cue_position_sigma_m,
-        cue_velocity_sigma_mps=CUE_VELOCITY_SIGMA_MPS,
+        cue=cue,
         f_px=f_px,
         angle_noise=noise,
         filter_config=filter_config,
@@ -184,7 +174,7 @@ def tracker_setup(
                                    math.radians(g.el_min_deg), math.radians(g.el_max_deg)),
         line_of_sight=city.line_of_sight,
         measurement_information=measurement_information,
-        plausibility=Plausibility(map_half_size_m=scenario.city.size_m / 2.0),
+        plausibility=Plausibility(map_half_size_m=city.half_size_m),
         plan_period_s=tr.plan_period_s,
         gimbal_hold_s=tr.gimbal_hold_s,
         status_rate_hz=tr.status_rate_hz,

@@ -26,8 +26,8 @@ from gcs.road_search import RoadHypotheses, RoadNetwork, RoadSearchConfig
 from gcs.search_view import camera_view_mask, heaviest_cluster, reachable
 from gcs.sensor_manager import CameraGeometry
 from protocol import kernel_warmup as protocol_kernels
-from vehicle_sim.frames import rot_ned_from_body
-from vehicle_sim.world import segments_hit_boxes
+from mission.frames import rot_ned_from_body
+from mission.city_map import Building, CityMap, Street
 
 
 def _read_only(arr: np.ndarray) -> np.ndarray:
@@ -64,11 +64,18 @@ def warm_up() -> None:
     sensor_manager.search_aim_point(np.zeros((1, 2))[0], stacked[0, :2, :2], 30.0, 0)
     _warm_up_road_search()
     protocol_kernels.warm_up()  # the team messages' covariance check and geodetic conversions
-    # the vehicle_sim kernels the tracker calls from Python: the map's line of sight (read-only
-    # buildings, new points), and the body rotation of the gimbal angles for a target
-    box = _read_only(np.array([[10.0, 10.0, -20.0]]))
-    segments_hit_boxes(np.zeros((1, 3)), np.ones((1, 3)), box, _read_only(box + 1.0))
+    # the mission kernels the tracker calls from Python: the map's line of sight (its read-only
+    # buildings, a box and a prism, new points), and the body rotation of the gimbal angles
+    _tiny_map().line_of_sight_many(np.array([0.0, 0.0, -100.0]), np.array([[30.0, 30.0, 0.0]]))
     rot_ned_from_body(0.0, 0.0, 0.0)
+
+
+def _tiny_map() -> CityMap:
+    """One street, a box-shaped building and a triangular one."""
+    box = np.array([[10.0, 10.0], [10.0, 20.0], [20.0, 20.0], [20.0, 10.0]])
+    triangle = np.array([[25.0, 25.0], [25.0, 35.0], [35.0, 25.0]])
+    return CityMap([Street(np.array([[0.0, 0.0], [0.0, 50.0]]), 10.0)],
+                   [Building(box, 20.0), Building(triangle, 20.0)])
 
 
 def _warm_up_road_search() -> None:

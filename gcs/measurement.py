@@ -4,7 +4,7 @@ Source: the paper's eqs. (3)-(5) and (10); Beard & McLain, *Small Unmanned Aircr
 (docs/architecture.md#measurement-noise).
 
 A detection at pixel ``(eps_x, eps_y)`` taken from the vehicle's *reported* pose gives the unit line
-of sight in NED, ``l_i = R_b^i R_g^b R_c^g l_c`` (eqs. 3-5, computed by :mod:`vehicle_sim.frames`).
+of sight in NED, ``l_i = R_b^i R_g^b R_c^g l_c`` (eqs. 3-5, computed by :mod:`mission.frames`).
 The EKF's measurement is the UAV's own position,
 
     z = p_u = [pn, pe, 0] - L l_i + n,      n ~ N(0, R),
@@ -43,7 +43,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from protocol.validation import is_positive_definite_3x3
-from vehicle_sim.frames import los_ned_from_pixel
+from mission.frames import los_ned_from_pixel
 
 if TYPE_CHECKING:
     from gcs.pose_history import ReportedPose
@@ -80,7 +80,7 @@ class AngleNoise:
             position error per north/east axis and down, m.
         bias_inflation: factor k >= 1 on the bias variances.
 
-    Defaults follow ``vehicle_sim/scenarios/default.toml`` [navigation] (attitude: the RMS over
+    Defaults follow ``mission/scenarios/default.toml`` [navigation] (attitude: the RMS over
     roll, pitch and yaw), with no inflation.
 
     A white-noise filter that sees the same bias in every frame believes it averages away; it does

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vehicle_sim.frames import mount_to_body_angles, wrap_pi
+from mission.frames import mount_to_body_angles, wrap_pi
 
 
 @dataclass(frozen=True)

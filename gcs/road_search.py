@@ -173,7 +173,7 @@ class RoadNetwork:
 
     @classmethod
     def from_graph(cls, graph) -> RoadNetwork:
-        """From a :class:`vehicle_sim.world.RoadGraph` (anything with node_ne_m, neighbors)."""
+        """From a :class:`mission.city_map.RoadGraph` (anything with node_ne_m, neighbors)."""
         return cls(graph.node_ne_m, graph.neighbors)
 
     def length_m(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:

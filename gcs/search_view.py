@@ -3,7 +3,7 @@
 The geometry half of the road search (:mod:`gcs.road_search` keeps the hypotheses):
 
 * **The view test** (:func:`camera_view_mask`) of negative information: a ground point is in view
-  when it projects inside the image (the pinhole model of :mod:`vehicle_sim.frames`, with the
+  when it projects inside the image (the pinhole model of :mod:`mission.frames`, with the
   reported attitude and gimbal angles), within the camera's range, and in line of sight on the
   known map.
 * **The search aim** (:func:`hypothesis_aim_point`, :func:`reachable`, :func:`reachable_cluster`):
@@ -27,7 +27,7 @@ import numpy as np
 
 from gcs.pose_history import ReportedPose
 from gcs.sensor_manager import CameraGeometry
-from vehicle_sim.frames import rot_ned_from_camera
+from mission.frames import rot_ned_from_camera
 
 LineOfSightMany = Callable[[np.ndarray, np.ndarray], np.ndarray]
 """``los(p_from_ned_m (3,), p_to_ned_m (M, 3)) -> (M,) bool``: True where nothing blocks."""
@@ -57,7 +57,7 @@ def camera_view_mask(
     """(M,) True where a ground point (down = 0) is in the camera's view from ``pose``.
 
     In view: in front of the camera and inside ``image_margin`` of the half image on both axes
-    (the pinhole projection of :mod:`vehicle_sim.frames`, with the reported attitude and gimbal
+    (the pinhole projection of :mod:`mission.frames`, with the reported attitude and gimbal
     angles), within ``camera.max_range_m`` slant range, and in line of sight on the map.
     """
     p = np.asarray(points_ne_m, float).reshape(-1, 2)

@@ -44,7 +44,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from vehicle_sim.frames import (
+from mission.frames import (
     body_to_mount_angles,
     focal_length_px,
     gimbal_angles_for_target,

@@ -60,7 +60,7 @@ from gcs.team import TeamCounters, TeamState
 from gcs.tracks import TrackBank
 from gcs.vehicle_client import VehicleClient
 from protocol import messages
-from vehicle_sim.frames import quaternion_to_euler, wrap_pi
+from mission.frames import quaternion_to_euler, wrap_pi
 
 logger = logging.getLogger(__name__)
 
@@ -130,9 +130,7 @@ class TrackerNode:
         self.guard = PeerGuard(setup.peer_guard)
         self.team = TeamState(self.sysid, setup.origin, setup.target_ids, setup.plausibility,
                               self.counters)
-        self.tracks = TrackBank(self.sysid, setup.target_ids, setup.cues_p_ne_m, setup.cues_v_ne_mps,
-                                setup.cue_sigma_m, setup.cue_velocity_sigma_mps,
-                                setup.f_px, setup.angle_noise, setup.filter_config,
+        self.tracks = TrackBank(self.sysid, setup.cue, setup.f_px, setup.angle_noise, setup.filter_config,
                                 setup.camera.max_range_m)
         self.path_tally = ConflictTally()
         self.gimbal_tally = ConflictTally()
@@ -159,7 +157,7 @@ class TrackerNode:
         self.search: TargetSearch | None = None
         if setup.road_search is not None and setup.road_network is not None:
             self.search = TargetSearch(
-                setup.target_ids, np.hypot(*np.asarray(setup.cues_v_ne_mps, float).T),
+                setup.target_ids, np.hypot(*setup.cue.v_ne_mps.T),
                 setup.road_network, setup.road_search, setup.camera, setup.line_of_sight_many,
             )
         self._detected_since_plan: set[int] = set()

@@ -1,7 +1,7 @@
 """The tracker's bank of target filters: cues, detections, prediction and fusion (Algorithm 1).
 
-One :class:`gcs.estimation.TargetFilter` per target. Every filter starts from the scenario's cue
-(:func:`target_cues`); detections update it with the vehicle's reported pose at capture time;
+One :class:`gcs.estimation.TargetFilter` per target. Every filter starts from the mission cue
+(:class:`mission.cue.Cue`); detections update it with the vehicle's reported pose at capture time;
 :meth:`TrackBank.fuse` applies Algorithm 1 with the peers' latest estimates and *adopts* the fused
 estimate into the own filter when it is not the own one, so what the planner, the sensor manager
 and the team see is this UAV's current knowledge of the target (paper section III: "a combined
@@ -21,38 +21,12 @@ from gcs.estimation import FilterConfig, TargetFilter, UpdateOutcome
 from gcs.fusion import Fuser, TrackEstimate, predict_cv
 from gcs.measurement import AngleNoise, GeometryError, ground_fix, los_measurement
 from gcs.pose_history import ReportedPose
+from mission.cue import Cue
 
 logger = logging.getLogger(__name__)
 
 SearchPosterior = Callable[[float, np.ndarray, np.ndarray], "tuple[np.ndarray, np.ndarray] | None"]
 """(t_s, fix_ne (2,), fix_cov (2, 2)) -> posterior (mean (4,), cov (4, 4)) of a searched target or None."""
-
-CUE_STREAM = 4
-"""Random stream of the target cues: ``default_rng([seed, CUE_STREAM, k])`` (see vehicle_sim.initial)."""
-
-
-def target_cues(
-    true_start_p_ne_m: np.ndarray,
-    true_start_v_ne_mps: np.ndarray,
-    position_sigma_m: float,
-    velocity_sigma_mps: float,
-    seed: int,
-) -> tuple[np.ndarray, np.ndarray]:
-    """The mission's cue of every target: start position and velocity plus Gaussian errors.
-
-    The cue stands for the report a team is briefed with before take-off (where each target was
-    last seen and where it was heading). It is a pure function of the scenario and seed, so it is
-    the same for both methods and for every tracker. Returns (p (K, 2) m, v (K, 2) m/s).
-    """
-    start_p = np.asarray(true_start_p_ne_m, float).reshape(-1, 2)
-    start_v = np.asarray(true_start_v_ne_mps, float).reshape(-1, 2)
-    cue_p, cue_v = [], []
-    for k in range(len(start_p)):
-        rng = np.random.default_rng([int(seed), CUE_STREAM, k])
-        cue_p.append(start_p[k] + rng.normal(0.0, position_sigma_m, 2))
-        cue_v.append(start_v[k] + rng.normal(0.0, velocity_sigma_mps, 2))
-    return np.array(cue_p), np.array(cue_v)
-
 
 @dataclass(frozen=True)
 class Knowledge:
@@ -75,22 +49,15 @@ class TrackBank:
     def __init__(
         self,
         own_sysid: int,
-        target_ids: Sequence[int],
-        cues_p_ne_m: np.ndarray,
-        cues_v_ne_mps: np.ndarray,
-        cue_sigma_m: float,
-        cue_velocity_sigma_mps: float,
+        cue: Cue,
         f_px: float,
         noise: AngleNoise,
         filter_config: FilterConfig,
         max_range_m: float,
     ) -> None:
         self.own_sysid = own_sysid
-        self.target_ids = tuple(int(t) for t in target_ids)
-        self._cues = np.asarray(cues_p_ne_m, float)
-        self._cue_velocities = np.asarray(cues_v_ne_mps, float)
-        self._cue_sigma_m = cue_sigma_m
-        self._cue_velocity_sigma_mps = cue_velocity_sigma_mps
+        self.cue = cue
+        self.target_ids = cue.target_ids
         self._f_px = f_px
         self._noise = noise
         self._config = filter_config
@@ -108,21 +75,22 @@ class TrackBank:
     def start(self, pose: ReportedPose) -> None:
         """Create every filter from its cue, at the first pose the vehicle reports.
 
-        The cue describes the targets at mission time 0. A tracker that starts later (a restart
-        after a crash) predicts the cue from 0 to now, so its uncertainty has grown with the time
+        The cue describes the targets at its mission time. A tracker that starts later (a restart
+        after a crash) predicts the cue from then to now, so its uncertainty has grown with the time
         elapsed and its peers' current estimates win Algorithm 1 at once.
         """
-        cov4 = np.diag([self._cue_sigma_m**2] * 2 + [self._cue_velocity_sigma_mps**2] * 2)
-        elapsed_s = max(0.0, pose.time_s)
-        for k, target_id in enumerate(self.target_ids):
-            cue = TrackEstimate(target_id, self._cues[k], self._cue_velocities[k], cov4, 0.0, self.own_sysid)
-            state, cov = predict_cv(cue, elapsed_s, self._config.sigma_accel_mps2)  # the cue, aged
+        elapsed_s = max(0.0, pose.time_s - self.cue.time_s)
+        for cue in self.cue.targets:
+            sigmas = [cue.sigma_pos_m**2] * 2 + [cue.sigma_vel_mps**2] * 2
+            estimate = TrackEstimate(cue.target_id, cue.p_ne_m, cue.v_ne_mps, np.diag(sigmas), 0.0,
+                                     self.own_sysid)
+            state, cov = predict_cv(estimate, elapsed_s, self._config.sigma_accel_mps2)  # aged
             filt = TargetFilter.from_cue(
-                target_id, pose.time_s, state[:2], self._cue_sigma_m,
+                cue.target_id, pose.time_s, state[:2], cue.sigma_pos_m,
                 pose.p_ned_m, pose.v_ned_mps, self._config,
             )
             filt.adopt(state[:2], state[2:], cov, pose.p_ned_m)
-            self.filters[target_id] = filt
+            self.filters[cue.target_id] = filt
 
     def observe(
         self,

@@ -58,3 +58,17 @@ def cli_status(argv: list[str]) -> int:
         return cli.main(argv)
     except SystemExit as exc:
         return exc.code if isinstance(exc.code, int) else 1
+
+
+def cue_file(folder: Path, seed: int = 1) -> Path:
+    """The default scenario's cue of run ``seed``, written in ``folder`` (``cooptrack cue``), for a
+    ``cooptrack tracker --cue``."""
+    from mission.cue import write_cue
+    from mission.scenario import load_scenario
+    from tools.simulated_mission import scenario_origin
+    from vehicle_sim.initial import mission_cue
+
+    scenario = load_scenario()
+    path = Path(folder) / f"cue{seed}.json"
+    write_cue(path, mission_cue(scenario, seed), scenario_origin(scenario))
+    return path

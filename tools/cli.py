@@ -30,6 +30,8 @@ _COMMANDS: dict[str, tuple[str, str]] = {
     "replay": ("tools.replay", "re-run a tracker's tlog into a fresh tracker, or stream it over UDP"),
     "report": ("tools.report", "re-render the tables and figures of a finished experiment"),
     "compare": ("tools.compare", "compare two experiments run by run (same seeds): identical, equivalent or not"),
+    "cue": ("tools.cue_cmd", "write a simulated run's mission cue (JSON) for cooptrack tracker --cue"),
+    "map": ("tools.map_cmd", "write a scenario's city as a GeoJSON map (map export) for cooptrack tracker --map"),
     "keygen": ("tools.keygen_cmd", "write a random 32-byte MAVLink 2 signing key for --key-file (mode 0600)"),
 }
 

@@ -108,7 +108,7 @@ class RunSpec:
 def run_spec(spec: RunSpec):
     """Worker entry point: one run, its RunRecord."""
     from tools.lockstep import run_once
-    from vehicle_sim.scenario import load_scenario
+    from mission.scenario import load_scenario
 
     scenario = load_scenario(spec.scenario_path)
     kwargs = {}
@@ -285,7 +285,7 @@ class ExperimentInputError(ValueError):
 def _checked_inputs(args):
     """(scenario, duration s, cooperative channel spec, sweep losses); ExperimentInputError if bad."""
     from tools.channel import ChannelConfigError
-    from vehicle_sim.scenario import ScenarioError, load_scenario
+    from mission.scenario import ScenarioError, load_scenario
 
     try:
         scenario = load_scenario(args.scenario)

@@ -41,7 +41,8 @@ from tools.gospa import gospa
 from tools.liar import LyingPeer
 from tools.metrics import SAMPLE_PERIOD_S, SEEN_WITHIN_S, ConflictCounts, RunRecord
 from vehicle_sim.node import VehicleNode
-from vehicle_sim.scenario import Scenario
+from mission.scenario import Scenario
+from vehicle_sim.initial import mission_cue
 from vehicle_sim.targets import TargetTruth
 from vehicle_sim.world import City
 
@@ -118,12 +119,13 @@ class LockstepRun:
         mav = mavlink_module()
         self.city = City(scenario.city)
         self.truth = TargetTruth(self.city, scenario.targets, seed)
+        self.cue = mission_cue(scenario, seed, self.city)
         if team_channel is not None and not hasattr(team_channel, "transmit"):
             team_channel = team_channel(self.position_of)
         self.vehicle_bus, self.team_bus = Bus(), Bus(team_channel)
         self.uavs: list[_Uav] = []
         for sysid in range(1, scenario.uavs.count + 1):
-            setup = tracker_setup(scenario, seed, sysid, METHOD_MODES[method], mav, self.city)
+            setup = tracker_setup(scenario, self.cue, self.city, sysid, METHOD_MODES[method], mav)
             if setup_overrides:
                 setup = replace(setup, **setup_overrides)
             uav = _Uav(
@@ -158,7 +160,7 @@ class LockstepRun:
 
         run = TrackerRun(sysid=sysid, seed=self.seed, method=self.method, scenario=self.scenario,
                          signed=False, runner="lockstep", version=cooptrack_version(),
-                         tracker_overrides=overrides)
+                         tracker_overrides=overrides, cue=self.cue)
         for frame in run.frames(Codec(sysid, 191)):  # its own codec: not on a link, no sequence numbers taken
             tlog.write(_tlog_time_us(0.0), frame)
 

@@ -54,19 +54,21 @@ def rerun(records, tolerance_m: float, truncated: bool = False, *, seed: int | N
           scenario_path: Path | None = None, where: str = "the tlog") -> RerunReport:
     """Re-run the tracker of a tlog's ``records`` and compare what it sends with what was recorded.
 
-    Seed, scenario and method come from the tlog's run manifest (:mod:`tools.run_manifest`);
+    Scenario, cue, map and method come from the tlog's run manifest (:mod:`tools.run_manifest`);
     ``seed`` and ``scenario_path`` (the ``replay`` flags, None when not given) must agree with it,
     or stand in for it in a tlog written before manifests. Raises RerunError for a tlog that cannot
     be re-run and ManifestConflict for a flag that contradicts the record.
     """
     from gcs.config import METHOD_MODES, tracker_setup
     from gcs.tracker import MAV_COMP_ID_ONBOARD_COMPUTER, TrackerNode
+    from mission.geojson_map import MapError
+    from tools.simulated_mission import recorded_mission
     from protocol.dialect import mavlink_module
     from protocol.manifest import ManifestError
     from tools.lockstep import TLOG_EPOCH_US
     from tools.run_manifest import rerun_inputs
     from tools.runtime import DEFAULT_SEED
-    from vehicle_sim.scenario import ScenarioError
+    from mission.scenario import ScenarioError
 
     if truncated:  # the last time step may be cut short: compare up to the step before it
         last = records[-1][0]
@@ -77,11 +79,12 @@ def rerun(records, tolerance_m: float, truncated: bool = False, *, seed: int | N
         if recorded is not None and recorded.sysid != sysid:
             raise RerunError(f"its run manifest names tracker {recorded.sysid}, its traffic tracker {sysid}")
         inputs = rerun_inputs(recorded, seed, scenario_path, DEFAULT_SEED)
-    except (ManifestError, ScenarioError) as exc:
+        cue, city = recorded_mission(inputs.scenario, inputs.seed, inputs.cue, inputs.map_document)
+    except (ManifestError, ScenarioError, MapError) as exc:
         raise RerunError(str(exc)) from None
     method = inputs.method or status_method
     mode = METHOD_MODES[method]
-    node = TrackerNode(tracker_setup(inputs.scenario, inputs.seed, sysid, mode, mavlink_module()))
+    node = TrackerNode(tracker_setup(inputs.scenario, cue, city, sysid, mode, mavlink_module()))
     own = (sysid, MAV_COMP_ID_ONBOARD_COMPUTER)
     lockstep = abs(records[0][0] - TLOG_EPOCH_US) < 86_400_000_000
     if lockstep:

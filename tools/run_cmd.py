@@ -148,7 +148,7 @@ def _udp_socket() -> socket.socket:
 def run(args: argparse.Namespace) -> int:
     from tools.channel import ChannelConfigError, channel_from_spec, is_perfect
     from tools.kernel_cache import ready_kernels
-    from vehicle_sim.scenario import ScenarioError, load_scenario
+    from mission.scenario import ScenarioError, load_scenario
 
     try:
         scenario = load_scenario(args.scenario)
@@ -195,20 +195,37 @@ def run(args: argparse.Namespace) -> int:
         stop.close()
 
 
+def _write_briefing(scenario, seed: int, out: Path) -> list[str]:
+    """The trackers' briefing as files, as a real team gets it: the run's cue (DIR/cue.json) and
+    the map (DIR/city.geojson); the tracker arguments that hand them over."""
+    from mission.cue import write_cue
+    from mission.geojson_map import write_map
+    from tools.simulated_mission import scenario_origin
+    from vehicle_sim.initial import mission_cue
+    from vehicle_sim.world import City
+
+    city, origin = City(scenario.city), scenario_origin(scenario)
+    write_cue(out / "cue.json", mission_cue(scenario, seed, city), origin)
+    write_map(out / "city.geojson", city, origin)
+    return ["--cue", str(out / "cue.json"), "--map", str(out / "city.geojson")]
+
+
 def _run_team(args, scenario, duration_s, key_file, out, logs, children, relay, monitor, stop, radio) -> int:
     from protocol.units import GeoOrigin
     from tools.live_monitor import LiveMonitor
     from vehicle_sim.targets import TargetTruth
     from vehicle_sim.world import City
 
-    common = ["--seed", str(args.seed), "--speedup", str(args.speedup)]
+    common = ["--speedup", str(args.speedup)]
     if args.scenario is not None:
         common += ["--scenario", str(args.scenario)]
+    briefing = _write_briefing(scenario, args.seed, out)
     n = scenario.uavs.count
     print(f"starting the team: {n} vehicle and {n} tracker processes", flush=True)
     vehicles = [_spawn(f"vehicle{sysid}", ["vehicle", "--sysid", str(sysid), "--listen", "127.0.0.1:0",
                                            "--duration", str(duration_s + 3.0), "--start-on-stdin", "--key-file", str(key_file),
-                                           "--truth-log", str(out / f"truth{sysid}.part.tlog"), *common],
+                                           "--truth-log", str(out / f"truth{sysid}.part.tlog"),
+                                           "--seed", str(args.seed), *common],
                        logs, stdin=subprocess.PIPE)
                 for sysid in range(1, n + 1)]
     children += vehicles  # each readies its kernels at once; all of them start together
@@ -218,7 +235,8 @@ def _run_team(args, scenario, duration_s, key_file, out, logs, children, relay, 
         "tracker", "--sysid", str(sysid), "--vehicle", f"127.0.0.1:{vehicle_ports[sysid - 1]}",
         "--method", args.method, "--tlog", str(out / f"tracker{sysid}.tlog"),
         "--team-peer", f"127.0.0.1:{relay_port}", "--monitor", f"127.0.0.1:{monitor_port}",
-        "--key-file", str(key_file), "--vehicle-signed", "--duration", str(duration_s + 1.5), *common], logs)
+        "--key-file", str(key_file), "--vehicle-signed", "--duration", str(duration_s + 1.5), *briefing,
+        *common], logs)
         for sysid in range(1, n + 1)]
     children += trackers
     for child in trackers:

@@ -3,19 +3,23 @@
 Both runners write it at the start of every tracker tlog (``cooptrack tracker --tlog`` and the
 lockstep runner's ``tlog_dir``) as RUN_MANIFEST chunks (:mod:`protocol.manifest`). The document::
 
-    {"format": 1,                          # this layout
+    {"format": 2,                          # this layout
      "cooptrack_version": "0.3.0",
      "runner": "live" | "lockstep",
-     "sysid": 1, "seed": 7, "method": "independent" | "cooperative" | "custody",
+     "sysid": 1, "method": "independent" | "cooperative" | "custody",
+     "seed": 7,                            # the run's seed, null for a tracker given --cue
+     "cue": {...},                         # the tracker's cue, exactly (mission.cue.Cue.record)
+     "map": null,                          # the tracker's --map GeoJSON, null: the scenario's city
      "signed": true,                       # whether the tracker had a signing key (never the key)
      "scenario": {"name": "default.toml",  # the file it came from
                   "sha256": "...",         # digest of the canonical text below
-                  "toml": "..."},          # vehicle_sim.scenario_text.scenario_toml
+                  "toml": "..."},          # mission.scenario_text.scenario_toml
      "tracker_overrides": []}              # TrackerSetup fields a lockstep run replaced
 
 :func:`rerun_inputs` turns a manifest (or its absence, in a tlog written before manifests) and the
-``replay`` flags into the seed, scenario and method of the re-run; a flag that contradicts the
-record is a :class:`ManifestConflict`.
+``replay`` flags into the scenario, cue, map and method of the re-run; a flag that contradicts the
+record is a :class:`ManifestConflict`. Format 1 (cooptrack 0.2) had no cue and no map: its re-run
+makes the cue from the seed and flies the scenario's city, as that tracker did.
 """
 
 from __future__ import annotations
@@ -25,12 +29,14 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
+from mission.cue import Cue, CueError
 from protocol.manifest import ManifestError, manifest_messages
 from tools.runtime import METHOD_NAMES
-from vehicle_sim.scenario import Scenario, ScenarioError, load_scenario, parse_scenario
-from vehicle_sim.scenario_text import scenario_digest, scenario_toml
+from mission.scenario import Scenario, ScenarioError, load_scenario, parse_scenario
+from mission.scenario_text import scenario_digest, scenario_toml
 
-MANIFEST_FORMAT = 1
+MANIFEST_FORMAT = 2
+READABLE_FORMATS = (1, 2)
 
 
 class ManifestConflict(ValueError):
@@ -50,13 +56,15 @@ class TrackerRun:
     """Everything a re-run of one tracker needs to know about the run it re-runs."""
 
     sysid: int
-    seed: int
+    seed: int | None
     method: str
     scenario: Scenario
     signed: bool
     runner: str
     version: str
     tracker_overrides: tuple[str, ...] = ()
+    cue: Cue | None = None  # None: only in a format 1 manifest (the cue came from the seed)
+    map_document: dict[str, Any] | None = None  # None: the scenario's generated city
 
     def document(self) -> dict[str, Any]:
         source = self.scenario.source
@@ -66,6 +74,8 @@ class TrackerRun:
             "scenario": {"name": Path(source).name if source else "", "sha256": scenario_digest(self.scenario),
                          "toml": scenario_toml(self.scenario)},
             "tracker_overrides": list(self.tracker_overrides),
+            "cue": None if self.cue is None else self.cue.record(),
+            "map": self.map_document,
         }
 
     def frames(self, codec: Any) -> list[bytes]:
@@ -78,32 +88,44 @@ class TrackerRun:
 def tracker_run(document: dict[str, Any], where: str) -> TrackerRun:
     """The :class:`TrackerRun` a manifest describes; ManifestError names what is wrong."""
     try:
-        if document["format"] != MANIFEST_FORMAT:
-            raise ManifestError(f"{where}: run manifest format {document['format']!r} is not "
-                                f"{MANIFEST_FORMAT}: this cooptrack cannot read it")
+        if document["format"] not in READABLE_FORMATS:
+            raise ManifestError(f"{where}: run manifest format {document['format']!r} is not one of "
+                                f"{READABLE_FORMATS}: this cooptrack cannot read it")
         recorded = document["scenario"]
         scenario = parse_scenario(recorded["toml"], source=f"the scenario {recorded['name']} recorded in {where}")
         if scenario_digest(scenario) != recorded["sha256"]:
             raise ManifestError(f"{where}: the recorded scenario does not match its recorded digest")
         method, seed, sysid = document["method"], document["seed"], document["sysid"]
-        if method not in METHOD_NAMES or not isinstance(seed, int) or not isinstance(sysid, int):
+        cue = map_document = None
+        if document["format"] >= 2:
+            cue = Cue.from_record(document["cue"], source=f"the cue recorded in {where}")
+            map_document = document["map"]
+        seed_ok = isinstance(seed, int) or (seed is None and cue is not None)
+        if method not in METHOD_NAMES or not seed_ok or not isinstance(sysid, int):
             raise ManifestError(f"{where}: run manifest has an invalid method, seed or sysid")
+        if map_document is not None and not isinstance(map_document, dict):
+            raise ManifestError(f"{where}: run manifest's map is not a GeoJSON object")
         return TrackerRun(sysid=sysid, seed=seed, method=method, scenario=scenario,
                           signed=bool(document["signed"]), runner=str(document["runner"]),
                           version=str(document["cooptrack_version"]),
-                          tracker_overrides=tuple(document.get("tracker_overrides", ())))
+                          tracker_overrides=tuple(document.get("tracker_overrides", ())),
+                          cue=cue, map_document=map_document)
     except (KeyError, TypeError) as exc:
         raise ManifestError(f"{where}: run manifest lacks or garbles {exc}") from None
+    except CueError as exc:
+        raise ManifestError(str(exc)) from None
     except ScenarioError as exc:
         raise ManifestError(str(exc)) from None
 
 
 @dataclass(frozen=True)
 class RerunInputs:
-    seed: int
+    seed: int | None  # None: a tracker that was given its cue
     scenario: Scenario
     method: str | None  # None: take it from the tlog's TRACKER_STATUS
     notes: tuple[str, ...]  # what the user should know (printed on stderr)
+    cue: Cue | None = None  # None: the cue of the seed
+    map_document: dict[str, Any] | None = None  # None: the scenario's generated city
 
 
 def rerun_inputs(recorded: TrackerRun | None, seed_flag: int | None, scenario_flag: Path | None,
@@ -120,6 +142,8 @@ def rerun_inputs(recorded: TrackerRun | None, seed_flag: int | None, scenario_fl
         note = (f"the tlog has no run manifest (written before cooptrack 0.2.0): re-running with seed "
                 f"{seed} and scenario {Path(scenario.source).name}; pass the run's --seed and --scenario")
         return RerunInputs(seed, scenario, None, (note,))
+    if seed_flag is not None and recorded.seed is None:
+        raise ManifestConflict(f"the tlog records the tracker's cue, not a seed: leave --seed out")
     if seed_flag is not None and seed_flag != recorded.seed:
         raise ManifestConflict(f"the tlog records seed {recorded.seed}; --seed {seed_flag} contradicts "
                                f"it (leave --seed out to use the recorded one)")
@@ -133,4 +157,5 @@ def rerun_inputs(recorded: TrackerRun | None, seed_flag: int | None, scenario_fl
     if recorded.version != cooptrack_version():
         notes.append(f"recorded by cooptrack {recorded.version}, re-run by {cooptrack_version()}: "
                      f"a difference may come from the change of version")
-    return RerunInputs(recorded.seed, recorded.scenario, recorded.method, tuple(notes))
+    return RerunInputs(recorded.seed, recorded.scenario, recorded.method, tuple(notes), recorded.cue,
+                       recorded.map_document)

@@ -276,7 +276,7 @@ def load_run_inputs(command: str, scenario_path: Path | None, key_path: Path | N
     Returns ``(scenario, key, None)`` on success and ``(None, None, message)`` otherwise, so each
     runner prints the message and exits with status 2 the same way.
     """
-    from vehicle_sim.scenario import ScenarioError, load_scenario
+    from mission.scenario import ScenarioError, load_scenario
 
     try:
         scenario = load_scenario(scenario_path)

@@ -32,8 +32,8 @@ from pathlib import Path
 
 from tools.cli import EXIT_OK, EXIT_USAGE
 from tools.runtime import (
-    DEFAULT_SEED, METHOD_NAMES, MAX_NODE_DURATION_S, BindError, StopSignal, bind_link, duration, load_run_inputs, parse_address,
-    seed, signing_config, speedup, sysid,
+    METHOD_NAMES, MAX_NODE_DURATION_S, BindError, StopSignal, bind_link, duration, load_run_inputs, parse_address,
+    signing_config, speedup, sysid,
 )
 
 logger = logging.getLogger(__name__)
@@ -51,9 +51,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="UDP address the vehicle listens on")
     parser.add_argument("--scenario", type=Path, default=None, metavar="FILE",
                         help="scenario TOML file (default: the shipped default scenario)")
-    parser.add_argument("--seed", type=seed, default=DEFAULT_SEED, metavar="K",
-                        help=f"run seed, 0 to 2**32 - 1 (the target cues come from it; use the vehicles' seed; "
-                             f"default {DEFAULT_SEED})")
+    parser.add_argument("--cue", type=Path, required=True, metavar="FILE",
+                        help="the mission cue, JSON: where each target was at the start (mission/cue.py; "
+                             "cooptrack cue writes a simulated run's)")
+    parser.add_argument("--map", type=Path, default=None, metavar="FILE",
+                        help="the map, GeoJSON streets and buildings (mission/geojson_map.py; cooptrack map "
+                             "export writes a scenario's); default: the scenario's generated city")
     parser.add_argument("--team-listen", type=parse_address, default=("127.0.0.1", 0), metavar="HOST:PORT",
                         help="UDP address of the team link (default 127.0.0.1:0: the OS chooses; "
                              "the first line of stdout says which)")
@@ -129,8 +132,13 @@ def run(args: argparse.Namespace) -> int:
     if args.vehicle_signed and key is None:
         print("cooptrack tracker: error: --vehicle-signed needs --key-file", file=sys.stderr)
         return EXIT_USAGE
+    try:
+        cue, city, map_document = _mission_inputs(args, scenario)
+    except ValueError as exc:  # CueError, MapError
+        print(f"cooptrack tracker: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
     mode = METHOD_MODES[args.method]
-    setup = tracker_setup(scenario, args.seed, args.sysid, mode, mavlink_module())
+    setup = tracker_setup(scenario, cue, city, args.sysid, mode, mavlink_module())
     node = TrackerNode(setup)
     try:
         tlog = TlogWriter(args.tlog) if args.tlog is not None else None
@@ -138,7 +146,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"cooptrack tracker: error: --tlog {args.tlog}: cannot write it: {exc.strerror}", file=sys.stderr)
         return EXIT_USAGE
     if tlog is not None:
-        _write_manifest(tlog, args, scenario, signed=key is not None)
+        _write_manifest(tlog, args, scenario, cue, map_document, signed=key is not None)
     # Commands to the vehicle are signed; its telemetry is taken signed or not (a vehicle started
     # without the key streams unsigned) unless --vehicle-signed. The team link takes signed traffic only.
     vehicle_codec = Codec(args.sysid, MAV_COMP_ID_ONBOARD_COMPUTER,
@@ -173,15 +181,40 @@ def run(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _write_manifest(tlog, args, scenario, signed: bool) -> None:
+def _mission_inputs(args, scenario):
+    """(cue, map, the map's GeoJSON document or None) from --cue and --map; CueError or
+    MapError (ValueErrors) name the file and the problem."""
+    import json
+
+    from mission.cue import read_cue
+    from mission.geojson_map import MapError, parse_map
+    from tools.simulated_mission import scenario_origin
+    from vehicle_sim.world import City
+
+    origin = scenario_origin(scenario)
+    cue = read_cue(args.cue, origin)
+    if args.map is None:
+        return cue, City(scenario.city), None
+    try:
+        document = json.loads(args.map.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise MapError(f"{args.map}: cannot read the map: {exc}") from None
+    loaded = parse_map(document, origin, source=str(args.map))
+    if loaded.skipped:
+        logger.info("%s: %d features that are neither streets nor buildings skipped", args.map, loaded.skipped)
+    return cue, loaded.city, document
+
+
+def _write_manifest(tlog, args, scenario, cue, map_document, signed: bool) -> None:
     """The run's manifest first in the tlog, so ``cooptrack replay --rerun`` needs no flags."""
     from gcs.tracker import MAV_COMP_ID_ONBOARD_COMPUTER
     from protocol.codec import Codec
     from protocol.udp_link import wall_clock_us
     from tools.run_manifest import TrackerRun, cooptrack_version
 
-    run = TrackerRun(sysid=args.sysid, seed=args.seed, method=args.method, scenario=scenario,
-                     signed=signed, runner="live", version=cooptrack_version())
+    run = TrackerRun(sysid=args.sysid, seed=None, method=args.method, scenario=scenario,
+                     signed=signed, runner="live", version=cooptrack_version(), cue=cue,
+                     map_document=map_document)
     # a codec of its own: the manifest is not on any link and must not move the links' sequence numbers
     for frame in run.frames(Codec(args.sysid, MAV_COMP_ID_ONBOARD_COMPUTER)):
         tlog.write(wall_clock_us(), frame)

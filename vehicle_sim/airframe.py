@@ -37,7 +37,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from vehicle_sim import physics
-from vehicle_sim.scenario import UavConfig
+from mission.scenario import UavConfig
 
 
 @dataclass(frozen=True, eq=False)

@@ -3,7 +3,7 @@
 A target k at NED point p_k is *visible* from a pose when
 
 * it projects in front of the camera inside the image: |x| <= W/2 and |y| <= H/2, with the pinhole
-  projection of :func:`vehicle_sim.frames.project_to_pixel` (pixels from the image centre,
+  projection of :func:`mission.frames.project_to_pixel` (pixels from the image centre,
   f = (W/2) / tan(FOV/2), FOV horizontal);
 * its slant range ||p_k - p_u|| is at most ``range_m``;
 * the segment from the camera to the target passes through no building (:class:`~vehicle_sim.world.City`).
@@ -23,13 +23,13 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from vehicle_sim import frames
+from mission import frames
 from vehicle_sim.pose import Pose
-from vehicle_sim.scenario import CameraConfig
+from mission.scenario import CameraConfig
 from vehicle_sim.world import City
 
 _GRAZE_M = 1e-6
-"""Segments overlapping a box for less than this (m) are not blocked: vehicle_sim.world's value
+"""Segments overlapping a box for less than this (m) are not blocked: mission.city_map's value
 (a test checks), repeated for the compiled detector."""
 
 _NO_BOXES = np.zeros((0, 3))
@@ -247,7 +247,7 @@ def _segment_clear(
     p_from_ned_m: np.ndarray, p_to_ned_m: np.ndarray, box_min: np.ndarray, box_max: np.ndarray
 ) -> bool:
     """Whether the segment between two (3,) NED points is blocked by no box ([B, 3] min/max corners):
-    the arithmetic of :func:`vehicle_sim.world._segments_clear` for one segment, repeated here because
+    the arithmetic of :func:`mission.city_map._segments_clear` for one segment, repeated here because
     a cached kernel may call only the kernels of its own file (a test checks the two agree)."""
     start = (p_from_ned_m[0], p_from_ned_m[1], p_from_ned_m[2])
     end = (p_to_ned_m[0], p_to_ned_m[1], p_to_ned_m[2])
@@ -267,7 +267,7 @@ def _box_blocks_segment(
     hi: tuple[float, float, float],
 ) -> bool:
     """Whether the segment start -> end overlaps the box [lo, hi] for more than _GRAZE_M: the slab
-    method of :func:`vehicle_sim.world._box_blocks_segment` (Kay & Kajiya 1986; Williams et al. 2005),
+    method of :func:`mission.city_map._box_blocks_segment` (Kay & Kajiya 1986; Williams et al. 2005),
     the same operations in the same order."""
     for axis in range(3):
         if lo[axis] > max(start[axis], end[axis]) or hi[axis] < min(start[axis], end[axis]):
@@ -292,7 +292,7 @@ def _box_blocks_segment(
 def _rot_ned_from_camera(
     roll_rad: float, pitch_rad: float, yaw_rad: float, az_rad: float, el_rad: float
 ) -> np.ndarray:
-    """R_b^i R_g^b R_c^g, camera axes to NED (eq. 5): :func:`vehicle_sim.frames.rot_ned_from_camera`
+    """R_b^i R_g^b R_c^g, camera axes to NED (eq. 5): :func:`mission.frames.rot_ned_from_camera`
     with the same matrices and BLAS products, repeated because a cached kernel may call only the
     kernels of its own file (a test checks the two agree bit for bit)."""
     cph, sph = math.cos(roll_rad), math.sin(roll_rad)

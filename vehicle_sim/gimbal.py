@@ -9,7 +9,7 @@ Command modes (:class:`MountMode`):
 * ``BODY``: the target angles are body-relative (az, el) as given;
 * ``STABILIZED``: MAV_CMD_DO_MOUNT_CONTROL semantics, earth-frame pitch and body-frame yaw; the
   body-relative target is recomputed every step from the current roll and pitch with
-  :func:`vehicle_sim.frames.mount_to_body_angles`.
+  :func:`mission.frames.mount_to_body_angles`.
 
 The angles reported are the true ones; encoder errors are added in :mod:`vehicle_sim.navigation`.
 The slew is compiled, in :mod:`vehicle_sim.physics`.
@@ -23,8 +23,8 @@ import math
 import numpy as np
 
 from vehicle_sim import physics
-from vehicle_sim.frames import wrap_pi
-from vehicle_sim.scenario import GimbalConfig
+from mission.frames import wrap_pi
+from mission.scenario import GimbalConfig
 
 
 class MountMode(enum.Enum):

@@ -19,9 +19,9 @@ import math
 import numpy as np
 
 from vehicle_sim import physics
-from vehicle_sim.frames import wrap_pi
+from mission.frames import wrap_pi
 from vehicle_sim.pose import Pose
-from vehicle_sim.scenario import NavigationConfig
+from mission.scenario import NavigationConfig
 
 # channel order of the bias / white vectors
 _GPS = slice(0, 3)

@@ -63,7 +63,7 @@ from vehicle_sim.commands import Command
 from vehicle_sim.initial import uav_start_state, vehicle_rng
 from vehicle_sim.node_info import NodeInfo, build_params
 from vehicle_sim.params import ParamError
-from vehicle_sim.scenario import Scenario
+from mission.scenario import Scenario
 from vehicle_sim.sim import CameraFrame, TelemetrySample, VehicleSim
 from vehicle_sim.streams import StreamSchedule, TelemetryBuilder
 from vehicle_sim.targets import TargetTruth

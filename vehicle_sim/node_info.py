@@ -28,9 +28,9 @@ import math
 from typing import TYPE_CHECKING, Any
 
 from protocol import units
-from vehicle_sim.frames import focal_length_px
+from mission.frames import focal_length_px
 from vehicle_sim.params import ParamSpec, ParamTable
-from vehicle_sim.scenario import AIRSPEED_RANGE_MPS, GIMBAL_RATE_RANGE_DPS, GRAVITY_MPS2
+from mission.scenario import AIRSPEED_RANGE_MPS, GIMBAL_RATE_RANGE_DPS, GRAVITY_MPS2
 
 if TYPE_CHECKING:  # pragma: no cover
     from vehicle_sim.node import VehicleNode

@@ -7,8 +7,8 @@ pack their state into float vectors (layouts below) and unpack the result.
 
 A kernel here calls only kernels of this module: numba checks a cached kernel against its own
 source file only.  So the two helpers shared with other modules are repeated here with the same
-arithmetic (:func:`_wrap_pi` is :func:`vehicle_sim.frames.wrap_pi`, :func:`_mount_to_body_angles` is
-:func:`vehicle_sim.frames.mount_to_body_angles`); tests check them against the originals.  Compiled
+arithmetic (:func:`_wrap_pi` is :func:`mission.frames.wrap_pi`, :func:`_mount_to_body_angles` is
+:func:`mission.frames.mount_to_body_angles`); tests check them against the originals.  Compiled
 ``math.hypot`` may differ from CPython's in the last bit, so compiled trajectories can too.
 
 Random numbers are never drawn here: the navigation normals come in as rows of an array drawn by
@@ -22,7 +22,7 @@ import math
 import numba
 import numpy as np
 
-GRAVITY_MPS2 = 9.80665  # must equal vehicle_sim.scenario.GRAVITY_MPS2 (a test checks)
+GRAVITY_MPS2 = 9.80665  # must equal mission.scenario.GRAVITY_MPS2 (a test checks)
 GRID_EPS_S = 1e-9  # grid instants closer than this coincide
 
 # airframe vector: state, commanded orbit (guidance), parameters from UavConfig
@@ -43,7 +43,7 @@ PAST_LIMIT, AT_EVENT, NEED_NORMALS = 0, 1, 2
 
 @numba.njit(cache=True)
 def _wrap_pi(angle_rad: float) -> float:
-    """An angle wrapped to [-pi, pi) (:func:`vehicle_sim.frames.wrap_pi`)."""
+    """An angle wrapped to [-pi, pi) (:func:`mission.frames.wrap_pi`)."""
     return (angle_rad + math.pi) % (2.0 * math.pi) - math.pi
 
 
@@ -125,7 +125,7 @@ def _mount_to_body_angles(
     mount_pitch_rad: float, mount_yaw_rad: float, roll_rad: float, pitch_rad: float
 ) -> tuple[float, float]:
     """Body-relative gimbal (az, el) of an earth-frame pitch and body-frame yaw: the arithmetic of
-    :func:`vehicle_sim.frames.mount_to_body_angles` (level-frame axis rotated by eq. (6) at zero yaw)."""
+    :func:`mission.frames.mount_to_body_angles` (level-frame axis rotated by eq. (6) at zero yaw)."""
     cp, sp = math.cos(mount_pitch_rad), math.sin(mount_pitch_rad)
     ln, le, ld = cp * math.cos(mount_yaw_rad), cp * math.sin(mount_yaw_rad), -sp  # level frame
     cph, sph = math.cos(roll_rad), math.sin(roll_rad)

@@ -1,6 +1,6 @@
 """Pose of a UAV and its gimbal: what the camera model and the telemetry need.
 
-Angles follow :mod:`vehicle_sim.frames`: roll/pitch/yaw of the body in NED (eq. 6) and the gimbal's
+Angles follow :mod:`mission.frames`: roll/pitch/yaw of the body in NED (eq. 6) and the gimbal's
 body-relative azimuth/elevation (``el < 0`` looks down).
 """
 
@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vehicle_sim import frames
+from mission import frames
 
 
 @dataclass(frozen=True, eq=False)

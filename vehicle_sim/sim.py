@@ -18,14 +18,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vehicle_sim import frames, physics
+from mission import frames
+from vehicle_sim import physics
 from vehicle_sim.airframe import Airframe, AirframeState, GuidanceMode
 from vehicle_sim.camera import Camera, Detection
-from vehicle_sim.frames import wrap_pi
+from mission.frames import wrap_pi
 from vehicle_sim.gimbal import Gimbal
 from vehicle_sim.navigation import NavErrors
 from vehicle_sim.pose import Pose
-from vehicle_sim.scenario import Scenario
+from mission.scenario import Scenario
 from vehicle_sim.targets import TargetTruth
 from vehicle_sim.world import City
 

@@ -16,10 +16,10 @@ scenario origin; home is the origin on the ground (down = 0), so ``relative_alt`
 scenario origin altitude is used as both the ellipsoidal and the mean-sea-level height (no geoid
 model: they differ by a constant, which does not matter to a local simulation). Gimbal attitude is
 ArduPilot's mount convention: earth-frame pitch, body-frame yaw
-(:func:`vehicle_sim.frames.body_to_mount_angles` of the reported body-relative angles and reported
+(:func:`mission.frames.body_to_mount_angles` of the reported body-relative angles and reported
 roll/pitch); GIMBAL_DEVICE_ATTITUDE_STATUS carries it as the quaternion of (roll 0, pitch, yaw) with
 GIMBAL_DEVICE_FLAGS_YAW_IN_VEHICLE_FRAME, and a tracker recovers the body-relative angles with
-:func:`vehicle_sim.frames.mount_to_body_angles`.
+:func:`mission.frames.mount_to_body_angles`.
 """
 
 from __future__ import annotations
@@ -33,9 +33,9 @@ import numpy as np
 
 from protocol import units
 from protocol.units import GeoOrigin
-from vehicle_sim import frames
+from mission import frames
 from vehicle_sim.pose import Pose
-from vehicle_sim.scenario import GRAVITY_MPS2, Scenario
+from mission.scenario import GRAVITY_MPS2, Scenario
 from vehicle_sim.sim import TelemetrySample
 
 _EPS_S = 1e-6

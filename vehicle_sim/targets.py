@@ -17,7 +17,7 @@ import bisect
 
 import numpy as np
 
-from vehicle_sim.scenario import TargetConfig
+from mission.scenario import TargetConfig
 from vehicle_sim.world import City
 
 TARGET_STREAM = 1

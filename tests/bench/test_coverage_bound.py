@@ -11,11 +11,11 @@ from bench.bound_planner import (
     PlannerConfig, best_new, candidate_axes, choose_aim, choose_team_centres, popcount, rollout,
 )
 from bench.coverage_bound import bound_coverage, fly_bound, main, no_buildings, tracker_coverage
-from vehicle_sim import frames
+from mission import frames
 from vehicle_sim.camera import Camera
 from vehicle_sim.initial import uav_start_state, vehicle_rng
 from vehicle_sim.pose import Pose
-from vehicle_sim.scenario import load_scenario
+from mission.scenario import load_scenario
 from vehicle_sim.sim import VehicleSim
 from vehicle_sim.targets import TargetTruth
 from vehicle_sim.world import City

@@ -1,7 +1,7 @@
 """The per-target geolocation EKF: geometry, convergence and NEES, gating, adoption.
 
 NEES tuning (what was tuned and why). The simulated telemetry has the default scenario's error
-levels (vehicle_sim/scenarios/default.toml [navigation]): GPS bias 2.1 m N/E and 4 m D, attitude
+levels (mission/scenarios/default.toml [navigation]): GPS bias 2.1 m N/E and 4 m D, attitude
 bias 0.7/0.7/1.5 deg roll/pitch/yaw, gimbal bias 0.3 deg, all constant over a run, plus small
 white noise and 1 px pixel noise. With the physical R (bias variances as if white) the filter
 averages the biases "away" and its position NEES is about 21 (95 % band for 50 runs:
@@ -31,7 +31,7 @@ from gcs.measurement import (
 )
 from gcs.pose_history import ReportedPose
 from gcs.target_model import measurement_function
-from vehicle_sim import frames
+from mission import frames
 
 F_PX = frames.focal_length_px(640, math.radians(40.0))
 RATE_HZ = 5.0
@@ -41,7 +41,7 @@ N_RUNS = 50
 
 # ---------------------------------------------------------------------------------------------
 # Independent truth + noisy-telemetry simulation of one UAV loitering over one ground target. The
-# truth is built with vehicle_sim.frames only (gimbal pointing, pinhole projection); the noise goes
+# truth is built with mission.frames only (gimbal pointing, pinhole projection); the noise goes
 # into the *reported* pose, never into the truth (docs/architecture.md#measurement-noise).
 
 GRAVITY_MPS2 = 9.80665
@@ -164,7 +164,7 @@ def simulate(
 
 def _exact_measurement(t, p_target, p_uav, v_uav=(13.0, 0.0, 0.0), roll=0.1, pitch=0.03, yaw=0.4,
                        offset=(6.0, -4.0, 0.0), sigma=(0.01, 2.0)):
-    """A noise-free detection built with vehicle_sim.frames (gimbal near, not at, the target)."""
+    """A noise-free detection built with mission.frames (gimbal near, not at, the target)."""
     p_target, p_uav = np.asarray(p_target, float), np.asarray(p_uav, float)
     az, el = frames.gimbal_angles_for_target(p_target + np.asarray(offset), p_uav, roll, pitch, yaw)
     x_px, y_px, _ = frames.project_to_pixel(p_target, p_uav, F_PX, roll, pitch, yaw, az, el)

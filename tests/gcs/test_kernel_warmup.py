@@ -14,11 +14,12 @@ from gcs.estimation import FilterConfig, TargetFilter
 from gcs.kernel_warmup import warm_up
 from gcs.measurement import LosMeasurement, measurement_covariance
 from tools import lockstep
-from vehicle_sim import camera, frames, physics, world
-from vehicle_sim.scenario import load_scenario
+from mission import city_map, frames
+from vehicle_sim import camera, physics
+from mission.scenario import load_scenario
 
 MODULES = (target_model, fusion, path_planner, sensor_manager, road_kernels, search_view, units, validation,
-           camera, frames, physics, world)
+           camera, frames, physics, city_map)
 
 
 def _kernels():

@@ -19,7 +19,7 @@ from gcs.measurement import (
 )
 import gcs.measurement as measurement_module
 from gcs.pose_history import ReportedPose
-from vehicle_sim import frames
+from mission import frames
 
 F_PX = frames.focal_length_px(640, math.radians(40.0))
 

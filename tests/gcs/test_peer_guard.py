@@ -99,7 +99,7 @@ def test_disabled_guard_passes_everything():
 
 def test_lying_peer_in_a_lockstep_team():
     from tools.lockstep import run_once
-    from vehicle_sim.scenario import load_scenario
+    from mission.scenario import load_scenario
 
     scenario = load_scenario()
     errors = {}
@@ -159,7 +159,7 @@ def test_a_liar_among_close_targets_is_banned_by_what_the_cameras_do_not_see():
     # Seed 10: the targets stay within twice the camera range of each other, so the reach check
     # passes, and with the liar's estimates adopted the UAVs never see a target to compare with.
     from tools.lockstep import LockstepRun
-    from vehicle_sim.scenario import load_scenario
+    from mission.scenario import load_scenario
 
     banned = {}
     for name, config in {"view check": GuardConfig(), "no view check": GuardConfig(view_miss_frames=10**9)}.items():
@@ -184,7 +184,7 @@ def test_an_honest_peer_a_little_off_near_a_wall_is_not_struck():
     # Seed 15: at 14-16 s peer 2's estimate of target 2 is 15 m off and the target itself is out
     # of UAV 1's view; the claimed point alone was in view, and UAV 1 banned its honest peer.
     from tools.lockstep import LockstepRun
-    from vehicle_sim.scenario import load_scenario
+    from mission.scenario import load_scenario
 
     run = LockstepRun(load_scenario(), 15, "cooperative")
     run.run(20.0)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from gcs.pose_history import PoseHistory
-from vehicle_sim import frames
+from mission import frames
 
 
 def _filled(n=11, dt=0.1):

@@ -9,7 +9,7 @@ import pytest
 
 from gcs import road_kernels as kernels
 from gcs.road_search import RoadNetwork
-from vehicle_sim.scenario import load_scenario
+from mission.scenario import load_scenario
 from vehicle_sim.world import City
 
 CLASS_COUNT = 7

@@ -10,7 +10,7 @@ from gcs import road_search as rs
 from gcs import search_view as sv
 from gcs.pose_history import ReportedPose
 from gcs.sensor_manager import CameraGeometry
-from vehicle_sim.scenario import load_scenario
+from mission.scenario import load_scenario
 from vehicle_sim.world import City
 
 CAMERA = CameraGeometry(math.radians(40), 640, 480, 250.0)

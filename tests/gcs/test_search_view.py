@@ -10,8 +10,8 @@ from gcs import search_view as sv
 from gcs.pose_history import ReportedPose
 from gcs.road_search import RoadNetwork
 from gcs.sensor_manager import CameraGeometry
-from vehicle_sim.frames import rot_ned_from_camera
-from vehicle_sim.scenario import load_scenario
+from mission.frames import rot_ned_from_camera
+from mission.scenario import load_scenario
 from vehicle_sim.world import City
 
 CAMERA = CameraGeometry(math.radians(40), 640, 480, 250.0)

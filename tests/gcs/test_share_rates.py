@@ -8,7 +8,7 @@ import pytest
 
 from gcs.cadence import Cadence
 from tools.lockstep import LockstepRun
-from vehicle_sim.scenario import ScenarioError, load_scenario, parse_scenario
+from mission.scenario import ScenarioError, load_scenario, parse_scenario
 
 ESTIMATE, PATH, GIMBAL = 61001, 61002, 61003
 
@@ -132,12 +132,12 @@ def test_a_cadence_of_period_zero_is_always_due_and_a_negative_period_is_refused
 @pytest.mark.parametrize("rate_hz, max_age_s, timeout_s", [(10.0, 2.0, 1.0), (1.0, 2.0, 2.0), (0.25, 8.0, 8.0)])
 def test_peers_stay_fresh_for_two_share_periods(rate_hz, max_age_s, timeout_s, monkeypatch):
     from gcs import decisions
-    from gcs.config import tracker_setup
+    from tools.simulated_mission import simulated_tracker_setup
     from protocol.dialect import mavlink_module
     from protocol.messages import CooptrackMode
 
     scenario = _with_rates(estimate_share_rate_hz=rate_hz, path_share_rate_hz=rate_hz)
-    setup = tracker_setup(scenario, 1, 1, CooptrackMode.COOPERATIVE, mavlink_module())
+    setup = simulated_tracker_setup(scenario, 1, 1, CooptrackMode.COOPERATIVE, mavlink_module())
     assert (setup.peer_estimate_max_age_s, setup.path_claim_timeout_s) == (max_age_s, timeout_s)
     timeouts = []
     decide = decisions.decide_path

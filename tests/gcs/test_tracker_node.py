@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from gcs.config import tracker_setup
+from tools.simulated_mission import simulated_tracker_setup
 from gcs.estimation import TargetFilter
 from gcs.fusion import TrackEstimate
 from gcs.tracker import Link, TrackerNode
@@ -13,7 +13,7 @@ from protocol import messages
 from protocol.codec import Codec
 from protocol.dialect import mavlink_module
 from tools.lockstep import LockstepRun, run_once
-from vehicle_sim.scenario import load_scenario
+from mission.scenario import load_scenario
 
 MAV = mavlink_module()
 
@@ -24,7 +24,7 @@ def scenario():
 
 
 def _node(scenario, mode=messages.CooptrackMode.COOPERATIVE, sysid=1):
-    return TrackerNode(tracker_setup(scenario, 7, sysid, mode, MAV))
+    return TrackerNode(simulated_tracker_setup(scenario, 7, sysid, mode, MAV))
 
 
 def _from(msg, sysid, compid):
@@ -113,8 +113,8 @@ def test_lost_vehicle_is_reported_and_not_commanded(scenario):
 def test_every_cue_starts_a_filter_identical_for_both_methods(scenario):
     a = _node(scenario, messages.CooptrackMode.COOPERATIVE)
     b = _node(scenario, messages.CooptrackMode.INDEPENDENT, sysid=2)
-    np.testing.assert_array_equal(a.setup.cues_p_ne_m, b.setup.cues_p_ne_m)
-    assert a.setup.cues_p_ne_m.shape == (scenario.targets.count, 2)
+    np.testing.assert_array_equal(a.setup.cue.p_ne_m, b.setup.cue.p_ne_m)
+    assert a.setup.cue.p_ne_m.shape == (scenario.targets.count, 2)
 
 
 def test_cooperation_reduces_error_on_a_short_run(scenario):

@@ -12,7 +12,7 @@ import socket
 import pytest
 
 from tools.lockstep import LockstepRun
-from vehicle_sim.scenario import load_scenario
+from mission.scenario import load_scenario
 
 
 @pytest.fixture(scope="session", autouse=True)

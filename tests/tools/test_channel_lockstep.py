@@ -11,7 +11,7 @@ from tests.support import cli_status
 from tools import cli
 from tools.channel import channel_from_spec
 from tools.lockstep import LockstepRun, run_once
-from vehicle_sim.scenario import load_scenario
+from mission.scenario import load_scenario
 
 CONTRACT = {"scenario", "runs", "duration_s", "seed", "methods", "improvement_pct"}
 

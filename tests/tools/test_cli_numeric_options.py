@@ -35,6 +35,7 @@ from protocol.codec import Codec
 from protocol.dialect import mavlink_module
 from protocol.tlog import TlogWriter
 from tools import cli, compare, run_cmd, runtime, tracker_cmd
+from tests.support import cue_file
 
 NUMBER_TYPES = (int, float, runtime.positive_float)
 ABSURD = ("0", "-1", "nan", "1e300")
@@ -47,7 +48,7 @@ EXPECTED = {
     ("run", "--latency-ms"), ("run", "--jitter-ms"), ("run", "--seed"), ("experiment", "--runs"),
     ("experiment", "--jobs"), ("experiment", "--liars"), ("experiment", "--loss"),
     ("experiment", "--range-m"), ("experiment", "--seed"), ("compare", "--tolerance-m"),
-    ("replay", "--speed"),
+    ("replay", "--speed"), ("cue", "--seed"),
 }
 
 
@@ -115,7 +116,10 @@ def _base(command: str, tmp_path, sink_port: int) -> list[str]:
     if command == "vehicle":
         return ["vehicle", "--sysid", "1", "--listen", "127.0.0.1:0", "--duration", "0.2", "--speedup", "10"]
     if command == "tracker":
-        return ["tracker", "--sysid", "1", "--vehicle", "127.0.0.1:9", "--duration", "0.2"]
+        return ["tracker", "--sysid", "1", "--vehicle", "127.0.0.1:9", "--duration", "0.2",
+                "--cue", str(cue_file(tmp_path))]
+    if command == "cue":
+        return ["cue", "--out", str(tmp_path / "cue.json")]
     if command == "run":
         return ["run", "--out", str(tmp_path / "run"), "--quiet", "--duration", "1"]
     if command == "compare":

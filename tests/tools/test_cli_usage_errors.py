@@ -8,7 +8,7 @@ import sys
 
 import pytest
 
-from tests.support import cli_status
+from tests.support import cli_status, cue_file
 from tools.experiment import DASK_INSTALL
 
 
@@ -75,8 +75,9 @@ def test_scheduler_that_is_not_an_address_is_a_usage_error(tmp_path, capsys):
 
 
 # ---------------------------------------------------------------- live commands: ports, start time
-def test_tracker_names_the_team_address_it_cannot_bind(capsys, bound_udp_port):
-    argv = ["tracker", "--sysid", "1", "--vehicle", "127.0.0.1:9", "--team-listen", f"127.0.0.1:{bound_udp_port}"]
+def test_tracker_names_the_team_address_it_cannot_bind(capsys, bound_udp_port, tmp_path):
+    argv = ["tracker", "--sysid", "1", "--vehicle", "127.0.0.1:9", "--team-listen", f"127.0.0.1:{bound_udp_port}",
+            "--cue", str(cue_file(tmp_path))]
     assert cli_status(argv) == 2
     err = _error(capsys)
     where = f"127.0.0.1:{bound_udp_port}"
@@ -108,7 +109,8 @@ def test_vehicle_refuses_a_bad_start_time_on_stdin(capsys, monkeypatch, line):
 @pytest.mark.parametrize(("command", "flag"), [("vehicle", "--truth-log"), ("tracker", "--tlog")])
 def test_a_log_that_cannot_be_written_is_a_usage_error(tmp_path, capsys, command, flag):
     base = {"vehicle": ["vehicle", "--sysid", "1", "--listen", "127.0.0.1:0", "--duration", "0.1"],
-            "tracker": ["tracker", "--sysid", "1", "--vehicle", "127.0.0.1:9", "--duration", "0.1"]}[command]
+            "tracker": ["tracker", "--sysid", "1", "--vehicle", "127.0.0.1:9", "--duration", "0.1",
+                        "--cue", str(cue_file(tmp_path))]}[command]
     path = tmp_path / "no such folder" / "x.tlog"
     assert cli_status([*base, flag, str(path)]) == 2
     assert f"{flag} {path}: cannot write it: No such file or directory" in _error(capsys)

@@ -21,7 +21,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from gcs.config import tracker_setup
+from tools.simulated_mission import simulated_tracker_setup
 from gcs.tracker import Link, TrackerNode
 from protocol import signing
 from protocol.codec import Codec
@@ -29,8 +29,8 @@ from protocol.dialect import mavlink_module
 from protocol.messages import CooptrackMode
 from protocol.signing import wall_clock_timestamp
 from vehicle_sim.node import VehicleNode
-from vehicle_sim.scenario import load_scenario
-from tests.support import CooptrackProcess
+from mission.scenario import load_scenario
+from tests.support import CooptrackProcess, cue_file
 
 MAV = mavlink_module()
 KEY = bytes(range(7, 39))
@@ -195,7 +195,7 @@ class TrackerHarness:
 
     def __init__(self, scenario) -> None:
         self.vehicle = VehicleNode(1, scenario, 9, MAV)
-        self.node = TrackerNode(tracker_setup(scenario, 9, 1, CooptrackMode.COOPERATIVE, MAV))
+        self.node = TrackerNode(simulated_tracker_setup(scenario, 9, 1, CooptrackMode.COOPERATIVE, MAV))
         self.v_tx, self.v_rx = Codec(1, 1), Codec(1, 191)
         self.t_s = 0.0
         self.sent: list = []
@@ -362,7 +362,8 @@ def test_tracker_process_survives_hostile_datagrams(tmp_path):
     fake_vehicle, monitor, team_fuzzer = Udp(), Udp(), Udp()
     tracker = Process(tmp_path, "tracker", "-v", "tracker", "--sysid", "1",
                       "--vehicle", f"127.0.0.1:{fake_vehicle.port}", "--speedup", "4",
-                      "--key-file", str(key_file), "--monitor", f"127.0.0.1:{monitor.port}")
+                      "--key-file", str(key_file), "--monitor", f"127.0.0.1:{monitor.port}",
+                      "--cue", str(cue_file(tmp_path)))
     started = time.monotonic()
     telemetry = Codec(1, 1)
     origin = load_scenario().origin

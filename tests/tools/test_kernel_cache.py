@@ -6,7 +6,7 @@ import importlib
 import sys
 
 from tools import kernel_cache
-from vehicle_sim.scenario import load_scenario
+from mission.scenario import load_scenario
 
 KERNEL_SOURCE = '''
 import numba

@@ -10,7 +10,7 @@ from protocol import messages
 from protocol.codec import Codec
 from protocol.units import GeoOrigin
 from tools.live_monitor import LiveMonitor
-from vehicle_sim.scenario import load_scenario
+from mission.scenario import load_scenario
 from vehicle_sim.targets import TargetTruth
 from vehicle_sim.world import City
 

@@ -5,7 +5,7 @@ import pytest
 
 from protocol.dialect import register_with_pymavlink
 from tools.lockstep import LockstepRun, run_once
-from vehicle_sim.scenario import load_scenario
+from mission.scenario import load_scenario
 
 
 @pytest.fixture(scope="module")

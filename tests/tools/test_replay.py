@@ -13,7 +13,7 @@ from protocol.tlog import TlogWriter, read_tlog
 from tools import cli
 from tools.lockstep import run_once
 from tools.run_manifest import cooptrack_version, tracker_run
-from vehicle_sim.scenario import default_scenario_path, load_scenario
+from mission.scenario import default_scenario_path, load_scenario
 
 
 @pytest.fixture(scope="module")

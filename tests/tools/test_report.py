@@ -7,7 +7,7 @@ import numpy as np
 
 from tools import metrics, report
 from tools.figure_data import city_layout
-from vehicle_sim.scenario import load_scenario
+from mission.scenario import load_scenario
 from vehicle_sim.world import City
 
 

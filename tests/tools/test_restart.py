@@ -25,7 +25,8 @@ from protocol.dialect import mavlink_module
 from protocol.messages import TargetEstimate
 from protocol.tlog import read_tlog
 from protocol.units import GeoOrigin
-from vehicle_sim.scenario import load_scenario
+from mission.scenario import load_scenario
+from tests.support import cue_file
 
 pytestmark = pytest.mark.slow
 
@@ -93,7 +94,8 @@ def test_killed_tracker_rejoins_and_recovers(tmp_path):
         def tracker(sysid: int, tlog: str, peer: int | None):
             argv = ["tracker", "--sysid", str(sysid), "--vehicle", f"127.0.0.1:{vehicles[sysid - 1][1]}",
                     "--tlog", str(tmp_path / tlog), "--key-file", str(key),
-                    "--monitor", f"127.0.0.1:{monitor.port}", *common]
+                    "--monitor", f"127.0.0.1:{monitor.port}", "--cue", str(cue_file(tmp_path, 3)),
+                    "--speedup", str(SPEEDUP)]
             if peer is not None:
                 argv += ["--team-peer", f"127.0.0.1:{peer}"]
             proc, port = _spawn(tmp_path, tlog, *argv)

@@ -34,7 +34,8 @@ def test_run_ends_cleanly_with_results(live_run):
     assert result.returncode == 0, result.stderr
     summary = json.loads((out / "summary.json").read_text())
     assert summary["runs"] == 1 and set(summary["methods"]) == {"cooperative"}
-    for name in ("tracker1.tlog", "tracker2.tlog", "truth.tlog", "fig5_error_vs_time.png", "tables.md"):
+    for name in ("tracker1.tlog", "tracker2.tlog", "truth.tlog", "fig5_error_vs_time.png", "tables.md",
+                 "cue.json", "city.geojson"):
         assert (out / name).stat().st_size > 0, name
     assert (out / "team.key").stat().st_mode & 0o777 == 0o600
 
@@ -56,7 +57,8 @@ def test_tlogs_read_with_stock_pymavlink(live_run):
 
 
 def test_a_live_tlog_reruns_with_no_flags(live_run):
-    """The run used seed 2, not the default: the tlog's manifest says so."""
+    """The run used seed 2, not the default: the tlog's manifest records the cue and map the
+    tracker was given (its files), so no seed is needed, and one is refused."""
     out, _ = live_run
     result = subprocess.run([sys.executable, "-m", "tools.cli", "replay", str(out / "tracker1.tlog"), "--rerun"],
                             capture_output=True, text=True, check=False)
@@ -64,7 +66,7 @@ def test_a_live_tlog_reruns_with_no_flags(live_run):
     assert "within the 5 m tolerance" in result.stdout
     wrong = subprocess.run([sys.executable, "-m", "tools.cli", "replay", str(out / "tracker1.tlog"), "--rerun",
                             "--seed", "1"], capture_output=True, text=True, check=False)
-    assert wrong.returncode == 2 and "records seed 2" in wrong.stderr
+    assert wrong.returncode == 2 and "records the tracker's cue, not a seed" in wrong.stderr
 
 
 def test_truth_log_has_every_target(live_run):

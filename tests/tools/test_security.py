@@ -25,7 +25,7 @@ from protocol.codec import Codec
 from protocol.dialect import mavlink_module
 from protocol.signing import MAX_TIMESTAMP, SigningConfig, wall_clock_timestamp
 from tools import cli
-from tests.support import REPO, CooptrackProcess
+from tests.support import REPO, CooptrackProcess, cue_file
 
 pytestmark = pytest.mark.slow
 SPEEDUP = "4"
@@ -140,7 +140,7 @@ def keyed_team(tmp_path, key_file):
                               "--vehicle", f"127.0.0.1:{vehicle.port}", "--speedup", SPEEDUP,
                               "--key-file", str(key_file), "--vehicle-signed",
                               "--team-peer", f"127.0.0.1:{peer_rx.address[1]}",
-                              "--monitor", f"127.0.0.1:{monitor.address[1]}")
+                              "--monitor", f"127.0.0.1:{monitor.address[1]}", "--cue", str(cue_file(tmp_path)))
             procs.append(tracker)
             return tracker
 
@@ -223,7 +223,7 @@ def test_vehicle_signed_tracker_ignores_an_unkeyed_vehicle(tmp_path, key_file):
         tracker = Process(tmp_path, "tracker", "-v", "tracker", "--sysid", "1",
                           "--vehicle", f"127.0.0.1:{vehicle.port}", "--speedup", SPEEDUP,
                           "--key-file", str(key_file), "--vehicle-signed", "--duration", "1",
-                          "--monitor", f"127.0.0.1:{monitor.address[1]}")
+                          "--monitor", f"127.0.0.1:{monitor.address[1]}", "--cue", str(cue_file(tmp_path)))
         try:
             status = monitor.wait_for(_status_from(1))
             assert status.vehicle_ok == 0
@@ -236,8 +236,9 @@ def test_vehicle_signed_tracker_ignores_an_unkeyed_vehicle(tmp_path, key_file):
         monitor.close()
 
 
-def test_vehicle_signed_needs_a_key(capsys):
-    assert cli.main(["tracker", "--sysid", "1", "--vehicle", "127.0.0.1:9", "--vehicle-signed"]) == 2
+def test_vehicle_signed_needs_a_key(capsys, tmp_path):
+    assert cli.main(["tracker", "--sysid", "1", "--vehicle", "127.0.0.1:9", "--vehicle-signed",
+                     "--cue", str(cue_file(tmp_path))]) == 2
     assert "--vehicle-signed needs --key-file" in capsys.readouterr().err
 
 

@@ -8,14 +8,16 @@ import pytest
 
 from tools import cli
 from tools.lockstep import run_once
-from vehicle_sim.scenario import default_scenario_path, load_scenario
+from mission.scenario import default_scenario_path, load_scenario
+from tests.support import cue_file
 
 
 def _commands(scenario_or_key: str, path: str, out_dir) -> dict[str, list[str]]:
     flag = ["--scenario", path] if scenario_or_key == "scenario" else ["--key-file", path]
     return {
         "vehicle": ["vehicle", "--sysid", "1", "--listen", "127.0.0.1:0", "--duration", "0.1", *flag],
-        "tracker": ["tracker", "--sysid", "1", "--vehicle", "127.0.0.1:9", "--duration", "0.1", *flag],
+        "tracker": ["tracker", "--sysid", "1", "--vehicle", "127.0.0.1:9", "--duration", "0.1",
+                    "--cue", str(cue_file(out_dir)), *flag],
         "run": ["run", "--out", str(out_dir / "run"), "--quiet", "--duration", "0.1", *flag],
         "experiment": ["experiment", "--runs", "1", "--jobs", "1", "--out", str(out_dir / "exp"), *flag],
     }

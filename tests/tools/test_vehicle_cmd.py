@@ -91,7 +91,7 @@ def test_help_explains_every_option(capsys):
 
 
 def test_broken_scenario_is_a_clear_usage_error(tmp_path, capsys):
-    from vehicle_sim.scenario import default_scenario_path
+    from mission.scenario import default_scenario_path
 
     bad = tmp_path / "bad.toml"
     bad.write_text(default_scenario_path().read_text().replace("altitude_m = 100.0", "altitude_m = -5.0"))

@@ -6,16 +6,17 @@ import json
 import numba
 import numpy as np
 
-from vehicle_sim import camera, frames, navigation, physics, world
+from mission import city_map, frames
+from vehicle_sim import camera, navigation, physics, world
 from vehicle_sim.initial import initial_conditions, vehicle_rng
-from vehicle_sim.scenario import load_scenario
+from mission.scenario import load_scenario
 from vehicle_sim.sim import VehicleSim, mount_angles_for_point
 from vehicle_sim.targets import TargetTruth
 
 
 def _signatures() -> dict[str, set[str]]:
     return {f"{module.__name__}.{name}": set(map(str, obj.signatures))
-            for module in (camera, frames, navigation, physics, world)
+            for module in (camera, frames, navigation, physics, city_map)
             for name, obj in vars(module).items() if isinstance(obj, numba.core.registry.CPUDispatcher)}
 
 

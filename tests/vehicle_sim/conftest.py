@@ -10,7 +10,7 @@ import pytest
 from protocol.codec import Codec
 from protocol.dialect import mavlink_module
 from vehicle_sim.node import VehicleNode
-from vehicle_sim.scenario import load_scenario
+from mission.scenario import load_scenario
 
 GCS_SYSID, GCS_COMPID = 255, 190
 

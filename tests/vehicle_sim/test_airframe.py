@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from vehicle_sim.airframe import Airframe, AirframeState, GuidanceMode, orbit_roll_command, step_kinematics
-from vehicle_sim.scenario import GRAVITY_MPS2, load_scenario
+from mission.scenario import GRAVITY_MPS2, load_scenario
 
 
 @pytest.fixture(scope="module")

@@ -6,10 +6,10 @@ import math
 import numpy as np
 import pytest
 
-from vehicle_sim import frames
+from mission import frames
 from vehicle_sim.camera import Camera, Detection
 from vehicle_sim.pose import Pose
-from vehicle_sim.scenario import load_scenario
+from mission.scenario import load_scenario
 from vehicle_sim.world import City
 
 DOWN = -math.pi / 2
@@ -268,12 +268,12 @@ def test_projection_of_one_point_and_of_none(camera):
 
 
 def test_the_detector_line_of_sight_is_the_city_one():
-    """camera._segment_clear repeats vehicle_sim.world's slab test: random segments against
+    """camera._segment_clear repeats mission.city_map's slab test: random segments against
     overlapping boxes (some on integer faces), the slab edge cases, NaN, zero length, no boxes."""
     from vehicle_sim import camera as camera_module
-    from vehicle_sim import world
+    from mission import city_map
 
-    assert camera_module._GRAZE_M == world._GRAZE_M
+    assert camera_module._GRAZE_M == city_map._GRAZE_M
     rng = np.random.default_rng(17)
     lo = rng.uniform(-60, 40, (40, 3))
     hi = lo + rng.uniform(0.5, 30, (40, 3))
@@ -290,7 +290,7 @@ def test_the_detector_line_of_sight_is_the_city_one():
     p1 = np.vstack([p1, [b for _, b in edge]])
     lo, hi = np.vstack([lo, [[0, 0, -10]]]), np.vstack([hi, [[10, 10, 0]]])
     for boxes in ((lo, hi), (lo[:0], hi[:0])):
-        expected = world._segments_clear(p0, p1, *boxes)
+        expected = ~city_map.segments_hit_boxes(p0, p1, *boxes)
         got = [camera_module._segment_clear(a, b, *boxes) for a, b in zip(p0, p1)]
         assert got == expected.tolist()
         assert 0.05 < 1.0 - expected.mean() < 0.8 if len(boxes[0]) else expected.all()

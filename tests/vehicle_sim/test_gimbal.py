@@ -5,9 +5,9 @@ import math
 
 import pytest
 
-from vehicle_sim import frames
+from mission import frames
 from vehicle_sim.gimbal import Gimbal, MountMode
-from vehicle_sim.scenario import load_scenario
+from mission.scenario import load_scenario
 
 
 @pytest.fixture(scope="module")

@@ -8,7 +8,7 @@ import pytest
 
 from vehicle_sim.navigation import NavErrors
 from vehicle_sim.pose import Pose
-from vehicle_sim.scenario import load_scenario
+from mission.scenario import load_scenario
 
 
 @pytest.fixture(scope="module")
@@ -118,7 +118,7 @@ def test_block_draws_are_the_per_step_draws(nav_cfg):
 
 def _array_reported_pose(nav, true_pose):
     """The reported pose with the errors as array operations (the former form)."""
-    from vehicle_sim.frames import wrap_pi
+    from mission.frames import wrap_pi
 
     e = nav.total
     return Pose(

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from vehicle_sim import frames
+from mission import frames
 from vehicle_sim.sim import mount_angles_for_point
 
 

@@ -12,11 +12,12 @@ import math
 import numpy as np
 import pytest
 
-from vehicle_sim import frames, physics
+from mission import frames
+from vehicle_sim import physics
 from vehicle_sim.airframe import Airframe, AirframeState, GuidanceMode
 from vehicle_sim.gimbal import Gimbal
 from vehicle_sim.initial import initial_conditions, vehicle_rng
-from vehicle_sim.scenario import GRAVITY_MPS2, load_scenario
+from mission.scenario import GRAVITY_MPS2, load_scenario
 from vehicle_sim.sim import VehicleSim, mount_angles_for_point
 from vehicle_sim.targets import TargetTruth
 from vehicle_sim.world import City

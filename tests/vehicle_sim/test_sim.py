@@ -7,7 +7,7 @@ import pytest
 
 from vehicle_sim.airframe import GuidanceMode
 from vehicle_sim.initial import initial_conditions, vehicle_rng
-from vehicle_sim.scenario import load_scenario
+from mission.scenario import load_scenario
 from vehicle_sim.sim import VehicleSim, mount_angles_for_point
 from vehicle_sim.targets import TargetTruth
 from vehicle_sim.world import City
@@ -104,7 +104,7 @@ def test_gimbal_follows_mount_command(world):
     v = _vehicle(world)
     v.command_mount(math.radians(-45.0), math.radians(90.0))
     tel, _ = _flatten([v.step(5.0)])
-    from vehicle_sim.frames import body_to_mount_angles
+    from mission.frames import body_to_mount_angles
 
     p = tel[-1].true_pose
     pitch, yaw = body_to_mount_angles(p.gimbal_az_rad, p.gimbal_el_rad, p.roll_rad, p.pitch_rad)

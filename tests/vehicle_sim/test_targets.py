@@ -7,7 +7,7 @@ import sys
 import numpy as np
 import pytest
 
-from vehicle_sim.scenario import load_scenario
+from mission.scenario import load_scenario
 from vehicle_sim.targets import TargetTruth
 from vehicle_sim.world import City
 
@@ -82,7 +82,7 @@ def test_negative_time_rejected(scenario, city):
 def test_identical_in_another_process(scenario, city):
     code = (
         "import json, sys\n"
-        "from vehicle_sim.scenario import load_scenario\n"
+        "from mission.scenario import load_scenario\n"
         "from vehicle_sim.targets import TargetTruth\n"
         "from vehicle_sim.world import City\n"
         "s = load_scenario()\n"

@@ -6,8 +6,9 @@ import dataclasses
 import numpy as np
 import pytest
 
-from vehicle_sim.scenario import load_scenario
-from vehicle_sim.world import City, segments_hit_boxes
+from mission.scenario import load_scenario
+from mission.city_map import segments_hit_boxes
+from vehicle_sim.world import City
 
 GRAZE_M = 1e-6
 

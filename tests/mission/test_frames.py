@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from vehicle_sim import frames
+from mission import frames
 
 
 def _rx(a):

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from vehicle_sim.initial import initial_conditions
-from vehicle_sim.scenario import (
+from mission.scenario import (
     Scenario,
     ScenarioError,
     default_scenario_path,

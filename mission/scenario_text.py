@@ -1,6 +1,6 @@
 """A scenario as TOML text again: the canonical form that run manifests record.
 
-:func:`scenario_toml` writes every section and key of a :class:`vehicle_sim.scenario.Scenario` in
+:func:`scenario_toml` writes every section and key of a :class:`mission.scenario.Scenario` in
 declaration order, one ``key = value`` per line (floats as Python's shortest round-trip repr,
 which is valid TOML), so ``parse_scenario(scenario_toml(s)) == s`` for every valid scenario and the
 text's digest identifies the scenario whatever file, comments or layout it came from.
@@ -13,7 +13,7 @@ import hashlib
 import json
 from typing import Any
 
-from vehicle_sim.scenario import Scenario
+from mission.scenario import Scenario
 
 
 def scenario_toml(scenario: Scenario) -> str:

@@ -202,7 +202,7 @@ class Scenario:
 
 def default_scenario_path() -> Path:
     """Path of the shipped default scenario (package data)."""
-    return Path(str(resources.files("vehicle_sim") / "scenarios" / "default.toml"))
+    return Path(str(resources.files("mission") / "scenarios" / "default.toml"))
 
 
 def load_scenario(path: str | Path | None = None) -> Scenario:

@@ -6,8 +6,8 @@ from __future__ import annotations
 import dataclasses
 import tomllib
 
-from vehicle_sim.scenario import default_scenario_path, load_scenario, parse_scenario
-from vehicle_sim.scenario_text import scenario_digest, scenario_toml
+from mission.scenario import default_scenario_path, load_scenario, parse_scenario
+from mission.scenario_text import scenario_digest, scenario_toml
 
 
 def test_the_default_scenario_round_trips():
