@@ -11,6 +11,17 @@ MAV_CMD_DO_MOUNT_CONTROL (205)          p1 pitch deg (earth frame), p2 roll deg,
                                         no roll (p2 must still be valid). |pitch| > 90, |roll| > 180,
                                         |yaw| > 360 (centidegrees sent by mistake) or NaN: DENIED.
                                         Other mount modes: DENIED (not available on this gimbal).
+                                        From a sender without gimbal control while another holds
+                                        primary control (gimbal manager, below): DENIED.
+MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE     p1/p2 primary sysid/compid, p3/p4 secondary, p7 gimbal
+(1001)                                  device id (0 or 1): ACCEPTED, then GIMBAL_MANAGER_STATUS if
+                                        the control changed; codes and refusals in
+                                        :mod:`vehicle_sim.gimbal_manager`.
+MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW      p1 pitch deg (earth frame), p2 yaw deg, p3/p4 rates (NaN),
+(1000)                                  p5 GIMBAL_MANAGER_FLAGS (yaw frame), p7 gimbal device id:
+                                        ACCEPTED and pointed like DO_MOUNT_CONTROL; from a sender
+                                        without control while another holds primary control, or
+                                        what :mod:`vehicle_sim.gimbal_manager` refuses: DENIED.
 MAV_CMD_DO_REPOSITION (192)             COMMAND_INT only (COMMAND_LONG: UNSUPPORTED, as ArduPilot).
                                         x/y degE7; z altitude: GLOBAL(_INT) frames AMSL, RELATIVE_ALT
                                         and TERRAIN_ALT frames above home (flat ground: the same).
@@ -26,8 +37,9 @@ MAV_CMD_DO_SET_MODE (176)               p1 must have MAV_MODE_FLAG_CUSTOM_MODE_E
                                         ACCEPTED; any other mode DENIED (not simulated).
 MAV_CMD_COMPONENT_ARM_DISARM (400)      arm: ACCEPTED (always armed, flying); disarm: DENIED (in flight).
 MAV_CMD_REQUEST_MESSAGE (512)           p1 message id: AUTOPILOT_VERSION, HOME_POSITION,
-                                        CAMERA_INFORMATION, MESSAGE_INTERVAL (p2 = id) and every
-                                        stream; ACCEPTED then the message. Unknown ids: DENIED.
+                                        CAMERA_INFORMATION, GIMBAL_MANAGER_INFORMATION,
+                                        MESSAGE_INTERVAL (p2 = id) and every stream; ACCEPTED then
+                                        the message. Unknown ids: DENIED.
 MAV_CMD_SET_MESSAGE_INTERVAL (511)      p1 message id, p2 interval us (-1 off, 0 default). Not a
                                         stream, HEARTBEAT, or faster than the telemetry rate: DENIED.
 MAV_CMD_GET_MESSAGE_INTERVAL (510)      p1 message id: ACCEPTED then MESSAGE_INTERVAL.
@@ -45,6 +57,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from vehicle_sim.airframe import GuidanceMode
+from vehicle_sim.gimbal_manager import NOBODY, Controller, GimbalRequestError, MountTarget
 
 if TYPE_CHECKING:  # pragma: no cover
     from vehicle_sim.node import VehicleNode
@@ -61,22 +74,28 @@ GLOBAL_FRAMES_AMSL = {0, 5}  # GLOBAL, GLOBAL_INT
 
 @dataclass(frozen=True)
 class Command:
-    """A COMMAND_LONG or COMMAND_INT, normalised. ``frame`` is None for COMMAND_LONG."""
+    """A COMMAND_LONG or COMMAND_INT, normalised. ``frame`` is None for COMMAND_LONG; ``source``
+    is the sender (the gimbal manager's arbitration needs it)."""
 
     command: int
     params: tuple[float, float, float, float, float, float, float]
     frame: int | None
     confirmation: int = 0
+    source: Controller = NOBODY
 
     @classmethod
     def from_long(cls, msg: Any) -> Command:
         p = (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7)
-        return cls(int(msg.command), tuple(float(v) for v in p), None, int(msg.confirmation))
+        return cls(int(msg.command), tuple(float(v) for v in p), None, int(msg.confirmation), _sender(msg))
 
     @classmethod
     def from_int(cls, msg: Any) -> Command:
         p = (msg.param1, msg.param2, msg.param3, msg.param4, msg.x, msg.y, msg.z)
-        return cls(int(msg.command), tuple(float(v) for v in p), int(msg.frame))
+        return cls(int(msg.command), tuple(float(v) for v in p), int(msg.frame), source=_sender(msg))
+
+
+def _sender(msg: Any) -> Controller:
+    return Controller(int(msg.get_srcSystem()), int(msg.get_srcComponent()))
 
 
 class CommandError(Exception):
@@ -92,6 +111,8 @@ def execute(node: VehicleNode, cmd: Command, t_s: float) -> tuple[int, list[Any]
     m = node.m
     handlers = {
         m.MAV_CMD_DO_MOUNT_CONTROL: _mount_control,
+        m.MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE: _gimbal_manager_configure,
+        m.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW: _gimbal_manager_pitchyaw,
         m.MAV_CMD_DO_REPOSITION: _reposition,
         m.MAV_CMD_DO_SET_MODE: _set_mode,
         m.MAV_CMD_COMPONENT_ARM_DISARM: _arm_disarm,
@@ -123,7 +144,63 @@ def _mount_control(node: VehicleNode, cmd: Command, t_s: float) -> list[Any]:
         raise _denied(node, f"mount angles out of range: pitch {pitch_deg}, roll {roll_deg}, yaw {yaw_deg}")
     if mode != node.m.MAV_MOUNT_MODE_MAVLINK_TARGETING:
         raise _denied(node, f"mount mode {mode:g} is not available (only 2, MAVLink targeting)")
-    node.sim.command_mount(math.radians(pitch_deg), math.radians(yaw_deg))
+    _point(node, cmd.source, MountTarget(math.radians(pitch_deg), math.radians(yaw_deg)))
+    return []
+
+
+def _point(node: VehicleNode, sender: Controller, target: MountTarget) -> None:
+    """Point the gimbal for ``sender`` if it may (:mod:`vehicle_sim.gimbal_manager`), else DENIED."""
+    manager = node.gimbal_manager
+    if not manager.may_point(sender):
+        node.stats.gimbal_not_in_control += 1
+        holder = manager.primary
+        raise _denied(node, f"gimbal primary control is held by {holder.sysid}/{holder.compid}, "
+                            f"not {sender.sysid}/{sender.compid}")
+    node.sim.command_mount(target.pitch_rad, target.yaw_rad)
+
+
+def _gimbal_request_denied(node: VehicleNode, exc: GimbalRequestError) -> CommandError:
+    node.stats.gimbal_bad_requests += 1
+    return _denied(node, str(exc))
+
+
+def _gimbal_manager_configure(node: VehicleNode, cmd: Command, t_s: float) -> list[Any]:
+    p = cmd.params
+    try:
+        changed = node.gimbal_manager.configure(cmd.source, (p[0], p[1], p[2], p[3]), p[6])
+    except GimbalRequestError as exc:
+        raise _gimbal_request_denied(node, exc) from exc
+    # as ArduPilot: a change of control is announced at once, not at the next status
+    return [node.gimbal_manager_status(t_s)] if changed else []
+
+
+def _gimbal_manager_pitchyaw(node: VehicleNode, cmd: Command, t_s: float) -> list[Any]:
+    pitch_deg, yaw_deg, pitch_rate, yaw_rate, flags, _, device_id = cmd.params
+    try:
+        target = node.gimbal_manager.pitchyaw_target(pitch_deg, yaw_deg, pitch_rate, yaw_rate, flags,
+                                                     device_id, node.estimated_yaw_rad())
+    except GimbalRequestError as exc:
+        raise _gimbal_request_denied(node, exc) from exc
+    _point(node, cmd.source, target)
+    return []
+
+
+def on_gimbal_manager_set_attitude(node: VehicleNode, msg: Any, t_s: float) -> list[Any]:
+    """GIMBAL_MANAGER_SET_ATTITUDE (a message, handled for :mod:`vehicle_sim.node`): pointed like
+    DO_GIMBAL_MANAGER_PITCHYAW; with no ACK to answer, what is not obeyed is counted and dropped."""
+    rates = (msg.angular_velocity_x, msg.angular_velocity_y, msg.angular_velocity_z)
+    try:
+        target = node.gimbal_manager.set_attitude_target(tuple(msg.q), rates, msg.flags, msg.gimbal_device_id,
+                                                         node.estimated_yaw_rad())
+        if target is not None:  # None: every field NaN, no change
+            _point(node, _sender(msg), target)
+    except GimbalRequestError as exc:
+        node.stats.gimbal_bad_requests += 1
+        node.stats.gimbal_set_attitude_dropped += 1
+        node.last_refusal = f"GIMBAL_MANAGER_SET_ATTITUDE: {exc}"
+    except CommandError as exc:  # not in control (counted by _point)
+        node.stats.gimbal_set_attitude_dropped += 1
+        node.last_refusal = f"GIMBAL_MANAGER_SET_ATTITUDE: {exc}"
     return []
 
 

@@ -17,6 +17,10 @@ What it answers (messages addressed to another system or component are ignored, 
 target system 0 is broadcast):
 
 * commands (COMMAND_LONG, COMMAND_INT): always a COMMAND_ACK; see :mod:`vehicle_sim.commands`;
+* the gimbal protocol v2 (:mod:`vehicle_sim.gimbal_manager`): GIMBAL_MANAGER_INFORMATION on
+  request, GIMBAL_MANAGER_STATUS streamed and after every change of control, the configure and
+  pitch/yaw commands, and GIMBAL_MANAGER_SET_ATTITUDE (a message: what it cannot obey is counted
+  and dropped, as it has no answer);
 * parameters: PARAM_REQUEST_LIST, PARAM_REQUEST_READ (by index, or by name when index is -1),
   PARAM_SET (range-checked; the reply is PARAM_VALUE with the value now in force, plus a
   STATUSTEXT when refused); unknown names get no reply (the MAVLink parameter protocol);
@@ -60,12 +64,13 @@ from protocol import messages
 from protocol.units import GeoOrigin
 from vehicle_sim import commands, services, signed_commands
 from vehicle_sim.commands import Command
+from vehicle_sim.gimbal_manager import GimbalManager
 from vehicle_sim.initial import uav_start_state, vehicle_rng
 from vehicle_sim.node_info import NodeInfo, build_params
 from vehicle_sim.params import ParamError
 from vehicle_sim.scenario import Scenario
 from vehicle_sim.sim import CameraFrame, TelemetrySample, VehicleSim
-from vehicle_sim.streams import StreamSchedule, TelemetryBuilder
+from vehicle_sim.streams import GIMBAL_DEVICE_ID, StreamSchedule, TelemetryBuilder
 from vehicle_sim.targets import TargetTruth
 from vehicle_sim.world import City
 
@@ -100,6 +105,9 @@ class NodeStats:
     gcs_heartbeats_unsigned: int = 0  #: unsigned GCS heartbeats while signing is required
     link_rejected_signature: int = 0  #: set by the runner: frames its codec refused (signature, replay)
     link_malformed: int = 0  #: set by the runner: frames its codec could not decode (CRC, unknown id...)
+    gimbal_not_in_control: int = 0  #: pointing refused: another component holds gimbal primary control
+    gimbal_bad_requests: int = 0  #: gimbal manager commands and SET_ATTITUDEs refused for their fields
+    gimbal_set_attitude_dropped: int = 0  #: GIMBAL_MANAGER_SET_ATTITUDEs not obeyed (no ACK to send)
 
     @property
     def comm_errors(self) -> int:
@@ -157,6 +165,7 @@ class VehicleNode:
         self.sim = VehicleSim(scenario, self.city, self.truth, initial, vehicle_rng(seed, index))
         self.stats = NodeStats()
         self.last_refusal = ""
+        self.gimbal_manager = GimbalManager(GIMBAL_DEVICE_ID)
         self.builder = TelemetryBuilder(mavlink_module, scenario, self.origin)
         self._stream_builders = self._stream_builder_table()
         self.info = NodeInfo(self)
@@ -182,6 +191,7 @@ class VehicleNode:
             m.MAVLINK_MSG_ID_FILE_TRANSFER_PROTOCOL: partial(services.on_ftp, self),
             m.MAVLINK_MSG_ID_REQUEST_DATA_STREAM: self._on_request_data_stream,
             m.MAVLINK_MSG_ID_HEARTBEAT: self._on_heartbeat,
+            m.MAVLINK_MSG_ID_GIMBAL_MANAGER_SET_ATTITUDE: partial(commands.on_gimbal_manager_set_attitude, self),
         }
         self._read_only = signed_commands.read_only_ids(m)  # answered without a signature
 
@@ -199,6 +209,18 @@ class VehicleNode:
     @property
     def last_sample(self) -> TelemetrySample | None:
         return self._last_sample
+
+    def estimated_yaw_rad(self) -> float:
+        """The vehicle's own yaw estimate: the reported yaw of the latest telemetry sample (the
+        true yaw before the first one)."""
+        sample = self._last_sample
+        return self.sim.state.yaw_rad if sample is None else sample.reported_pose.yaw_rad
+
+    def gimbal_manager_status(self, t_s: float) -> Any:
+        """GIMBAL_MANAGER_STATUS now (the stream's message, and the announcement of a change)."""
+        manager = self.gimbal_manager
+        return self.builder.gimbal_manager_status(t_s, manager.gimbal_device_id, manager.primary,
+                                                  manager.secondary)
 
     def warn(self, text: str) -> None:
         """Queue a STATUSTEXT warning (sent with the next ``handle`` answer or ``step``)."""
@@ -349,6 +371,7 @@ class VehicleNode:
             m.MAVLINK_MSG_ID_GIMBAL_DEVICE_ATTITUDE_STATUS:
                 lambda sample: b.gimbal_device_attitude_status(sample.time_s, sample.reported_pose),
             m.MAVLINK_MSG_ID_MOUNT_STATUS: lambda sample: b.mount_status(sample.reported_pose),
+            m.MAVLINK_MSG_ID_GIMBAL_MANAGER_STATUS: lambda sample: self.gimbal_manager_status(sample.time_s),
         }
 
     # ------------------------------------------------------------------ time

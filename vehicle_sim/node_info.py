@@ -10,13 +10,21 @@
   SR0_EXTRA1      ATTITUDE                                                    telemetry rate (10)
   SR0_EXT_STAT    SYS_STATUS, GPS_RAW_INT                                     1
   SR0_EXTRA2      VFR_HUD                                                     1
-  SR0_EXTRA3      SYSTEM_TIME                                                 1
+  SR0_EXTRA3      SYSTEM_TIME, GIMBAL_MANAGER_STATUS                          1
   ==============  ==========================================================  ===================
 
   HEARTBEAT is always 1 Hz. Setting an SR0 parameter sets every message of its group; a later
   SET_MESSAGE_INTERVAL overrides one message (as in ArduPilot). 0 Hz disables the group.
+  GIMBAL_MANAGER_STATUS is also sent at once when the control changes (as ArduPilot does), and
+  ground stations that want it faster set its interval (QGroundControl does).
 * Requested messages: AUTOPILOT_VERSION, HOME_POSITION (the scenario origin on the ground),
-  CAMERA_INFORMATION and the latest value of any stream.
+  CAMERA_INFORMATION, GIMBAL_MANAGER_INFORMATION and the latest value of any stream.
+* GIMBAL_MANAGER_INFORMATION (gimbal protocol v2, :mod:`vehicle_sim.gimbal_manager`): device id
+  :data:`vehicle_sim.streams.GIMBAL_DEVICE_ID`, the ``[gimbal]`` limits in rad (pitch = elevation,
+  yaw = azimuth, both body-relative; no roll), and the capabilities: pitch and yaw axes, pitch
+  held about the horizon (HAS_PITCH_LOCK), yaw following the vehicle (HAS_YAW_FOLLOW), and
+  SUPPORTS_INFINITE_YAW when the azimuth range is a full turn. Not HAS_YAW_LOCK: an earth-frame yaw
+  is converted once, not held.
 * CAMERA_INFORMATION: the scenario's pinhole camera, with a documented sensor: a 1/3-inch sensor,
   4.8 mm wide (the common size for small EO gimbal cameras), square pixels; the focal length in mm
   is ``f_px * 4.8 mm / W`` with ``f_px = (W/2) / tan(FOV/2)`` (6.6 mm for the default 640 px, 40 deg).
@@ -57,7 +65,7 @@ class NodeInfo:
             "SR0_EXTRA1": (m.MAVLINK_MSG_ID_ATTITUDE,),
             "SR0_EXT_STAT": (m.MAVLINK_MSG_ID_SYS_STATUS, m.MAVLINK_MSG_ID_GPS_RAW_INT),
             "SR0_EXTRA2": (m.MAVLINK_MSG_ID_VFR_HUD,),
-            "SR0_EXTRA3": (m.MAVLINK_MSG_ID_SYSTEM_TIME,),
+            "SR0_EXTRA3": (m.MAVLINK_MSG_ID_SYSTEM_TIME, m.MAVLINK_MSG_ID_GIMBAL_MANAGER_STATUS),
         }
         rate = node.scenario.sim.telemetry_rate_hz
         self.default_rates_hz = {
@@ -87,6 +95,8 @@ class NodeInfo:
             return self.home_position(t_s)
         if msg_id == m.MAVLINK_MSG_ID_CAMERA_INFORMATION:
             return self.camera_information(t_s)
+        if msg_id == m.MAVLINK_MSG_ID_GIMBAL_MANAGER_INFORMATION:
+            return self.gimbal_manager_information(t_s)
         if msg_id in node.streams and node.last_sample is not None:
             return node.stream_message(msg_id, node.last_sample)
         return None
@@ -121,6 +131,18 @@ class NodeInfo:
             int(round(max(0.0, t_s) * 1000.0)), _padded("cooptrack", 32), _padded("simulated pinhole", 32),
             0, f_px * mm_per_px, SENSOR_WIDTH_MM, cam.image_height_px * mm_per_px,
             cam.image_width_px, cam.image_height_px, 0, 0, 0, b"", 1, 1,
+        )
+
+    def gimbal_manager_information(self, t_s: float) -> Any:
+        m, node = self.node.m, self.node
+        g = node.sim.gimbal
+        cap_flags = (m.GIMBAL_MANAGER_CAP_FLAGS_HAS_PITCH_AXIS | m.GIMBAL_MANAGER_CAP_FLAGS_HAS_PITCH_LOCK
+                     | m.GIMBAL_MANAGER_CAP_FLAGS_HAS_YAW_AXIS | m.GIMBAL_MANAGER_CAP_FLAGS_HAS_YAW_FOLLOW)
+        if g.continuous_az:
+            cap_flags |= m.GIMBAL_MANAGER_CAP_FLAGS_SUPPORTS_INFINITE_YAW
+        return m.MAVLink_gimbal_manager_information_message(
+            int(round(max(0.0, t_s) * 1000.0)), cap_flags, node.gimbal_manager.gimbal_device_id,
+            0.0, 0.0, g.el_min_rad, g.el_max_rad, g.az_min_rad, g.az_max_rad,
         )
 
 

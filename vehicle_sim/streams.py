@@ -34,13 +34,14 @@ import numpy as np
 from protocol import units
 from protocol.units import GeoOrigin
 from vehicle_sim import frames
+from vehicle_sim.gimbal_manager import Controller
 from vehicle_sim.pose import Pose
 from vehicle_sim.scenario import GRAVITY_MPS2, Scenario
 from vehicle_sim.sim import TelemetrySample
 
 _EPS_S = 1e-6
 UINT16_MAX = 65535
-GIMBAL_DEVICE_ID = 1  #: the one gimbal, driven by the autopilot component itself
+GIMBAL_DEVICE_ID = 1  #: the one gimbal, driven by the autopilot (a "non-MAVLink gimbal", ids 1-6)
 SATELLITES_VISIBLE = 12  #: constant; the GPS model has no constellation
 
 
@@ -252,6 +253,19 @@ class TelemetryBuilder:
         return m.MAVLink_gimbal_device_attitude_status_message(
             0, 0, self._ms(t_s), m.GIMBAL_DEVICE_FLAGS_YAW_IN_VEHICLE_FRAME, list(q),
             nan, nan, nan, 0, float(pose.yaw_rad), nan, GIMBAL_DEVICE_ID,
+        )
+
+    def gimbal_manager_status(self, t_s: float, gimbal_device_id: int, primary: Controller,
+                              secondary: Controller) -> Any:
+        """GIMBAL_MANAGER_STATUS (:mod:`vehicle_sim.gimbal_manager`): who controls the gimbal. The
+        flags say what the gimbal holds: pitch about the horizon (PITCH_LOCK), no roll axis
+        (ROLL_LOCK, as ArduPilot reports it), yaw in the vehicle frame."""
+        m = self.m
+        flags = (m.GIMBAL_MANAGER_FLAGS_ROLL_LOCK | m.GIMBAL_MANAGER_FLAGS_PITCH_LOCK
+                 | m.GIMBAL_MANAGER_FLAGS_YAW_IN_VEHICLE_FRAME)
+        return m.MAVLink_gimbal_manager_status_message(
+            self._ms(t_s), flags, gimbal_device_id, primary.sysid, primary.compid,
+            secondary.sysid, secondary.compid,
         )
 
     def mount_status(self, pose: Pose) -> Any:

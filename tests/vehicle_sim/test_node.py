@@ -322,6 +322,8 @@ def test_stream_messages_are_the_former_dispatch_byte_for_byte(wire, node, mav):
     for _ in range(3):
         _run(wire, 0.7)
         for msg_id in node.streams.msg_ids:
+            if msg_id == mav.MAVLINK_MSG_ID_GIMBAL_MANAGER_STATUS:
+                continue  # added after that dispatch (tests/vehicle_sim/test_gimbal_manager_node.py)
             got = node.stream_message(msg_id, node.last_sample)
             expected = _stream_message_by_comparisons(node, msg_id, node.last_sample)
             assert ours.encode(got) == theirs.encode(expected), msg_id
