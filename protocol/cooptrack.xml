@@ -9,7 +9,9 @@
   with `python -m protocol.generate` (offline; writes protocol/_generated/cooptrack.py).
 
   Private message ids 61000-61999 (unallocated in mavlink's all.xml). Ids above 255 exist only in
-  MAVLink 2, so every field is in the base message and there are no extensions.
+  MAVLink 2, so the fields of a message's first release are all in the base message. A field added
+  later is an extension (TRACKER_STATUS's gimbal fields, cooptrack 0.3.0): the CRC_EXTRA stays, so
+  older tlogs and peers still decode, and a zero extension is not even on the wire.
   Positions are WGS-84 degE7 like GLOBAL_POSITION_INT; local "north/east" are metres in the NED
   frame about the scenario origin. Time stamps are the sender's (simulated) time since boot.
 -->
@@ -38,6 +40,21 @@
       </entry>
       <entry value="4" name="COOPTRACK_ESTIMATE_FLAGS_COASTING">
         <description>The target is not currently in view of the sender (prediction only).</description>
+      </entry>
+    </enum>
+    <enum name="COOPTRACK_GIMBAL_CONTROL">
+      <description>How a tracker points its vehicle's gimbal, and whether the vehicle lets it (gimbal protocol v2 arbitration).</description>
+      <entry value="0" name="COOPTRACK_GIMBAL_CONTROL_MOUNT">
+        <description>The tracker points with MAV_CMD_DO_MOUNT_CONTROL and nothing refuses it.</description>
+      </entry>
+      <entry value="1" name="COOPTRACK_GIMBAL_CONTROL_WAITING">
+        <description>Gimbal protocol v2: no GIMBAL_MANAGER_STATUS received yet; the tracker does not point.</description>
+      </entry>
+      <entry value="2" name="COOPTRACK_GIMBAL_CONTROL_IN_CONTROL">
+        <description>Gimbal protocol v2: the tracker holds primary control of the gimbal, or is taking it while nobody holds it, and points with MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW.</description>
+      </entry>
+      <entry value="3" name="COOPTRACK_GIMBAL_CONTROL_REFUSED">
+        <description>Another component (a ground station) holds primary control of the gimbal, or the vehicle refused the tracker's pointing: the tracker does not point until control is free or its own again.</description>
       </entry>
     </enum>
   </enums>
@@ -100,6 +117,9 @@
       <field type="uint16_t" name="targets_tracked">Targets with a live track (dimensionless count).</field>
       <field type="uint16_t" name="path_target_id">Current path target, 65535 = none (dimensionless).</field>
       <field type="uint8_t" name="vehicle_ok">1 if the tracker receives fresh telemetry from its vehicle, else 0 (dimensionless).</field>
+      <extensions/>
+      <field type="uint8_t" name="gimbal_control" enum="COOPTRACK_GIMBAL_CONTROL">How the tracker points its gimbal and whether the vehicle lets it (dimensionless).</field>
+      <field type="uint32_t" name="gimbal_commands_refused">Gimbal pointing and control commands the vehicle refused with MAV_RESULT_DENIED (dimensionless count).</field>
     </message>
     <message id="61005" name="TARGET_TRUTH">
       <description>True target state from the simulator. For evaluation logs only; never used by a tracker.</description>

@@ -58,6 +58,15 @@ class CooptrackMode(enum.IntEnum):
     CUSTODY = 2
 
 
+class GimbalControl(enum.IntEnum):
+    """COOPTRACK_GIMBAL_CONTROL: how a tracker points its gimbal, and whether the vehicle lets it."""
+
+    MOUNT = 0  #: MAV_CMD_DO_MOUNT_CONTROL, not refused
+    WAITING = 1  #: gimbal protocol v2, no GIMBAL_MANAGER_STATUS yet
+    IN_CONTROL = 2  #: gimbal protocol v2, primary control held (or being taken while free)
+    REFUSED = 3  #: another component holds primary control, or the vehicle refused our pointing
+
+
 class EstimateFlags(enum.IntFlag):
     """COOPTRACK_ESTIMATE_FLAGS bitmask of a TARGET_ESTIMATE."""
 
@@ -319,6 +328,8 @@ class TrackerStatus(_Typed):
     targets_tracked: int = 0
     path_target_id: int = NO_TARGET
     vehicle_ok: bool = False
+    gimbal_control: GimbalControl = GimbalControl.MOUNT
+    gimbal_commands_refused: int = 0
 
     _COUNTERS: ClassVar[tuple[str, ...]] = (
         "packets_received", "rejected_signature", "rejected_malformed", "rejected_implausible",
@@ -336,20 +347,29 @@ class TrackerStatus(_Typed):
         object.__setattr__(self, "targets_tracked", check_int(self.targets_tracked, "targets_tracked", 0, 65535))
         object.__setattr__(self, "path_target_id", _target(self.path_target_id, "path_target_id", True))
         object.__setattr__(self, "vehicle_ok", bool(self.vehicle_ok))
+        try:
+            object.__setattr__(self, "gimbal_control", GimbalControl(self.gimbal_control))
+        except ValueError as exc:
+            raise MessageError(f"gimbal_control must be a GimbalControl, got {self.gimbal_control!r}") from exc
+        refused = check_int(self.gimbal_commands_refused, "gimbal_commands_refused", 0, 2**63)
+        object.__setattr__(self, "gimbal_commands_refused", min(refused, 2**32 - 1))
 
     def to_mavlink(self, origin: GeoOrigin | None = None) -> Any:
         return mavlink_module().MAVLink_tracker_status_message(
             units.s_to_us(self.time_s), int(self.mode), *(getattr(self, n) for n in self._COUNTERS),
-            self.targets_tracked, self.path_target_id, int(self.vehicle_ok),
+            self.targets_tracked, self.path_target_id, int(self.vehicle_ok), int(self.gimbal_control),
+            self.gimbal_commands_refused,
         )
 
     @classmethod
     def _from_fields(cls, m: Any, origin: GeoOrigin | None) -> TrackerStatus:
         if m.vehicle_ok > 1:
             raise RemoteMessageError(f"vehicle_ok must be 0 or 1, got {m.vehicle_ok}")
+        # the gimbal fields are extensions: zero (MOUNT, none refused) from an older sender
         return cls(
             units.us_to_s(m.time_usec), m.mode, *(getattr(m, n) for n in cls._COUNTERS),
-            m.targets_tracked, m.path_target_id, bool(m.vehicle_ok),
+            m.targets_tracked, m.path_target_id, bool(m.vehicle_ok), m.gimbal_control,
+            m.gimbal_commands_refused,
         )
 
 

@@ -382,6 +382,20 @@ enums["COOPTRACK_ESTIMATE_FLAGS"][4] = EnumEntry("COOPTRACK_ESTIMATE_FLAGS_COAST
 COOPTRACK_ESTIMATE_FLAGS_ENUM_END = 5
 enums["COOPTRACK_ESTIMATE_FLAGS"][5] = EnumEntry("COOPTRACK_ESTIMATE_FLAGS_ENUM_END", """""")
 
+# COOPTRACK_GIMBAL_CONTROL
+enums["COOPTRACK_GIMBAL_CONTROL"] = Enum()
+enums["COOPTRACK_GIMBAL_CONTROL"].bitmask = False
+COOPTRACK_GIMBAL_CONTROL_MOUNT = 0
+enums["COOPTRACK_GIMBAL_CONTROL"][0] = EnumEntry("COOPTRACK_GIMBAL_CONTROL_MOUNT", """The tracker points with MAV_CMD_DO_MOUNT_CONTROL and nothing refuses it.""")
+COOPTRACK_GIMBAL_CONTROL_WAITING = 1
+enums["COOPTRACK_GIMBAL_CONTROL"][1] = EnumEntry("COOPTRACK_GIMBAL_CONTROL_WAITING", """Gimbal protocol v2: no GIMBAL_MANAGER_STATUS received yet; the tracker does not point.""")
+COOPTRACK_GIMBAL_CONTROL_IN_CONTROL = 2
+enums["COOPTRACK_GIMBAL_CONTROL"][2] = EnumEntry("COOPTRACK_GIMBAL_CONTROL_IN_CONTROL", """Gimbal protocol v2: the tracker holds primary control of the gimbal, or is taking it while nobody holds it, and points with MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW.""")
+COOPTRACK_GIMBAL_CONTROL_REFUSED = 3
+enums["COOPTRACK_GIMBAL_CONTROL"][3] = EnumEntry("COOPTRACK_GIMBAL_CONTROL_REFUSED", """Another component (a ground station) holds primary control of the gimbal, or the vehicle refused the tracker's pointing: the tracker does not point until control is free or its own again.""")
+COOPTRACK_GIMBAL_CONTROL_ENUM_END = 4
+enums["COOPTRACK_GIMBAL_CONTROL"][4] = EnumEntry("COOPTRACK_GIMBAL_CONTROL_ENUM_END", """""")
+
 # ACCELCAL_VEHICLE_POS
 enums["ACCELCAL_VEHICLE_POS"] = Enum()
 enums["ACCELCAL_VEHICLE_POS"].bitmask = False
@@ -8414,22 +8428,22 @@ class MAVLink_tracker_status_message(MAVLink_message):
 
     id = MAVLINK_MSG_ID_TRACKER_STATUS
     msgname = "TRACKER_STATUS"
-    fieldnames = ["time_usec", "mode", "packets_received", "rejected_signature", "rejected_malformed", "rejected_implausible", "estimates_fused", "path_conflicts", "gimbal_conflicts", "targets_tracked", "path_target_id", "vehicle_ok"]
-    ordered_fieldnames = ["time_usec", "packets_received", "rejected_signature", "rejected_malformed", "rejected_implausible", "estimates_fused", "path_conflicts", "gimbal_conflicts", "targets_tracked", "path_target_id", "mode", "vehicle_ok"]
-    fieldtypes = ["uint64_t", "uint8_t", "uint32_t", "uint32_t", "uint32_t", "uint32_t", "uint32_t", "uint32_t", "uint32_t", "uint16_t", "uint16_t", "uint8_t"]
+    fieldnames = ["time_usec", "mode", "packets_received", "rejected_signature", "rejected_malformed", "rejected_implausible", "estimates_fused", "path_conflicts", "gimbal_conflicts", "targets_tracked", "path_target_id", "vehicle_ok", "gimbal_control", "gimbal_commands_refused"]
+    ordered_fieldnames = ["time_usec", "packets_received", "rejected_signature", "rejected_malformed", "rejected_implausible", "estimates_fused", "path_conflicts", "gimbal_conflicts", "targets_tracked", "path_target_id", "mode", "vehicle_ok", "gimbal_control", "gimbal_commands_refused"]
+    fieldtypes = ["uint64_t", "uint8_t", "uint32_t", "uint32_t", "uint32_t", "uint32_t", "uint32_t", "uint32_t", "uint32_t", "uint16_t", "uint16_t", "uint8_t", "uint8_t", "uint32_t"]
     fielddisplays_by_name: Dict[str, str] = {}
-    fieldenums_by_name: Dict[str, str] = {"mode": "COOPTRACK_MODE"}
+    fieldenums_by_name: Dict[str, str] = {"mode": "COOPTRACK_MODE", "gimbal_control": "COOPTRACK_GIMBAL_CONTROL"}
     fieldunits_by_name: Dict[str, str] = {"time_usec": "us"}
-    native_format = bytearray(b"<QIIIIIIIHHBB")
-    orders = [0, 10, 1, 2, 3, 4, 5, 6, 7, 8, 9, 11]
-    lengths = [1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1]
-    array_lengths = [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0]
+    native_format = bytearray(b"<QIIIIIIIHHBBBI")
+    orders = [0, 10, 1, 2, 3, 4, 5, 6, 7, 8, 9, 11, 12, 13]
+    lengths = [1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1]
+    array_lengths = [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0]
     crc_extra = 204
-    unpacker = struct.Struct("<QIIIIIIIHHBB")
+    unpacker = struct.Struct("<QIIIIIIIHHBBBI")
     instance_field = None
     instance_offset = -1
 
-    def __init__(self, time_usec: int, mode: int, packets_received: int, rejected_signature: int, rejected_malformed: int, rejected_implausible: int, estimates_fused: int, path_conflicts: int, gimbal_conflicts: int, targets_tracked: int, path_target_id: int, vehicle_ok: int):
+    def __init__(self, time_usec: int, mode: int, packets_received: int, rejected_signature: int, rejected_malformed: int, rejected_implausible: int, estimates_fused: int, path_conflicts: int, gimbal_conflicts: int, targets_tracked: int, path_target_id: int, vehicle_ok: int, gimbal_control: int = 0, gimbal_commands_refused: int = 0):
         MAVLink_message.__init__(self, MAVLink_tracker_status_message.id, MAVLink_tracker_status_message.msgname)
         self._fieldnames = MAVLink_tracker_status_message.fieldnames
         self._instance_field = MAVLink_tracker_status_message.instance_field
@@ -8446,9 +8460,11 @@ class MAVLink_tracker_status_message(MAVLink_message):
         self.targets_tracked = targets_tracked
         self.path_target_id = path_target_id
         self.vehicle_ok = vehicle_ok
+        self.gimbal_control = gimbal_control
+        self.gimbal_commands_refused = gimbal_commands_refused
 
     def pack(self, mav: "MAVLink", force_mavlink1: bool = False) -> bytes:
-        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.time_usec, self.packets_received, self.rejected_signature, self.rejected_malformed, self.rejected_implausible, self.estimates_fused, self.path_conflicts, self.gimbal_conflicts, self.targets_tracked, self.path_target_id, self.mode, self.vehicle_ok), force_mavlink1=force_mavlink1)
+        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.time_usec, self.packets_received, self.rejected_signature, self.rejected_malformed, self.rejected_implausible, self.estimates_fused, self.path_conflicts, self.gimbal_conflicts, self.targets_tracked, self.path_target_id, self.mode, self.vehicle_ok, self.gimbal_control, self.gimbal_commands_refused), force_mavlink1=force_mavlink1)
 
 
 # Define name on the class for backwards compatibility (it is now msgname).
@@ -23481,7 +23497,7 @@ class MAVLink(object):
         """
         self.send(self.gimbal_claim_encode(time_usec, epoch, cost, centre_target_id, pitch_deg, yaw_deg, target_count, target_ids, distances_m), force_mavlink1=force_mavlink1)
 
-    def tracker_status_encode(self, time_usec: int, mode: int, packets_received: int, rejected_signature: int, rejected_malformed: int, rejected_implausible: int, estimates_fused: int, path_conflicts: int, gimbal_conflicts: int, targets_tracked: int, path_target_id: int, vehicle_ok: int) -> MAVLink_tracker_status_message:
+    def tracker_status_encode(self, time_usec: int, mode: int, packets_received: int, rejected_signature: int, rejected_malformed: int, rejected_implausible: int, estimates_fused: int, path_conflicts: int, gimbal_conflicts: int, targets_tracked: int, path_target_id: int, vehicle_ok: int, gimbal_control: int = 0, gimbal_commands_refused: int = 0) -> MAVLink_tracker_status_message:
         """
         Tracker health and link counters, for ground stations and logs.
 
@@ -23497,11 +23513,13 @@ class MAVLink(object):
         targets_tracked           : Targets with a live track (dimensionless count). (type:uint16_t)
         path_target_id            : Current path target, 65535 = none (dimensionless). (type:uint16_t)
         vehicle_ok                : 1 if the tracker receives fresh telemetry from its vehicle, else 0 (dimensionless). (type:uint8_t)
+        gimbal_control            : How the tracker points its gimbal and whether the vehicle lets it (dimensionless). (type:uint8_t, values:COOPTRACK_GIMBAL_CONTROL)
+        gimbal_commands_refused        : Gimbal pointing and control commands the vehicle refused with MAV_RESULT_DENIED (dimensionless count). (type:uint32_t)
 
         """
-        return MAVLink_tracker_status_message(time_usec, mode, packets_received, rejected_signature, rejected_malformed, rejected_implausible, estimates_fused, path_conflicts, gimbal_conflicts, targets_tracked, path_target_id, vehicle_ok)
+        return MAVLink_tracker_status_message(time_usec, mode, packets_received, rejected_signature, rejected_malformed, rejected_implausible, estimates_fused, path_conflicts, gimbal_conflicts, targets_tracked, path_target_id, vehicle_ok, gimbal_control, gimbal_commands_refused)
 
-    def tracker_status_send(self, time_usec: int, mode: int, packets_received: int, rejected_signature: int, rejected_malformed: int, rejected_implausible: int, estimates_fused: int, path_conflicts: int, gimbal_conflicts: int, targets_tracked: int, path_target_id: int, vehicle_ok: int, force_mavlink1: bool = False) -> None:
+    def tracker_status_send(self, time_usec: int, mode: int, packets_received: int, rejected_signature: int, rejected_malformed: int, rejected_implausible: int, estimates_fused: int, path_conflicts: int, gimbal_conflicts: int, targets_tracked: int, path_target_id: int, vehicle_ok: int, gimbal_control: int = 0, gimbal_commands_refused: int = 0, force_mavlink1: bool = False) -> None:
         """
         Tracker health and link counters, for ground stations and logs.
 
@@ -23517,9 +23535,11 @@ class MAVLink(object):
         targets_tracked           : Targets with a live track (dimensionless count). (type:uint16_t)
         path_target_id            : Current path target, 65535 = none (dimensionless). (type:uint16_t)
         vehicle_ok                : 1 if the tracker receives fresh telemetry from its vehicle, else 0 (dimensionless). (type:uint8_t)
+        gimbal_control            : How the tracker points its gimbal and whether the vehicle lets it (dimensionless). (type:uint8_t, values:COOPTRACK_GIMBAL_CONTROL)
+        gimbal_commands_refused        : Gimbal pointing and control commands the vehicle refused with MAV_RESULT_DENIED (dimensionless count). (type:uint32_t)
 
         """
-        self.send(self.tracker_status_encode(time_usec, mode, packets_received, rejected_signature, rejected_malformed, rejected_implausible, estimates_fused, path_conflicts, gimbal_conflicts, targets_tracked, path_target_id, vehicle_ok), force_mavlink1=force_mavlink1)
+        self.send(self.tracker_status_encode(time_usec, mode, packets_received, rejected_signature, rejected_malformed, rejected_implausible, estimates_fused, path_conflicts, gimbal_conflicts, targets_tracked, path_target_id, vehicle_ok, gimbal_control, gimbal_commands_refused), force_mavlink1=force_mavlink1)
 
     def target_truth_encode(self, time_usec: int, target_id: int, lat: int, lon: int, north_m: float, east_m: float, vn: float, ve: float) -> MAVLink_target_truth_message:
         """

@@ -63,7 +63,7 @@ def _status(v):
     b = {"max": 255, "min": 1, "zero": 0}[v]
     h = {"max": 65535, "min": 1, "zero": 0}[v]
     t = {"max": U64, "min": 1, "zero": 0}[v]
-    return MOD.MAVLink_tracker_status_message(t, b, n, n, n, n, n, n, n, h, h, b)
+    return MOD.MAVLink_tracker_status_message(t, b, n, n, n, n, n, n, n, h, h, b, b, n)  # with the extensions
 
 
 def _truth(v):
@@ -106,6 +106,8 @@ GOLDEN_VALUES = {
         22_000_000, 18, 0.625, 4, -45.0, 30.0, 2, [4, 9] + [65535] * 14, [250.0, 310.5] + [0.0] * 14),
     "TRACKER_STATUS": lambda: MOD.MAVLink_tracker_status_message(
         23_000_000, 1, 1000, 2, 3, 4, 500, 6, 7, 5, 4, 1),
+    "TRACKER_STATUS with gimbal control": lambda: MOD.MAVLink_tracker_status_message(
+        23_000_000, 1, 1000, 2, 3, 4, 500, 6, 7, 5, 4, 1, 3, 9),
     "TARGET_TRUTH": lambda: MOD.MAVLink_target_truth_message(24_000_000, 3, 473977420, 85455940, 10.5, -20.25, 1.0, -0.5),
     "RUN_MANIFEST": lambda: MOD.MAVLink_run_manifest_message(1, 3, 4, [1, 2, 3, 4] + [0] * 236),
     "CUSTODY_BID": lambda: MOD.MAVLink_custody_bid_message(
@@ -131,6 +133,12 @@ GOLDEN_HEX = {
     "TRACKER_STATUS": (
         "fd2a00000007014cee00c0f35e0100000000e8030000020000000300000004000000f40100000600"
         "0000070000000500040001010d04"
+    ),
+    # the same with the 0.3.0 extensions gimbal_control 3 (REFUSED), gimbal_commands_refused 9: the
+    # base bytes and CRC_EXTRA are those above, the payload grows by 03 09 (trailing zeros cut)
+    "TRACKER_STATUS with gimbal control": (
+        "fd2c00000007014cee00c0f35e0100000000e8030000020000000300000004000000f40100000600"
+        "0000070000000500040001010309be82"
     ),
     "TARGET_TRUTH": (
         "fd2100000007014dee0000366e01000000004c52401c44f41705000028410000a2c10000803f0000"

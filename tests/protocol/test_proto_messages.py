@@ -123,6 +123,17 @@ def test_status_round_trip_and_counter_saturation(origin):
         2**32 - 1, 3, 5, 2)
 
 
+def test_status_gimbal_fields_round_trip_and_default_for_an_older_sender(origin):
+    status = M.TrackerStatus(6.0, M.CooptrackMode.COOPERATIVE, gimbal_control=M.GimbalControl.REFUSED,
+                             gimbal_commands_refused=2**40)
+    back = _through_wire(status, origin)
+    assert back.gimbal_control is M.GimbalControl.REFUSED and back.gimbal_commands_refused == 2**32 - 1
+    older = MOD.MAVLink_tracker_status_message(1, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 1)  # no extensions
+    (msg,) = Codec(2, 1).feed(Codec(1, 1).encode(older))
+    typed = M.from_mavlink(msg, origin)
+    assert typed.gimbal_control is M.GimbalControl.MOUNT and typed.gimbal_commands_refused == 0
+
+
 def test_truth_round_trip(origin):
     truth = M.TargetTruth(7.0, 1, [123.25, -45.5], [1.0, 2.0])
     back = _through_wire(truth, origin)
@@ -188,6 +199,7 @@ def test_arrays_are_read_only(rng):
     MOD.MAVLink_custody_bid_message(1, 2, [4, 4] + [65535] * 14, [1.0, 2.0] + [0.0] * 14),
     MOD.MAVLink_custody_bid_message(1, 1, [4] + [65535] * 15, [math.inf] + [0.0] * 15),
     MOD.MAVLink_tracker_status_message(1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 2),
+    MOD.MAVLink_tracker_status_message(1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 1, 4, 0),  # no such gimbal control
 ])
 def test_implausible_received_content_raises_remote_message_error(raw, origin):
     (msg,) = Codec(2, 1).feed(Codec(1, 1).encode(raw))
