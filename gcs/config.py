@@ -16,6 +16,7 @@ import numpy as np
 from gcs.custody import CustodyConfig
 from gcs.estimation import FilterConfig
 from gcs.fusion import CovarianceIntersectionFuser, Fuser, MinDetFuser
+from gcs.gimbal_control import GimbalProtocol
 from gcs.measurement import TUNED_BIAS_TAU_S, AngleNoise, ground_fix_covariance
 from gcs.path_planner import PathPlannerConfig, TermNormalization
 from gcs.peer_guard import GuardConfig
@@ -118,6 +119,8 @@ class TrackerSetup:
     custody: CustodyConfig | None = None
     """The custody planner (:mod:`gcs.custody`, beyond the paper) in place of the paper's path and
     gimbal decisions; None: the paper's."""
+    gimbal_protocol: GimbalProtocol = GimbalProtocol.MOUNT
+    """How the gimbal is pointed: DO_MOUNT_CONTROL, or the gimbal protocol v2 (:mod:`gcs.gimbal_control`)."""
 
 
 def tracker_setup(
@@ -127,6 +130,7 @@ def tracker_setup(
     mode: CooptrackMode,
     mavlink: Any,
     city: City | None = None,
+    gimbal_protocol: GimbalProtocol = GimbalProtocol.MOUNT,
 ) -> TrackerSetup:
     """The tracker of UAV ``sysid`` (1-based) for run ``seed`` of ``scenario``."""
     city = City(scenario.city) if city is None else city
@@ -199,4 +203,5 @@ def tracker_setup(
         road_network=RoadNetwork.from_graph(city.roads),
         line_of_sight_many=city.line_of_sight_many,
         custody=CustodyConfig() if mode is CooptrackMode.CUSTODY else None,
+        gimbal_protocol=gimbal_protocol,
     )

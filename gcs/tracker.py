@@ -22,7 +22,8 @@ Each tick:
    with ``setup.road_search`` (an addition to the paper, :mod:`gcs.target_search`), a target out
    of view is instead represented by road-constrained hypotheses that learn from every frame in
    which it is not seen, and the gimbal looks at their heaviest reachable cluster;
-4. once a second: TRACKER_STATUS.
+4. once a second: TRACKER_STATUS (with whether the vehicle lets the tracker point its gimbal,
+   :mod:`gcs.gimbal_control`).
 
 Method 1 (independent) is the same node with the team link off: nothing is sent to or taken from
 the team. The custody method (``setup.custody``, :mod:`gcs.custody_planner`) replaces step 2's
@@ -125,7 +126,8 @@ class TrackerNode:
         self.cooperative = setup.mode is not messages.CooptrackMode.INDEPENDENT
         self.mav = setup.mavlink
         self.poses = PoseHistory()
-        self.client = VehicleClient(self.mav, self.sysid, setup.origin)
+        self.client = VehicleClient(self.mav, self.sysid, setup.origin, gimbal_protocol=setup.gimbal_protocol,
+                                    own_compid=MAV_COMP_ID_ONBOARD_COMPUTER)
         self.counters = TeamCounters()
         self.guard = PeerGuard(setup.peer_guard)
         self.team = TeamState(self.sysid, setup.origin, setup.target_ids, setup.plausibility,
@@ -236,6 +238,8 @@ class TrackerNode:
             self._pending_detections.append(det)
         elif kind == "COMMAND_ACK":
             self.client.on_command_ack(msg)
+        elif kind == "GIMBAL_MANAGER_STATUS":
+            self.client.on_gimbal_manager_status(msg)
 
     def _telemetry_time(self, time_boot_ms: int) -> float:
         """A telemetry timestamp in seconds, refused when it jumps far ahead of the vehicle clock."""
@@ -616,5 +620,6 @@ class TrackerNode:
             self.now_s, mode, c.packets_received, c.rejected_signature, c.rejected_malformed,
             c.rejected_implausible + self.guard.rejected, c.estimates_fused, c.path_conflicts, c.gimbal_conflicts,
             len(self.tracks.filters), path_target, int(self.client.vehicle_alive(self.now_s)),
+            self.client.gimbal.state(), self.client.gimbal.commands_refused,
         )
         return status.to_mavlink(self.setup.origin)

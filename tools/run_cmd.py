@@ -43,8 +43,8 @@ from pathlib import Path
 
 from tools.cli import EXIT_FAILED, EXIT_OK, EXIT_USAGE
 from tools.runtime import (
-    DEFAULT_SEED, METHOD_NAMES, MAX_RUN_DURATION_S, KeyFileError, StopSignal, delay_ms, duration, load_key_file, probability,
-    seed, speedup, write_key_file,
+    DEFAULT_SEED, GIMBAL_PROTOCOL_HELP, GIMBAL_PROTOCOL_NAMES, METHOD_NAMES, MAX_RUN_DURATION_S, KeyFileError,
+    StopSignal, delay_ms, duration, load_key_file, probability, seed, speedup, write_key_file,
 )
 
 
@@ -63,6 +63,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--method", choices=METHOD_NAMES, default="cooperative",
                         help="cooperative (Method 2, default), independent (Method 1) or custody (the "
                              "custody method, gcs/custody.py)")
+    parser.add_argument("--gimbal-protocol", choices=GIMBAL_PROTOCOL_NAMES, default="mount",
+                        help=GIMBAL_PROTOCOL_HELP + " (passed to every tracker)")
     parser.add_argument("--duration", type=duration(MAX_RUN_DURATION_S), default=None, metavar="S",
                         help=f"simulated seconds, at most {MAX_RUN_DURATION_S:g} (default: the scenario's, 100 s)")
     parser.add_argument("--speedup", type=speedup, default=1.0, metavar="X",
@@ -216,7 +218,7 @@ def _run_team(args, scenario, duration_s, key_file, out, logs, children, relay, 
     relay_port, monitor_port = relay.getsockname()[1], monitor.getsockname()[1]
     trackers = [_spawn(f"tracker{sysid}", [
         "tracker", "--sysid", str(sysid), "--vehicle", f"127.0.0.1:{vehicle_ports[sysid - 1]}",
-        "--method", args.method, "--tlog", str(out / f"tracker{sysid}.tlog"),
+        "--method", args.method, "--gimbal-protocol", args.gimbal_protocol, "--tlog", str(out / f"tracker{sysid}.tlog"),
         "--team-peer", f"127.0.0.1:{relay_port}", "--monitor", f"127.0.0.1:{monitor_port}",
         "--key-file", str(key_file), "--vehicle-signed", "--duration", str(duration_s + 1.5), *common], logs)
         for sysid in range(1, n + 1)]

@@ -32,7 +32,7 @@ from pathlib import Path
 
 from tools.cli import EXIT_OK, EXIT_USAGE
 from tools.runtime import (
-    DEFAULT_SEED, METHOD_NAMES, MAX_NODE_DURATION_S, BindError, StopSignal, bind_link, duration, load_run_inputs, parse_address,
+    DEFAULT_SEED, GIMBAL_PROTOCOL_HELP, GIMBAL_PROTOCOL_NAMES, METHOD_NAMES, MAX_NODE_DURATION_S, BindError, StopSignal, bind_link, duration, load_run_inputs, parse_address,
     seed, signing_config, speedup, sysid,
 )
 
@@ -62,6 +62,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--method", choices=METHOD_NAMES, default="cooperative",
                         help="cooperative (Method 2, share and deconflict; default), independent "
                              "(Method 1, team link off) or custody (the custody method, gcs/custody.py)")
+    parser.add_argument("--gimbal-protocol", choices=GIMBAL_PROTOCOL_NAMES, default="mount", help=GIMBAL_PROTOCOL_HELP)
     parser.add_argument("--tlog", type=Path, default=None, metavar="PATH",
                         help="record every packet sent and received on both links (MAVProxy tlog format)")
     parser.add_argument("--key-file", type=Path, default=None, metavar="PATH",
@@ -116,6 +117,7 @@ class VehicleClock:
 
 def run(args: argparse.Namespace) -> int:
     from gcs.config import METHOD_MODES, tracker_setup
+    from gcs.gimbal_control import GimbalProtocol
     from gcs.tracker import MAV_COMP_ID_ONBOARD_COMPUTER, TrackerNode
     from protocol.codec import Codec
     from protocol.dialect import mavlink_module
@@ -130,7 +132,8 @@ def run(args: argparse.Namespace) -> int:
         print("cooptrack tracker: error: --vehicle-signed needs --key-file", file=sys.stderr)
         return EXIT_USAGE
     mode = METHOD_MODES[args.method]
-    setup = tracker_setup(scenario, args.seed, args.sysid, mode, mavlink_module())
+    setup = tracker_setup(scenario, args.seed, args.sysid, mode, mavlink_module(),
+                          gimbal_protocol=GimbalProtocol(args.gimbal_protocol))
     node = TrackerNode(setup)
     try:
         tlog = TlogWriter(args.tlog) if args.tlog is not None else None

@@ -112,3 +112,12 @@ def test_a_log_that_cannot_be_written_is_a_usage_error(tmp_path, capsys, command
     path = tmp_path / "no such folder" / "x.tlog"
     assert cli_status([*base, flag, str(path)]) == 2
     assert f"{flag} {path}: cannot write it: No such file or directory" in _error(capsys)
+
+
+@pytest.mark.parametrize("argv", [
+    ["tracker", "--sysid", "1", "--vehicle", "127.0.0.1:9", "--gimbal-protocol", "v3"],
+    ["run", "--gimbal-protocol", "v3"],
+])
+def test_an_unknown_gimbal_protocol_is_a_usage_error(capsys, argv):
+    assert cli_status(argv) == 2
+    assert "argument --gimbal-protocol: invalid choice: 'v3' (choose from" in _error(capsys)

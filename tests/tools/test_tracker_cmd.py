@@ -1,0 +1,31 @@
+"""``cooptrack tracker --gimbal-protocol`` reaches the tracker's setup (default: mount)."""
+
+from __future__ import annotations
+
+import pytest
+
+import gcs.tracker
+from gcs.gimbal_control import GimbalProtocol
+from tools.cli import main
+
+
+class _Built(Exception):
+    """Raised instead of building the node: the setup is all this test needs."""
+
+
+@pytest.mark.parametrize(("flags", "expected"), [
+    ((), GimbalProtocol.MOUNT),
+    (("--gimbal-protocol", "mount"), GimbalProtocol.MOUNT),
+    (("--gimbal-protocol", "v2"), GimbalProtocol.V2),
+])
+def test_the_gimbal_protocol_option_sets_the_tracker_setup(monkeypatch, flags, expected):
+    built = []
+
+    def node(setup):
+        built.append(setup.gimbal_protocol)
+        raise _Built
+
+    monkeypatch.setattr(gcs.tracker, "TrackerNode", node)
+    with pytest.raises(_Built):
+        main(["tracker", "--sysid", "1", "--vehicle", "127.0.0.1:9", *flags])
+    assert built == [expected]
