@@ -17,6 +17,7 @@ import numpy as np
 from gcs.custody import CustodyConfig
 from gcs.estimation import FilterConfig
 from gcs.fusion import CovarianceIntersectionFuser, Fuser, MinDetFuser
+from gcs.gimbal_control import GimbalProtocol
 from gcs.measurement import TUNED_BIAS_TAU_S, AngleNoise, ground_fix_covariance
 from gcs.path_planner import PathPlannerConfig, TermNormalization
 from gcs.peer_guard import GuardConfig
@@ -111,6 +112,8 @@ class TrackerSetup:
     custody: CustodyConfig | None = None
     """The custody planner (:mod:`gcs.custody`, beyond the paper) in place of the paper's path and
     gimbal decisions; None: the paper's."""
+    gimbal_protocol: GimbalProtocol = GimbalProtocol.MOUNT
+    """How the gimbal is pointed: DO_MOUNT_CONTROL, or the gimbal protocol v2 (:mod:`gcs.gimbal_control`)."""
 
     @property
     def target_ids(self) -> tuple[int, ...]:
@@ -125,6 +128,7 @@ def tracker_setup(
     sysid: int,
     mode: CooptrackMode,
     mavlink: Any,
+    gimbal_protocol: GimbalProtocol = GimbalProtocol.MOUNT,
 ) -> TrackerSetup:
     """The tracker of UAV ``sysid`` (1-based) of a team flying ``scenario`` over the map ``city``,
     briefed with ``cue``."""
@@ -189,4 +193,5 @@ def tracker_setup(
         road_network=RoadNetwork.from_graph(city.roads),
         line_of_sight_many=city.line_of_sight_many,
         custody=CustodyConfig() if mode is CooptrackMode.CUSTODY else None,
+        gimbal_protocol=gimbal_protocol,
     )
