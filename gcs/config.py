@@ -118,6 +118,9 @@ class TrackerSetup:
     custody: CustodyConfig | None = None
     """The custody planner (:mod:`gcs.custody`, beyond the paper) in place of the paper's path and
     gimbal decisions; None: the paper's."""
+    ground_station_period_s: float = 1.0
+    """Every track goes to the ground-station link (:attr:`gcs.tracker.Link.GCS`) this often, s:
+    its ADSB_VEHICLE (:mod:`gcs.adsb_tracks`) and its TARGET_ESTIMATE."""
 
 
 def tracker_setup(

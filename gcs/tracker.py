@@ -22,7 +22,10 @@ Each tick:
    with ``setup.road_search`` (an addition to the paper, :mod:`gcs.target_search`), a target out
    of view is instead represented by road-constrained hypotheses that learn from every frame in
    which it is not seen, and the gimbal looks at their heaviest reachable cluster;
-4. once a second: TRACKER_STATUS.
+4. once a second: TRACKER_STATUS;
+5. every ``setup.ground_station_period_s`` (1 s): every track for a ground station's map, as
+   ADSB_VEHICLE (:mod:`gcs.adsb_tracks`) and TARGET_ESTIMATE (for its covariance), on the
+   ``GCS`` link, which a runner sends to a ground station or drops.
 
 Method 1 (independent) is the same node with the team link off: nothing is sent to or taken from
 the team. The custody method (``setup.custody``, :mod:`gcs.custody_planner`) replaces step 2's
@@ -44,6 +47,7 @@ import numpy as np
 
 from gcs import decisions
 from gcs import deconfliction as dc
+from gcs.adsb_tracks import TrackReport, adsb_vehicle
 from gcs.cadence import SCHEDULE_TOLERANCE_S, Cadence
 from gcs.config import TrackerSetup
 from gcs.custody import position_sigma_m
@@ -88,6 +92,7 @@ class Link(enum.Enum):
     VEHICLE = "vehicle"
     TEAM = "team"
     LOG = "log"  # recorded in the tracker's tlog only
+    GCS = "gcs"  # for a ground station's map; neither recorded nor needed by any tracker
 
 
 @dataclass(frozen=True)
@@ -144,6 +149,9 @@ class TrackerNode:
         self._next_gimbal_s = setup.gimbal_hold_s * (self.sysid - 1) / max(1, setup.team_size)
         self._next_status_s = 0.0
         self._next_log_estimates_s = 0.0
+        self._next_ground_station_s = 0.0
+        self.ground_station_dropped = 0
+        """Tracks not sent to the ground station: not representable in its messages."""
         self._next_heartbeat_s = 0.0
         self._epoch = 0
         self._estimate_share = Cadence(setup.estimate_share_period_s)
@@ -271,6 +279,9 @@ class TrackerNode:
         if self.now_s >= self._next_status_s:
             self._next_status_s = self.now_s + 1.0 / self.setup.status_rate_hz
             out.append(Outgoing(Link.TEAM if self.cooperative else Link.LOG, self._status()))
+        if self.tracks.started and self.now_s >= self._next_ground_station_s:
+            self._next_ground_station_s = self.now_s + self.setup.ground_station_period_s
+            out += self._ground_station_tracks()
         return out
 
     def _process_detections(self) -> None:
@@ -607,6 +618,26 @@ class TrackerNode:
         p_ne, v_ne, cov = filt.shared_estimate() if shared is None else shared
         typed = messages.TargetEstimate(filt.t_s, target_id, p_ne, v_ne, cov, filt.last_observed_s, flags)
         return typed.to_mavlink(self.setup.origin)
+
+    def _ground_station_tracks(self) -> list[Outgoing]:
+        """Every track for a ground station's map: its ADSB_VEHICLE (:mod:`gcs.adsb_tracks`), then
+        its TARGET_ESTIMATE, which carries the covariance ADSB_VEHICLE has no field for. A track
+        the messages cannot carry is counted in ``ground_station_dropped`` and skipped."""
+        out = []
+        for target_id in self.setup.target_ids:
+            shared = self.tracks.filters[target_id].shared_estimate()
+            seen_s = self._team_last_observed_s(target_id)
+            report = TrackReport(target_id, shared[0], shared[1],
+                                 self.now_s - seen_s if math.isfinite(seen_s) else None)
+            try:
+                pair = [adsb_vehicle(self.mav, self.setup.origin, report),
+                        self._estimate_message(target_id, shared)]
+            except (ValueError, messages.MessageError) as exc:
+                self.ground_station_dropped += 1
+                logger.debug("track %d not sent to the ground station: %s", target_id, exc)
+                continue
+            out += [Outgoing(Link.GCS, m) for m in pair]
+        return out
 
     def _status(self) -> Any:
         c = self.counters

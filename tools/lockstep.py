@@ -13,6 +13,10 @@ next). The team bus applies the channel model given as ``team_channel`` (for exa
 :class:`tools.channel.RadioChannel`: loss, latency with jitter, range); a packet due between two
 steps is handed over at the next step.
 
+There is no ground station: what a tracker sends on its ground-station link
+(:attr:`gcs.tracker.Link.GCS`) is dropped unencoded, so the results and tlogs are those of a
+tracker without one.
+
 At every sample instant the run measures, against the truth, each UAV's own estimate of every
 target and the team's best (smallest covariance determinant), giving a
 :class:`tools.metrics.RunRecord`.
@@ -206,6 +210,8 @@ class LockstepRun:
                     tracker.handle(msg, link, t_s)
         for out in tracker.tick(t_s):
             link = out.link
+            if link is Link.GCS:
+                continue  # no ground station in lockstep: never encoded, so the tlogs are as without it
             if link is Link.VEHICLE:
                 packet = uav.tracker_codec.encode(out.message)
                 self.vehicle_bus.send(name, f"v{tracker.sysid}", packet, t_s)

@@ -126,6 +126,8 @@ def _rerun_lockstep(node, decoded, own, sysid) -> RerunReport:
             node.handle(msg, link, t_s)
         produced = []
         for out in node.tick(t_s):
+            if out.link is Link.GCS:
+                continue  # the lockstep runner drops it too
             codec = vehicle_codec if out.link is Link.VEHICLE else team_codec
             produced.append((out.message.get_type(), codec.encode(out.message)))
         for i, (recorded, (kind, frame)) in enumerate(zip(sent, produced)):
@@ -162,7 +164,7 @@ def _rerun_live(node, decoded, own, sysid, tolerance_m) -> RerunReport:
         node.handle(msg, Link.VEHICLE if msg.get_srcSystem() == sysid else Link.TEAM, t_s)
         while t_s >= next_tick:
             for out in node.tick(next_tick):
-                if out.message.get_type() == "TARGET_ESTIMATE":
+                if out.link is not Link.GCS and out.message.get_type() == "TARGET_ESTIMATE":
                     est = TargetEstimate.from_mavlink(out.message, origin)
                     produced.setdefault(est.target_id, []).append(est)
             next_tick += node.setup.plan_period_s

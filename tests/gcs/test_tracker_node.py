@@ -374,3 +374,68 @@ def test_the_custody_view_takes_no_last_observation_from_a_banned_or_future_clai
     future = messages.TargetEstimate(5.0, 1, np.array([10.0, 20.0]), np.zeros(2), np.eye(4), 9.0)
     node.handle(_from(future.to_mavlink(node.setup.origin), 2, 191), Link.TEAM, 5.0)
     assert node._team_last_observed_s(1) == 5.0
+
+
+def _ground_station_traffic(run, steps):
+    """(time, message) of everything the first tracker sends on its GCS link during ``steps``
+    lockstep steps (the lockstep runner itself drops that link)."""
+    tracker, sent = run.uavs[0].tracker, []
+    tick = tracker.tick
+
+    def recording_tick(t_s):
+        out = tick(t_s)
+        sent.extend((t_s, o.message) for o in out if o.link is Link.GCS)
+        return out
+
+    tracker.tick = recording_tick
+    for i in range(steps):
+        run.step(i * 0.1)
+    run.close()
+    return sent
+
+
+@pytest.mark.parametrize(("period_s", "batches"), [(1.0, [0.0, 1.0, 2.0, 3.0]),
+                                                   (0.5, [0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0])])
+def test_every_track_goes_to_the_ground_station_once_a_period(scenario, period_s, batches):
+    from gcs.adsb_tracks import icao_address
+
+    run = LockstepRun(scenario, 7, "cooperative", setup_overrides={"ground_station_period_s": period_s})
+    sent = _ground_station_traffic(run, 31)
+    times = sorted({t for t, _ in sent})
+    np.testing.assert_allclose(times, batches, atol=1e-9)
+    ids = run.uavs[0].tracker.setup.target_ids
+    for t in times:
+        batch = [m for when, m in sent if when == t]
+        # per target, its ADSB_VEHICLE and then its TARGET_ESTIMATE at the same position
+        assert [m.get_type() for m in batch] == ["ADSB_VEHICLE", "TARGET_ESTIMATE"] * len(ids)
+        for target_id, adsb, estimate in zip(ids, batch[::2], batch[1::2]):
+            assert adsb.ICAO_address == icao_address(target_id) and estimate.target_id == target_id
+            assert (adsb.lat, adsb.lon) == (estimate.lat, estimate.lon)
+
+
+def test_the_ground_station_sees_the_fused_tracks(scenario):
+    from gcs.adsb_tracks import target_id_of_icao
+
+    run = LockstepRun(scenario, 1, "cooperative")  # UAV 1 first sees a target at 1.6 s
+    sent = _ground_station_traffic(run, 31)  # the last batch at 3.0 s, the last tick
+    tracker = run.uavs[0].tracker
+    last = [m for t, m in sent if t == 3.0 and m.get_type() == "ADSB_VEHICLE"]
+    assert len(last) == len(tracker.setup.target_ids)
+    for adsb in last:
+        p_ne, v_ne, _ = tracker.tracks.filters[target_id_of_icao(adsb.ICAO_address)].shared_estimate()
+        assert (adsb.lat, adsb.lon) == tracker.setup.origin.ne_to_e7(p_ne)
+        assert adsb.hor_velocity == min(65535, round(float(np.hypot(*v_ne)) * 100.0))
+    observed = [m for m in last if m.tslc < 255]
+    assert observed and all(m.tslc <= 1 for m in observed)  # seen since 1.6 s
+
+
+def test_a_track_the_messages_cannot_carry_is_counted_not_raised(scenario, monkeypatch):
+    import gcs.tracker
+
+    def refuse(mav, origin, report):
+        raise ValueError("no position")
+
+    monkeypatch.setattr(gcs.tracker, "adsb_vehicle", refuse)
+    run = LockstepRun(scenario, 7, "cooperative")
+    assert _ground_station_traffic(run, 11) == []
+    assert run.uavs[0].tracker.ground_station_dropped == 2 * scenario.targets.count  # at 0 and 1 s

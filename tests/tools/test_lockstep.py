@@ -81,3 +81,19 @@ def test_run_shorter_than_one_sample_is_refused_and_closes_its_logs(scenario, tm
     with pytest.raises(ValueError, match="shorter than one sample period"):
         run.run(duration_s)
     assert all(u.tlog.closed for u in run.uavs)
+
+
+def test_the_ground_station_link_is_dropped_unencoded(scenario, tmp_path):
+    from protocol.codec import Codec, sender
+    from protocol.tlog import read_tlog_messages
+
+    run = LockstepRun(scenario, 6, "cooperative", tlog_dir=tmp_path)
+    for i in range(21):  # the trackers publish their tracks for a ground station at 0, 1 and 2 s
+        run.step(i * 0.1)
+    run.close()
+    uav = run.uavs[0]
+    sent = [msg for _, msg in read_tlog_messages(tmp_path / "tracker1.tlog", Codec(255, 190))
+            if sender(msg) == (1, 191) and msg.get_type() != "RUN_MANIFEST"]
+    assert not [msg for msg in sent if msg.get_type() == "ADSB_VEHICLE"]
+    # every frame the tracker's codecs encoded is in its tlog: nothing was encoded for the ground station
+    assert len(sent) == uav.tracker_codec.stats.packets_sent + uav.team_codec.stats.packets_sent
