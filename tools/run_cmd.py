@@ -17,6 +17,11 @@ and the run exits with status 1. An interrupted run (SIGINT, SIGTERM) keeps what
 is the shell's 128 + the signal (130 for Ctrl-C). Children stopped by that shutdown (a terminal's
 Ctrl-C reaches them too) are not failures.
 
+``--gcs-out HOST:PORT`` makes every tracker send a ground station its vehicle's telemetry and its
+tracks (``cooptrack tracker --gcs-out``), so MAVProxy or QGroundControl there shows the team and
+the targets (README, "Watch a live run in MAVProxy"); with ``--gcs-truth`` the first vehicle sends
+it the targets' true positions too (``cooptrack vehicle --truth-out``).
+
 ``--loss``, ``--latency-ms`` and ``--jitter-ms`` make the relay a lossy radio: each forwarded copy
 goes through a :class:`tools.channel.RadioChannel` (the lockstep model), in simulated time; delayed
 copies wait in a :class:`tools.channel.DelayLine` that the loop drains (its select timeout is cut
@@ -43,8 +48,8 @@ from pathlib import Path
 
 from tools.cli import EXIT_FAILED, EXIT_OK, EXIT_USAGE
 from tools.runtime import (
-    DEFAULT_SEED, METHOD_NAMES, MAX_RUN_DURATION_S, KeyFileError, StopSignal, delay_ms, duration, load_key_file, probability,
-    seed, speedup, write_key_file,
+    DEFAULT_SEED, GROUND_STATION_RATE_HZ, METHOD_NAMES, MAX_RUN_DURATION_S, KeyFileError, StopSignal, delay_ms,
+    duration, ground_station_rate, load_key_file, parse_destination, probability, seed, speedup, write_key_file,
 )
 
 
@@ -73,6 +78,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="32-byte MAVLink 2 signing key for every link, team and vehicles (default: "
                              "a fresh key, DIR/team.key)")
     parser.add_argument("--quiet", action="store_true", help="no live status table")
+    parser.add_argument("--gcs-out", type=parse_destination, default=None, metavar="HOST:PORT",
+                        help="send a ground station (MAVProxy, QGroundControl) every vehicle's telemetry and "
+                             "every tracker's tracks as ADSB_VEHICLE and TARGET_ESTIMATE (README: watch a live run)")
+    parser.add_argument("--gcs-rate", type=ground_station_rate, default=GROUND_STATION_RATE_HZ, metavar="HZ",
+                        help=f"how often each tracker sends its tracks to --gcs-out, 0.1 to 10 Hz "
+                             f"(default {GROUND_STATION_RATE_HZ:g})")
+    parser.add_argument("--gcs-truth", action="store_true",
+                        help="also send --gcs-out the targets' true positions (TARGET_TRUTH, once a simulated "
+                             "second), drawn by the cooptrack_targets MAVProxy module")
     radio = parser.add_argument_group("team radio (applied by the relay; no range limit live, "
                                       "see cooptrack experiment --range-m)")
     radio.add_argument("--loss", type=probability, default=0.0, metavar="P",
@@ -150,6 +164,9 @@ def run(args: argparse.Namespace) -> int:
     from tools.kernel_cache import ready_kernels
     from vehicle_sim.scenario import ScenarioError, load_scenario
 
+    if args.gcs_truth and args.gcs_out is None:
+        print("cooptrack run: error: --gcs-truth needs --gcs-out", file=sys.stderr)
+        return EXIT_USAGE
     try:
         scenario = load_scenario(args.scenario)
         if args.key_file is not None:
@@ -204,11 +221,18 @@ def _run_team(args, scenario, duration_s, key_file, out, logs, children, relay, 
     common = ["--seed", str(args.seed), "--speedup", str(args.speedup)]
     if args.scenario is not None:
         common += ["--scenario", str(args.scenario)]
+    ground_station, truth_out = [], {}
+    if args.gcs_out is not None:  # every tracker to the one ground station: it tells them apart by sysid
+        gcs_out = f"{args.gcs_out[0]}:{args.gcs_out[1]}"
+        ground_station = ["--gcs-out", gcs_out, "--gcs-rate", str(args.gcs_rate)]
+        if args.gcs_truth:  # every vehicle simulates every target: the first one's truth is enough
+            truth_out = {1: ["--truth-out", gcs_out]}
     n = scenario.uavs.count
     print(f"starting the team: {n} vehicle and {n} tracker processes", flush=True)
     vehicles = [_spawn(f"vehicle{sysid}", ["vehicle", "--sysid", str(sysid), "--listen", "127.0.0.1:0",
                                            "--duration", str(duration_s + 3.0), "--start-on-stdin", "--key-file", str(key_file),
-                                           "--truth-log", str(out / f"truth{sysid}.part.tlog"), *common],
+                                           "--truth-log", str(out / f"truth{sysid}.part.tlog"),
+                                           *truth_out.get(sysid, []), *common],
                        logs, stdin=subprocess.PIPE)
                 for sysid in range(1, n + 1)]
     children += vehicles  # each readies its kernels at once; all of them start together
@@ -218,7 +242,8 @@ def _run_team(args, scenario, duration_s, key_file, out, logs, children, relay, 
         "tracker", "--sysid", str(sysid), "--vehicle", f"127.0.0.1:{vehicle_ports[sysid - 1]}",
         "--method", args.method, "--tlog", str(out / f"tracker{sysid}.tlog"),
         "--team-peer", f"127.0.0.1:{relay_port}", "--monitor", f"127.0.0.1:{monitor_port}",
-        "--key-file", str(key_file), "--vehicle-signed", "--duration", str(duration_s + 1.5), *common], logs)
+        "--key-file", str(key_file), "--vehicle-signed", "--duration", str(duration_s + 1.5), *ground_station,
+        *common], logs)
         for sysid in range(1, n + 1)]
     children += trackers
     for child in trackers:

@@ -44,6 +44,25 @@ def parse_address(text: str) -> tuple[str, int]:
     return host, port_number
 
 
+def parse_destination(text: str) -> tuple[str, int]:
+    """argparse type for a HOST:PORT to send to (a port from 1 to 65535: 0 is no destination)."""
+    try:
+        host, port = parse_address(text)
+    except argparse.ArgumentTypeError:
+        host, port = "", 0
+    if not host or port == 0:
+        raise argparse.ArgumentTypeError(
+            f"expected HOST:PORT with a port from 1 to 65535 (for example 127.0.0.1:14550), got {text!r}")
+    return host, port
+
+
+def sending_bind(host: str) -> tuple[str, int]:
+    """Where a socket that only sends to ``host`` binds: loopback for a local host, else every
+    interface; the OS chooses the port."""
+    local = host == "localhost" or host.startswith("127.")
+    return ("127.0.0.1" if local else "0.0.0.0", 0)
+
+
 def positive_float(text: str) -> float:
     """argparse type for a finite number > 0."""
     try:
@@ -170,6 +189,12 @@ MAX_DELAY_MS = 60_000.0
 
 delay_ms = bounded_float(0.0, MAX_DELAY_MS, unit="ms")
 """argparse type for a team-link delay, simulated milliseconds, 0 to :data:`MAX_DELAY_MS`."""
+
+GROUND_STATION_RATE_HZ = 1.0
+"""How often a tracker sends a ground station its tracks by default (``--gcs-rate``, Hz)."""
+
+ground_station_rate = bounded_float(0.1, 10.0, unit="Hz")
+"""argparse type for ``--gcs-rate``, 0.1 to 10 Hz (a map needs 1 to 2)."""
 
 
 class BindError(RuntimeError):

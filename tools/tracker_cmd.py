@@ -5,7 +5,11 @@ tlog. It connects to its vehicle (``--vehicle``: the vehicle's listen address; t
 to whoever sends it packets, like SITL), binds its team port and sends team traffic to every
 ``--team-peer`` (and to every team address it has heard from). Everything sent and received on
 both links goes to ``--tlog``. ``--monitor`` receives a copy of what the tracker shares (and, for
-Method 1, of what it would share), for a status display.
+Method 1, of what it would share), for a status display. ``--gcs-out`` receives what a ground
+station's map needs: every message of the vehicle as it came (but its answers to the tracker's
+commands), and the tracks as ADSB_VEHICLE and TARGET_ESTIMATE (:mod:`gcs.adsb_tracks`) every
+``1 / --gcs-rate`` s, unsigned; nothing is read from the ground station, and none of it goes to
+the tlog.
 
 Clock: the tracker's time is its vehicle's simulated time: the latest telemetry timestamp
 extrapolated by the wall clock times ``--speedup`` until the next one, so a silent vehicle does
@@ -28,12 +32,14 @@ import logging
 import select
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 from tools.cli import EXIT_OK, EXIT_USAGE
 from tools.runtime import (
-    DEFAULT_SEED, METHOD_NAMES, MAX_NODE_DURATION_S, BindError, StopSignal, bind_link, duration, load_run_inputs, parse_address,
-    seed, signing_config, speedup, sysid,
+    DEFAULT_SEED, GROUND_STATION_RATE_HZ, METHOD_NAMES, MAX_NODE_DURATION_S, BindError, StopSignal, bind_link, duration,
+    ground_station_rate, load_run_inputs, parse_address, parse_destination, seed, sending_bind, signing_config, speedup,
+    sysid,
 )
 
 logger = logging.getLogger(__name__)
@@ -42,6 +48,8 @@ VEHICLE_LINK_BIND = ("127.0.0.1", 0)
 """Local address of the tracker's end of its vehicle link (the OS chooses the port)."""
 
 TIMESTAMPED = ("GLOBAL_POSITION_INT", "ATTITUDE", "GIMBAL_DEVICE_ATTITUDE_STATUS")
+NOT_FOR_THE_GROUND_STATION = frozenset({"COMMAND_ACK"})
+"""Vehicle messages not copied to ``--gcs-out``: the answers to this tracker's own commands."""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -72,6 +80,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "the vehicle with the same --key-file); default: accept it unsigned")
     parser.add_argument("--monitor", type=parse_address, default=None, metavar="HOST:PORT",
                         help="also send a copy of the shared messages (estimates, claims, status) here")
+    parser.add_argument("--gcs-out", type=parse_destination, default=None, metavar="HOST:PORT",
+                        help="also send a ground station (MAVProxy, QGroundControl) the vehicle's telemetry "
+                             "and the tracks as ADSB_VEHICLE and TARGET_ESTIMATE (README: watch a live run)")
+    parser.add_argument("--gcs-rate", type=ground_station_rate, default=GROUND_STATION_RATE_HZ, metavar="HZ",
+                        help=f"how often the tracks go to --gcs-out, 0.1 to 10 Hz (default {GROUND_STATION_RATE_HZ:g})")
     parser.add_argument("--speedup", type=speedup, default=1.0, metavar="X",
                         help="simulated seconds per wall second of the vehicle, at most 1000 (default 1): "
                              "used to extrapolate the vehicle's clock between telemetry messages")
@@ -130,7 +143,8 @@ def run(args: argparse.Namespace) -> int:
         print("cooptrack tracker: error: --vehicle-signed needs --key-file", file=sys.stderr)
         return EXIT_USAGE
     mode = METHOD_MODES[args.method]
-    setup = tracker_setup(scenario, args.seed, args.sysid, mode, mavlink_module())
+    setup = replace(tracker_setup(scenario, args.seed, args.sysid, mode, mavlink_module()),
+                    ground_station_period_s=1.0 / args.gcs_rate)
     node = TrackerNode(setup)
     try:
         tlog = TlogWriter(args.tlog) if args.tlog is not None else None
@@ -157,11 +171,15 @@ def run(args: argparse.Namespace) -> int:
             team_link.add_peer(peer)
         print(f"team listening on {team_link.address[0]}:{team_link.address[1]}", flush=True)
         monitor_link = UdpLink(Codec(args.sysid, MAV_COMP_ID_ONBOARD_COMPUTER)) if args.monitor else None
+        # unsigned: a ground station without the key accepts it, and nothing is read back
+        gcs_link = (UdpLink(Codec(args.sysid, MAV_COMP_ID_ONBOARD_COMPUTER), bind=sending_bind(args.gcs_out[0]))
+                    if args.gcs_out else None)
         try:
-            _loop(node, vehicle_link, team_link, monitor_link, args, tlog, stop, team_codec)
+            _loop(node, vehicle_link, team_link, monitor_link, gcs_link, args, tlog, stop, team_codec)
         finally:
-            if monitor_link is not None:
-                monitor_link.close()
+            for link in (monitor_link, gcs_link):
+                if link is not None:
+                    link.close()
         logger.info("tracker %d stopped: %s; team codec %s; vehicle codec %s", args.sysid,
                     vars(node.counters), team_codec.stats.as_dict(), vehicle_codec.stats.as_dict())
     finally:
@@ -197,8 +215,9 @@ def _bind_links(vehicle_codec, team_codec, team_listen, tlog):
         raise
 
 
-def _loop(node, vehicle_link, team_link, monitor_link, args, tlog, stop, team_codec) -> None:
-    from gcs.tracker import Link
+def _loop(node, vehicle_link, team_link, monitor_link, gcs_link, args, tlog, stop, team_codec) -> None:
+    from gcs.tracker import MAV_COMP_ID_AUTOPILOT1, Link
+    from protocol.codec import raw_bytes, sender
     from protocol.udp_link import wall_clock_us
 
     clock = VehicleClock(args.speedup, args.sysid)
@@ -213,6 +232,9 @@ def _loop(node, vehicle_link, team_link, monitor_link, args, tlog, stop, team_co
             for msg, _ in vehicle_link.poll(0.0):
                 clock.observe(msg)
                 guard.call(node.handle, msg, Link.VEHICLE, clock.now())
+                if (gcs_link is not None and sender(msg) == (args.sysid, MAV_COMP_ID_AUTOPILOT1)
+                        and msg.get_type() not in NOT_FOR_THE_GROUND_STATION):
+                    gcs_link.send(raw_bytes(msg), args.gcs_out)  # the vehicle's own frame, as it came
         if team_link.fileno() in readable:
             for msg, _ in team_link.poll(0.0):
                 guard.call(node.handle, msg, Link.TEAM, clock.now())
@@ -229,6 +251,9 @@ def _loop(node, vehicle_link, team_link, monitor_link, args, tlog, stop, team_co
                 frame = team_link.broadcast(out.message)
                 if monitor_link is not None:
                     monitor_link.send(frame, args.monitor)
+            elif out.link is Link.GCS:
+                if gcs_link is not None:
+                    gcs_link.send(out.message, args.gcs_out)
             else:  # LOG: the tlog and the monitor only
                 frame = team_codec.encode(out.message)
                 if tlog is not None:

@@ -15,6 +15,10 @@ and unsigned ground-station heartbeats are still served, so a ground station wit
 watch (see :mod:`vehicle_sim.signed_commands`). Everything dropped is counted in SYS_STATUS
 ``errors_comm`` and logged at exit (``-v``).
 
+``--truth-out HOST:PORT`` sends the targets' true positions (TARGET_TRUTH, evaluation only, never
+to a tracker) to a ground station once a simulated second, from a socket of its own, for the
+``cooptrack_targets`` MAVProxy module to draw beside the estimates.
+
 Exit codes: 0 after ``--duration`` simulated seconds or on SIGINT/SIGTERM; 2 for a broken scenario,
 a missing or malformed key file or a bad address.
 """
@@ -35,7 +39,7 @@ from protocol.tlog import TlogWriter
 from protocol.udp_link import UdpLink, wall_clock_us
 from tools.runtime import (
     DEFAULT_SEED, MAX_NODE_DURATION_S, BindError, StopSignal, bind_link, bounded_float, duration, load_run_inputs,
-    parse_address, seed, signing_config, speedup, sysid,
+    parse_address, parse_destination, seed, sending_bind, signing_config, speedup, sysid,
 )
 from vehicle_sim.node import COMPONENT_ID, VehicleNode
 
@@ -43,6 +47,8 @@ logger = logging.getLogger(__name__)
 
 EXIT_OK, EXIT_USAGE = 0, 2
 BASE_PORT = 14560  #: vehicle N listens on 14560 + 10 * (N - 1) by default (SITL's spacing)
+TRUTH_OUT_PERIOD_S = 1.0
+"""Simulated seconds between two sets of TARGET_TRUTH sent to ``--truth-out``."""
 MAX_START_WAIT_S = 3600.0
 """Furthest ahead of now a start time (``--start-at`` or the line on stdin) may be, seconds."""
 
@@ -75,6 +81,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--truth-log", type=Path, default=None, metavar="PATH",
                         help="write a truth tlog here: TARGET_TRUTH, SIM_STATE (true pose) and the true "
                              "gimbal at every telemetry sample (record times: Unix epoch microseconds)")
+    parser.add_argument("--truth-out", type=parse_destination, default=None, metavar="HOST:PORT",
+                        help="send the targets' true positions (TARGET_TRUTH) here once a simulated second, "
+                             "for a ground station's map (the cooptrack_targets MAVProxy module)")
     parser.add_argument("--key-file", type=Path, default=None, metavar="PATH",
                         help="32-byte MAVLink 2 signing key (cooptrack keygen): sign everything sent and "
                              "obey only correctly signed commands; read-only requests (parameters, "
@@ -99,11 +108,14 @@ def run(args: argparse.Namespace) -> int:
     except BindError as exc:
         print(exc, file=sys.stderr)
         return EXIT_USAGE
-    truth_log = None
+    truth_log = truth_out = None
     stop = StopSignal()
     try:
         for out in args.out:
             link.add_peer(out)
+        if args.truth_out is not None:
+            # its own socket and codec: the truth is neither on the vehicle's link nor in its truth log
+            truth_out = TruthOut(args.truth_out, args.sysid)
         if args.truth_log is not None:
             try:
                 truth_log = TlogWriter(args.truth_log)
@@ -122,13 +134,15 @@ def run(args: argparse.Namespace) -> int:
                 print(f"cooptrack vehicle: error: {problem}", file=sys.stderr)
                 return EXIT_USAGE
         _wait_for_start(start_at, stop)
-        _loop(node, link, truth_log, stop, args.speedup, args.duration)
+        _loop(node, link, truth_log, truth_out, stop, args.speedup, args.duration)
         logger.info("vehicle %d stopped at t = %.2f s; node %s; codec %s", args.sysid, node.time_s,
                     node.stats.as_dict(), codec.stats.as_dict())
     finally:
         link.close()
         if truth_log is not None:
             truth_log.close()
+        if truth_out is not None:
+            truth_out.close()
         stop.close()
     return EXIT_OK
 
@@ -170,8 +184,28 @@ def _wait_for_start(start_at: float | None, stop: StopSignal) -> None:
         select.select([stop.read_fd], [], [], remaining)
 
 
-def _loop(node: VehicleNode, link: UdpLink, truth_log: TlogWriter | None, stop: StopSignal,
-          speedup: float, duration_s: float | None) -> None:
+class TruthOut:
+    """TARGET_TRUTH to a ground station (``--truth-out``), once every :data:`TRUTH_OUT_PERIOD_S`."""
+
+    def __init__(self, address: tuple[str, int], sysid: int) -> None:
+        self.address = address
+        self.link = UdpLink(Codec(sysid, COMPONENT_ID), bind=sending_bind(address[0]))
+        self._next_s = 0.0
+
+    def send(self, t_s: float, truth_messages: list) -> None:
+        if t_s + 1e-9 < self._next_s:
+            return
+        self._next_s = t_s + TRUTH_OUT_PERIOD_S
+        for msg in truth_messages:
+            if msg.get_type() == "TARGET_TRUTH":  # not the true pose: the map shows the reported one
+                self.link.send(msg, self.address)
+
+    def close(self) -> None:
+        self.link.close()
+
+
+def _loop(node: VehicleNode, link: UdpLink, truth_log: TlogWriter | None, truth_out: TruthOut | None,
+          stop: StopSignal, speedup: float, duration_s: float | None) -> None:
     sc = node.scenario
     tick_s = min(1.0 / sc.sim.telemetry_rate_hz, 1.0 / sc.camera.frame_rate_hz)
     truth_period_s = 1.0 / sc.sim.telemetry_rate_hz
@@ -187,11 +221,16 @@ def _loop(node: VehicleNode, link: UdpLink, truth_log: TlogWriter | None, stop: 
             target = min(max(tick_t, math.floor(sim_now / tick_s + 1e-9) * tick_s), end_s)
             _send(link, node.step(target))
             n_truth = round(node.time_s / truth_period_s)
-            if truth_log is not None and n_truth >= next_truth and abs(n_truth * truth_period_s - node.time_s) < 1e-6:
+            wants_truth = truth_log is not None or truth_out is not None
+            if wants_truth and n_truth >= next_truth and abs(n_truth * truth_period_s - node.time_s) < 1e-6:
                 # truth at telemetry instants the loop stepped to (instants skipped while catching
                 # up after an overload are missing rather than wrong)
-                for msg in node.truth_messages(node.time_s):
-                    truth_log.write(wall_clock_us(), truth_codec.encode(msg))
+                truth = node.truth_messages(node.time_s)
+                if truth_log is not None:
+                    for msg in truth:
+                        truth_log.write(wall_clock_us(), truth_codec.encode(msg))
+                if truth_out is not None:
+                    truth_out.send(node.time_s, truth)
                 next_truth = n_truth + 1
             if target >= end_s:
                 return

@@ -112,3 +112,35 @@ def test_a_log_that_cannot_be_written_is_a_usage_error(tmp_path, capsys, command
     path = tmp_path / "no such folder" / "x.tlog"
     assert cli_status([*base, flag, str(path)]) == 2
     assert f"{flag} {path}: cannot write it: No such file or directory" in _error(capsys)
+
+
+@pytest.mark.parametrize("command", ["run", "tracker"])
+@pytest.mark.parametrize("value", ["14550", "127.0.0.1", "127.0.0.1:0", "127.0.0.1:70000", ":14550", "host:port"])
+def test_a_ground_station_address_must_be_host_and_port(tmp_path, capsys, command, value):
+    base = {"run": ["run", "--out", str(tmp_path / "run"), "--quiet"],
+            "tracker": ["tracker", "--sysid", "1", "--vehicle", "127.0.0.1:9", "--duration", "0.1"]}[command]
+    assert cli_status([*base, "--gcs-out", value]) == 2
+    err = _error(capsys)
+    assert (f"argument --gcs-out: expected HOST:PORT with a port from 1 to 65535 (for example "
+            f"127.0.0.1:14550), got '{value}'") in err
+    assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.parametrize("command", ["run", "tracker"])
+@pytest.mark.parametrize("value", ["0", "20", "nan"])
+def test_the_ground_station_rate_is_bounded(tmp_path, capsys, command, value):
+    base = {"run": ["run", "--out", str(tmp_path / "run"), "--quiet"],
+            "tracker": ["tracker", "--sysid", "1", "--vehicle", "127.0.0.1:9", "--duration", "0.1"]}[command]
+    assert cli_status([*base, "--gcs-out", "127.0.0.1:14550", "--gcs-rate", value]) == 2
+    assert f"argument --gcs-rate: must be a number from 0.1 to 10 Hz, got '{value}'" in _error(capsys)
+
+
+def test_the_truth_for_a_ground_station_needs_one(tmp_path, capsys):
+    assert cli_status(["run", "--out", str(tmp_path / "run"), "--quiet", "--gcs-truth"]) == 2
+    assert "cooptrack run: error: --gcs-truth needs --gcs-out" in _error(capsys)
+    assert not (tmp_path / "run").exists()
+
+
+def test_a_truth_destination_must_be_host_and_port(capsys):
+    assert cli_status(["vehicle", "--sysid", "1", "--listen", "127.0.0.1:0", "--truth-out", "127.0.0.1:0"]) == 2
+    assert "argument --truth-out: expected HOST:PORT with a port from 1 to 65535" in _error(capsys)
