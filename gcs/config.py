@@ -114,6 +114,9 @@ class TrackerSetup:
     gimbal decisions; None: the paper's."""
     gimbal_protocol: GimbalProtocol = GimbalProtocol.MOUNT
     """How the gimbal is pointed: DO_MOUNT_CONTROL, or the gimbal protocol v2 (:mod:`gcs.gimbal_control`)."""
+    ground_station_period_s: float = 1.0
+    """Every track goes to the ground-station link (:attr:`gcs.tracker.Link.GCS`) this often, s:
+    its ADSB_VEHICLE (:mod:`gcs.adsb_tracks`) and its TARGET_ESTIMATE."""
 
     @property
     def target_ids(self) -> tuple[int, ...]:
