@@ -2,18 +2,19 @@
 
 The tracker knows what a real team would know before take-off: the scenario file's values for its
 team, camera, gimbal and planner, the map (:class:`mission.city_map.CityMap`: roads, and buildings
-for line of sight), the navigation-error levels its vehicle suffers (for R), and the mission cue
+for line of sight), its model of its sensors' errors (``[sensor_model]``, for R), and the mission cue
 (:class:`mission.cue.Cue`). It never sees the truth, and it imports nothing of the simulator.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Callable
 
 import numpy as np
 
+from gcs.camera_info import CameraIntrinsics
 from gcs.custody import CustodyConfig
 from gcs.estimation import FilterConfig
 from gcs.fusion import CovarianceIntersectionFuser, Fuser, MinDetFuser
@@ -24,7 +25,7 @@ from gcs.peer_guard import GuardConfig
 from gcs.road_search import RoadNetwork, RoadSearchConfig
 from gcs.sensor_manager import CameraGeometry, GimbalLimits, SensorManagerConfig
 from gcs.team import Plausibility
-from gcs.tracks import angle_noise_from_navigation
+from gcs.tracks import angle_noise_from_model
 from protocol.messages import CooptrackMode
 from protocol.units import GeoOrigin
 from mission.city_map import CityMap
@@ -77,6 +78,7 @@ class TrackerSetup:
     gimbal_limits: GimbalLimits
     line_of_sight: Callable[[np.ndarray, np.ndarray], bool]
     measurement_information: Callable[[np.ndarray, np.ndarray], np.ndarray]
+    gps_sigma_ne_m: float
     plausibility: Plausibility
     plan_period_s: float
     gimbal_hold_s: float
@@ -135,11 +137,10 @@ def tracker_setup(
 ) -> TrackerSetup:
     """The tracker of UAV ``sysid`` (1-based) of a team flying ``scenario`` over the map ``city``,
     briefed with ``cue``."""
-    tr, cam, nav = scenario.tracker, scenario.camera, scenario.navigation
+    tr, cam, model = scenario.tracker, scenario.camera, scenario.sensor_model
     f_px = focal_length_px(cam.image_width_px, math.radians(cam.fov_deg))
-    noise = angle_noise_from_navigation(nav, cam.pixel_noise_px, 1.0 / cam.frame_rate_hz, TUNED_BIAS_TAU_S)
-    sigma_theta = noise.sigma_theta_rad(f_px)
-    sigma_gps = math.hypot(nav.gps_white_sigma_ne_m, nav.gps_markov_sigma_ne_m)
+    noise = angle_noise_from_model(model, 1.0 / cam.frame_rate_hz, TUNED_BIAS_TAU_S)
+    sigma_gps = math.hypot(model.gps_white_ne_m, model.gps_bias_ne_m)
     filter_config = FilterConfig(sigma_accel_mps2=tr.process_accel_sigma_mps2,
                                  velocity_tau_s=VELOCITY_TAU_S)
     fuser: Fuser = (
@@ -147,10 +148,6 @@ def tracker_setup(
         if tr.fusion == "covariance_intersection"
         else MinDetFuser(tr.process_accel_sigma_mps2)
     )
-    def measurement_information(p_target_ne: np.ndarray, p_uav_ned: np.ndarray) -> np.ndarray:
-        p_target = np.array([p_target_ne[0], p_target_ne[1], 0.0])
-        return np.linalg.inv(ground_fix_covariance(p_target, p_uav_ned, sigma_theta, sigma_gps))
-
     g = scenario.gimbal
     road_search = RoadSearchConfig(
         detection_probability=cam.detection_probability,
@@ -180,7 +177,8 @@ def tracker_setup(
         gimbal_limits=GimbalLimits(math.radians(g.az_min_deg), math.radians(g.az_max_deg),
                                    math.radians(g.el_min_deg), math.radians(g.el_max_deg)),
         line_of_sight=city.line_of_sight,
-        measurement_information=measurement_information,
+        measurement_information=one_frame_information(noise, f_px, sigma_gps),
+        gps_sigma_ne_m=sigma_gps,
         plausibility=Plausibility(map_half_size_m=city.half_size_m),
         plan_period_s=tr.plan_period_s,
         gimbal_hold_s=tr.gimbal_hold_s,
@@ -198,3 +196,26 @@ def tracker_setup(
         custody=CustodyConfig() if mode is CooptrackMode.CUSTODY else None,
         gimbal_protocol=gimbal_protocol,
     )
+
+
+def one_frame_information(noise: AngleNoise, f_px: float,
+                          gps_sigma_ne_m: float) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
+    """``(p_target_ne (2,), p_uav_ned (3,)) -> (2, 2)``: the information (1/m^2) of one frame's
+    ground fix of a target, for the sensor manager's eq. (12)."""
+    sigma_theta = noise.sigma_theta_rad(f_px)
+
+    def information(p_target_ne: np.ndarray, p_uav_ned: np.ndarray) -> np.ndarray:
+        p_target = np.array([p_target_ne[0], p_target_ne[1], 0.0])
+        return np.linalg.inv(ground_fix_covariance(p_target, p_uav_ned, sigma_theta, gps_sigma_ne_m))
+
+    return information
+
+
+def with_camera(setup: TrackerSetup, camera: CameraIntrinsics) -> TrackerSetup:
+    """The setup with the vehicle's camera (:mod:`gcs.camera_info`) in place of the configured
+    one: its image, its focal length and what follows from them; the detection range stays."""
+    geometry = CameraGeometry(camera.fov_horizontal_rad, camera.image_width_px, camera.image_height_px,
+                              setup.camera.max_range_m)
+    return replace(setup, f_px=camera.f_px, camera=geometry,
+                   measurement_information=one_frame_information(setup.angle_noise, camera.f_px,
+                                                                 setup.gps_sigma_ne_m))

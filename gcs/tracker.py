@@ -50,7 +50,8 @@ from gcs import decisions
 from gcs import deconfliction as dc
 from gcs.adsb_tracks import TrackReport, adsb_vehicle
 from gcs.cadence import SCHEDULE_TOLERANCE_S, Cadence
-from gcs.config import TrackerSetup
+from gcs.camera_info import MAVLINK_MSG_ID_CAMERA_INFORMATION, CameraIntrinsics, CameraQuery
+from gcs.config import TrackerSetup, with_camera
 from gcs.custody import position_sigma_m
 from gcs.custody_planner import CustodyPlanner, CustodyView, ViewGeometry, viewpoint_candidates
 from gcs.estimation import TargetFilter
@@ -153,6 +154,7 @@ class TrackerNode:
         self.ground_station_dropped = 0
         """Tracks not sent to the ground station: not representable in its messages."""
         self._next_heartbeat_s = 0.0
+        self.camera_query = CameraQuery()
         self._epoch = 0
         self._estimate_share = Cadence(setup.estimate_share_period_s)
         self._path_share = Cadence(setup.path_share_period_s)
@@ -242,10 +244,25 @@ class TrackerNode:
             if abs(det.x_px) > cam.image_width_px or abs(det.y_px) > cam.image_height_px:
                 raise ValueError(f"detection at ({det.x_px}, {det.y_px}) px is outside the image")
             self._pending_detections.append(det)
+        elif kind == "CAMERA_INFORMATION":
+            self._adopt_camera(CameraIntrinsics.from_mavlink(msg))
         elif kind == "COMMAND_ACK":
             self.client.on_command_ack(msg)
         elif kind == "GIMBAL_MANAGER_STATUS":
             self.client.on_gimbal_manager_status(msg)
+
+    def _adopt_camera(self, camera: CameraIntrinsics) -> None:
+        """The vehicle's CAMERA_INFORMATION replaces the configured camera (:mod:`gcs.camera_info`)."""
+        if camera == self.camera_query.camera:
+            return
+        self.camera_query.camera = camera
+        self.setup = with_camera(self.setup, camera)
+        self.tracks.set_focal_length(camera.f_px)
+        if self.search is not None:
+            self.search.camera = self.setup.camera
+        logger.info("vehicle %d's camera: %d x %d px, f = %.1f px (%.1f deg wide)", self.sysid,
+                    camera.image_width_px, camera.image_height_px, camera.f_px,
+                    math.degrees(camera.fov_horizontal_rad))
 
     def _telemetry_time(self, time_boot_ms: int) -> float:
         """A telemetry timestamp in seconds, refused when it jumps far ahead of the vehicle clock."""
@@ -261,6 +278,11 @@ class TrackerNode:
         """Run what is due at ``t_s``; return the messages to send."""
         self.now_s = max(self.now_s, t_s)
         out: list[Outgoing] = [Outgoing(Link.VEHICLE, m) for m in self.client.tick(self.now_s)]
+        if self.client.vehicle_alive(self.now_s) and self.camera_query.due(self.now_s):
+            out += [Outgoing(Link.VEHICLE, m) for m in
+                    self.client.request_message(self.now_s, MAVLINK_MSG_ID_CAMERA_INFORMATION)]
+        elif self.camera_query.given_up(self.now_s):
+            logger.warning("vehicle %d has not described its camera: the configured one stays", self.sysid)
         if self.now_s >= self._next_heartbeat_s:
             self._next_heartbeat_s = self.now_s + 1.0
             out.append(Outgoing(Link.VEHICLE, self.mav.MAVLink_heartbeat_message(

@@ -68,6 +68,10 @@ class TrackBank:
         """Targets whose estimate took in a peer's (Algorithm 1 adopted a fusion): information,
         once fused, stays in the estimate (TARGET_ESTIMATE's FUSED flag)."""
 
+    def set_focal_length(self, f_px: float) -> None:
+        """The camera's focal length (px) for the detections from now on (:mod:`gcs.camera_info`)."""
+        self._f_px = f_px
+
     @property
     def started(self) -> bool:
         return bool(self.filters)
@@ -165,24 +169,25 @@ class TrackBank:
         self.outcomes[outcome] = self.outcomes.get(outcome, 0) + 1
 
 
-def angle_noise_from_navigation(nav, pixel_noise_px: float, frame_interval_s: float, tau_s: float) -> AngleNoise:
-    """The EKF's noise model from the scenario's [navigation] errors (what the vehicle suffers)."""
+def angle_noise_from_model(model, frame_interval_s: float, tau_s: float) -> AngleNoise:
+    """The EKF's noise model from the tracker's sensor model (the scenario's [sensor_model],
+    :class:`mission.scenario.SensorModelConfig`): attitude is the RMS over roll, pitch and yaw."""
     attitude_bias = math.sqrt(
-        (2 * nav.attitude_bias_sigma_deg**2 + nav.heading_bias_sigma_deg**2) / 3.0
+        (2 * model.attitude_bias_deg**2 + model.heading_bias_deg**2) / 3.0
     )
     attitude_white = math.sqrt(
-        (2 * nav.attitude_white_sigma_deg**2 + nav.heading_white_sigma_deg**2) / 3.0
+        (2 * model.attitude_white_deg**2 + model.heading_white_deg**2) / 3.0
     )
     return AngleNoise.for_correlation_time(
         tau_s,
         frame_interval_s,
-        sigma_px=pixel_noise_px,
+        sigma_px=model.pixel_px,
         sigma_attitude_white_rad=math.radians(attitude_white),
         sigma_attitude_bias_rad=math.radians(attitude_bias),
-        sigma_gimbal_white_rad=math.radians(nav.gimbal_white_sigma_deg),
-        sigma_gimbal_bias_rad=math.radians(nav.gimbal_bias_sigma_deg),
-        sigma_gps_white_ne_m=nav.gps_white_sigma_ne_m,
-        sigma_gps_white_d_m=nav.gps_white_sigma_d_m,
-        sigma_gps_bias_ne_m=nav.gps_markov_sigma_ne_m,
-        sigma_gps_bias_d_m=nav.gps_markov_sigma_d_m,
+        sigma_gimbal_white_rad=math.radians(model.gimbal_white_deg),
+        sigma_gimbal_bias_rad=math.radians(model.gimbal_bias_deg),
+        sigma_gps_white_ne_m=model.gps_white_ne_m,
+        sigma_gps_white_d_m=model.gps_white_d_m,
+        sigma_gps_bias_ne_m=model.gps_bias_ne_m,
+        sigma_gps_bias_d_m=model.gps_bias_d_m,
     )

@@ -32,6 +32,7 @@ logger = logging.getLogger(__name__)
 
 MAV_CMD_DO_REPOSITION = 192
 MAV_CMD_DO_MOUNT_CONTROL = 205
+MAV_CMD_REQUEST_MESSAGE = 512
 MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW = 1000
 MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE = 1001
 GIMBAL_COMMANDS = (MAV_CMD_DO_MOUNT_CONTROL, MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW, MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE)
@@ -136,6 +137,11 @@ class VehicleClient:
         if self.gimbal.must_take_control() and MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE not in self._pending:
             out += self._submit(time_s, MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE, self._take_control_message())
         return out + self._submit(time_s, MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW, self._pitchyaw_message(pitch_deg, yaw_deg))
+
+    def request_message(self, time_s: float, message_id: int) -> list:
+        """Ask the vehicle to send one message (MAV_CMD_REQUEST_MESSAGE, p1 its id)."""
+        message = self._command_long(MAV_CMD_REQUEST_MESSAGE, float(message_id), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        return self._submit(time_s, MAV_CMD_REQUEST_MESSAGE, message)
 
     def _take_control_message(self) -> Any:
         return self._command_long(MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE, CONTROL_SELF, CONTROL_SELF,

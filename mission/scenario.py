@@ -175,6 +175,29 @@ class TrackerConfig:
 
 
 @dataclass(frozen=True)
+class SensorModelConfig:
+    """What the trackers assume of their vehicles' sensors, for the measurement noise R
+    (docs/architecture.md#measurement-noise); consumed by gcs/. The errors the simulator makes
+    are ``[camera] pixel_noise_px`` and ``[navigation]``: a tracker knows its model, not the truth.
+
+    Every value is a 1-sigma level (biases: steady state); attitude is roll and pitch, heading yaw; gimbal both
+    encoder axes; GPS per horizontal axis and down.
+    """
+
+    pixel_px: float = _f(0.0, 100.0)
+    attitude_bias_deg: float = _f(0.0, 30.0)
+    attitude_white_deg: float = _f(0.0, 30.0)
+    heading_bias_deg: float = _f(0.0, 30.0)
+    heading_white_deg: float = _f(0.0, 30.0)
+    gimbal_bias_deg: float = _f(0.0, 30.0)
+    gimbal_white_deg: float = _f(0.0, 30.0)
+    gps_bias_ne_m: float = _f(0.0, 100.0)
+    gps_bias_d_m: float = _f(0.0, 100.0)
+    gps_white_ne_m: float = _f(0.0, 100.0)
+    gps_white_d_m: float = _f(0.0, 100.0)
+
+
+@dataclass(frozen=True)
 class SimConfig:
     """Simulation timing."""
 
@@ -196,6 +219,7 @@ class Scenario:
     targets: TargetConfig
     navigation: NavigationConfig
     tracker: TrackerConfig
+    sensor_model: SensorModelConfig
     sim: SimConfig
     source: str = field(default="<memory>", compare=False)
 

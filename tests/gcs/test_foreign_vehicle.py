@@ -1,0 +1,71 @@
+"""A tracker flies a vehicle it did not write (tests/foreign_vehicle.py, stock pymavlink
+messages) over a hand-made map, briefed by a cue file's document: it reads the vehicle's camera
+from CAMERA_INFORMATION, geolocates the target and commands the vehicle."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from gcs.config import tracker_setup
+from gcs.tracker import Link, TrackerNode
+from mission.cue import Cue
+from mission.geojson_map import parse_map
+from mission.scenario import OriginConfig, load_scenario
+from protocol.codec import Codec
+from protocol.dialect import mavlink_module
+from protocol.messages import CooptrackMode
+from protocol.units import GeoOrigin
+from tests.foreign_vehicle import HAND_MAP, ORIGIN, ScriptedVehicle, cue_document, target_position
+
+MAV = mavlink_module()
+
+
+def _node(mode=CooptrackMode.INDEPENDENT) -> TrackerNode:
+    scenario = dataclasses.replace(load_scenario(), origin=OriginConfig(*ORIGIN))
+    origin = GeoOrigin(*ORIGIN)
+    cue = Cue.from_document(cue_document(), origin)
+    city = parse_map(HAND_MAP, origin).city
+    return TrackerNode(tracker_setup(scenario, cue, city, 1, mode, MAV))
+
+
+def fly(node: TrackerNode, vehicle: ScriptedVehicle, duration_s: float, step_s: float = 0.1):
+    """Vehicle and tracker in lockstep, every message through real MAVLink bytes; returns the
+    tracker's estimate error of target 7 (m) at every step."""
+    to_tracker, to_vehicle = (Codec(1, 1), Codec(255, 190)), (Codec(1, 191), Codec(200, 1))
+    errors = []
+    for i in range(1, int(round(duration_s / step_s)) + 1):
+        t_s = i * step_s
+        for msg in vehicle.step(step_s):
+            node.handle(to_tracker[1].feed(to_tracker[0].encode(msg), end_of_packet=True)[0], Link.VEHICLE, t_s)
+        for out in node.tick(t_s):
+            if out.link is Link.VEHICLE:
+                command = to_vehicle[1].feed(to_vehicle[0].encode(out.message), end_of_packet=True)[0]
+                for reply in vehicle.handle(command):
+                    node.handle(to_tracker[1].feed(to_tracker[0].encode(reply), end_of_packet=True)[0],
+                                Link.VEHICLE, t_s)
+        estimate = node.tracks.own_estimate(7)
+        errors.append(float(np.hypot(*(estimate.p_ne - target_position(vehicle.t_s)))))
+    return np.array(errors)
+
+
+@pytest.fixture(scope="module")
+def flown():
+    node, vehicle = _node(), ScriptedVehicle(MAV)
+    return node, vehicle, fly(node, vehicle, 90.0)
+
+
+def test_the_tracker_takes_the_vehicle_s_camera(flown):
+    node, vehicle, _ = flown
+    assert node.setup.f_px == pytest.approx(vehicle.f_px, rel=1e-6)  # not the scenario's 879 px
+    assert (node.setup.camera.image_width_px, node.setup.camera.image_height_px) == (800, 600)
+    assert node.setup.camera.max_range_m == 250.0  # the range is the tracker's own configuration
+    assert node.camera_query.requests == 1
+
+
+def test_the_tracker_geolocates_the_target_and_commands_the_vehicle(flown):
+    node, vehicle, errors = flown
+    assert vehicle.repositions > 0 and vehicle.mount_commands > 20
+    assert node.tracks.filters[7].last_observed_s is not None
+    assert errors[-300:].mean() < 10.0, errors[-300:].mean()  # the last 30 s
+    assert np.hypot(*(vehicle.p_ne - target_position(vehicle.t_s))) < 250.0  # it kept the target in reach
