@@ -45,7 +45,7 @@ def _idle_reason(run: LockstepRun, uav, true_p_ne: np.ndarray) -> str:
     tracker = uav.tracker
     held = tracker.gimbal_pose
     centre = held.pose.centre_target_id if held is not None and held.pose.target_ids else tracker.path_target_id
-    if tracker.search is not None and tracker.search.is_searching(centre):
+    if tracker.search.is_searching(centre):
         return "aimed at a searched target"
     p_uav = np.asarray(uav.vehicle.sim.state.p_ned_m, float)
     target = np.array([*true_p_ne[sorted(tracker.tracks.filters).index(centre)], 0.0])

@@ -360,7 +360,8 @@ class TargetFilter:
         p_uav = _read_only(_check(p_uav_ned, (3,), "p_uav_ned"))
         v_uav = _read_only(_check(v_uav_ned, (3,), "v_uav_ned"))
         cfg = behind[0].config
-        if len(behind) == 1 or any(filt.config is not cfg for filt in behind):
+        long_gaps = [filt for filt in behind if t_s - filt._t_s > filt.config.range_reset_gap_s]
+        if long_gaps or len(behind) == 1 or any(filt.config is not cfg for filt in behind):
             for filt in behind:
                 filt._advance(t_s, p_uav, v_uav)
             return
@@ -369,24 +370,33 @@ class TargetFilter:
         xs, Ps = predict_intervals(np.array([filt._x for filt in behind]), np.array([filt._P for filt in behind]),
                                    np.array(dts), p_uav, v_uav, cfg.max_substep_s, cfg.sigma_accel_mps2,
                                    cfg.sigma_range_rate_mps, cfg.velocity_tau_s)
-        for filt, dt, x, P in zip(behind, dts, xs, Ps):  # rows that only this filter holds
-            filt._take_prediction(t_s, dt, x, P, p_uav, v_uav)
+        for filt, x, P in zip(behind, xs, Ps):  # rows that only this filter holds (no long gaps here)
+            filt._take_prediction(t_s, x, P, p_uav, v_uav, reset_range=False)
 
     def _advance(self, t_s: float, p_uav: np.ndarray, v_uav: np.ndarray) -> None:
-        """:meth:`predict` for ``t_s`` after the filter time and checked, read-only UAV arrays."""
-        dt = t_s - self._t_s
-        cfg = self.config
-        # eq. (9), sub-stepped (gcs.target_model.predict_interval)
-        x, P = predict_interval(self._x, self._P, dt, p_uav, v_uav, cfg.max_substep_s,
-                                cfg.sigma_accel_mps2, cfg.sigma_range_rate_mps, cfg.velocity_tau_s)
-        self._take_prediction(t_s, dt, x, P, p_uav, v_uav)
+        """:meth:`predict` for ``t_s`` after the filter time and checked, read-only UAV arrays.
 
-    def _take_prediction(self, t_s: float, dt: float, x: np.ndarray, P: np.ndarray, p_uav: np.ndarray,
-                         v_uav: np.ndarray) -> None:
-        """Take the state ``x``, ``P`` predicted over ``dt`` to ``t_s`` (:meth:`_advance`); after a
-        gap longer than ``range_reset_gap_s``, L is derived from the position again."""
+        A gap longer than ``range_reset_gap_s`` is predicted in pieces no longer than that, L
+        derived from the position after each: the range's motion model holds the UAV's velocity
+        constant at its final position, which over tens of seconds would drive L through zero
+        (and the covariance to NaN)."""
         cfg = self.config
-        if dt > cfg.range_reset_gap_s:
+        pieces = max(1, math.ceil((t_s - self._t_s) / cfg.range_reset_gap_s - 1e-9))
+        start_s = self._t_s
+        for i in range(1, pieces + 1):
+            end_s = t_s if i == pieces else start_s + (t_s - start_s) * i / pieces
+            dt = end_s - self._t_s
+            # eq. (9), sub-stepped (gcs.target_model.predict_interval)
+            x, P = predict_interval(self._x, self._P, dt, p_uav, v_uav, cfg.max_substep_s,
+                                    cfg.sigma_accel_mps2, cfg.sigma_range_rate_mps, cfg.velocity_tau_s)
+            self._take_prediction(end_s, x, P, p_uav, v_uav, reset_range=dt > cfg.range_reset_gap_s or pieces > 1)
+
+    def _take_prediction(self, t_s: float, x: np.ndarray, P: np.ndarray, p_uav: np.ndarray,
+                         v_uav: np.ndarray, reset_range: bool) -> None:
+        """Take the state ``x``, ``P`` predicted to ``t_s`` (:meth:`_advance`); after a gap longer
+        than ``range_reset_gap_s`` (``reset_range``), L is derived from the position again."""
+        cfg = self.config
+        if reset_range:
             x, P = range_from_position(x, P, p_uav, cfg.range_sigma_floor_m)
         self._set_state(x, P)
         self._t_s = t_s

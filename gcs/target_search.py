@@ -43,6 +43,11 @@ from gcs.search_view import (
 )
 from gcs.sensor_manager import CameraGeometry
 from gcs.tracks import Knowledge, TrackBank
+from gcs.fusion import det_2x2
+
+COASTING_ADOPTION_RATIO = 0.1
+"""A peer's coasting estimate (not observed by it within ``coast_s``) is fused only when its
+position |P| is below this times ours (:meth:`TargetSearch.fresh_peers`)."""
 
 
 class TargetSearch:
@@ -78,6 +83,9 @@ class TargetSearch:
         # position `_clusters_uav` (the gimbal decision and the mount's aim ask within one plan)
         self._clusters: dict[int, tuple[np.ndarray, float] | None] = {}
         self._clusters_uav: np.ndarray | None = None
+
+    active = True
+    """A real search (:class:`NullSearch` is the stand-in without a road map)."""
 
     def is_searching(self, target_id: int) -> bool:
         """Whether the hypotheses own this target's estimate; False for a target we do not know
@@ -214,6 +222,36 @@ class TargetSearch:
                 self._clusters[k] = reachable_cluster(p[mine], w[mine], slant[mine], self.camera)
         return {int(k): self._clusters.get(int(k)) for k in targets}
 
+    def fresh_peers(self, peers: Sequence, now_s: float, own_cov_pos: np.ndarray,
+                    peer_observed_s: Mapping[int, float | None]) -> tuple[list, float]:
+        """The peers' estimates of a target that they observed themselves within ``coast_s``,
+        and the latest such observation (s). With road search, a peer's coasting estimate is
+        only a moment-matched image of hypotheses this tracker keeps as well; adopting it would
+        replace the multi-modal set by one Gaussian. The exception is a coasting estimate far
+        better than ours (position |P| ten times smaller than ``own_cov_pos``'s), as a tracker
+        restarted mid-mission has only its aged cue: the peers' coasting estimates then carry
+        the team's knowledge. ``peer_observed_s``: per peer sysid, when it last observed the
+        target (its estimate says).
+        """
+        own_det = None  # |P| of our position block, once a coasting peer asks for it
+        fresh, latest = [], -math.inf
+        for est in peers:
+            seen = peer_observed_s[est.source_sysid]
+            if seen is not None and now_s - seen <= self.config.coast_s:
+                fresh.append(est)
+                latest = max(latest, seen)
+                continue
+            if own_det is None:
+                own_det = det_2x2(own_cov_pos)
+            if det_2x2(est.cov4[:2, :2]) < COASTING_ADOPTION_RATIO * own_det:
+                fresh.append(est)
+        return fresh, latest
+
+    def believed_position(self, target_id: int, lead_s: float = 0.0) -> np.ndarray | None:
+        """Where a searched target most probably is (:meth:`path_aim_point` with the search's
+        cluster radius), ``lead_s`` ahead (at most ``max_lead_s``); None if it is not searched."""
+        return self.path_aim_point(target_id, self.config.cluster_radius_m, min(lead_s, self.config.max_lead_s))
+
     def path_aim_point(self, target_id: int, radius_m: float, lead_s: float) -> np.ndarray | None:
         """Where to fly for a searched target: its heaviest cluster of hypotheses (any range),
         led by the cluster's mean velocity for ``lead_s``; None if it is not searched."""
@@ -227,3 +265,34 @@ class TargetSearch:
         w_members = w[members]
         wm = w_members / w_members.sum()
         return wm @ p[members] + lead_s * (wm @ hyp.velocities(rows)[members])
+
+
+class NullSearch:
+    """No road search (no map, or ``setup.road_search`` None): the paper's EKF alone. It has the
+    interface of :class:`TargetSearch` and searches for nothing."""
+
+    active = False
+    seeds = reseeds = 0
+
+    def __init__(self, camera: CameraGeometry) -> None:
+        self.camera = camera
+
+    def is_searching(self, target_id: int) -> bool:
+        return False
+
+    def step(self, now_s, view_pose, uav_now, tracks, detected_ids, peer_observed_s) -> None:
+        return None
+
+    def fresh_peers(self, peers: Sequence, now_s, own_cov_pos, peer_observed_s) -> tuple[list, float]:
+        """Every peer: nothing here coasts on hypotheses."""
+        return list(peers), -math.inf
+
+    def gimbal_view(self, knowledge: Knowledge, p_uav_ned_m: np.ndarray) -> tuple[Knowledge, None]:
+        """The knowledge as it is, every target where its estimate says (probability 1)."""
+        return knowledge, None
+
+    def believed_position(self, target_id: int, lead_s: float = 0.0) -> None:
+        return None
+
+    def aim_point(self, target_id: int, p_uav_ned_m: np.ndarray) -> None:
+        return None

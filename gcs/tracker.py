@@ -39,7 +39,6 @@ from __future__ import annotations
 import enum
 import logging
 import math
-from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import partial
 from typing import Any
@@ -54,14 +53,12 @@ from gcs.camera_info import MAVLINK_MSG_ID_CAMERA_INFORMATION, CameraIntrinsics,
 from gcs.config import TrackerSetup, with_camera
 from gcs.custody import position_sigma_m
 from gcs.custody_planner import CustodyPlanner, CustodyView, ViewGeometry, viewpoint_candidates
-from gcs.estimation import TargetFilter
-from gcs.fusion import det_2x2
 from gcs.kernel_warmup import warm_up
-from gcs.peer_guard import PeerGuard, RoadPoints
+from gcs.peer_guard import PeerGuard
 from gcs.pose_history import PoseHistory, ReportedPose
-from gcs.search_view import camera_view_mask
 from gcs.sensor_manager import footprint_half_size_m, search_aim_point
-from gcs.target_search import TargetSearch
+from gcs.target_search import NullSearch, TargetSearch
+from gcs.team_fusion import NoTeam, TeamFusion
 from gcs.team import TeamCounters, TeamState
 from gcs.tracks import TrackBank
 from gcs.vehicle_client import VehicleClient
@@ -80,9 +77,6 @@ MAX_TELEMETRY_LEAD_S = 30.0
 """Telemetry stamped further than this ahead of the vehicle clock is refused (a hostile or corrupt
 timestamp would otherwise freeze the pose history in the future)."""
 MAX_ALTITUDE_M = 5000.0
-COASTING_ADOPTION_RATIO = 0.1
-"""A peer's coasting estimate is adopted when its position |P| is below this fraction of ours
-(:meth:`TrackerNode._fresh_peers`)."""
 OWN_OBSERVATION_FLAG = messages.EstimateFlags.OWN_OBSERVATION.value
 FUSED_FLAG = messages.EstimateFlags.FUSED.value
 COASTING_FLAG = messages.EstimateFlags.COASTING.value
@@ -166,7 +160,7 @@ class TrackerNode:
         self._last_waypoint: tuple[np.ndarray, float] | None = None  # (aim point, time sent)
         self._last_mount: tuple[float, float, float] | None = None  # (pitch, yaw, time)
         self.now_s = 0.0
-        self.search: TargetSearch | None = None
+        self.search: TargetSearch | NullSearch = NullSearch(setup.camera)
         if setup.road_search is not None and setup.road_network is not None:
             self.search = TargetSearch(
                 setup.target_ids, np.hypot(*setup.cue.v_ne_mps.T),
@@ -183,11 +177,9 @@ class TrackerNode:
                 setup.line_of_sight_many)
             self._bid_share = Cadence(setup.custody.bid_period_s)
             self._viewpoint_schedule = Cadence(setup.custody.viewpoint_period_s)
-        self._peer_observed_s: dict[int, float] = {}
-        self._road_points: RoadPoints | None = None  # for the peer guard's view check
-        if setup.road_network is not None:
-            a, b, s = setup.road_network.candidates(setup.peer_guard.view_road_spacing_m)
-            self._road_points = RoadPoints(setup.road_network.point_ne(a, b, s))
+        self.team_fusion: TeamFusion | NoTeam = (
+            TeamFusion(setup, self.team, self.guard, self.tracks, self.search, self.counters)
+            if self.cooperative else NoTeam())
 
     # ------------------------------------------------------------------ input
     def handle(self, msg: Any, link: Link, t_s: float) -> list[Outgoing]:
@@ -258,8 +250,9 @@ class TrackerNode:
         self.camera_query.camera = camera
         self.setup = with_camera(self.setup, camera)
         self.tracks.set_focal_length(camera.f_px)
-        if self.search is not None:
-            self.search.camera = self.setup.camera
+        self.search.camera = self.setup.camera
+        if isinstance(self.team_fusion, TeamFusion):
+            self.team_fusion.setup = self.setup
         logger.info("vehicle %d's camera: %d x %d px, f = %.1f px (%.1f deg wide)", self.sysid,
                     camera.image_width_px, camera.image_height_px, camera.f_px,
                     math.degrees(camera.fov_horizontal_rad))
@@ -317,7 +310,7 @@ class TrackerNode:
                 if pose is None:
                     self._dropped_detections += 1
                 else:
-                    searched = self.search is not None and self.search.is_searching(det.target_id)
+                    searched = self.search.is_searching(det.target_id)
                     self.tracks.observe(det.target_id, det.x_px, det.y_px, pose,
                                         partial(self.search.redetect, det.target_id) if searched else None)
                     self._detected_since_plan.add(det.target_id)
@@ -329,53 +322,31 @@ class TrackerNode:
 
     # ------------------------------------------------------------------ decisions
     def _plan(self, pose: ReportedPose, instant_s: float) -> list[Outgoing]:
-        """One plan; ``instant_s``: its scheduled instant, for the share cadences."""
-        setup = self.setup
+        """One plan, a pipeline of stages; ``instant_s``: its scheduled instant, for the share
+        cadences. ``pose`` is the latest frame's reported pose."""
         now = self.now_s
         pose_now = self._pose_now(pose)
-        self.tracks.predict(pose_now)
-        if self.cooperative:
-            reach_m = 2.0 * setup.camera.max_range_m
-            for sysid, observed in self.team.claimed_observations(now, 1.0).items():
-                self.guard.check_reach(sysid, observed, reach_m, now)
-            view_claims: list[tuple[int, int, np.ndarray]] = []  # (sysid, target, position now)
-            for target_id in setup.target_ids:
-                peers = self.team.peer_estimates(target_id, now, setup.peer_estimate_max_age_s)
-                own_filter = self.tracks.filters[target_id]
-                peers = [p for p in peers if not self.guard.is_banned(p.source_sysid, now)]
-                peer_observed_s = {p.source_sysid: self.team.peer_last_observed_s(p.source_sysid, target_id)
-                                   for p in peers}
-                # the own estimate only where the guard compares with it; else fuse builds it if needed
-                own = (self.tracks.own_estimate(target_id)
-                       if peers and self.guard.compares_with_own(own_filter.last_observed_s, now) else None)
-                peers = self.guard.screen(own, own_filter.last_observed_s, peers, now, peer_observed_s)
-                view_claims += [(p.source_sysid, target_id, p.p_ne + (now - p.t_s) * p.v_ne) for p in peers
-                                if self.guard.claims_observation(peer_observed_s, p.source_sysid, now)]
-                seen_s = -math.inf
-                if self.search is not None:
-                    peers, seen_s = self._fresh_peers(target_id, peers, now, own_filter, peer_observed_s)
-                fused = self.tracks.fuse(target_id, peers, setup.fuser, pose_now, own=own)
-                if fused and self.search is not None:
-                    self._peer_observed_s[target_id] = seen_s
-                self.counters.estimates_fused += fused
-            self._check_peer_views(pose, view_claims)
-        if self.search is not None:
-            self.search.step(now, pose, pose_now, self.tracks, self._detected_since_plan,
-                             self._peer_observed_s)
+        self.tracks.predict(pose_now)  # 1. every filter to now
+        self.team_fusion.step(now, pose, pose_now, self._detected_since_plan)  # 2. peers screened, fused
+        self.search.step(now, pose, pose_now, self.tracks, self._detected_since_plan,  # 3. road search
+                         self.team_fusion.peer_observed_s)
         self._detected_since_plan = set()
         knowledge = self.tracks.knowledge()
-        out: list[Outgoing] = []
         self._epoch += 1
-        if self.custody is not None:
-            out += self._custody_decisions(pose, knowledge, instant_s)
+        if self.custody is not None:  # 4. path and gimbal
+            out = self._custody_decisions(pose, knowledge, instant_s)
         else:
-            out += self._paper_decisions(pose, knowledge, instant_s)
-        if self.cooperative and self._estimate_share.due(instant_s):
-            # the filters are as the knowledge read them: its rows are their estimates
-            out += [Outgoing(Link.TEAM, self._estimate_message(
-                target_id, (knowledge.p_ne_m[k], knowledge.v_ne_mps[k], knowledge.cov_pos_vel[k])))
-                for k, target_id in enumerate(knowledge.target_ids)]
-        return out
+            out = self._paper_decisions(pose, knowledge, instant_s)
+        return out + self._share_estimates(knowledge, instant_s)  # 5. the estimates to the team
+
+    def _share_estimates(self, knowledge, instant_s: float) -> list[Outgoing]:
+        """Every estimate to the team, at the estimate share rate (cooperating trackers)."""
+        if not (self.cooperative and self._estimate_share.due(instant_s)):
+            return []
+        # the filters are as the knowledge read them: its rows are their estimates
+        return [Outgoing(Link.TEAM, self._estimate_message(
+            target_id, (knowledge.p_ne_m[k], knowledge.v_ne_mps[k], knowledge.cov_pos_vel[k])))
+            for k, target_id in enumerate(knowledge.target_ids)]
 
     def _paper_decisions(self, pose: ReportedPose, knowledge, instant_s: float) -> list[Outgoing]:
         """The paper's path (eqs. 13-17, Algorithm 2) and gimbal (eqs. 11-12, Algorithm 3)."""
@@ -398,11 +369,9 @@ class TrackerNode:
                     out += self._path_claims(path)
             self.path_target_id = path.option.target_id
             aim = path.option.aim_point_ne_m
-            if self.search is not None and self.search.is_searching(path.option.target_id):
+            if self.search.is_searching(path.option.target_id):
                 # fly to where the target most probably is, not to the mean of its hypotheses
-                aim = self.search.path_aim_point(
-                    path.option.target_id, setup.road_search.cluster_radius_m,
-                    min(path.option.arrival_time_s, setup.road_search.max_lead_s))
+                aim = self.search.believed_position(path.option.target_id, path.option.arrival_time_s)
             out += self._steer(aim)
         return out + self._gimbal_decisions(pose, knowledge, instant_s)
 
@@ -459,63 +428,10 @@ class TrackerNode:
         """(K, 2) where each target most probably is: its estimate, or for a searched target its
         heaviest cluster of hypotheses (:meth:`TargetSearch.path_aim_point`)."""
         where = knowledge.p_ne_m.copy()
-        if self.search is not None:
-            radius = self.setup.road_search.cluster_radius_m
-            for k, t in enumerate(knowledge.target_ids):
-                if self.search.is_searching(t):
-                    where[k] = self.search.path_aim_point(t, radius, 0.0)
+        for k, t in enumerate(knowledge.target_ids):
+            if self.search.is_searching(t):
+                where[k] = self.search.believed_position(t)
         return where
-
-    def _check_peer_views(self, view_pose: ReportedPose, claims: list[tuple[int, int, np.ndarray]]) -> None:
-        """The peer guard's view check (:mod:`gcs.peer_guard`, layer 4) of the peers' claimed
-        fresh observations against the latest frame (``view_pose``) and the detections since the
-        last plan. Needs the map: without line of sight, an occluded target would look missed."""
-        los, roads = self.setup.line_of_sight_many, self._road_points
-        if not claims or los is None or roads is None:
-            return
-        config = self.guard.config
-        # Only a claim of a target we did not detect, near enough for its disc to be within
-        # camera range, can be contradicted: the others are answered without the view test.
-        reach_m = self.setup.camera.max_range_m + config.view_claim_radius_m
-        p_uav = view_pose.p_ned_m
-        testable = [c for c in claims if c[1] not in self._detected_since_plan
-                    and math.hypot(c[2][0] - p_uav[0], c[2][1] - p_uav[1]) <= reach_m]
-        contradicted = set()
-        if testable:
-            points = roads.near(np.array([c[2] for c in testable]), config.view_claim_radius_m)
-            sizes = [len(p) for p in points]
-            in_view = camera_view_mask(np.concatenate(points), view_pose, self.setup.camera, los,
-                                       config.view_margin)
-            for (sysid, target_id, _), size, end in zip(testable, sizes, np.cumsum(sizes)):
-                if size > 0 and in_view[end - size:end].all():  # every road point near the claim
-                    contradicted.add((sysid, target_id))
-        for sysid, target_id, _ in claims:
-            self.guard.check_view(sysid, target_id, (sysid, target_id) in contradicted, self.now_s)
-
-    def _fresh_peers(self, target_id: int, peers: list, now: float, own_filter: TargetFilter,
-                     peer_observed_s: Mapping[int, float | None]) -> tuple[list, float]:
-        """The peers' estimates of a target that they observed themselves within ``coast_s``,
-        and the latest such observation (s). With road search, a peer's coasting estimate is
-        only a moment-matched image of hypotheses this tracker keeps as well; adopting it would
-        replace the multi-modal set by one Gaussian. The exception is a coasting estimate far
-        better than ours (position |P| ten times smaller), as a tracker restarted mid-mission has
-        only its aged cue: the peers' coasting estimates then carry the team's knowledge.
-        ``peer_observed_s``: per peer sysid, when it last observed the target (its estimate says).
-        """
-        coast_s = self.setup.road_search.coast_s
-        own_det = None  # |P| of our position block, once a coasting peer asks for it
-        fresh, latest = [], -math.inf
-        for est in peers:
-            seen = peer_observed_s[est.source_sysid]
-            if seen is not None and now - seen <= coast_s:
-                fresh.append(est)
-                latest = max(latest, seen)
-                continue
-            if own_det is None:
-                own_det = det_2x2(own_filter.cov_pos)
-            if det_2x2(est.cov4[:2, :2]) < COASTING_ADOPTION_RATIO * own_det:
-                fresh.append(est)
-        return fresh, latest
 
     def _pose_now(self, pose: ReportedPose) -> ReportedPose:
         if pose.time_s >= self.now_s:
@@ -538,10 +454,8 @@ class TrackerNode:
 
     def _choose_gimbal(self, pose: ReportedPose, knowledge) -> list[Outgoing]:
         setup = self.setup
-        detection_probability = None
-        if self.search is not None:
-            # searched targets are looked for where their hypotheses are (gcs.target_search)
-            knowledge, detection_probability = self.search.gimbal_view(knowledge, pose.p_ned_m)
+        # searched targets are looked for where their hypotheses are (gcs.target_search)
+        knowledge, detection_probability = self.search.gimbal_view(knowledge, pose.p_ned_m)
         result = decisions.decide_gimbal(
             self.sysid, pose.p_ned_m, (pose.roll_rad, pose.pitch_rad, pose.yaw_rad), knowledge,
             setup.camera, setup.gimbal_limits, setup.line_of_sight, setup.measurement_information,
@@ -580,9 +494,7 @@ class TrackerNode:
             centre = self.path_target_id  # nothing reachable: look at the target the flight is for
         k = knowledge.target_ids.index(centre)
         p_ne = knowledge.p_ne_m[k]
-        road_aim = None
-        if self.search is not None and self.search.is_searching(centre):
-            road_aim = self.search.aim_point(centre, pose.p_ned_m)
+        road_aim = self.search.aim_point(centre, pose.p_ned_m) if self.search.is_searching(centre) else None
         if road_aim is not None:
             p_ne = road_aim
         elif self.setup.search_uncertain_targets:

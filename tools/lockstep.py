@@ -87,7 +87,7 @@ def _search_starts(tracker: TrackerNode) -> dict[str, int]:
     """How often the tracker's road search started on a target: seeded when the target went
     unobserved, re-seeded when its hypotheses no longer explained the misses."""
     search = tracker.search
-    return {} if search is None else {"seeded": search.seeds, "reseeded": search.reseeds}
+    return {"seeded": search.seeds, "reseeded": search.reseeds} if search.active else {}
 
 
 TeamChannel = ChannelModel | Callable[[PositionOf], ChannelModel]

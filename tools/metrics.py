@@ -166,15 +166,22 @@ def summarize_method(records: Sequence[RunRecord]) -> dict:
 
 def error_windows(records: Sequence[RunRecord], window_s: float = ERROR_WINDOW_S) -> list[dict]:
     """Table II's own-estimate error over consecutive windows of ``window_s`` (the first 100 s,
-    the next 100 s, ...): whether a long mission keeps its targets or slowly loses them."""
+    the next 100 s, ...): whether a long mission keeps its targets or slowly loses them. A last
+    window shorter than half a window (a live run's few samples past its planned end) joins the
+    one before it, so the last window is never a sliver."""
     times = np.asarray(records[0].times_s, float)
     own = np.stack([r.own_abs_error_m for r in records])  # (R, U, T, K, 2)
+    end = float(times[-1]) if times.size else 0.0
+    starts = list(np.arange(0.0, end, window_s))
+    if len(starts) > 1 and end - starts[-1] < 0.5 * window_s:
+        starts.pop()
     out = []
-    for start in np.arange(0.0, times[-1] if times.size else 0.0, window_s):
-        inside = (times > start) & (times <= start + window_s)
+    for i, start in enumerate(starts):
+        stop = starts[i + 1] if i + 1 < len(starts) else end
+        inside = (times > start) & (times <= stop)
         if inside.any():
             mean = own[:, :, inside].mean(axis=(0, 1, 2))  # per target (K, 2), then their mean
-            out.append({"from_s": float(start), "to_s": float(min(start + window_s, times[-1])),
+            out.append({"from_s": float(start), "to_s": float(stop),
                         "mean_abs_north_m": float(mean[:, 0].mean()),
                         "mean_abs_east_m": float(mean[:, 1].mean())})
     return out

@@ -494,3 +494,32 @@ def test_is_lost_takes_the_largest_position_variance_as_numpy_computes_it():
         (a, b), (_, d) = P[:2, :2]  # the reference: numpy scalars
         major_var = 0.5 * (a + d) + float(np.hypot(0.5 * (a - d), b))
         assert filt.is_lost is bool(major_var > config.lost_sigma_m**2)
+
+
+def test_a_long_gap_is_predicted_finite_and_as_many_short_ones():
+    """The range's motion holds the UAV at its final position with its final velocity, so in one
+    long prediction L^2 falls by 2 |rel . dv| per second when the UAV ends flying at the target.
+    A UAV that flew a loop in 60 s and ends 300 m west of the target, flying east: L once went
+    through zero in the first 10 s and the covariance to NaN. Position and velocity do not
+    depend on L: one long prediction gives what 600 plan-period ones give."""
+    gap_s, speed = 60.0, 13.0
+    radius = speed * gap_s / (2 * np.pi)
+    p_end = np.array([270.0, -80.0, -100.0])
+    centre = p_end + [radius, 0.0, 0.0]
+
+    def uav(t_s):  # the loop, ending at p_end flying east
+        phi = speed / radius * (t_s - gap_s)
+        return (centre + radius * np.array([-np.cos(phi), np.sin(phi), 0.0]),
+                speed * np.array([np.sin(phi), np.cos(phi), 0.0]))
+
+    p_start, v_start = uav(0.0)
+    slant_m = float(np.linalg.norm(np.array([270.0, 220.0, 0.0]) - p_start))  # L consistent at the start
+    x0, P0 = np.array([270.0, 220.0, -0.8, -5.0, slant_m]), np.diag([400.0, 400.0, 2.0, 2.0, 370.0])
+    once = TargetFilter(1, x0, P0, 0.0, p_start, v_start, FilterConfig())
+    steps = TargetFilter(1, x0, P0, 0.0, p_start, v_start, FilterConfig())
+    once.predict(gap_s, *uav(gap_s))
+    for k in range(1, int(round(gap_s * 10)) + 1):
+        steps.predict(k * 0.1, *uav(k * 0.1))
+    assert np.all(np.isfinite(once.P)) and once.x[4] >= 100.0
+    np.testing.assert_allclose(once.x[:4], steps.x[:4], rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(once.cov_pos_vel, steps.cov_pos_vel, rtol=1e-9)

@@ -129,9 +129,9 @@ def test_road_search_is_behind_a_setup_switch(scenario):
     import dataclasses
 
     on = _node(scenario)
-    assert on.search is not None
+    assert on.search.active
     off = TrackerNode(dataclasses.replace(on.setup, road_search=None))
-    assert off.search is None
+    assert not off.search.active and not off.search.is_searching(1)
 
 
 def test_a_detection_of_an_unknown_target_is_counted_and_dropped_while_searching(scenario):
@@ -231,7 +231,7 @@ def test_plans_and_shares_every_plan_period(scenario, monkeypatch):
 
 
 def _fresh_peers_reference(node, target_id, peers, now, own_cov):
-    """TrackerNode._fresh_peers as it was: every determinant by np.linalg.det in one call, and the
+    """TargetSearch.fresh_peers as it was (in the tracker node): every determinant by np.linalg.det in one call, and the
     peers' observation times asked of the team."""
     if not peers:
         return [], -math.inf
@@ -270,7 +270,7 @@ def test_fresh_peers_are_those_of_the_numpy_determinants(scenario):
             seen = rng.choice([None, now - 0.5 * coast_s, now - coast_s, now - 2.0 * coast_s])
             node.team._last_observed_s[(sysid, 1)] = None if seen is None else float(seen)
         observed = {p.source_sysid: node.team.peer_last_observed_s(p.source_sysid, 1) for p in peers}
-        fresh, latest = node._fresh_peers(1, peers, now, own_filter, observed)
+        fresh, latest = node.search.fresh_peers(peers, now, own_filter.cov_pos, observed)
         expected, expected_latest = _fresh_peers_reference(node, 1, peers, now, own_filter.cov_pos_vel)
         assert [id(p) for p in fresh] == [id(p) for p in expected] and latest == expected_latest
 

@@ -134,6 +134,17 @@ def test_error_windows_by_hand():
     assert [w["mean_abs_north_m"] for w in windows] == pytest.approx([2.0, 15.0, 40.0])
 
 
+def test_a_sliver_of_a_last_window_joins_the_one_before():
+    """A live run sampled past its planned 200 s, at 200.4 s: no "200-200.4 s" window."""
+    own = np.zeros((1, 5, 1, 2))
+    own[0, :, 0, 0] = [1, 3, 10, 20, 40]
+    rec = metrics.RunRecord("cooperative", 0, np.array([50.0, 100.0, 150.0, 200.0, 200.4]), own,
+                            np.zeros((5, 1, 2)), np.ones((1, 5, 1)))
+    windows = metrics.error_windows([rec])
+    assert [(w["from_s"], w["to_s"]) for w in windows] == [(0.0, 100.0), (100.0, 200.4)]
+    assert [w["mean_abs_north_m"] for w in windows] == pytest.approx([2.0, 70.0 / 3.0])
+
+
 def test_longest_far_off_by_hand():
     # 1 UAV, 6 samples 0.5 s apart, 2 targets: target 1 is 200 m off at samples 2-4 (3 in a row),
     # target 2 at samples 0 and 5 (1 each); an error of 150 m exactly is not "farther"
