@@ -143,7 +143,7 @@ def rerun_inputs(recorded: TrackerRun | None, seed_flag: int | None, scenario_fl
                 f"{seed} and scenario {Path(scenario.source).name}; pass the run's --seed and --scenario")
         return RerunInputs(seed, scenario, None, (note,))
     if seed_flag is not None and recorded.seed is None:
-        raise ManifestConflict(f"the tlog records the tracker's cue, not a seed: leave --seed out")
+        raise ManifestConflict("the tlog records the tracker's cue, not a seed: leave --seed out")
     if seed_flag is not None and seed_flag != recorded.seed:
         raise ManifestConflict(f"the tlog records seed {recorded.seed}; --seed {seed_flag} contradicts "
                                f"it (leave --seed out to use the recorded one)")
