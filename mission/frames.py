@@ -225,6 +225,57 @@ def quaternion_to_euler(q: tuple[float, float, float, float]) -> tuple[float, fl
     return roll, pitch, yaw
 
 
+def rotation_from_quaternion(q: tuple[float, float, float, float]) -> np.ndarray:
+    """The rotation matrix of a (w, x, y, z) quaternion, normalised first (MAVLink's Hamilton
+    convention, as :func:`euler_to_quaternion`): ``rotation_from_quaternion(euler_to_quaternion(r, p,
+    y))`` is ``rot_ned_from_body(r, p, y)``, the rotated frame's axes in the reference frame's.
+
+    Raises ValueError for a quaternion of zero or non-finite norm.
+    """
+    w, x, y, z = (float(v) for v in q)
+    norm = math.sqrt(w * w + x * x + y * y + z * z)
+    if not norm > 0.0 or not math.isfinite(norm):
+        raise ValueError(f"not a rotation quaternion: {q}")
+    w, x, y, z = w / norm, x / norm, y / norm, z / norm
+    return np.array([
+        [1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y)],
+        [2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x)],
+        [2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)],
+    ])
+
+
+def quaternion_from_rotation(rot: np.ndarray) -> tuple[float, float, float, float]:
+    """(w, x, y, z) with w >= 0 of a rotation matrix: the inverse of :func:`rotation_from_quaternion`.
+
+    Shepperd's method (J. Guidance and Control 1(3), 1978): the largest of 4 w^2, 4 x^2, 4 y^2,
+    4 z^2 (from the trace and the diagonal) is taken from the diagonal, the other three from the
+    off-diagonal sums and differences, so no component is found from a small square root.
+    """
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = np.asarray(rot, float).tolist()
+    trace = r00 + r11 + r22
+    largest = max(trace, r00, r11, r22)
+    if largest == trace:
+        s = 2.0 * math.sqrt(1.0 + trace)  # 4 w
+        q = (0.25 * s, (r21 - r12) / s, (r02 - r20) / s, (r10 - r01) / s)
+    elif largest == r00:
+        s = 2.0 * math.sqrt(1.0 + r00 - r11 - r22)  # 4 x
+        q = ((r21 - r12) / s, 0.25 * s, (r01 + r10) / s, (r02 + r20) / s)
+    elif largest == r11:
+        s = 2.0 * math.sqrt(1.0 - r00 + r11 - r22)  # 4 y
+        q = ((r02 - r20) / s, (r01 + r10) / s, 0.25 * s, (r12 + r21) / s)
+    else:
+        s = 2.0 * math.sqrt(1.0 - r00 - r11 + r22)  # 4 z
+        q = ((r10 - r01) / s, (r02 + r20) / s, (r12 + r21) / s, 0.25 * s)
+    return q if q[0] >= 0.0 else (-q[0], -q[1], -q[2], -q[3])
+
+
+def rot_z(yaw_rad: float) -> np.ndarray:
+    """The rotation by ``yaw_rad`` about the down axis: the heading-aligned level frame (MAVLink's
+    vehicle frame) to NED, ``rot_ned_from_body(0, 0, yaw)``."""
+    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
 def wrap_pi(angle_rad: float) -> float:
     """An angle wrapped to [-pi, pi)."""
     return (angle_rad + math.pi) % (2.0 * math.pi) - math.pi

@@ -28,6 +28,8 @@ GRAVITY_MPS2 = 9.80665
 
 AIRSPEED_RANGE_MPS = (5.0, 30.0)
 """Cruise airspeeds the simulated ArduPlane accepts (its AIRSPEED_CRUISE parameter range), m/s."""
+GimbalKind = Literal["pan_tilt", "three_axis"]
+"""What a gimbal's two angles are measured from: the body, or the level frame (:class:`GimbalConfig`)."""
 GIMBAL_RATE_RANGE_DPS = (1.0, 360.0)
 """Gimbal slew rates the simulated gimbal accepts (its SIM_GIMBAL_RATE parameter range), deg/s."""
 MAX_BLOCKS_PER_SIDE = 40
@@ -113,13 +115,20 @@ class CameraConfig:
 
 @dataclass(frozen=True)
 class GimbalConfig:
-    """Two-axis (azimuth, elevation) gimbal mechanics, body-relative angles."""
+    """Two-axis (azimuth, elevation) gimbal mechanics and its kind.
+
+    ``kind``: ``"pan_tilt"``, azimuth about the body z axis then elevation, so the image rolls
+    with the aircraft; ``"three_axis"``, a gimbal that holds the horizon: roll 0, azimuth (yaw)
+    from the vehicle's heading in the horizontal plane, elevation (pitch) about the horizon
+    (:mod:`vehicle_sim.gimbal`). The limits and the slew rate apply to the kind's two angles.
+    """
 
     az_min_deg: float = _f(-360.0, 360.0)
     az_max_deg: float = _f(-360.0, 360.0)
     el_min_deg: float = _f(-90.0, 90.0)
     el_max_deg: float = _f(-90.0, 90.0)
     max_rate_dps: float = _f(*GIMBAL_RATE_RANGE_DPS)
+    kind: GimbalKind = field(default="pan_tilt")
 
 
 @dataclass(frozen=True)

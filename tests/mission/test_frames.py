@@ -118,6 +118,40 @@ def test_bad_quaternion_is_refused():
         frames.quaternion_to_euler((float("nan"), 0.0, 0.0, 0.0))
 
 
+def test_rotation_from_quaternion_is_the_euler_rotation():
+    rng = np.random.default_rng(11)
+    for roll, pitch, yaw in rng.uniform(-3.0, 3.0, (300, 3)):
+        q = frames.euler_to_quaternion(roll, pitch, yaw)
+        np.testing.assert_allclose(frames.rotation_from_quaternion(q),
+                                   frames.rot_ned_from_body(roll, pitch, yaw), atol=1e-12)
+        scaled = tuple(-1.05 * c for c in q)  # any non-zero multiple is the same rotation
+        np.testing.assert_allclose(frames.rotation_from_quaternion(scaled),
+                                   frames.rot_ned_from_body(roll, pitch, yaw), atol=1e-12)
+    for bad in ((0.0, 0.0, 0.0, 0.0), (float("nan"), 0.0, 0.0, 0.0), (float("inf"), 0.0, 0.0, 0.0)):
+        with pytest.raises(ValueError):
+            frames.rotation_from_quaternion(bad)
+
+
+@pytest.mark.parametrize("angles", [
+    (0.1, -0.2, 0.3),  # trace largest
+    (math.pi, 0.0, 0.0), (0.0, math.pi - 1e-3, 0.0), (0.0, 0.0, math.pi),  # each diagonal largest
+    (3.0, 0.2, -2.9), (-2.0, 1.2, 2.5), (0.0, -math.pi / 2, 0.4),
+])
+def test_quaternion_from_rotation_inverts_it_in_every_branch(angles):
+    rot = frames.rot_ned_from_body(*angles)
+    q = frames.quaternion_from_rotation(rot)
+    assert q[0] >= 0.0 and math.sqrt(sum(c * c for c in q)) == pytest.approx(1.0, abs=1e-12)
+    np.testing.assert_allclose(frames.rotation_from_quaternion(q), rot, atol=1e-12)
+    expected = frames.euler_to_quaternion(*angles)
+    sign = 1.0 if expected[0] >= 0.0 else -1.0
+    assert q == pytest.approx(tuple(sign * c for c in expected), abs=1e-9) or abs(expected[0]) < 1e-9
+
+
+def test_rot_z_is_the_yaw_rotation():
+    for yaw in (0.0, 0.7, -2.5, math.pi):
+        np.testing.assert_allclose(frames.rot_z(yaw), frames.rot_ned_from_body(0.0, 0.0, yaw), atol=1e-15)
+
+
 def test_wrap_pi():
     assert frames.wrap_pi(3 * math.pi / 2) == pytest.approx(-math.pi / 2)
     assert frames.wrap_pi(-3 * math.pi / 2) == pytest.approx(math.pi / 2)
