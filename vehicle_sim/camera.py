@@ -126,8 +126,7 @@ class Camera:
         c = self.config
         boxes = (_NO_BOXES, _NO_BOXES) if city is None else (city.box_min_ned_m, city.box_max_ned_m)
         target_ids, x_px, y_px = _detect_targets(
-            p, pose.p_ned_m, pose.roll_rad, pose.pitch_rad, pose.yaw_rad, pose.gimbal_az_rad, pose.gimbal_el_rad,
-            self.f_px, self.half_width_px, self.half_height_px, c.range_m, *boxes, luck,
+            p, pose.p_ned_m, pose.rot_ned_from_camera(), self.f_px, self.half_width_px, self.half_height_px, c.range_m, *boxes, luck,
             c.detection_probability, unit_noise, c.pixel_noise_px,
         )
         t_s, n = float(capture_time_s), int(frame_number)
@@ -185,11 +184,7 @@ def _project_targets(
 def _detect_targets(
     p_targets_ned_m: np.ndarray,
     p_uav_ned_m: np.ndarray,
-    roll_rad: float,
-    pitch_rad: float,
-    yaw_rad: float,
-    gimbal_az_rad: float,
-    gimbal_el_rad: float,
+    rot_ned_from_camera: np.ndarray,
     f_px: float,
     half_width_px: float,
     half_height_px: float,
@@ -201,8 +196,9 @@ def _detect_targets(
     unit_noise: np.ndarray,
     pixel_noise_px: float,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The detector of one frame (module docstring): the camera rotation of
-    :func:`_rot_ned_from_camera` (eq. 5) and the projection arithmetic of :func:`_project_targets`.
+    """The detector of one frame (module docstring): the projection arithmetic of
+    :func:`_project_targets` with the camera rotation R = ``rot_ned_from_camera`` (3, 3) of the
+    true pose (eq. 5, :meth:`vehicle_sim.pose.Pose.rot_ned_from_camera`, of either gimbal kind).
 
     Target k is detected when it is visible (in front of the camera with its pixel in the image,
     within ``max_range_m``, in sight: :func:`_segment_clear` of the buildings) and lucky
@@ -210,12 +206,10 @@ def _detect_targets(
     ``unit_noise[k]`` is still in the image.  The line of sight is tested last, for the lucky targets
     in the image and in range only (the outcome does not depend on the order of the tests).
 
-    p_targets_ned_m: (K, 3), p_uav_ned_m: (3,) metres; the pose's attitude and gimbal angles (rad,
-    :class:`~vehicle_sim.pose.Pose`); buildings as (B, 3) min and max corners
+    p_targets_ned_m: (K, 3), p_uav_ned_m: (3,) metres; buildings as (B, 3) min and max corners
     (:class:`~vehicle_sim.world.City`); luck (K,) uniform and unit_noise (K, 2) standard normal draws.
     Returns the detected target indices (D,) and their noisy x_px, y_px (D,), in index order.
     """
-    rot_ned_from_camera = _rot_ned_from_camera(roll_rad, pitch_rad, yaw_rad, gimbal_az_rad, gimbal_el_rad)
     rel_ned = p_targets_ned_m - p_uav_ned_m  # (K, 3)
     rel_cam = rel_ned @ rot_ned_from_camera  # rows: R^T (p_k - p_u)
     n = rel_ned.shape[0]
@@ -286,28 +280,3 @@ def _box_blocks_segment(
     d0, d1, d2 = end[0] - start[0], end[1] - start[1], end[2] - start[2]
     length_m = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)  # np.linalg.norm's order of additions
     return (t_exit - t_enter) * length_m > _GRAZE_M
-
-
-@numba.njit(cache=True)
-def _rot_ned_from_camera(
-    roll_rad: float, pitch_rad: float, yaw_rad: float, az_rad: float, el_rad: float
-) -> np.ndarray:
-    """R_b^i R_g^b R_c^g, camera axes to NED (eq. 5): :func:`mission.frames.rot_ned_from_camera`
-    with the same matrices and BLAS products, repeated because a cached kernel may call only the
-    kernels of its own file (a test checks the two agree bit for bit)."""
-    cph, sph = math.cos(roll_rad), math.sin(roll_rad)
-    cth, sth = math.cos(pitch_rad), math.sin(pitch_rad)
-    cps, sps = math.cos(yaw_rad), math.sin(yaw_rad)
-    body_from_ned = np.array(  # eq. (6)
-        [
-            [cth * cps, cth * sps, -sth],
-            [sph * sth * cps - cph * sps, sph * sth * sps + cph * cps, sph * cth],
-            [cph * sth * cps + sph * sps, cph * sth * sps - sph * cps, cph * cth],
-        ]
-    )
-    caz, saz = math.cos(az_rad), math.sin(az_rad)
-    cel, sel = math.cos(el_rad), math.sin(el_rad)
-    rot_z = np.array([[caz, saz, 0.0], [-saz, caz, 0.0], [0.0, 0.0, 1.0]])
-    rot_y = np.array([[cel, 0.0, -sel], [0.0, 1.0, 0.0], [sel, 0.0, cel]])
-    rot_ned_from_body, rot_body_from_gimbal = body_from_ned.T, (rot_y @ rot_z).T
-    return rot_ned_from_body @ rot_body_from_gimbal @ frames.ROT_GIMBAL_FROM_CAMERA

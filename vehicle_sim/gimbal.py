@@ -1,4 +1,15 @@
-"""Two-axis gimbal: body-relative azimuth/elevation with angle and rate limits.
+"""Two-axis gimbal: azimuth/elevation with angle and rate limits, of one of two kinds.
+
+The kind (``[gimbal] kind``, :class:`mission.scenario.GimbalConfig`) says what the two angles are
+measured from:
+
+* ``pan_tilt``: azimuth ``az`` about the body z axis, then elevation ``el`` (the chain of eq. 5,
+  :func:`mission.frames.rot_body_from_gimbal`); the image rolls and pitches with the aircraft.
+* ``three_axis``: the gimbal holds the horizon (its roll axis cancels the aircraft's roll): ``az``
+  is the yaw from the vehicle's heading in the horizontal plane and ``el`` the pitch about the
+  horizon, with roll 0. It is the pan-tilt chain on a platform kept level at the vehicle's heading,
+  so :class:`vehicle_sim.pose.Pose` builds its camera from the same rotations with the platform's
+  roll and pitch 0.
 
 The gimbal slews each axis toward its target at no more than ``max_rate_dps`` and never leaves
 ``[az_min, az_max]`` x ``[el_min, el_max]`` (targets outside are clipped).  An azimuth range of a full
@@ -8,8 +19,9 @@ Command modes (:class:`MountMode`):
 
 * ``BODY``: the target angles are body-relative (az, el) as given;
 * ``STABILIZED``: MAV_CMD_DO_MOUNT_CONTROL semantics, earth-frame pitch and body-frame yaw; the
-  body-relative target is recomputed every step from the current roll and pitch with
-  :func:`mission.frames.mount_to_body_angles`.
+  pan-tilt's body-relative target is recomputed every step from the current roll and pitch with
+  :func:`mission.frames.mount_to_body_angles` (a three-axis gimbal's is the command itself: the
+  same conversion with roll and pitch 0).
 
 The angles reported are the true ones; encoder errors are added in :mod:`vehicle_sim.navigation`.
 The slew is compiled, in :mod:`vehicle_sim.physics`.
@@ -33,10 +45,11 @@ class MountMode(enum.Enum):
 
 
 class Gimbal:
-    """Gimbal state (az_rad, el_rad: true body-relative angles) and its commanded target."""
+    """Gimbal state (az_rad, el_rad: the true angles of its kind) and its commanded target."""
 
     def __init__(self, config: GimbalConfig, az_rad: float = 0.0, el_rad: float | None = None) -> None:
         self.config = config
+        self.kind = config.kind
         self.az_min_rad = math.radians(config.az_min_deg)
         self.az_max_rad = math.radians(config.az_max_deg)
         self.el_min_rad = math.radians(config.el_min_deg)
@@ -64,7 +77,7 @@ class Gimbal:
         self.max_rate_rps = math.radians(rate_dps)
 
     def command_body(self, az_rad: float, el_rad: float) -> None:
-        """Point at body-relative (az, el)."""
+        """Point at (az, el) of the gimbal's kind (body-relative for a pan-tilt)."""
         self.mode = MountMode.BODY
         self._cmd_a, self._cmd_b = float(az_rad), float(el_rad)
 
@@ -74,7 +87,7 @@ class Gimbal:
         self._cmd_a, self._cmd_b = float(pitch_rad), float(yaw_rad)
 
     def target_angles_rad(self, roll_rad: float, pitch_rad: float) -> tuple[float, float]:
-        """Body-relative (az, el) the gimbal is slewing to, after the angle limits."""
+        """(az, el) the gimbal is slewing to, after the angle limits."""
         return physics.gimbal_target(self.to_vector(), roll_rad, pitch_rad)
 
     def step(self, dt_s: float, roll_rad: float = 0.0, pitch_rad: float = 0.0) -> tuple[float, float]:
@@ -90,6 +103,7 @@ class Gimbal:
             self.az_rad, self.el_rad, 1.0 if self.mode is MountMode.STABILIZED else 0.0,
             self._cmd_a, self._cmd_b, self.az_min_rad, self.az_max_rad, self.el_min_rad,
             self.el_max_rad, 1.0 if self.continuous_az else 0.0, self.max_rate_rps,
+            1.0 if self.kind == "three_axis" else 0.0,
         ])
 
     def from_vector(self, vector: np.ndarray) -> None:

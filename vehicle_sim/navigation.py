@@ -125,7 +125,12 @@ class NavErrors:
         return self.total[_GIM]
 
     def reported_pose(self, true_pose: Pose) -> Pose:
-        """The pose the telemetry reports: truth plus the current errors (truth untouched)."""
+        """The pose the telemetry reports: truth plus the current errors (truth untouched).
+
+        The gimbal channels err the angles of the gimbal's kind: a pan-tilt's encoders, or a
+        three-axis gimbal's yaw from the heading and pitch about the horizon. A three-axis
+        gimbal's roll is reported as held, 0: the body's roll and pitch errors do not enter its
+        camera, only the heading error (through the vehicle frame's yaw)."""
         e = self.total.tolist()  # Python floats: the same sums as the array's
         north, east, down = true_pose.p_ned_m.tolist()
         return Pose(
@@ -135,6 +140,7 @@ class NavErrors:
             yaw_rad=wrap_pi(float(true_pose.yaw_rad + e[5])),
             gimbal_az_rad=wrap_pi(float(true_pose.gimbal_az_rad + e[6])),
             gimbal_el_rad=float(true_pose.gimbal_el_rad + e[7]),
+            gimbal_kind=true_pose.gimbal_kind,
         )
 
     def reported_velocity_ned_mps(self, true_velocity_ned_mps: np.ndarray) -> np.ndarray:

@@ -32,10 +32,11 @@ CENTER_N_M, CENTER_E_M, CENTER_D_M, RADIUS_M, DIRECTION = 10, 11, 12, 13, 14  # 
 MAX_BANK_RAD, ROLL_TAU_S, ORBIT_GAIN, COURSE_GAIN, TIMEOUT_S, LOITER_RADIUS_M = range(15, 21)
 AIRFRAME_SIZE = 21
 
-# gimbal vector: state, command, limits
+# gimbal vector: state, command, limits, kind
 AZ_RAD, EL_RAD, STABILIZED, CMD_A, CMD_B = range(5)  # CMD_A/B: az/el (BODY) or pitch/yaw (mount)
 AZ_MIN_RAD, AZ_MAX_RAD, EL_MIN_RAD, EL_MAX_RAD, CONTINUOUS_AZ, MAX_RATE_RPS = range(5, 11)
-GIMBAL_SIZE = 11
+LEVELLED = 11  # 1.0: a three-axis gimbal, its angles about the level frame; 0.0: pan-tilt, about the body
+GIMBAL_SIZE = 12
 
 # advance() ends at ...
 PAST_LIMIT, AT_EVENT, NEED_NORMALS = 0, 1, 2
@@ -150,7 +151,10 @@ def _clip_el(gimbal: np.ndarray, el_rad: float) -> float:
 
 @numba.njit(cache=True)
 def gimbal_target(gimbal: np.ndarray, roll_rad: float, pitch_rad: float) -> tuple[float, float]:
-    """Body-relative (az, el) the gimbal slews to, after the angle limits (see :mod:`vehicle_sim.gimbal`)."""
+    """(az, el) the gimbal slews to, after the angle limits (see :mod:`vehicle_sim.gimbal`): about
+    the body given its roll and pitch, or, LEVELLED, about the level frame (roll and pitch 0)."""
+    if gimbal[LEVELLED] == 1.0:
+        roll_rad, pitch_rad = 0.0, 0.0
     if gimbal[STABILIZED] == 1.0:
         az, el = _mount_to_body_angles(gimbal[CMD_A], gimbal[CMD_B], roll_rad, pitch_rad)
     else:

@@ -96,6 +96,7 @@ class VehicleSim:
         p_targets = self.truth.positions_ned_at(0.0)
         self.camera.detect(pose, p_targets, self.city, np.random.default_rng(0), 0.0, 0)
         frames.body_to_mount_angles(pose.gimbal_az_rad, pose.gimbal_el_rad, pose.roll_rad, pose.pitch_rad)
+        pose.rot_vehicle_from_gimbal()
         nav = self.nav
         physics.advance(  # a limit before the start: returns at once, nothing drawn or changed
             self.airframe.to_vector(), self.gimbal.to_vector(), nav.bias, nav.time_constant_s,
@@ -118,7 +119,8 @@ class VehicleSim:
 
     def true_pose(self) -> Pose:
         a = self.airframe
-        return Pose(a.position_ned_m(), a.roll_rad, a.pitch_rad, a.yaw_rad, self.gimbal.az_rad, self.gimbal.el_rad)
+        g = self.gimbal
+        return Pose(a.position_ned_m(), a.roll_rad, a.pitch_rad, a.yaw_rad, g.az_rad, g.el_rad, g.kind)
 
     # ---- time ----
     def step(self, t_s: float) -> StepEvents:

@@ -14,12 +14,15 @@ Two parts, both pure:
 Conventions (docs/architecture.md#frames-and-units, #vehicle-conventions): local NED about the
 scenario origin; home is the origin on the ground (down = 0), so ``relative_alt`` is ``-down``. The
 scenario origin altitude is used as both the ellipsoidal and the mean-sea-level height (no geoid
-model: they differ by a constant, which does not matter to a local simulation). Gimbal attitude is
-ArduPilot's mount convention: earth-frame pitch, body-frame yaw
-(:func:`mission.frames.body_to_mount_angles` of the reported body-relative angles and reported
-roll/pitch); GIMBAL_DEVICE_ATTITUDE_STATUS carries it as the quaternion of (roll 0, pitch, yaw) with
-GIMBAL_DEVICE_FLAGS_YAW_IN_VEHICLE_FRAME, and a tracker recovers the body-relative angles with
-:func:`mission.frames.mount_to_body_angles`.
+model: they differ by a constant, which does not matter to a local simulation).
+
+The gimbal is reported twice. GIMBAL_DEVICE_ATTITUDE_STATUS carries the camera's full attitude as
+the standard defines it (:mod:`mission.gimbal_attitude`): the quaternion of the gimbal's axes in
+the vehicle frame, GIMBAL_DEVICE_FLAGS_YAW_IN_VEHICLE_FRAME, built from the reported body attitude
+and gimbal angles (:meth:`vehicle_sim.pose.Pose.rot_vehicle_from_gimbal`): a pan-tilt on a banked
+aircraft reports the bank as the camera's roll, a three-axis gimbal roll 0. MOUNT_STATUS keeps
+ArduPilot's mount convention, earth-frame pitch and body-frame yaw of the optical axis
+(:func:`mission.frames.body_to_mount_angles`).
 """
 
 from __future__ import annotations
@@ -34,6 +37,7 @@ import numpy as np
 from protocol import units
 from protocol.units import GeoOrigin
 from mission import frames
+from mission.gimbal_attitude import vehicle_frame_quaternion
 from vehicle_sim.gimbal_manager import Controller
 from vehicle_sim.pose import Pose
 from mission.scenario import GRAVITY_MPS2, Scenario
@@ -119,8 +123,10 @@ def _clamp_int(value: float, lo: int, hi: int) -> int:
 
 
 def mount_angles(pose: Pose) -> tuple[float, float]:
-    """(earth-frame pitch, body-frame yaw) in rad of a pose's gimbal (ArduPilot mount convention)."""
-    return frames.body_to_mount_angles(pose.gimbal_az_rad, pose.gimbal_el_rad, pose.roll_rad, pose.pitch_rad)
+    """(earth-frame pitch, body-frame yaw) in rad of a pose's optical axis (ArduPilot mount
+    convention), from its gimbal angles on the gimbal's platform (the body, or level)."""
+    roll, pitch = pose.platform_roll_pitch_rad
+    return frames.body_to_mount_angles(pose.gimbal_az_rad, pose.gimbal_el_rad, roll, pitch)
 
 
 class TelemetryBuilder:
@@ -246,9 +252,10 @@ class TelemetryBuilder:
 
     # ---- gimbal
     def gimbal_device_attitude_status(self, t_s: float, pose: Pose) -> Any:
+        """The camera's attitude in the vehicle frame (module docstring); delta_yaw is the yaw
+        that turns it into the earth frame, the pose's."""
         m = self.m
-        pitch, yaw = self._mount_angles(pose)
-        q = frames.euler_to_quaternion(0.0, pitch, yaw)
+        q = vehicle_frame_quaternion(pose.rot_vehicle_from_gimbal())
         nan = float("nan")
         return m.MAVLink_gimbal_device_attitude_status_message(
             0, 0, self._ms(t_s), m.GIMBAL_DEVICE_FLAGS_YAW_IN_VEHICLE_FRAME, list(q),

@@ -296,14 +296,36 @@ def test_the_detector_line_of_sight_is_the_city_one():
         assert 0.05 < 1.0 - expected.mean() < 0.8 if len(boxes[0]) else expected.all()
 
 
-def test_the_detector_rotation_is_the_frames_one_bit_for_bit():
-    from vehicle_sim import camera as camera_module
+def _banked(kind, az=math.radians(30.0), el=math.radians(-40.0)):
+    """A UAV in a 30 degree bank with its gimbal at (az, el) of ``kind``."""
+    return Pose(np.array([5.0, -3.0, -100.0]), math.radians(30.0), math.radians(3.0), 0.9, az, el, kind)
 
-    rng = np.random.default_rng(23)
-    angles = [*rng.uniform(-4.0, 4.0, (2000, 5)), np.zeros(5), np.full(5, math.pi), np.full(5, -math.pi / 2),
-              np.array([1e-300, -0.0, 7.0, -1e3, 0.5])]
-    for roll, pitch, yaw, az, el in angles:
-        got = camera_module._rot_ned_from_camera(roll, pitch, yaw, az, el)
-        expected = frames.rot_ned_from_camera(roll, pitch, yaw, az, el)
-        np.testing.assert_array_equal(got, expected)
-        assert np.signbit(got).tolist() == np.signbit(expected).tolist()
+
+def test_a_three_axis_camera_holds_the_horizon_a_pan_tilt_rolls_with_the_bank():
+    az, el = math.radians(30.0), math.radians(-40.0)
+    level = frames.rot_z(0.9) @ frames.rot_ned_from_body(0.0, el, az) @ frames.ROT_GIMBAL_FROM_CAMERA
+    np.testing.assert_allclose(_banked("three_axis").rot_ned_from_camera(), level, atol=1e-12)
+    np.testing.assert_array_equal(  # the pan-tilt's is eq. (5) as always, bit for bit
+        _banked("pan_tilt").rot_ned_from_camera(),
+        frames.rot_ned_from_camera(math.radians(30.0), math.radians(3.0), 0.9, az, el))
+    image_x = _banked("pan_tilt").rot_ned_from_camera()[:, 0]
+    assert abs(math.degrees(math.asin(image_x[2]))) > 10.0  # the pan-tilt's image x axis leaves the horizon
+    assert _banked("three_axis").rot_ned_from_camera()[2, 0] == pytest.approx(0.0, abs=1e-12)
+
+
+@pytest.mark.parametrize("kind", ["pan_tilt", "three_axis"])
+def test_the_detector_sees_through_the_true_camera_of_its_kind(scenario, kind):
+    """Targets placed on the rays of known pixels of the kind's camera are detected at those pixels."""
+    config = dataclasses.replace(scenario.camera, detection_probability=0.999999, pixel_noise_px=0.0)
+    camera = Camera(config)
+    pose = _banked(kind)
+    pixels = np.array([[0.0, 0.0], [250.0, 180.0], [-300.0, 200.0], [120.0, -220.0]])
+    rot = pose.rot_ned_from_camera()
+    p_targets = np.array([pose.p_ned_m + 150.0 * rot @ frames.los_camera_from_pixel(x, y, camera.f_px)
+                          for x, y in pixels])
+    found = camera.detect(pose, p_targets, None, np.random.default_rng(0), 0.0, 0)
+    assert [d.target_id for d in found] == [0, 1, 2, 3]
+    np.testing.assert_allclose([(d.x_px, d.y_px) for d in found], pixels, atol=1e-6)
+    other = _banked("three_axis" if kind == "pan_tilt" else "pan_tilt")
+    x_other, y_other = camera.project(other, p_targets)[:2]
+    assert np.max(np.hypot(x_other - pixels[:, 0], y_other - pixels[:, 1])) > 50.0  # the kind matters

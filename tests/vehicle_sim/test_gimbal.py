@@ -78,3 +78,26 @@ def test_stabilized_mode_tracks_earth_pitch(cfg):
         p, y = frames.body_to_mount_angles(g.az_rad, g.el_rad, roll, 0.05)
         assert p == pytest.approx(pitch_cmd, abs=1e-9)
         assert y == pytest.approx(yaw_cmd, abs=1e-9)
+
+
+def test_a_three_axis_gimbal_holds_the_commanded_attitude_about_the_horizon(cfg):
+    """Whatever the bank, its angles are the command itself: pitch about the horizon, yaw from
+    the heading (roll and pitch of the body do not enter)."""
+    g = Gimbal(dataclasses.replace(cfg, kind="three_axis"), az_rad=0.0, el_rad=-0.5)
+    pitch_cmd, yaw_cmd = math.radians(-40), math.radians(30)
+    g.command_mount(pitch_cmd, yaw_cmd)
+    for roll in (0.0, 0.3, -0.4):
+        for _ in range(200):
+            g.step(0.02, roll_rad=roll, pitch_rad=0.05)
+        assert (g.az_rad, g.el_rad) == pytest.approx((yaw_cmd, pitch_cmd), abs=1e-12)
+
+
+def test_a_three_axis_gimbal_keeps_its_limits_and_slew(cfg):
+    g = Gimbal(dataclasses.replace(cfg, kind="three_axis", el_min_deg=-60.0), az_rad=0.0, el_rad=-0.5)
+    g.command_mount(math.radians(-80), math.radians(90))
+    rate = math.radians(cfg.max_rate_dps)
+    g.step(0.5, roll_rad=0.4)
+    assert g.az_rad == pytest.approx(0.5 * rate)  # slewing at the rate limit
+    for _ in range(100):
+        g.step(0.02, roll_rad=0.4)
+    assert (g.az_rad, g.el_rad) == pytest.approx((math.radians(90), math.radians(-60)))  # clipped

@@ -8,6 +8,7 @@ from collections import Counter
 import numpy as np
 import pytest
 
+from mission import frames
 from vehicle_sim.initial import initial_conditions
 from vehicle_sim.node import VehicleNode
 
@@ -329,3 +330,40 @@ def test_stream_messages_are_the_former_dispatch_byte_for_byte(wire, node, mav):
             assert ours.encode(got) == theirs.encode(expected), msg_id
     with pytest.raises(KeyError, match="no stream for message 42"):
         node.stream_message(42, node.last_sample)
+
+
+def _vehicle_frame_rotation(status):
+    """R(q) of a GIMBAL_DEVICE_ATTITUDE_STATUS (vehicle frame: needs R_z(yaw) for NED)."""
+    return frames.rotation_from_quaternion(tuple(status.q))
+
+
+def test_the_gimbal_quaternion_is_the_pan_tilt_cameras_full_reported_attitude(node, mav):
+    """R_z(yaw) R(q) is R_b^i R_g^b of the reported pose to 1e-12 before float32 on the wire,
+    in a bank, with the gimbal well off the body axes."""
+    from mission.gimbal_attitude import vehicle_frame_quaternion
+    from vehicle_sim.pose import Pose
+
+    rng = np.random.default_rng(5)
+    for _ in range(200):
+        roll, pitch = rng.uniform(-0.6, 0.6), rng.uniform(-0.3, 0.3)
+        yaw, az, el = rng.uniform(-math.pi, math.pi), rng.uniform(-math.pi, math.pi), rng.uniform(-1.5, 0.0)
+        pose = Pose(np.zeros(3), roll, pitch, yaw, az, el)
+        q = vehicle_frame_quaternion(pose.rot_vehicle_from_gimbal())
+        np.testing.assert_allclose(
+            frames.rot_z(yaw) @ frames.rotation_from_quaternion(q),
+            frames.rot_ned_from_body(roll, pitch, yaw) @ frames.rot_body_from_gimbal(az, el), atol=1e-12)
+    status = node.builder.gimbal_device_attitude_status(1.0, pose)
+    assert status.flags == mav.GIMBAL_DEVICE_FLAGS_YAW_IN_VEHICLE_FRAME
+    np.testing.assert_allclose(frames.rot_z(yaw) @ _vehicle_frame_rotation(status),
+                               pose.rot_ned_from_camera() @ frames.ROT_GIMBAL_FROM_CAMERA.T, atol=1e-6)
+    assert status.delta_yaw == pytest.approx(yaw, abs=1e-6)
+
+
+def test_a_three_axis_gimbal_reports_roll_zero_in_a_bank(node):
+    from vehicle_sim.pose import Pose
+
+    pose = Pose(np.zeros(3), 0.5, 0.1, 2.0, math.radians(25.0), math.radians(-40.0), "three_axis")
+    roll, pitch, yaw = frames.quaternion_to_euler(tuple(node.builder.gimbal_device_attitude_status(1.0, pose).q))
+    assert (roll, pitch, yaw) == pytest.approx((0.0, math.radians(-40.0), math.radians(25.0)), abs=1e-6)
+    mount = node.builder.mount_status(pose)  # MOUNT_STATUS: the same optical axis, ArduPilot's way
+    assert (mount.pointing_a, mount.pointing_c) == (-4000, 2500)

@@ -68,16 +68,18 @@ def test_gimbal_slews_to_the_commanded_angles(wire, mav, node):
     mount = [m for m in out if m.get_type() == "MOUNT_STATUS"][-1]
     assert status.flags & mav.GIMBAL_DEVICE_FLAGS_YAW_IN_VEHICLE_FRAME
     roll, pitch, yaw = _mount_from_status(status)
-    assert roll == pytest.approx(0.0, abs=1e-4)
-    # reported angles: gimbal encoder (0.3 deg) and attitude (0.7 deg) errors, in a banked turn
+    # the optical axis (the quaternion's pitch and yaw, whatever its roll): reported angles, with
+    # gimbal encoder (0.3 deg) and attitude (0.7 deg) errors, in a banked turn
     assert pitch == pytest.approx(-30.0, abs=3.0) and yaw == pytest.approx(45.0, abs=3.0)
     assert mount.pointing_a / 100 == pytest.approx(pitch, abs=0.02)
     assert mount.pointing_c / 100 == pytest.approx(yaw, abs=0.02)
-    # a tracker recovers the reported body-relative angles exactly from the status and ATTITUDE
-    sample = node.last_sample
-    rep = sample.reported_pose
-    az, el = frames.mount_to_body_angles(math.radians(pitch), math.radians(yaw), rep.roll_rad, rep.pitch_rad)
-    assert az == pytest.approx(rep.gimbal_az_rad, abs=1e-5) and el == pytest.approx(rep.gimbal_el_rad, abs=1e-5)
+    # the quaternion is the pan-tilt camera's full reported attitude in the vehicle frame: the
+    # image rolls with the bank (to float32 on the wire)
+    rep = node.last_sample.reported_pose
+    expected = frames.rot_z(-rep.yaw_rad) @ frames.rot_ned_from_body(rep.roll_rad, rep.pitch_rad, rep.yaw_rad) \
+        @ frames.rot_body_from_gimbal(rep.gimbal_az_rad, rep.gimbal_el_rad)
+    np.testing.assert_allclose(frames.rotation_from_quaternion(tuple(status.q)), expected, atol=1e-6)
+    assert abs(roll) > 1.0  # degrees: a pan-tilt camera in a bank is not level
 
 
 def test_detections_follow_the_telemetry_of_their_capture_instant(wire, mav, node):
