@@ -88,8 +88,8 @@ def _warm_up_road_search() -> None:
     for k in range(2):
         hypotheses.seed(k, np.array([50.0, 0.0, 0.0, 5.0]), cov4, 5.0)
     hypotheses.propagate(0.1)
-    pose = ReportedPose(0.0, np.array([50.0, 0.0, -100.0]), np.array([13.0, 0.0, 0.0]),
-                        0.0, 0.0, 0.0, 0.0, -1.2)
+    pose = ReportedPose.from_gimbal_angles(0.0, np.array([50.0, 0.0, -100.0]), np.array([13.0, 0.0, 0.0]),
+                                           0.0, 0.0, 0.0, 0.0, -1.2)
     camera = CameraGeometry(0.7, 640, 480, 250.0)
     in_view = camera_view_mask(hypotheses.positions(), pose, camera, None, 0.9)
     hypotheses.apply_miss(in_view)

@@ -43,7 +43,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from protocol.validation import is_positive_definite_3x3
-from mission.frames import los_ned_from_pixel
+from mission.frames import los_camera_from_pixel
 
 if TYPE_CHECKING:
     from gcs.pose_history import ReportedPose
@@ -286,17 +286,9 @@ def los_measurement(
 
     Raises GeometryError if the ray misses the ground and no ``range_m`` is given.
     """
-    # eqs. (3)-(5): l_i = R_b^i R_g^b R_c^g l_c
-    los = los_ned_from_pixel(
-        x_px,
-        y_px,
-        f_px,
-        pose.roll_rad,
-        pose.pitch_rad,
-        pose.yaw_rad,
-        pose.gimbal_az_rad,
-        pose.gimbal_el_rad,
-    )
+    # eqs. (3)-(5): l_i = R_c^i l_c, R_c^i the camera's reported attitude (R_b^i R_g^b R_c^g
+    # for a pan-tilt; gcs.pose_history reads it from GIMBAL_DEVICE_ATTITUDE_STATUS)
+    los = pose.rot_ned_from_camera @ los_camera_from_pixel(x_px, y_px, f_px)
     p_uav = np.asarray(pose.p_ned_m, float)
     if range_m is None:
         range_m = min(flat_ground_range(p_uav, los), max_range_m)

@@ -4,7 +4,7 @@ The geometry half of the road search (:mod:`gcs.road_search` keeps the hypothese
 
 * **The view test** (:func:`camera_view_mask`) of negative information: a ground point is in view
   when it projects inside the image (the pinhole model of :mod:`mission.frames`, with the
-  reported attitude and gimbal angles), within the camera's range, and in line of sight on the
+  camera's reported attitude, :mod:`gcs.pose_history`), within the camera's range, and in line of sight on the
   known map.
 * **The search aim** (:func:`hypothesis_aim_point`, :func:`reachable`, :func:`reachable_cluster`):
   among the hypotheses within camera range and line of sight, the footprint-sized cluster of
@@ -27,7 +27,6 @@ import numpy as np
 
 from gcs.pose_history import ReportedPose
 from gcs.sensor_manager import CameraGeometry
-from mission.frames import rot_ned_from_camera
 
 LineOfSightMany = Callable[[np.ndarray, np.ndarray], np.ndarray]
 """``los(p_from_ned_m (3,), p_to_ned_m (M, 3)) -> (M,) bool``: True where nothing blocks."""
@@ -57,12 +56,11 @@ def camera_view_mask(
     """(M,) True where a ground point (down = 0) is in the camera's view from ``pose``.
 
     In view: in front of the camera and inside ``image_margin`` of the half image on both axes
-    (the pinhole projection of :mod:`mission.frames`, with the reported attitude and gimbal
-    angles), within ``camera.max_range_m`` slant range, and in line of sight on the map.
+    (the pinhole projection of :mod:`mission.frames`, with the camera's reported attitude
+    ``pose.rot_ned_from_camera``), within ``camera.max_range_m`` slant range, and in line of sight on the map.
     """
     p = np.asarray(points_ne_m, float).reshape(-1, 2)
-    rot = rot_ned_from_camera(pose.roll_rad, pose.pitch_rad, pose.yaw_rad,
-                              pose.gimbal_az_rad, pose.gimbal_el_rad)
+    rot = np.ascontiguousarray(pose.rot_ned_from_camera, dtype=np.float64)
     mask = _in_range_and_image(p, np.asarray(pose.p_ned_m, float), rot,
                                float(camera.max_range_m), float(camera.focal_length_px),
                                image_margin * 0.5 * camera.image_width_px,

@@ -65,7 +65,8 @@ from gcs.team import TeamCounters, TeamState
 from gcs.tracks import TrackBank
 from gcs.vehicle_client import VehicleClient
 from protocol import messages
-from mission.frames import quaternion_to_euler, wrap_pi
+from mission.frames import wrap_pi
+from mission.gimbal_attitude import attitude_frame, checked_quaternion
 
 logger = logging.getLogger(__name__)
 
@@ -228,13 +229,10 @@ class TrackerNode:
                 raise ValueError(f"attitude {angles} is not a set of angles")
             self.poses.add_attitude(t_s, *angles)
         elif kind == "GIMBAL_DEVICE_ATTITUDE_STATUS":
+            # the camera's full attitude, in the frame the flags name (mission.gimbal_attitude)
             t_s = self._telemetry_time(msg.time_boot_ms)
-            q = tuple(float(c) for c in msg.q)
-            norm = math.sqrt(sum(c * c for c in q)) if all(math.isfinite(c) for c in q) else math.nan
-            if not 0.9 <= norm <= 1.1:
-                raise ValueError(f"gimbal quaternion {q} is not a rotation")
-            _, pitch, yaw = quaternion_to_euler(q)
-            self.poses.add_mount(t_s, pitch, yaw)
+            frame = attitude_frame(msg.flags)  # AttitudeFrameError (a ValueError): both frames
+            self.poses.add_camera_attitude(t_s, checked_quaternion(msg.q), frame)
         elif kind == "TARGET_DETECTION":
             det = messages.TargetDetection.from_mavlink(msg)
             self._telemetry_time(round(det.time_s * 1e3))
@@ -500,8 +498,7 @@ class TrackerNode:
             return pose
         dt = self.now_s - pose.time_s  # extrapolate the last report at constant velocity
         return ReportedPose(self.now_s, pose.p_ned_m + dt * pose.v_ned_mps, pose.v_ned_mps,
-                            pose.roll_rad, pose.pitch_rad, pose.yaw_rad,
-                            pose.gimbal_az_rad, pose.gimbal_el_rad)
+                            pose.roll_rad, pose.pitch_rad, pose.yaw_rad, pose.rot_ned_from_camera)
 
     def _steer(self, aim_ne_m: np.ndarray) -> list[Outgoing]:
         setup = self.setup

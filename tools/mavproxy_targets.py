@@ -41,13 +41,10 @@ import numpy as np
 
 from protocol import messages
 from protocol.codec import Codec
-from protocol.dialect import mavlink_module
 from protocol.units import GeoOrigin
-# the only import of frame maths in this module (eqs. 1-6; docs/architecture.md#frames-and-units)
-from mission.frames import (
-    focal_length_px, ground_intersection, los_camera_from_pixel, mount_to_body_angles, quaternion_to_euler,
-    rot_ned_from_camera,
-)
+# the only imports of frame maths in this module (eqs. 1-6; docs/architecture.md#frames-and-units)
+from mission.frames import focal_length_px, ground_intersection, los_camera_from_pixel
+from mission.gimbal_attitude import AttitudeFrame, attitude_frame, checked_quaternion, rot_ned_from_camera
 
 ELLIPSE_PROBABILITY = 0.95
 """Probability inside the drawn ellipse of a 2-D Gaussian position."""
@@ -123,20 +120,17 @@ def ellipse_ne_m(cov_ne_m2: np.ndarray, probability: float = ELLIPSE_PROBABILITY
     return (vecs @ (k * np.sqrt(np.maximum(lam, 0.0))[:, None] * circle)).T
 
 
-def camera_footprint_ne_m(height_m: float, roll_rad: float, pitch_rad: float, yaw_rad: float,
-                          mount_pitch_rad: float, mount_yaw_rad: float, camera: CameraView) -> np.ndarray:
+def camera_footprint_ne_m(height_m: float, rot_ned_from_cam: np.ndarray, camera: CameraView) -> np.ndarray:
     """(5, 2) north/east (m, about the point below the UAV) of the camera's ground footprint, closed.
 
-    The mount angles are ArduPilot's (pitch in the earth frame, yaw in the body frame), turned
-    into the body-relative gimbal angles by :func:`~mission.frames.mount_to_body_angles`; the
-    image corners ``(+-W/2, +-H/2)`` give the rays ``R_b^i R_g^b R_c^g l_c`` (eqs. 3-5), which
-    meet the flat ground (down = 0) where the camera looks at it. A corner ray that misses the
+    ``rot_ned_from_cam`` (3, 3) is the camera's attitude as its gimbal reports it
+    (:func:`mission.gimbal_attitude.rot_ned_from_camera`); the image corners ``(+-W/2, +-H/2)``
+    give the rays ``R_c^i l_c`` (eqs. 3-5), which meet the flat ground (down = 0) where the camera looks at it. A corner ray that misses the
     ground, or meets it beyond the camera's range, ends at that range (projected to the ground):
     the footprint shows where a target can be detected.
     """
     f_px = focal_length_px(camera.width_px, camera.fov_rad)
-    az, el = mount_to_body_angles(mount_pitch_rad, mount_yaw_rad, roll_rad, pitch_rad)
-    rot = rot_ned_from_camera(roll_rad, pitch_rad, yaw_rad, az, el)
+    rot = np.asarray(rot_ned_from_cam, float)
     p_uav = np.array([0.0, 0.0, -float(height_m)])
     half_w, half_h = 0.5 * camera.width_px, 0.5 * camera.height_px
     corners = []
@@ -169,8 +163,8 @@ class UavState:
     height_m: float = 0.0  #: above the ground (relative_alt)
     position_at_s: float = -math.inf
     attitude: tuple[float, float, float] | None = None  #: roll, pitch, yaw (rad)
-    mount: tuple[float, float] | None = None  #: earth-frame pitch, body-frame yaw (rad)
-    mount_earth_yaw: bool = False  #: the mount yaw came in the earth frame (to be made body-relative)
+    #: GIMBAL_DEVICE_ATTITUDE_STATUS's unit quaternion and the frame its flags name
+    camera: tuple[tuple[float, float, float, float], AttitudeFrame] | None = None
 
 
 @dataclass
@@ -238,11 +232,8 @@ class TargetPicture:
                 raise ValueError(f"attitude {angles} is not finite")
             uav.attitude = angles
         elif kind == "GIMBAL_DEVICE_ATTITUDE_STATUS":
-            _, pitch, yaw = quaternion_to_euler(tuple(msg.q))  # ValueError if not a rotation
-            if not _finite(pitch, yaw):
-                raise ValueError(f"gimbal quaternion {tuple(msg.q)} is not finite")
-            uav.mount = (pitch, yaw)
-            uav.mount_earth_yaw = bool(msg.flags & mavlink_module().GIMBAL_DEVICE_FLAGS_YAW_IN_EARTH_FRAME)
+            # ValueError if not a rotation or the flags name no frame
+            uav.camera = (checked_quaternion(msg.q), attitude_frame(msg.flags))
 
     # ------------------------------------------------------------------ drawing
     def shapes(self, now_s: float) -> list[Polygon | Label]:
@@ -272,13 +263,11 @@ class TargetPicture:
         return out
 
     def _footprint(self, sysid: int, uav: UavState) -> Polygon | None:
-        if uav.attitude is None or uav.mount is None or uav.height_m <= 0.0:
+        if uav.attitude is None or uav.camera is None or uav.height_m <= 0.0:
             return None
-        roll, pitch, yaw = uav.attitude
-        mount_pitch, mount_yaw = uav.mount
-        if uav.mount_earth_yaw:
-            mount_yaw -= yaw  # the footprint takes the yaw relative to the body
-        corners = camera_footprint_ne_m(uav.height_m, roll, pitch, yaw, mount_pitch, mount_yaw, self.camera)
+        q, frame = uav.camera
+        rot = rot_ned_from_camera(q, frame, uav.attitude[2])  # the vehicle frame takes the yaw
+        corners = camera_footprint_ne_m(uav.height_m, rot, self.camera)
         below = GeoOrigin(uav.lat_deg, uav.lon_deg, uav.ground_alt_m)
         return Polygon(f"cooptrack:footprint:{sysid}", _geodetic_points(below, corners), colour_of(sysid))
 

@@ -137,15 +137,15 @@ def simulate(
         att = np.array([roll, pitch, yaw]) + att_bias
         att = att + rng.normal(0.0, [deg(s) for s in noise.attitude_white_deg])
         gim = np.array([az, el]) + gim_bias + rng.normal(0.0, deg(noise.gimbal_white_deg), 2)
-        reported = ReportedPose(
+        reported = ReportedPose.from_gimbal_angles(
             time_s=t,
             p_ned_m=p_u + gps_bias + rng.normal(0.0, noise.gps_white_m),
             v_ned_mps=v_u + rng.normal(0.0, noise.velocity_white_mps, 3),
             roll_rad=att[0],
             pitch_rad=att[1],
             yaw_rad=att[2],
-            gimbal_az_rad=gim[0],
-            gimbal_el_rad=gim[1],
+            az_rad=gim[0],
+            el_rad=gim[1],
         )
         m = los_measurement(t, x_px, y_px, F_PX, reported, r_model)
         if filt is None:
@@ -168,7 +168,7 @@ def _exact_measurement(t, p_target, p_uav, v_uav=(13.0, 0.0, 0.0), roll=0.1, pit
     p_target, p_uav = np.asarray(p_target, float), np.asarray(p_uav, float)
     az, el = frames.gimbal_angles_for_target(p_target + np.asarray(offset), p_uav, roll, pitch, yaw)
     x_px, y_px, _ = frames.project_to_pixel(p_target, p_uav, F_PX, roll, pitch, yaw, az, el)
-    pose = ReportedPose(t, p_uav, np.asarray(v_uav, float), roll, pitch, yaw, az, el)
+    pose = ReportedPose.from_gimbal_angles(t, p_uav, np.asarray(v_uav, float), roll, pitch, yaw, az, el)
     m = los_measurement(t, x_px, y_px, F_PX, pose, AngleNoise())
     L = float(np.linalg.norm(p_target - p_uav))
     R = measurement_covariance(m.los_ned, L, *sigma)

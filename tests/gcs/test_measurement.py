@@ -26,16 +26,17 @@ F_PX = frames.focal_length_px(640, math.radians(40.0))
 
 def _pose(p_uav, p_target, roll=0.05, pitch=0.02, yaw=0.7):
     az, el = frames.gimbal_angles_for_target(p_target, p_uav, roll, pitch, yaw)
-    return ReportedPose(0.0, np.asarray(p_uav, float), np.array([13.0, 0.0, 0.0]),
+    return ReportedPose.from_gimbal_angles(0.0, np.asarray(p_uav, float), np.array([13.0, 0.0, 0.0]),
                         roll, pitch, yaw, az, el)
 
 
 def test_los_points_at_target_in_noise_free_geometry():
     p_uav = np.array([10.0, -40.0, -100.0])
     p_target = np.array([130.0, 60.0, 0.0])
-    pose = _pose(p_uav, p_target + np.array([8.0, -5.0, 0.0]))  # target off the image centre
-    x_px, y_px, _ = frames.project_to_pixel(p_target, p_uav, F_PX, pose.roll_rad, pose.pitch_rad,
-                                            pose.yaw_rad, pose.gimbal_az_rad, pose.gimbal_el_rad)
+    roll, pitch, yaw = 0.05, 0.02, 0.7
+    az, el = frames.gimbal_angles_for_target(p_target + np.array([8.0, -5.0, 0.0]), p_uav, roll, pitch, yaw)
+    pose = ReportedPose.from_gimbal_angles(0.0, p_uav, np.zeros(3), roll, pitch, yaw, az, el)  # off centre
+    x_px, y_px, _ = frames.project_to_pixel(p_target, p_uav, F_PX, roll, pitch, yaw, az, el)
     assert abs(x_px) > 1.0 and abs(y_px) > 1.0
     m = los_measurement(2.5, x_px, y_px, F_PX, pose, AngleNoise())
     rel = p_target - p_uav

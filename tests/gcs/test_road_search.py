@@ -85,7 +85,7 @@ def test_negative_information_reduces_the_weight_in_view_only():
     hyp._append([0, 0], [3, 0], [0, 2], [50.0, 50.0], [5.0, 5.0], [0, 0], [0.5, 0.5])
     hyp.active[0] = True
     # A UAV 100 m up over (-50, 0) looking straight down sees the south arm's hypothesis only.
-    pose = ReportedPose(0.0, np.array([-50.0, 0.0, -100.0]), np.zeros(3), 0.0, 0.0, 0.0,
+    pose = ReportedPose.from_gimbal_angles(0.0, np.array([-50.0, 0.0, -100.0]), np.zeros(3), 0.0, 0.0, 0.0,
                         0.0, -math.pi / 2)
     in_view = sv.camera_view_mask(hyp.positions(), pose, CAMERA, None)
     np.testing.assert_array_equal(in_view, [True, False])
@@ -99,7 +99,7 @@ def test_negative_information_reduces_the_weight_in_view_only():
 def test_a_building_hides_a_hypothesis_from_negative_information():
     config = rs.RoadSearchConfig(speed_factors=(1.0,))
     hyp = _one(_plus_network(), 3, 0, 50.0, 5.0, config)
-    pose = ReportedPose(0.0, np.array([-50.0, 0.0, -100.0]), np.zeros(3), 0.0, 0.0, 0.0,
+    pose = ReportedPose.from_gimbal_angles(0.0, np.array([-50.0, 0.0, -100.0]), np.zeros(3), 0.0, 0.0, 0.0,
                         0.0, -math.pi / 2)
     blocked = sv.camera_view_mask(hyp.positions(), pose, CAMERA,
                                   lambda p_from, p_to: np.zeros(len(p_to), bool))

@@ -10,7 +10,6 @@ from gcs import search_view as sv
 from gcs.pose_history import ReportedPose
 from gcs.road_search import RoadNetwork
 from gcs.sensor_manager import CameraGeometry
-from mission.frames import rot_ned_from_camera
 from mission.scenario import load_scenario
 from vehicle_sim.world import City
 
@@ -68,12 +67,11 @@ def test_camera_view_mask_equals_the_pinhole_projection_point_by_point(seed):
     city, points = _city_points(seed)
     rng = np.random.default_rng(seed)
     for _ in range(10):
-        pose = ReportedPose(0.0, np.array([*rng.uniform(-300, 300, 2), -100.0]), np.zeros(3),
+        pose = ReportedPose.from_gimbal_angles(0.0, np.array([*rng.uniform(-300, 300, 2), -100.0]), np.zeros(3),
                             *rng.normal(0.0, 0.1, 2), rng.uniform(-math.pi, math.pi),
                             rng.uniform(-math.pi, math.pi), -rng.uniform(0.3, 1.5))
         got = sv.camera_view_mask(points, pose, CAMERA, city.line_of_sight_many, 0.9)
-        rot = rot_ned_from_camera(pose.roll_rad, pose.pitch_rad, pose.yaw_rad,
-                                  pose.gimbal_az_rad, pose.gimbal_el_rad)
+        rot = pose.rot_ned_from_camera
         f = CAMERA.focal_length_px
         for p, seen in zip(points, got):
             ground = np.array([p[0], p[1], 0.0])
@@ -88,8 +86,7 @@ def _view_mask_of_every_point(points_ne_m, pose, camera, los, margin):
     """camera_view_mask's tests on every point at once (no range-first subset)."""
     ground = np.column_stack([points_ne_m, np.zeros(len(points_ne_m))])
     rel = ground - pose.p_ned_m
-    rel_cam = rel @ rot_ned_from_camera(pose.roll_rad, pose.pitch_rad, pose.yaw_rad,
-                                        pose.gimbal_az_rad, pose.gimbal_el_rad)
+    rel_cam = rel @ pose.rot_ned_from_camera
     depth = rel_cam[:, 2]
     ahead = depth > 1e-6
     half = np.array([margin * 0.5 * camera.image_width_px, margin * 0.5 * camera.image_height_px])
@@ -107,7 +104,7 @@ def test_camera_view_mask_of_the_points_in_range_equals_every_point_tested(seed)
     for _ in range(20):
         # over a hypothesis, looking down at it: many points in range, some in view
         p_uav = np.array([*points[rng.integers(len(points))] + rng.normal(0.0, 50.0, 2), -100.0])
-        pose = ReportedPose(0.0, p_uav, np.zeros(3), *rng.normal(0.0, 0.1, 2),
+        pose = ReportedPose.from_gimbal_angles(0.0, p_uav, np.zeros(3), *rng.normal(0.0, 0.1, 2),
                             rng.uniform(-math.pi, math.pi), rng.uniform(-math.pi, math.pi),
                             -rng.uniform(0.5, 1.5))
         got = sv.camera_view_mask(points, pose, CAMERA, city.line_of_sight_many, 0.9)
@@ -178,7 +175,7 @@ def test_gram_matrix_equals_the_product_with_the_transpose():
 
 
 def test_camera_view_mask_edge_cases():
-    pose = ReportedPose(0.0, np.array([0.0, 0.0, -100.0]), np.zeros(3), 0.0, 0.0, 0.0, 0.0, -math.pi / 2)
+    pose = ReportedPose.from_gimbal_angles(0.0, np.array([0.0, 0.0, -100.0]), np.zeros(3), 0.0, 0.0, 0.0, 0.0, -math.pi / 2)
 
     def no_query(p_from, p_to):
         raise AssertionError("line of sight asked for points out of view")
@@ -193,7 +190,7 @@ def test_camera_view_mask_edge_cases():
     inside = np.array([[0.0, edge_m * 0.999], [0.0, edge_m * 1.001], [0.0, -edge_m * 0.999]])
     np.testing.assert_array_equal(sv.camera_view_mask(inside, pose, CAMERA, None), [True, False, True])
     np.testing.assert_array_equal(sv.camera_view_mask(inside, pose, CAMERA, None, 0.9), [False, False, False])
-    looking_up = ReportedPose(0.0, np.array([0.0, 0.0, -100.0]), np.zeros(3), 0.0, 0.0, 0.0, 0.0, math.pi / 2)
+    looking_up = ReportedPose.from_gimbal_angles(0.0, np.array([0.0, 0.0, -100.0]), np.zeros(3), 0.0, 0.0, 0.0, 0.0, math.pi / 2)
     np.testing.assert_array_equal(sv.camera_view_mask(far[:1], looking_up, CAMERA, None), [False])
 
 

@@ -363,7 +363,7 @@ def test_the_custody_view_takes_no_last_observation_from_a_banned_or_future_clai
     from gcs.pose_history import ReportedPose
 
     node = _node(scenario, messages.CooptrackMode.CUSTODY)
-    node.tracks.start(ReportedPose(0.0, np.array([0.0, 0.0, -100.0]), np.zeros(3), 0.0, 0.0, 0.0, 0.0, -0.5))
+    node.tracks.start(ReportedPose.from_gimbal_angles(0.0, np.array([0.0, 0.0, -100.0]), np.zeros(3), 0.0, 0.0, 0.0, 0.0, -0.5))
     for sysid, seen in ((2, 3.0), (3, 4.0)):
         est = messages.TargetEstimate(4.0, 1, np.array([10.0, 20.0]), np.zeros(2), np.eye(4), seen)
         node.handle(_from(est.to_mavlink(node.setup.origin), sysid, 191), Link.TEAM, 4.0)

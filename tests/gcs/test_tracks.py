@@ -13,7 +13,7 @@ def test_bank_knowledge_is_the_filters_symmetrised():
     cue = Cue(0.0, (TargetCue(2, np.array([100.0, 50.0]), np.zeros(2), 20.0, 2.0),
                     TargetCue(5, np.array([-80.0, 20.0]), np.zeros(2), 20.0, 2.0)))
     bank = TrackBank(1, cue, 1000.0, AngleNoise(), FilterConfig(), 500.0)
-    bank.start(ReportedPose(0.5, np.array([-50.0, 0.0, -100.0]), np.array([13.0, 0.0, 0.0]),
+    bank.start(ReportedPose.from_gimbal_angles(0.5, np.array([-50.0, 0.0, -100.0]), np.array([13.0, 0.0, 0.0]),
                             0.0, 0.0, 0.0, 0.0, -0.8))
     bank.filters[5].predict(1.3, np.array([-40.0, 0.0, -100.0]), np.array([13.0, 0.0, 0.0]))
     k = bank.knowledge()

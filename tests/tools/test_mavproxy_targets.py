@@ -16,7 +16,12 @@ from protocol.units import GeoOrigin
 from tools.mavproxy_targets import (
     CameraView, Label, Polygon, TargetPicture, camera_footprint_ne_m, ellipse_ne_m, removed_keys,
 )
-from mission.frames import euler_to_quaternion
+from mission.frames import euler_to_quaternion, rot_ned_from_camera
+
+
+def _level_camera(yaw_rad: float, mount_pitch_rad: float, mount_yaw_rad: float) -> np.ndarray:
+    """The camera of a level UAV: pitch about the horizon, yaw from the heading."""
+    return rot_ned_from_camera(0.0, 0.0, yaw_rad, mount_yaw_rad, mount_pitch_rad)
 
 MAV = mavlink_module()
 CAMERA = CameraView(math.radians(40.0), 640, 480, 400.0)
@@ -40,7 +45,7 @@ def test_a_degenerate_covariance_is_a_line_not_an_error():
 
 
 def test_looking_straight_down_the_footprint_is_the_image_scaled_by_height():
-    corners = camera_footprint_ne_m(100.0, 0.0, 0.0, 0.0, math.radians(-90.0), 0.0, CAMERA)
+    corners = camera_footprint_ne_m(100.0, _level_camera(0.0, math.radians(-90.0), 0.0), CAMERA)
     assert corners.shape == (5, 2)
     np.testing.assert_allclose(corners[0], corners[-1])
     # pinhole: a ground point at (n, e) below a camera at height h is at h * pixel / f
@@ -49,15 +54,16 @@ def test_looking_straight_down_the_footprint_is_the_image_scaled_by_height():
 
 
 def test_the_footprint_turns_with_the_heading_and_the_mount_yaw():
-    north = camera_footprint_ne_m(100.0, 0.0, 0.0, 0.0, math.radians(-45.0), 0.0, CAMERA)
-    east = camera_footprint_ne_m(100.0, 0.0, 0.0, math.radians(60.0), math.radians(-45.0), math.radians(30.0), CAMERA)
+    north = camera_footprint_ne_m(100.0, _level_camera(0.0, math.radians(-45.0), 0.0), CAMERA)
+    east = camera_footprint_ne_m(100.0, _level_camera(math.radians(60.0), math.radians(-45.0), math.radians(30.0)),
+                                 CAMERA)
     # the centre of view is 100 m ahead at 45 degrees down: north, then turned 90 degrees east
     assert north[:4, 0].mean() > 60.0 and abs(north[:4, 1].mean()) < 1e-6
     np.testing.assert_allclose(east[:4], north[:4] @ np.array([[0.0, 1.0], [-1.0, 0.0]]), atol=1e-6)
 
 
 def test_corners_above_the_horizon_end_at_the_camera_range():
-    corners = camera_footprint_ne_m(100.0, 0.0, 0.0, 0.0, 0.0, 0.0, CAMERA)  # looking at the horizon
+    corners = camera_footprint_ne_m(100.0, _level_camera(0.0, 0.0, 0.0), CAMERA)  # looking at the horizon
     far = np.hypot(corners[:4, 0], corners[:4, 1])
     # the upper corners never meet the ground: they end at 400 m, projected to the ground
     top_down = (240.0 / F_PX) / math.sqrt(1.0 + (240.0 / F_PX) ** 2 + (320.0 / F_PX) ** 2)
