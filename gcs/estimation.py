@@ -127,6 +127,7 @@ class UpdateOutcome(enum.Enum):
     REDETECTED = "redetected"
     DROPPED_STALE = "dropped_stale"
     DROPPED_GEOMETRY = "dropped_geometry"
+    STARTED = "started"  # the first detection of a target not in the cue (gcs.tracks.TrackBank)
 
 
 def _check(a, shape: tuple[int, ...], name: str) -> np.ndarray:

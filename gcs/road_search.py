@@ -234,6 +234,15 @@ class RoadHypotheses:
         self._positions: np.ndarray | None = None
         self._velocities: np.ndarray | None = None
 
+    def add_target(self) -> int:
+        """One more target (not searched for yet); returns its index."""
+        self.target_count += 1
+        self.active = np.append(self.active, False)
+        for name in ("log_mass", "lost", "anchor_var_m2", "age_s", "nominal_speed_mps"):
+            setattr(self, name, np.append(getattr(self, name), 0.0))
+        self.anchor_ne_m = np.vstack([self.anchor_ne_m, np.zeros((1, 2))])
+        return self.target_count - 1
+
     # ---------------------------------------------------------------- accessors
     def positions(self, rows: np.ndarray | None = None) -> np.ndarray:
         """(M, 2) north/east of every hypothesis (of ``rows`` only, if given), m. Read-only.

@@ -87,6 +87,12 @@ class TargetSearch:
     active = True
     """A real search (:class:`NullSearch` is the stand-in without a road map)."""
 
+    def add_target(self, target_id: int, nominal_speed_mps: float) -> None:
+        """A target the tracker started tracking after the cue (its first detection)."""
+        self.target_ids = (*self.target_ids, int(target_id))
+        self.nominal_speeds_mps = np.append(self.nominal_speeds_mps, max(nominal_speed_mps, 0.5))
+        self.hypotheses.add_target()
+
     def is_searching(self, target_id: int) -> bool:
         """Whether the hypotheses own this target's estimate; False for a target we do not know
         (a hostile detection's id: the track bank counts and drops it)."""
@@ -279,6 +285,9 @@ class NullSearch:
 
     def is_searching(self, target_id: int) -> bool:
         return False
+
+    def add_target(self, target_id: int, nominal_speed_mps: float) -> None:
+        return None
 
     def step(self, now_s, view_pose, uav_now, tracks, detected_ids, peer_observed_s) -> None:
         return None

@@ -57,7 +57,7 @@ class TeamFusion:
         for sysid, observed in self.team.claimed_observations(now_s, PEER_OBSERVATION_WINDOW_S).items():
             self.guard.check_reach(sysid, observed, reach_m, now_s)
         view_claims: list[tuple[int, int, np.ndarray]] = []  # (sysid, target, position now)
-        for target_id in self.setup.target_ids:
+        for target_id in self.tracks.target_ids:
             view_claims += self._fuse_target(target_id, now_s, pose_now)
         self.check_peer_views(view_pose, view_claims, detected_ids, now_s)
 

@@ -78,6 +78,8 @@ MAX_TELEMETRY_LEAD_S = 30.0
 """Telemetry stamped further than this ahead of the vehicle clock is refused (a hostile or corrupt
 timestamp would otherwise freeze the pose history in the future)."""
 MAX_ALTITUDE_M = 5000.0
+UNCUED_SPEED_MPS = 5.0
+"""The briefed speed of a target first detected with no cue to take one from, m/s."""
 OWN_OBSERVATION_FLAG = messages.EstimateFlags.OWN_OBSERVATION.value
 FUSED_FLAG = messages.EstimateFlags.FUSED.value
 COASTING_FLAG = messages.EstimateFlags.COASTING.value
@@ -290,7 +292,7 @@ class TrackerNode:
         if not self.cooperative and self.tracks.started and self.now_s >= self._next_log_estimates_s:
             # Method 1 shares nothing, but its tlog (and a monitor) still shows what it knows.
             self._next_log_estimates_s = self.now_s + 1.0 / LOG_ESTIMATE_RATE_HZ
-            out += [Outgoing(Link.LOG, self._estimate_message(t)) for t in self.setup.target_ids]
+            out += [Outgoing(Link.LOG, self._estimate_message(t)) for t in self.tracks.target_ids]
         if self.now_s >= self._next_status_s:
             self._next_status_s = self.now_s + 1.0 / self.setup.status_rate_hz
             out.append(Outgoing(Link.TEAM if self.cooperative else Link.LOG, self._status()))
@@ -317,6 +319,16 @@ class TrackerNode:
             else:
                 self._dropped_detections += 1
         self._pending_detections = keep
+        for target_id in [t for t in self.tracks.target_ids if t not in self.team.target_ids]:
+            self._add_target(target_id)
+
+    def _add_target(self, target_id: int) -> None:
+        """A target the track bank started from its first detection (not in the cue): the team
+        state takes the peers' estimates of it from now on, and the road search searches for it
+        at the cue's typical speed."""
+        self.team.target_ids = self.team.target_ids | {target_id}
+        speeds = np.hypot(*self.setup.cue.v_ne_mps.T)
+        self.search.add_target(target_id, float(np.median(speeds)) if speeds.size else UNCUED_SPEED_MPS)
 
     # ------------------------------------------------------------------ decisions
     def _plan(self, pose: ReportedPose, instant_s: float) -> list[Outgoing]:
@@ -557,7 +569,7 @@ class TrackerNode:
         its TARGET_ESTIMATE, which carries the covariance ADSB_VEHICLE has no field for. A track
         the messages cannot carry is counted in ``ground_station_dropped`` and skipped."""
         out = []
-        for target_id in self.setup.target_ids:
+        for target_id in self.tracks.target_ids:
             shared = self.tracks.filters[target_id].shared_estimate()
             seen_s = self._team_last_observed_s(target_id)
             report = TrackReport(target_id, shared[0], shared[1],

@@ -25,6 +25,10 @@ from mission.cue import Cue
 
 logger = logging.getLogger(__name__)
 
+MAX_TRACKED_TARGETS = 64
+"""Most targets a tracker tracks (beyond a larger cue): detections of further ids are counted and
+dropped, so a flood of ids cannot grow the bank without bound."""
+
 SearchPosterior = Callable[[float, np.ndarray, np.ndarray], "tuple[np.ndarray, np.ndarray] | None"]
 """(t_s, fix_ne (2,), fix_cov (2, 2)) -> posterior (mean (4,), cov (4, 4)) of a searched target or None."""
 
@@ -58,6 +62,8 @@ class TrackBank:
         self.own_sysid = own_sysid
         self.cue = cue
         self.target_ids = cue.target_ids
+        """The cue's targets, then those first detected later, in the order they came."""
+        self.max_targets = max(MAX_TRACKED_TARGETS, len(cue.target_ids))
         self._f_px = f_px
         self._noise = noise
         self._config = filter_config
@@ -112,7 +118,7 @@ class TrackBank:
         instead of an EKF update, or restarts from the fix when there is none.
         """
         filt = self.filters.get(target_id)
-        if filt is None:
+        if filt is None and len(self.target_ids) >= self.max_targets:
             self._count("unknown_target")
             return None
         try:
@@ -121,6 +127,16 @@ class TrackBank:
         except GeometryError:
             self._count(UpdateOutcome.DROPPED_GEOMETRY.name)
             return UpdateOutcome.DROPPED_GEOMETRY
+        if filt is None:  # not in the cue: its track starts at its first detection
+            try:
+                self.filters[target_id] = TargetFilter.from_measurement(target_id, m, self._config)
+            except GeometryError:
+                self._count(UpdateOutcome.DROPPED_GEOMETRY.name)
+                return UpdateOutcome.DROPPED_GEOMETRY
+            self.target_ids = (*self.target_ids, int(target_id))
+            self._count("STARTED")
+            logger.info("target %d, not in the cue, tracked from its first detection", target_id)
+            return UpdateOutcome.STARTED
         if search_posterior is not None:
             fix_ne, fix_cov = ground_fix(m, single_frame=True)
             posterior = search_posterior(m.t_s, fix_ne, fix_cov)

@@ -234,6 +234,8 @@ class LockstepRun:
             if not tracks.started:
                 raise RuntimeError(f"tracker {uav.tracker.sysid} has no telemetry at {t_s:.1f} s")
             k = tracks.knowledge()
+            if k.target_ids != self.cue.target_ids:  # the metrics pair estimates and truths by row
+                raise RuntimeError(f"tracker {uav.tracker.sysid} tracks {k.target_ids}, not the cue's targets")
             err = k.p_ne_m - true_p
             errors.append(np.abs(err))
             cov2 = k.cov_ne_m2

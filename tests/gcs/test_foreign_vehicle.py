@@ -69,3 +69,36 @@ def test_the_tracker_geolocates_the_target_and_commands_the_vehicle(flown):
     assert node.tracks.filters[7].last_observed_s is not None
     assert errors[-300:].mean() < 10.0, errors[-300:].mean()  # the last 30 s
     assert np.hypot(*(vehicle.p_ne - target_position(vehicle.t_s))) < 250.0  # it kept the target in reach
+
+
+def test_a_target_not_in_the_cue_is_tracked_from_its_first_detection():
+    """The cue names another target (id 3); target 7 starts untracked, then is found."""
+    scenario = dataclasses.replace(load_scenario(), origin=OriginConfig(*ORIGIN))
+    origin = GeoOrigin(*ORIGIN)
+    document = cue_document()
+    document["targets"][0]["id"] = 3
+    document["targets"][0]["lat_deg"] += 0.003  # somewhere else in the city
+    node = TrackerNode(tracker_setup(scenario, Cue.from_document(document, origin),
+                                     parse_map(HAND_MAP, origin).city, 1, CooptrackMode.COOPERATIVE, MAV))
+    assert node.tracks.target_ids == (3,) and 7 not in node.tracks.filters
+    vehicle = ScriptedVehicle(MAV, mount_pitch_deg=-30.0, mount_yaw_deg=40.0)  # looking at Main Street
+    errors, shared = [], set()
+    to_tracker, to_vehicle = (Codec(1, 1), Codec(255, 190)), (Codec(1, 191), Codec(200, 1))
+    for i in range(1, 601):
+        t_s = i * 0.1
+        for msg in vehicle.step(0.1):
+            node.handle(to_tracker[1].feed(to_tracker[0].encode(msg), end_of_packet=True)[0], Link.VEHICLE, t_s)
+        for out in node.tick(t_s):
+            if out.link is Link.TEAM and out.message.get_type() == "TARGET_ESTIMATE":
+                shared.add(out.message.target_id)
+            if out.link is Link.VEHICLE:
+                command = to_vehicle[1].feed(to_vehicle[0].encode(out.message), end_of_packet=True)[0]
+                for reply in vehicle.handle(command):
+                    node.handle(to_tracker[1].feed(to_tracker[0].encode(reply), end_of_packet=True)[0],
+                                Link.VEHICLE, t_s)
+        if 7 in node.tracks.filters:
+            errors.append(float(np.hypot(*(node.tracks.own_estimate(7).p_ne - target_position(vehicle.t_s)))))
+    assert node.tracks.target_ids == (3, 7) and node.tracks.outcomes.get("STARTED") == 1
+    assert 7 in node.team.target_ids and shared == {3, 7}  # its estimates go to the team too
+    assert len(node.search.target_ids) == 2 and node.search.hypotheses.target_count == 2
+    assert errors and np.mean(errors[-100:]) < 10.0, errors[-100:]

@@ -15,7 +15,7 @@ from tools.simulated_mission import simulated_tracker_setup
 from gcs.tracker import TrackerNode
 
 MAV = mavlink_module()
-POSE = ReportedPose(1.0, np.array([0.0, 0.0, -100.0]), np.array([13.0, 0.0, 0.0]), 0.0, 0.0, 0.0, 0.0, -0.8)
+POSE = ReportedPose.from_gimbal_angles(1.0, np.array([0.0, 0.0, -100.0]), np.array([13.0, 0.0, 0.0]), 0.0, 0.0, 0.0, 0.0, -0.8)
 
 
 @pytest.fixture
@@ -61,7 +61,7 @@ def test_a_banned_peer_is_not_fused(node):
 def test_with_road_search_a_coasting_peer_is_left_out_and_without_it_fused(node):
     """At 40 s the peer's estimate is a little better than ours, but it last observed the target
     at 10 s: a coasting estimate, which only a road search leaves out."""
-    later = ReportedPose(40.0, POSE.p_ned_m, POSE.v_ned_mps, 0.0, 0.0, 0.0, 0.0, -0.8)
+    later = ReportedPose.from_gimbal_angles(40.0, POSE.p_ned_m, POSE.v_ned_mps, 0.0, 0.0, 0.0, 0.0, -0.8)
     node.tracks.predict(later)
     own = node.tracks.own_estimate(1)
     sigma = 0.8 * float(np.sqrt(own.cov4[0, 0]))

@@ -134,7 +134,7 @@ def test_road_search_is_behind_a_setup_switch(scenario):
     assert not off.search.active and not off.search.is_searching(1)
 
 
-def test_a_detection_of_an_unknown_target_is_counted_and_dropped_while_searching(scenario):
+def test_a_detection_of_a_target_not_in_the_cue_starts_its_track_while_searching(scenario):
     # found by the vehicle-link fuzz test: the search was asked about the unknown id and raised
     run = LockstepRun(scenario, 3, "independent")
     for i in range(51):
@@ -147,7 +147,10 @@ def test_a_detection_of_an_unknown_target_is_counted_and_dropped_while_searching
     (msg,) = Codec(1, 191).feed(Codec(1, 1).encode(det), end_of_packet=True)
     tracker.handle(msg, Link.VEHICLE, t_s)
     tracker.tick(t_s + 0.1)
-    assert tracker.tracks.outcomes.get("unknown_target") == 1
+    assert tracker.tracks.outcomes.get("STARTED") == 1 and tracker.tracks.target_ids[-1] == 999
+    assert tracker.search.target_ids[-1] == 999 and not tracker.search.is_searching(999)
+    tracker.tick(t_s + 0.2)  # the next plan takes the new target in its stages
+    assert 999 in tracker.team.target_ids and tracker.tracks.knowledge().target_ids[-1] == 999
     run.close()
 
 

@@ -25,3 +25,22 @@ def test_bank_knowledge_is_the_filters_symmetrised():
         assert k.v_ne_mps[i].tobytes() == f.velocity_ne.tobytes()
         assert k.cov_pos_vel[i].tobytes() == (0.5 * (cov + cov.T)).tobytes()
     assert k.p_ne_m.flags.c_contiguous and k.v_ne_mps.flags.c_contiguous
+
+
+def test_a_target_not_in_the_cue_starts_at_its_first_detection_and_the_bank_is_bounded():
+    from gcs.tracks import MAX_TRACKED_TARGETS
+
+    cue = Cue(0.0, (TargetCue(2, np.array([100.0, 50.0]), np.zeros(2), 20.0, 2.0),))
+    bank = TrackBank(1, cue, 1000.0, AngleNoise(), FilterConfig(), 500.0)
+    pose = ReportedPose.from_gimbal_angles(0.5, np.array([-50.0, 0.0, -100.0]), np.array([13.0, 0.0, 0.0]),
+                                           0.0, 0.0, 0.0, 0.0, -0.8)
+    bank.start(pose)
+    assert bank.observe(9, 0.0, 0.0, pose).name == "STARTED"  # the image centre: a fix on the ground
+    assert bank.target_ids == (2, 9) and bank.filters[9].last_observed_s == 0.5
+    fix = bank.filters[9].position_ne
+    assert abs(fix[0] - (-50.0 + 100.0 / np.tan(0.8))) < 1.0 and abs(fix[1]) < 1.0
+    assert bank.observe(9, 1.0, 1.0, pose).name != "STARTED"  # then it is an update
+    for target_id in range(100, 200):
+        bank.observe(target_id, 0.0, 0.0, pose)
+    assert len(bank.target_ids) == MAX_TRACKED_TARGETS
+    assert bank.outcomes["unknown_target"] == 100 - (MAX_TRACKED_TARGETS - 2)

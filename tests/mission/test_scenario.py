@@ -216,3 +216,14 @@ def test_initial_conditions_deterministic_and_random():
         assert u.p_ned_m[2] == -100.0 and u.airspeed_mps == 13.0
         assert np.all(np.abs(u.p_ned_m[:2]) <= 500.0)
     np.testing.assert_allclose(np.linalg.norm(a.target_v_ne_mps, axis=1), 5.0)
+
+
+def test_every_scenario_file_the_docs_run_loads():
+    """The studies' scenario files (docs/results/*/scenario.toml) are inputs of documented
+    commands: a new required key must reach them too."""
+    from pathlib import Path
+
+    files = sorted((Path(__file__).resolve().parents[2] / "docs" / "results").rglob("scenario.toml"))
+    assert len(files) >= 4
+    for path in files:
+        load_scenario(path)
