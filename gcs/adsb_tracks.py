@@ -18,7 +18,7 @@ ADSB_VEHICLE field        value
 ``callsign``              ``TGT<id>`` (:func:`callsign`), at most 8 characters and a null
 ``emitter_type``          ``ADSB_EMITTER_TYPE_SERVICE_SURFACE``: a surface vehicle
 ``tslc``                  seconds since the team last observed the target (0 to 255; 255 never)
-``flags``                 ``VALID_COORDS | VALID_ALTITUDE | VALID_VELOCITY | VALID_CALLSIGN``, and
+``flags``                 ``VALID_COORDS | VALID_ALTITUDE | VALID_VELOCITY | VALID_CALLSIGN | SIMULATED``, and
                           ``VALID_HEADING`` unless the target stands still (no course then)
 ``squawk``                0 (no squawk: ``VALID_SQUAWK`` is not set)
 ========================  ===========================================================================
@@ -44,12 +44,11 @@ from typing import Any
 import numpy as np
 
 from protocol import units
+from protocol.messages import MAX_TARGET_ID
 from protocol.units import GeoOrigin
 
 ICAO_TARGET_BLOCK = 0xBF0000
 """The first ICAO address of the targets (see the module docstring)."""
-MAX_TARGET_ID = 65534
-"""The largest target id of the cooptrack dialect (uint16, 65535 means none)."""
 CALLSIGN_PREFIX = "TGT"
 STANDING_SPEED_MPS = 0.1
 """Below this estimated speed (m/s) a target has no course: VALID_HEADING is not set."""
@@ -108,8 +107,10 @@ def adsb_vehicle(mav: Any, origin: GeoOrigin, report: TrackReport) -> Any:
     generated dialect module. Raises ValueError for a position or id that cannot be sent."""
     lat_e7, lon_e7 = origin.ne_to_e7(np.asarray(report.p_ne_m, float))
     speed_mps = math.hypot(float(report.v_ne_mps[0]), float(report.v_ne_mps[1]))
+    # SIMULATED: an estimate of a ground target, never an aircraft a collision-avoidance system
+    # relaying ADS-B traffic should act on
     flags = (mav.ADSB_FLAGS_VALID_COORDS | mav.ADSB_FLAGS_VALID_ALTITUDE
-             | mav.ADSB_FLAGS_VALID_VELOCITY | mav.ADSB_FLAGS_VALID_CALLSIGN)
+             | mav.ADSB_FLAGS_VALID_VELOCITY | mav.ADSB_FLAGS_VALID_CALLSIGN | mav.ADSB_FLAGS_SIMULATED)
     heading = 0
     if speed_mps >= STANDING_SPEED_MPS:
         flags |= mav.ADSB_FLAGS_VALID_HEADING

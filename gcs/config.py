@@ -59,6 +59,48 @@ timeout, :class:`gcs.deconfliction.PathDeconflictionConfig`)."""
 
 
 @dataclass(frozen=True, eq=False)
+class TeamFusionConfig:
+    """The plan's team stage (:mod:`gcs.team_fusion`)."""
+
+    fuser: Fuser
+    """Algorithm 1: min-det or covariance intersection (:mod:`gcs.fusion`)."""
+    peer_estimate_max_age_s: float = PEER_ESTIMATE_MAX_AGE_S
+    """A peer's estimate older than this is not used (:func:`tracker_setup`: at least two of the
+    team's estimate share periods, so one lost share does not silence a peer)."""
+
+
+@dataclass(frozen=True)
+class SharingConfig:
+    """What the tracker sends the team, how often (at plan instants), and how long a peer's
+    claims count."""
+
+    estimate_period_s: float = 0.0
+    """TARGET_ESTIMATEs go to the team at most this often (0: every plan)."""
+    path_period_s: float = 0.0
+    """PATH_CLAIMs likewise (0: every plan)."""
+    gimbal_period_s: float = math.inf
+    """A gimbal decision's claims are sent when it is made and, if this is shorter than the hold,
+    again this often until the next (inf: only when made)."""
+    path_claim_timeout_s: float = PATH_CLAIM_TIMEOUT_S
+    """A peer's path claims older than this are ignored by Algorithm 2 (at least two path share
+    periods, likewise)."""
+
+
+@dataclass(frozen=True)
+class CommandConfig:
+    """How the decisions become vehicle commands (:mod:`gcs.vehicle_client`)."""
+
+    waypoint_deadband_m: float = 15.0
+    """A guided waypoint is sent again when the aim point moved this far, m ..."""
+    waypoint_refresh_s: float = 2.0
+    """... or this long after the last one, s."""
+    mount_deadband_deg: float = 2.0
+    """A mount command is sent again when the pointing moved this much, deg ..."""
+    mount_refresh_s: float = 0.5
+    """... or this long after the last one, s; also the step of the 2-sigma ellipse sweep."""
+
+
+@dataclass(frozen=True, eq=False)
 class TrackerSetup:
     """A tracker's fixed configuration. Units in the names; see :func:`tracker_setup`."""
 
@@ -71,7 +113,7 @@ class TrackerSetup:
     f_px: float
     angle_noise: AngleNoise
     filter_config: FilterConfig
-    fuser: Fuser
+    team_fusion: TeamFusionConfig
     planner: PathPlannerConfig
     sensor_manager: SensorManagerConfig
     camera: CameraGeometry
@@ -85,24 +127,9 @@ class TrackerSetup:
     status_rate_hz: float
     altitude_m: float
     loiter_radius_m: float
-    estimate_share_period_s: float = 0.0
-    """TARGET_ESTIMATEs go to the team at most this often, at plan instants (0: every plan)."""
-    path_share_period_s: float = 0.0
-    """PATH_CLAIMs likewise (0: every plan)."""
-    gimbal_share_period_s: float = math.inf
-    """A gimbal decision's claims are sent when it is made and, if this is shorter than the hold,
-    again this often until the next (inf: only when made)."""
-    peer_estimate_max_age_s: float = PEER_ESTIMATE_MAX_AGE_S
-    """A peer's estimate older than this is not used (:func:`tracker_setup`: at least two of the
-    team's estimate share periods, so one lost share does not silence a peer)."""
-    path_claim_timeout_s: float = PATH_CLAIM_TIMEOUT_S
-    """A peer's path claims older than this are ignored by Algorithm 2 (at least two path share
-    periods, likewise)."""
+    sharing: SharingConfig = SharingConfig()
+    commands: CommandConfig = CommandConfig()
     path_commitment: float = 0.2
-    waypoint_deadband_m: float = 15.0
-    waypoint_refresh_s: float = 2.0
-    mount_deadband_deg: float = 2.0
-    mount_refresh_s: float = 0.5
     search_uncertain_targets: bool = True
     peer_guard: GuardConfig = GuardConfig()
     """Defence against an overconfident peer (:mod:`gcs.peer_guard`, an addition to the paper)."""
@@ -163,7 +190,8 @@ def tracker_setup(
         f_px=f_px,
         angle_noise=noise,
         filter_config=filter_config,
-        fuser=fuser,
+        team_fusion=TeamFusionConfig(
+            fuser, peer_estimate_max_age_s=max(PEER_ESTIMATE_MAX_AGE_S, 2.0 / tr.estimate_share_rate_hz)),
         planner=PathPlannerConfig(
             w_uncertainty=tr.w1, w_proximity=tr.w2, w_growth=tr.w3, beta_per_s=tr.beta_per_s,
             cruise_speed_mps=scenario.uavs.airspeed_mps, airspeed_mps=scenario.uavs.airspeed_mps,
@@ -183,11 +211,10 @@ def tracker_setup(
         plan_period_s=tr.plan_period_s,
         gimbal_hold_s=tr.gimbal_hold_s,
         status_rate_hz=tr.status_rate_hz,
-        estimate_share_period_s=1.0 / tr.estimate_share_rate_hz,
-        path_share_period_s=1.0 / tr.path_share_rate_hz,
-        gimbal_share_period_s=1.0 / tr.gimbal_share_rate_hz,
-        peer_estimate_max_age_s=max(PEER_ESTIMATE_MAX_AGE_S, 2.0 / tr.estimate_share_rate_hz),
-        path_claim_timeout_s=max(PATH_CLAIM_TIMEOUT_S, 2.0 / tr.path_share_rate_hz),
+        sharing=SharingConfig(
+            estimate_period_s=1.0 / tr.estimate_share_rate_hz, path_period_s=1.0 / tr.path_share_rate_hz,
+            gimbal_period_s=1.0 / tr.gimbal_share_rate_hz,
+            path_claim_timeout_s=max(PATH_CLAIM_TIMEOUT_S, 2.0 / tr.path_share_rate_hz)),
         altitude_m=scenario.uavs.altitude_m,
         loiter_radius_m=scenario.uavs.loiter_radius_m,
         road_search=road_search,

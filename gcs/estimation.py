@@ -377,20 +377,23 @@ class TargetFilter:
     def _advance(self, t_s: float, p_uav: np.ndarray, v_uav: np.ndarray) -> None:
         """:meth:`predict` for ``t_s`` after the filter time and checked, read-only UAV arrays.
 
-        A gap longer than ``range_reset_gap_s`` is predicted in pieces no longer than that, L
-        derived from the position after each: the range's motion model holds the UAV's velocity
-        constant at its final position, which over tens of seconds would drive L through zero
-        (and the covariance to NaN)."""
+        A gap longer than ``range_reset_gap_s`` is predicted in pieces no longer than that, the
+        UAV at each piece's end taken back along its velocity and L derived from the position
+        after each: the range's motion model holds the UAV's velocity constant at the position it
+        is given, which over tens of seconds would drive L through zero (and the covariance to
+        NaN)."""
         cfg = self.config
         pieces = max(1, math.ceil((t_s - self._t_s) / cfg.range_reset_gap_s - 1e-9))
         start_s = self._t_s
         for i in range(1, pieces + 1):
             end_s = t_s if i == pieces else start_s + (t_s - start_s) * i / pieces
             dt = end_s - self._t_s
+            # the UAV at the piece's end, back along its velocity (the last piece's: as given)
+            p_end = p_uav if i == pieces else _read_only(p_uav - (t_s - end_s) * v_uav)
             # eq. (9), sub-stepped (gcs.target_model.predict_interval)
-            x, P = predict_interval(self._x, self._P, dt, p_uav, v_uav, cfg.max_substep_s,
+            x, P = predict_interval(self._x, self._P, dt, p_end, v_uav, cfg.max_substep_s,
                                     cfg.sigma_accel_mps2, cfg.sigma_range_rate_mps, cfg.velocity_tau_s)
-            self._take_prediction(end_s, x, P, p_uav, v_uav, reset_range=dt > cfg.range_reset_gap_s or pieces > 1)
+            self._take_prediction(end_s, x, P, p_end, v_uav, reset_range=dt > cfg.range_reset_gap_s or pieces > 1)
 
     def _take_prediction(self, t_s: float, x: np.ndarray, P: np.ndarray, p_uav: np.ndarray,
                          v_uav: np.ndarray, reset_range: bool) -> None:

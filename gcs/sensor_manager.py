@@ -158,7 +158,8 @@ class GimbalPose:
         az_body_rad, el_body_rad: body-relative gimbal angles after the limits.
         mount_pitch_rad, mount_yaw_rad: the same axis as MAV_CMD_DO_MOUNT_CONTROL wants it
             (pitch about the horizon, yaw relative to the body).
-        target_ids: targets expected in view, ascending id.
+        target_ids: targets expected in view, in the knowledge's order (the cue's ids, ascending,
+            then the targets first detected later).
         distances_m: slant range from the UAV to each of ``target_ids``, m.
         log_gains: per target of ``target_ids``, log tr(P_i) - log tr(P_i^+) >= 0, the drop of
             the log cost of eq. (12) that seeing it brings.

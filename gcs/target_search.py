@@ -94,8 +94,8 @@ class TargetSearch:
         self.hypotheses.add_target()
 
     def is_searching(self, target_id: int) -> bool:
-        """Whether the hypotheses own this target's estimate; False for a target we do not know
-        (a hostile detection's id: the track bank counts and drops it)."""
+        """Whether the hypotheses own this target's estimate; False for a target the search does
+        not know (one whose track has not started yet)."""
         if target_id not in self.target_ids:
             return False
         return bool(self.hypotheses.active[self.target_ids.index(target_id)])
@@ -274,8 +274,8 @@ class TargetSearch:
 
 
 class NullSearch:
-    """No road search (no map, or ``setup.road_search`` None): the paper's EKF alone. It has the
-    interface of :class:`TargetSearch` and searches for nothing."""
+    """No road search (``setup.road_search`` None): the paper's EKF alone. It has the interface of
+    :class:`TargetSearch` and searches for nothing."""
 
     active = False
     seeds = reseeds = 0

@@ -43,6 +43,10 @@ class TeamCounters:
     estimates_fused: int = 0
     path_conflicts: int = 0
     gimbal_conflicts: int = 0
+    untracked_entries: int = 0
+    """Peers' estimates, claims and bids of targets this tracker does not track (yet): a target
+    a peer started from its first detection (gcs.tracks). Dropped, not held implausible; not on
+    the wire."""
 
 
 @dataclass(frozen=True)
@@ -129,10 +133,13 @@ class TeamState:
         self.counters.rejected_implausible += 1
         logger.info("dropped implausible team message: %s", why)
 
+    def _untracked(self, count: int = 1) -> None:
+        self.counters.untracked_entries += count
+
     def _on_estimate(self, est: messages.TargetEstimate, sysid: int) -> None:
         limit = self.limits.map_half_size_m + self.limits.map_margin_m
         if est.target_id not in self.target_ids:
-            self._reject(f"TARGET_ESTIMATE from {sysid}: unknown target {est.target_id}")
+            self._untracked()
         elif max(map(abs, est.p_ne_m.tolist())) > limit:
             self._reject(f"TARGET_ESTIMATE from {sysid}: position {est.p_ne_m} outside the map")
         elif exceeds_speed(est.v_ne_mps, self.limits.max_speed_mps):
@@ -153,27 +160,29 @@ class TeamState:
         if claim.target_id == messages.NO_TARGET:
             return
         if claim.target_id not in self.target_ids:
-            self._reject(f"PATH_CLAIM from {sysid}: unknown target {claim.target_id}")
+            self._untracked()
             return
         self._group(self._path, sysid, claim.epoch, claim.time_s, PathBid(claim.target_id, claim.cost))
 
     def _on_gimbal_claim(self, claim: messages.GimbalClaim, sysid: int) -> None:
-        if any(t not in self.target_ids for t in claim.target_ids):
-            self._reject(f"GIMBAL_CLAIM from {sysid}: unknown target in {claim.target_ids}")
-            return
-        centre = None if claim.centre_target_id == messages.NO_TARGET else claim.centre_target_id
-        option = GimbalOption(claim.target_ids, claim.distances_m, claim.cost, (), centre)
+        """A peer's gimbal option; the targets this tracker does not track are left out of it."""
+        known = [k for k, t in enumerate(claim.target_ids) if t in self.target_ids]
+        self._untracked(len(claim.target_ids) - len(known))
+        target_ids = tuple(claim.target_ids[k] for k in known)
+        distances_m = tuple(claim.distances_m[k] for k in known)
+        centre = claim.centre_target_id
+        centre = None if centre == messages.NO_TARGET or centre not in self.target_ids else centre
+        option = GimbalOption(target_ids, distances_m, claim.cost, (), centre)
         self._group(self._gimbal, sysid, claim.epoch, claim.time_s, option)
 
     def _on_custody_bid(self, bid: messages.CustodyBid, sysid: int, now_s: float) -> None:
         """Keep each target's latest bid by the sender's time, with when we received it (our
         clock: a bid's age is ours to judge, whatever the offset of the sender's clock)."""
-        unknown = [t for t in bid.target_ids if t not in self.target_ids]
-        if unknown:
-            self._reject(f"CUSTODY_BID from {sysid}: unknown targets {unknown}")
-            return
         held = self._custody.setdefault(sysid, {})
         for target_id, value in zip(bid.target_ids, bid.bids_s):
+            if target_id not in self.target_ids:
+                self._untracked()
+                continue
             previous = held.get(target_id)
             if previous is None or previous[0] <= bid.time_s:
                 held[target_id] = (bid.time_s, now_s, value)

@@ -2,13 +2,13 @@
 
 Every plan, for every target, :meth:`TeamFusion.step`:
 
-1. takes the peers' estimates younger than ``peer_estimate_max_age_s`` from the team state, and
-   drops those of banned peers;
+1. takes the peers' estimates younger than ``setup.team_fusion.peer_estimate_max_age_s`` from the
+   team state, and drops those of banned peers;
 2. lets the peer guard (:mod:`gcs.peer_guard`) screen them against the own estimate where it
    compares with it, and notes the peers that claim a fresh observation of their own;
 3. with road search, keeps only the peers' fresh observations (or a coasting estimate far better
    than ours, :meth:`gcs.target_search.TargetSearch.fresh_peers`);
-4. fuses (``setup.fuser``, Algorithm 1) and adopts the result when it is not the own estimate.
+4. fuses (``setup.team_fusion.fuser``, Algorithm 1) and adopts the result when it is not the own estimate.
 
 Before that, each peer's claimed observations are checked against its reach (twice the camera
 range), and after it their claimed views against the latest frame (the guard's view check,
@@ -65,7 +65,7 @@ class TeamFusion:
         """Steps 1-4 for one target; returns the peers' claims of a fresh view of it."""
         guard = self.guard
         own_filter = self.tracks.filters[target_id]
-        peers = self.team.peer_estimates(target_id, now_s, self.setup.peer_estimate_max_age_s)
+        peers = self.team.peer_estimates(target_id, now_s, self.setup.team_fusion.peer_estimate_max_age_s)
         peers = [p for p in peers if not guard.is_banned(p.source_sysid, now_s)]
         peer_observed_s = {p.source_sysid: self.team.peer_last_observed_s(p.source_sysid, target_id)
                            for p in peers}
@@ -76,7 +76,7 @@ class TeamFusion:
         claims = [(p.source_sysid, target_id, p.p_ne + (now_s - p.t_s) * p.v_ne) for p in peers
                   if guard.claims_observation(peer_observed_s, p.source_sysid, now_s)]
         peers, seen_s = self.search.fresh_peers(peers, now_s, own_filter.cov_pos, peer_observed_s)
-        fused = self.tracks.fuse(target_id, peers, self.setup.fuser, pose_now, own=own)
+        fused = self.tracks.fuse(target_id, peers, self.setup.team_fusion.fuser, pose_now, own=own)
         if fused:
             self.peer_observed_s[target_id] = seen_s
         self.counters.estimates_fused += fused

@@ -70,6 +70,15 @@ logger = logging.getLogger(__name__)
 
 MAV_COMP_ID_ONBOARD_COMPUTER = 191
 MAV_COMP_ID_AUTOPILOT1 = 1
+_GIMBAL_COMPONENTS = (154, 171, 172, 173, 174, 175)  # MAV_COMP_ID_GIMBAL, _GIMBAL2 .. _GIMBAL6
+_CAMERA_COMPONENTS = range(100, 106)  # MAV_COMP_ID_CAMERA .. _CAMERA6
+DEVICE_MESSAGES: dict[int, tuple[str, ...]] = {
+    **{c: ("GIMBAL_DEVICE_ATTITUDE_STATUS",) for c in _GIMBAL_COMPONENTS},
+    **{c: ("CAMERA_INFORMATION", "TARGET_DETECTION") for c in _CAMERA_COMPONENTS},
+}
+"""What the tracker takes from its vehicle's components other than the autopilot (component 1,
+whose every message it reads): a gimbal device's attitude, a camera's description and its
+detections. Liveness (HEARTBEAT) and command answers are the autopilot's."""
 MAV_TYPE_ONBOARD_CONTROLLER = 18
 MAV_AUTOPILOT_INVALID = 8
 LOG_ESTIMATE_RATE_HZ = 2.0
@@ -153,13 +162,13 @@ class TrackerNode:
         self._next_heartbeat_s = 0.0
         self.camera_query = CameraQuery()
         self._epoch = 0
-        self._estimate_share = Cadence(setup.estimate_share_period_s)
-        self._path_share = Cadence(setup.path_share_period_s)
+        self._estimate_share = Cadence(setup.sharing.estimate_period_s)
+        self._path_share = Cadence(setup.sharing.path_period_s)
         # between two gimbal decisions, the held claims again (only when shared more often)
-        self._gimbal_resend = (Cadence(setup.gimbal_share_period_s)
-                               if setup.gimbal_share_period_s < setup.gimbal_hold_s - SCHEDULE_TOLERANCE_S else None)
+        self._gimbal_resend = (Cadence(setup.sharing.gimbal_period_s)
+                               if setup.sharing.gimbal_period_s < setup.gimbal_hold_s - SCHEDULE_TOLERANCE_S else None)
         self._gimbal_claims: list[Outgoing] = []
-        self._path_deconfliction = dc.PathDeconflictionConfig(claim_timeout_s=setup.path_claim_timeout_s)
+        self._path_deconfliction = dc.PathDeconflictionConfig(claim_timeout_s=setup.sharing.path_claim_timeout_s)
         self._last_waypoint: tuple[np.ndarray, float] | None = None  # (aim point, time sent)
         self._last_mount: tuple[float, float, float] | None = None  # (pitch, yaw, time)
         self.now_s = 0.0
@@ -193,8 +202,11 @@ class TrackerNode:
             if self.cooperative:
                 self.team.on_message(msg, msg.get_srcSystem(), self.now_s)
             return []
-        if msg.get_srcSystem() != self.sysid or msg.get_srcComponent() != MAV_COMP_ID_AUTOPILOT1:
+        if msg.get_srcSystem() != self.sysid:
             return []  # another system on the vehicle link (a ground station, another vehicle)
+        component = msg.get_srcComponent()
+        if component != MAV_COMP_ID_AUTOPILOT1 and msg.get_type() not in DEVICE_MESSAGES.get(component, ()):
+            return []  # the vehicle's other components speak for themselves only
         try:
             self._on_vehicle_message(msg)
         except (ValueError, messages.MessageError) as exc:
@@ -453,8 +465,8 @@ class TrackerNode:
     def _steer(self, aim_ne_m: np.ndarray) -> list[Outgoing]:
         setup = self.setup
         last = self._last_waypoint
-        moved = last is None or np.hypot(*(aim_ne_m - last[0])) > setup.waypoint_deadband_m
-        if not moved and self.now_s - last[1] < setup.waypoint_refresh_s:
+        moved = last is None or np.hypot(*(aim_ne_m - last[0])) > setup.commands.waypoint_deadband_m
+        if not moved and self.now_s - last[1] < setup.commands.waypoint_refresh_s:
             return []
         self._last_waypoint = (np.array(aim_ne_m, float), self.now_s)
         msgs = self.client.reposition(self.now_s, [aim_ne_m[0], aim_ne_m[1], 0.0],
@@ -510,7 +522,7 @@ class TrackerNode:
             # search the 2-sigma ellipse when it is wider than the image (sensor_manager docstring)
             slant_m = float(np.linalg.norm(np.array([p_ne[0], p_ne[1], 0.0]) - pose.p_ned_m))
             half_m = footprint_half_size_m(slant_m, self.setup.camera)
-            step = int(self.now_s / self.setup.mount_refresh_s + 1e-6)
+            step = int(self.now_s / self.setup.commands.mount_refresh_s + 1e-6)
             p_ne = search_aim_point(p_ne, knowledge.cov_ne_m2[k], half_m, step)
         target = np.array([p_ne[0], p_ne[1], 0.0])
         rel = target - pose.p_ned_m
@@ -518,9 +530,9 @@ class TrackerNode:
         yaw = math.degrees(wrap_pi(math.atan2(rel[1], rel[0]) - pose.yaw_rad))
         last = self._last_mount
         if last is not None and (
-            self.now_s - last[2] < self.setup.mount_refresh_s
-            and abs(pitch - last[0]) < self.setup.mount_deadband_deg
-            and abs(wrap_pi(math.radians(yaw - last[1]))) < math.radians(self.setup.mount_deadband_deg)
+            self.now_s - last[2] < self.setup.commands.mount_refresh_s
+            and abs(pitch - last[0]) < self.setup.commands.mount_deadband_deg
+            and abs(wrap_pi(math.radians(yaw - last[1]))) < math.radians(self.setup.commands.mount_deadband_deg)
         ):
             return []
         self._last_mount = (pitch, yaw, self.now_s)

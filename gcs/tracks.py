@@ -119,7 +119,7 @@ class TrackBank:
         """
         filt = self.filters.get(target_id)
         if filt is None and len(self.target_ids) >= self.max_targets:
-            self._count("unknown_target")
+            self._count("bank_full")
             return None
         try:
             m = los_measurement(pose.time_s, x_px, y_px, self._f_px, pose, self._noise,

@@ -141,41 +141,71 @@ def segments_hit_boxes(
 
 def road_graph_from_streets(streets: Sequence[Street]) -> RoadGraph:
     """The road graph of streets: their vertices, ends and crossings are the nodes (points within
-    :data:`NODE_MERGE_M` are one), the centreline pieces between neighbouring nodes the edges."""
+    :data:`NODE_MERGE_M` are one, the first made), the centreline pieces between neighbouring
+    nodes the edges. Pieces are paired only when they share a cell of a coarse grid, so a city
+    of thousands of pieces builds in a fraction of a second."""
     pieces = [(a, b) for s in streets for a, b in zip(s.centreline_ne_m[:-1], s.centreline_ne_m[1:])]
     cuts = [[0.0, 1.0] for _ in pieces]
-    for i, (a, b) in enumerate(pieces):
-        for j in range(i + 1, len(pieces)):
-            hit = _crossing(a, b, *pieces[j])
-            if hit is not None:
-                cuts[i].append(hit[0])
-                cuts[j].append(hit[1])
-    for i, (a, b) in enumerate(pieces):  # an end within NODE_MERGE_M of another street joins it
-        for j, (c, d) in enumerate(pieces):
-            for end in (c, d):
-                t = _nearest_fraction(a, b, end) if j != i else None
+    for i, j in _neighbouring_pieces(pieces):
+        (a, b), (c, d) = pieces[i], pieces[j]
+        hit = _crossing(a, b, c, d)
+        if hit is not None:
+            cuts[i].append(hit[0])
+            cuts[j].append(hit[1])
+        for piece, other, k in (((a, b), (c, d), i), ((c, d), (a, b), j)):  # an end joins a street near it
+            for end in other:
+                t = _nearest_fraction(*piece, end)
                 if t is not None:
-                    cuts[i].append(t)
-    nodes: list[np.ndarray] = []
+                    cuts[k].append(t)
+    nodes = _NodeIndex()
     edges: set[tuple[int, int]] = set()
     for (a, b), ts in zip(pieces, cuts):
-        ids = [_node_id(nodes, a + t * (b - a)) for t in sorted(ts)]
+        ids = [nodes.id_of(a + t * (b - a)) for t in sorted(ts)]
         edges.update((min(u, v), max(u, v)) for u, v in zip(ids[:-1], ids[1:]) if u != v)
-    neighbors = [[] for _ in nodes]
+    neighbors = [[] for _ in nodes.points]
     for u, v in sorted(edges):
         neighbors[u].append(v)
         neighbors[v].append(u)
-    node_ne = np.array(nodes, float).reshape(-1, 2)
+    node_ne = np.array(nodes.points, float).reshape(-1, 2)
     node_ne.setflags(write=False)
     return RoadGraph(node_ne_m=node_ne, neighbors=tuple(tuple(sorted(n)) for n in neighbors))
 
 
-def _node_id(nodes: list[np.ndarray], point: np.ndarray) -> int:
-    for k, node in enumerate(nodes):
-        if math.hypot(*(node - point)) <= NODE_MERGE_M:
-            return k
-    nodes.append(point)
-    return len(nodes) - 1
+def _neighbouring_pieces(pieces: Sequence[tuple[np.ndarray, np.ndarray]]) -> list[tuple[int, int]]:
+    """The pairs (i < j) of pieces whose bounding boxes, widened by NODE_MERGE_M, share a grid
+    cell (of about a piece's typical length): every pair that may cross or nearly touch."""
+    if len(pieces) < 2:
+        return []
+    lengths = [math.hypot(*(b - a)) for a, b in pieces]
+    cell_m = min(max(float(np.median(lengths)), 10.0), 500.0)
+    cells: dict[tuple[int, int], list[int]] = {}
+    for k, (a, b) in enumerate(pieces):
+        lo = np.floor((np.minimum(a, b) - NODE_MERGE_M) / cell_m).astype(int)
+        hi = np.floor((np.maximum(a, b) + NODE_MERGE_M) / cell_m).astype(int)
+        for cx in range(lo[0], hi[0] + 1):
+            for cy in range(lo[1], hi[1] + 1):
+                cells.setdefault((cx, cy), []).append(k)
+    pairs = {(i, j) for members in cells.values() for n, i in enumerate(members) for j in members[n + 1:]}
+    return sorted(pairs)
+
+
+class _NodeIndex:
+    """Road-graph nodes, looked up on a grid of NODE_MERGE_M cells: a point within NODE_MERGE_M of
+    a node is that node (the first made, if several)."""
+
+    def __init__(self) -> None:
+        self.points: list[np.ndarray] = []
+        self._cells: dict[tuple[int, int], list[int]] = {}
+
+    def id_of(self, point: np.ndarray) -> int:
+        cx, cy = (int(math.floor(c / NODE_MERGE_M)) for c in point)
+        near = [k for dx in (-1, 0, 1) for dy in (-1, 0, 1) for k in self._cells.get((cx + dx, cy + dy), ())
+                if math.hypot(*(self.points[k] - point)) <= NODE_MERGE_M]
+        if near:
+            return min(near)
+        self.points.append(point)
+        self._cells.setdefault((cx, cy), []).append(len(self.points) - 1)
+        return len(self.points) - 1
 
 
 def _nearest_fraction(a: np.ndarray, b: np.ndarray, point: np.ndarray) -> float | None:
@@ -225,12 +255,16 @@ def _building_arrays(buildings: Sequence[Building]) -> tuple[np.ndarray, ...]:
     return arrays
 
 
-def _is_axis_aligned_rectangle(ring: np.ndarray) -> bool:
+def _is_axis_aligned_rectangle(ring: np.ndarray, tolerance_m: float = 1e-6) -> bool:
+    """Whether a footprint is its own bounding box: four vertices, each within ``tolerance_m`` of
+    a different corner of it (a rectangle read back from WGS-84 is off by nanometres)."""
     if len(ring) != 4:
         return False
     lo, hi = ring.min(axis=0), ring.max(axis=0)
-    corners = {(float(n), float(e)) for n, e in ring}
-    return corners == {(lo[0], lo[1]), (lo[0], hi[1]), (hi[0], lo[1]), (hi[0], hi[1])}
+    corners = [(lo[0], lo[1]), (lo[0], hi[1]), (hi[0], lo[1]), (hi[0], hi[1])]
+    matched = {min(range(4), key=lambda c: math.hypot(n - corners[c][0], e - corners[c][1])) for n, e in ring}
+    return len(matched) == 4 and all(
+        min(math.hypot(n - cn, e - ce) for cn, ce in corners) <= tolerance_m for n, e in ring)
 
 
 def _as_rows(points: np.ndarray) -> np.ndarray:

@@ -7,7 +7,7 @@ known. It reaches a tracker as a JSON file (``cooptrack tracker --cue FILE``)::
      "targets": [{"id": 1, "lat_deg": 47.397, "lon_deg": 8.545, "vn_mps": 4.9, "ve_mps": -0.2,
                   "sigma_pos_m": 20.0, "sigma_vel_mps": 1.0}, ...]}
 
-Positions are WGS-84 on the ground; the tracker turns them into its local frame with the mission
+A cue names at least one target. Positions are WGS-84 on the ground; the tracker turns them into its local frame with the mission
 origin (:meth:`Cue.from_document`). ``time_s`` is mission time (the vehicles' clock) at which the
 cue held; a tracker that starts later ages it to its start. Inside the code a cue is in local
 metres (:class:`Cue`); :meth:`Cue.record` / :meth:`Cue.from_record` is its exact local form, which
@@ -27,10 +27,8 @@ from typing import Any
 
 import numpy as np
 
+from protocol.messages import MAX_TARGET_ID  # ids are 0 to 65534, as the dialect's (65535: none)
 from protocol.units import GeoOrigin
-
-MAX_TARGET_ID = 65534
-"""Target ids are 1 to 65534 (TARGET_DETECTION's uint16; 65535 is the dialect's "none")."""
 
 _TARGET_KEYS = ("id", "lat_deg", "lon_deg", "vn_mps", "ve_mps", "sigma_pos_m", "sigma_vel_mps")
 
@@ -117,6 +115,8 @@ class Cue:
     @classmethod
     def _checked(cls, time_s: float, targets: list[TargetCue], source: str) -> Cue:
         ids = [t.target_id for t in targets]
+        if not ids:  # the tracker plans over the targets it knows: it needs one to start from
+            raise CueError(f"{source}: the cue names no target (it needs at least one)")
         if len(set(ids)) != len(ids):
             raise CueError(f"{source}: a target id appears twice")
         return cls(time_s, tuple(sorted(targets, key=lambda t: t.target_id)))
@@ -157,8 +157,8 @@ def _target_values(entry: Any, where: str,
     if missing or unknown:
         raise CueError(f"{where}: missing {missing}, unknown {unknown} (expected {list(keys)})")
     target_id = entry["id"]
-    if not isinstance(target_id, int) or isinstance(target_id, bool) or not 1 <= target_id <= MAX_TARGET_ID:
-        raise CueError(f"{where}: id must be an integer from 1 to {MAX_TARGET_ID}, got {target_id!r}")
+    if not isinstance(target_id, int) or isinstance(target_id, bool) or not 0 <= target_id <= MAX_TARGET_ID:
+        raise CueError(f"{where}: id must be an integer from 0 to {MAX_TARGET_ID}, got {target_id!r}")
     values = {k: _number(entry[k], f"{where}: {k}") for k in keys[1:]}
     for k in ("sigma_pos_m", "sigma_vel_mps"):
         if values[k] <= 0.0:

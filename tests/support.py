@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import ast
+import queue
 import re
 import select
 import subprocess
 import sys
+import threading
+import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
@@ -72,3 +75,29 @@ def cue_file(folder: Path, seed: int = 1) -> Path:
     path = Path(folder) / f"cue{seed}.json"
     write_cue(path, mission_cue(scenario, seed), scenario_origin(scenario))
     return path
+
+
+class OutputLines:
+    """A child's output lines, collected on a thread, so a test can wait for one with a timeout."""
+
+    def __init__(self, stream, name: str = "the child") -> None:
+        self.name = name
+        self.lines: list[str] = []
+        self._queue: queue.Queue[str] = queue.Queue()
+        threading.Thread(target=self._pump, args=(stream,), daemon=True).start()
+
+    def _pump(self, stream) -> None:
+        for line in stream:
+            self._queue.put(line.rstrip("\n"))
+
+    def wait_for(self, pattern: str, timeout_s: float = 20.0) -> str:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            try:
+                line = self._queue.get(timeout=max(0.0, deadline - time.monotonic()))
+            except queue.Empty:
+                break
+            self.lines.append(line)
+            if re.search(pattern, line):
+                return line
+        raise AssertionError(f"no line matching {pattern!r}; {self.name} printed:\n" + "\n".join(self.lines))

@@ -66,3 +66,8 @@ def test_the_reader_sees_deferred_and_dotted_imports(tmp_path):
                       "    from tools.cli import main\n"
                       "def f():\n    import vehicle_sim.world as w\n    from gcs.config import tracker_setup\n")
     assert imported_packages(module) == {"vehicle_sim", "gcs"}
+
+
+def test_the_foreign_test_vehicle_imports_nothing_of_ours():
+    """tests/foreign_vehicle.py stands for a vehicle cooptrack did not write."""
+    assert imported_packages(REPO / "tests" / "foreign_vehicle.py") == set()

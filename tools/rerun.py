@@ -60,6 +60,7 @@ def rerun(records, tolerance_m: float, truncated: bool = False, *, seed: int | N
     be re-run and ManifestConflict for a flag that contradicts the record.
     """
     from gcs.config import METHOD_MODES, tracker_setup
+    from gcs.gimbal_control import GimbalProtocol
     from gcs.tracker import MAV_COMP_ID_ONBOARD_COMPUTER, TrackerNode
     from mission.geojson_map import MapError
     from tools.simulated_mission import recorded_mission
@@ -84,7 +85,8 @@ def rerun(records, tolerance_m: float, truncated: bool = False, *, seed: int | N
         raise RerunError(str(exc)) from None
     method = inputs.method or status_method
     mode = METHOD_MODES[method]
-    node = TrackerNode(tracker_setup(inputs.scenario, cue, city, sysid, mode, mavlink_module()))
+    node = TrackerNode(tracker_setup(inputs.scenario, cue, city, sysid, mode, mavlink_module(),
+                                     gimbal_protocol=GimbalProtocol(inputs.gimbal_protocol)))
     own = (sysid, MAV_COMP_ID_ONBOARD_COMPUTER)
     lockstep = abs(records[0][0] - TLOG_EPOCH_US) < 86_400_000_000
     if lockstep:

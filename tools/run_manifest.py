@@ -10,6 +10,7 @@ lockstep runner's ``tlog_dir``) as RUN_MANIFEST chunks (:mod:`protocol.manifest`
      "seed": 7,                            # the run's seed, null for a tracker given --cue
      "cue": {...},                         # the tracker's cue, exactly (mission.cue.Cue.record)
      "map": null,                          # the tracker's --map GeoJSON, null: the scenario's city
+     "gimbal_protocol": "mount" | "v2",    # how the tracker pointed the gimbal
      "signed": true,                       # whether the tracker had a signing key (never the key)
      "scenario": {"name": "default.toml",  # the file it came from
                   "sha256": "...",         # digest of the canonical text below
@@ -24,6 +25,8 @@ makes the cue from the seed and flies the scenario's city, as that tracker did.
 
 from __future__ import annotations
 
+import hashlib
+import tomllib
 from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
@@ -31,7 +34,7 @@ from typing import Any
 
 from mission.cue import Cue, CueError
 from protocol.manifest import ManifestError, manifest_messages
-from tools.runtime import METHOD_NAMES
+from tools.runtime import GIMBAL_PROTOCOL_NAMES, METHOD_NAMES
 from mission.scenario import Scenario, ScenarioError, load_scenario, parse_scenario
 from mission.scenario_text import scenario_digest, scenario_toml
 
@@ -65,6 +68,7 @@ class TrackerRun:
     tracker_overrides: tuple[str, ...] = ()
     cue: Cue | None = None  # None: only in a format 1 manifest (the cue came from the seed)
     map_document: dict[str, Any] | None = None  # None: the scenario's generated city
+    gimbal_protocol: str = "mount"
 
     def document(self) -> dict[str, Any]:
         source = self.scenario.source
@@ -76,6 +80,7 @@ class TrackerRun:
             "tracker_overrides": list(self.tracker_overrides),
             "cue": None if self.cue is None else self.cue.record(),
             "map": self.map_document,
+            "gimbal_protocol": self.gimbal_protocol,
         }
 
     def frames(self, codec: Any) -> list[bytes]:
@@ -92,14 +97,19 @@ def tracker_run(document: dict[str, Any], where: str) -> TrackerRun:
             raise ManifestError(f"{where}: run manifest format {document['format']!r} is not one of "
                                 f"{READABLE_FORMATS}: this cooptrack cannot read it")
         recorded = document["scenario"]
-        scenario = parse_scenario(recorded["toml"], source=f"the scenario {recorded['name']} recorded in {where}")
-        if scenario_digest(scenario) != recorded["sha256"]:
+        text, source = recorded["toml"], f"the scenario {recorded['name']} recorded in {where}"
+        if hashlib.sha256(text.encode("utf-8")).hexdigest() != recorded["sha256"]:  # the canonical text's
             raise ManifestError(f"{where}: the recorded scenario does not match its recorded digest")
+        scenario = parse_scenario(_scenario_text_of_0_2(text) if document["format"] == 1 else text, source)
         method, seed, sysid = document["method"], document["seed"], document["sysid"]
         cue = map_document = None
+        gimbal_protocol = "mount"
         if document["format"] >= 2:
             cue = Cue.from_record(document["cue"], source=f"the cue recorded in {where}")
             map_document = document["map"]
+            gimbal_protocol = document["gimbal_protocol"]
+        if gimbal_protocol not in GIMBAL_PROTOCOL_NAMES:
+            raise ManifestError(f"{where}: run manifest names an unknown gimbal protocol {gimbal_protocol!r}")
         seed_ok = isinstance(seed, int) or (seed is None and cue is not None)
         if method not in METHOD_NAMES or not seed_ok or not isinstance(sysid, int):
             raise ManifestError(f"{where}: run manifest has an invalid method, seed or sysid")
@@ -109,13 +119,35 @@ def tracker_run(document: dict[str, Any], where: str) -> TrackerRun:
                           signed=bool(document["signed"]), runner=str(document["runner"]),
                           version=str(document["cooptrack_version"]),
                           tracker_overrides=tuple(document.get("tracker_overrides", ())),
-                          cue=cue, map_document=map_document)
+                          cue=cue, map_document=map_document, gimbal_protocol=gimbal_protocol)
     except (KeyError, TypeError) as exc:
         raise ManifestError(f"{where}: run manifest lacks or garbles {exc}") from None
     except CueError as exc:
         raise ManifestError(str(exc)) from None
     except ScenarioError as exc:
         raise ManifestError(str(exc)) from None
+
+
+def _scenario_text_of_0_2(text: str) -> str:
+    """A scenario recorded by cooptrack 0.2 (manifest format 1), with what 0.3 added as that
+    tracker had it: a pan-tilt gimbal, and a sensor model equal to the simulated errors (0.2 built
+    R from ``[navigation]`` and ``[camera] pixel_noise_px``)."""
+    data = tomllib.loads(text)
+    nav, cam = data.get("navigation", {}), data.get("camera", {})
+    model = {"pixel_px": cam.get("pixel_noise_px"),
+             "attitude_bias_deg": nav.get("attitude_bias_sigma_deg"),
+             "attitude_white_deg": nav.get("attitude_white_sigma_deg"),
+             "heading_bias_deg": nav.get("heading_bias_sigma_deg"),
+             "heading_white_deg": nav.get("heading_white_sigma_deg"),
+             "gimbal_bias_deg": nav.get("gimbal_bias_sigma_deg"),
+             "gimbal_white_deg": nav.get("gimbal_white_sigma_deg"),
+             "gps_bias_ne_m": nav.get("gps_markov_sigma_ne_m"), "gps_bias_d_m": nav.get("gps_markov_sigma_d_m"),
+             "gps_white_ne_m": nav.get("gps_white_sigma_ne_m"), "gps_white_d_m": nav.get("gps_white_sigma_d_m")}
+    if "sensor_model" not in data:
+        text += "\n[sensor_model]\n" + "".join(f"{k} = {v!r}\n" for k, v in model.items() if v is not None)
+    if "kind" not in data.get("gimbal", {}):
+        text = text.replace("[gimbal]\n", '[gimbal]\nkind = "pan_tilt"\n', 1)
+    return text
 
 
 @dataclass(frozen=True)
@@ -126,6 +158,7 @@ class RerunInputs:
     notes: tuple[str, ...]  # what the user should know (printed on stderr)
     cue: Cue | None = None  # None: the cue of the seed
     map_document: dict[str, Any] | None = None  # None: the scenario's generated city
+    gimbal_protocol: str = "mount"
 
 
 def rerun_inputs(recorded: TrackerRun | None, seed_flag: int | None, scenario_flag: Path | None,
@@ -158,4 +191,4 @@ def rerun_inputs(recorded: TrackerRun | None, seed_flag: int | None, scenario_fl
         notes.append(f"recorded by cooptrack {recorded.version}, re-run by {cooptrack_version()}: "
                      f"a difference may come from the change of version")
     return RerunInputs(recorded.seed, recorded.scenario, recorded.method, tuple(notes), recorded.cue,
-                       recorded.map_document)
+                       recorded.map_document, recorded.gimbal_protocol)

@@ -15,15 +15,16 @@ from pathlib import Path
 from protocol.signing import KEY_LEN
 
 METHOD_NAMES = ("independent", "cooperative", "custody")
-GIMBAL_PROTOCOL_NAMES = ("mount", "v2")
-GIMBAL_PROTOCOL_HELP = ("how the tracker points the gimbal: mount (MAV_CMD_DO_MOUNT_CONTROL, default) or v2 "
-                        "(the MAVLink gimbal manager: takes primary control with DO_GIMBAL_MANAGER_CONFIGURE "
-                        "while nobody holds it, points with DO_GIMBAL_MANAGER_PITCHYAW); with either, the "
-                        "tracker stops pointing while a ground station holds gimbal control")
 """The methods, by name: the paper's Method 1 and Method 2, and the custody method
 (:mod:`gcs.custody`). The same names, with each one's tracker mode, are
 :data:`gcs.config.METHOD_MODES` (which takes a second to import; the command line needs only the
 names)."""
+GIMBAL_PROTOCOL_NAMES = ("mount", "v2")
+"""How a tracker may point its gimbal (:class:`gcs.gimbal_control.GimbalProtocol`)."""
+GIMBAL_PROTOCOL_HELP = ("how the tracker points the gimbal: mount (MAV_CMD_DO_MOUNT_CONTROL, default) or v2 "
+                        "(the MAVLink gimbal manager: takes primary control with DO_GIMBAL_MANAGER_CONFIGURE "
+                        "while nobody holds it, points with DO_GIMBAL_MANAGER_PITCHYAW); with either, the "
+                        "tracker stops pointing while a ground station holds gimbal control")
 PAPER_METHODS = ("independent", "cooperative")
 """The paper's two methods, which the default experiment compares."""
 TEAM_LINK_METHODS = ("cooperative", "custody")

@@ -235,7 +235,7 @@ def _write_manifest(tlog, args, scenario, cue, map_document, signed: bool) -> No
 
     run = TrackerRun(sysid=args.sysid, seed=None, method=args.method, scenario=scenario,
                      signed=signed, runner="live", version=cooptrack_version(), cue=cue,
-                     map_document=map_document)
+                     map_document=map_document, gimbal_protocol=args.gimbal_protocol)
     # a codec of its own: the manifest is not on any link and must not move the links' sequence numbers
     for frame in run.frames(Codec(args.sysid, MAV_COMP_ID_ONBOARD_COMPUTER)):
         tlog.write(wall_clock_us(), frame)

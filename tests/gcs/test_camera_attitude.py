@@ -130,3 +130,30 @@ def test_geolocation_is_as_good_with_a_three_axis_gimbal_as_with_a_pan_tilt(scen
     _old_reading(monkeypatch)
     old_m, old_nees = _errors(scenario, "three_axis")
     assert old_m > 2.0 * three_axis_m and old_nees > 3.0 * three_axis_nees
+
+
+def test_a_gimbal_device_component_s_attitude_is_taken_and_its_heartbeat_is_not():
+    """A real gimbal (component 154) reports its own attitude; only the autopilot's heartbeat
+    says the vehicle is alive."""
+    from gcs.tracker import Link, TrackerNode
+    from mission.frames import euler_to_quaternion
+    from mission.scenario import load_scenario
+    from protocol.codec import Codec
+    from protocol.dialect import mavlink_module
+    from protocol.messages import CooptrackMode
+    from tools.simulated_mission import simulated_tracker_setup
+
+    mav = mavlink_module()
+    node = TrackerNode(simulated_tracker_setup(load_scenario(), 7, 1, CooptrackMode.INDEPENDENT, mav))
+
+    def received(msg, compid):
+        return Codec(255, 190).feed(Codec(1, compid).encode(msg), end_of_packet=True)[0]
+
+    attitude = mav.MAVLink_gimbal_device_attitude_status_message(
+        0, 0, 1000, mav.GIMBAL_DEVICE_FLAGS_YAW_IN_VEHICLE_FRAME, list(euler_to_quaternion(0.0, -0.7, 0.2)),
+        0.0, 0.0, 0.0, 0, 0.0, 0.0, 1)
+    node.handle(received(attitude, 154), Link.VEHICLE, 1.0)
+    node.handle(received(mav.MAVLink_heartbeat_message(26, 8, 0, 0, 4, 3), 154), Link.VEHICLE, 1.0)
+    node.handle(received(attitude, 42), Link.VEHICLE, 1.0)  # a component that is no gimbal: ignored
+    assert list(node.poses._camera.times) == [1.0]  # the gimbal's sample, once (not component 42's)
+    assert not node.client.vehicle_alive(1.0)

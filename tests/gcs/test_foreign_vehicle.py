@@ -102,3 +102,11 @@ def test_a_target_not_in_the_cue_is_tracked_from_its_first_detection():
     assert 7 in node.team.target_ids and shared == {3, 7}  # its estimates go to the team too
     assert len(node.search.target_ids) == 2 and node.search.hypotheses.target_count == 2
     assert errors and np.mean(errors[-100:]) < 10.0, errors[-100:]
+
+
+def test_a_cooperating_tracker_s_stages_take_the_vehicle_s_camera():
+    node, vehicle = _node(CooptrackMode.COOPERATIVE), ScriptedVehicle(MAV)
+    fly(node, vehicle, 3.0)
+    assert node.setup.f_px == pytest.approx(vehicle.f_px, rel=1e-6)
+    assert node.team_fusion.setup is node.setup and node.search.camera is node.setup.camera
+    assert node.setup.camera.image_width_px == vehicle.image_w_px

@@ -138,7 +138,7 @@ def test_peers_stay_fresh_for_two_share_periods(rate_hz, max_age_s, timeout_s, m
 
     scenario = _with_rates(estimate_share_rate_hz=rate_hz, path_share_rate_hz=rate_hz)
     setup = simulated_tracker_setup(scenario, 1, 1, CooptrackMode.COOPERATIVE, mavlink_module())
-    assert (setup.peer_estimate_max_age_s, setup.path_claim_timeout_s) == (max_age_s, timeout_s)
+    assert (setup.team_fusion.peer_estimate_max_age_s, setup.sharing.path_claim_timeout_s) == (max_age_s, timeout_s)
     timeouts = []
     decide = decisions.decide_path
     monkeypatch.setattr(decisions, "decide_path",

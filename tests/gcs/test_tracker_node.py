@@ -45,13 +45,38 @@ def test_peer_estimate_is_stored(scenario):
     assert len(node.team.peer_estimates(1, 0.0, 2.0)) == 1
 
 
-@pytest.mark.parametrize("case", ["unknown_target", "outside_map", "far_future", "own_sysid", "not_spd"])
+def test_a_peer_estimate_of_a_target_we_do_not_track_is_counted_apart_and_dropped(scenario):
+    node = _node(scenario)
+    node.handle(_from(_estimate(node, target_id=999), 2, 191), Link.TEAM, 0.0)
+    assert node.counters.untracked_entries == 1 and node.counters.rejected_implausible == 0
+    assert node.team.peer_estimates(999, 0.0, 2.0) == []
+
+
+def test_a_peer_claim_or_bid_keeps_the_targets_we_track():
+    """A peer tracks a target (42) that this tracker has not detected: its gimbal option and its
+    custody bids keep the others."""
+    from gcs.team import Plausibility, TeamCounters, TeamState
+    from protocol.units import GeoOrigin
+
+    origin = GeoOrigin(47.0, 8.0, 400.0)
+    team = TeamState(1, origin, (1, 2, 3), Plausibility(400.0), TeamCounters())
+    claim = messages.GimbalClaim(5.0, 3, -2.5, 42, -40.0, 10.0, (2, 42, 3), (120.0, 80.0, 150.0))
+    bid = messages.CustodyBid(5.0, (1, 42), (12.0, 3.0))
+    for typed in (claim, bid):
+        msg = typed.to_mavlink(origin) if typed is claim else typed.to_mavlink()
+        msg._header.srcSystem, msg._header.srcComponent = 2, 191
+        team.on_message(msg, 2, 5.0)
+    (option,) = team.gimbal_claims()[2].options
+    assert option.target_ids == (2, 3) and option.distances_m == (120.0, 150.0) and option.centre_target_id is None
+    assert set(team.custody_bids(5.0, 3.0)[2]) == {1}
+    assert team.counters.untracked_entries == 2 and team.counters.rejected_implausible == 0
+
+
+@pytest.mark.parametrize("case", ["outside_map", "far_future", "own_sysid", "not_spd"])
 def test_implausible_estimates_are_counted_and_dropped(scenario, case):
     node = _node(scenario)
     sender = 2
-    if case == "unknown_target":
-        msg = _estimate(node, target_id=999)
-    elif case == "outside_map":
+    if case == "outside_map":
         msg = _estimate(node, p=(50_000.0, 0.0))
     elif case == "far_future":
         msg = _estimate(node, time_s=3600.0)

@@ -43,4 +43,4 @@ def test_a_target_not_in_the_cue_starts_at_its_first_detection_and_the_bank_is_b
     for target_id in range(100, 200):
         bank.observe(target_id, 0.0, 0.0, pose)
     assert len(bank.target_ids) == MAX_TRACKED_TARGETS
-    assert bank.outcomes["unknown_target"] == 100 - (MAX_TRACKED_TARGETS - 2)
+    assert bank.outcomes["bank_full"] == 100 - (MAX_TRACKED_TARGETS - 2)

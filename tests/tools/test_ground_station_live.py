@@ -8,13 +8,10 @@ The test process is the ground station: a socket of its own, or the far end of M
 from __future__ import annotations
 
 import os
-import queue
-import re
 import select
 import socket
 import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 
@@ -24,7 +21,7 @@ import pytest
 from protocol import messages
 from protocol.codec import Codec, sender
 from protocol.units import GeoOrigin
-from tests.support import REPO, CooptrackProcess, cue_file
+from tests.support import REPO, CooptrackProcess, OutputLines, cue_file
 from tools.mavproxy_targets import CameraView, TargetPicture
 from mission.scenario import load_scenario
 
@@ -78,27 +75,6 @@ def test_the_ground_station_gets_the_telemetry_the_tracks_and_the_truth(tmp_path
     assert {"cooptrack:footprint:1", "cooptrack:ellipse:1:1", "cooptrack:truth:1"} <= keys
 
 
-class _Lines:
-    """A child's output lines, collected on a thread, to wait for one with a timeout."""
-
-    def __init__(self, stream) -> None:
-        self._queue: queue.Queue[str] = queue.Queue()
-        self.lines: list[str] = []
-        threading.Thread(target=lambda: [self._queue.put(line.rstrip("\n")) for line in stream], daemon=True).start()
-
-    def wait_for(self, pattern: str, timeout_s: float = 20.0) -> str:
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            try:
-                line = self._queue.get(timeout=max(0.0, deadline - time.monotonic()))
-            except queue.Empty:
-                break
-            self.lines.append(line)
-            if re.search(pattern, line):
-                return line
-        raise AssertionError(f"no line matching {pattern!r}; MAVProxy printed:\n" + "\n".join(self.lines))
-
-
 def _team_frames() -> list[bytes]:
     """A vehicle's heartbeat and pose, and its tracker's estimate of target 2, as on --gcs-out."""
     from protocol.dialect import mavlink_module
@@ -132,7 +108,7 @@ def test_mavproxy_loads_the_module_and_takes_the_cooptrack_messages_undecoded(tm
          f"--state-basedir={tmp_path}", "--default-modules=link"],
         stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=tmp_path, env=env)
     try:
-        out = _Lines(mavproxy.stdout)
+        out = OutputLines(mavproxy.stdout, "MAVProxy")
         mavproxy.stdin.write("module load cooptrack_targets\n")
         mavproxy.stdin.flush()
         out.wait_for(r"Loaded module cooptrack_targets")

@@ -39,6 +39,6 @@ def test_a_mis_set_model_degrades_the_tracker_and_does_not_diverge(mismatch):
     for scale in (0.5, 2.0):
         error, anees = mismatch[scale].mean(axis=0)
         assert np.isfinite(error) and error < 1.5 * nominal_error, (scale, error, nominal_error)
-        assert anees < 10.0 * nominal_anees, (scale, anees)
+        assert anees < 3.0 * nominal_anees, (scale, anees)  # measured: 1.4x at 0.5, 0.96x at 2
     # the model is what the filter trusts: believed-better sensors make it overconfident
     assert mismatch[0.5][:, 1].mean() > nominal_anees > mismatch[2.0][:, 1].mean()

@@ -7,12 +7,10 @@ children are always killed in ``finally``.
 from __future__ import annotations
 
 import os
-import queue
 import re
 import signal
 import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 
@@ -21,6 +19,7 @@ import pytest
 from protocol.codec import Codec
 from protocol.dialect import register_with_pymavlink
 from protocol.tlog import read_tlog_messages
+from tests.support import OutputLines
 from tools import cli
 
 REPO = Path(__file__).resolve().parents[2]
@@ -182,31 +181,6 @@ def test_sigterm_exits_cleanly(vehicle):
 
 
 # ---------------------------------------------------------------- a real ground station
-class _Lines:
-    """Collects a child's output lines on a thread so the test can wait for one with a timeout."""
-
-    def __init__(self, stream) -> None:
-        self.lines: list[str] = []
-        self._queue: queue.Queue[str] = queue.Queue()
-        threading.Thread(target=self._pump, args=(stream,), daemon=True).start()
-
-    def _pump(self, stream) -> None:
-        for line in stream:
-            self._queue.put(line.rstrip("\n"))
-
-    def wait_for(self, pattern: str, timeout_s: float = 15.0) -> str:
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            try:
-                line = self._queue.get(timeout=max(0.0, deadline - time.monotonic()))
-            except queue.Empty:
-                break
-            self.lines.append(line)
-            if re.search(pattern, line):
-                return line
-        raise AssertionError(f"no line matching {pattern!r}; MAVProxy printed:\n" + "\n".join(self.lines))
-
-
 @pytest.mark.slow
 @pytest.mark.skipif(not MAVPROXY.exists(), reason="MAVProxy (test extra) is not installed")
 def test_mavproxy_detects_the_vehicle_its_parameters_and_mode(tmp_path):
@@ -219,7 +193,7 @@ def test_mavproxy_detects_the_vehicle_its_parameters_and_mode(tmp_path):
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=tmp_path,
             env={**os.environ, "PYTHONUNBUFFERED": "1"},
         )
-        out = _Lines(mavproxy.stdout)
+        out = OutputLines(mavproxy.stdout, "MAVProxy")
         out.wait_for(rf"Detected vehicle {SYSID}:1")
         out.wait_for(rf"online system {SYSID}")
         out.wait_for(r"Mode LOITER")
