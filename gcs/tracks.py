@@ -22,6 +22,7 @@ from gcs.fusion import Fuser, TrackEstimate, predict_cv
 from gcs.measurement import AngleNoise, GeometryError, ground_fix, los_measurement
 from gcs.pose_history import ReportedPose
 from mission.cue import Cue
+from protocol.messages import NO_TARGET
 
 logger = logging.getLogger(__name__)
 
@@ -118,6 +119,9 @@ class TrackBank:
         instead of an EKF update, or restarts from the fix when there is none.
         """
         filt = self.filters.get(target_id)
+        if filt is None and target_id == NO_TARGET:  # a detection without identity: no track has it
+            self._count("unnamed")
+            return None
         if filt is None and len(self.target_ids) >= self.max_targets:
             self._count("bank_full")
             return None

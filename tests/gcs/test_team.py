@@ -54,7 +54,7 @@ def test_custody_bids_are_kept_per_target_until_they_age():
     assert team.custody_bids(8.5, 3.0) == {2: {3: 7.0}}  # the bids of 5 s are too old at 8.5 s
     assert team.custody_bids(9.5, 3.0) == {}
     team.on_message(M.CustodyBid(9.0, (4,), (1.0,)).to_mavlink(origin), 3, 9.0)  # an unknown target
-    assert team.counters.rejected_implausible == 1 and 3 not in team.custody_bids(9.0, 3.0)
+    assert team.counters.untracked_entries == 1 and 3 not in team.custody_bids(9.0, 3.0)  # not held
     team.forget_peer(2)
     team.on_message(M.CustodyBid(9.0, (1,), (2.0,)).to_mavlink(origin), 2, 9.0)
     assert team.custody_bids(9.0, 3.0) == {2: {1: 2.0}}

@@ -44,3 +44,15 @@ def test_a_target_not_in_the_cue_starts_at_its_first_detection_and_the_bank_is_b
         bank.observe(target_id, 0.0, 0.0, pose)
     assert len(bank.target_ids) == MAX_TRACKED_TARGETS
     assert bank.outcomes["bank_full"] == 100 - (MAX_TRACKED_TARGETS - 2)
+
+
+def test_a_detection_without_identity_starts_no_track():
+    from protocol.messages import NO_TARGET
+
+    cue = Cue(0.0, (TargetCue(2, np.array([100.0, 50.0]), np.zeros(2), 20.0, 2.0),))
+    bank = TrackBank(1, cue, 1000.0, AngleNoise(), FilterConfig(), 500.0)
+    pose = ReportedPose.from_gimbal_angles(0.5, np.array([-50.0, 0.0, -100.0]), np.array([13.0, 0.0, 0.0]),
+                                           0.0, 0.0, 0.0, 0.0, -0.8)
+    bank.start(pose)
+    assert bank.observe(NO_TARGET, 0.0, 0.0, pose) is None
+    assert bank.target_ids == (2,) and bank.outcomes == {"unnamed": 1}
