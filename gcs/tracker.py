@@ -61,6 +61,7 @@ from gcs.target_search import NullSearch, TargetSearch
 from gcs.team_fusion import NoTeam, TeamFusion
 from gcs.team import TeamCounters, TeamState
 from gcs.tracks import TrackBank
+from gcs.unnamed_detections import DetectionNamer
 from gcs.vehicle_client import VehicleClient
 from protocol import messages
 from mission.frames import wrap_pi
@@ -161,6 +162,7 @@ class TrackerNode:
         """Tracks not sent to the ground station: not representable in its messages."""
         self._next_heartbeat_s = 0.0
         self.camera_query = CameraQuery()
+        self.namer = DetectionNamer(self.sysid)
         self._epoch = 0
         self._estimate_share = Cadence(setup.sharing.estimate_period_s)
         self._path_share = Cadence(setup.sharing.path_period_s)
@@ -316,23 +318,39 @@ class TrackerNode:
     def _process_detections(self) -> None:
         covered = self.poses.latest_time_s
         keep = []
+        unnamed: dict[float, list[messages.TargetDetection]] = {}  # by capture time: one frame each
         for det in sorted(self._pending_detections, key=lambda d: d.time_s):
             if covered is not None and det.time_s <= covered + 1e-6:
                 pose = self.poses.pose_at(det.time_s)
                 if pose is None:
                     self._dropped_detections += 1
+                elif det.target_id == messages.NO_TARGET:
+                    unnamed.setdefault(det.time_s, []).append(det)
                 else:
-                    searched = self.search.is_searching(det.target_id)
-                    self.tracks.observe(det.target_id, det.x_px, det.y_px, pose,
-                                        partial(self.search.redetect, det.target_id) if searched else None)
-                    self._detected_since_plan.add(det.target_id)
+                    self._observe(det.target_id, det, pose)
             elif covered is None or det.time_s - covered < 1.0:
                 keep.append(det)  # the telemetry of that instant has not arrived yet
             else:
                 self._dropped_detections += 1
         self._pending_detections = keep
+        for time_s, frame in sorted(unnamed.items()):  # named by association (gcs.unnamed_detections)
+            pose = self.poses.pose_at(time_s)
+            for target_id, det in self.namer.name(frame, pose, self.tracks):
+                self._observe(target_id, det, pose, named=False)
         for target_id in [t for t in self.tracks.target_ids if t not in self.team.target_ids]:
             self._add_target(target_id)
+
+    def _observe(self, target_id: int, det: messages.TargetDetection, pose: ReportedPose,
+                 named: bool = True) -> None:
+        """One detection of a track into the bank (a searched one through its hypotheses). A
+        detection named by association that the hypotheses do not explain does not restart the
+        track: it may be a false alarm."""
+        searched = self.search.is_searching(target_id)
+        outcome = self.tracks.observe(target_id, det.x_px, det.y_px, pose,
+                                      partial(self.search.redetect, target_id) if searched else None,
+                                      restart_unexplained=named)
+        if named or outcome is not None:
+            self._detected_since_plan.add(target_id)
 
     def _add_target(self, target_id: int) -> None:
         """A target the track bank started from its first detection (not in the cue): the team

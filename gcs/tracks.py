@@ -110,6 +110,7 @@ class TrackBank:
         y_px: float,
         pose: ReportedPose,
         search_posterior: SearchPosterior | None = None,
+        restart_unexplained: bool = True,
     ) -> UpdateOutcome | None:
         """Update one filter with a detection taken at ``pose.time_s`` from ``pose``.
 
@@ -144,12 +145,35 @@ class TrackBank:
         if search_posterior is not None:
             fix_ne, fix_cov = ground_fix(m, single_frame=True)
             posterior = search_posterior(m.t_s, fix_ne, fix_cov)
+            if posterior is None and not restart_unexplained:  # an unnamed detection the search denies
+                self._count("unexplained")
+                return None
             outcome = filt.restart(m) if posterior is None else filt.redetect(m, posterior[0][:2], posterior[0][2:], posterior[1])
         else:
             filt.predict(pose.time_s, pose.p_ned_m, pose.v_ned_mps)
             outcome = filt.update(m)
         self._count(outcome.name)
         return outcome
+
+    def fix(self, x_px: float, y_px: float, pose: ReportedPose) -> tuple[np.ndarray, np.ndarray] | None:
+        """The flat-ground fix (p (2,), cov (2, 2)) of a pixel seen from ``pose``, with the noise
+        of one frame (``R_single``; None if the ray misses the ground)."""
+        try:
+            m = los_measurement(pose.time_s, x_px, y_px, self._f_px, pose, self._noise,
+                                max_range_m=self._max_range_m * 2.0)
+            return ground_fix(m, single_frame=True)
+        except GeometryError:
+            return None
+
+    def positions_at(self, pose: ReportedPose) -> tuple[tuple[int, ...], np.ndarray, np.ndarray]:
+        """(target ids, positions (K, 2), their covariances (K, 2, 2)) of every track predicted
+        to ``pose.time_s`` (the filters are not changed)."""
+        p, cov = [], []
+        for target_id in self.target_ids:
+            state, c = self.filters[target_id].predicted_pos_vel(pose.time_s, pose.p_ned_m, pose.v_ned_mps)
+            p.append(state[:2])
+            cov.append(c[:2, :2])
+        return self.target_ids, np.array(p).reshape(-1, 2), np.array(cov).reshape(-1, 2, 2)
 
     def predict(self, pose: ReportedPose) -> None:
         TargetFilter.predict_all(self.filters.values(), pose.time_s, pose.p_ned_m, pose.v_ned_mps)

@@ -136,7 +136,8 @@ class TargetDetection(_Typed):
     def __post_init__(self) -> None:
         object.__setattr__(self, "time_s", check_time(self.time_s, "time_s"))
         object.__setattr__(self, "frame_number", check_int(self.frame_number, "frame_number", 0, 2**32 - 1))
-        object.__setattr__(self, "target_id", _target(self.target_id, "target_id"))
+        # NO_TARGET (65535): a detection without identity (gcs.unnamed_detections)
+        object.__setattr__(self, "target_id", _target(self.target_id, "target_id", allow_none=True))
         object.__setattr__(self, "x_px", check_float(self.x_px, "x_px"))
         object.__setattr__(self, "y_px", check_float(self.y_px, "y_px"))
         object.__setattr__(self, "camera_id", check_int(self.camera_id, "camera_id", 0, 255))

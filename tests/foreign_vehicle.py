@@ -10,7 +10,8 @@ simulator. It is deliberately simple and deliberately different from ours:
   nose, as ArduPilot defines them);
 * a pinhole camera (its own intrinsics) that detects one scripted target driving along a
   polyline, in its field of view and range, with Gaussian pixel noise from a fixed seed; no
-  occlusion model;
+  occlusion model; its detections carry id 7, or none (65535), and it may add Poisson false
+  alarms anywhere in the image;
 * it streams HEARTBEAT (1 Hz), GLOBAL_POSITION_INT, ATTITUDE and GIMBAL_DEVICE_ATTITUDE_STATUS
   (10 Hz), CAMERA_INFORMATION on MAV_CMD_REQUEST_MESSAGE, and TARGET_DETECTION per frame (10 Hz).
 
@@ -123,6 +124,11 @@ class ScriptedVehicle:
     repositions: int = 0
     mount_commands: int = 0
     rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(5))
+    reported_id: int = 7
+    """The id its detections carry: 7, or 65535 for a detector that names nothing."""
+    clutter_per_frame: float = 0.0
+    """Mean of the Poisson number of false alarms per frame, anywhere in the image (id 65535)."""
+    clutter_rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(6))
 
     @property
     def f_px(self) -> float:
@@ -204,20 +210,31 @@ class ScriptedVehicle:
         return [cp * cy, -sp * sy, sp * cy, cp * sy]
 
     def detections(self) -> list:
-        """TARGET_DETECTION of the scripted target (id 7) in this frame, if the camera sees it."""
+        """TARGET_DETECTION of the scripted target in this frame, if the camera sees it, and the
+        frame's false alarms."""
         self.frame += 1
+        pixels = [xy for xy in [self._target_pixel()] if xy is not None]
+        ids = [self.reported_id] * len(pixels)
+        for _ in range(self.clutter_rng.poisson(self.clutter_per_frame)):
+            pixels.append(self.clutter_rng.uniform([-self.image_w_px / 2, -self.image_h_px / 2],
+                                                   [self.image_w_px / 2, self.image_h_px / 2]))
+            ids.append(65535)
+        return [self.mav.MAVLink_target_detection_message(int(round(self.t_s * 1e6)), self.frame, target_id,
+                                                            float(x), float(y), 0)
+                for target_id, (x, y) in zip(ids, pixels)]
+
+    def _target_pixel(self):
         camera = self._camera_axes()
         rel = np.array([*(target_position(self.t_s) - self.p_ne), self.altitude_m])  # NED, target on the ground
         distance = float(np.linalg.norm(rel))
         right, down, forward = camera @ rel
         if forward <= 0.0 or distance > self.range_m:
-            return []
+            return None
         x_px = self.f_px * right / forward + self.rng.normal(0.0, self.pixel_sigma_px)
         y_px = self.f_px * down / forward + self.rng.normal(0.0, self.pixel_sigma_px)
         if abs(x_px) > self.image_w_px / 2 or abs(y_px) > self.image_h_px / 2:
-            return []
-        return [self.mav.MAVLink_target_detection_message(int(round(self.t_s * 1e6)), self.frame, 7,
-                                                            x_px, y_px, 0)]
+            return None
+        return x_px, y_px
 
     def _camera_axes(self) -> np.ndarray:
         """Rows: the camera's right, down and optical axes in NED (level vehicle: yaw only)."""

@@ -110,3 +110,21 @@ def test_a_cooperating_tracker_s_stages_take_the_vehicle_s_camera():
     assert node.setup.f_px == pytest.approx(vehicle.f_px, rel=1e-6)
     assert node.team_fusion.setup is node.setup and node.search.camera is node.setup.camera
     assert node.setup.camera.image_width_px == vehicle.image_w_px
+
+
+@pytest.mark.parametrize("clutter_per_frame", [0.0, 0.1])
+def test_detections_without_identity_are_associated_to_the_cued_track(clutter_per_frame):
+    """The detector names nothing (id 65535) and, in the second case, adds a false alarm every
+    tenth frame (issue 18's rate): global nearest neighbour gives the target's detections to the cued track 7,
+    and false alarms, which do not repeat, start no track (or a few that lead nowhere)."""
+    node = _node()
+    vehicle = ScriptedVehicle(MAV, reported_id=65535, clutter_per_frame=clutter_per_frame)
+    errors = fly(node, vehicle, 90.0)
+    assert node.namer.assigned > 500, (node.namer.assigned, node.namer.unassigned)
+    assert errors[-300:].mean() < 10.0, errors[-300:].mean()
+    started = [t for t in node.tracks.target_ids if t != 7]
+    if clutter_per_frame == 0.0:
+        assert started == [] and node.namer.unassigned < 0.05 * node.namer.assigned
+    else:
+        assert node.namer.unassigned > 50 and node.namer.tentative.dropped > 40
+        assert len(started) <= 0.02 * node.namer.unassigned, (len(started), node.namer.unassigned)

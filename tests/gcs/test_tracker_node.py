@@ -214,8 +214,8 @@ def test_a_searched_target_redetected_takes_its_streets_velocity(scenario, monke
     events = []
     observe = TrackBank.observe
 
-    def recording_observe(self, target_id, x_px, y_px, pose, search_posterior=None):
-        outcome = observe(self, target_id, x_px, y_px, pose, search_posterior)
+    def recording_observe(self, target_id, x_px, y_px, pose, search_posterior=None, restart_unexplained=True):
+        outcome = observe(self, target_id, x_px, y_px, pose, search_posterior, restart_unexplained)
         if outcome is UpdateOutcome.REDETECTED:
             true_p, true_v = run.truth.state_at(pose.time_s)
             filt = self.filters[target_id]

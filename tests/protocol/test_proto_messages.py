@@ -144,7 +144,7 @@ def test_truth_round_trip(origin):
 
 @pytest.mark.parametrize("make", [
     lambda: M.TargetDetection(math.nan, 0, 0, 0.0, 0.0),
-    lambda: M.TargetDetection(0.0, 0, 65535, 0.0, 0.0),
+    lambda: M.TargetDetection(0.0, 0, 65536, 0.0, 0.0),  # 65535 is a detection without identity
     lambda: M.TargetDetection(0.0, 0, 0, math.inf, 0.0),
     lambda: M.TargetDetection(0.0, -1, 0, 0.0, 0.0),
     lambda: M.TargetDetection(0.0, 0, 1.5, 0.0, 0.0),
@@ -219,3 +219,8 @@ def test_from_mavlink_ignores_standard_messages_and_checks_type(origin):
     assert M.from_mavlink(hb, origin) is None
     with pytest.raises(M.RemoteMessageError):
         M.TargetEstimate.from_mavlink(hb, origin)
+
+
+def test_a_detection_may_carry_no_identity():
+    det = M.TargetDetection(1.0, 3, M.NO_TARGET, 10.0, -4.0)
+    assert M.TargetDetection.from_mavlink(det.to_mavlink()).target_id == 65535

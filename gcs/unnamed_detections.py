@@ -1,0 +1,61 @@
+"""Names for detections that carry none: each camera frame's unnamed detections (TARGET_DETECTION
+id 65535) given to the tracker's tracks by global nearest neighbour (:mod:`gcs.association`), and
+new tracks from those no track explains, once confirmed 3 frames of 4 (2 of 3 let pairs of false
+alarms through: 2 false tracks from 78 unassigned detections on the foreign vehicle's test).
+
+A confirmed new track takes the next id of this tracker's own block, ``NEW_TRACK_ID_BASE +
+NEW_TRACK_IDS_PER_UAV * sysid`` upward, so two trackers never name two tracks alike (the team's
+agreement on which of a peer's tracks is which of ours is not made here).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from gcs.association import TentativeTracks, gate_distance, gnn_assign, mahalanobis
+
+GATE_PROBABILITY = 0.99
+"""The association gate of a detection without identity (2-dof chi-square quantile): tighter
+than the filters' own (0.9999), as a false alarm inside it would be taken for the target."""
+from gcs.pose_history import ReportedPose
+from gcs.tracks import TrackBank
+from protocol import messages
+
+NEW_TRACK_ID_BASE = 20000
+NEW_TRACK_IDS_PER_UAV = 100
+
+
+class DetectionNamer:
+    """Names one frame's unnamed detections at a time (module docstring)."""
+
+    def __init__(self, sysid: int, gate: float | None = None) -> None:
+        self.gate = gate_distance(GATE_PROBABILITY) if gate is None else gate
+        self.tentative = TentativeTracks(hits_to_confirm=3, within_frames=4, gate=self.gate)
+        self._next_id = NEW_TRACK_ID_BASE + NEW_TRACK_IDS_PER_UAV * int(sysid)
+        self._last_id = self._next_id + NEW_TRACK_IDS_PER_UAV - 1
+        self.assigned = self.unassigned = 0
+
+    def name(self, detections: Sequence[messages.TargetDetection], pose: ReportedPose,
+             tracks: TrackBank) -> list[tuple[int, messages.TargetDetection]]:
+        """(track id, detection) for each of one frame's detections (taken at ``pose``) that a
+        track explains or that confirms a new track; the others are left out."""
+        fixes = [(det, tracks.fix(det.x_px, det.y_px, pose)) for det in detections]
+        fixes = [(det, fix) for det, fix in fixes if fix is not None]
+        if not fixes:
+            return []
+        ids, track_p, track_cov = tracks.positions_at(pose)
+        fix_p = np.array([fix[0] for _, fix in fixes])
+        fix_cov = np.array([fix[1] for _, fix in fixes])
+        pairs = gnn_assign(mahalanobis(track_p, track_cov, fix_p, fix_cov), self.gate) if ids else []
+        named = [(ids[i], fixes[j][0]) for i, j in pairs]
+        taken = {j for _, j in pairs}
+        left = [k for k in range(len(fixes)) if k not in taken]
+        self.assigned += len(pairs)
+        self.unassigned += len(left)
+        for k in self.tentative.offer([fixes[j][1] for j in left]):
+            if self._next_id <= self._last_id:
+                named.append((self._next_id, fixes[left[k]][0]))
+                self._next_id += 1
+        return named
