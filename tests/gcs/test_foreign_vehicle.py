@@ -29,9 +29,11 @@ def _node(mode=CooptrackMode.INDEPENDENT) -> TrackerNode:
     return TrackerNode(tracker_setup(scenario, cue, city, 1, mode, MAV))
 
 
-def fly(node: TrackerNode, vehicle: ScriptedVehicle, duration_s: float, step_s: float = 0.1):
+def fly(node: TrackerNode, vehicle: ScriptedVehicle, duration_s: float, step_s: float = 0.1,
+        sent: list | None = None):
     """Vehicle and tracker in lockstep, every message through real MAVLink bytes; returns the
-    tracker's estimate error of target 7 (m) at every step."""
+    tracker's estimate error of target 7 (m) at every step (NaN while it has no track of it).
+    ``sent`` collects what the tracker sends on every link."""
     to_tracker, to_vehicle = (Codec(1, 1), Codec(255, 190)), (Codec(1, 191), Codec(200, 1))
     errors = []
     for i in range(1, int(round(duration_s / step_s)) + 1):
@@ -39,11 +41,16 @@ def fly(node: TrackerNode, vehicle: ScriptedVehicle, duration_s: float, step_s: 
         for msg in vehicle.step(step_s):
             node.handle(to_tracker[1].feed(to_tracker[0].encode(msg), end_of_packet=True)[0], Link.VEHICLE, t_s)
         for out in node.tick(t_s):
+            if sent is not None:
+                sent.append(out)
             if out.link is Link.VEHICLE:
                 command = to_vehicle[1].feed(to_vehicle[0].encode(out.message), end_of_packet=True)[0]
                 for reply in vehicle.handle(command):
                     node.handle(to_tracker[1].feed(to_tracker[0].encode(reply), end_of_packet=True)[0],
                                 Link.VEHICLE, t_s)
+        if 7 not in node.tracks.filters:
+            errors.append(np.nan)
+            continue
         estimate = node.tracks.own_estimate(7)
         errors.append(float(np.hypot(*(estimate.p_ne - target_position(vehicle.t_s)))))
     return np.array(errors)
@@ -82,26 +89,14 @@ def test_a_target_not_in_the_cue_is_tracked_from_its_first_detection():
                                      parse_map(HAND_MAP, origin).city, 1, CooptrackMode.COOPERATIVE, MAV))
     assert node.tracks.target_ids == (3,) and 7 not in node.tracks.filters
     vehicle = ScriptedVehicle(MAV, mount_pitch_deg=-30.0, mount_yaw_deg=40.0)  # looking at Main Street
-    errors, shared = [], set()
-    to_tracker, to_vehicle = (Codec(1, 1), Codec(255, 190)), (Codec(1, 191), Codec(200, 1))
-    for i in range(1, 601):
-        t_s = i * 0.1
-        for msg in vehicle.step(0.1):
-            node.handle(to_tracker[1].feed(to_tracker[0].encode(msg), end_of_packet=True)[0], Link.VEHICLE, t_s)
-        for out in node.tick(t_s):
-            if out.link is Link.TEAM and out.message.get_type() == "TARGET_ESTIMATE":
-                shared.add(out.message.target_id)
-            if out.link is Link.VEHICLE:
-                command = to_vehicle[1].feed(to_vehicle[0].encode(out.message), end_of_packet=True)[0]
-                for reply in vehicle.handle(command):
-                    node.handle(to_tracker[1].feed(to_tracker[0].encode(reply), end_of_packet=True)[0],
-                                Link.VEHICLE, t_s)
-        if 7 in node.tracks.filters:
-            errors.append(float(np.hypot(*(node.tracks.own_estimate(7).p_ne - target_position(vehicle.t_s)))))
+    sent = []
+    errors = fly(node, vehicle, 60.0, sent=sent)
+    errors = errors[np.isfinite(errors)]
+    shared = {o.message.target_id for o in sent if o.link is Link.TEAM and o.message.get_type() == "TARGET_ESTIMATE"}
     assert node.tracks.target_ids == (3, 7) and node.tracks.outcomes.get("STARTED") == 1
     assert 7 in node.team.target_ids and shared == {3, 7}  # its estimates go to the team too
     assert len(node.search.target_ids) == 2 and node.search.hypotheses.target_count == 2
-    assert errors and np.mean(errors[-100:]) < 10.0, errors[-100:]
+    assert errors.size > 100 and np.mean(errors[-100:]) < 10.0, errors[-100:]
 
 
 def test_a_cooperating_tracker_s_stages_take_the_vehicle_s_camera():
