@@ -132,7 +132,8 @@ def fly_bound(scenario: Scenario, seed: int, duration_s: float | None = None,
         for u, sim in enumerate(team.sims):
             for frame in sim.step(t_s).frames:
                 for detection in frame.detections:
-                    last_seen[u, detection.target_id] = frame.capture_time_s
+                    if detection.target_id is not None:  # not a false alarm
+                        last_seen[u, detection.target_id] = frame.capture_time_s
         if i % sample_every == 0 and i > 0:
             times.append(t_s)
             seen.append(t_s - last_seen <= SEEN_WITHIN_S)

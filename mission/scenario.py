@@ -28,6 +28,11 @@ GRAVITY_MPS2 = 9.80665
 
 AIRSPEED_RANGE_MPS = (5.0, 30.0)
 """Cruise airspeeds the simulated ArduPlane accepts (its AIRSPEED_CRUISE parameter range), m/s."""
+DetectorIdentity = Literal["known", "none"]
+"""What a detection says of which target it is: its true id, or nothing (:class:`CameraConfig`)."""
+MAX_FALSE_ALARMS_PER_FRAME = 100.0
+"""Most clutter detections a camera frame makes on average: far beyond any working detector, and
+a bound on what one frame can cost the trackers."""
 GimbalKind = Literal["pan_tilt", "three_axis"]
 """What a gimbal's two angles are measured from: the body, or the level frame (:class:`GimbalConfig`)."""
 GIMBAL_RATE_RANGE_DPS = (1.0, 360.0)
@@ -101,7 +106,13 @@ class UavConfig:
 
 @dataclass(frozen=True)
 class CameraConfig:
-    """Pinhole camera and detector."""
+    """Pinhole camera and detector.
+
+    ``identity``: ``"known"``, every detection carries its target's true id (the paper's
+    assumption); ``"none"``, every detection carries the dialect's "no target" id (65535), as a
+    detector that gives boxes, not names. ``false_alarms_per_frame``: the Poisson mean of clutter
+    detections per frame, each placed uniformly in the image; clutter never carries a target id.
+    """
 
     range_m: float = _f(0.0, None, lo_open=True)
     fov_deg: float = _f(0.0, 180.0, lo_open=True, hi_open=True)
@@ -111,6 +122,8 @@ class CameraConfig:
     # below 1: with 1, one miss would rule out every road-search hypothesis (gcs.road_search)
     detection_probability: float = _f(0.0, 1.0, lo_open=True, hi_open=True)
     pixel_noise_px: float = _f(0.0)
+    identity: DetectorIdentity = field(default="known")
+    false_alarms_per_frame: float = field(default=0.0, metadata=_rng(0.0, MAX_FALSE_ALARMS_PER_FRAME))
 
 
 @dataclass(frozen=True)

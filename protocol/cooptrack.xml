@@ -63,7 +63,7 @@
       <description>One target detected in one camera frame, from the vehicle's (simulated) camera to its tracker. Pixels are measured from the image centre.</description>
       <field type="uint64_t" name="time_usec" units="us">Capture time of the frame (vehicle time since boot).</field>
       <field type="uint32_t" name="frame_number">Camera frame counter (dimensionless), increments by one per captured frame.</field>
-      <field type="uint16_t" name="target_id">Target identifier, 0 to 65534 (dimensionless).</field>
+      <field type="uint16_t" name="target_id">Target identifier, 0 to 65534, 65535 = unknown: a detector without identities, or a false alarm (dimensionless).</field>
       <field type="float" name="x_px" units="pix">Target image position from the image centre along camera x (right).</field>
       <field type="float" name="y_px" units="pix">Target image position from the image centre along camera y (down).</field>
       <field type="uint8_t" name="camera_id">Camera (sensor) identifier on the vehicle, 0 for the first camera (dimensionless).</field>

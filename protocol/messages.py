@@ -123,12 +123,16 @@ def _target(value: Any, name: str, allow_none: bool = False) -> int:
 # ------------------------------------------------------------------ messages
 @dataclass(frozen=True, eq=False)
 class TargetDetection(_Typed):
-    """TARGET_DETECTION: one target in one camera frame; pixels from the image centre."""
+    """TARGET_DETECTION: one target in one camera frame; pixels from the image centre.
+
+    ``target_id`` is NO_TARGET when the detector does not know which target it saw (a detector
+    that gives boxes, not names, or a false alarm).
+    """
 
     MSG_ID: ClassVar[int] = 61000
     time_s: float  #: capture time, vehicle time since boot (s)
     frame_number: int
-    target_id: int
+    target_id: int  #: NO_TARGET for unknown
     x_px: float  #: camera x (right)
     y_px: float  #: camera y (down)
     camera_id: int = 0
@@ -136,7 +140,7 @@ class TargetDetection(_Typed):
     def __post_init__(self) -> None:
         object.__setattr__(self, "time_s", check_time(self.time_s, "time_s"))
         object.__setattr__(self, "frame_number", check_int(self.frame_number, "frame_number", 0, 2**32 - 1))
-        object.__setattr__(self, "target_id", _target(self.target_id, "target_id"))
+        object.__setattr__(self, "target_id", _target(self.target_id, "target_id", allow_none=True))
         object.__setattr__(self, "x_px", check_float(self.x_px, "x_px"))
         object.__setattr__(self, "y_px", check_float(self.y_px, "y_px"))
         object.__setattr__(self, "camera_id", check_int(self.camera_id, "camera_id", 0, 255))

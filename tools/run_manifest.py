@@ -100,7 +100,8 @@ def tracker_run(document: dict[str, Any], where: str) -> TrackerRun:
         text, source = recorded["toml"], f"the scenario {recorded['name']} recorded in {where}"
         if hashlib.sha256(text.encode("utf-8")).hexdigest() != recorded["sha256"]:  # the canonical text's
             raise ManifestError(f"{where}: the recorded scenario does not match its recorded digest")
-        scenario = parse_scenario(_scenario_text_of_0_2(text) if document["format"] == 1 else text, source)
+        scenario = parse_scenario(_with_later_keys(_scenario_text_of_0_2(text) if document["format"] == 1 else text),
+                                  source)
         method, seed, sysid = document["method"], document["seed"], document["sysid"]
         cue = map_document = None
         gimbal_protocol = "mount"
@@ -148,6 +149,17 @@ def _scenario_text_of_0_2(text: str) -> str:
     if "kind" not in data.get("gimbal", {}):
         text = text.replace("[gimbal]\n", '[gimbal]\nkind = "pan_tilt"\n', 1)
     return text
+
+
+def _with_later_keys(text: str) -> str:
+    """A recorded scenario with the keys added since, as that tracker's vehicles had them:
+    ``[camera] identity = "known"`` and ``false_alarms_per_frame = 0.0`` (every detection named,
+    no clutter)."""
+    camera = tomllib.loads(text).get("camera", {})
+    added = "".join(line for key, line in (("identity", 'identity = "known"\n'),
+                                           ("false_alarms_per_frame", "false_alarms_per_frame = 0.0\n"))
+                    if key not in camera)
+    return text.replace("[camera]\n", "[camera]\n" + added, 1) if added else text
 
 
 @dataclass(frozen=True)

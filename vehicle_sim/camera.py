@@ -13,6 +13,11 @@ pixel coordinates get independent Gaussian noise of ``pixel_noise_px`` per axis;
 falls off the image is dropped.  Detections use the TRUE pose; navigation errors belong in the
 reported telemetry.  Every frame draws the same number of random numbers whatever is visible, so two
 methods run with the same seed see the same detector luck.
+
+False alarms (:meth:`Camera.false_alarms`): a frame also makes N ~ Poisson(``false_alarms_per_frame``)
+clutter detections, each at a pixel uniform over the image, x in [-W/2, W/2) and y in [-H/2, H/2).
+They come from their own generator, drawn from only when the mean is above zero, so a scenario
+without clutter draws exactly what it drew before clutter existed.
 """
 
 from __future__ import annotations
@@ -38,12 +43,13 @@ _NO_BOXES.setflags(write=False)
 
 @dataclass(frozen=True)
 class Detection:
-    """One detected target in one frame: capture_time_s (s), frame_number, target_id (index into
-    the truth), x_px / y_px (pixels from the image centre, x right, y down)."""
+    """One detection in one frame: capture_time_s (s), frame_number, target_id (what it truly is:
+    the index into the truth, None for a false alarm), x_px / y_px (pixels from the image centre,
+    x right, y down)."""
 
     capture_time_s: float
     frame_number: int
-    target_id: int
+    target_id: int | None
     x_px: float
     y_px: float
 
@@ -133,6 +139,19 @@ class Camera:
         return tuple(
             Detection(t_s, n, i, x, y) for i, x, y in zip(target_ids.tolist(), x_px.tolist(), y_px.tolist())
         )
+
+
+    def false_alarms(self, rng: np.random.Generator, capture_time_s: float,
+                     frame_number: int) -> tuple[Detection, ...]:
+        """The clutter of one frame (module docstring); nothing drawn when the mean is zero."""
+        mean = self.config.false_alarms_per_frame
+        if mean <= 0.0:
+            return ()
+        count = int(rng.poisson(mean))
+        x_px = rng.uniform(-self.half_width_px, self.half_width_px, count)
+        y_px = rng.uniform(-self.half_height_px, self.half_height_px, count)
+        t_s, n = float(capture_time_s), int(frame_number)
+        return tuple(Detection(t_s, n, None, x, y) for x, y in zip(x_px.tolist(), y_px.tolist()))
 
 
 def _as_points(p_ned_m: np.ndarray) -> np.ndarray:

@@ -35,7 +35,8 @@ target system 0 is broadcast):
 
 Streams (:mod:`vehicle_sim.streams`) are sent at telemetry sample instants; at each instant the
 telemetry comes first, then the TARGET_DETECTION of a camera frame captured at that instant
-(``time_usec`` = capture time, ``target_id`` = truth index + 1), so a tracker always has the
+(``time_usec`` = capture time, ``target_id`` = truth index + 1, or NO_TARGET (65535) for a false
+alarm and for every detection when ``[camera] identity = "none"``), so a tracker always has the
 reported pose of the capture instant before the detections.
 
 Signed commands (``require_signed_commands=True``, what ``cooptrack vehicle --key-file`` sets):
@@ -63,6 +64,7 @@ from protocol import kernel_warmup as protocol_kernels
 from protocol import messages
 from protocol.units import GeoOrigin
 from vehicle_sim import commands, services, signed_commands
+from vehicle_sim.camera import Detection
 from vehicle_sim.commands import Command
 from vehicle_sim.gimbal_manager import GimbalManager
 from vehicle_sim.initial import uav_start_state, vehicle_rng
@@ -404,10 +406,17 @@ class VehicleNode:
 
     def _detections(self, frame: CameraFrame) -> list[Any]:
         return [
-            messages.TargetDetection(d.capture_time_s, d.frame_number, d.target_id + 1, d.x_px, d.y_px)
+            messages.TargetDetection(d.capture_time_s, d.frame_number, self._wire_target_id(d), d.x_px, d.y_px)
             .to_mavlink()
             for d in frame.detections
         ]
+
+    def _wire_target_id(self, detection: Detection) -> int:
+        """The target id a TARGET_DETECTION carries: index + 1 when the detector knows identities
+        (``[camera] identity = "known"``) and the detection is of a target, else NO_TARGET."""
+        if detection.target_id is None or self.scenario.camera.identity == "none":
+            return messages.NO_TARGET
+        return detection.target_id + 1
 
     # ------------------------------------------------------------------ truth
     def truth_messages(self, t_s: float) -> list[Any]:

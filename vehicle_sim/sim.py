@@ -7,8 +7,10 @@ happened: telemetry samples and camera frames.  Because the grid does not depend
 called, the trajectory and every random draw are the same whether the runner steps by 1 ms or 1 s.
 
 Random numbers come from one generator per vehicle (:func:`vehicle_sim.initial.vehicle_rng`), split
-into a navigation-error stream and a detector stream; both draw a fixed count per grid instant or
-frame, so Method 1 and Method 2 runs with the same seed see the same sensor errors.
+into a navigation-error stream, a detector stream and a false-alarm stream (``rng.spawn(3)``: the
+first two children are those ``rng.spawn(2)`` gave before the third existed); the first two draw a
+fixed count per grid instant or frame, so Method 1 and Method 2 runs with the same seed see the same
+sensor errors, and the third draws only when the scenario asks for false alarms.
 """
 
 from __future__ import annotations
@@ -49,7 +51,8 @@ class TelemetrySample:
 @dataclass(frozen=True, eq=False)
 class CameraFrame:
     """One camera frame: capture_time_s, frame_number, the true and the reported pose at capture
-    (like ArduPilot's CAMERA_FEEDBACK), and its detections (possibly none)."""
+    (like ArduPilot's CAMERA_FEEDBACK), and its detections (possibly none; targets first, in
+    index order, then false alarms)."""
 
     capture_time_s: float
     frame_number: int
@@ -81,7 +84,7 @@ class VehicleSim:
         self.airframe = Airframe(scenario.uavs, initial)
         self.gimbal = Gimbal(scenario.gimbal)
         self.camera = Camera(scenario.camera)
-        self._nav_rng, self._camera_rng = rng.spawn(2)
+        self._nav_rng, self._camera_rng, self._clutter_rng = rng.spawn(3)
         self.nav = NavErrors(scenario.navigation, self._nav_rng)
         self.t_s = 0.0
         self._k_phys = self._n_frame = self._m_tel = 0  # next grid indices
@@ -169,9 +172,10 @@ class VehicleSim:
         return StepEvents(tuple(telemetry), tuple(camera_frames))
 
     def _capture(self, t_s: float, pose: Pose, reported_pose: Pose) -> CameraFrame:
+        """The frame's target detections, then its false alarms."""
         detections = self.camera.detect(
             pose, self.truth.positions_ned_at(t_s), self.city, self._camera_rng, t_s, self._n_frame
-        )
+        ) + self.camera.false_alarms(self._clutter_rng, t_s, self._n_frame)
         return CameraFrame(t_s, self._n_frame, pose, reported_pose, detections)
 
     def _sample(self, t_s: float, pose: Pose, reported_pose: Pose) -> TelemetrySample:

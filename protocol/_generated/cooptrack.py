@@ -23367,7 +23367,7 @@ class MAVLink(object):
 
         time_usec                 : Capture time of the frame (vehicle time since boot). [us] (type:uint64_t)
         frame_number              : Camera frame counter (dimensionless), increments by one per captured frame. (type:uint32_t)
-        target_id                 : Target identifier, 0 to 65534 (dimensionless). (type:uint16_t)
+        target_id                 : Target identifier, 0 to 65534, 65535 = unknown: a detector without identities, or a false alarm (dimensionless). (type:uint16_t)
         x_px                      : Target image position from the image centre along camera x (right). [pix] (type:float)
         y_px                      : Target image position from the image centre along camera y (down). [pix] (type:float)
         camera_id                 : Camera (sensor) identifier on the vehicle, 0 for the first camera (dimensionless). (type:uint8_t)
@@ -23383,7 +23383,7 @@ class MAVLink(object):
 
         time_usec                 : Capture time of the frame (vehicle time since boot). [us] (type:uint64_t)
         frame_number              : Camera frame counter (dimensionless), increments by one per captured frame. (type:uint32_t)
-        target_id                 : Target identifier, 0 to 65534 (dimensionless). (type:uint16_t)
+        target_id                 : Target identifier, 0 to 65534, 65535 = unknown: a detector without identities, or a false alarm (dimensionless). (type:uint16_t)
         x_px                      : Target image position from the image centre along camera x (right). [pix] (type:float)
         y_px                      : Target image position from the image centre along camera y (down). [pix] (type:float)
         camera_id                 : Camera (sensor) identifier on the vehicle, 0 for the first camera (dimensionless). (type:uint8_t)

@@ -93,6 +93,9 @@ def test_unknown_key(tmp_path, default_text):
         ("count = 5", "count = 5.5", "targets.count: expected int, got float"),
         ("speed_mps = 5.0", "speed_mps = true", "targets.speed_mps: expected float, got bool"),
         ("fusion =", 'fusion = "average"', "tracker.fusion: must be one of"),
+        ("identity =", 'identity = "partial"', "camera.identity: must be one of ['known', 'none']"),
+        ("false_alarms_per_frame =", 'false_alarms_per_frame = "few"',
+         "camera.false_alarms_per_frame: expected float, got str"),
     ],
 )
 def test_wrong_type(tmp_path, default_text, start, line, expect):
@@ -110,6 +113,10 @@ def test_wrong_type(tmp_path, default_text, start, line, expect):
         ("airspeed_mps =", "airspeed_mps = 0", "uavs.airspeed_mps: 0.0 is out of range [5.0, 30.0]"),
         ("lat_deg =", "lat_deg = 91", "origin.lat_deg"),
         ("pixel_noise_px =", "pixel_noise_px = -1", "camera.pixel_noise_px"),
+        ("false_alarms_per_frame =", "false_alarms_per_frame = -0.1",
+         "camera.false_alarms_per_frame: -0.1 is out of range [0.0, 100.0]"),
+        ("false_alarms_per_frame =", "false_alarms_per_frame = 1e6",
+         "camera.false_alarms_per_frame: 1000000.0 is out of range [0.0, 100.0]"),
         ("loiter_radius_m =", "loiter_radius_m = 20.0", "uavs.loiter_radius_m: must be at least"),
         ("block_pitch_m =", "block_pitch_m = 130.0", "city.block_pitch_m: city.size_m"),
         ("building_height_min_m =", "building_height_min_m = 70.0", "city.building_height_min_m"),
@@ -218,6 +225,12 @@ def test_initial_conditions_deterministic_and_random():
     np.testing.assert_allclose(np.linalg.norm(a.target_v_ne_mps, axis=1), 5.0)
 
 
+def test_the_default_detector_names_every_target_and_makes_no_false_alarms():
+    """The paper's experiment: every detection carries its target's id, and there is no clutter."""
+    camera = load_scenario().camera
+    assert (camera.identity, camera.false_alarms_per_frame) == ("known", 0.0)
+
+
 def test_every_scenario_file_the_docs_run_loads():
     """The studies' scenario files (docs/results/*/scenario.toml) are inputs of documented
     commands: a new required key must reach them too."""
@@ -226,4 +239,5 @@ def test_every_scenario_file_the_docs_run_loads():
     files = sorted((Path(__file__).resolve().parents[2] / "docs" / "results").rglob("scenario.toml"))
     assert len(files) >= 4
     for path in files:
-        load_scenario(path)
+        camera = load_scenario(path).camera
+        assert (camera.identity, camera.false_alarms_per_frame) == ("known", 0.0), path

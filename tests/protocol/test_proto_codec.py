@@ -565,3 +565,17 @@ def test_whole_packet_fast_path_returns_and_counts_what_the_general_loop_does(mo
         assert [vars(m.get_header()) for m in got] == [vars(m.get_header()) for m in expected]
         assert fast.stats == general.stats and fast.buffered == general.buffered == 0
     assert fast.stats.packets_ok > 250 and fast.stats.bad_crc > 250
+
+
+def test_a_detection_without_a_target_id_is_the_golden_frame_with_ffff():
+    """TARGET_DETECTION's target_id 65535 (a detector without identities, or a false alarm): the
+    golden frame above with its uint16 id 07 00 become ff ff, and its CRC: the layout is unchanged."""
+    from protocol import messages as M
+
+    typed = M.TargetDetection(123.456789, 42, M.NO_TARGET, -12.5, 300.25, camera_id=1)
+    frame = Codec(7, 1).encode(typed.to_mavlink()).hex()
+    assert frame == "fd17000000070148ee0015cd5b07000000002a000000000048c100209643ffff01df4a"
+    golden = GOLDEN_HEX["TARGET_DETECTION"]
+    id_at = len(golden) - 10  # the id's 2 bytes, before camera_id (1 byte) and the CRC (2)
+    assert golden[id_at:id_at + 4] == "0700"
+    assert frame[:id_at] + "0700" + frame[id_at + 4:-4] == golden[:-4]

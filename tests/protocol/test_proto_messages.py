@@ -96,6 +96,16 @@ def test_detection_round_trip(origin):
         3.25, 2**32 - 1, 7, -319.5, 239.5, 2)
 
 
+def test_a_detection_may_name_no_target_and_an_estimate_may_not(origin):
+    """TARGET_DETECTION's 65535 is a detector that does not know the target; a track always has an id."""
+    det = M.TargetDetection(1.0, 10, M.NO_TARGET, 0.5, -0.5)
+    assert _through_wire(det, origin).target_id == M.NO_TARGET
+    with pytest.raises(M.MessageError, match="target_id"):
+        M.TargetDetection(1.0, 10, M.NO_TARGET + 1, 0.5, -0.5)
+    with pytest.raises(M.MessageError, match="target_id"):
+        M.TargetEstimate(1.0, M.NO_TARGET, [0, 0], [0, 0], np.eye(4))
+
+
 def test_path_claim_round_trip(origin):
     claim = M.PathClaim(4.0, 17, M.NO_TARGET, -12.5, 1, 3, [250.0, -400.0])
     back = _through_wire(claim, origin)
@@ -144,7 +154,7 @@ def test_truth_round_trip(origin):
 
 @pytest.mark.parametrize("make", [
     lambda: M.TargetDetection(math.nan, 0, 0, 0.0, 0.0),
-    lambda: M.TargetDetection(0.0, 0, 65535, 0.0, 0.0),
+    lambda: M.TargetDetection(0.0, 0, 65536, 0.0, 0.0),  # 65535 (NO_TARGET) is a detection without an id
     lambda: M.TargetDetection(0.0, 0, 0, math.inf, 0.0),
     lambda: M.TargetDetection(0.0, -1, 0, 0.0, 0.0),
     lambda: M.TargetDetection(0.0, 0, 1.5, 0.0, 0.0),

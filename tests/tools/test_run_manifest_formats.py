@@ -14,15 +14,31 @@ from vehicle_sim.initial import mission_cue
 
 
 def _format_1_document(seed=7):
-    """A manifest as cooptrack 0.2 wrote it: its canonical scenario had no [sensor_model] and no
-    gimbal kind."""
-    text = scenario_toml(load_scenario())
+    """A manifest as cooptrack 0.2 wrote it: its canonical scenario had no [sensor_model], no
+    gimbal kind and no detector identity or false alarms."""
+    text = _without_detector_keys(scenario_toml(load_scenario()))
     text = re.sub(r"\[sensor_model\]\n(?:[^\[\n][^\n]*\n)*\n?", "", text)
     text = text.replace('kind = "pan_tilt"\n', "")
     assert "sensor_model" not in text and "kind =" not in text
     return {"format": 1, "cooptrack_version": "0.2.0", "runner": "lockstep", "sysid": 1, "seed": seed,
             "method": "cooperative", "signed": False, "tracker_overrides": [],
             "scenario": {"name": "default.toml", "sha256": hashlib.sha256(text.encode()).hexdigest(), "toml": text}}
+
+
+def _without_detector_keys(text):
+    """A canonical scenario as written before [camera] gained identity and false_alarms_per_frame."""
+    text = text.replace('identity = "known"\n', "").replace("false_alarms_per_frame = 0.0\n", "")
+    assert "identity" not in text and "false_alarms" not in text
+    return text
+
+
+def test_a_format_2_manifest_written_before_the_detector_keys_re_runs_with_named_detections():
+    scenario = load_scenario()
+    document = TrackerRun(sysid=1, seed=3, method="cooperative", scenario=scenario, signed=False,
+                          runner="lockstep", version="0.3.0", cue=mission_cue(scenario, 3)).document()
+    text = _without_detector_keys(document["scenario"]["toml"])
+    document["scenario"].update(toml=text, sha256=hashlib.sha256(text.encode()).hexdigest())
+    assert tracker_run(document, "older.tlog").scenario == scenario
 
 
 def test_a_format_1_manifest_re_runs_as_that_tracker_did():

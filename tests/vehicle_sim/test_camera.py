@@ -329,3 +329,32 @@ def test_the_detector_sees_through_the_true_camera_of_its_kind(scenario, kind):
     other = _banked("three_axis" if kind == "pan_tilt" else "pan_tilt")
     x_other, y_other = camera.project(other, p_targets)[:2]
     assert np.max(np.hypot(x_other - pixels[:, 0], y_other - pixels[:, 1])) > 50.0  # the kind matters
+
+
+# ---------------------------------------------------------------- false alarms
+def test_no_false_alarms_draw_nothing(camera):
+    """With the default mean of zero the clutter generator is never drawn from."""
+    rng = np.random.default_rng(5)
+    before = rng.bit_generator.state
+    assert camera.false_alarms(rng, 1.0, 10) == ()
+    assert rng.bit_generator.state == before
+
+
+def test_false_alarms_are_poisson_and_uniform_over_the_image(scenario):
+    mean = 1.5
+    camera = Camera(dataclasses.replace(scenario.camera, false_alarms_per_frame=mean))
+    rng = np.random.default_rng(12)
+    frames_ = [camera.false_alarms(rng, n * 0.1, n) for n in range(4000)]
+    counts = np.array([len(f) for f in frames_])
+    # Poisson: mean and variance both equal to the mean (4000 frames: standard error ~0.02)
+    assert counts.mean() == pytest.approx(mean, abs=0.07) and counts.var() == pytest.approx(mean, rel=0.1)
+    alarms = [d for f in frames_ for d in f]
+    x = np.array([d.x_px for d in alarms])
+    y = np.array([d.y_px for d in alarms])
+    w, h = scenario.camera.image_width_px / 2, scenario.camera.image_height_px / 2
+    assert np.all(np.abs(x) <= w) and np.all(np.abs(y) <= h)
+    # uniform: a quarter of them in each quadrant, and the variance of U(-a, a), a^2 / 3
+    assert np.mean(x > 0) == pytest.approx(0.5, abs=0.02) and np.mean(y > 0) == pytest.approx(0.5, abs=0.02)
+    assert x.var() == pytest.approx(w**2 / 3, rel=0.05) and y.var() == pytest.approx(h**2 / 3, rel=0.05)
+    assert all(d.target_id is None for d in alarms)
+    assert all(d.frame_number == n and d.capture_time_s == n * 0.1 for n, f in enumerate(frames_) for d in f)

@@ -2,12 +2,17 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 
 from mission import frames
+from protocol.codec import Codec
+from protocol.messages import NO_TARGET
+from vehicle_sim.camera import Detection
+from vehicle_sim.node import VehicleNode
 from vehicle_sim.sim import mount_angles_for_point
 
 
@@ -122,3 +127,28 @@ def test_truth_messages(wire, mav, node):
     np.testing.assert_allclose(p, node.sim.state.p_ned_m, atol=0.05)
     assert sim_state.yaw == pytest.approx(node.sim.state.yaw_rad, abs=1e-6)
     wire._to_gcs(truth)  # all encodable
+
+
+def _detector_node(scenario, mav, identity, false_alarms_per_frame):
+    camera = dataclasses.replace(scenario.camera, identity=identity, false_alarms_per_frame=false_alarms_per_frame)
+    return VehicleNode(2, dataclasses.replace(scenario, camera=camera), 11, mav)
+
+
+def test_a_detector_without_identities_sends_no_target_ids(scenario, mav):
+    """identity = "none": every TARGET_DETECTION, of a target or of clutter, carries 65535."""
+    node = _detector_node(scenario, mav, "none", 2.0)
+    vehicle, tracker = Codec(node.sysid, 1), Codec(node.sysid, 191)
+    received = [m for k in range(1, 31) for out in node.step(0.1 * k)
+                for m in tracker.feed(vehicle.encode(out), end_of_packet=True)]
+    detections = [m for m in received if m.get_type() == "TARGET_DETECTION"]
+    assert 30 <= len(detections) <= 100  # Poisson(2) over 30 frames, plus any target in view
+    assert {d.target_id for d in detections} == {NO_TARGET}
+    assert all(abs(d.x_px) <= 320 and abs(d.y_px) <= 240 for d in detections)
+
+
+@pytest.mark.parametrize("identity", ["known", "none"])
+def test_the_wire_target_id_of_a_target_and_of_a_false_alarm(scenario, mav, identity):
+    node = _detector_node(scenario, mav, identity, 0.0)
+    target, clutter = Detection(1.0, 10, 3, 0.0, 0.0), Detection(1.0, 10, None, 5.0, -5.0)
+    assert node._wire_target_id(target) == (4 if identity == "known" else NO_TARGET)
+    assert node._wire_target_id(clutter) == NO_TARGET

@@ -1,5 +1,6 @@
 """The composed pure vehicle: time grid, events, truth vs reported, reproducibility."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -124,3 +125,30 @@ def test_a_built_vehicle_compiles_nothing_while_it_flies_and_detects():
     result = subprocess.run([sys.executable, str(probe)], capture_output=True, text=True, timeout=600)
     assert result.returncode == 0, result.stderr[-2000:]
     assert json.loads(result.stdout.splitlines()[-1]) == {}
+
+
+def test_false_alarms_leave_the_other_random_streams_as_they_were(world):
+    """Clutter has its own generator: the target detections and the reported poses of a run with
+    false alarms are those of the run without, bit for bit, and only the clutter is added."""
+    s, city, truth, ic = world
+    cluttered = dataclasses.replace(s, camera=dataclasses.replace(s.camera, false_alarms_per_frame=2.0))
+    plain = _chase(_vehicle(world), truth, 5.0, 0.1)
+    noisy = _chase(VehicleSim(cluttered, city, truth, ic.uav_states[0], vehicle_rng(SEED, 0)), truth, 5.0, 0.1)
+    plain_frames = [f for e in plain for f in e.frames]
+    noisy_frames = [f for e in noisy for f in e.frames]
+    assert len(plain_frames) == len(noisy_frames) == 51  # frames 0 to 50
+    alarms = 0
+    for a, b in zip(plain_frames, noisy_frames):
+        targets = [d for d in b.detections if d.target_id is not None]
+        assert targets == list(a.detections)
+        assert b.detections[:len(targets)] == a.detections  # the targets first
+        assert b.reported_pose.p_ned_m.tobytes() == a.reported_pose.p_ned_m.tobytes()
+        alarms += len(b.detections) - len(targets)
+    assert 62 <= alarms <= 142  # Poisson(2) over 51 frames: 102 +- 10
+
+
+def test_the_detector_streams_are_those_of_the_two_stream_split():
+    """rng.spawn(3)'s first two children are rng.spawn(2)'s: adding the clutter stream shifted nothing."""
+    two, three = vehicle_rng(SEED, 1).spawn(2), vehicle_rng(SEED, 1).spawn(3)
+    for a, b in zip(two, three):
+        assert a.random(8).tobytes() == b.random(8).tobytes()
