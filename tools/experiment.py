@@ -28,6 +28,10 @@ method's gain over Method 1, when Method 1 ran with a method beyond the paper's 
 
 Each M also holds ``"tracker_events_per_uav_run"``: the mean count per UAV and run of each filter
 update outcome and each start of the road search (:func:`tools.metrics.tracker_events_per_uav_run`).
+``"assignment"`` holds what GOSPA's optimal assignment of each UAV's tracks to the truth gives:
+``identity_switches_per_target_per_100s``, ``false_tracks_per_uav`` and Table II's own error
+through it, ``mean_abs_north_m``, ``mean_abs_east_m`` and ``per_target`` (with each target's
+``assigned_fraction``) (:func:`tools.metrics.assignment_summary`; null for a live run).
 
 plus ``"team_channel": {"loss", "latency_s", "jitter_s", "range_m" (null = unlimited)}`` and, with
 ``--loss-sweep``, ``"loss_sweep": [row, ...]`` (rows of :func:`tools.loss_sweep.sweep_rows`).

@@ -19,7 +19,9 @@ tracker without one.
 
 At every sample instant the run measures, against the truth, each UAV's own estimate of every
 target and the team's best (smallest covariance determinant), giving a
-:class:`tools.metrics.RunRecord`.
+:class:`tools.metrics.RunRecord`. The id-based measures pair the cue's targets with their tracks;
+the label-free ones (GOSPA and what its assignment gives) take every track the UAV holds,
+the cue's and those it started since (:func:`tools.metrics.assigned_sample`).
 """
 
 from __future__ import annotations
@@ -41,9 +43,8 @@ from protocol.tlog import TlogWriter
 from protocol.units import GeoOrigin
 from tools.channel import PositionOf
 from tools.figure_data import city_layout
-from tools.gospa import gospa
 from tools.liar import LyingPeer
-from tools.metrics import SAMPLE_PERIOD_S, SEEN_WITHIN_S, ConflictCounts, RunRecord
+from tools.metrics import SAMPLE_PERIOD_S, SEEN_WITHIN_S, ConflictCounts, RunRecord, assigned_sample
 from vehicle_sim.node import VehicleNode
 from mission.scenario import Scenario
 from vehicle_sim.initial import mission_cue
@@ -76,6 +77,9 @@ class Sample:
     own_seen: np.ndarray  # (U, K) bool: observed by the UAV itself within SEEN_WITHIN_S
     own_gospa_m: np.ndarray  # (U, 3): GOSPA of the UAV's own estimates: localisation, missed, false
     own_p_ne_m: np.ndarray  # (U, K, 2): each UAV's own estimated positions
+    own_assigned_track: np.ndarray  # (U, K) int: id of the track GOSPA's assignment gives target k, or NO_TRACK
+    own_assigned_abs_error_m: np.ndarray  # (U, K, 2): |north|, |east| error of that track, NaN for none
+    own_false_tracks: np.ndarray  # (U,) int: tracks assigned to no target
 
 
 def _tlog_time_us(t_s: float) -> int:
@@ -228,28 +232,31 @@ class LockstepRun:
     def sample(self, t_s: float) -> Sample:
         """What the trackers know at ``t_s``, against the truth (see :class:`Sample`)."""
         true_p, _ = self.truth.state_at(t_s)
-        errors, nees, logdets, seen, gospas, positions = [], [], [], [], [], []
+        errors, nees, logdets, seen, positions, assigned = [], [], [], [], [], []
+        cued = len(self.cue.target_ids)
         for uav in self.uavs:
             tracks = uav.tracker.tracks
             if not tracks.started:
                 raise RuntimeError(f"tracker {uav.tracker.sysid} has no telemetry at {t_s:.1f} s")
             k = tracks.knowledge()
-            if k.target_ids != self.cue.target_ids:  # the metrics pair estimates and truths by row
-                raise RuntimeError(f"tracker {uav.tracker.sysid} tracks {k.target_ids}, not the cue's targets")
-            err = k.p_ne_m - true_p
+            if k.target_ids[:cued] != self.cue.target_ids:  # the id-based metrics pair by row
+                raise RuntimeError(f"tracker {uav.tracker.sysid} tracks {k.target_ids}, not the cue's targets first")
+            p_ne = k.p_ne_m[:cued]
+            err = p_ne - true_p
             errors.append(np.abs(err))
-            cov2 = k.cov_ne_m2
-            nees.append(np.einsum("ki,kij,kj->k", err, np.linalg.inv(cov2), err))
-            logdets.append(np.linalg.slogdet(k.cov_pos_vel)[1])
-            last = [tracks.filters[t].last_observed_s for t in k.target_ids]
+            nees.append(np.einsum("ki,kij,kj->k", err, np.linalg.inv(k.cov_ne_m2[:cued]), err))
+            logdets.append(np.linalg.slogdet(k.cov_pos_vel[:cued])[1])
+            last = [tracks.filters[t].last_observed_s for t in self.cue.target_ids]
             seen.append([s is not None and t_s - s <= SEEN_WITHIN_S for s in last])
-            g = gospa(k.p_ne_m, true_p)
-            gospas.append((g.localisation, g.missed, g.false))
-            positions.append(k.p_ne_m)
+            assigned.append(assigned_sample(k.p_ne_m, k.target_ids, true_p))  # every track, label-free
+            positions.append(p_ne)
         errors_a, logdets_a = np.array(errors), np.array(logdets)
         best = np.argmin(logdets_a, axis=0)  # per target: the UAV with the smallest |P|
         team = errors_a[best, np.arange(errors_a.shape[1])]
-        return Sample(errors_a, team, np.array(nees), np.array(seen, bool), np.array(gospas), np.array(positions))
+        return Sample(errors_a, team, np.array(nees), np.array(seen, bool),
+                      np.array([a.gospa_parts for a in assigned]), np.array(positions),
+                      np.array([a.track_of_target for a in assigned]), np.array([a.abs_error_m for a in assigned]),
+                      np.array([a.false_tracks for a in assigned]))
 
     def run(self, duration_s: float, sample_period_s: float = SAMPLE_PERIOD_S,
             record_trajectories: bool = False) -> RunRecord:
@@ -290,6 +297,9 @@ class LockstepRun:
             own_nees=np.stack([s.own_nees for s in samples], axis=1),
             own_seen=np.stack([s.own_seen for s in samples], axis=1),
             own_gospa_m=np.stack([s.own_gospa_m for s in samples], axis=1),
+            own_assigned_track=np.stack([s.own_assigned_track for s in samples], axis=1),
+            own_assigned_abs_error_m=np.stack([s.own_assigned_abs_error_m for s in samples], axis=1),
+            own_false_tracks=np.stack([s.own_false_tracks for s in samples], axis=1),
             gimbal_conflicts=tuple(self._counts(u.tracker.gimbal_tally) for u in self.uavs),
             path_conflicts=tuple(self._counts(u.tracker.path_tally) for u in self.uavs),
             extra=extra,

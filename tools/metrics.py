@@ -16,6 +16,10 @@ an experiment into the ``summary.json`` contract of the experiment command.
   does. Counted over the samples from :data:`COVERAGE_FROM_S` on.
 * GOSPA (:mod:`tools.gospa`, c = 100 m, p = 1, alpha = 2) of each UAV's own estimates against the
   true positions at each sample: label-free, in metres, split into localisation, missed and false.
+* Through GOSPA's optimal assignment of each UAV's tracks to the truth at each sample
+  (:func:`assigned_sample`): identity switches (the track assigned to a target changes between two
+  consecutive samples at both of which one is assigned) per target per 100 s, false tracks (tracks
+  assigned to no target) per UAV, and Table II's error of each target's assigned track.
 """
 
 from __future__ import annotations
@@ -25,6 +29,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy import stats
+
+from tools.gospa import assign
 
 SAMPLE_PERIOD_S = 0.5
 """Default interval (simulated s) between two samples of a run's errors and NEES."""
@@ -37,6 +43,10 @@ ERROR_WINDOW_S = 100.0
 FAR_OFF_M = 150.0
 """An estimate farther than this from the truth (m) says little about where a target is in the
 default 750 m city; :func:`longest_far_off` measures how long estimates stay so."""
+NO_TRACK = -1
+"""In :attr:`RunRecord.own_assigned_track`: no track within GOSPA's cut-off of the target."""
+PER_S = 100.0
+"""Identity switches are counted per target per this long (simulated s)."""
 
 
 @dataclass(frozen=True)
@@ -66,11 +76,41 @@ class RunRecord:
     path_conflicts: tuple[ConflictCounts, ...] = ()  # one per UAV
     own_seen: np.ndarray | None = None  # (U, T, K) bool: the UAV observed the target within SEEN_WITHIN_S
     own_gospa_m: np.ndarray | None = None  # (U, T, 3): GOSPA's localisation, missed and false parts
+    # through GOSPA's optimal assignment of each UAV's tracks to the truth (assigned_sample):
+    own_assigned_track: np.ndarray | None = None  # (U, T, K) int: id of the track assigned to target k, or NO_TRACK
+    own_assigned_abs_error_m: np.ndarray | None = None  # (U, T, K, 2): |north|, |east| error of it, NaN for none
+    own_false_tracks: np.ndarray | None = None  # (U, T) int: tracks assigned to no target
     extra: dict = field(default_factory=dict)
 
     @property
     def target_count(self) -> int:
         return int(self.own_abs_error_m.shape[2])
+
+
+@dataclass(frozen=True, eq=False)
+class AssignedSample:
+    """One UAV's tracks at one instant through GOSPA's optimal assignment to the K true targets."""
+
+    gospa_parts: tuple[float, float, float]  # localisation, missed, false (m)
+    track_of_target: np.ndarray  # (K,) int: id of the track assigned to target k, NO_TRACK for none
+    abs_error_m: np.ndarray  # (K, 2): |north|, |east| error of that track, NaN for none
+    false_tracks: int  # tracks assigned to no target
+
+
+def assigned_sample(p_est_ne_m: np.ndarray, track_ids: Sequence[int], p_true_ne_m: np.ndarray) -> AssignedSample:
+    """The (N, 2) estimated positions of tracks ``track_ids`` (N,) against the (K, 2) true ones,
+    paired by GOSPA's optimal assignment (:func:`tools.gospa.assign`, within c), not by id."""
+    a = assign(p_est_ne_m, p_true_ne_m)
+    ids = np.asarray(track_ids, dtype=np.int64).reshape(-1)
+    row = a.estimate_of_truth
+    has = row >= 0
+    track = np.full(row.size, NO_TRACK, dtype=np.int64)
+    track[has] = ids[row[has]]
+    p_est, p_true = np.asarray(p_est_ne_m, float).reshape(-1, 2), np.asarray(p_true_ne_m, float).reshape(-1, 2)
+    error = np.full((row.size, 2), np.nan)
+    error[has] = np.abs(p_est[row[has]] - p_true[has])
+    g = a.gospa
+    return AssignedSample((g.localisation, g.missed, g.false), track, error, a.false_estimates)
 
 
 def nees_bounds(dof: int, samples: int, confidence: float = 0.95) -> tuple[float, float]:
@@ -158,6 +198,7 @@ def summarize_method(records: Sequence[RunRecord]) -> dict:
         "longest_far_off": longest_far_off(records),
         "coverage": coverage_summary(records),
         "gospa": gospa_summary(records),
+        "assignment": assignment_summary(records),
         "nees_vs_time": nees.mean(axis=(0, 1, 3)).tolist(),
         "tracker_events_per_uav_run": tracker_events_per_uav_run(records),
         "nees_vs_time_bounds": list(nees_bounds(2, nees.shape[0] * nees.shape[1] * nees.shape[3])),
@@ -236,6 +277,61 @@ def gospa_summary(records: Sequence[RunRecord]) -> dict | None:
     return {"mean_m": float(total.mean()), "localisation_m": float(parts[..., 0].mean()),
             "missed_m": float(parts[..., 1].mean()), "false_m": float(parts[..., 2].mean()),
             "vs_time_m": total.mean(axis=(0, 1)).tolist()}
+
+
+def assignment_summary(records: Sequence[RunRecord]) -> dict | None:
+    """What GOSPA's optimal assignment of the tracks to the truth says (module docstring):
+    identity switches per target per 100 s (mean over runs, UAVs and targets), false tracks per
+    UAV (mean over runs, UAVs and samples), and Table II's own error through the assignment: per
+    target the mean absolute north and east error of its assigned tracks over the samples at which
+    one is assigned (``assigned_fraction`` of them), and the mean of those per-target means. None
+    if not measured."""
+    if any(r.own_assigned_track is None for r in records):
+        return None
+    rates = [identity_switches(r.own_assigned_track) * PER_S / _sampled_span_s(r.times_s) for r in records]
+    false = np.concatenate([np.asarray(r.own_false_tracks, float).reshape(-1) for r in records])
+    errors = np.concatenate([np.asarray(r.own_assigned_abs_error_m, float) for r in records], axis=1)  # (U, T*, K, 2)
+    assigned = ~np.isnan(errors[..., 0])  # (U, T*, K)
+    per_target = []
+    for k in range(errors.shape[2]):
+        cell = errors[:, :, k][assigned[:, :, k]]  # (n, 2)
+        mean = cell.mean(axis=0) if cell.size else (None, None)
+        per_target.append({"target": k + 1, "mean_abs_north_m": _float_or_none(mean[0]),
+                           "mean_abs_east_m": _float_or_none(mean[1]),
+                           "assigned_fraction": float(assigned[:, :, k].mean())})
+    return {
+        "identity_switches_per_target_per_100s": float(np.concatenate(rates).mean()),
+        "false_tracks_per_uav": float(false.mean()) if false.size else 0.0,
+        "mean_abs_north_m": _mean_of_known([t["mean_abs_north_m"] for t in per_target]),
+        "mean_abs_east_m": _mean_of_known([t["mean_abs_east_m"] for t in per_target]),
+        "per_target": per_target,
+    }
+
+
+def identity_switches(assigned_track: np.ndarray) -> np.ndarray:
+    """Switches per (UAV, target) of a (U, T, K) assigned-track array: pairs of consecutive samples,
+    both with an assigned track (not NO_TRACK), whose tracks differ. Returns (U * K,) counts."""
+    track = np.asarray(assigned_track)
+    before, after = track[:, :-1], track[:, 1:]
+    switched = (before != NO_TRACK) & (after != NO_TRACK) & (before != after)
+    return switched.sum(axis=1).reshape(-1)
+
+
+def _sampled_span_s(times_s: np.ndarray) -> float:
+    """The time a run's samples stand for: their count times their interval (100 s for 200 samples
+    every 0.5 s)."""
+    times = np.asarray(times_s, float)
+    step_s = float(np.median(np.diff(times))) if times.size > 1 else 0.0
+    return times.size * step_s if step_s > 0 else float("inf")
+
+
+def _float_or_none(value) -> float | None:
+    return None if value is None else float(value)
+
+
+def _mean_of_known(values: Sequence[float | None]) -> float | None:
+    known = [v for v in values if v is not None]
+    return float(np.mean(known)) if known else None
 
 
 def tracker_events_per_uav_run(records: Sequence[RunRecord]) -> dict[str, float]:

@@ -72,6 +72,7 @@ def tables_markdown(summary: dict) -> str:
         conflicts = f"{gimbal} | {path}"
         lines.append(f"| {LABELS.get(name, name)} | {m['anees']:.2f} [{lo:.2f}, {hi:.2f}] | {conflicts} | "
                      f"{seen} | {gospa} | {far_off} |")
+    lines += _assignment_table(methods)
     lines += _windows_table(methods)
     if _conflicts_per_target_missing(summary):
         lines += ["", NO_CONFLICT_FIGURES]
@@ -86,6 +87,26 @@ NO_CONFLICT_FIGURES = ("Figs. 6-7 (conflicts per target) are not drawn for a liv
 def _conflicts_per_target_missing(summary: dict) -> bool:
     coop = summary["methods"].get("cooperative")
     return coop is not None and coop.get("gimbal_conflict_histogram", {}) is None
+
+
+def _assignment_table(methods: dict) -> list[str]:
+    """Identity switches, false tracks and Table II's error through GOSPA's optimal assignment;
+    nothing for results without them (a live run, or a summary written before they existed)."""
+    measured = {name: m["assignment"] for name, m in methods.items() if m.get("assignment")}
+    if not measured:
+        return []
+    lines = ["", "Through GOSPA's optimal assignment (c = 100 m) of each UAV's tracks to the truth at "
+             "each sample, not by id", "",
+             "| | identity switches per target per 100 s | false tracks per UAV "
+             "| own error through the assignment (m, north / east) | samples with a track assigned |",
+             "|---|---|---|---|---|"]
+    for name, a in measured.items():
+        error = "-" if a["mean_abs_north_m"] is None else f"{a['mean_abs_north_m']:.2f} / {a['mean_abs_east_m']:.2f}"
+        fractions = [t["assigned_fraction"] for t in a["per_target"]]
+        assigned = f"{100 * sum(fractions) / len(fractions):.1f} %" if fractions else "-"
+        lines.append(f"| {LABELS.get(name, name)} | {a['identity_switches_per_target_per_100s']:.2f} | "
+                     f"{a['false_tracks_per_uav']:.2f} | {error} | {assigned} |")
+    return lines
 
 
 def _windows_table(methods: dict) -> list[str]:

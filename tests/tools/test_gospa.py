@@ -9,7 +9,7 @@ import itertools
 import numpy as np
 import pytest
 
-from tools.gospa import gospa
+from tools.gospa import assign, gospa
 
 
 def _brute_force(x, y, c, p):
@@ -61,3 +61,20 @@ def test_against_stone_soup():
         assert ours.localisation == pytest.approx(reference.value["localisation"], abs=1e-9)
         assert ours.missed == pytest.approx(reference.value["missed"], abs=1e-9)
         assert ours.false == pytest.approx(reference.value["false"], abs=1e-9)
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_the_assignment_is_an_optimal_one(seed):
+    """The pairs :func:`assign` returns, each within c, cost the brute-force minimum; every
+    estimate is paired at most once, and the false count is the estimates left over."""
+    rng = np.random.default_rng(100 + seed)
+    x = rng.uniform(-150, 150, (rng.integers(0, 5), 2))
+    y = rng.uniform(-150, 150, (rng.integers(0, 5), 2))
+    a = assign(x, y)
+    pairs = [(int(i), j) for j, i in enumerate(a.estimate_of_truth) if i >= 0]
+    assert len({i for i, _ in pairs}) == len(pairs)
+    distances = [float(np.hypot(*(x[i] - y[j]))) for i, j in pairs]
+    assert all(d < 100.0 for d in distances)
+    value = sum(distances) + 50.0 * (len(x) + len(y) - 2 * len(pairs))
+    assert value == pytest.approx(_brute_force(x, y, 100.0, 1.0), rel=1e-12, abs=1e-9)
+    assert a.false_estimates == len(x) - len(pairs) and a.gospa == gospa(x, y)

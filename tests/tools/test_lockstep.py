@@ -97,3 +97,17 @@ def test_the_ground_station_link_is_dropped_unencoded(scenario, tmp_path):
     assert not [msg for msg in sent if msg.get_type() == "ADSB_VEHICLE"]
     # every frame the tracker's codecs encoded is in its tlog: nothing was encoded for the ground station
     assert len(sent) == uav.tracker_codec.stats.packets_sent + uav.team_codec.stats.packets_sent
+
+
+def test_the_assignment_to_the_truth_is_recorded_and_agrees_with_the_ids(scenario):
+    """Where GOSPA's assignment gives a target its own track (identities known), the error through
+    it is the id-based error; a UAV's tracks are its 5 cued ones, assigned or false."""
+    rec = run_once(scenario, 2, "cooperative", 10.0)
+    uavs, samples, targets = rec.own_nees.shape
+    assert rec.own_assigned_track.shape == (uavs, samples, targets)
+    assert rec.own_assigned_abs_error_m.shape == (uavs, samples, targets, 2) and rec.own_false_tracks.shape == (uavs, samples)
+    own = rec.own_assigned_track == np.arange(1, targets + 1)
+    assert own.mean() > 0.9
+    np.testing.assert_array_equal(rec.own_assigned_abs_error_m[own], rec.own_abs_error_m[own])
+    assigned = (rec.own_assigned_track != -1).sum(axis=2)
+    np.testing.assert_array_equal(assigned + rec.own_false_tracks, targets)

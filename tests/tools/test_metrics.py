@@ -155,3 +155,100 @@ def test_longest_far_off_by_hand():
     rec = metrics.RunRecord("cooperative", 0, np.arange(1, 7) * 0.5, own, np.zeros((6, 2, 2)), np.ones((1, 6, 2)))
     far = metrics.longest_far_off([rec])
     assert far == {"far_m": 150.0, "max_s": 1.5, "mean_s": pytest.approx((1.5 + 0.5) / 2)}
+
+
+# ---------------------------------------------------------------- through GOSPA's assignment
+NO = metrics.NO_TRACK
+
+
+def test_assigned_sample_by_hand():
+    """Tracks 7, 3 and 9; target 1 at the origin, target 2 at (500, 0). Track 3 is 5 m from
+    target 2 and track 7 is 40 m from target 1 but called after neither; track 9 is 900 m from
+    both: a false track. The pairing is by position, not by the ids."""
+    truth = np.array([[0.0, 0.0], [500.0, 0.0]])
+    tracks = np.array([[24.0, -32.0], [503.0, 4.0], [0.0, 900.0]])
+    a = metrics.assigned_sample(tracks, [7, 3, 9], truth)
+    assert a.track_of_target.tolist() == [7, 3]
+    np.testing.assert_allclose(a.abs_error_m, [[24.0, 32.0], [3.0, 4.0]])
+    assert a.false_tracks == 1
+    assert a.gospa_parts == pytest.approx((45.0, 0.0, 50.0))
+
+
+def test_assigned_sample_of_a_missed_target_and_of_no_tracks():
+    a = metrics.assigned_sample(np.array([[0.0, 150.0]]), [1], np.array([[0.0, 0.0]]))
+    assert a.track_of_target.tolist() == [NO] and a.false_tracks == 1 and np.isnan(a.abs_error_m).all()
+    none = metrics.assigned_sample(np.zeros((0, 2)), [], np.array([[0.0, 0.0], [1.0, 1.0]]))
+    assert none.track_of_target.tolist() == [NO, NO] and none.false_tracks == 0
+
+
+def test_identity_switches_by_hand():
+    # one UAV, two targets over 8 samples; target 1's track: 1 1 2 2 - 3 3 1 -> two switches
+    # (1 to 2, 3 to 1; a gap between 2 and 3 is not a switch); target 2 keeps track 5 throughout
+    track = np.array([[[1, 5], [1, 5], [2, 5], [2, 5], [NO, 5], [3, 5], [3, 5], [1, 5]]])
+    assert metrics.identity_switches(track).tolist() == [2, 0]
+
+
+def _assignment_record(track, errors, false_tracks, times):
+    u, t, k = track.shape
+    return metrics.RunRecord("cooperative", 0, np.asarray(times, float), np.zeros((u, t, k, 2)),
+                             np.zeros((t, k, 2)), np.ones((u, t, k)), own_assigned_track=track,
+                             own_assigned_abs_error_m=errors, own_false_tracks=np.asarray(false_tracks))
+
+
+def test_assignment_summary_by_hand():
+    track = np.array([[[1, 5], [1, 5], [2, 5], [2, 5], [NO, 5], [3, 5], [3, 5], [1, 5]]])
+    errors = np.zeros((1, 8, 2, 2))
+    errors[0, :, 0] = [[1.0, 2.0]] * 8
+    errors[0, 4, 0] = np.nan  # target 1 unassigned at sample 5
+    errors[0, :, 1] = [[10.0, 0.0]] * 4 + [[20.0, 4.0]] * 4
+    rec = _assignment_record(track, errors, [[0, 0, 1, 1, 2, 0, 0, 0]], np.arange(1, 9) * 0.5)
+    a = metrics.assignment_summary([rec])
+    # 8 samples every 0.5 s stand for 4 s: 2 switches -> 50 per 100 s, 0 -> 0; their mean 25
+    assert a["identity_switches_per_target_per_100s"] == pytest.approx(25.0)
+    assert a["false_tracks_per_uav"] == pytest.approx(4 / 8)
+    t1, t2 = a["per_target"]
+    assert (t1["mean_abs_north_m"], t1["mean_abs_east_m"], t1["assigned_fraction"]) == pytest.approx((1.0, 2.0, 7 / 8))
+    assert (t2["mean_abs_north_m"], t2["mean_abs_east_m"], t2["assigned_fraction"]) == pytest.approx((15.0, 2.0, 1.0))
+    assert (a["mean_abs_north_m"], a["mean_abs_east_m"]) == pytest.approx((8.0, 2.0))
+    assert metrics.summarize_method([rec])["assignment"] == a
+
+
+def test_a_target_never_assigned_has_no_error_and_is_left_out_of_the_mean():
+    track = np.array([[[1, NO], [1, NO]]])
+    errors = np.full((1, 2, 2, 2), np.nan)
+    errors[0, :, 0] = [3.0, 4.0]
+    a = metrics.assignment_summary([_assignment_record(track, errors, [[1, 1]], [0.5, 1.0])])
+    assert a["per_target"][1]["mean_abs_north_m"] is None and a["per_target"][1]["assigned_fraction"] == 0.0
+    assert (a["mean_abs_north_m"], a["mean_abs_east_m"]) == pytest.approx((3.0, 4.0))
+
+
+def test_the_error_through_the_assignment_is_the_id_based_error_near_each_target():
+    """Estimates a few metres from their own targets, targets far apart: the optimal assignment
+    pairs each estimate with its own target, so Table II through it is Table II by id."""
+    rng = np.random.default_rng(3)
+    uavs, samples, k = 2, 30, 5
+    truth = rng.uniform(-50.0, 50.0, (samples, k, 2)) + np.arange(k)[None, :, None] * 300.0
+    estimates = truth[None] + rng.normal(0.0, 8.0, (uavs, samples, k, 2))
+    ids = [11, 12, 13, 14, 15]
+    track, errors, false = (np.empty((uavs, samples, k), int), np.empty((uavs, samples, k, 2)),
+                            np.empty((uavs, samples), int))
+    for u in range(uavs):
+        for t in range(samples):
+            a = metrics.assigned_sample(estimates[u, t], ids, truth[t])
+            track[u, t], errors[u, t], false[u, t] = a.track_of_target, a.abs_error_m, a.false_tracks
+    by_id = np.abs(estimates - truth[None])
+    record = metrics.RunRecord("cooperative", 0, np.arange(1, samples + 1) * 0.5, by_id, by_id[0], np.ones((uavs, samples, k)),
+                               own_assigned_track=track, own_assigned_abs_error_m=errors, own_false_tracks=false)
+    m = metrics.summarize_method([record])
+    a = m["assignment"]
+    assert (track == np.array(ids)).all() and a["identity_switches_per_target_per_100s"] == 0.0
+    assert a["false_tracks_per_uav"] == 0.0
+    for mine, theirs in zip(a["per_target"], m["per_target"]):
+        assert mine["mean_abs_north_m"] == pytest.approx(theirs["mean_abs_north_m"], rel=1e-12)
+        assert mine["mean_abs_east_m"] == pytest.approx(theirs["mean_abs_east_m"], rel=1e-12)
+    assert (a["mean_abs_north_m"], a["mean_abs_east_m"]) == pytest.approx((m["mean_abs_north_m"], m["mean_abs_east_m"]))
+
+
+def test_records_without_the_assignment_summarize_to_none():
+    rec = _record("independent", np.ones((1, 2, 1, 2)), np.ones((2, 1, 2)), np.ones((1, 2, 1)))
+    assert metrics.summarize_method([rec])["assignment"] is None

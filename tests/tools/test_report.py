@@ -3,6 +3,8 @@ runs and runs that did not measure conflicts per target."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from tools import metrics, report
@@ -90,3 +92,19 @@ def test_long_runs_get_an_error_by_window_table():
     assert "| 1.0 / 1.0 | 1.0 / 1.0 | 3.0 / 3.0 | 3.00 / 3.00 |" in text
     short = report.tables_markdown(metrics.summarize({"cooperative": [_record("cooperative", 1.0)]}, "d", 4.0, 1))
     assert "by window" not in short
+
+
+def test_the_assignment_table_is_shown_when_measured():
+    plain = metrics.summarize({"cooperative": [_record("cooperative", 10.0)]}, "d", 100.0, 1)
+    assert "GOSPA's optimal assignment" not in report.tables_markdown(plain)
+    T, K = 4, 3
+    track = np.tile(np.array([1, 2, 3]), (2, T, 1))
+    track[0, 2, 0] = 4  # UAV 1's target 1: track 1, 1, 4, 1 -> two switches over 4 s
+    measured = dataclasses.replace(_record("cooperative", 10.0), own_assigned_track=track,
+                                   own_assigned_abs_error_m=np.full((2, T, K, 2), 6.0),
+                                   own_false_tracks=np.array([[0, 1, 0, 1], [0, 0, 0, 0]]))
+    text = report.tables_markdown(metrics.summarize({"cooperative": [measured]}, "d", 100.0, 1))
+    # 2 switches in 4 s on 1 of 6 (UAV, target) pairs: 50 / 6 = 8.33 per target per 100 s
+    assert "| M2 (cooperative) | 8.33 | 0.25 | 6.00 / 6.00 | 100.0 % |" in text
+    assert text.replace(text[text.index("\n\nThrough GOSPA"):text.index("100.0 % |") + 9], "") == \
+        report.tables_markdown(plain)  # the other tables unchanged
