@@ -123,12 +123,16 @@ def _target(value: Any, name: str, allow_none: bool = False) -> int:
 # ------------------------------------------------------------------ messages
 @dataclass(frozen=True, eq=False)
 class TargetDetection(_Typed):
-    """TARGET_DETECTION: one target in one camera frame; pixels from the image centre."""
+    """TARGET_DETECTION: one target in one camera frame; pixels from the image centre.
+
+    ``target_id`` is NO_TARGET when the detector does not know which target it saw (a detector
+    that gives boxes, not names, or a false alarm).
+    """
 
     MSG_ID: ClassVar[int] = 61000
     time_s: float  #: capture time, vehicle time since boot (s)
     frame_number: int
-    target_id: int
+    target_id: int  #: NO_TARGET for unknown
     x_px: float  #: camera x (right)
     y_px: float  #: camera y (down)
     camera_id: int = 0
