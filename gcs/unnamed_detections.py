@@ -10,7 +10,7 @@ agreement on which of a peer's tracks is which of ours is not made here).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 
 import numpy as np
 
@@ -36,16 +36,21 @@ class DetectionNamer:
         self._next_id = NEW_TRACK_ID_BASE + NEW_TRACK_IDS_PER_UAV * int(sysid)
         self._last_id = self._next_id + NEW_TRACK_IDS_PER_UAV - 1
         self.assigned = self.unassigned = 0
+        self.started: list[int] = []  # the ids of the tracks started here
 
     def name(self, detections: Sequence[messages.TargetDetection], pose: ReportedPose,
-             tracks: TrackBank) -> list[tuple[int, messages.TargetDetection]]:
+             tracks: TrackBank, closed: Collection[int] = ()) -> list[tuple[int, messages.TargetDetection]]:
         """(track id, detection) for each of one frame's detections (taken at ``pose``) that a
-        track explains or that confirms a new track; the others are left out."""
+        track explains or that confirms a new track; the others are left out. The ``closed``
+        tracks take none (the tracker closes the named ones once its detector names targets:
+        what such a detector leaves unnamed is something it does not know)."""
         fixes = [(det, tracks.fix(det.x_px, det.y_px, pose)) for det in detections]
         fixes = [(det, fix) for det, fix in fixes if fix is not None]
         if not fixes:
             return []
         ids, track_p, track_cov = tracks.positions_at(pose)
+        open_rows = [k for k, t in enumerate(ids) if t not in closed]
+        ids, track_p, track_cov = tuple(ids[k] for k in open_rows), track_p[open_rows], track_cov[open_rows]
         fix_p = np.array([fix[0] for _, fix in fixes])
         fix_cov = np.array([fix[1] for _, fix in fixes])
         pairs = gnn_assign(mahalanobis(track_p, track_cov, fix_p, fix_cov), self.gate) if ids else []
@@ -57,5 +62,6 @@ class DetectionNamer:
         for k in self.tentative.offer([fixes[j][1] for j in left]):
             if self._next_id <= self._last_id:
                 named.append((self._next_id, fixes[left[k]][0]))
+                self.started.append(self._next_id)
                 self._next_id += 1
         return named

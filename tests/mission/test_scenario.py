@@ -240,4 +240,5 @@ def test_every_scenario_file_the_docs_run_loads():
     assert len(files) >= 4
     for path in files:
         camera = load_scenario(path).camera
-        assert (camera.identity, camera.false_alarms_per_frame) == ("known", 0.0), path
+        if "association" not in path.parts:  # the studies before names: the paper's detector
+            assert (camera.identity, camera.false_alarms_per_frame) == ("known", 0.0), path
