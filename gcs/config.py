@@ -141,6 +141,8 @@ class TrackerSetup:
     custody: CustodyConfig | None = None
     """The custody planner (:mod:`gcs.custody`, beyond the paper) in place of the paper's path and
     gimbal decisions; None: the paper's."""
+    detector_names: bool = True
+    """Whether the vehicle's detector names the targets (``[sensor_model] detector_names``)."""
     gimbal_protocol: GimbalProtocol = GimbalProtocol.MOUNT
     """How the gimbal is pointed: DO_MOUNT_CONTROL, or the gimbal protocol v2 (:mod:`gcs.gimbal_control`)."""
     ground_station_period_s: float = 1.0
@@ -222,6 +224,7 @@ def tracker_setup(
         line_of_sight_many=city.line_of_sight_many,
         custody=CustodyConfig() if mode is CooptrackMode.CUSTODY else None,
         gimbal_protocol=gimbal_protocol,
+        detector_names=model.detector_names,
     )
 
 

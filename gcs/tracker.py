@@ -163,7 +163,6 @@ class TrackerNode:
         self._next_heartbeat_s = 0.0
         self.camera_query = CameraQuery()
         self.namer = DetectionNamer(self.sysid)
-        self._detector_names = False  # whether the vehicle's detector has named a target yet
         self._epoch = 0
         self._estimate_share = Cadence(setup.sharing.estimate_period_s)
         self._path_share = Cadence(setup.sharing.path_period_s)
@@ -328,7 +327,6 @@ class TrackerNode:
                 elif det.target_id == messages.NO_TARGET:
                     unnamed.setdefault(det.time_s, []).append(det)
                 else:
-                    self._detector_names = True
                     self._observe(det.target_id, det, pose)
             elif covered is None or det.time_s - covered < 1.0:
                 keep.append(det)  # the telemetry of that instant has not arrived yet
@@ -337,10 +335,12 @@ class TrackerNode:
         self._pending_detections = keep
         for time_s, frame in sorted(unnamed.items()):  # named by association (gcs.unnamed_detections)
             pose = self.poses.pose_at(time_s)
-            # a detector that names targets leaves unnamed only what it does not know: no track
-            # but those started from unnamed detections may take those
-            closed = [t for t in self.tracks.target_ids if t not in self.namer.started] if self._detector_names else ()
-            for target_id, det in self.namer.name(frame, pose, self.tracks, closed):
+            # a detector that names targets leaves unnamed only what it does not know: then no
+            # track but those started from unnamed detections may take those
+            closed = ([t for t in self.tracks.target_ids if t not in self.namer.started]
+                      if self.setup.detector_names else ())
+            searched = [t for t in self.tracks.target_ids if self.search.is_searching(t)]
+            for target_id, det in self.namer.name(frame, pose, self.tracks, closed, searched):
                 self._observe(target_id, det, pose, named=False)
         for target_id in [t for t in self.tracks.target_ids if t not in self.team.target_ids]:
             self._add_target(target_id)

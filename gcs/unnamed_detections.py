@@ -35,21 +35,27 @@ class DetectionNamer:
         self.tentative = TentativeTracks(hits_to_confirm=3, within_frames=4, gate=self.gate)
         self._next_id = NEW_TRACK_ID_BASE + NEW_TRACK_IDS_PER_UAV * int(sysid)
         self._last_id = self._next_id + NEW_TRACK_IDS_PER_UAV - 1
-        self.assigned = self.unassigned = 0
+        self.assigned = self.unassigned = self.reacquired = 0
         self.started: list[int] = []  # the ids of the tracks started here
 
     def name(self, detections: Sequence[messages.TargetDetection], pose: ReportedPose,
-             tracks: TrackBank, closed: Collection[int] = ()) -> list[tuple[int, messages.TargetDetection]]:
+             tracks: TrackBank, closed: Collection[int] = (),
+             searched: Collection[int] = ()) -> list[tuple[int, messages.TargetDetection]]:
         """(track id, detection) for each of one frame's detections (taken at ``pose``) that a
         track explains or that confirms a new track; the others are left out. The ``closed``
         tracks take none (the tracker closes the named ones once its detector names targets:
-        what such a detector leaves unnamed is something it does not know)."""
+        what such a detector leaves unnamed is something it does not know). A ``searched``
+        track (its estimate the road search's, wide) takes no single detection either: a false
+        alarm on a road would be explained by its hypotheses. It is re-acquired by a candidate
+        that confirms (M of N) within its gate, as a new track would be started."""
         fixes = [(det, tracks.fix(det.x_px, det.y_px, pose)) for det in detections]
         fixes = [(det, fix) for det, fix in fixes if fix is not None]
         if not fixes:
             return []
         ids, track_p, track_cov = tracks.positions_at(pose)
-        open_rows = [k for k, t in enumerate(ids) if t not in closed]
+        lost = [k for k, t in enumerate(ids) if t in searched and t not in closed]
+        lost_ids, lost_p, lost_cov = tuple(ids[k] for k in lost), track_p[lost], track_cov[lost]
+        open_rows = [k for k, t in enumerate(ids) if t not in closed and t not in searched]
         ids, track_p, track_cov = tuple(ids[k] for k in open_rows), track_p[open_rows], track_cov[open_rows]
         fix_p = np.array([fix[0] for _, fix in fixes])
         fix_cov = np.array([fix[1] for _, fix in fixes])
@@ -60,8 +66,22 @@ class DetectionNamer:
         self.assigned += len(pairs)
         self.unassigned += len(left)
         for k in self.tentative.offer([fixes[j][1] for j in left]):
-            if self._next_id <= self._last_id:
-                named.append((self._next_id, fixes[left[k]][0]))
+            det, (p, cov) = fixes[left[k]]
+            found = self._lost_track(p, cov, lost_ids, lost_p, lost_cov)
+            if found is not None:
+                named.append((found, det))
+                self.reacquired += 1
+            elif self._next_id <= self._last_id:
+                named.append((self._next_id, det))
                 self.started.append(self._next_id)
                 self._next_id += 1
         return named
+
+    def _lost_track(self, p: np.ndarray, cov: np.ndarray, ids: tuple[int, ...], track_p: np.ndarray,
+                    track_cov: np.ndarray) -> int | None:
+        """The searched track nearest a confirmed candidate, within the gate, or None."""
+        if not ids:
+            return None
+        distance = mahalanobis(track_p, track_cov, p[None, :], cov[None, :, :])[:, 0]
+        k = int(np.argmin(distance))
+        return ids[k] if distance[k] <= self.gate else None

@@ -217,6 +217,9 @@ class SensorModelConfig:
     gps_bias_d_m: float = _f(0.0, 100.0)
     gps_white_ne_m: float = _f(0.0, 100.0)
     gps_white_d_m: float = _f(0.0, 100.0)
+    detector_names: bool = field(default=True)
+    """Whether the detector names the targets it sees (TARGET_DETECTION's id): then what it
+    leaves unnamed is something it does not know, never a named track (gcs.unnamed_detections)."""
 
 
 @dataclass(frozen=True)

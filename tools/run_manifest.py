@@ -154,12 +154,16 @@ def _scenario_text_of_0_2(text: str) -> str:
 def _with_later_keys(text: str) -> str:
     """A recorded scenario with the keys added since, as that tracker's vehicles had them:
     ``[camera] identity = "known"`` and ``false_alarms_per_frame = 0.0`` (every detection named,
-    no clutter)."""
-    camera = tomllib.loads(text).get("camera", {})
+    no clutter), and ``[sensor_model] detector_names = true``."""
+    data = tomllib.loads(text)
+    camera = data.get("camera", {})
     added = "".join(line for key, line in (("identity", 'identity = "known"\n'),
                                            ("false_alarms_per_frame", "false_alarms_per_frame = 0.0\n"))
                     if key not in camera)
-    return text.replace("[camera]\n", "[camera]\n" + added, 1) if added else text
+    text = text.replace("[camera]\n", "[camera]\n" + added, 1) if added else text
+    if "detector_names" not in data.get("sensor_model", {"detector_names": None}):
+        text = text.replace("[sensor_model]\n", "[sensor_model]\ndetector_names = true\n", 1)
+    return text
 
 
 @dataclass(frozen=True)

@@ -21,8 +21,10 @@ from tests.foreign_vehicle import HAND_MAP, ORIGIN, ScriptedVehicle, cue_documen
 MAV = mavlink_module()
 
 
-def _node(mode=CooptrackMode.INDEPENDENT) -> TrackerNode:
-    scenario = dataclasses.replace(load_scenario(), origin=OriginConfig(*ORIGIN))
+def _node(mode=CooptrackMode.INDEPENDENT, detector_names=True) -> TrackerNode:
+    scenario = load_scenario()
+    scenario = dataclasses.replace(scenario, origin=OriginConfig(*ORIGIN), sensor_model=dataclasses.replace(
+        scenario.sensor_model, detector_names=detector_names))
     origin = GeoOrigin(*ORIGIN)
     cue = Cue.from_document(cue_document(), origin)
     city = parse_map(HAND_MAP, origin).city
@@ -112,7 +114,7 @@ def test_detections_without_identity_are_associated_to_the_cued_track(clutter_pe
     """The detector names nothing (id 65535) and, in the second case, adds a false alarm every
     tenth frame (issue 18's rate): global nearest neighbour gives the target's detections to the cued track 7,
     and false alarms, which do not repeat, start no track (or a few that lead nowhere)."""
-    node = _node()
+    node = _node(detector_names=False)
     vehicle = ScriptedVehicle(MAV, reported_id=65535, clutter_per_frame=clutter_per_frame)
     errors = fly(node, vehicle, 90.0)
     assert node.namer.assigned > 500, (node.namer.assigned, node.namer.unassigned)
@@ -123,3 +125,12 @@ def test_detections_without_identity_are_associated_to_the_cued_track(clutter_pe
     else:
         assert node.namer.unassigned > 50 and node.namer.tentative.dropped > 40
         assert len(started) <= 0.02 * node.namer.unassigned, (len(started), node.namer.unassigned)
+
+
+def test_a_detector_that_names_targets_gives_its_unnamed_detections_to_no_named_track():
+    """[sensor_model] detector_names = true: the unnamed detections of target 7 are something
+    the detector does not know, so they start a track of their own rather than feed track 7."""
+    node = _node()
+    fly(node, ScriptedVehicle(MAV, reported_id=65535), 30.0)
+    assert node.namer.assigned > 0 and node.namer.started == [20100]
+    assert node.tracks.filters[7].last_observed_s is None  # the cued track took none of them
