@@ -1,7 +1,8 @@
 """Names for detections that carry none: each camera frame's unnamed detections (TARGET_DETECTION
 id 65535) given to the tracker's tracks by global nearest neighbour (:mod:`gcs.association`), and
 new tracks from those no track explains, once confirmed 3 frames of 4 (2 of 3 let pairs of false
-alarms through: 2 false tracks from 78 unassigned detections on the foreign vehicle's test).
+alarms through: 2 false tracks from 78 unassigned detections on the foreign vehicle's test); a
+confirmed candidate within the gate of a searched track re-acquires it instead.
 
 A confirmed new track takes the next id of this tracker's own block, ``NEW_TRACK_ID_BASE +
 NEW_TRACK_IDS_PER_UAV * sysid`` upward, so two trackers never name two tracks alike (the team's
@@ -15,10 +16,6 @@ from collections.abc import Collection, Sequence
 import numpy as np
 
 from gcs.association import TentativeTracks, gate_distance, gnn_assign, mahalanobis
-
-GATE_PROBABILITY = 0.99
-"""The association gate of a detection without identity (2-dof chi-square quantile): tighter
-than the filters' own (0.9999), as a false alarm inside it would be taken for the target."""
 from gcs.pose_history import ReportedPose
 from gcs.tracks import TrackBank
 from protocol import messages
@@ -26,6 +23,9 @@ from protocol import messages
 NEW_TRACK_ID_BASE = 20000
 NEW_TRACK_IDS_PER_UAV = 100
 
+GATE_PROBABILITY = 0.99
+"""The association gate of a detection without identity (2-dof chi-square quantile): tighter
+than the filters' own (0.9999), as a false alarm inside it would be taken for the target."""
 
 class DetectionNamer:
     """Names one frame's unnamed detections at a time (module docstring)."""
