@@ -27,6 +27,7 @@ GATE_PROBABILITY = 0.99
 """The association gate of a detection without identity (2-dof chi-square quantile): tighter
 than the filters' own (0.9999), as a false alarm inside it would be taken for the target."""
 
+
 class DetectionNamer:
     """Names one frame's unnamed detections at a time (module docstring)."""
 
