@@ -19,7 +19,7 @@ Ctrl-C reaches them too) are not failures.
 
 ``--gcs-out HOST:PORT`` makes every tracker send a ground station its vehicle's telemetry and its
 tracks (``cooptrack tracker --gcs-out``), so MAVProxy or QGroundControl there shows the team and
-the targets (README, "Watch a live run in MAVProxy"); with ``--gcs-truth`` the first vehicle sends
+the targets (docs/ground_station.md); with ``--gcs-truth`` the first vehicle sends
 it the targets' true positions too (``cooptrack vehicle --truth-out``).
 
 ``--loss``, ``--latency-ms`` and ``--jitter-ms`` make the relay a lossy radio: each forwarded copy
