@@ -228,13 +228,13 @@ class TargetSearch:
                 self._clusters[k] = reachable_cluster(p[mine], w[mine], slant[mine], self.camera)
         return {int(k): self._clusters.get(int(k)) for k in targets}
 
-    def fresh_peers(self, peers: Sequence, now_s: float, own_cov_pos: np.ndarray,
+    def fresh_peers(self, peers: Sequence, now_s: float, own_filter,
                     peer_observed_s: Mapping[int, float | None]) -> tuple[list, float]:
         """The peers' estimates of a target that they observed themselves within ``coast_s``,
         and the latest such observation (s). With road search, a peer's coasting estimate is
         only a moment-matched image of hypotheses this tracker keeps as well; adopting it would
         replace the multi-modal set by one Gaussian. The exception is a coasting estimate far
-        better than ours (position |P| ten times smaller than ``own_cov_pos``'s), as a tracker
+        better than ours (position |P| ten times smaller than ``own_filter``'s), as a tracker
         restarted mid-mission has only its aged cue: the peers' coasting estimates then carry
         the team's knowledge. ``peer_observed_s``: per peer sysid, when it last observed the
         target (its estimate says).
@@ -248,7 +248,7 @@ class TargetSearch:
                 latest = max(latest, seen)
                 continue
             if own_det is None:
-                own_det = det_2x2(own_cov_pos)
+                own_det = det_2x2(own_filter.cov_pos)  # only when a coasting peer asks for it
             if det_2x2(est.cov4[:2, :2]) < COASTING_ADOPTION_RATIO * own_det:
                 fresh.append(est)
         return fresh, latest
@@ -292,7 +292,7 @@ class NullSearch:
     def step(self, now_s, view_pose, uav_now, tracks, detected_ids, peer_observed_s) -> None:
         return None
 
-    def fresh_peers(self, peers: Sequence, now_s, own_cov_pos, peer_observed_s) -> tuple[list, float]:
+    def fresh_peers(self, peers: Sequence, now_s, own_filter, peer_observed_s) -> tuple[list, float]:
         """Every peer: nothing here coasts on hypotheses."""
         return list(peers), -math.inf
 

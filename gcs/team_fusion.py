@@ -75,7 +75,7 @@ class TeamFusion:
         peers = guard.screen(own, own_filter.last_observed_s, peers, now_s, peer_observed_s)
         claims = [(p.source_sysid, target_id, p.p_ne + (now_s - p.t_s) * p.v_ne) for p in peers
                   if guard.claims_observation(peer_observed_s, p.source_sysid, now_s)]
-        peers, seen_s = self.search.fresh_peers(peers, now_s, own_filter.cov_pos, peer_observed_s)
+        peers, seen_s = self.search.fresh_peers(peers, now_s, own_filter, peer_observed_s)
         fused = self.tracks.fuse(target_id, peers, self.setup.team_fusion.fuser, pose_now, own=own)
         if fused:
             self.peer_observed_s[target_id] = seen_s

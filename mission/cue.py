@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from mission.json_file import read_json
 from protocol.messages import MAX_TARGET_ID  # ids are 0 to 65534, as the dialect's (65535: none)
 from protocol.units import GeoOrigin
 
@@ -124,12 +125,7 @@ class Cue:
 
 def read_cue(path: str | Path, origin: GeoOrigin) -> Cue:
     """Read a cue file (module docstring); CueError names the file and the problem."""
-    file = Path(path)
-    try:
-        document = json.loads(file.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise CueError(f"{file}: cannot read the cue: {exc}") from None
-    return Cue.from_document(document, origin, source=str(file))
+    return Cue.from_document(read_json(path, CueError, "the cue"), origin, source=str(path))
 
 
 def write_cue(path: str | Path, cue: Cue, origin: GeoOrigin) -> None:

@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from mission.city_map import Building, CityMap, Street
+from mission.json_file import read_json
 from protocol.units import GeoOrigin
 
 MAX_FEATURES = 100_000
@@ -37,10 +38,12 @@ class MapError(ValueError):
 
 @dataclass(frozen=True, eq=False)
 class MapFile:
-    """A map read from a file, and how many of its features were not streets or buildings."""
+    """A map read from a file, how many of its features were not streets or buildings, and the
+    GeoJSON document it came from (a tracker's run manifest keeps it)."""
 
     city: CityMap
     skipped: int
+    document: dict[str, Any]
 
 
 def map_document(city: CityMap, origin: GeoOrigin) -> dict[str, Any]:
@@ -66,12 +69,7 @@ def write_map(path: str | Path, city: CityMap, origin: GeoOrigin) -> None:
 
 def read_map(path: str | Path, origin: GeoOrigin) -> MapFile:
     """Read a GeoJSON map file; MapError names the file and the problem."""
-    file = Path(path)
-    try:
-        document = json.loads(file.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise MapError(f"{file}: cannot read the map: {exc}") from None
-    return parse_map(document, origin, source=str(file))
+    return parse_map(read_json(path, MapError, "the map"), origin, source=str(path))
 
 
 def parse_map(document: Any, origin: GeoOrigin, source: str = "the map") -> MapFile:
@@ -94,7 +92,7 @@ def parse_map(document: Any, origin: GeoOrigin, source: str = "the map") -> MapF
             skipped += 1
     if not streets:
         raise MapError(f"{source}: no streets (LineString features with a width_m property)")
-    return MapFile(CityMap(streets, buildings), skipped)
+    return MapFile(CityMap(streets, buildings), skipped, document)
 
 
 def _feature(geometry_type: str, coordinates: Any, properties: dict[str, float]) -> dict[str, Any]:

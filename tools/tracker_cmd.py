@@ -205,10 +205,8 @@ def run(args: argparse.Namespace) -> int:
 def _mission_inputs(args, scenario):
     """(cue, map, the map's GeoJSON document or None) from --cue and --map; CueError or
     MapError (ValueErrors) name the file and the problem."""
-    import json
-
     from mission.cue import read_cue
-    from mission.geojson_map import MapError, parse_map
+    from mission.geojson_map import read_map
     from tools.simulated_mission import scenario_origin
     from vehicle_sim.world import City
 
@@ -216,14 +214,10 @@ def _mission_inputs(args, scenario):
     cue = read_cue(args.cue, origin)
     if args.map is None:
         return cue, City(scenario.city), None
-    try:
-        document = json.loads(args.map.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise MapError(f"{args.map}: cannot read the map: {exc}") from None
-    loaded = parse_map(document, origin, source=str(args.map))
+    loaded = read_map(args.map, origin)
     if loaded.skipped:
         logger.info("%s: %d features that are neither streets nor buildings skipped", args.map, loaded.skipped)
-    return cue, loaded.city, document
+    return cue, loaded.city, loaded.document
 
 
 def _write_manifest(tlog, args, scenario, cue, map_document, signed: bool) -> None:

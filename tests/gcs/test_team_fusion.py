@@ -81,7 +81,7 @@ def test_the_null_search_searches_for_nothing(node):
     knowledge = node.tracks.knowledge()
     peers = [TrackEstimate(1, np.zeros(2), np.zeros(2), np.eye(4), 0.0, 2)]
     assert not search.active and not search.is_searching(1) and search.seeds == search.reseeds == 0
-    assert search.fresh_peers(peers, 0.0, np.eye(2), {2: None}) == (peers, -np.inf)
+    assert search.fresh_peers(peers, 0.0, node.tracks.filters[1], {2: None}) == (peers, -np.inf)
     assert search.gimbal_view(knowledge, POSE.p_ned_m) == (knowledge, None)
     assert search.believed_position(1) is None and search.aim_point(1, POSE.p_ned_m) is None
     assert search.step(1.0, POSE, POSE, node.tracks, set(), {}) is None

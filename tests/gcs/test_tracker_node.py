@@ -298,7 +298,7 @@ def test_fresh_peers_are_those_of_the_numpy_determinants(scenario):
             seen = rng.choice([None, now - 0.5 * coast_s, now - coast_s, now - 2.0 * coast_s])
             node.team._last_observed_s[(sysid, 1)] = None if seen is None else float(seen)
         observed = {p.source_sysid: node.team.peer_last_observed_s(p.source_sysid, 1) for p in peers}
-        fresh, latest = node.search.fresh_peers(peers, now, own_filter.cov_pos, observed)
+        fresh, latest = node.search.fresh_peers(peers, now, own_filter, observed)
         expected, expected_latest = _fresh_peers_reference(node, 1, peers, now, own_filter.cov_pos_vel)
         assert [id(p) for p in fresh] == [id(p) for p in expected] and latest == expected_latest
 
