@@ -149,8 +149,9 @@ class TrackEstimate:
         return track
 
     @classmethod
-    def from_message(cls, est: TargetEstimate, source_sysid: int) -> TrackEstimate:
-        """A peer's TARGET_ESTIMATE as a TrackEstimate; raises ValueError like the constructor.
+    def from_message(cls, est: TargetEstimate, source_sysid: int, target_id: int | None = None) -> TrackEstimate:
+        """A peer's TARGET_ESTIMATE as a TrackEstimate (of our track ``target_id``, by default
+        the message's label); raises ValueError like the constructor.
 
         The message validated its arrays on construction (read-only, finite, of these shapes,
         the covariance exactly symmetric), so they are shared as they are; what is left to check
@@ -158,7 +159,7 @@ class TrackEstimate:
         """
         if not is_positive_definite_4x4(est.cov.ravel().tolist()):
             raise ValueError("cov4 must be positive definite")
-        return cls._unchecked(target_id=est.target_id, p_ne=est.p_ne_m, v_ne=est.v_ne_mps, cov4=est.cov,
+        return cls._unchecked(target_id=est.target_id if target_id is None else target_id, p_ne=est.p_ne_m, v_ne=est.v_ne_mps, cov4=est.cov,
                               t_s=est.time_s, source_sysid=source_sysid)
 
     @property

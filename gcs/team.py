@@ -18,6 +18,7 @@ of the eq. (12) cost (the product of traces overflows a float for a few dozen ta
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 from dataclasses import dataclass
 from typing import Any
@@ -26,6 +27,7 @@ import numpy as np
 
 from gcs.claims import GimbalClaim, GimbalOption, PathBid, PathClaim
 from gcs.fusion import TrackEstimate
+from gcs.team_labels import PeerTrack, TeamLabels
 from protocol import messages
 from protocol.units import GeoOrigin
 
@@ -84,8 +86,12 @@ class TeamState:
         target_ids: tuple[int, ...],
         plausibility: Plausibility,
         counters: TeamCounters | None = None,
+        labels: TeamLabels | None = None,
     ) -> None:
+        """``labels``: the team's labels (:mod:`gcs.team_labels`), through which peers' labels
+        resolve to our tracks; without them a label is our track of that id in ``target_ids``."""
         self.own_sysid = own_sysid
+        self.labels = labels
         self.origin = origin
         self.target_ids = frozenset(target_ids)
         self.limits = plausibility
@@ -93,6 +99,7 @@ class TeamState:
         self._estimates: dict[tuple[int, int], TrackEstimate] = {}
         self._estimates_of_target: dict[int, dict[int, TrackEstimate]] = {}  # target -> sysid -> est
         self._last_observed_s: dict[tuple[int, int], float | None] = {}
+        self._unresolved: dict[tuple[int, int], PeerTrack] = {}  # (sysid, its track number) -> latest
         self._path: dict[int, tuple[int, float, list[PathBid]]] = {}  # sysid -> (epoch, t, bids)
         self._gimbal: dict[int, tuple[int, float, list[GimbalOption]]] = {}
         # sysid -> target -> (sender's time, our time of receipt, bid)
@@ -136,9 +143,16 @@ class TeamState:
     def _untracked(self, count: int = 1) -> None:
         self.counters.untracked_entries += count
 
+    def _resolve(self, sysid: int, label: int, track_number: int = 0) -> int | None:
+        """Our track a peer's label stands for, or None (module docstring of gcs.team_labels)."""
+        if self.labels is None:
+            return label if label in self.target_ids else None
+        return self.labels.resolve(sysid, label, track_number)
+
     def _on_estimate(self, est: messages.TargetEstimate, sysid: int) -> None:
         limit = self.limits.map_half_size_m + self.limits.map_margin_m
-        if est.target_id not in self.target_ids:
+        own = self._resolve(sysid, est.target_id, est.track_id)
+        if own is None and (self.labels is None or not est.track_id):
             self._untracked()
         elif max(map(abs, est.p_ne_m.tolist())) > limit:
             self._reject(f"TARGET_ESTIMATE from {sysid}: position {est.p_ne_m} outside the map")
@@ -146,32 +160,44 @@ class TeamState:
             self._reject(f"TARGET_ESTIMATE from {sysid}: speed {np.hypot(*est.v_ne_mps):.0f} m/s")
         else:
             try:
-                track = TrackEstimate.from_message(est, sysid)
+                track = TrackEstimate.from_message(est, sysid, own)
             except ValueError as exc:
                 self._reject(f"TARGET_ESTIMATE from {sysid}: {exc}")
                 return
-            previous = self._estimates.get((sysid, est.target_id))
-            if previous is None or previous.t_s <= track.t_s:
-                self._estimates[(sysid, est.target_id)] = track
-                self._estimates_of_target.setdefault(est.target_id, {})[sysid] = track
-                self._last_observed_s[(sysid, est.target_id)] = est.last_observed_s
+            if own is None:  # a track of the peer's that is none of ours (yet): for the pairing
+                self._untracked()
+                lost = bool(est.flags & messages.EstimateFlags.LOST)
+                self._unresolved[(sysid, est.track_id)] = PeerTrack(sysid, est.track_id, est.target_id, track, lost,
+                                                                    est.last_observed_s)
+                return
+            self._unresolved.pop((sysid, est.track_id), None)
+            self._keep_estimate(sysid, own, track, est.last_observed_s)
+
+    def _keep_estimate(self, sysid: int, own: int, track: TrackEstimate, last_observed_s: float | None) -> None:
+        previous = self._estimates.get((sysid, own))
+        if previous is None or previous.t_s <= track.t_s:
+            self._estimates[(sysid, own)] = track
+            self._estimates_of_target.setdefault(own, {})[sysid] = track
+            self._last_observed_s[(sysid, own)] = last_observed_s
 
     def _on_path_claim(self, claim: messages.PathClaim, sysid: int) -> None:
         if claim.target_id == messages.NO_TARGET:
             return
-        if claim.target_id not in self.target_ids:
+        own = self._resolve(sysid, claim.target_id)
+        if own is None:
             self._untracked()
             return
-        self._group(self._path, sysid, claim.epoch, claim.time_s, PathBid(claim.target_id, claim.cost))
+        self._group(self._path, sysid, claim.epoch, claim.time_s, PathBid(own, claim.cost))
 
     def _on_gimbal_claim(self, claim: messages.GimbalClaim, sysid: int) -> None:
         """A peer's gimbal option; the targets this tracker does not track are left out of it."""
-        known = [k for k, t in enumerate(claim.target_ids) if t in self.target_ids]
+        own = [self._resolve(sysid, t) for t in claim.target_ids]
+        known = [k for k, t in enumerate(own) if t is not None]
         self._untracked(len(claim.target_ids) - len(known))
-        target_ids = tuple(claim.target_ids[k] for k in known)
+        target_ids = tuple(own[k] for k in known)
         distances_m = tuple(claim.distances_m[k] for k in known)
         centre = claim.centre_target_id
-        centre = None if centre == messages.NO_TARGET or centre not in self.target_ids else centre
+        centre = None if centre == messages.NO_TARGET else self._resolve(sysid, centre)
         option = GimbalOption(target_ids, distances_m, claim.cost, (), centre)
         self._group(self._gimbal, sysid, claim.epoch, claim.time_s, option)
 
@@ -179,8 +205,9 @@ class TeamState:
         """Keep each target's latest bid by the sender's time, with when we received it (our
         clock: a bid's age is ours to judge, whatever the offset of the sender's clock)."""
         held = self._custody.setdefault(sysid, {})
-        for target_id, value in zip(bid.target_ids, bid.bids_s):
-            if target_id not in self.target_ids:
+        for label, value in zip(bid.target_ids, bid.bids_s):
+            target_id = self._resolve(sysid, label)
+            if target_id is None:
                 self._untracked()
                 continue
             previous = held.get(target_id)
@@ -222,6 +249,27 @@ class TeamState:
                 for sysid in self._estimates_of_target.get(target_id, {}))
         return {sysid: t for sysid, t in held if t is not None}
 
+    def unresolved_tracks(self, now_s: float, max_age_s: float) -> dict[int, list[PeerTrack]]:
+        """Per peer, its tracks younger than ``max_age_s`` that resolve to none of ours."""
+        out: dict[int, list[PeerTrack]] = {}
+        for key in sorted(self._unresolved):
+            track = self._unresolved[key]
+            if now_s - track.estimate.t_s <= max_age_s:
+                out.setdefault(track.sysid, []).append(track)
+        return out
+
+    def adopt_unresolved(self, track: PeerTrack, own: int) -> None:
+        """A peer track newly paired with our track ``own``: its estimate is of ``own`` now."""
+        self._unresolved.pop((track.sysid, track.track_number), None)
+        self._keep_estimate(track.sysid, own, dataclasses.replace(track.estimate, target_id=own),
+                            track.last_observed_s)
+
+    def drop_estimate(self, sysid: int, own: int) -> None:
+        """Forget a peer's estimate of our track ``own`` (a pair that split)."""
+        if self._estimates.pop((sysid, own), None) is not None:
+            del self._estimates_of_target[own][sysid]
+        self._last_observed_s.pop((sysid, own), None)
+
     def path_claims(self) -> dict[int, PathClaim]:
         return {s: PathClaim(s, tuple(bids), t) for s, (_, t, bids) in self._path.items()}
 
@@ -248,3 +296,7 @@ class TeamState:
             del self._estimates[key]
             del self._estimates_of_target[key[1]][sysid]
             self._last_observed_s.pop(key, None)
+        for key in [k for k in self._unresolved if k[0] == sysid]:
+            del self._unresolved[key]
+        if self.labels is not None:
+            self.labels.forget_peer(sysid)

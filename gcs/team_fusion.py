@@ -53,6 +53,8 @@ class TeamFusion:
         """Screen and fuse every target's peer estimates (module docstring); ``view_pose``: the
         pose of the latest frame, ``pose_now``: the UAV now; ``detected_ids``: the targets this
         UAV detected since the last plan."""
+        if self.team.labels is not None:
+            self._pair_peer_tracks(now_s)
         reach_m = 2.0 * self.setup.camera.max_range_m
         for sysid, observed in self.team.claimed_observations(now_s, PEER_OBSERVATION_WINDOW_S).items():
             self.guard.check_reach(sysid, observed, reach_m, now_s)
@@ -60,6 +62,27 @@ class TeamFusion:
         for target_id in self.tracks.target_ids:
             view_claims += self._fuse_target(target_id, now_s, pose_now)
         self.check_peer_views(view_pose, view_claims, detected_ids, now_s)
+
+    def _pair_peer_tracks(self, now_s: float) -> None:
+        """The team's labels (:mod:`gcs.team_labels`) for our tracks started from detections:
+        pairs whose estimates no longer agree split, then each peer's tracks that resolve to
+        none of ours are paired with our located ones that peer does not send."""
+        labels, max_age_s = self.team.labels, self.setup.team_fusion.peer_estimate_max_age_s
+        sigma = self.setup.filter_config.sigma_accel_mps2
+        started = [t for t in self.tracks.target_ids if t not in labels.cued]
+        located = {t: self.tracks.own_estimate(t) for t in started if not track_is_lost(self.search, self.tracks, t)}
+        sent: dict[int, set[int]] = {}  # peer -> our tracks it sends
+        for own, est in located.items():
+            for peer in self.team.peer_estimates(own, now_s, max_age_s):
+                if labels.agrees(est, peer, now_s, sigma):
+                    sent.setdefault(peer.source_sysid, set()).add(own)
+                else:
+                    labels.split(peer.source_sysid, own)
+                    self.team.drop_estimate(peer.source_sysid, own)
+        for sysid, unresolved in self.team.unresolved_tracks(now_s, max_age_s).items():
+            candidates = {t: est for t, est in located.items() if t not in sent.get(sysid, ())}
+            for peer_track, own in labels.associate(sysid, unresolved, candidates, now_s, sigma):
+                self.team.adopt_unresolved(peer_track, own)
 
     def _fuse_target(self, target_id: int, now_s: float, pose_now: ReportedPose) -> list:
         """Steps 1-4 for one target; returns the peers' claims of a fresh view of it."""
@@ -108,6 +131,12 @@ class TeamFusion:
                     contradicted.add((sysid, target_id))
         for sysid, target_id, _ in claims:
             self.guard.check_view(sysid, target_id, (sysid, target_id) in contradicted, now_s)
+
+
+def track_is_lost(search, tracks: TrackBank, target_id: int) -> bool:
+    """Whether a track is lost: its estimate the road search's, or its spread beyond the
+    filter's limit (TARGET_ESTIMATE flag LOST; such a track is not one of the located ones)."""
+    return search.is_searching(target_id) or tracks.filters[target_id].is_lost
 
 
 class NoTeam:

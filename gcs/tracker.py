@@ -58,7 +58,8 @@ from gcs.peer_guard import PeerGuard
 from gcs.pose_history import PoseHistory, ReportedPose
 from gcs.sensor_manager import footprint_half_size_m, search_aim_point
 from gcs.target_search import NullSearch, TargetSearch
-from gcs.team_fusion import NoTeam, TeamFusion
+from gcs.team_fusion import NoTeam, TeamFusion, track_is_lost
+from gcs.team_labels import TeamLabels
 from gcs.team import TeamCounters, TeamState
 from gcs.tracks import TrackBank
 from gcs.unnamed_detections import DetectionNamer
@@ -93,6 +94,7 @@ UNCUED_SPEED_MPS = 5.0
 OWN_OBSERVATION_FLAG = messages.EstimateFlags.OWN_OBSERVATION.value
 FUSED_FLAG = messages.EstimateFlags.FUSED.value
 COASTING_FLAG = messages.EstimateFlags.COASTING.value
+LOST_FLAG = messages.EstimateFlags.LOST.value
 """The bits of a TARGET_ESTIMATE's flags (messages.EstimateFlags), as ints."""
 
 
@@ -143,8 +145,9 @@ class TrackerNode:
                                     own_compid=MAV_COMP_ID_ONBOARD_COMPUTER)
         self.counters = TeamCounters()
         self.guard = PeerGuard(setup.peer_guard)
+        self.labels = TeamLabels(setup.target_ids, lambda: self.tracks.target_ids)
         self.team = TeamState(self.sysid, setup.origin, setup.target_ids, setup.plausibility,
-                              self.counters)
+                              self.counters, self.labels)
         self.tracks = TrackBank(self.sysid, setup.cue, setup.f_px, setup.angle_noise, setup.filter_config,
                                 setup.camera.max_range_m)
         self.path_tally = ConflictTally()
@@ -516,10 +519,12 @@ class TrackerNode:
             self.counters.gimbal_conflicts += bool(result.overlap_targets)
             for option in result.shared_options:
                 wire = decisions.wire_gimbal_option(option)
+                centre = option.centre_target_id
                 claim = messages.GimbalClaim(
-                    self.now_s, self._epoch, wire.log_cost, option.centre_target_id,
+                    self.now_s, self._epoch, wire.log_cost, centre if centre is None else self.labels.label_of(centre),
                     float(np.clip(math.degrees(option.mount_pitch_rad), -90, 90)),
-                    math.degrees(wrap_pi(option.mount_yaw_rad)), wire.target_ids, wire.distances_m,
+                    math.degrees(wrap_pi(option.mount_yaw_rad)), tuple(map(self.labels.label_of, wire.target_ids)),
+                    wire.distances_m,
                 )
                 out.append(Outgoing(Link.TEAM, claim.to_mavlink(setup.origin)))
         return out
@@ -566,9 +571,10 @@ class TrackerNode:
         origin = self.setup.origin
         out = []
         for rank, option in enumerate(path.shared_options):
-            second = messages.NO_TARGET if option.second_target_id is None else option.second_target_id
-            claim = messages.PathClaim(self.now_s, self._epoch, option.target_id, float(option.value),
-                                       rank, second, option.aim_point_ne_m)
+            second = (messages.NO_TARGET if option.second_target_id is None
+                      else self.labels.label_of(option.second_target_id))
+            claim = messages.PathClaim(self.now_s, self._epoch, self.labels.label_of(option.target_id),
+                                       float(option.value), rank, second, option.aim_point_ne_m)
             out.append(Outgoing(Link.TEAM, claim.to_mavlink(origin)))
         return out
 
@@ -577,7 +583,7 @@ class TrackerNode:
         items = list(self.custody.bids.items())
         size = messages.MAX_BID_TARGETS
         return [Outgoing(Link.TEAM, messages.CustodyBid(
-                    self.now_s, tuple(t for t, _ in items[i:i + size]),
+                    self.now_s, tuple(self.labels.label_of(t) for t, _ in items[i:i + size]),
                     tuple(b for _, b in items[i:i + size])).to_mavlink(self.setup.origin))
                 for i in range(0, len(items), size)]
 
@@ -594,9 +600,12 @@ class TrackerNode:
             flags |= FUSED_FLAG
         if filt.last_observed_s is None or self.now_s - filt.last_observed_s > 1.0:
             flags |= COASTING_FLAG
+        if track_is_lost(self.search, self.tracks, target_id):
+            flags |= LOST_FLAG
         # the own estimate (TrackBank.own_estimate), checked once: by the message itself
         p_ne, v_ne, cov = filt.shared_estimate() if shared is None else shared
-        typed = messages.TargetEstimate(filt.t_s, target_id, p_ne, v_ne, cov, filt.last_observed_s, flags)
+        typed = messages.TargetEstimate(filt.t_s, self.labels.label_of(target_id), p_ne, v_ne, cov,
+                                        filt.last_observed_s, flags, self.labels.number_of(target_id))
         return typed.to_mavlink(self.setup.origin)
 
     def _ground_station_tracks(self) -> list[Outgoing]:
@@ -607,7 +616,7 @@ class TrackerNode:
         for target_id in self.tracks.target_ids:
             shared = self.tracks.filters[target_id].shared_estimate()
             seen_s = self._team_last_observed_s(target_id)
-            report = TrackReport(target_id, shared[0], shared[1],
+            report = TrackReport(self.labels.label_of(target_id), shared[0], shared[1],
                                  self.now_s - seen_s if math.isfinite(seen_s) else None)
             try:
                 pair = [adsb_vehicle(self.mav, self.setup.origin, report),
@@ -622,7 +631,7 @@ class TrackerNode:
     def _status(self) -> Any:
         c = self.counters
         mode = self.setup.mode
-        path_target = messages.NO_TARGET if self.path_target_id is None else self.path_target_id
+        path_target = messages.NO_TARGET if self.path_target_id is None else self.labels.label_of(self.path_target_id)
         status = messages.TrackerStatus(
             self.now_s, mode, c.packets_received, c.rejected_signature, c.rejected_malformed,
             c.rejected_implausible + self.guard.rejected, c.estimates_fused, c.path_conflicts, c.gimbal_conflicts,

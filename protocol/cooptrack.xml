@@ -41,6 +41,9 @@
       <entry value="4" name="COOPTRACK_ESTIMATE_FLAGS_COASTING">
         <description>The target is not currently in view of the sender (prediction only).</description>
       </entry>
+      <entry value="8" name="COOPTRACK_ESTIMATE_FLAGS_LOST">
+        <description>The sender has lost the target: the estimate is where its search says the target may be (road hypotheses, or a prediction whose spread exceeds the sender's limit), not a fix. Ground stations should draw it as an area; evaluation leaves it out of the sender's located tracks.</description>
+      </entry>
     </enum>
     <enum name="COOPTRACK_GIMBAL_CONTROL">
       <description>How a tracker points its vehicle's gimbal, and whether the vehicle lets it (gimbal protocol v2 arbitration).</description>
@@ -72,13 +75,15 @@
       <description>A tracker's current estimate of one target (position, velocity and covariance), shared on the team link (Algorithm 1).</description>
       <field type="uint64_t" name="time_usec" units="us">Time the estimate refers to (sender time since boot).</field>
       <field type="uint64_t" name="last_observed_usec" units="us">Time of the sender's last own observation of this target (sender time since boot), 0 = never observed by the sender.</field>
-      <field type="uint16_t" name="target_id">Target identifier, 0 to 65534 (dimensionless).</field>
+      <field type="uint16_t" name="target_id">Target label, 0 to 65534: the cue's name for a cued target, else the team's label of a track started from detections (dimensionless).</field>
       <field type="int32_t" name="lat" units="degE7">Estimated target latitude, WGS-84.</field>
       <field type="int32_t" name="lon" units="degE7">Estimated target longitude, WGS-84.</field>
       <field type="float" name="vn" units="m/s">Estimated target velocity, north.</field>
       <field type="float" name="ve" units="m/s">Estimated target velocity, east.</field>
       <field type="float[10]" name="covariance">Upper triangle, row-major, of the 4x4 covariance of [north, east, vn, ve]: c00 c01 c02 c03 c11 c12 c13 c22 c23 c33. Units m^2 (position block), m^2/s (cross terms), m^2/s^2 (velocity block).</field>
       <field type="uint8_t" name="flags" enum="COOPTRACK_ESTIMATE_FLAGS" display="bitmask">Estimate properties (bitmask of COOPTRACK_ESTIMATE_FLAGS).</field>
+      <extensions/>
+      <field type="uint16_t" name="track_id">The sender's own number for this track, 1 to 65535, fixed for the track's life while target_id, the team's label, may change (a new track takes a peer's lower label once the two are associated); 0 = not given (a sender before cooptrack 0.3) (dimensionless).</field>
     </message>
     <message id="61002" name="PATH_CLAIM">
       <description>A tracker's planned path target for one decision epoch, ranked, used for path deconfliction (eqs. 13-17, Algorithm 2).</description>

@@ -74,9 +74,10 @@ class EstimateFlags(enum.IntFlag):
     OWN_OBSERVATION = 1
     FUSED = 2
     COASTING = 4
+    LOST = 8
 
 
-_ESTIMATE_FLAGS = tuple(EstimateFlags(bits) for bits in range(8))
+_ESTIMATE_FLAGS = tuple(EstimateFlags(bits) for bits in range(16))
 """Every EstimateFlags value by its bits: indexing is cheaper than the IntFlag constructor."""
 
 
@@ -161,7 +162,8 @@ class TargetEstimate(_Typed):
     """TARGET_ESTIMATE: position/velocity estimate and covariance of [n, e, vn, ve].
 
     ``last_observed_s`` is None if the sender never observed the target itself (0 on the wire;
-    an observation at exactly t = 0 is sent as 1 us so it stays "observed").
+    an observation at exactly t = 0 is sent as 1 us so it stays "observed"). ``target_id`` is the
+    team's label of the track, ``track_id`` the sender's own number for it (0: not given).
     """
 
     MSG_ID: ClassVar[int] = 61001
@@ -172,9 +174,11 @@ class TargetEstimate(_Typed):
     cov: np.ndarray  #: (4, 4) covariance of [n, e, vn, ve]: m^2, m^2/s, m^2/s^2
     last_observed_s: float | None = None
     flags: EstimateFlags = EstimateFlags.NONE
+    track_id: int = 0
 
     def __init__(self, time_s: float, target_id: int, p_ne_m: Any, v_ne_mps: Any, cov: Any,
-                 last_observed_s: float | None = None, flags: EstimateFlags | int = EstimateFlags.NONE) -> None:
+                 last_observed_s: float | None = None, flags: EstimateFlags | int = EstimateFlags.NONE,
+                 track_id: int = 0) -> None:
         """Checks every field, in order, and keeps the checked values (arrays as read-only
         float64 copies); raises MessageError. Written out, with the dataclass's field order and
         defaults (the tests compare them): a generated ``__init__`` would first set every field
@@ -187,7 +191,8 @@ class TargetEstimate(_Typed):
         vars(self).update(
             time_s=time_s, target_id=target_id, p_ne_m=arrays[0], v_ne_mps=arrays[1], cov=arrays[2],
             last_observed_s=None if last_observed_s is None else check_time(last_observed_s, "last_observed_s"),
-            flags=_ESTIMATE_FLAGS[check_int(int(flags), "flags", 0, 7)],
+            flags=_ESTIMATE_FLAGS[check_int(int(flags), "flags", 0, 15)],
+            track_id=check_int(track_id, "track_id", 0, 65535),
         )
 
     def to_mavlink(self, origin: GeoOrigin | None = None) -> Any:
@@ -196,7 +201,7 @@ class TargetEstimate(_Typed):
         vn, ve = self.v_ne_mps.tolist()
         return mavlink_module().MAVLink_target_estimate_message(
             units.s_to_us(self.time_s), last, self.target_id, lat, lon, vn, ve, cov_to_upper(self.cov),
-            int(self.flags),
+            int(self.flags), self.track_id,
         )
 
     @classmethod
@@ -208,15 +213,16 @@ class TargetEstimate(_Typed):
         last = None if m.last_observed_usec == 0 else units.us_to_s(m.last_observed_usec)
         time_s, target_id = units.us_to_s(m.time_usec), m.target_id
         p_ne, vn, ve = _need(origin).e7_to_ne(m.lat, m.lon), m.vn, m.ve
-        upper, flags = upper_values(m.covariance), _ESTIMATE_FLAGS[m.flags & 7]
+        upper, flags = upper_values(m.covariance), _ESTIMATE_FLAGS[m.flags & 15]
         v_ne, cov = np.empty(2), np.empty((4, 4))
         if (type(vn) is not float or type(ve) is not float or type(m.covariance) is not list
                 or received_estimate_fault(p_ne, vn, ve, upper, v_ne, cov) != COVARIANCE_OK):
-            return cls(time_s, target_id, p_ne, [vn, ve], upper_to_cov(upper), last, flags)
+            return cls(time_s, target_id, p_ne, [vn, ve], upper_to_cov(upper), last, flags, m.track_id)
         return cls._unchecked(
             time_s=check_time(time_s, "time_s"), target_id=_target(target_id, "target_id"),
             p_ne_m=frozen(p_ne), v_ne_mps=frozen(v_ne), cov=frozen(cov),
             last_observed_s=None if last is None else check_time(last, "last_observed_s"), flags=flags,
+            track_id=check_int(m.track_id, "track_id", 0, 65535),
         )
 
 

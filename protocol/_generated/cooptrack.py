@@ -379,8 +379,10 @@ COOPTRACK_ESTIMATE_FLAGS_FUSED = 2
 enums["COOPTRACK_ESTIMATE_FLAGS"][2] = EnumEntry("COOPTRACK_ESTIMATE_FLAGS_FUSED", """The estimate includes information received from other trackers.""")
 COOPTRACK_ESTIMATE_FLAGS_COASTING = 4
 enums["COOPTRACK_ESTIMATE_FLAGS"][4] = EnumEntry("COOPTRACK_ESTIMATE_FLAGS_COASTING", """The target is not currently in view of the sender (prediction only).""")
-COOPTRACK_ESTIMATE_FLAGS_ENUM_END = 5
-enums["COOPTRACK_ESTIMATE_FLAGS"][5] = EnumEntry("COOPTRACK_ESTIMATE_FLAGS_ENUM_END", """""")
+COOPTRACK_ESTIMATE_FLAGS_LOST = 8
+enums["COOPTRACK_ESTIMATE_FLAGS"][8] = EnumEntry("COOPTRACK_ESTIMATE_FLAGS_LOST", """The sender has lost the target: the estimate is where its search says the target may be (road hypotheses, or a prediction whose spread exceeds the sender's limit), not a fix. Ground stations should draw it as an area; evaluation leaves it out of the sender's located tracks.""")
+COOPTRACK_ESTIMATE_FLAGS_ENUM_END = 9
+enums["COOPTRACK_ESTIMATE_FLAGS"][9] = EnumEntry("COOPTRACK_ESTIMATE_FLAGS_ENUM_END", """""")
 
 # COOPTRACK_GIMBAL_CONTROL
 enums["COOPTRACK_GIMBAL_CONTROL"] = Enum()
@@ -8289,22 +8291,22 @@ class MAVLink_target_estimate_message(MAVLink_message):
 
     id = MAVLINK_MSG_ID_TARGET_ESTIMATE
     msgname = "TARGET_ESTIMATE"
-    fieldnames = ["time_usec", "last_observed_usec", "target_id", "lat", "lon", "vn", "ve", "covariance", "flags"]
-    ordered_fieldnames = ["time_usec", "last_observed_usec", "lat", "lon", "vn", "ve", "covariance", "target_id", "flags"]
-    fieldtypes = ["uint64_t", "uint64_t", "uint16_t", "int32_t", "int32_t", "float", "float", "float", "uint8_t"]
+    fieldnames = ["time_usec", "last_observed_usec", "target_id", "lat", "lon", "vn", "ve", "covariance", "flags", "track_id"]
+    ordered_fieldnames = ["time_usec", "last_observed_usec", "lat", "lon", "vn", "ve", "covariance", "target_id", "flags", "track_id"]
+    fieldtypes = ["uint64_t", "uint64_t", "uint16_t", "int32_t", "int32_t", "float", "float", "float", "uint8_t", "uint16_t"]
     fielddisplays_by_name: Dict[str, str] = {"flags": "bitmask"}
     fieldenums_by_name: Dict[str, str] = {"flags": "COOPTRACK_ESTIMATE_FLAGS"}
     fieldunits_by_name: Dict[str, str] = {"time_usec": "us", "last_observed_usec": "us", "lat": "degE7", "lon": "degE7", "vn": "m/s", "ve": "m/s"}
-    native_format = bytearray(b"<QQiifffHB")
-    orders = [0, 1, 7, 2, 3, 4, 5, 6, 8]
-    lengths = [1, 1, 1, 1, 1, 1, 10, 1, 1]
-    array_lengths = [0, 0, 0, 0, 0, 0, 10, 0, 0]
+    native_format = bytearray(b"<QQiifffHBH")
+    orders = [0, 1, 7, 2, 3, 4, 5, 6, 8, 9]
+    lengths = [1, 1, 1, 1, 1, 1, 10, 1, 1, 1]
+    array_lengths = [0, 0, 0, 0, 0, 0, 10, 0, 0, 0]
     crc_extra = 191
-    unpacker = struct.Struct("<QQiiff10fHB")
+    unpacker = struct.Struct("<QQiiff10fHBH")
     instance_field = None
     instance_offset = -1
 
-    def __init__(self, time_usec: int, last_observed_usec: int, target_id: int, lat: int, lon: int, vn: float, ve: float, covariance: Sequence[float], flags: int):
+    def __init__(self, time_usec: int, last_observed_usec: int, target_id: int, lat: int, lon: int, vn: float, ve: float, covariance: Sequence[float], flags: int, track_id: int = 0):
         MAVLink_message.__init__(self, MAVLink_target_estimate_message.id, MAVLink_target_estimate_message.msgname)
         self._fieldnames = MAVLink_target_estimate_message.fieldnames
         self._instance_field = MAVLink_target_estimate_message.instance_field
@@ -8318,9 +8320,10 @@ class MAVLink_target_estimate_message(MAVLink_message):
         self.ve = ve
         self.covariance = covariance
         self.flags = flags
+        self.track_id = track_id
 
     def pack(self, mav: "MAVLink", force_mavlink1: bool = False) -> bytes:
-        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.time_usec, self.last_observed_usec, self.lat, self.lon, self.vn, self.ve, self.covariance[0], self.covariance[1], self.covariance[2], self.covariance[3], self.covariance[4], self.covariance[5], self.covariance[6], self.covariance[7], self.covariance[8], self.covariance[9], self.target_id, self.flags), force_mavlink1=force_mavlink1)
+        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.time_usec, self.last_observed_usec, self.lat, self.lon, self.vn, self.ve, self.covariance[0], self.covariance[1], self.covariance[2], self.covariance[3], self.covariance[4], self.covariance[5], self.covariance[6], self.covariance[7], self.covariance[8], self.covariance[9], self.target_id, self.flags, self.track_id), force_mavlink1=force_mavlink1)
 
 
 # Define name on the class for backwards compatibility (it is now msgname).
@@ -23391,41 +23394,43 @@ class MAVLink(object):
         """
         self.send(self.target_detection_encode(time_usec, frame_number, target_id, x_px, y_px, camera_id), force_mavlink1=force_mavlink1)
 
-    def target_estimate_encode(self, time_usec: int, last_observed_usec: int, target_id: int, lat: int, lon: int, vn: float, ve: float, covariance: Sequence[float], flags: int) -> MAVLink_target_estimate_message:
+    def target_estimate_encode(self, time_usec: int, last_observed_usec: int, target_id: int, lat: int, lon: int, vn: float, ve: float, covariance: Sequence[float], flags: int, track_id: int = 0) -> MAVLink_target_estimate_message:
         """
         A tracker's current estimate of one target (position, velocity and
         covariance), shared on the team link (Algorithm 1).
 
         time_usec                 : Time the estimate refers to (sender time since boot). [us] (type:uint64_t)
         last_observed_usec        : Time of the sender's last own observation of this target (sender time since boot), 0 = never observed by the sender. [us] (type:uint64_t)
-        target_id                 : Target identifier, 0 to 65534 (dimensionless). (type:uint16_t)
+        target_id                 : Target label, 0 to 65534: the cue's name for a cued target, else the team's label of a track started from detections (dimensionless). (type:uint16_t)
         lat                       : Estimated target latitude, WGS-84. [degE7] (type:int32_t)
         lon                       : Estimated target longitude, WGS-84. [degE7] (type:int32_t)
         vn                        : Estimated target velocity, north. [m/s] (type:float)
         ve                        : Estimated target velocity, east. [m/s] (type:float)
         covariance                : Upper triangle, row-major, of the 4x4 covariance of [north, east, vn, ve]: c00 c01 c02 c03 c11 c12 c13 c22 c23 c33. Units m^2 (position block), m^2/s (cross terms), m^2/s^2 (velocity block). (type:float)
         flags                     : Estimate properties (bitmask of COOPTRACK_ESTIMATE_FLAGS). (type:uint8_t, values:COOPTRACK_ESTIMATE_FLAGS)
+        track_id                  : The sender's own number for this track, 1 to 65535, fixed for the track's life while target_id, the team's label, may change (a new track takes a peer's lower label once the two are associated); 0 = not given (a sender before cooptrack 0.3) (dimensionless). (type:uint16_t)
 
         """
-        return MAVLink_target_estimate_message(time_usec, last_observed_usec, target_id, lat, lon, vn, ve, covariance, flags)
+        return MAVLink_target_estimate_message(time_usec, last_observed_usec, target_id, lat, lon, vn, ve, covariance, flags, track_id)
 
-    def target_estimate_send(self, time_usec: int, last_observed_usec: int, target_id: int, lat: int, lon: int, vn: float, ve: float, covariance: Sequence[float], flags: int, force_mavlink1: bool = False) -> None:
+    def target_estimate_send(self, time_usec: int, last_observed_usec: int, target_id: int, lat: int, lon: int, vn: float, ve: float, covariance: Sequence[float], flags: int, track_id: int = 0, force_mavlink1: bool = False) -> None:
         """
         A tracker's current estimate of one target (position, velocity and
         covariance), shared on the team link (Algorithm 1).
 
         time_usec                 : Time the estimate refers to (sender time since boot). [us] (type:uint64_t)
         last_observed_usec        : Time of the sender's last own observation of this target (sender time since boot), 0 = never observed by the sender. [us] (type:uint64_t)
-        target_id                 : Target identifier, 0 to 65534 (dimensionless). (type:uint16_t)
+        target_id                 : Target label, 0 to 65534: the cue's name for a cued target, else the team's label of a track started from detections (dimensionless). (type:uint16_t)
         lat                       : Estimated target latitude, WGS-84. [degE7] (type:int32_t)
         lon                       : Estimated target longitude, WGS-84. [degE7] (type:int32_t)
         vn                        : Estimated target velocity, north. [m/s] (type:float)
         ve                        : Estimated target velocity, east. [m/s] (type:float)
         covariance                : Upper triangle, row-major, of the 4x4 covariance of [north, east, vn, ve]: c00 c01 c02 c03 c11 c12 c13 c22 c23 c33. Units m^2 (position block), m^2/s (cross terms), m^2/s^2 (velocity block). (type:float)
         flags                     : Estimate properties (bitmask of COOPTRACK_ESTIMATE_FLAGS). (type:uint8_t, values:COOPTRACK_ESTIMATE_FLAGS)
+        track_id                  : The sender's own number for this track, 1 to 65535, fixed for the track's life while target_id, the team's label, may change (a new track takes a peer's lower label once the two are associated); 0 = not given (a sender before cooptrack 0.3) (dimensionless). (type:uint16_t)
 
         """
-        self.send(self.target_estimate_encode(time_usec, last_observed_usec, target_id, lat, lon, vn, ve, covariance, flags), force_mavlink1=force_mavlink1)
+        self.send(self.target_estimate_encode(time_usec, last_observed_usec, target_id, lat, lon, vn, ve, covariance, flags, track_id), force_mavlink1=force_mavlink1)
 
     def path_claim_encode(self, time_usec: int, epoch: int, target_id: int, cost: float, rank: int, second_target_id: int, waypoint_lat: int, waypoint_lon: int) -> MAVLink_path_claim_message:
         """

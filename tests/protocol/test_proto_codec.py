@@ -579,3 +579,21 @@ def test_a_detection_without_a_target_id_is_the_golden_frame_with_ffff():
     id_at = len(golden) - 10  # the id's 2 bytes, before camera_id (1 byte) and the CRC (2)
     assert golden[id_at:id_at + 4] == "0700"
     assert frame[:id_at] + "0700" + frame[id_at + 4:-4] == golden[:-4]
+
+
+def test_an_estimate_with_a_track_id_is_the_golden_frame_and_its_two_bytes():
+    """TARGET_ESTIMATE's extension track_id (0x1234) and the LOST flag (8): the golden frame with
+    two more payload bytes (length 0x4b becomes 0x4d), its flags 03 become 0b, then 34 12 and the
+    CRC. A track id of 0 is the golden frame itself (MAVLink 2 trims trailing zeros), so a sender
+    before 0.3 and one that gives no track id look alike."""
+    def estimate(flags, track_id):
+        return MOD.MAVLink_target_estimate_message(
+            20_000_000, 19_500_000, 3, 473977420, 85455940, 1.5, -2.25,
+            [4.0, 0.5, 0.1, 0.0, 3.0, 0.0, 0.2, 1.0, 0.0, 0.75], flags, track_id)
+
+    golden = GOLDEN_HEX["TARGET_ESTIMATE"]
+    frame = Codec(7, 1).encode(estimate(11, 0x1234)).hex()
+    assert frame == golden[:2] + "4d" + golden[4:-6] + "0b" + "3412" + "bbaa"
+    assert Codec(7, 1).encode(estimate(3, 0)).hex() == golden
+    first, decoded, again = _roundtrip(estimate(11, 0x1234))
+    assert (decoded.track_id, decoded.flags) == (0x1234, 11) and again == first

@@ -36,7 +36,7 @@ def reference_check_int(value, name, lo, hi):
     return int(value)
 
 
-def reference_estimate_fields(time_s, target_id, p_ne, v_ne, cov, last=None, flags=M.EstimateFlags.NONE):
+def reference_estimate_fields(time_s, target_id, p_ne, v_ne, cov, last=None, flags=M.EstimateFlags.NONE, track_id=0):
     """TargetEstimate.__post_init__ before the compiled check: the fields it set, in order."""
     fields = {"time_s": V.check_time(time_s, "time_s"), "target_id": reference_check_int(target_id, "target_id", 0,
                                                                                        M.MAX_TARGET_ID)}
@@ -44,7 +44,8 @@ def reference_estimate_fields(time_s, target_id, p_ne, v_ne, cov, last=None, fla
     fields["v_ne_mps"] = V.check_vector(v_ne, "v_ne_mps", 2)
     fields["cov"] = V.check_covariance(cov)
     fields["last_observed_s"] = None if last is None else V.check_time(last, "last_observed_s")
-    fields["flags"] = M._ESTIMATE_FLAGS[reference_check_int(int(flags), "flags", 0, 7)]
+    fields["flags"] = M._ESTIMATE_FLAGS[reference_check_int(int(flags), "flags", 0, 15)]
+    fields["track_id"] = reference_check_int(track_id, "track_id", 0, 65535)
     return fields
 
 
@@ -64,7 +65,7 @@ def reference_received_estimate(m, origin):
     last = None if m.last_observed_usec == 0 else units.us_to_s(m.last_observed_usec)
     return reference_estimate_fields(
         units.us_to_s(m.time_usec), m.target_id, origin.to_ned(m.lat / 1e7, m.lon / 1e7)[:2],
-        [m.vn, m.ve], V.upper_to_cov(m.covariance), last, M._ESTIMATE_FLAGS[m.flags & 7])
+        [m.vn, m.ve], V.upper_to_cov(m.covariance), last, M._ESTIMATE_FLAGS[m.flags & 15], m.track_id)
 
 
 def reference_received_claim(m, origin):
@@ -197,6 +198,7 @@ def _estimate_messages(rng, origin):
         raw(last_observed_usec=2**64 - 1), raw(lat=91 * 10**7), raw(lon=-181 * 10**7), raw(lat=90 * 10**7),
         raw(vn=1), raw(vn=np.float32(1.0)), raw(vn="1.5"), raw(flags=3.0), raw(target_id=True),
         raw(time_usec=2**64 - 1, vn=math.nan), raw(target_id=70000, covariance=[-1.0] + u[1:]),
+        raw(track_id=7), raw(track_id=65535), raw(flags=8), raw(flags=15),
     ]
     return out
 
