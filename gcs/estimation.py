@@ -170,6 +170,19 @@ def _is_symmetric_positive_definite_4x4(flat: list[float]) -> bool:
     return is_positive_definite_4x4(flat)
 
 
+def pda_mixture(states: Sequence[tuple[np.ndarray, np.ndarray]],
+                weights: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
+    """(x (n,), P (n, n)): the moments of the Gaussian mixture sum_j w_j N(x_j, P_j), weights
+    summing to 1: x = sum_j w_j x_j, P = sum_j w_j (P_j + (x_j - x)(x_j - x)') (the PDA
+    update's combination, :meth:`TargetFilter.update_pda`), symmetrised."""
+    w = np.asarray(weights, float)
+    xs = np.array([x for x, _ in states])
+    x = w @ xs
+    d = xs - x
+    P = np.einsum("j,jab->ab", w, np.array([p for _, p in states])) + np.einsum("j,ja,jb->ab", w, d, d)
+    return x, 0.5 * (P + P.T)
+
+
 class TargetFilter:
     """Geolocation EKF of one target; see the module docstring for the time and gating policy.
 
@@ -429,17 +442,9 @@ class TargetFilter:
         if self.is_lost:
             return self._reinitialise(m)
 
-        x, P, l = self._x, self._P, m.los_ned
-        z, R = m.p_uav_ned_m, m.R  # read-only: replaced, not modified, below
-        if lag > 0.0:
-            # out of sequence: z <- z + tau ([v, 0] - L' l);  R <- R + tau^2 P_vv
-            v_t = np.array([x[2], x[3], 0.0])
-            z = _read_only(z + lag * (v_t - range_rate(x, self._p_uav, self._v_uav) * l))
-            R = R.copy()
-            R[:2, :2] += lag**2 * P[IDX_VEL, IDX_VEL]
-            R = _read_only(R)
+        z, R = self._lagged(m, lag)
         # eq. (10), Joseph form, and NIS = y' S^-1 y (gcs.target_model.ekf_update)
-        nis, x_post, P_post = ekf_update(x, P, z, R, l)
+        nis, x_post, P_post = ekf_update(self._x, self._P, z, R, m.los_ned)
         self.last_nis = nis
         if nis > self._gate_nis:
             self.n_rejected += 1
@@ -450,6 +455,66 @@ class TargetFilter:
         self._observed(m.t_s)
         self.n_accepted += 1
         return UpdateOutcome.ACCEPTED
+
+    def update_pda(self, ms: Sequence[LosMeasurement], betas: Sequence[float]) -> UpdateOutcome:
+        """The PDA update with one frame's measurements ``ms`` and their association
+        probabilities ``betas`` (1 - sum(betas): that none is the target's; :mod:`gcs.jpda`).
+
+        Bar-Shalom, Daum and Huang, "The probabilistic data association filter", IEEE Control
+        Systems 29(6), 2009 (the PDAF's state update): x+ = x + K sum_j beta_j nu_j and
+        P+ = beta_0 P + (1 - beta_0) P_c + P~, P~ = K (sum_j beta_j nu_j nu_j' - nu nu') K'.
+        Here each detection has its own line of sight, so its own H_j, R_j and gain K_j: the
+        update is the same moment match written per hypothesis (Stone Soup's ``PDAUpdater``
+        with ``gm_method``, a Gaussian mixture reduction), x+ = sum_j beta_j x_j and
+        P+ = sum_j beta_j (P_j + (x_j - x+)(x_j - x+)'), j = 0 the prior and j >= 1 the
+        EKF update with detection j (:meth:`update`'s, lag and Joseph form included). With a
+        common H and R, x_j = x + K nu_j and P_j = P_c: this is the equation above.
+
+        A measurement beyond the NIS gate counts as none (its beta goes to beta_0); if all are,
+        the update is rejected as :meth:`update`'s. A lost filter re-initialises from the most
+        probable measurement; a stale frame is dropped. All ``ms`` are of one frame (one t_s).
+        """
+        betas = [float(b) for b in betas]
+        if not ms or len(ms) != len(betas) or min(betas) < 0.0 or sum(betas) > 1.0 + 1e-9:
+            raise ValueError(f"one beta in [0, 1] per measurement, summing to <= 1, got {betas}")
+        if any(m.t_s != ms[0].t_s for m in ms):
+            raise ValueError("the measurements of a PDA update are of one frame (one t_s)")
+        cfg, first = self.config, ms[int(np.argmax(betas))]
+        lag = self._t_s - first.t_s
+        if lag > cfg.max_lag_s:
+            self.n_dropped += 1
+            return UpdateOutcome.DROPPED_STALE
+        if lag < 0.0:
+            self.predict(first.t_s, first.p_uav_ned_m, first.v_uav_ned_mps)
+            lag = 0.0
+        if self.is_lost:
+            return self._reinitialise(first)
+        states, weights = self._pda_hypotheses(ms, betas, lag, first)
+        if not weights:
+            self.n_rejected += 1
+            self._consecutive_rejections += 1
+            return UpdateOutcome.REJECTED_GATE
+        # beta_0 takes the gated-out measurements' betas
+        self._set_state(*pda_mixture([(self._x, self._P), *states], [max(0.0, 1.0 - sum(weights)), *weights]))
+        self._consecutive_rejections = 0
+        self._observed(first.t_s)
+        self.n_accepted += 1
+        return UpdateOutcome.ACCEPTED
+
+    def _pda_hypotheses(self, ms: Sequence[LosMeasurement], betas: list[float], lag: float,
+                        first: LosMeasurement) -> tuple[list[tuple[np.ndarray, np.ndarray]], list[float]]:
+        """(EKF posteriors (x_j, P_j), betas) of the measurements of a PDA update within the NIS
+        gate and of beta > 0 (eq. 10, as :meth:`update`); ``last_nis`` becomes ``first``'s NIS."""
+        states, weights = [], []
+        for m, beta in zip(ms, betas):
+            z, R = self._lagged(m, lag)
+            nis, x_j, P_j = ekf_update(self._x, self._P, z, R, m.los_ned)
+            if m is first:
+                self.last_nis = nis
+            if nis <= self._gate_nis and beta > 0.0:
+                states.append((x_j, P_j))
+                weights.append(beta)
+        return states, weights
 
     def restart(self, m: LosMeasurement) -> UpdateOutcome:
         """Forget the estimate and start again from ``m``'s flat-ground fix (velocity unknown)."""
@@ -462,6 +527,19 @@ class TargetFilter:
         self._observed(m.t_s)
         self.n_accepted += 1
         return UpdateOutcome.REDETECTED
+
+    def _lagged(self, m: LosMeasurement, lag: float) -> tuple[np.ndarray, np.ndarray]:
+        """(z (3,), R (3, 3)) of ``m`` applied ``lag`` s after its capture (module docstring):
+        z <- z + tau ([v, 0] - L' l), R <- R + tau^2 P_vv; ``m``'s own arrays if lag is 0."""
+        z, R = m.p_uav_ned_m, m.R  # read-only: replaced, not modified, below
+        if lag > 0.0:
+            x = self._x
+            v_t = np.array([x[2], x[3], 0.0])
+            z = _read_only(z + lag * (v_t - range_rate(x, self._p_uav, self._v_uav) * m.los_ned))
+            R = R.copy()
+            R[:2, :2] += lag**2 * self._P[IDX_VEL, IDX_VEL]
+            R = _read_only(R)
+        return z, R
 
     def _reinitialise(self, m: LosMeasurement) -> UpdateOutcome:
         try:

@@ -19,7 +19,7 @@ import numpy as np
 
 from gcs.estimation import FilterConfig, TargetFilter, UpdateOutcome
 from gcs.fusion import Fuser, TrackEstimate, predict_cv
-from gcs.measurement import AngleNoise, GeometryError, ground_fix, los_measurement
+from gcs.measurement import AngleNoise, GeometryError, LosMeasurement, ground_fix, los_measurement
 from gcs.pose_history import ReportedPose
 from mission.cue import Cue
 from protocol.messages import NO_TARGET
@@ -127,8 +127,7 @@ class TrackBank:
             self._count("bank_full")
             return None
         try:
-            m = los_measurement(pose.time_s, x_px, y_px, self._f_px, pose, self._noise,
-                                max_range_m=self._max_range_m * 2.0)
+            m = self._measurement(x_px, y_px, pose)
         except GeometryError:
             self._count(UpdateOutcome.DROPPED_GEOMETRY.name)
             return UpdateOutcome.DROPPED_GEOMETRY
@@ -155,15 +154,42 @@ class TrackBank:
         self._count(outcome.name)
         return outcome
 
+    def observe_pda(self, target_id: int, pixels: Sequence[tuple[float, float]], betas: Sequence[float],
+                    pose: ReportedPose) -> UpdateOutcome | None:
+        """The PDA update of one track with one frame's detections (pixels ``(x_px, y_px)``,
+        taken at ``pose``) and their association probabilities (:mod:`gcs.jpda`,
+        :meth:`gcs.estimation.TargetFilter.update_pda`). A detection whose ray misses the
+        ground counts as none of the target's; None if there is no such track."""
+        filt = self.filters.get(target_id)
+        if filt is None:
+            return None
+        ms, kept = [], []
+        for (x_px, y_px), beta in zip(pixels, betas):
+            try:
+                ms.append(self._measurement(x_px, y_px, pose))
+                kept.append(beta)
+            except GeometryError:
+                pass
+        if not ms:
+            self._count(UpdateOutcome.DROPPED_GEOMETRY.name)
+            return UpdateOutcome.DROPPED_GEOMETRY
+        filt.predict(pose.time_s, pose.p_ned_m, pose.v_ned_mps)
+        outcome = filt.update_pda(ms, kept)
+        self._count(outcome.name)
+        return outcome
+
     def fix(self, x_px: float, y_px: float, pose: ReportedPose) -> tuple[np.ndarray, np.ndarray] | None:
         """The flat-ground fix (p (2,), cov (2, 2)) of a pixel seen from ``pose``, with the noise
         of one frame (``R_single``; None if the ray misses the ground)."""
         try:
-            m = los_measurement(pose.time_s, x_px, y_px, self._f_px, pose, self._noise,
-                                max_range_m=self._max_range_m * 2.0)
-            return ground_fix(m, single_frame=True)
+            return ground_fix(self._measurement(x_px, y_px, pose), single_frame=True)
         except GeometryError:
             return None
+
+    def _measurement(self, x_px: float, y_px: float, pose: ReportedPose) -> LosMeasurement:
+        """The line-of-sight measurement of a pixel seen from ``pose`` (GeometryError if none)."""
+        return los_measurement(pose.time_s, x_px, y_px, self._f_px, pose, self._noise,
+                               max_range_m=self._max_range_m * 2.0)
 
     def positions_at(self, pose: ReportedPose) -> tuple[tuple[int, ...], np.ndarray, np.ndarray]:
         """(target ids, positions (K, 2), their covariances (K, 2, 2)) of every track predicted
