@@ -27,9 +27,11 @@ SCALES = (0.5, 1.0, 2.0)
 
 
 def scaled_sensor_model(scenario: Scenario, scale: float) -> Scenario:
-    """The scenario with every value of its sensor model times ``scale``."""
+    """The scenario with every noise level of its sensor model times ``scale`` (its other
+    fields, the detector's and the association's, as they are)."""
     model = scenario.sensor_model
-    values = {f.name: getattr(model, f.name) * scale for f in dataclasses.fields(model)}
+    values = {f.name: getattr(model, f.name) * scale for f in dataclasses.fields(model)
+              if isinstance(getattr(model, f.name), float)}
     return dataclasses.replace(scenario, sensor_model=dataclasses.replace(model, **values))
 
 

@@ -143,6 +143,9 @@ class TrackerSetup:
     gimbal decisions; None: the paper's."""
     detector_names: bool = True
     """Whether the vehicle's detector names the targets (``[sensor_model] detector_names``)."""
+    association: str = "gnn"
+    """How unnamed detections update the tracks, "gnn" or "jpda" (``[sensor_model] association``,
+    :mod:`gcs.unnamed_detections`)."""
     gimbal_protocol: GimbalProtocol = GimbalProtocol.MOUNT
     """How the gimbal is pointed: DO_MOUNT_CONTROL, or the gimbal protocol v2 (:mod:`gcs.gimbal_control`)."""
     ground_station_period_s: float = 1.0
@@ -225,6 +228,7 @@ def tracker_setup(
         custody=CustodyConfig() if mode is CooptrackMode.CUSTODY else None,
         gimbal_protocol=gimbal_protocol,
         detector_names=model.detector_names,
+        association=model.association,
     )
 
 

@@ -162,7 +162,7 @@ class TrackerNode:
         """Tracks not sent to the ground station: not representable in its messages."""
         self._next_heartbeat_s = 0.0
         self.camera_query = CameraQuery()
-        self.namer = DetectionNamer(self.sysid)
+        self.namer = DetectionNamer(self.sysid, association=setup.association)
         self._epoch = 0
         self._estimate_share = Cadence(setup.sharing.estimate_period_s)
         self._path_share = Cadence(setup.sharing.path_period_s)
@@ -342,6 +342,7 @@ class TrackerNode:
             searched = [t for t in self.tracks.target_ids if self.search.is_searching(t)]
             for target_id, det in self.namer.name(frame, pose, self.tracks, closed, searched):
                 self._observe(target_id, det, pose, named=False)
+            self._detected_since_plan.update(self.namer.updated)  # by PDA updates (association "jpda")
         for target_id in [t for t in self.tracks.target_ids if t not in self.team.target_ids]:
             self._add_target(target_id)
 

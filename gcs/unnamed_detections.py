@@ -4,6 +4,13 @@ new tracks from those no track explains, once confirmed 3 frames of 4 (2 of 3 le
 alarms through: 2 false tracks from 78 unassigned detections on the foreign vehicle's test); a
 confirmed candidate within the gate of a searched track re-acquires it instead.
 
+With ``association = "jpda"`` (``[sensor_model]``), each open track instead takes the PDA
+update (:meth:`gcs.estimation.TargetFilter.update_pda`) with every detection in its gate, weighted
+by JPDA's association probabilities (:mod:`gcs.jpda`), here in :meth:`DetectionNamer.name`; the
+tracks so updated are in ``updated``. The candidates for new tracks are the same in both: the
+detections global nearest neighbour leaves unassigned (a detection near a track that another
+explains better may be a new target; JPDA would share it among the tracks and start none).
+
 A confirmed new track takes the next id of this tracker's own block, ``NEW_TRACK_ID_BASE +
 NEW_TRACK_IDS_PER_UAV * sysid`` upward, so two trackers never name two tracks alike (the team's
 agreement on which of a peer's tracks is which of ours is not made here).
@@ -16,6 +23,7 @@ from collections.abc import Collection, Sequence
 import numpy as np
 
 from gcs.association import TentativeTracks, gate_distance, gnn_assign, mahalanobis
+from gcs.jpda import JpdaConfig, jpda
 from gcs.pose_history import ReportedPose
 from gcs.tracks import TrackBank
 from protocol import messages
@@ -27,12 +35,28 @@ GATE_PROBABILITY = 0.99
 """The association gate of a detection without identity (2-dof chi-square quantile): tighter
 than the filters' own (0.9999), as a false alarm inside it would be taken for the target."""
 
+DETECTION_PROBABILITY = 0.9
+"""JPDA's P_D: the scenarios' [camera] detection_probability (occlusion not counted)."""
+
+CLUTTER_DENSITY_PER_M2 = 2e-5
+"""JPDA's clutter density lambda, 1/m^2: the association study's 0.1 false alarm per frame over a
+footprint of about 5000 m^2 (the 40 x 30.6 deg image seen from 100 m at the 68 deg depression of
+the 40 m loiter: about 80 m x 65 m)."""
+
+ASSOCIATIONS = ("gnn", "jpda")
+
 
 class DetectionNamer:
     """Names one frame's unnamed detections at a time (module docstring)."""
 
-    def __init__(self, sysid: int, gate: float | None = None) -> None:
+    def __init__(self, sysid: int, gate: float | None = None, association: str = "gnn") -> None:
+        if association not in ASSOCIATIONS:
+            raise ValueError(f"association must be one of {ASSOCIATIONS}, got {association!r}")
         self.gate = gate_distance(GATE_PROBABILITY) if gate is None else gate
+        self.jpda = (JpdaConfig(DETECTION_PROBABILITY, GATE_PROBABILITY, CLUTTER_DENSITY_PER_M2)
+                     if association == "jpda" else None)
+        self.updated: list[int] = []  # the tracks the latest frame's PDA updates updated (jpda)
+        self.fallbacks = 0  # clusters JPDA gave GNN instead (gcs.jpda)
         self.tentative = TentativeTracks(hits_to_confirm=3, within_frames=4, gate=self.gate)
         self._next_id = NEW_TRACK_ID_BASE + NEW_TRACK_IDS_PER_UAV * int(sysid)
         self._last_id = self._next_id + NEW_TRACK_IDS_PER_UAV - 1
@@ -49,6 +73,7 @@ class DetectionNamer:
         track (its estimate the road search's, wide) takes no single detection either: a false
         alarm on a road would be explained by its hypotheses. It is re-acquired by a candidate
         that confirms (M of N) within its gate, as a new track would be started."""
+        self.updated = []
         fixes = [(det, tracks.fix(det.x_px, det.y_px, pose)) for det in detections]
         fixes = [(det, fix) for det, fix in fixes if fix is not None]
         if not fixes:
@@ -61,7 +86,9 @@ class DetectionNamer:
         fix_p = np.array([fix[0] for _, fix in fixes])
         fix_cov = np.array([fix[1] for _, fix in fixes])
         pairs = gnn_assign(mahalanobis(track_p, track_cov, fix_p, fix_cov), self.gate) if ids else []
-        named = [(ids[i], fixes[j][0]) for i, j in pairs]
+        named = [(ids[i], fixes[j][0]) for i, j in pairs] if self.jpda is None else []
+        if self.jpda is not None and ids:
+            self.updated = self._pda_updates(ids, track_p, track_cov, fixes, pose, tracks)
         taken = {j for _, j in pairs}
         left = [k for k in range(len(fixes)) if k not in taken]
         self.assigned += len(pairs)
@@ -77,6 +104,21 @@ class DetectionNamer:
                 self.started.append(self._next_id)
                 self._next_id += 1
         return named
+
+    def _pda_updates(self, ids: tuple[int, ...], track_p: np.ndarray, track_cov: np.ndarray, fixes: list,
+                     pose: ReportedPose, tracks: TrackBank) -> list[int]:
+        """The PDA update of each of the tracks ``ids`` (positions at ``pose``) with the
+        detections in its gate and JPDA's probabilities; the ids of those updated."""
+        result = jpda(track_p, track_cov, np.array([fix[0] for _, fix in fixes]),
+                      np.array([fix[1] for _, fix in fixes]), self.jpda)
+        self.fallbacks += result.fallbacks
+        updated = []
+        for i, target_id in enumerate(ids):
+            gated = np.flatnonzero(result.beta[i] > 0.0)
+            if gated.size and tracks.observe_pda(target_id, [(fixes[j][0].x_px, fixes[j][0].y_px) for j in gated],
+                                                 result.beta[i, gated], pose) is not None:
+                updated.append(target_id)
+        return updated
 
     def _lost_track(self, p: np.ndarray, cov: np.ndarray, ids: tuple[int, ...], track_p: np.ndarray,
                     track_cov: np.ndarray) -> int | None:

@@ -33,6 +33,8 @@ DetectorIdentity = Literal["known", "none"]
 MAX_FALSE_ALARMS_PER_FRAME = 100.0
 """Most clutter detections a camera frame makes on average: far beyond any working detector, and
 a bound on what one frame can cost the trackers."""
+Association = Literal["gnn", "jpda"]
+"""How detections without identity are associated to tracks (:class:`SensorModelConfig`)."""
 GimbalKind = Literal["pan_tilt", "three_axis"]
 """What a gimbal's two angles are measured from: the body, or the level frame (:class:`GimbalConfig`)."""
 GIMBAL_RATE_RANGE_DPS = (1.0, 360.0)
@@ -220,6 +222,10 @@ class SensorModelConfig:
     detector_names: bool = field(default=True)
     """Whether the detector names the targets it sees (TARGET_DETECTION's id): then what it
     leaves unnamed is something it does not know, never a named track (gcs.unnamed_detections)."""
+    association: Association = field(default="gnn")
+    """How a frame's unnamed detections update the tracks (gcs.unnamed_detections): "gnn", each
+    track takes its global nearest neighbour; "jpda", each track the PDA update with JPDA's
+    association probabilities of every detection in its gate (gcs.jpda)."""
 
 
 @dataclass(frozen=True)

@@ -154,7 +154,7 @@ def _scenario_text_of_0_2(text: str) -> str:
 def _with_later_keys(text: str) -> str:
     """A recorded scenario with the keys added since, as that tracker's vehicles had them:
     ``[camera] identity = "known"`` and ``false_alarms_per_frame = 0.0`` (every detection named,
-    no clutter), and ``[sensor_model] detector_names = true``."""
+    no clutter), and ``[sensor_model] detector_names = true`` and ``association = "gnn"``."""
     data = tomllib.loads(text)
     camera = data.get("camera", {})
     added = "".join(line for key, line in (("identity", 'identity = "known"\n'),
@@ -163,6 +163,8 @@ def _with_later_keys(text: str) -> str:
     text = text.replace("[camera]\n", "[camera]\n" + added, 1) if added else text
     if "detector_names" not in data.get("sensor_model", {"detector_names": None}):
         text = text.replace("[sensor_model]\n", "[sensor_model]\ndetector_names = true\n", 1)
+    if "association" not in data.get("sensor_model", {"association": None}):
+        text = text.replace("[sensor_model]\n", '[sensor_model]\nassociation = "gnn"\n', 1)
     return text
 
 

@@ -242,3 +242,22 @@ def test_every_scenario_file_the_docs_run_loads():
         camera = load_scenario(path).camera
         if "association" not in path.parts:  # the studies before names: the paper's detector
             assert (camera.identity, camera.false_alarms_per_frame) == ("known", 0.0), path
+
+
+def test_the_association_of_unnamed_detections_is_gnn_unless_jpda_is_asked(tmp_path, default_text):
+    """[sensor_model] association: "gnn" in every shipped scenario (their results unchanged),
+    "jpda" on request, carried into the trackers' setup; anything else is refused by name."""
+    from gcs.config import tracker_setup
+    from mission.cue import cue_from_initial_conditions
+    from mission.world import build_city
+
+    assert load_scenario().sensor_model.association == "gnn"
+    text = _replace(default_text, "association ", 'association = "jpda"  # as asked')
+    p = tmp_path / "jpda.toml"
+    p.write_text(text)
+    scenario = load_scenario(p)
+    assert scenario.sensor_model.association == "jpda"
+    cue = cue_from_initial_conditions(scenario, initial_conditions(scenario, 1))
+    assert tracker_setup(scenario, cue, build_city(scenario), 1, None, None).association == "jpda"
+    msg = _broken(tmp_path, _replace(default_text, "association ", 'association = "pda"  # no'))
+    assert "sensor_model.association: must be one of ['gnn', 'jpda'], got 'pda'" in msg
