@@ -83,6 +83,7 @@ class TargetSearch:
         # position `_clusters_uav` (the gimbal decision and the mount's aim ask within one plan)
         self._clusters: dict[int, tuple[np.ndarray, float] | None] = {}
         self._clusters_uav: np.ndarray | None = None
+        self._dropped: set[int] = set()  # indices of deleted tracks: never searched again
 
     active = True
     """A real search (:class:`NullSearch` is the stand-in without a road map)."""
@@ -92,6 +93,15 @@ class TargetSearch:
         self.target_ids = (*self.target_ids, int(target_id))
         self.nominal_speeds_mps = np.append(self.nominal_speeds_mps, max(nominal_speed_mps, 0.5))
         self.hypotheses.add_target()
+
+    def drop_target(self, target_id: int) -> None:
+        """A track the tracker deleted: its hypotheses go, and it is not searched for again."""
+        if target_id in self.target_ids:
+            k = self.target_ids.index(target_id)
+            if self.hypotheses.active[k]:
+                self.hypotheses.deactivate(k)
+                self._clusters_uav = None
+            self._dropped.add(k)
 
     def is_searching(self, target_id: int) -> bool:
         """Whether the hypotheses own this target's estimate; False for a target the search does
@@ -121,6 +131,8 @@ class TargetSearch:
             hyp.propagate(now_s - self.t_s)
         self.t_s = now_s
         for k, target_id in enumerate(self.target_ids):
+            if k in self._dropped:
+                continue
             filt = tracks.filters[target_id]
             own = -math.inf if filt.last_observed_s is None else filt.last_observed_s
             last_s = max(own, peer_observed_s.get(target_id, -math.inf))
@@ -197,12 +209,14 @@ class TargetSearch:
         cluster with that cluster's weight (1 for the others; a searched target with nothing
         reachable keeps its mean, with probability 0)."""
         p = knowledge.p_ne_m.copy()
-        q = np.ones(len(self.target_ids))
+        q = np.ones(len(knowledge.target_ids))
+        row_of = {t: i for i, t in enumerate(knowledge.target_ids)}  # a deleted track has no row
         for k, found in self._reachable_clusters(np.flatnonzero(self.hypotheses.active), p_uav_ned_m).items():
+            i = row_of[self.target_ids[k]]
             if found is None:
-                q[k] = 0.0
+                q[i] = 0.0
             else:
-                p[k], q[k] = found
+                p[i], q[i] = found
         return Knowledge(knowledge.t_s, knowledge.target_ids, p, knowledge.v_ne_mps,
                          knowledge.cov_pos_vel), q
 
@@ -287,6 +301,9 @@ class NullSearch:
         return False
 
     def add_target(self, target_id: int, nominal_speed_mps: float) -> None:
+        return None
+
+    def drop_target(self, target_id: int) -> None:
         return None
 
     def step(self, now_s, view_pose, uav_now, tracks, detected_ids, peer_observed_s) -> None:

@@ -287,6 +287,16 @@ class TeamState:
                  for sysid, held in self._custody.items()}
         return {sysid: bids for sysid, bids in fresh.items() if bids}
 
+    def forget_track(self, own: int) -> None:
+        """Our track ``own`` was deleted: the peers' estimates of it go, and a peer's label that
+        stood for it stands for nothing (until paired anew)."""
+        self.target_ids = self.target_ids - {own}
+        for sysid in list(self._estimates_of_target.pop(own, {})):
+            del self._estimates[(sysid, own)]
+            self._last_observed_s.pop((sysid, own), None)
+        if self.labels is not None:
+            self.labels.forget_track(own)
+
     def forget_peer(self, sysid: int) -> None:
         """Drop everything heard from a peer (e.g. after its vehicle was reported lost)."""
         self._path.pop(sysid, None)

@@ -85,11 +85,12 @@ class TeamLabels:
         return self._label.get(track_id, track_id)
 
     def number_of(self, track_id: int) -> int:
-        """Our own number for a track on the team link (TARGET_ESTIMATE ``track_id``): its place
-        among the tracks in the order they were started, from 1."""
+        """Our own number for a track on the team link (TARGET_ESTIMATE ``track_id``), from 1:
+        the next free one when the track is first sent, and never given to another track (a
+        deleted track's number stays retired)."""
         number = self._numbers.get(track_id)
         if number is None:
-            number = self._numbers[track_id] = tuple(self._held()).index(track_id) + 1
+            number = self._numbers[track_id] = len(self._numbers) + 1
         return number
 
     def track_of(self, label: int) -> int | None:
@@ -152,6 +153,13 @@ class TeamLabels:
         if self.label_of(own) != own:
             self._set_label(own, own)
         self.counters.split += 1
+
+    def forget_track(self, own: int) -> None:
+        """Our track ``own`` was deleted: its pairs and its label go (its number stays retired)."""
+        for key in [k for k, t in self._pairs.items() if t == own]:
+            del self._pairs[key]
+        if self.label_of(own) != own:
+            self._set_label(own, own)
 
     def forget_peer(self, sysid: int) -> None:
         for key in [k for k in self._pairs if k[0] == sysid]:

@@ -369,6 +369,20 @@ class TrackerNode:
         speeds = np.hypot(*self.setup.cue.v_ne_mps.T)
         self.search.add_target(target_id, float(np.median(speeds)) if speeds.size else UNCUED_SPEED_MPS)
 
+    def _delete_unseen_tracks(self, now_s: float) -> None:
+        """Delete the tracks started from detections that neither this UAV nor a peer has
+        observed for ``DELETE_UNSEEN_S`` (:mod:`gcs.unnamed_detections`): a false alarm's track
+        or a lost target's duplicate, not to be reported, shared or planned for any longer."""
+        for target_id in self.namer.stale(self.tracks.target_ids, self._team_last_observed_s, now_s):
+            self.tracks.delete(target_id)
+            self.search.drop_target(target_id)
+            self.team.forget_track(target_id)
+            if self.path_target_id == target_id:
+                self.path_target_id = None
+            if self.gimbal_pose is not None and target_id in (*self.gimbal_pose.pose.target_ids,
+                                                              self.gimbal_pose.pose.centre_target_id):
+                self.gimbal_pose = None
+
     # ------------------------------------------------------------------ decisions
     def _plan(self, pose: ReportedPose, instant_s: float) -> list[Outgoing]:
         """One plan, a pipeline of stages; ``instant_s``: its scheduled instant, for the share
@@ -376,6 +390,7 @@ class TrackerNode:
         now = self.now_s
         pose_now = self._pose_now(pose)
         self.tracks.predict(pose_now)  # 1. every filter to now
+        self._delete_unseen_tracks(now)
         self.team_fusion.step(now, pose, pose_now, self._detected_since_plan)  # 2. peers screened, fused
         self.search.step(now, pose, pose_now, self.tracks, self._detected_since_plan,  # 3. road search
                          self.team_fusion.peer_observed_s)

@@ -154,6 +154,16 @@ class TrackBank:
         self._count(outcome.name)
         return outcome
 
+    def delete(self, target_id: int) -> None:
+        """Delete a track started from detections (not the cue's): it leaves the bank's ids and
+        knowledge, and its id is not used again (:mod:`gcs.unnamed_detections`)."""
+        if target_id in self.cue.target_ids:
+            raise ValueError(f"target {target_id} is the cue's: its track is never deleted")
+        if self.filters.pop(target_id, None) is not None:
+            self.target_ids = tuple(t for t in self.target_ids if t != target_id)
+            self.fused_ids.discard(target_id)
+            self._count("DELETED")
+
     def observe_pda(self, target_id: int, pixels: Sequence[tuple[float, float]], betas: Sequence[float],
                     pose: ReportedPose) -> UpdateOutcome | None:
         """The PDA update of one track with one frame's detections (pixels ``(x_px, y_px)``,

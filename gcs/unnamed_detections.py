@@ -11,6 +11,11 @@ tracks so updated are in ``updated``. The candidates for new tracks are the same
 detections global nearest neighbour leaves unassigned (a detection near a track that another
 explains better may be a new target; JPDA would share it among the tracks and start none).
 
+A track started here is deleted once neither this UAV nor a peer has observed it for
+``DELETE_UNSEEN_S`` (:meth:`DetectionNamer.stale`; the tracker deletes it from the bank, the
+search and the team state): a false alarm's track is seen for a few frames, then never. The
+cue's tracks are never deleted: their targets exist.
+
 A confirmed new track takes the next id of this tracker's own block, ``NEW_TRACK_ID_BASE +
 NEW_TRACK_IDS_PER_UAV * sysid`` upward, so two trackers never name two tracks alike (the team's
 agreement on which of a peer's tracks is which of ours is not made here).
@@ -18,7 +23,7 @@ agreement on which of a peer's tracks is which of ours is not made here).
 
 from __future__ import annotations
 
-from collections.abc import Collection, Sequence
+from collections.abc import Callable, Collection, Sequence
 
 import numpy as np
 
@@ -34,6 +39,11 @@ NEW_TRACK_IDS_PER_UAV = 100
 GATE_PROBABILITY = 0.99
 """The association gate of a detection without identity (2-dof chi-square quantile): tighter
 than the filters' own (0.9999), as a false alarm inside it would be taken for the target."""
+
+DELETE_UNSEEN_S = 10.0
+"""A track started from detections that no UAV has observed for this long is deleted (s): 100
+camera frames at 10 Hz, so a real target's track has been searched for (from 1 s unseen,
+``RoadSearchConfig.coast_s``) well before it goes (the study in docs/results/association.md)."""
 
 DETECTION_PROBABILITY = 0.9
 """JPDA's P_D: the scenarios' [camera] detection_probability (occlusion not counted)."""
@@ -104,6 +114,11 @@ class DetectionNamer:
                 self.started.append(self._next_id)
                 self._next_id += 1
         return named
+
+    def stale(self, held: Collection[int], last_observed_s: Callable[[int], float], now_s: float) -> list[int]:
+        """The tracks started here, still ``held``, that no one has observed (``last_observed_s``
+        of a track: the latest own or peer observation, -inf for never) for ``DELETE_UNSEEN_S``."""
+        return [t for t in self.started if t in held and now_s - last_observed_s(t) > DELETE_UNSEEN_S]
 
     def _pda_updates(self, ids: tuple[int, ...], track_p: np.ndarray, track_cov: np.ndarray, fixes: list,
                      pose: ReportedPose, tracks: TrackBank) -> list[int]:

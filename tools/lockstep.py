@@ -20,8 +20,11 @@ tracker without one.
 At every sample instant the run measures, against the truth, each UAV's own estimate of every
 target and the team's best (smallest covariance determinant), giving a
 :class:`tools.metrics.RunRecord`. The id-based measures pair the cue's targets with their tracks;
-the label-free ones (GOSPA and what its assignment gives) take every track the UAV holds,
-the cue's and those it started since (:func:`tools.metrics.assigned_sample`).
+the label-free ones (GOSPA, what its assignment gives, and the identity switches) take every
+track the UAV holds, the cue's and those it started since, but those it holds lost: an estimate
+whose 1-sigma major axis exceeds the filter's lost limit (``lost_sigma_m``, 150 m, beyond GOSPA's
+c) says the tracker does not know where that target is (:func:`tools.metrics.assigned_sample`,
+:func:`tools.metrics.clear_mot_match`).
 """
 
 from __future__ import annotations
@@ -44,7 +47,8 @@ from protocol.units import GeoOrigin
 from tools.channel import PositionOf
 from tools.figure_data import city_layout
 from tools.liar import LyingPeer
-from tools.metrics import SAMPLE_PERIOD_S, SEEN_WITHIN_S, ConflictCounts, RunRecord, assigned_sample
+from tools.metrics import (SAMPLE_PERIOD_S, SEEN_WITHIN_S, ConflictCounts, RunRecord, assigned_sample,
+                           clear_mot_match)
 from vehicle_sim.node import VehicleNode
 from mission.scenario import Scenario
 from vehicle_sim.initial import mission_cue
@@ -77,9 +81,10 @@ class Sample:
     own_seen: np.ndarray  # (U, K) bool: observed by the UAV itself within SEEN_WITHIN_S
     own_gospa_m: np.ndarray  # (U, 3): GOSPA of the UAV's own estimates: localisation, missed, false
     own_p_ne_m: np.ndarray  # (U, K, 2): each UAV's own estimated positions
-    own_assigned_track: np.ndarray  # (U, K) int: id of the track GOSPA's assignment gives target k, or NO_TRACK
-    own_assigned_abs_error_m: np.ndarray  # (U, K, 2): |north|, |east| error of that track, NaN for none
-    own_false_tracks: np.ndarray  # (U,) int: tracks assigned to no target
+    own_matched_track: np.ndarray  # (U, K) int: id of the track CLEAR MOT matches to target k, or NO_TRACK
+    own_assigned_abs_error_m: np.ndarray  # (U, K, 2): |north|, |east| error of GOSPA's assigned track, NaN for none
+    own_false_tracks: np.ndarray  # (U,) int: reported tracks GOSPA assigns to no target
+    own_lost_tracks: np.ndarray  # (U,) int: tracks held lost (spread beyond lost_sigma_m), not scored
 
 
 def _tlog_time_us(t_s: float) -> int:
@@ -132,6 +137,7 @@ class LockstepRun:
             team_channel = team_channel(self.position_of)
         self.vehicle_bus, self.team_bus = Bus(), Bus(team_channel)
         self.uavs: list[_Uav] = []
+        self._matched: list[np.ndarray | None] = [None] * scenario.uavs.count  # CLEAR MOT's last sample
         for sysid in range(1, scenario.uavs.count + 1):
             setup = tracker_setup(scenario, self.cue, self.city, sysid, METHOD_MODES[method], mav)
             if setup_overrides:
@@ -232,7 +238,7 @@ class LockstepRun:
     def sample(self, t_s: float) -> Sample:
         """What the trackers know at ``t_s``, against the truth (see :class:`Sample`)."""
         true_p, _ = self.truth.state_at(t_s)
-        errors, nees, logdets, seen, positions, assigned = [], [], [], [], [], []
+        errors, nees, logdets, seen, positions, assigned, lost = [], [], [], [], [], [], []
         cued = len(self.cue.target_ids)
         for uav in self.uavs:
             tracks = uav.tracker.tracks
@@ -248,15 +254,22 @@ class LockstepRun:
             logdets.append(np.linalg.slogdet(k.cov_pos_vel[:cued])[1])
             last = [tracks.filters[t].last_observed_s for t in self.cue.target_ids]
             seen.append([s is not None and t_s - s <= SEEN_WITHIN_S for s in last])
-            assigned.append(assigned_sample(k.p_ne_m, k.target_ids, true_p))  # every track, label-free
+            major_sigma_m = np.sqrt(np.linalg.eigvalsh(k.cov_ne_m2)[:, -1])
+            held_lost = major_sigma_m > [tracks.filters[t].config.lost_sigma_m for t in k.target_ids]
+            reported = np.flatnonzero(~held_lost)
+            ids = [k.target_ids[i] for i in reported]
+            assigned.append(assigned_sample(k.p_ne_m[reported], true_p))  # label-free
+            self._matched[uav.tracker.sysid - 1] = clear_mot_match(k.p_ne_m[reported], ids, true_p,
+                                                                   self._matched[uav.tracker.sysid - 1])
+            lost.append(int(held_lost.sum()))
             positions.append(p_ne)
         errors_a, logdets_a = np.array(errors), np.array(logdets)
         best = np.argmin(logdets_a, axis=0)  # per target: the UAV with the smallest |P|
         team = errors_a[best, np.arange(errors_a.shape[1])]
         return Sample(errors_a, team, np.array(nees), np.array(seen, bool),
                       np.array([a.gospa_parts for a in assigned]), np.array(positions),
-                      np.array([a.track_of_target for a in assigned]), np.array([a.abs_error_m for a in assigned]),
-                      np.array([a.false_tracks for a in assigned]))
+                      np.array(self._matched), np.array([a.abs_error_m for a in assigned]),
+                      np.array([a.false_tracks for a in assigned]), np.array(lost))
 
     def run(self, duration_s: float, sample_period_s: float = SAMPLE_PERIOD_S,
             record_trajectories: bool = False) -> RunRecord:
@@ -297,9 +310,10 @@ class LockstepRun:
             own_nees=np.stack([s.own_nees for s in samples], axis=1),
             own_seen=np.stack([s.own_seen for s in samples], axis=1),
             own_gospa_m=np.stack([s.own_gospa_m for s in samples], axis=1),
-            own_assigned_track=np.stack([s.own_assigned_track for s in samples], axis=1),
+            own_matched_track=np.stack([s.own_matched_track for s in samples], axis=1),
             own_assigned_abs_error_m=np.stack([s.own_assigned_abs_error_m for s in samples], axis=1),
             own_false_tracks=np.stack([s.own_false_tracks for s in samples], axis=1),
+            own_lost_tracks=np.stack([s.own_lost_tracks for s in samples], axis=1),
             gimbal_conflicts=tuple(self._counts(u.tracker.gimbal_tally) for u in self.uavs),
             path_conflicts=tuple(self._counts(u.tracker.path_tally) for u in self.uavs),
             extra=extra,

@@ -16,10 +16,12 @@ an experiment into the ``summary.json`` contract of the experiment command.
   does. Counted over the samples from :data:`COVERAGE_FROM_S` on.
 * GOSPA (:mod:`tools.gospa`, c = 100 m, p = 1, alpha = 2) of each UAV's own estimates against the
   true positions at each sample: label-free, in metres, split into localisation, missed and false.
-* Through GOSPA's optimal assignment of each UAV's tracks to the truth at each sample
-  (:func:`assigned_sample`): identity switches (the track assigned to a target changes between two
-  consecutive samples at both of which one is assigned) per target per 100 s, false tracks (tracks
-  assigned to no target) per UAV, and Table II's error of each target's assigned track.
+* Through GOSPA's optimal assignment of each UAV's reported tracks (all but those it holds lost,
+  whose spread is beyond the filter's ``lost_sigma_m``; ``tools.lockstep``) to the truth at each sample (:func:`assigned_sample`): false tracks (tracks assigned to no
+  target) per UAV, and Table II's error of each target's assigned track.
+* Identity switches per target per 100 s, by CLEAR MOT's correspondence (:func:`clear_mot_match`):
+  a target keeps the track it was matched to while that track stays within c of it; a switch is
+  a match to another track than the target's last one, across any gap.
 """
 
 from __future__ import annotations
@@ -30,7 +32,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import stats
 
-from tools.gospa import assign
+from tools.gospa import CUTOFF_M, assign
 
 SAMPLE_PERIOD_S = 0.5
 """Default interval (simulated s) between two samples of a run's errors and NEES."""
@@ -44,7 +46,7 @@ FAR_OFF_M = 150.0
 """An estimate farther than this from the truth (m) says little about where a target is in the
 default 750 m city; :func:`longest_far_off` measures how long estimates stay so."""
 NO_TRACK = -1
-"""In :attr:`RunRecord.own_assigned_track`: no track within GOSPA's cut-off of the target."""
+"""In :attr:`RunRecord.own_matched_track`: no track matched to the target."""
 PER_S = 100.0
 """Identity switches are counted per target per this long (simulated s)."""
 
@@ -76,10 +78,11 @@ class RunRecord:
     path_conflicts: tuple[ConflictCounts, ...] = ()  # one per UAV
     own_seen: np.ndarray | None = None  # (U, T, K) bool: the UAV observed the target within SEEN_WITHIN_S
     own_gospa_m: np.ndarray | None = None  # (U, T, 3): GOSPA's localisation, missed and false parts
-    # through GOSPA's optimal assignment of each UAV's tracks to the truth (assigned_sample):
-    own_assigned_track: np.ndarray | None = None  # (U, T, K) int: id of the track assigned to target k, or NO_TRACK
-    own_assigned_abs_error_m: np.ndarray | None = None  # (U, T, K, 2): |north|, |east| error of it, NaN for none
-    own_false_tracks: np.ndarray | None = None  # (U, T) int: tracks assigned to no target
+    # each UAV's reported tracks against the truth, not by id (assigned_sample, clear_mot_match):
+    own_matched_track: np.ndarray | None = None  # (U, T, K) int: id of the track CLEAR MOT matches to target k, or NO_TRACK
+    own_assigned_abs_error_m: np.ndarray | None = None  # (U, T, K, 2): |north|, |east| error of GOSPA's assigned track, NaN for none
+    own_false_tracks: np.ndarray | None = None  # (U, T) int: tracks GOSPA assigns to no target
+    own_lost_tracks: np.ndarray | None = None  # (U, T) int: tracks held lost (spread beyond lost_sigma_m), not scored
     extra: dict = field(default_factory=dict)
 
     @property
@@ -92,25 +95,49 @@ class AssignedSample:
     """One UAV's tracks at one instant through GOSPA's optimal assignment to the K true targets."""
 
     gospa_parts: tuple[float, float, float]  # localisation, missed, false (m)
-    track_of_target: np.ndarray  # (K,) int: id of the track assigned to target k, NO_TRACK for none
-    abs_error_m: np.ndarray  # (K, 2): |north|, |east| error of that track, NaN for none
+    abs_error_m: np.ndarray  # (K, 2): |north|, |east| error of the track assigned to target k, NaN for none
     false_tracks: int  # tracks assigned to no target
 
 
-def assigned_sample(p_est_ne_m: np.ndarray, track_ids: Sequence[int], p_true_ne_m: np.ndarray) -> AssignedSample:
-    """The (N, 2) estimated positions of tracks ``track_ids`` (N,) against the (K, 2) true ones,
-    paired by GOSPA's optimal assignment (:func:`tools.gospa.assign`, within c), not by id."""
+def assigned_sample(p_est_ne_m: np.ndarray, p_true_ne_m: np.ndarray) -> AssignedSample:
+    """The (N, 2) estimated positions against the (K, 2) true ones, paired by GOSPA's optimal
+    assignment (:func:`tools.gospa.assign`, within c), not by id."""
     a = assign(p_est_ne_m, p_true_ne_m)
-    ids = np.asarray(track_ids, dtype=np.int64).reshape(-1)
     row = a.estimate_of_truth
     has = row >= 0
-    track = np.full(row.size, NO_TRACK, dtype=np.int64)
-    track[has] = ids[row[has]]
     p_est, p_true = np.asarray(p_est_ne_m, float).reshape(-1, 2), np.asarray(p_true_ne_m, float).reshape(-1, 2)
     error = np.full((row.size, 2), np.nan)
     error[has] = np.abs(p_est[row[has]] - p_true[has])
     g = a.gospa
-    return AssignedSample((g.localisation, g.missed, g.false), track, error, a.false_estimates)
+    return AssignedSample((g.localisation, g.missed, g.false), error, a.false_estimates)
+
+
+def clear_mot_match(p_est_ne_m: np.ndarray, track_ids: Sequence[int], p_true_ne_m: np.ndarray,
+                    previous: np.ndarray | None = None) -> np.ndarray:
+    """CLEAR MOT's correspondence of tracks to the K targets at one instant (Bernardin and
+    Stiefelhagen, "Evaluating multiple object tracking performance: the CLEAR MOT metrics", EURASIP
+    J. Image Video Process., 2008, Sec. 2.1.1): a target keeps ``previous`` (K,) track id, its
+    match at the sample before, while that track is still reported and within c of it; the other
+    targets and tracks are paired by GOSPA's optimal assignment (within c). Returns (K,) track
+    ids, NO_TRACK where none is matched."""
+    p_est, p_true = np.asarray(p_est_ne_m, float).reshape(-1, 2), np.asarray(p_true_ne_m, float).reshape(-1, 2)
+    ids = [int(t) for t in track_ids]
+    match = np.full(len(p_true), NO_TRACK, dtype=np.int64)
+    row_of = {t: i for i, t in enumerate(ids)}
+    before = match.copy() if previous is None else np.asarray(previous, dtype=np.int64)
+    kept = set()
+    for k, t in enumerate(before):
+        i = row_of.get(int(t))
+        if i is not None and np.hypot(*(p_est[i] - p_true[k])) < CUTOFF_M:
+            match[k] = t
+            kept.add(i)
+    rows = [i for i in range(len(ids)) if i not in kept]
+    cols = np.flatnonzero(match == NO_TRACK)
+    rest = assign(p_est[rows], p_true[cols]).estimate_of_truth
+    for col, row in zip(cols, rest):
+        if row >= 0:
+            match[col] = ids[rows[row]]
+    return match
 
 
 def nees_bounds(dof: int, samples: int, confidence: float = 0.95) -> tuple[float, float]:
@@ -280,16 +307,17 @@ def gospa_summary(records: Sequence[RunRecord]) -> dict | None:
 
 
 def assignment_summary(records: Sequence[RunRecord]) -> dict | None:
-    """What GOSPA's optimal assignment of the tracks to the truth says (module docstring):
-    identity switches per target per 100 s (mean over runs, UAVs and targets), false tracks per
+    """What the reported tracks say against the truth, not by id (module docstring): identity
+    switches per target per 100 s (mean over runs, UAVs and targets), false and lost tracks per
     UAV (mean over runs, UAVs and samples), and Table II's own error through the assignment: per
     target the mean absolute north and east error of its assigned tracks over the samples at which
     one is assigned (``assigned_fraction`` of them), and the mean of those per-target means. None
     if not measured."""
-    if any(r.own_assigned_track is None for r in records):
+    if any(r.own_matched_track is None for r in records):
         return None
-    rates = [identity_switches(r.own_assigned_track) * PER_S / _sampled_span_s(r.times_s) for r in records]
+    rates = [identity_switches(r.own_matched_track) * PER_S / _sampled_span_s(r.times_s) for r in records]
     false = np.concatenate([np.asarray(r.own_false_tracks, float).reshape(-1) for r in records])
+    lost = [np.asarray(r.own_lost_tracks, float).reshape(-1) for r in records if r.own_lost_tracks is not None]
     errors = np.concatenate([np.asarray(r.own_assigned_abs_error_m, float) for r in records], axis=1)  # (U, T*, K, 2)
     assigned = ~np.isnan(errors[..., 0])  # (U, T*, K)
     per_target = []
@@ -302,19 +330,26 @@ def assignment_summary(records: Sequence[RunRecord]) -> dict | None:
     return {
         "identity_switches_per_target_per_100s": float(np.concatenate(rates).mean()),
         "false_tracks_per_uav": float(false.mean()) if false.size else 0.0,
+        "lost_tracks_per_uav": float(np.concatenate(lost).mean()) if lost else None,
         "mean_abs_north_m": _mean_of_known([t["mean_abs_north_m"] for t in per_target]),
         "mean_abs_east_m": _mean_of_known([t["mean_abs_east_m"] for t in per_target]),
         "per_target": per_target,
     }
 
 
-def identity_switches(assigned_track: np.ndarray) -> np.ndarray:
-    """Switches per (UAV, target) of a (U, T, K) assigned-track array: pairs of consecutive samples,
-    both with an assigned track (not NO_TRACK), whose tracks differ. Returns (U * K,) counts."""
-    track = np.asarray(assigned_track)
-    before, after = track[:, :-1], track[:, 1:]
-    switched = (before != NO_TRACK) & (after != NO_TRACK) & (before != after)
-    return switched.sum(axis=1).reshape(-1)
+def identity_switches(matched_track: np.ndarray) -> np.ndarray:
+    """Switches per (UAV, target) of a (U, T, K) matched-track array (CLEAR MOT's mismatches): a
+    sample whose matched track is another than the last one matched to that target before it,
+    however many samples without a match lie between. Returns (U * K,) counts."""
+    track = np.asarray(matched_track)
+    last = np.full(track.shape[::2], NO_TRACK, dtype=track.dtype)  # (U, K): the last match so far
+    switches = np.zeros(track.shape[::2], dtype=np.int64)
+    for t in range(track.shape[1]):
+        now = track[:, t]
+        matched = now != NO_TRACK
+        switches += matched & (last != NO_TRACK) & (now != last)
+        last = np.where(matched, now, last)
+    return switches.reshape(-1)
 
 
 def _sampled_span_s(times_s: np.ndarray) -> float:

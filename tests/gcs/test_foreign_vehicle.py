@@ -9,6 +9,7 @@ import pytest
 
 from gcs.config import tracker_setup
 from gcs.tracker import Link, TrackerNode
+from gcs.unnamed_detections import DELETE_UNSEEN_S
 from mission.cue import Cue
 from mission.geojson_map import parse_map
 from mission.scenario import OriginConfig, load_scenario
@@ -124,7 +125,13 @@ def test_detections_without_identity_are_associated_to_the_cued_track(clutter_pe
         assert started == [] and node.namer.unassigned < 0.05 * node.namer.assigned
     else:
         assert node.namer.unassigned > 50 and node.namer.tentative.dropped > 40
-        assert len(started) <= 0.02 * node.namer.unassigned, (len(started), node.namer.unassigned)
+        assert len(node.namer.started) <= 0.02 * node.namer.unassigned, (node.namer.started, node.namer.unassigned)
+        # a false alarm's track, unseen for DELETE_UNSEEN_S, is deleted: none left unseen that long
+        deleted = [t for t in node.namer.started if t not in node.tracks.filters]
+        assert node.tracks.outcomes.get("DELETED", 0) == len(deleted)
+        for t in started:
+            assert node.now_s - node.tracks.filters[t].last_observed_s <= DELETE_UNSEEN_S + 0.2
+        assert set(node.search.target_ids) - set(node.tracks.target_ids) == set(deleted)
 
 
 def test_a_detector_that_names_targets_gives_its_unnamed_detections_to_no_named_track():
@@ -134,3 +141,57 @@ def test_a_detector_that_names_targets_gives_its_unnamed_detections_to_no_named_
     fly(node, ScriptedVehicle(MAV, reported_id=65535), 30.0)
     assert node.namer.assigned > 0 and node.namer.started == [20100]
     assert node.tracks.filters[7].last_observed_s is None  # the cued track took none of them
+
+
+def _uncued_node(sysid: int) -> TrackerNode:
+    """A cooperating tracker whose cue names another target (id 3) and whose detector names
+    nothing: target 7 is a track it starts from detections, with an id of its own block."""
+    scenario = load_scenario()
+    scenario = dataclasses.replace(scenario, origin=OriginConfig(*ORIGIN), sensor_model=dataclasses.replace(
+        scenario.sensor_model, detector_names=False))
+    origin = GeoOrigin(*ORIGIN)
+    document = cue_document()
+    document["targets"][0]["id"] = 3
+    document["targets"][0]["lat_deg"] += 0.003  # somewhere else in the city
+    return TrackerNode(tracker_setup(scenario, Cue.from_document(document, origin),
+                                     parse_map(HAND_MAP, origin).city, sysid, CooptrackMode.COOPERATIVE, MAV))
+
+
+def test_two_trackers_that_start_their_own_tracks_of_one_target_pair_them_and_agree_on_its_label():
+    """Issue 18's team labels end to end: two trackers, two scripted vehicles, one target no
+    cue names; each starts its own track (20100 and 20200), their TARGET_ESTIMATEs (each with
+    its own track number) cross the team link as MAVLink bytes, and both settle on the lower
+    label, then hold the other's estimate of it for Algorithm 1."""
+    nodes = [_uncued_node(1), _uncued_node(2)]
+    vehicles = [ScriptedVehicle(MAV, sysid=1, reported_id=65535, mount_pitch_deg=-30.0, mount_yaw_deg=40.0),
+                ScriptedVehicle(MAV, sysid=2, reported_id=65535, mount_pitch_deg=-30.0, mount_yaw_deg=40.0,
+                                p_ne=np.array([-120.0, -230.0]), rng=np.random.default_rng(8))]
+    links = [((Codec(s, 1), Codec(255, 190)), (Codec(s, 191), Codec(200, 1)), Codec(s, 191)) for s in (1, 2)]
+    team_rx = Codec(255, 190)
+    for i in range(1, 601):
+        t_s = i * 0.1
+        for node, vehicle, (to_tracker, to_vehicle, team_tx) in zip(nodes, vehicles, links):
+            for msg in vehicle.step(0.1):
+                node.handle(to_tracker[1].feed(to_tracker[0].encode(msg), end_of_packet=True)[0], Link.VEHICLE, t_s)
+        for n, (node, vehicle, (to_tracker, to_vehicle, team_tx)) in enumerate(zip(nodes, vehicles, links)):
+            for out in node.tick(t_s):
+                if out.link is Link.VEHICLE:
+                    command = to_vehicle[1].feed(to_vehicle[0].encode(out.message), end_of_packet=True)[0]
+                    for reply in vehicle.handle(command):
+                        node.handle(to_tracker[1].feed(to_tracker[0].encode(reply), end_of_packet=True)[0],
+                                    Link.VEHICLE, t_s)
+                elif out.link is Link.TEAM:
+                    heard = team_rx.feed(team_tx.encode(out.message), end_of_packet=True)[0]
+                    nodes[1 - n].handle(heard, Link.TEAM, t_s)
+    first, second = nodes
+    assert first.namer.started[0] == 20100 and second.namer.started[0] == 20200
+    assert 20100 in first.tracks.target_ids and 20200 in second.tracks.target_ids
+    assert first.labels.label_of(20100) == 20100 and second.labels.label_of(20200) == 20100
+    # the second paired its track with the first's (lower label); the first then hears its own
+    # label back and resolves the second's estimates by it, with no pairing of its own
+    assert second.labels.counters.associated >= 1 and first.labels.counters.associated == 0
+    assert [p.source_sysid for p in first.team.peer_estimates(20100, first.now_s, 2.0)] == [2]
+    assert [p.source_sysid for p in second.team.peer_estimates(20200, second.now_s, 2.0)] == [1]
+    for node, own in ((first, 20100), (second, 20200)):
+        error = np.hypot(*(node.tracks.own_estimate(own).p_ne - target_position(vehicles[0].t_s)))
+        assert error < 15.0, (node.sysid, error)

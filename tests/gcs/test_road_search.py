@@ -257,3 +257,25 @@ def test_gimbal_view_of_all_targets_equals_each_target_alone():
             np.testing.assert_array_equal(seen.p_ne_m[k], alone[0])
             assert q[k] == alone[1]
             np.testing.assert_array_equal(search.aim_point(k + 1, p_uav), alone[0])
+
+
+def test_a_dropped_target_is_searched_no_more_and_the_gimbal_view_follows_the_knowledge_rows():
+    """A deleted track (gcs.tracker): its hypotheses go, and the gimbal view of a knowledge
+    without its row puts every other searched target where it put it before."""
+    from gcs.target_search import TargetSearch
+    from gcs.tracks import Knowledge
+
+    city, hyp = _city_set(5)
+    search = TargetSearch(range(1, 6), np.full(5, 10.0), hyp.network, hyp.config, CAMERA,
+                          city.line_of_sight_many)
+    search.hypotheses = hyp
+    p_uav = np.array([0.0, 0.0, -100.0])
+    full = Knowledge(0.0, tuple(range(1, 6)), np.zeros((5, 2)), np.zeros((5, 2)), np.tile(np.eye(4), (5, 1, 1)))
+    before, q_before = search.gimbal_view(full, p_uav)
+    search.drop_target(3)
+    assert not search.is_searching(3) and hyp.rows(2).size == 0
+    kept = [0, 1, 3, 4]
+    rest = Knowledge(0.0, (1, 2, 4, 5), np.zeros((4, 2)), np.zeros((4, 2)), np.tile(np.eye(4), (4, 1, 1)))
+    after, q_after = search.gimbal_view(rest, p_uav)
+    np.testing.assert_array_equal(after.p_ne_m, before.p_ne_m[kept])
+    np.testing.assert_array_equal(q_after, q_before[kept])

@@ -25,7 +25,7 @@ def _labels(held):
     return TeamLabels(cued=(1, 2), held=lambda: tuple(tracks)), tracks
 
 
-def test_labels_are_own_ids_until_paired_and_numbers_follow_the_start_order():
+def test_labels_are_own_ids_until_paired_and_numbers_are_given_in_the_order_first_sent():
     labels, _ = _labels((1, 2, 20105, 20100))
     assert [labels.label_of(t) for t in (1, 2, 20105)] == [1, 2, 20105]
     assert labels.track_of(20105) == 20105 and labels.track_of(20300) is None
@@ -124,3 +124,26 @@ def test_claims_of_a_paired_track_resolve_to_ours():
     assert team.custody_bids(5.0, 3.0) == {2: {20100: 1.0, 3: 2.0}} and team.counters.untracked_entries == 1
     team.on_message(M.PathClaim(5.0, 1, 20200, 4.0, 0, M.NO_TARGET, [0.0, 0.0]).to_mavlink(ORIGIN), 2, 5.0)
     assert team.path_claims()[2].bids[0].target_id == 20100
+
+
+def test_a_deleted_track_loses_its_pairs_and_peers_estimates_and_its_number_is_not_reused():
+    """Our 20100, paired with peer 2's track 2 (label 20200) and given 20200's estimates, is
+    deleted: the pair, the label and the estimates go; the peer's next estimate of that track is
+    unresolved (pairable with another of ours), and our next track takes a fresh number."""
+    labels, held = _labels((3, 20100))
+    team = TeamState(1, ORIGIN, (3, 20100), Plausibility(map_half_size_m=1000.0), labels=labels)
+    assert [labels.number_of(t) for t in (3, 20100)] == [1, 2]
+    labels.associate(2, [PeerTrack(2, 2, 20000, _estimate(20000, (0.0, 0.0), 2), False)],
+                     {20100: _estimate(20100, (1.0, 0.0), 1)}, 5.0, SIGMA_ACCEL)
+    assert labels.label_of(20100) == 20000
+    sent = M.TargetEstimate(5.0, 20000, [0.0, 0.0], [0.0, 0.0], np.eye(4), 4.5, 0, 2)
+    team.on_message(sent.to_mavlink(ORIGIN), 2, 5.0)
+    assert len(team.peer_estimates(20100, 5.0, 2.0)) == 1
+    held.remove(20100)
+    team.forget_track(20100)
+    assert 20100 not in team.target_ids and team.peer_estimates(20100, 5.0, 2.0) == []
+    assert labels.label_of(20100) == 20100 and labels.resolve(2, 20000, 2) is None
+    team.on_message(sent.to_mavlink(ORIGIN), 2, 5.0)
+    assert [p.label for p in team.unresolved_tracks(5.0, 2.0)[2]] == [20000]
+    held.append(20101)
+    assert labels.number_of(20101) == 3

@@ -56,3 +56,22 @@ def test_a_detection_without_identity_starts_no_track():
     bank.start(pose)
     assert bank.observe(NO_TARGET, 0.0, 0.0, pose) is None
     assert bank.target_ids == (2,) and bank.outcomes == {"unnamed": 1}
+
+
+def test_a_started_track_is_deleted_from_the_knowledge_and_a_cued_one_never():
+    import pytest
+
+    cue = Cue(0.0, (TargetCue(2, np.array([100.0, 50.0]), np.zeros(2), 20.0, 2.0),))
+    bank = TrackBank(1, cue, 1000.0, AngleNoise(), FilterConfig(), 500.0)
+    pose = ReportedPose.from_gimbal_angles(0.5, np.array([-50.0, 0.0, -100.0]), np.array([13.0, 0.0, 0.0]),
+                                           0.0, 0.0, 0.0, 0.0, -0.8)
+    bank.start(pose)
+    bank.observe(9, 0.0, 0.0, pose)
+    bank.observe(11, 50.0, 0.0, pose)
+    bank.delete(9)
+    assert bank.target_ids == (2, 11) and 9 not in bank.filters and bank.outcomes["DELETED"] == 1
+    assert bank.knowledge().target_ids == (2, 11) and bank.knowledge().p_ne_m.shape == (2, 2)
+    with pytest.raises(ValueError, match="the cue's"):
+        bank.delete(2)
+    bank.delete(9)  # already gone: nothing happens
+    assert bank.outcomes["DELETED"] == 1

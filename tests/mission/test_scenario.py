@@ -247,9 +247,8 @@ def test_every_scenario_file_the_docs_run_loads():
 def test_the_association_of_unnamed_detections_is_gnn_unless_jpda_is_asked(tmp_path, default_text):
     """[sensor_model] association: "gnn" in every shipped scenario (their results unchanged),
     "jpda" on request, carried into the trackers' setup; anything else is refused by name."""
-    from gcs.config import tracker_setup
-    from mission.cue import cue_from_initial_conditions
-    from mission.world import build_city
+    from protocol.messages import CooptrackMode
+    from tools.simulated_mission import simulated_tracker_setup
 
     assert load_scenario().sensor_model.association == "gnn"
     text = _replace(default_text, "association ", 'association = "jpda"  # as asked')
@@ -257,7 +256,7 @@ def test_the_association_of_unnamed_detections_is_gnn_unless_jpda_is_asked(tmp_p
     p.write_text(text)
     scenario = load_scenario(p)
     assert scenario.sensor_model.association == "jpda"
-    cue = cue_from_initial_conditions(scenario, initial_conditions(scenario, 1))
-    assert tracker_setup(scenario, cue, build_city(scenario), 1, None, None).association == "jpda"
+    setup = simulated_tracker_setup(scenario, 1, 1, CooptrackMode.COOPERATIVE, None)
+    assert setup.association == "jpda"
     msg = _broken(tmp_path, _replace(default_text, "association ", 'association = "pda"  # no'))
     assert "sensor_model.association: must be one of ['gnn', 'jpda'], got 'pda'" in msg

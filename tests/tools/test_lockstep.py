@@ -100,14 +100,17 @@ def test_the_ground_station_link_is_dropped_unencoded(scenario, tmp_path):
 
 
 def test_the_assignment_to_the_truth_is_recorded_and_agrees_with_the_ids(scenario):
-    """Where GOSPA's assignment gives a target its own track (identities known), the error through
-    it is the id-based error; a UAV's tracks are its 5 cued ones, assigned or false."""
+    """Where a target is matched to its own track (identities known), the error through GOSPA's
+    assignment is nearly always the id-based error (the two differ only where the optimal
+    assignment swaps two near targets that CLEAR MOT's matches keep); a UAV's tracks are its 5
+    cued ones, reported (assigned or false) or held lost."""
     rec = run_once(scenario, 2, "cooperative", 10.0)
     uavs, samples, targets = rec.own_nees.shape
-    assert rec.own_assigned_track.shape == (uavs, samples, targets)
+    assert rec.own_matched_track.shape == (uavs, samples, targets)
     assert rec.own_assigned_abs_error_m.shape == (uavs, samples, targets, 2) and rec.own_false_tracks.shape == (uavs, samples)
-    own = rec.own_assigned_track == np.arange(1, targets + 1)
+    own = rec.own_matched_track == np.arange(1, targets + 1)
     assert own.mean() > 0.9
-    np.testing.assert_array_equal(rec.own_assigned_abs_error_m[own], rec.own_abs_error_m[own])
-    assigned = (rec.own_assigned_track != -1).sum(axis=2)
-    np.testing.assert_array_equal(assigned + rec.own_false_tracks, targets)
+    same = (rec.own_assigned_abs_error_m == rec.own_abs_error_m).all(axis=-1)
+    assert same[own].mean() > 0.95
+    assigned = (~np.isnan(rec.own_assigned_abs_error_m[..., 0])).sum(axis=2)
+    np.testing.assert_array_equal(assigned + rec.own_false_tracks + rec.own_lost_tracks, targets)

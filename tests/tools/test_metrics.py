@@ -167,32 +167,52 @@ def test_assigned_sample_by_hand():
     both: a false track. The pairing is by position, not by the ids."""
     truth = np.array([[0.0, 0.0], [500.0, 0.0]])
     tracks = np.array([[24.0, -32.0], [503.0, 4.0], [0.0, 900.0]])
-    a = metrics.assigned_sample(tracks, [7, 3, 9], truth)
-    assert a.track_of_target.tolist() == [7, 3]
+    a = metrics.assigned_sample(tracks, truth)
+    assert metrics.clear_mot_match(tracks, [7, 3, 9], truth).tolist() == [7, 3]
     np.testing.assert_allclose(a.abs_error_m, [[24.0, 32.0], [3.0, 4.0]])
     assert a.false_tracks == 1
     assert a.gospa_parts == pytest.approx((45.0, 0.0, 50.0))
 
 
 def test_assigned_sample_of_a_missed_target_and_of_no_tracks():
-    a = metrics.assigned_sample(np.array([[0.0, 150.0]]), [1], np.array([[0.0, 0.0]]))
-    assert a.track_of_target.tolist() == [NO] and a.false_tracks == 1 and np.isnan(a.abs_error_m).all()
-    none = metrics.assigned_sample(np.zeros((0, 2)), [], np.array([[0.0, 0.0], [1.0, 1.0]]))
-    assert none.track_of_target.tolist() == [NO, NO] and none.false_tracks == 0
+    a = metrics.assigned_sample(np.array([[0.0, 150.0]]), np.array([[0.0, 0.0]]))
+    assert a.false_tracks == 1 and np.isnan(a.abs_error_m).all()
+    assert metrics.clear_mot_match(np.array([[0.0, 150.0]]), [1], np.array([[0.0, 0.0]])).tolist() == [NO]
+    none = metrics.assigned_sample(np.zeros((0, 2)), np.array([[0.0, 0.0], [1.0, 1.0]]))
+    assert none.false_tracks == 0 and none.gospa_parts == (0.0, 100.0, 0.0)
+    assert metrics.clear_mot_match(np.zeros((0, 2)), [], np.array([[0.0, 0.0], [1.0, 1.0]])).tolist() == [NO, NO]
+
+
+def test_a_target_keeps_its_track_while_it_stays_within_the_cutoff():
+    """CLEAR MOT's first step: targets 1 and 2 at 0 and 60 m; track 4 was target 1's and is now
+    35 m from it but 25 m from target 2, track 5 was target 2's and is 45 m from it, 15 m from
+    target 1. GOSPA's assignment would swap them (40 m against 80 m); the matches stay."""
+    truth = np.array([[0.0, 0.0], [60.0, 0.0]])
+    tracks = np.array([[35.0, 0.0], [15.0, 0.0]])
+    previous = np.array([4, 5])
+    assert metrics.clear_mot_match(tracks, [4, 5], truth).tolist() == [5, 4]
+    assert metrics.clear_mot_match(tracks, [4, 5], truth, previous).tolist() == [4, 5]
+    # a match no longer within c is dropped, and the target takes the nearest free track
+    far = np.array([[160.0, 0.0], [15.0, 0.0], [0.0, 5.0]])
+    assert metrics.clear_mot_match(far, [4, 5, 6], truth, previous).tolist() == [6, 5]
+    # a previous track no longer reported (held lost) matches nothing
+    assert metrics.clear_mot_match(tracks[1:], [5], truth, previous).tolist() == [NO, 5]
 
 
 def test_identity_switches_by_hand():
-    # one UAV, two targets over 8 samples; target 1's track: 1 1 2 2 - 3 3 1 -> two switches
-    # (1 to 2, 3 to 1; a gap between 2 and 3 is not a switch); target 2 keeps track 5 throughout
-    track = np.array([[[1, 5], [1, 5], [2, 5], [2, 5], [NO, 5], [3, 5], [3, 5], [1, 5]]])
-    assert metrics.identity_switches(track).tolist() == [2, 0]
+    # one UAV, two targets over 8 samples; target 1's track: 1 1 2 2 - 3 3 1 -> three switches
+    # (1 to 2, 2 to 3 across the gap, 3 to 1: CLEAR MOT's mismatches); target 2's: 5 5 - - 5 5 6 6
+    # -> one (a gap back to the same track is none)
+    track = np.array([[[1, 5], [1, 5], [2, NO], [2, NO], [NO, 5], [3, 5], [3, 6], [1, 6]]])
+    assert metrics.identity_switches(track).tolist() == [3, 1]
 
 
-def _assignment_record(track, errors, false_tracks, times):
+def _assignment_record(track, errors, false_tracks, times, lost_tracks=None):
     u, t, k = track.shape
     return metrics.RunRecord("cooperative", 0, np.asarray(times, float), np.zeros((u, t, k, 2)),
-                             np.zeros((t, k, 2)), np.ones((u, t, k)), own_assigned_track=track,
-                             own_assigned_abs_error_m=errors, own_false_tracks=np.asarray(false_tracks))
+                             np.zeros((t, k, 2)), np.ones((u, t, k)), own_matched_track=track,
+                             own_assigned_abs_error_m=errors, own_false_tracks=np.asarray(false_tracks),
+                             own_lost_tracks=None if lost_tracks is None else np.asarray(lost_tracks))
 
 
 def test_assignment_summary_by_hand():
@@ -201,11 +221,13 @@ def test_assignment_summary_by_hand():
     errors[0, :, 0] = [[1.0, 2.0]] * 8
     errors[0, 4, 0] = np.nan  # target 1 unassigned at sample 5
     errors[0, :, 1] = [[10.0, 0.0]] * 4 + [[20.0, 4.0]] * 4
-    rec = _assignment_record(track, errors, [[0, 0, 1, 1, 2, 0, 0, 0]], np.arange(1, 9) * 0.5)
+    rec = _assignment_record(track, errors, [[0, 0, 1, 1, 2, 0, 0, 0]], np.arange(1, 9) * 0.5,
+                             [[0, 0, 0, 0, 1, 1, 0, 0]])
     a = metrics.assignment_summary([rec])
-    # 8 samples every 0.5 s stand for 4 s: 2 switches -> 50 per 100 s, 0 -> 0; their mean 25
-    assert a["identity_switches_per_target_per_100s"] == pytest.approx(25.0)
+    # 8 samples every 0.5 s stand for 4 s: 3 switches -> 75 per 100 s, 0 -> 0; their mean 37.5
+    assert a["identity_switches_per_target_per_100s"] == pytest.approx(37.5)
     assert a["false_tracks_per_uav"] == pytest.approx(4 / 8)
+    assert a["lost_tracks_per_uav"] == pytest.approx(2 / 8)
     t1, t2 = a["per_target"]
     assert (t1["mean_abs_north_m"], t1["mean_abs_east_m"], t1["assigned_fraction"]) == pytest.approx((1.0, 2.0, 7 / 8))
     assert (t2["mean_abs_north_m"], t2["mean_abs_east_m"], t2["assigned_fraction"]) == pytest.approx((15.0, 2.0, 1.0))
@@ -234,11 +256,12 @@ def test_the_error_through_the_assignment_is_the_id_based_error_near_each_target
                             np.empty((uavs, samples), int))
     for u in range(uavs):
         for t in range(samples):
-            a = metrics.assigned_sample(estimates[u, t], ids, truth[t])
-            track[u, t], errors[u, t], false[u, t] = a.track_of_target, a.abs_error_m, a.false_tracks
+            a = metrics.assigned_sample(estimates[u, t], truth[t])
+            track[u, t] = metrics.clear_mot_match(estimates[u, t], ids, truth[t], track[u, t - 1] if t else None)
+            errors[u, t], false[u, t] = a.abs_error_m, a.false_tracks
     by_id = np.abs(estimates - truth[None])
     record = metrics.RunRecord("cooperative", 0, np.arange(1, samples + 1) * 0.5, by_id, by_id[0], np.ones((uavs, samples, k)),
-                               own_assigned_track=track, own_assigned_abs_error_m=errors, own_false_tracks=false)
+                               own_matched_track=track, own_assigned_abs_error_m=errors, own_false_tracks=false)
     m = metrics.summarize_method([record])
     a = m["assignment"]
     assert (track == np.array(ids)).all() and a["identity_switches_per_target_per_100s"] == 0.0

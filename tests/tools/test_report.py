@@ -100,7 +100,7 @@ def test_the_assignment_table_is_shown_when_measured():
     T, K = 4, 3
     track = np.tile(np.array([1, 2, 3]), (2, T, 1))
     track[0, 2, 0] = 4  # UAV 1's target 1: track 1, 1, 4, 1 -> two switches over 4 s
-    measured = dataclasses.replace(_record("cooperative", 10.0), own_assigned_track=track,
+    measured = dataclasses.replace(_record("cooperative", 10.0), own_matched_track=track,
                                    own_assigned_abs_error_m=np.full((2, T, K, 2), 6.0),
                                    own_false_tracks=np.array([[0, 1, 0, 1], [0, 0, 0, 0]]))
     text = report.tables_markdown(metrics.summarize({"cooperative": [measured]}, "d", 100.0, 1))
