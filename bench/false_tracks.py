@@ -1,19 +1,19 @@
 """Where the false tracks come from: the study behind docs/results/association.md, "False tracks".
 
-A *false track* (``summary.json``'s ``assignment.false_tracks_per_uav``) is a track the UAV
-reports (all but those it holds lost, 1-sigma major axis beyond 150 m) that GOSPA's optimal
-assignment (c = 100 m) gives no target. Runs Method 2 on seeds 1..RUNS of a scenario and, at
-the bench's sample instants (every 0.5 s from 2 s, ``bench/sampled_run.py``), splits the false
-tracks per UAV:
+A *false track* is a track that GOSPA's optimal assignment (c = 100 m) gives no target.
+``summary.json`` counts those the UAV reports (:mod:`gcs.reporting`: the tracks whose report
+lowers the expected GOSPA). This study counts them among every track the UAV holds but those
+whose 1-sigma major axis exceeds the filter's lost limit (150 m), as if it reported them all.
+Runs Method 2 on seeds 1..RUNS of a scenario and, at the bench's sample instants (every 0.5 s
+from 2 s, ``bench/sampled_run.py``), splits those false tracks per UAV:
 
 - by the track's 1-sigma major axis (m): a track 100 m off with a 120 m sigma is imprecise but
   consistent; one with 20 m is wrong;
 - by its origin: the cue's tracks, and those started from detections (:mod:`gcs.unnamed_detections`);
 - whether a true target lies within its 2-sigma major axis.
 
-And the counterfactual report: were each UAV to report only the tracks whose report lowers the
-expected GOSPA under its own Gaussian (the minimum-mean-GOSPA decision, :func:`worth_reporting`),
-its false tracks, missed targets and GOSPA.
+And, beside the GOSPA of all those held, the false tracks, missed targets and GOSPA of the
+tracks the UAV reports (:func:`gcs.reporting.reported`), as ``summary.json`` has them.
 
 Usage: python -m bench.false_tracks [RUNS] [PROCESSES] [SCENARIO], from the project root (the
 default scenario without SCENARIO). Prints a table; asserts nothing.
@@ -21,7 +21,6 @@ default scenario without SCENARIO). Prints a table; asserts nothing.
 
 from __future__ import annotations
 
-import math
 import sys
 from multiprocessing import Pool
 
@@ -29,34 +28,11 @@ import numpy as np
 
 from bench.sampled_run import sample_instants
 from mission.scenario import load_scenario
-from tools.gospa import CUTOFF_M, assign
+from gcs.reporting import reported
+from tools.gospa import assign
 
 SIGMA_EDGES_M = (0.0, 25.0, 50.0, 100.0, 150.0)
-"""The 1-sigma major axes (m) the false tracks are split by: the last edge is the lost limit."""
-ANGLES = np.linspace(0.0, math.pi, 64, endpoint=False) + math.pi / 128
-"""Directions of the quadrature over a Gaussian's angle (midpoints; the error is symmetric)."""
-
-
-def expected_cut_error_m(cov_ne_m2: np.ndarray, c: float = CUTOFF_M) -> float:
-    """E[min(|e|, c)] for a zero-mean 2-D Gaussian error of covariance ``cov_ne_m2`` (m): in
-    polar form, with g(theta) = u^T Sigma^-1 u along the direction u, P(|e| > r) =
-    (1 / (2 pi sqrt|Sigma|)) int exp(-r^2 g / 2) / g dtheta; its integral over r from 0 to c is
-    int sqrt(pi / (2 g)) erf(c sqrt(g / 2)) / g dtheta, here by the midpoint rule."""
-    info = np.linalg.inv(cov_ne_m2)
-    u = np.stack([np.cos(ANGLES), np.sin(ANGLES)], axis=1)
-    g = np.einsum("ai,ij,aj->a", u, info, u)
-    inner = np.sqrt(math.pi / (2.0 * g)) * np.array([math.erf(x) for x in c * np.sqrt(g / 2.0)]) / g
-    return float(inner.mean() * 2.0 * math.pi / (2.0 * math.pi * math.sqrt(np.linalg.det(cov_ne_m2))))
-
-
-def worth_reporting(cov_ne_m2: np.ndarray, c: float = CUTOFF_M) -> bool:
-    """Whether reporting a track of this covariance lowers the expected GOSPA (p = 1, alpha = 2):
-    reported it costs E[min(|e|, c)] (a pair at or beyond c costs c / 2 false plus c / 2
-    missed), unreported its target costs c / 2 missed: optimal GOSPA estimation (the estimate
-    that minimises the expected GOSPA under the posterior; Garcia-Fernandez and Svensson, "Spooky
-    effect in optimal OSPA estimation and how GOSPA solves it", Proc. FUSION 2019) for one target
-    of certain existence, neglecting the other targets' share of the assignment."""
-    return expected_cut_error_m(cov_ne_m2, c) < c / 2.0
+"""The 1-sigma major axes (m) the tracks are split by: the last edge is the filter's lost limit."""
 
 
 def _job(args: tuple[str | None, int]) -> dict[str, np.ndarray]:
@@ -84,7 +60,7 @@ def _job(args: tuple[str | None, int]) -> dict[str, np.ndarray]:
                 out["false"][bucket] += 1
                 out["started_false"] += k.target_ids[row] not in run.cue.target_ids
                 out["within_2_sigma"] += np.min(np.hypot(*(true_p - k.p_ne_m[row]).T)) <= 2.0 * sigma[row]
-            report = [row for row in held if worth_reporting(k.cov_ne_m2[row])]
+            report = np.flatnonzero(reported(k.cov_ne_m2))
             r = assign(k.p_ne_m[report], true_p)
             out["report_false"] += r.false_estimates
             out["report_missed"] += int(np.count_nonzero(r.estimate_of_truth < 0))
@@ -104,13 +80,13 @@ def main(argv: list[str]) -> int:
     print(f"{path or 'default scenario'}, Method 2, seeds 1-{runs}; per UAV and sample:")
     print("| 1-sigma major axis | " + " | ".join(labels) + " | all |")
     print("|---|" + "---|" * (len(labels) + 1))
-    for key, name in (("held", "tracks reported"), ("false", "false tracks")):
+    for key, name in (("held", "tracks held"), ("false", "false tracks among them")):
         row = total[key] / n
         print(f"| {name} | " + " | ".join(f"{v:.3f}" for v in row) + f" | {row.sum():.3f} |")
     print(f"false tracks started from detections: {total['started_false'][0] / n:.3f}; "
           f"false with a target within 2 sigma: {total['within_2_sigma'][0] / n:.3f}")
-    print(f"GOSPA as reported: {total['gospa'][0] / n:.1f} m; reporting only tracks worth it "
-          f"(minimum mean GOSPA): {total['report_gospa'][0] / n:.1f} m, "
+    print(f"GOSPA of every track held: {total['gospa'][0] / n:.1f} m; of the tracks reported "
+          f"(gcs.reporting): {total['report_gospa'][0] / n:.1f} m, "
           f"{total['report_false'][0] / n:.3f} false tracks, {total['report_missed'][0] / n:.3f} targets missed")
     return 0
 

@@ -16,6 +16,7 @@ import numpy as np
 
 from protocol import messages
 from protocol.units import GeoOrigin
+from gcs.reporting import reported
 from tools.gospa import gospa
 from tools.metrics import SEEN_WITHIN_S, ConflictCounts, RunRecord
 from vehicle_sim.targets import TargetTruth
@@ -86,6 +87,11 @@ class LiveMonitor:
                 logdet[i, k] = np.linalg.slogdet(est.cov)[1]
         return err, nees, logdet
 
+    def _reported(self, uav: int) -> np.ndarray:
+        """(K,) bool: which of the UAV's latest estimates it reports (:mod:`gcs.reporting`), the
+        ones GOSPA scores as in lockstep."""
+        return reported(np.array([self.views[uav].estimates[t].cov[:2, :2] for t in self.target_ids]))
+
     def _positions(self, uav: int) -> tuple[np.ndarray, np.ndarray]:
         """(K, 2) the UAV's latest estimated positions and the truth at each estimate's own time."""
         estimates = [self.views[uav].estimates[t] for t in self.target_ids]
@@ -105,7 +111,7 @@ class LiveMonitor:
         self._nees.append(nees)
         self._seen.append([[self._observed_within(u, t, t_s, SEEN_WITHIN_S) for t in self.target_ids]
                            for u in self.uav_ids])
-        self._gospa.append([_gospa_parts(*positions[u]) for u in self.uav_ids])
+        self._gospa.append([_gospa_parts(positions[u][0][self._reported(u)], positions[u][1]) for u in self.uav_ids])
         self._first_uav_estimates.append(positions[self.uav_ids[0]][0].tolist())
 
     def first_uav_estimates(self) -> dict:

@@ -21,10 +21,9 @@ At every sample instant the run measures, against the truth, each UAV's own esti
 target and the team's best (smallest covariance determinant), giving a
 :class:`tools.metrics.RunRecord`. The id-based measures pair the cue's targets with their tracks;
 the label-free ones (GOSPA, what its assignment gives, and the identity switches) take every
-track the UAV holds, the cue's and those it started since, but those it holds lost: an estimate
-whose 1-sigma major axis exceeds the filter's lost limit (``lost_sigma_m``, 150 m, beyond GOSPA's
-c) says the tracker does not know where that target is (:func:`tools.metrics.assigned_sample`,
-:func:`tools.metrics.clear_mot_match`).
+track the UAV reports, the cue's and those it started since: those whose report lowers the
+expected GOSPA under their own covariance (:func:`gcs.reporting.reported`;
+:func:`tools.metrics.assigned_sample`, :func:`tools.metrics.clear_mot_match`).
 """
 
 from __future__ import annotations
@@ -38,6 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from gcs.config import METHOD_MODES, tracker_setup
+from gcs.reporting import reported
 from gcs.tracker import Link, TrackerNode
 from protocol.bus import BROADCAST, Bus, ChannelModel
 from protocol.codec import Codec
@@ -84,7 +84,7 @@ class Sample:
     own_matched_track: np.ndarray  # (U, K) int: id of the track CLEAR MOT matches to target k, or NO_TRACK
     own_assigned_abs_error_m: np.ndarray  # (U, K, 2): |north|, |east| error of GOSPA's assigned track, NaN for none
     own_false_tracks: np.ndarray  # (U,) int: reported tracks GOSPA assigns to no target
-    own_lost_tracks: np.ndarray  # (U,) int: tracks held lost (spread beyond lost_sigma_m), not scored
+    own_unreported_tracks: np.ndarray  # (U,) int: tracks held but not reported (gcs.reporting), not scored
 
 
 def _tlog_time_us(t_s: float) -> int:
@@ -238,7 +238,7 @@ class LockstepRun:
     def sample(self, t_s: float) -> Sample:
         """What the trackers know at ``t_s``, against the truth (see :class:`Sample`)."""
         true_p, _ = self.truth.state_at(t_s)
-        errors, nees, logdets, seen, positions, assigned, lost = [], [], [], [], [], [], []
+        errors, nees, logdets, seen, positions, assigned, unreported = [], [], [], [], [], [], []
         cued = len(self.cue.target_ids)
         for uav in self.uavs:
             tracks = uav.tracker.tracks
@@ -254,14 +254,12 @@ class LockstepRun:
             logdets.append(np.linalg.slogdet(k.cov_pos_vel[:cued])[1])
             last = [tracks.filters[t].last_observed_s for t in self.cue.target_ids]
             seen.append([s is not None and t_s - s <= SEEN_WITHIN_S for s in last])
-            major_sigma_m = np.sqrt(np.linalg.eigvalsh(k.cov_ne_m2)[:, -1])
-            held_lost = major_sigma_m > [tracks.filters[t].config.lost_sigma_m for t in k.target_ids]
-            reported = np.flatnonzero(~held_lost)
-            ids = [k.target_ids[i] for i in reported]
-            assigned.append(assigned_sample(k.p_ne_m[reported], true_p))  # label-free
-            self._matched[uav.tracker.sysid - 1] = clear_mot_match(k.p_ne_m[reported], ids, true_p,
+            shown = np.flatnonzero(reported(k.cov_ne_m2))
+            ids = [k.target_ids[i] for i in shown]
+            assigned.append(assigned_sample(k.p_ne_m[shown], true_p))  # label-free
+            self._matched[uav.tracker.sysid - 1] = clear_mot_match(k.p_ne_m[shown], ids, true_p,
                                                                    self._matched[uav.tracker.sysid - 1])
-            lost.append(int(held_lost.sum()))
+            unreported.append(len(k.target_ids) - shown.size)
             positions.append(p_ne)
         errors_a, logdets_a = np.array(errors), np.array(logdets)
         best = np.argmin(logdets_a, axis=0)  # per target: the UAV with the smallest |P|
@@ -269,7 +267,7 @@ class LockstepRun:
         return Sample(errors_a, team, np.array(nees), np.array(seen, bool),
                       np.array([a.gospa_parts for a in assigned]), np.array(positions),
                       np.array(self._matched), np.array([a.abs_error_m for a in assigned]),
-                      np.array([a.false_tracks for a in assigned]), np.array(lost))
+                      np.array([a.false_tracks for a in assigned]), np.array(unreported))
 
     def run(self, duration_s: float, sample_period_s: float = SAMPLE_PERIOD_S,
             record_trajectories: bool = False) -> RunRecord:
@@ -313,7 +311,7 @@ class LockstepRun:
             own_matched_track=np.stack([s.own_matched_track for s in samples], axis=1),
             own_assigned_abs_error_m=np.stack([s.own_assigned_abs_error_m for s in samples], axis=1),
             own_false_tracks=np.stack([s.own_false_tracks for s in samples], axis=1),
-            own_lost_tracks=np.stack([s.own_lost_tracks for s in samples], axis=1),
+            own_unreported_tracks=np.stack([s.own_unreported_tracks for s in samples], axis=1),
             gimbal_conflicts=tuple(self._counts(u.tracker.gimbal_tally) for u in self.uavs),
             path_conflicts=tuple(self._counts(u.tracker.path_tally) for u in self.uavs),
             extra=extra,

@@ -14,10 +14,12 @@ an experiment into the ``summary.json`` contract of the experiment command.
 * Coverage: a target is *seen* by a UAV at a sample if that UAV observed it itself within the
   last :data:`SEEN_WITHIN_S` (``bench/camera_coverage.py``'s rule); the team sees it if any UAV
   does. Counted over the samples from :data:`COVERAGE_FROM_S` on.
-* GOSPA (:mod:`tools.gospa`, c = 100 m, p = 1, alpha = 2) of each UAV's own estimates against the
-  true positions at each sample: label-free, in metres, split into localisation, missed and false.
-* Through GOSPA's optimal assignment of each UAV's reported tracks (all but those it holds lost,
-  whose spread is beyond the filter's ``lost_sigma_m``; ``tools.lockstep``) to the truth at each sample (:func:`assigned_sample`): false tracks (tracks assigned to no
+* GOSPA (:mod:`tools.gospa`, c = 100 m, p = 1, alpha = 2) of each UAV's reported estimates
+  against the true positions at each sample: label-free, in metres, split into localisation,
+  missed and false.
+* Through GOSPA's optimal assignment of each UAV's reported tracks (those whose report lowers
+  the expected GOSPA, :mod:`gcs.reporting`; ``tools.lockstep``) to the truth at each sample
+  (:func:`assigned_sample`): false tracks (tracks assigned to no
   target) per UAV, and Table II's error of each target's assigned track.
 * Identity switches per target per 100 s, by CLEAR MOT's correspondence (:func:`clear_mot_match`):
   a target keeps the track it was matched to while that track stays within c of it; a switch is
@@ -82,7 +84,7 @@ class RunRecord:
     own_matched_track: np.ndarray | None = None  # (U, T, K) int: id of the track CLEAR MOT matches to target k, or NO_TRACK
     own_assigned_abs_error_m: np.ndarray | None = None  # (U, T, K, 2): |north|, |east| error of GOSPA's assigned track, NaN for none
     own_false_tracks: np.ndarray | None = None  # (U, T) int: tracks GOSPA assigns to no target
-    own_lost_tracks: np.ndarray | None = None  # (U, T) int: tracks held lost (spread beyond lost_sigma_m), not scored
+    own_unreported_tracks: np.ndarray | None = None  # (U, T) int: tracks held but not reported (gcs.reporting), not scored
     extra: dict = field(default_factory=dict)
 
     @property
@@ -308,7 +310,7 @@ def gospa_summary(records: Sequence[RunRecord]) -> dict | None:
 
 def assignment_summary(records: Sequence[RunRecord]) -> dict | None:
     """What the reported tracks say against the truth, not by id (module docstring): identity
-    switches per target per 100 s (mean over runs, UAVs and targets), false and lost tracks per
+    switches per target per 100 s (mean over runs, UAVs and targets), false and unreported tracks per
     UAV (mean over runs, UAVs and samples), and Table II's own error through the assignment: per
     target the mean absolute north and east error of its assigned tracks over the samples at which
     one is assigned (``assigned_fraction`` of them), and the mean of those per-target means. None
@@ -317,7 +319,7 @@ def assignment_summary(records: Sequence[RunRecord]) -> dict | None:
         return None
     rates = [identity_switches(r.own_matched_track) * PER_S / _sampled_span_s(r.times_s) for r in records]
     false = np.concatenate([np.asarray(r.own_false_tracks, float).reshape(-1) for r in records])
-    lost = [np.asarray(r.own_lost_tracks, float).reshape(-1) for r in records if r.own_lost_tracks is not None]
+    unreported = [np.asarray(r.own_unreported_tracks, float).reshape(-1) for r in records if r.own_unreported_tracks is not None]
     errors = np.concatenate([np.asarray(r.own_assigned_abs_error_m, float) for r in records], axis=1)  # (U, T*, K, 2)
     assigned = ~np.isnan(errors[..., 0])  # (U, T*, K)
     per_target = []
@@ -330,7 +332,7 @@ def assignment_summary(records: Sequence[RunRecord]) -> dict | None:
     return {
         "identity_switches_per_target_per_100s": float(np.concatenate(rates).mean()),
         "false_tracks_per_uav": float(false.mean()) if false.size else 0.0,
-        "lost_tracks_per_uav": float(np.concatenate(lost).mean()) if lost else None,
+        "unreported_tracks_per_uav": float(np.concatenate(unreported).mean()) if unreported else None,
         "mean_abs_north_m": _mean_of_known([t["mean_abs_north_m"] for t in per_target]),
         "mean_abs_east_m": _mean_of_known([t["mean_abs_east_m"] for t in per_target]),
         "per_target": per_target,

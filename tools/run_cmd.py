@@ -136,7 +136,19 @@ def _port_from_first_line(child: Child, stop: StopSignal, timeout_s: float = 30.
     try:
         return int(line.strip().rsplit(":", 1)[1])
     except (IndexError, ValueError):
+        if not line and _exited(child, within_s=2.0):  # end of its output: it died before it could say
+            raise ChildFailed(child, f"died with exit status {child.process.returncode} "
+                                     "before it reported its port") from None
         raise ChildFailed(child, f"did not report its port (first line {line.strip()!r})") from None
+
+
+def _exited(child: Child, within_s: float) -> bool:
+    """Whether the child has exited, or does within ``within_s``."""
+    try:
+        child.process.wait(timeout=within_s)
+    except subprocess.TimeoutExpired:
+        return False
+    return True
 
 
 class ChildFailed(RuntimeError):

@@ -62,3 +62,19 @@ def test_nothing_is_sampled_before_every_tracker_has_every_target(setting):
     _send(monitor, origin, 1, 1, 1.0, truth.state_at(1.0)[0][0], 1.0)
     monitor.sample(1.0)
     assert monitor.record(3, 0.1, 2.0) is None
+
+
+def test_gospa_scores_only_the_estimates_a_tracker_reports(setting):
+    """An estimate whose covariance says the tracker does not know where the target is (1-sigma
+    60 m: gcs.reporting) is not scored: its target counts as missed (c / 2), not as well false."""
+    truth, origin = setting
+    monitor = LiveMonitor(truth, origin, 1, 5, "cooperative")
+    t_s = 10.0
+    true_p, _ = truth.state_at(t_s)
+    for k in range(5):
+        est = messages.TargetEstimate(t_s, k + 1, true_p[k] + [3.0, 4.0], np.zeros(2),
+                                      np.diag([3600.0 if k == 4 else 25.0] * 2 + [1.0, 1.0]), None)
+        wire = Codec(1, 191).encode(est.to_mavlink(origin))
+        monitor.on_message(Codec(255, 190).feed(wire, end_of_packet=True)[0])
+    monitor.sample(t_s)
+    assert monitor.record(3, 0.1, 2.0).own_gospa_m[0, 0] == pytest.approx([20.0, 50.0, 0.0], abs=0.1)

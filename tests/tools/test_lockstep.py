@@ -103,7 +103,7 @@ def test_the_assignment_to_the_truth_is_recorded_and_agrees_with_the_ids(scenari
     """Where a target is matched to its own track (identities known), the error through GOSPA's
     assignment is nearly always the id-based error (the two differ only where the optimal
     assignment swaps two near targets that CLEAR MOT's matches keep); a UAV's tracks are its 5
-    cued ones, reported (assigned or false) or held lost."""
+    cued ones, reported (assigned or false) or not."""
     rec = run_once(scenario, 2, "cooperative", 10.0)
     uavs, samples, targets = rec.own_nees.shape
     assert rec.own_matched_track.shape == (uavs, samples, targets)
@@ -113,4 +113,4 @@ def test_the_assignment_to_the_truth_is_recorded_and_agrees_with_the_ids(scenari
     same = (rec.own_assigned_abs_error_m == rec.own_abs_error_m).all(axis=-1)
     assert same[own].mean() > 0.95
     assigned = (~np.isnan(rec.own_assigned_abs_error_m[..., 0])).sum(axis=2)
-    np.testing.assert_array_equal(assigned + rec.own_false_tracks + rec.own_lost_tracks, targets)
+    np.testing.assert_array_equal(assigned + rec.own_false_tracks + rec.own_unreported_tracks, targets)

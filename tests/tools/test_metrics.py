@@ -207,12 +207,12 @@ def test_identity_switches_by_hand():
     assert metrics.identity_switches(track).tolist() == [3, 1]
 
 
-def _assignment_record(track, errors, false_tracks, times, lost_tracks=None):
+def _assignment_record(track, errors, false_tracks, times, unreported_tracks=None):
     u, t, k = track.shape
     return metrics.RunRecord("cooperative", 0, np.asarray(times, float), np.zeros((u, t, k, 2)),
                              np.zeros((t, k, 2)), np.ones((u, t, k)), own_matched_track=track,
                              own_assigned_abs_error_m=errors, own_false_tracks=np.asarray(false_tracks),
-                             own_lost_tracks=None if lost_tracks is None else np.asarray(lost_tracks))
+                             own_unreported_tracks=None if unreported_tracks is None else np.asarray(unreported_tracks))
 
 
 def test_assignment_summary_by_hand():
@@ -227,7 +227,7 @@ def test_assignment_summary_by_hand():
     # 8 samples every 0.5 s stand for 4 s: 3 switches -> 75 per 100 s, 0 -> 0; their mean 37.5
     assert a["identity_switches_per_target_per_100s"] == pytest.approx(37.5)
     assert a["false_tracks_per_uav"] == pytest.approx(4 / 8)
-    assert a["lost_tracks_per_uav"] == pytest.approx(2 / 8)
+    assert a["unreported_tracks_per_uav"] == pytest.approx(2 / 8)
     t1, t2 = a["per_target"]
     assert (t1["mean_abs_north_m"], t1["mean_abs_east_m"], t1["assigned_fraction"]) == pytest.approx((1.0, 2.0, 7 / 8))
     assert (t2["mean_abs_north_m"], t2["mean_abs_east_m"], t2["assigned_fraction"]) == pytest.approx((15.0, 2.0, 1.0))

@@ -1,12 +1,12 @@
-"""The false-track study's report decision (bench/false_tracks.py): the expected cut error of a
-Gaussian against its closed form and a sampled one, and the minimum-mean-GOSPA rule."""
+"""Which tracks a tracker reports (gcs.reporting): the expected cut error of a Gaussian against
+its closed form and a sampled one, and the report rule's break-even."""
 
 import math
 
 import numpy as np
 import pytest
 
-from bench.false_tracks import expected_cut_error_m, worth_reporting
+from gcs.reporting import expected_cut_error_m, reported
 
 
 @pytest.mark.parametrize("sigma_m", [5.0, 40.0, 120.0])
@@ -23,8 +23,10 @@ def test_the_expected_cut_error_of_an_elongated_gaussian_matches_samples():
     assert expected_cut_error_m(cov) == pytest.approx(sampled.mean(), abs=4.0 * sampled.std() / math.sqrt(e.shape[0]))
 
 
-def test_a_track_is_worth_reporting_below_about_40_m_of_round_sigma():
+def test_a_track_is_reported_below_about_40_m_of_round_sigma():
     """Reported, a track costs E[min(|e|, 100)]; unreported, its target costs 50 m: the break-even
-    round sigma is between 40 and 41 m (49.5 and 50.6 m expected)."""
-    assert worth_reporting(np.eye(2) * 40.0**2) and not worth_reporting(np.eye(2) * 41.0**2)
-    assert not worth_reporting(np.diag([10.0**2, 200.0**2]))  # long along one axis
+    round sigma is between 40 and 41 m (49.5 and 50.6 m expected). One covariance or many."""
+    covs = np.array([np.eye(2) * 40.0**2, np.eye(2) * 41.0**2, np.diag([10.0**2, 200.0**2])])
+    assert reported(covs).tolist() == [True, False, False]  # the last: long along one axis
+    assert expected_cut_error_m(covs).shape == (3,)
+    assert reported(np.zeros((0, 2, 2))).shape == (0,)
