@@ -431,14 +431,9 @@ class TargetFilter:
     # ----------------------------------------------------------------- measurement update
     def update(self, m: LosMeasurement) -> UpdateOutcome:
         """Apply one line-of-sight measurement (eq. 10, Joseph form); see the module docstring."""
-        cfg = self.config
-        lag = self._t_s - m.t_s
-        if lag > cfg.max_lag_s:
-            self.n_dropped += 1
+        lag = self._lag_behind(m)
+        if lag is None:
             return UpdateOutcome.DROPPED_STALE
-        if lag < 0.0:
-            self.predict(m.t_s, m.p_uav_ned_m, m.v_uav_ned_mps)
-            lag = 0.0
         if self.is_lost:
             return self._reinitialise(m)
 
@@ -455,6 +450,18 @@ class TargetFilter:
         self._observed(m.t_s)
         self.n_accepted += 1
         return UpdateOutcome.ACCEPTED
+
+    def _lag_behind(self, m: LosMeasurement) -> float | None:
+        """How far (s) the filter is ahead of measurement ``m``, predicted to it first if ``m`` is
+        newer (lag 0); None, counted as dropped, if ``m`` is older than ``max_lag_s``."""
+        lag = self._t_s - m.t_s
+        if lag > self.config.max_lag_s:
+            self.n_dropped += 1
+            return None
+        if lag < 0.0:
+            self.predict(m.t_s, m.p_uav_ned_m, m.v_uav_ned_mps)
+            lag = 0.0
+        return lag
 
     def update_pda(self, ms: Sequence[LosMeasurement], betas: Sequence[float]) -> UpdateOutcome:
         """The PDA update with one frame's measurements ``ms`` and their association
@@ -479,14 +486,10 @@ class TargetFilter:
             raise ValueError(f"one beta in [0, 1] per measurement, summing to <= 1, got {betas}")
         if any(m.t_s != ms[0].t_s for m in ms):
             raise ValueError("the measurements of a PDA update are of one frame (one t_s)")
-        cfg, first = self.config, ms[int(np.argmax(betas))]
-        lag = self._t_s - first.t_s
-        if lag > cfg.max_lag_s:
-            self.n_dropped += 1
+        first = ms[int(np.argmax(betas))]
+        lag = self._lag_behind(first)
+        if lag is None:
             return UpdateOutcome.DROPPED_STALE
-        if lag < 0.0:
-            self.predict(first.t_s, first.p_uav_ned_m, first.v_uav_ned_mps)
-            lag = 0.0
         if self.is_lost:
             return self._reinitialise(first)
         states, weights = self._pda_hypotheses(ms, betas, lag, first)
