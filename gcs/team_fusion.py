@@ -69,17 +69,21 @@ class TeamFusion:
         none of ours are paired with our located ones that peer does not send."""
         labels, max_age_s = self.team.labels, self.setup.team_fusion.peer_estimate_max_age_s
         sigma = self.setup.filter_config.sigma_accel_mps2
-        started = [t for t in self.tracks.target_ids if t not in labels.cued]
+        started = [t for t in self.tracks.target_ids if labels.pairable(t)]
         located = {t: self.tracks.own_estimate(t) for t in started if not track_is_lost(self.search, self.tracks, t)}
         sent: dict[int, set[int]] = {}  # peer -> our tracks it sends
         for own, est in located.items():
             for peer in self.team.peer_estimates(own, now_s, max_age_s):
+                if self.guard.is_banned(peer.source_sysid, now_s):
+                    continue
                 if labels.agrees(est, peer, now_s, sigma):
                     sent.setdefault(peer.source_sysid, set()).add(own)
                 else:
                     labels.split(peer.source_sysid, own)
                     self.team.drop_estimate(peer.source_sysid, own)
         for sysid, unresolved in self.team.unresolved_tracks(now_s, max_age_s).items():
+            if self.guard.is_banned(sysid, now_s):
+                continue
             candidates = {t: est for t, est in located.items() if t not in sent.get(sysid, ())}
             for peer_track, own in labels.associate(sysid, unresolved, candidates, now_s, sigma):
                 self.team.adopt_unresolved(peer_track, own)

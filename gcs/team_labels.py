@@ -7,9 +7,13 @@ by its *label*, with the sender's own number for it beside it (TARGET_ESTIMATE `
 
 * a cued track's label is the cue's id, the same on every UAV: peers' estimates of it pair by
   label, as with identities known;
-* a track started from detections is labelled with its own id until it is associated with a
-  peer's track, then with the lower of the two labels (the deterministic rule: a label only ever
-  moves down, and both sides of a pair settle on the same one once each has heard the other).
+* a track started from detections without identity (:mod:`gcs.unnamed_detections`, ids from
+  ``NEW_TRACK_ID_BASE`` up) is labelled with its own id until it is associated with a peer's
+  such track, then with the lower of the two labels (the deterministic rule: a label moves down,
+  and both sides of a pair settle on the same one once each has heard the other), unless that
+  label is one of our own tracks' ids (then ours keeps its own, and the pair holds by number);
+* a track the detector named (not in the cue) goes by its name, as a cued one: it pairs by
+  label only.
 
 Each plan, :meth:`TeamLabels.associate` pairs the peers' tracks that resolve to none of ours
 with our tracks that the peer does not already send, one peer at a time (track-to-track
@@ -21,7 +25,8 @@ located tracks take part: neither side's estimate may be a search's (TARGET_ESTI
 A pair is remembered by (peer, peer's track number), so it holds while the peer's label moves.
 
 A pair whose estimates stop agreeing (beyond the looser gate at ``SPLIT_PROBABILITY``) is split:
-forgotten, our track back to its own id as label, and that estimate not fused.
+forgotten, and that estimate not fused; our track goes back to its own id as label if it had
+taken that peer's.
 """
 
 from __future__ import annotations
@@ -33,6 +38,7 @@ import numpy as np
 
 from gcs.association import gate_distance, gnn_assign, mahalanobis
 from gcs.fusion import TrackEstimate, predict_cv
+from gcs.unnamed_detections import NEW_TRACK_ID_BASE
 
 ASSOCIATE_PROBABILITY = 0.99
 """Gate of a new pair of tracks (2-dof chi-square quantile)."""
@@ -65,16 +71,20 @@ class TeamLabels:
     """Labels of a tracker's tracks and its pairs with peers' tracks (module docstring).
 
     ``cued``: the cue's ids (their labels never move); ``held``: the ids of the tracks the tracker
-    holds now, in the order they were started (a callable: the bank grows)."""
+    holds now (a callable: the bank grows); ``started``: those of them started from detections
+    without identity, the only ones that pair (a callable too)."""
 
-    def __init__(self, cued: Collection[int], held: Callable[[], Collection[int]]) -> None:
+    def __init__(self, cued: Collection[int], held: Callable[[], Collection[int]],
+                 started: Callable[[], Collection[int]] = tuple) -> None:
         self.cued = frozenset(cued)
         self._held = held
+        self._started = started
         self._label: dict[int, int] = {}  # own track id -> label, where they differ
         self._track_of_label: dict[int, int] = {}  # the inverse
         self._pairs: dict[tuple[int, int], int] = {}  # (peer sysid, its track number) -> own id
         self._number_of: dict[tuple[int, int], int] = {}  # (peer sysid, its label) -> its number
         self._numbers: dict[int, int] = {}  # own track id -> own number (number_of)
+        self._label_from: dict[int, int] = {}  # own track id -> the peer whose label it took
         self.associate_gate = gate_distance(ASSOCIATE_PROBABILITY)
         self.split_gate = gate_distance(SPLIT_PROBABILITY)
         self.counters = LabelCounters()
@@ -92,6 +102,10 @@ class TeamLabels:
         if number is None:
             number = self._numbers[track_id] = len(self._numbers) + 1
         return number
+
+    def pairable(self, track_id: int) -> bool:
+        """Whether our track may pair with a peer's: one started from detections without identity."""
+        return track_id in self._started()
 
     def track_of(self, label: int) -> int | None:
         """Our track that goes by ``label``, or None."""
@@ -118,7 +132,7 @@ class TeamLabels:
         """Pair one peer's ``unresolved`` tracks with our ``candidates`` (own id -> own estimate
         now: located tracks started from detections that this peer does not send); returns the
         pairs formed, each remembered, with our label moved down where the peer's is lower."""
-        peers = [p for p in unresolved if not p.lost and p.track_number]
+        peers = [p for p in unresolved if not p.lost and p.track_number and p.label >= NEW_TRACK_ID_BASE]
         own_ids = sorted(candidates)
         if not peers or not own_ids:
             return []
@@ -134,8 +148,9 @@ class TeamLabels:
             self._pairs[(sysid, peer.track_number)] = own
             self._number_of[(sysid, peer.label)] = peer.track_number
             self.counters.associated += 1
-            if peer.label < self.label_of(own) and self.track_of(peer.label) is None:
+            if peer.label < self.label_of(own) and self._free(peer.label):
                 self._set_label(own, peer.label)
+                self._label_from[own] = sysid
             formed.append((peer, own))
         return formed
 
@@ -150,7 +165,7 @@ class TeamLabels:
         """Forget every pair of this peer with our track ``own``; our track back to its own id."""
         for key in [k for k, t in self._pairs.items() if k[0] == sysid and t == own]:
             del self._pairs[key]
-        if self.label_of(own) != own:
+        if self._label_from.get(own) == sysid:
             self._set_label(own, own)
         self.counters.split += 1
 
@@ -167,7 +182,13 @@ class TeamLabels:
         for key in [k for k in self._number_of if k[0] == sysid]:
             del self._number_of[key]
 
+    def _free(self, label: int) -> bool:
+        """Whether a label may be taken: no track of ours goes by it or has it as its id (so a
+        track given back its own id never meets another of that label)."""
+        return self.track_of(label) is None and label not in self._held()
+
     def _set_label(self, own: int, label: int) -> None:
+        self._label_from.pop(own, None)
         old = self._label.pop(own, None)
         if old is not None:
             del self._track_of_label[old]

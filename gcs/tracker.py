@@ -145,7 +145,7 @@ class TrackerNode:
                                     own_compid=MAV_COMP_ID_ONBOARD_COMPUTER)
         self.counters = TeamCounters()
         self.guard = PeerGuard(setup.peer_guard)
-        self.labels = TeamLabels(setup.target_ids, lambda: self.tracks.target_ids)
+        self.labels = TeamLabels(setup.target_ids, lambda: self.tracks.target_ids, lambda: self.namer.started)
         self.team = TeamState(self.sysid, setup.origin, setup.target_ids, setup.plausibility,
                               self.counters, self.labels)
         self.tracks = TrackBank(self.sysid, setup.cue, setup.f_px, setup.angle_noise, setup.filter_config,

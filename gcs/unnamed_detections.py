@@ -23,15 +23,19 @@ agreement on which of a peer's tracks is which of ours is not made here).
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Callable, Collection, Sequence
 
 import numpy as np
 
 from gcs.association import TentativeTracks, gate_distance, gnn_assign, mahalanobis
+from gcs.estimation import UpdateOutcome
 from gcs.jpda import JpdaConfig, jpda
 from gcs.pose_history import ReportedPose
 from gcs.tracks import TrackBank
 from protocol import messages
+
+logger = logging.getLogger(__name__)
 
 NEW_TRACK_ID_BASE = 20000
 NEW_TRACK_IDS_PER_UAV = 100
@@ -54,6 +58,8 @@ footprint of about 5000 m^2 (the 40 x 30.6 deg image seen from 100 m at the 68 d
 the 40 m loiter: about 80 m x 65 m)."""
 
 ASSOCIATIONS = ("gnn", "jpda")
+OBSERVED = (UpdateOutcome.ACCEPTED, UpdateOutcome.REINITIALISED)
+"""The outcomes of a PDA update that count as an observation of the track (``updated``)."""
 
 
 class DetectionNamer:
@@ -65,13 +71,14 @@ class DetectionNamer:
         self.gate = gate_distance(GATE_PROBABILITY) if gate is None else gate
         self.jpda = (JpdaConfig(DETECTION_PROBABILITY, GATE_PROBABILITY, CLUTTER_DENSITY_PER_M2)
                      if association == "jpda" else None)
-        self.updated: list[int] = []  # the tracks the latest frame's PDA updates updated (jpda)
+        self.updated: list[int] = []  # the tracks the latest frame's PDA updates observed (jpda)
         self.fallbacks = 0  # clusters JPDA gave GNN instead (gcs.jpda)
         self.tentative = TentativeTracks(hits_to_confirm=3, within_frames=4, gate=self.gate)
         self._next_id = NEW_TRACK_ID_BASE + NEW_TRACK_IDS_PER_UAV * int(sysid)
         self._last_id = self._next_id + NEW_TRACK_IDS_PER_UAV - 1
         self.assigned = self.unassigned = self.reacquired = 0
         self.started: list[int] = []  # the ids of the tracks started here
+        self.refused = 0  # confirmed candidates that started no track: this tracker's ids ran out
 
     def name(self, detections: Sequence[messages.TargetDetection], pose: ReportedPose,
              tracks: TrackBank, closed: Collection[int] = (),
@@ -113,7 +120,17 @@ class DetectionNamer:
                 named.append((self._next_id, det))
                 self.started.append(self._next_id)
                 self._next_id += 1
+            else:
+                self._out_of_ids(det)
         return named
+
+    def _out_of_ids(self, det: messages.TargetDetection) -> None:
+        """A confirmed candidate with no id left for it (ids are not reused: a deleted track's
+        label and number may still be in a peer's hands): counted, and logged the first time."""
+        self.refused += 1
+        if self.refused == 1:
+            logger.warning("no track id left of the %d of this tracker: a new track at %.1f s not started "
+                           "(counted in DetectionNamer.refused)", NEW_TRACK_IDS_PER_UAV, det.time_s)
 
     def stale(self, held: Collection[int], last_observed_s: Callable[[int], float], now_s: float) -> list[int]:
         """The tracks started here, still ``held``, that no one has observed (``last_observed_s``
@@ -131,7 +148,7 @@ class DetectionNamer:
         for i, target_id in enumerate(ids):
             gated = np.flatnonzero(result.beta[i] > 0.0)
             if gated.size and tracks.observe_pda(target_id, [(fixes[j][0].x_px, fixes[j][0].y_px) for j in gated],
-                                                 result.beta[i, gated], pose) is not None:
+                                                 result.beta[i, gated], pose) in OBSERVED:
                 updated.append(target_id)
         return updated
 

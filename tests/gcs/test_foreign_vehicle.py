@@ -195,3 +195,14 @@ def test_two_trackers_that_start_their_own_tracks_of_one_target_pair_them_and_ag
     for node, own in ((first, 20100), (second, 20200)):
         error = np.hypot(*(node.tracks.own_estimate(own).p_ne - target_position(vehicles[0].t_s)))
         assert error < 15.0, (node.sysid, error)
+
+
+def test_a_tracker_whose_track_ids_ran_out_starts_no_track_and_counts_it(caplog):
+    """Ids are never reused (a deleted track's label may still be in a peer's hands): once the
+    tracker's block is spent, a confirmed candidate starts nothing, counted and logged once."""
+    node = _node()
+    node.namer._next_id = node.namer._last_id + 1  # as after 100 tracks started
+    with caplog.at_level("WARNING", logger="gcs.unnamed_detections"):
+        fly(node, ScriptedVehicle(MAV, reported_id=65535), 30.0)
+    assert node.namer.started == [] and node.namer.refused > 10
+    assert len([r for r in caplog.records if "no track id left" in r.message]) == 1

@@ -147,3 +147,33 @@ def test_a_deleted_track_loses_its_pairs_and_peers_estimates_and_its_number_is_n
     assert [p.label for p in team.unresolved_tracks(5.0, 2.0)[2]] == [20000]
     held.append(20101)
     assert labels.number_of(20101) == 3
+
+
+def test_a_peer_s_named_track_pairs_by_label_only_and_only_started_tracks_are_pairable():
+    """A peer's track labelled 7 (a target its detector named, not in our cue) is never paired
+    with our track started from unnamed detections: when we detect 7 ourselves, 7 is ours."""
+    tracks = [1, 2, 20201]
+    labels = TeamLabels(cued=(1, 2), held=lambda: tuple(tracks), started=lambda: (20201,))
+    named = PeerTrack(1, 3, 7, _estimate(7, (0.0, 0.0)), False)
+    assert labels.associate(1, [named], {20201: _estimate(20201, (1.0, 0.0), 2)}, 10.0, SIGMA_ACCEL) == []
+    assert labels.label_of(20201) == 20201 and labels.pairable(20201) and not labels.pairable(1)
+    tracks.append(7)
+    assert labels.track_of(7) == 7 and labels.resolve(1, 7, 3) == 7
+
+
+def test_a_label_that_is_one_of_our_ids_is_not_taken_and_a_split_gives_back_only_that_peer_s_label():
+    """Our 20201 takes peer 1's label 20101. Our 20202 then pairs with peer 3's track labelled
+    20201, our own 20201's id: 20202 keeps its own label (else a split of 20201 would give two
+    tracks one label). A split of 20201 with peer 3 leaves the label it took from peer 1; one with
+    peer 1 gives it back its own id."""
+    labels, _ = _labels((1, 2, 20201, 20202))
+    labels.associate(1, [PeerTrack(1, 4, 20101, _estimate(20101, (0.0, 0.0)), False)],
+                     {20201: _estimate(20201, (1.0, 0.0), 2)}, 10.0, SIGMA_ACCEL)
+    labels.associate(3, [PeerTrack(3, 5, 20201, _estimate(20201, (500.0, 0.0), 3), False)],
+                     {20202: _estimate(20202, (501.0, 0.0), 2)}, 10.0, SIGMA_ACCEL)
+    assert labels.label_of(20201) == 20101 and labels.label_of(20202) == 20202
+    assert labels.resolve(3, 20201, 5) == 20202  # the pair holds by the peer's number
+    labels.split(3, 20201)
+    assert labels.label_of(20201) == 20101
+    labels.split(1, 20201)
+    assert labels.label_of(20201) == 20201 and labels.track_of(20201) == 20201
