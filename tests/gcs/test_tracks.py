@@ -27,14 +27,20 @@ def test_bank_knowledge_is_the_filters_symmetrised():
     assert k.p_ne_m.flags.c_contiguous and k.v_ne_mps.flags.c_contiguous
 
 
-def test_a_target_not_in_the_cue_starts_at_its_first_detection_and_the_bank_is_bounded():
-    from gcs.tracks import MAX_TRACKED_TARGETS
-
+def _bank_of_target_2():
+    """A bank whose cue names target 2, started at a pose looking 0.8 rad down from 100 m."""
     cue = Cue(0.0, (TargetCue(2, np.array([100.0, 50.0]), np.zeros(2), 20.0, 2.0),))
     bank = TrackBank(1, cue, 1000.0, AngleNoise(), FilterConfig(), 500.0)
     pose = ReportedPose.from_gimbal_angles(0.5, np.array([-50.0, 0.0, -100.0]), np.array([13.0, 0.0, 0.0]),
                                            0.0, 0.0, 0.0, 0.0, -0.8)
     bank.start(pose)
+    return bank, pose
+
+
+def test_a_target_not_in_the_cue_starts_at_its_first_detection_and_the_bank_is_bounded():
+    from gcs.tracks import MAX_TRACKED_TARGETS
+
+    bank, pose = _bank_of_target_2()
     assert bank.observe(9, 0.0, 0.0, pose).name == "STARTED"  # the image centre: a fix on the ground
     assert bank.target_ids == (2, 9) and bank.filters[9].last_observed_s == 0.5
     fix = bank.filters[9].position_ne
@@ -49,11 +55,7 @@ def test_a_target_not_in_the_cue_starts_at_its_first_detection_and_the_bank_is_b
 def test_a_detection_without_identity_starts_no_track():
     from protocol.messages import NO_TARGET
 
-    cue = Cue(0.0, (TargetCue(2, np.array([100.0, 50.0]), np.zeros(2), 20.0, 2.0),))
-    bank = TrackBank(1, cue, 1000.0, AngleNoise(), FilterConfig(), 500.0)
-    pose = ReportedPose.from_gimbal_angles(0.5, np.array([-50.0, 0.0, -100.0]), np.array([13.0, 0.0, 0.0]),
-                                           0.0, 0.0, 0.0, 0.0, -0.8)
-    bank.start(pose)
+    bank, pose = _bank_of_target_2()
     assert bank.observe(NO_TARGET, 0.0, 0.0, pose) is None
     assert bank.target_ids == (2,) and bank.outcomes == {"unnamed": 1}
 
@@ -61,11 +63,7 @@ def test_a_detection_without_identity_starts_no_track():
 def test_a_started_track_is_deleted_from_the_knowledge_and_a_cued_one_never():
     import pytest
 
-    cue = Cue(0.0, (TargetCue(2, np.array([100.0, 50.0]), np.zeros(2), 20.0, 2.0),))
-    bank = TrackBank(1, cue, 1000.0, AngleNoise(), FilterConfig(), 500.0)
-    pose = ReportedPose.from_gimbal_angles(0.5, np.array([-50.0, 0.0, -100.0]), np.array([13.0, 0.0, 0.0]),
-                                           0.0, 0.0, 0.0, 0.0, -0.8)
-    bank.start(pose)
+    bank, pose = _bank_of_target_2()
     bank.observe(9, 0.0, 0.0, pose)
     bank.observe(11, 50.0, 0.0, pose)
     bank.delete(9)
