@@ -1,6 +1,6 @@
 #!/bin/sh
 # Issue 18's association study (docs/results/association.md), from the project root with the
-# virtual environment's cooptrack on PATH. About 25 minutes on a 2-core machine.
+# virtual environment's cooptrack on PATH. About 45 minutes on a 2-core machine.
 set -e
 D=docs/results/association
 M=independent,cooperative,custody
