@@ -250,12 +250,15 @@ class TeamState:
         return {sysid: t for sysid, t in held if t is not None}
 
     def unresolved_tracks(self, now_s: float, max_age_s: float) -> dict[int, list[PeerTrack]]:
-        """Per peer, its tracks younger than ``max_age_s`` that resolve to none of ours."""
+        """Per peer, its tracks younger than ``max_age_s`` that resolve to none of ours; older
+        ones are forgotten (a peer that sends ever new track numbers grows nothing)."""
         out: dict[int, list[PeerTrack]] = {}
         for key in sorted(self._unresolved):
             track = self._unresolved[key]
             if now_s - track.estimate.t_s <= max_age_s:
                 out.setdefault(track.sysid, []).append(track)
+            else:
+                del self._unresolved[key]
         return out
 
     def adopt_unresolved(self, track: PeerTrack, own: int) -> None:

@@ -177,3 +177,15 @@ def test_a_label_that_is_one_of_our_ids_is_not_taken_and_a_split_gives_back_only
     assert labels.label_of(20201) == 20101
     labels.split(1, 20201)
     assert labels.label_of(20201) == 20201 and labels.track_of(20201) == 20201
+
+
+def test_unresolved_peer_tracks_are_forgotten_once_too_old():
+    """A peer flooding estimates of 500 never-seen track numbers: they are held while young
+    enough to pair, then forgotten, so the team state does not grow with them."""
+    labels, _ = _labels((3,))
+    team = TeamState(1, ORIGIN, (3,), Plausibility(map_half_size_m=1000.0), labels=labels)
+    for number in range(1, 501):
+        est = M.TargetEstimate(5.0, 20200 + number % 100, [10.0, 20.0], [1.0, 0.0], np.eye(4), 4.5, 0, number)
+        team.on_message(est.to_mavlink(ORIGIN), 2, 5.0)
+    assert len(team.unresolved_tracks(5.0, 2.0)[2]) == 500
+    assert team.unresolved_tracks(8.0, 2.0) == {} and len(team._unresolved) == 0
