@@ -13,8 +13,8 @@ import json
 import sys
 from pathlib import Path
 
-SHORT = {"TARGET_ESTIMATE": "est", "PATH_CLAIM": "path", "GIMBAL_CLAIM": "gimbal", "TRACKER_STATUS": "status",
-         "CUSTODY_BID": "bid"}
+SHORT = {"TARGET_ESTIMATE": "est", "PATH_CLAIM": "path", "PATH_OPTIONS": "path", "GIMBAL_CLAIM": "gimbal",
+         "TRACKER_STATUS": "status", "CUSTODY_BID": "bid"}
 
 
 def rows(folder: Path) -> list[str]:

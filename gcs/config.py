@@ -82,13 +82,15 @@ class SharingConfig:
     estimate_period_s: float = 0.0
     """TARGET_ESTIMATEs go to the team at most this often (0: every plan)."""
     path_period_s: float = 0.0
-    """PATH_CLAIMs likewise (0: every plan)."""
+    """Path claims likewise (0: every plan)."""
     gimbal_period_s: float = math.inf
     """A gimbal decision's claims are sent when it is made and, if this is shorter than the hold,
     again this often until the next (inf: only when made)."""
     path_claim_timeout_s: float = PATH_CLAIM_TIMEOUT_S
     """A peer's path claims older than this are ignored by Algorithm 2 (at least two path share
     periods, likewise)."""
+    path_options_message: bool = True
+    """The ranked path targets in one PATH_OPTIONS per decision (False: one PATH_CLAIM each)."""
     events: EventSharingConfig | None = None
     """Share each estimate by events (:mod:`gcs.event_sharing`), checked every estimate period,
     instead of every estimate every period (None: the paper)."""
@@ -229,7 +231,7 @@ def tracker_setup(
             estimate_period_s=1.0 / tr.estimate_share_rate_hz, path_period_s=1.0 / tr.path_share_rate_hz,
             gimbal_period_s=1.0 / tr.gimbal_share_rate_hz,
             path_claim_timeout_s=max(PATH_CLAIM_TIMEOUT_S, 2.0 / tr.path_share_rate_hz),
-            events=event_sharing),
+            path_options_message=tr.path_claim_message == "PATH_OPTIONS", events=event_sharing),
         altitude_m=scenario.uavs.altitude_m,
         loiter_radius_m=scenario.uavs.loiter_radius_m,
         road_search=road_search,

@@ -29,11 +29,12 @@ from gcs.sensor_manager import (
     decide_gimbal_pose,
 )
 from gcs.tracks import Knowledge
+from protocol.messages import MAX_PATH_OPTIONS
 
-MAX_SHARED_PATH_OPTIONS = 8
-"""At most this many ranked path targets are shared per decision (one PATH_CLAIM each): enough for
-Algorithm 2 to find a next-best target for every UAV of a team of eight without flooding the link
-with many targets. A smaller team needs fewer: see :func:`shared_path_options`."""
+MAX_SHARED_PATH_OPTIONS = MAX_PATH_OPTIONS
+"""At most this many (8) ranked path targets are shared per decision (one PATH_OPTIONS): enough
+for Algorithm 2 to find a next-best target for every UAV of a team of eight without flooding the
+link with many targets. A smaller team needs fewer: see :func:`shared_path_options`."""
 
 
 def shared_path_options(participants: int) -> int:
@@ -45,7 +46,7 @@ def shared_path_options(participants: int) -> int:
     target a UAV lost is the final target of a different other UAV, a UAV loses at most
     ``participants - 1`` targets, and it never moves past its first ``participants`` options.
     Sharing those gives the same resolution, conflicts included, as sharing them all
-    (``tests/gcs/test_deconfliction.py`` checks it); a team of two sends two claims per decision,
+    (``tests/gcs/test_deconfliction.py`` checks it); a team of two shares two options per decision,
     not one per target.
     """
     return max(1, min(int(participants), MAX_SHARED_PATH_OPTIONS))

@@ -1,19 +1,21 @@
 """What a tracker knows of its peers: their latest estimates and claims, checked on arrival.
 
-The team link carries TARGET_ESTIMATE (Algorithm 1), PATH_CLAIM (Algorithm 2), GIMBAL_CLAIM
-(Algorithm 3) and TRACKER_STATUS. :class:`TeamState` turns received messages into the plain types
-of :mod:`gcs.fusion` and :mod:`gcs.claims`, and drops - counting them - messages that are
-implausible: non-finite values, a covariance that is not symmetric positive definite (both refused
-by :mod:`protocol.messages`), an unknown target, a position far outside the map, a time far from
-ours, or a message that claims to come from our own system id.
+The team link carries TARGET_ESTIMATE (Algorithm 1), PATH_OPTIONS (Algorithm 2; PATH_CLAIM from
+trackers before it), GIMBAL_CLAIM (Algorithm 3) and TRACKER_STATUS. :class:`TeamState` turns
+received messages into the plain types of :mod:`gcs.fusion` and :mod:`gcs.claims`, and drops -
+counting them - messages that are implausible: non-finite values, a covariance that is not
+symmetric positive definite (both refused by :mod:`protocol.messages`), an unknown target, a
+position far outside the map, a time far from ours, or a message that claims to come from our
+own system id.
 
-Claims are shared *whole*: a tracker sends one PATH_CLAIM per ranked path target (its best, as
-many as the team has UAVs: :func:`gcs.decisions.shared_path_options`) and one GIMBAL_CLAIM per
-candidate pose, all with the same decision ``epoch``. A receiver groups them by
-(sender, epoch); a newer epoch replaces the older one. Every tracker then runs the same
-deterministic resolution over the same ranked lists (see :mod:`gcs.deconfliction`), which is what
-makes the outcome agree across the team. On the wire, GIMBAL_CLAIM's ``cost`` is the natural log
-of the eq. (12) cost (the product of traces overflows a float for a few dozen targets).
+Claims are shared *whole*: a tracker sends its ranked path targets (its best, as many as the team
+has UAVs: :func:`gcs.decisions.shared_path_options`) in one PATH_OPTIONS, or one PATH_CLAIM each
+(``[tracker] path_claim_message``), and one GIMBAL_CLAIM per candidate pose, all with the same
+decision ``epoch``. A receiver groups them by (sender, epoch); a newer epoch replaces the older
+one. Every tracker then runs the same deterministic resolution over the same ranked lists (see
+:mod:`gcs.deconfliction`), which is what makes the outcome agree across the team. On the wire,
+GIMBAL_CLAIM's ``cost`` is the natural log of the eq. (12) cost (the product of traces overflows a
+float for a few dozen targets).
 """
 
 from __future__ import annotations
@@ -127,6 +129,8 @@ class TeamState:
         self.peer_last_heard_s[sysid] = now_s
         if isinstance(typed, messages.TargetEstimate):
             self._on_estimate(typed, sysid)
+        elif isinstance(typed, messages.PathOptions):
+            self._on_path_options(typed, sysid)
         elif isinstance(typed, messages.PathClaim):
             self._on_path_claim(typed, sysid)
         elif isinstance(typed, messages.GimbalClaim):
@@ -188,6 +192,15 @@ class TeamState:
             self._untracked()
             return
         self._group(self._path, sysid, claim.epoch, claim.time_s, PathBid(own, claim.cost))
+
+    def _on_path_options(self, options: messages.PathOptions, sysid: int) -> None:
+        """A peer's ranked path targets: held as that many PATH_CLAIMs of its epoch would be."""
+        for label, value in zip(options.target_ids, options.values):
+            own = self._resolve(sysid, label)
+            if own is None:
+                self._untracked()
+            else:
+                self._group(self._path, sysid, options.epoch, options.time_s, PathBid(own, value))
 
     def _on_gimbal_claim(self, claim: messages.GimbalClaim, sysid: int) -> None:
         """A peer's gimbal option; the targets this tracker does not track are left out of it."""

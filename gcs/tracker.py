@@ -600,15 +600,20 @@ class TrackerNode:
 
     # ------------------------------------------------------------------ team messages
     def _path_claims(self, path: decisions.PathDecision) -> list[Outgoing]:
-        origin = self.setup.origin
-        out = []
-        for rank, option in enumerate(path.shared_options):
-            second = (messages.NO_TARGET if option.second_target_id is None
-                      else self.labels.label_of(option.second_target_id))
-            claim = messages.PathClaim(self.now_s, self._epoch, self.labels.label_of(option.target_id),
-                                       float(option.value), rank, second, option.aim_point_ne_m)
-            out.append(Outgoing(Link.TEAM, claim.to_mavlink(origin)))
-        return out
+        """The decision's shared options, best first: one PATH_OPTIONS, or one PATH_CLAIM each."""
+        label_of, origin, options = self.labels.label_of, self.setup.origin, path.shared_options
+
+        def second_of(option) -> int:
+            return messages.NO_TARGET if option.second_target_id is None else label_of(option.second_target_id)
+
+        if self.setup.sharing.path_options_message:
+            best = options[0]
+            return [Outgoing(Link.TEAM, messages.PathOptions(
+                self.now_s, self._epoch, tuple(label_of(o.target_id) for o in options),
+                tuple(float(o.value) for o in options), second_of(best), best.aim_point_ne_m).to_mavlink(origin))]
+        return [Outgoing(Link.TEAM, messages.PathClaim(self.now_s, self._epoch, label_of(o.target_id), float(o.value),
+                                                       rank, second_of(o), o.aim_point_ne_m).to_mavlink(origin))
+                for rank, o in enumerate(options)]
 
     def _bid_messages(self) -> list[Outgoing]:
         """The custody bids as CUSTODY_BIDs, 16 targets to a message."""

@@ -39,6 +39,8 @@ GimbalKind = Literal["pan_tilt", "three_axis"]
 """What a gimbal's two angles are measured from: the body, or the level frame (:class:`GimbalConfig`)."""
 EstimateSharing = Literal["auto", "periodic", "event"]
 """When a tracker sends its estimates to the team (:class:`TrackerConfig`)."""
+PathClaimMessage = Literal["PATH_OPTIONS", "PATH_CLAIM"]
+"""How a tracker sends its ranked path targets to the team (:class:`TrackerConfig`)."""
 EVENT_SHARING_ABOVE_UAVS = 4
 """``estimate_sharing = "auto"`` shares by events (gcs.event_sharing) in teams of more UAVs than
 this, and periodically (the paper) in smaller ones."""
@@ -209,6 +211,9 @@ class TrackerConfig:
     """"event" sharing: the KL divergence (nats) of the peers' prediction that triggers a send."""
     event_share_refresh_s: float = field(default=5.0, metadata=_rng(0.0, None, lo_open=True))
     """"event" sharing: an estimate observed since its last send is sent again after this long, s."""
+    path_claim_message: PathClaimMessage = field(default="PATH_OPTIONS")
+    """"PATH_OPTIONS": a decision's ranked path targets in one message; "PATH_CLAIM": one message
+    each, as trackers before cooptrack 0.3 sent them (the same auction, more messages)."""
 
     def shares_by_events(self, team_size: int) -> bool:
         """Whether estimates go to the team by events (``estimate_sharing``)."""

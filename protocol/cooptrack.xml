@@ -151,5 +151,16 @@
       <field type="uint16_t[16]" name="target_ids">Targets bid for (dimensionless); entries past target_count are 65535.</field>
       <field type="float[16]" name="bids_s" units="s">The sender's bid for each target in target_ids, smaller is better (may be negative); entries past target_count are 0.</field>
     </message>
+    <message id="61008" name="PATH_OPTIONS">
+      <description>A tracker's ranked path targets for one decision epoch, all in one message, used for path deconfliction (eqs. 13-17, Algorithm 2): what a PATH_CLAIM per option carries for the auction, at one message per decision whatever the number of options. Every tracker runs the same resolution over the team's latest lists.</description>
+      <field type="uint64_t" name="time_usec" units="us">Time of the decision (sender time since boot).</field>
+      <field type="uint32_t" name="epoch">Decision epoch (plan counter, dimensionless); lists of a newer epoch replace older ones.</field>
+      <field type="uint8_t" name="option_count">Number of valid entries in target_ids and values, 1 to 8 (dimensionless).</field>
+      <field type="uint16_t[8]" name="target_ids">First-step target of each option, best first (dimensionless); entries past option_count are 65535.</field>
+      <field type="float[8]" name="values">Value of each option's two-step path, eq. (13) (dimensionless, larger is better); entries past option_count are 0.</field>
+      <field type="uint16_t" name="second_target_id">Second-step target of the best option's path, 65535 = none (dimensionless).</field>
+      <field type="int32_t" name="waypoint_lat" units="degE7">Latitude of the best option's planned waypoint, WGS-84.</field>
+      <field type="int32_t" name="waypoint_lon" units="degE7">Longitude of the best option's planned waypoint, WGS-84.</field>
+    </message>
   </messages>
 </mavlink>

@@ -47,6 +47,7 @@ NO_TARGET = 65535  #: "no target" in target id fields
 MAX_TARGET_ID = 65534
 MAX_GIMBAL_TARGETS = 16
 MAX_BID_TARGETS = 16
+MAX_PATH_OPTIONS = 8  #: ranked path targets in one PATH_OPTIONS
 
 
 class CooptrackMode(enum.IntEnum):
@@ -276,6 +277,49 @@ class PathClaim(_Typed):
 
 
 @dataclass(frozen=True, eq=False)
+class PathOptions(_Typed):
+    """PATH_OPTIONS: a decision epoch's ranked path targets and their eq. (13) values in one
+    message (Algorithm 2's bids), with the best option's second target and waypoint."""
+
+    MSG_ID: ClassVar[int] = 61008
+    time_s: float
+    epoch: int
+    target_ids: tuple[int, ...]  #: best first, 1 to MAX_PATH_OPTIONS
+    values: tuple[float, ...]  #: eq. (13) path value of each, larger is better
+    second_target_id: int  #: of the best option's path; NO_TARGET for none
+    waypoint_ne_m: np.ndarray  #: (2,) the best option's planned waypoint, north/east about the origin
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "time_s", check_time(self.time_s, "time_s"))
+        object.__setattr__(self, "epoch", check_int(self.epoch, "epoch", 0, 2**32 - 1))
+        ids = tuple(_target(t, "target_ids[]") for t in self.target_ids)
+        values = tuple(check_float(v, "values[]") for v in self.values)
+        if len(ids) != len(values) or not 1 <= len(ids) <= MAX_PATH_OPTIONS:
+            raise MessageError(f"target_ids and values need equal length, 1 to {MAX_PATH_OPTIONS}")
+        object.__setattr__(self, "target_ids", ids)
+        object.__setattr__(self, "values", values)
+        object.__setattr__(self, "second_target_id", _target(self.second_target_id, "second_target_id", True))
+        object.__setattr__(self, "waypoint_ne_m", check_vector(self.waypoint_ne_m, "waypoint_ne_m", 2))
+
+    def to_mavlink(self, origin: GeoOrigin | None = None) -> Any:
+        lat, lon = _need(origin).ne_to_e7(self.waypoint_ne_m)
+        pad = MAX_PATH_OPTIONS - len(self.target_ids)
+        return mavlink_module().MAVLink_path_options_message(
+            units.s_to_us(self.time_s), self.epoch, len(self.target_ids),
+            list(self.target_ids) + [NO_TARGET] * pad, list(self.values) + [0.0] * pad,
+            self.second_target_id, lat, lon,
+        )
+
+    @classmethod
+    def _from_fields(cls, m: Any, origin: GeoOrigin | None) -> PathOptions:
+        n = m.option_count
+        if n > MAX_PATH_OPTIONS:
+            raise RemoteMessageError(f"option_count {n} > {MAX_PATH_OPTIONS}")
+        return cls(units.us_to_s(m.time_usec), m.epoch, tuple(m.target_ids[:n]), tuple(m.values[:n]),
+                   m.second_target_id, _need(origin).e7_to_ne(m.waypoint_lat, m.waypoint_lon))
+
+
+@dataclass(frozen=True, eq=False)
 class GimbalClaim(_Typed):
     """GIMBAL_CLAIM: chosen gimbal pose (eq. 12 cost) and the targets it covers."""
 
@@ -451,8 +495,8 @@ class CustodyBid(_Typed):
 
 TYPED_MESSAGES: dict[int, type] = {
     cls.MSG_ID: cls
-    for cls in (TargetDetection, TargetEstimate, PathClaim, GimbalClaim, TrackerStatus, TargetTruth,
-                CustodyBid)
+    for cls in (TargetDetection, TargetEstimate, PathClaim, PathOptions, GimbalClaim, TrackerStatus,
+                TargetTruth, CustodyBid)
 }
 
 

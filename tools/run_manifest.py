@@ -156,7 +156,8 @@ def _with_later_keys(text: str) -> str:
     ``[camera] identity = "known"`` and ``false_alarms_per_frame = 0.0`` (every detection named,
     no clutter), ``[sensor_model] detector_names = true`` and ``association = "gnn"``, and
     ``[tracker] estimate_sharing = "periodic"`` (every team shared so before the option, whatever
-    its size) with the event sharing's defaults."""
+    its size) with the event sharing's defaults, and ``path_claim_message = "PATH_CLAIM"`` (one
+    message per path option, as trackers sent them before PATH_OPTIONS)."""
     data = tomllib.loads(text)
     camera = data.get("camera", {})
     added = "".join(line for key, line in (("identity", 'identity = "known"\n'),
@@ -170,7 +171,8 @@ def _with_later_keys(text: str) -> str:
     tracker = data.get("tracker", {})
     added = "".join(line for key, line in (("estimate_sharing", 'estimate_sharing = "periodic"\n'),
                                            ("event_share_threshold_nats", "event_share_threshold_nats = 1.0\n"),
-                                           ("event_share_refresh_s", "event_share_refresh_s = 5.0\n"))
+                                           ("event_share_refresh_s", "event_share_refresh_s = 5.0\n"),
+                                           ("path_claim_message", 'path_claim_message = "PATH_CLAIM"\n'))
                     if key not in tracker)
     return text.replace("[tracker]\n", "[tracker]\n" + added, 1) if added else text
 

@@ -35,6 +35,8 @@ def sample_messages() -> list:
         m.TargetDetection(1e6, 2**32 - 1, 65534, -320.0, 239.5, 0),
         m.TargetEstimate(100.0, 65534, np.array([-500.0, 499.9]), np.array([5.0, -5.0]), cov, 99.9),
         m.PathClaim(0.1, 2**32 - 1, 1, 3.4e38, 255, m.NO_TARGET, np.array([0.0, 0.0])),
+        m.PathOptions(0.1, 2**32 - 1, tuple(range(65527, 65535)), (3.4e38, -3.4e38) + (0.0,) * 6, m.NO_TARGET,
+                      np.array([-500.0, 499.9])),
         m.GimbalClaim(2.0, 7, -1.5e3, 3, -90.0, 360.0, tuple(range(16)), tuple([250.0] * 16)),
         m.TrackerStatus(1.0, m.CooptrackMode.COOPERATIVE, *([2**32 - 1] * 7), 1000, 5, 1),
         m.TargetTruth(5.0, 0, np.array([123.4, -56.7]), np.array([0.0, 5.0])),

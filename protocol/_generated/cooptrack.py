@@ -7935,6 +7935,7 @@ MAVLINK_MSG_ID_TRACKER_STATUS = 61004
 MAVLINK_MSG_ID_TARGET_TRUTH = 61005
 MAVLINK_MSG_ID_RUN_MANIFEST = 61006
 MAVLINK_MSG_ID_CUSTODY_BID = 61007
+MAVLINK_MSG_ID_PATH_OPTIONS = 61008
 MAVLINK_MSG_ID_SENSOR_OFFSETS = 150
 MAVLINK_MSG_ID_SET_MAG_OFFSETS = 151
 MAVLINK_MSG_ID_MEMINFO = 152
@@ -8611,6 +8612,55 @@ class MAVLink_custody_bid_message(MAVLink_message):
 # Define name on the class for backwards compatibility (it is now msgname).
 # Done with setattr to hide the class variable from mypy.
 setattr(MAVLink_custody_bid_message, "name", mavlink_msg_deprecated_name_property())
+
+
+class MAVLink_path_options_message(MAVLink_message):
+    """
+    A tracker's ranked path targets for one decision epoch, all in one
+    message, used for path deconfliction (eqs. 13-17, Algorithm 2):
+    what a PATH_CLAIM per option carries for the auction, at one
+    message per decision whatever the number of options. Every tracker
+    runs the same resolution over the team's latest lists.
+    """
+
+    id = MAVLINK_MSG_ID_PATH_OPTIONS
+    msgname = "PATH_OPTIONS"
+    fieldnames = ["time_usec", "epoch", "option_count", "target_ids", "values", "second_target_id", "waypoint_lat", "waypoint_lon"]
+    ordered_fieldnames = ["time_usec", "epoch", "values", "waypoint_lat", "waypoint_lon", "target_ids", "second_target_id", "option_count"]
+    fieldtypes = ["uint64_t", "uint32_t", "uint8_t", "uint16_t", "float", "uint16_t", "int32_t", "int32_t"]
+    fielddisplays_by_name: Dict[str, str] = {}
+    fieldenums_by_name: Dict[str, str] = {}
+    fieldunits_by_name: Dict[str, str] = {"time_usec": "us", "waypoint_lat": "degE7", "waypoint_lon": "degE7"}
+    native_format = bytearray(b"<QIfiiHHB")
+    orders = [0, 1, 7, 5, 2, 6, 3, 4]
+    lengths = [1, 1, 8, 1, 1, 8, 1, 1]
+    array_lengths = [0, 0, 8, 0, 0, 8, 0, 0]
+    crc_extra = 229
+    unpacker = struct.Struct("<QI8fii8HHB")
+    instance_field = None
+    instance_offset = -1
+
+    def __init__(self, time_usec: int, epoch: int, option_count: int, target_ids: Sequence[int], values: Sequence[float], second_target_id: int, waypoint_lat: int, waypoint_lon: int):
+        MAVLink_message.__init__(self, MAVLink_path_options_message.id, MAVLink_path_options_message.msgname)
+        self._fieldnames = MAVLink_path_options_message.fieldnames
+        self._instance_field = MAVLink_path_options_message.instance_field
+        self._instance_offset = MAVLink_path_options_message.instance_offset
+        self.time_usec = time_usec
+        self.epoch = epoch
+        self.option_count = option_count
+        self.target_ids = target_ids
+        self.values = values
+        self.second_target_id = second_target_id
+        self.waypoint_lat = waypoint_lat
+        self.waypoint_lon = waypoint_lon
+
+    def pack(self, mav: "MAVLink", force_mavlink1: bool = False) -> bytes:
+        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.time_usec, self.epoch, self.values[0], self.values[1], self.values[2], self.values[3], self.values[4], self.values[5], self.values[6], self.values[7], self.waypoint_lat, self.waypoint_lon, self.target_ids[0], self.target_ids[1], self.target_ids[2], self.target_ids[3], self.target_ids[4], self.target_ids[5], self.target_ids[6], self.target_ids[7], self.second_target_id, self.option_count), force_mavlink1=force_mavlink1)
+
+
+# Define name on the class for backwards compatibility (it is now msgname).
+# Done with setattr to hide the class variable from mypy.
+setattr(MAVLink_path_options_message, "name", mavlink_msg_deprecated_name_property())
 
 
 class MAVLink_sensor_offsets_message(MAVLink_message):
@@ -22665,6 +22715,7 @@ mavlink_map: Dict[int, Type[MAVLink_message]] = {
     MAVLINK_MSG_ID_TARGET_TRUTH: MAVLink_target_truth_message,
     MAVLINK_MSG_ID_RUN_MANIFEST: MAVLink_run_manifest_message,
     MAVLINK_MSG_ID_CUSTODY_BID: MAVLink_custody_bid_message,
+    MAVLINK_MSG_ID_PATH_OPTIONS: MAVLink_path_options_message,
     MAVLINK_MSG_ID_SENSOR_OFFSETS: MAVLink_sensor_offsets_message,
     MAVLINK_MSG_ID_SET_MAG_OFFSETS: MAVLink_set_mag_offsets_message,
     MAVLINK_MSG_ID_MEMINFO: MAVLink_meminfo_message,
@@ -23647,6 +23698,46 @@ class MAVLink(object):
 
         """
         self.send(self.custody_bid_encode(time_usec, target_count, target_ids, bids_s), force_mavlink1=force_mavlink1)
+
+    def path_options_encode(self, time_usec: int, epoch: int, option_count: int, target_ids: Sequence[int], values: Sequence[float], second_target_id: int, waypoint_lat: int, waypoint_lon: int) -> MAVLink_path_options_message:
+        """
+        A tracker's ranked path targets for one decision epoch, all in one
+        message, used for path deconfliction (eqs. 13-17, Algorithm
+        2): what a PATH_CLAIM per option carries for the auction, at
+        one message per decision whatever the number of options. Every
+        tracker runs the same resolution over the team's latest lists.
+
+        time_usec                 : Time of the decision (sender time since boot). [us] (type:uint64_t)
+        epoch                     : Decision epoch (plan counter, dimensionless); lists of a newer epoch replace older ones. (type:uint32_t)
+        option_count              : Number of valid entries in target_ids and values, 1 to 8 (dimensionless). (type:uint8_t)
+        target_ids                : First-step target of each option, best first (dimensionless); entries past option_count are 65535. (type:uint16_t)
+        values                    : Value of each option's two-step path, eq. (13) (dimensionless, larger is better); entries past option_count are 0. (type:float)
+        second_target_id          : Second-step target of the best option's path, 65535 = none (dimensionless). (type:uint16_t)
+        waypoint_lat              : Latitude of the best option's planned waypoint, WGS-84. [degE7] (type:int32_t)
+        waypoint_lon              : Longitude of the best option's planned waypoint, WGS-84. [degE7] (type:int32_t)
+
+        """
+        return MAVLink_path_options_message(time_usec, epoch, option_count, target_ids, values, second_target_id, waypoint_lat, waypoint_lon)
+
+    def path_options_send(self, time_usec: int, epoch: int, option_count: int, target_ids: Sequence[int], values: Sequence[float], second_target_id: int, waypoint_lat: int, waypoint_lon: int, force_mavlink1: bool = False) -> None:
+        """
+        A tracker's ranked path targets for one decision epoch, all in one
+        message, used for path deconfliction (eqs. 13-17, Algorithm
+        2): what a PATH_CLAIM per option carries for the auction, at
+        one message per decision whatever the number of options. Every
+        tracker runs the same resolution over the team's latest lists.
+
+        time_usec                 : Time of the decision (sender time since boot). [us] (type:uint64_t)
+        epoch                     : Decision epoch (plan counter, dimensionless); lists of a newer epoch replace older ones. (type:uint32_t)
+        option_count              : Number of valid entries in target_ids and values, 1 to 8 (dimensionless). (type:uint8_t)
+        target_ids                : First-step target of each option, best first (dimensionless); entries past option_count are 65535. (type:uint16_t)
+        values                    : Value of each option's two-step path, eq. (13) (dimensionless, larger is better); entries past option_count are 0. (type:float)
+        second_target_id          : Second-step target of the best option's path, 65535 = none (dimensionless). (type:uint16_t)
+        waypoint_lat              : Latitude of the best option's planned waypoint, WGS-84. [degE7] (type:int32_t)
+        waypoint_lon              : Longitude of the best option's planned waypoint, WGS-84. [degE7] (type:int32_t)
+
+        """
+        self.send(self.path_options_encode(time_usec, epoch, option_count, target_ids, values, second_target_id, waypoint_lat, waypoint_lon), force_mavlink1=force_mavlink1)
 
     def sensor_offsets_encode(self, mag_ofs_x: int, mag_ofs_y: int, mag_ofs_z: int, mag_declination: float, raw_press: int, raw_temp: int, gyro_cal_x: float, gyro_cal_y: float, gyro_cal_z: float, accel_cal_x: float, accel_cal_y: float, accel_cal_z: float) -> MAVLink_sensor_offsets_message:
         """

@@ -10,7 +10,7 @@ from gcs.cadence import Cadence
 from tools.lockstep import LockstepRun
 from mission.scenario import ScenarioError, load_scenario, parse_scenario
 
-ESTIMATE, PATH, GIMBAL = 61001, 61002, 61003
+ESTIMATE, PATH_CLAIM, GIMBAL, PATH = 61001, 61002, 61003, 61008  # PATH: PATH_OPTIONS
 
 
 def _with_rates(**rates):
@@ -19,8 +19,8 @@ def _with_rates(**rates):
 
 
 def _team_sends(scenario, duration_s=12.0):
-    """Per (sender, message id): the times it went on the team bus; and tracker 1's PATH_CLAIM
-    epochs and GIMBAL_CLAIM (epoch, time) sent."""
+    """Per (sender, message id): the times it went on the team bus; and tracker 1's GIMBAL_CLAIM
+    (epoch, time) sent."""
     run = LockstepRun(scenario, 1, "cooperative")
     sends = collections.defaultdict(list)
     gimbal = []
@@ -50,8 +50,10 @@ def test_the_default_rates_share_estimates_and_paths_every_plan_and_gimbals_at_d
         estimates = sends[(src, ESTIMATE)]
         assert len(estimates) == 5 * len(_instants(estimates))  # every target at each share
         np.testing.assert_allclose(np.diff(_instants(estimates)), 0.1, atol=1e-6)
-        np.testing.assert_allclose(np.diff(_instants(sends[(src, PATH)])), 0.1, atol=1e-6)
-        assert len(sends[(src, PATH)]) == 2 * len(_instants(sends[(src, PATH)]))  # two UAVs: two claims
+        paths = sends[(src, PATH)]
+        assert len(_instants(paths)) >= 100 and not sends[(src, PATH_CLAIM)]
+        np.testing.assert_allclose(np.diff(_instants(paths)), 0.1, atol=1e-6)
+        assert len(paths) == len(_instants(paths))  # the decision's options in one message
     epochs_by_time = collections.defaultdict(set)
     for epoch, t in gimbal:
         epochs_by_time[round(t, 6)].add(epoch)
@@ -65,7 +67,9 @@ def test_lower_estimate_and_path_rates_share_at_those_rates():
         estimates = _instants(sends[(src, ESTIMATE)])
         np.testing.assert_allclose(np.diff(estimates), 0.5, atol=1e-6)
         assert len(sends[(src, ESTIMATE)]) == 5 * len(estimates)
-        np.testing.assert_allclose(np.diff(_instants(sends[(src, PATH)])), 0.2, atol=1e-6)
+        paths = _instants(sends[(src, PATH)])
+        assert len(paths) >= 50
+        np.testing.assert_allclose(np.diff(paths), 0.2, atol=1e-6)
 
 
 def test_a_gimbal_rate_above_the_decision_rate_resends_the_held_claims():

@@ -71,3 +71,27 @@ def test_peer_observations_are_each_peers_latest_claim():
         est = M.TargetEstimate(7.0, 3, [10.0, 20.0], [1.0, 0.0], np.eye(4), seen)
         team.on_message(est.to_mavlink(origin), sysid, 7.0)
     assert team.peer_observations(3) == {2: 4.0, 3: 6.5} and team.peer_observations(4) == {}
+
+
+def test_path_options_are_held_as_the_path_claims_of_their_epoch():
+    """One PATH_OPTIONS and one PATH_CLAIM per option leave the same bids, epoch by epoch: a newer
+    epoch replaces the list, a stale one is ignored, an untracked target is counted and left out."""
+    origin = GeoOrigin(47.0, 8.0, 400.0)
+    epochs = [  # (time, epoch, ranked (target, value))
+        (5.0, 10, ((3, 120.5), (1, 99.0), (7, 12.0))),  # 7: a target this tracker does not track
+        (5.1, 11, ((1, 130.0), (3, 80.25))),
+        (5.2, 9, ((2, 500.0),)),  # an older epoch arriving late
+    ]
+    by_options = TeamState(1, origin, (1, 2, 3), Plausibility(map_half_size_m=1000.0))
+    by_claims = TeamState(1, origin, (1, 2, 3), Plausibility(map_half_size_m=1000.0))
+    held = []
+    for time_s, epoch, ranked in epochs:
+        ids, values = zip(*ranked)
+        by_options.on_message(M.PathOptions(time_s, epoch, ids, values, 2, [10.0, 20.0]).to_mavlink(origin), 2, time_s)
+        for rank, (target_id, value) in enumerate(ranked):
+            claim = M.PathClaim(time_s, epoch, target_id, value, rank, 2, [10.0, 20.0])
+            by_claims.on_message(claim.to_mavlink(origin), 2, time_s)
+        assert by_options.path_claims() == by_claims.path_claims()
+        held.append([(b.target_id, b.value) for b in by_options.path_claims()[2].bids])
+    assert held == [[(3, 120.5), (1, 99.0)], [(1, 130.0), (3, 80.25)], [(1, 130.0), (3, 80.25)]]
+    assert by_options.counters.untracked_entries == by_claims.counters.untracked_entries == 1

@@ -352,7 +352,7 @@ def test_fused_flag_goes_through_the_wire(scenario, tmp_path, method):
 
 def test_custody_trackers_bid_over_the_wire_and_agree_on_the_groups(scenario, tmp_path):
     """The custody method: CUSTODY_BID once a second on the team link, GIMBAL_CLAIMs (the paper's
-    gimbal) and no PATH_CLAIM, TRACKER_STATUS in mode CUSTODY; at every plan each tracker holds
+    gimbal) and no path claims, TRACKER_STATUS in mode CUSTODY; at every plan each tracker holds
     exactly the bids the other allocates with, and the two groups are a partition of the targets
     but for the odd plan in which a new bid is on its way."""
     from protocol.tlog import read_tlog_messages
@@ -381,7 +381,8 @@ def test_custody_trackers_bid_over_the_wire_and_agree_on_the_groups(scenario, tm
             if msg.get_type() == "TRACKER_STATUS":
                 modes.add(msg.mode)
     assert modes == {int(messages.CooptrackMode.CUSTODY)}
-    assert 19 <= sent["CUSTODY_BID"] <= 21 and "PATH_CLAIM" not in sent and sent["GIMBAL_CLAIM"] >= 10
+    assert 19 <= sent["CUSTODY_BID"] <= 21 and not {"PATH_CLAIM", "PATH_OPTIONS"} & set(sent)
+    assert sent["GIMBAL_CLAIM"] >= 10
 
 
 def test_the_custody_view_takes_no_last_observation_from_a_banned_or_future_claim(scenario):

@@ -50,6 +50,15 @@ def _path(v):
     }[v]
 
 
+def _path_options(v):
+    return {
+        "max": MOD.MAVLink_path_options_message(U64, U32, 255, [65535] * 8, [F32_MAX] * 8, 65535, I32_MAX, I32_MAX),
+        "min": MOD.MAVLink_path_options_message(1, 1, 1, [0] + [65535] * 7, [-F32_MAX] + [0.0] * 7, 0,
+                                                I32_MIN, I32_MIN),
+        "zero": MOD.MAVLink_path_options_message(0, 0, 0, [0] * 8, [0.0] * 8, 0, 0, 0),
+    }[v]
+
+
 def _gimbal(v):
     return {
         "max": MOD.MAVLink_gimbal_claim_message(U64, U32, F32_MAX, 65535, 90.0, 360.0, 16, [65534] * 16, [F32_MAX] * 16),
@@ -92,7 +101,7 @@ def _custody_bid(v):
 
 BUILDERS = {"TARGET_DETECTION": _detection, "TARGET_ESTIMATE": _estimate, "PATH_CLAIM": _path,
             "GIMBAL_CLAIM": _gimbal, "TRACKER_STATUS": _status, "TARGET_TRUTH": _truth,
-            "RUN_MANIFEST": _manifest, "CUSTODY_BID": _custody_bid}
+            "RUN_MANIFEST": _manifest, "CUSTODY_BID": _custody_bid, "PATH_OPTIONS": _path_options}
 
 # Wire bytes of one typical message of each type, sysid 7, compid 1, seq 0, unsigned. If one of
 # these fails, a field changed type, order, name or CRC_EXTRA: that breaks every peer and log.
@@ -112,6 +121,8 @@ GOLDEN_VALUES = {
     "RUN_MANIFEST": lambda: MOD.MAVLink_run_manifest_message(1, 3, 4, [1, 2, 3, 4] + [0] * 236),
     "CUSTODY_BID": lambda: MOD.MAVLink_custody_bid_message(
         25_000_000, 3, [1, 2, 5] + [65535] * 13, [12.5, -2.0, 0.25] + [0.0] * 13),
+    "PATH_OPTIONS": lambda: MOD.MAVLink_path_options_message(
+        26_000_000, 19, 3, [4, 2, 7] + [65535] * 5, [123.5, 99.0, -1.5] + [0.0] * 5, 9, 473987420, 85465940),
 }
 GOLDEN_HEX = {
     "TARGET_DETECTION": "fd17000000070148ee0015cd5b07000000002a000000000048c100209643070001df1e",
@@ -151,6 +162,13 @@ GOLDEN_HEX = {
         "fd6900000007014fee0040787d010000000000004841000000c00000803e000000000000000000000000"
         "00000000000000000000000000000000000000000000000000000000000000000000000000000000"
         "010002000500ffffffffffffffffffffffffffffffffffffffffffffffffffff0381a8"
+    ),
+    # time 26 s, epoch 19; values 123.5, 99.0, -1.5, then the best option's waypoint (4-byte
+    # fields in the XML's order); ids 4, 2, 7, second target 9; count 3 last
+    "PATH_OPTIONS": (
+        "fd47000000070150ee0080ba8c0100000000130000000000f7420000c6420000c0bf000000000000"
+        "00000000000000000000000000005c79401c541b1805040002000700ffffffffffffffffffff0900"
+        "034f99"
     ),
 }
 

@@ -32,7 +32,7 @@ def test_msg_ids_match_generated_module():
     for msg_id, cls in M.TYPED_MESSAGES.items():
         assert MOD.mavlink_map[msg_id].msgname == {
             M.TargetDetection: "TARGET_DETECTION", M.TargetEstimate: "TARGET_ESTIMATE",
-            M.PathClaim: "PATH_CLAIM", M.GimbalClaim: "GIMBAL_CLAIM",
+            M.PathClaim: "PATH_CLAIM", M.PathOptions: "PATH_OPTIONS", M.GimbalClaim: "GIMBAL_CLAIM",
             M.TrackerStatus: "TRACKER_STATUS", M.TargetTruth: "TARGET_TRUTH",
             M.CustodyBid: "CUSTODY_BID"}[cls]
     assert int(M.CooptrackMode.COOPERATIVE) == MOD.COOPTRACK_MODE_COOPERATIVE
@@ -113,6 +113,23 @@ def test_path_claim_round_trip(origin):
     np.testing.assert_allclose(back.waypoint_ne_m, [250.0, -400.0], atol=0.01)
 
 
+def test_path_options_round_trip(origin):
+    options = M.PathOptions(4.0, 17, (3, 1, 4), (125.5, -2.0, 0.25), 9, [250.0, -400.0])
+    back = _through_wire(options, origin)
+    assert (back.time_s, back.epoch, back.target_ids, back.values, back.second_target_id) == (
+        4.0, 17, (3, 1, 4), (125.5, -2.0, 0.25), 9)
+    np.testing.assert_allclose(back.waypoint_ne_m, [250.0, -400.0], atol=0.01)
+    full = M.PathOptions(1.0, 1, tuple(range(8)), tuple(float(i) for i in range(8)), M.NO_TARGET, [0, 0])
+    assert _through_wire(full, origin).target_ids == tuple(range(8))
+
+
+def test_path_options_with_a_count_over_eight_is_refused_on_receipt(origin):
+    wire = MOD.MAVLink_path_options_message(1_000_000, 1, 9, [1] * 8, [1.0] * 8, M.NO_TARGET, 0, 0)
+    (msg,) = Codec(2, 1).feed(Codec(1, 1).encode(wire))
+    with pytest.raises(M.RemoteMessageError, match="option_count 9"):
+        M.from_mavlink(msg, origin)
+
+
 def test_gimbal_claim_round_trip(origin):
     ids = tuple(range(16))
     dists = tuple(100.0 + i for i in range(16))
@@ -165,6 +182,12 @@ def test_truth_round_trip(origin):
     lambda: M.TargetEstimate(0.0, 0, [0, 0], [0, 0], np.triu(np.ones((4, 4)))),
     lambda: M.TargetEstimate(0.0, 0, [0, 0], [0, 0], "not a matrix"),
     lambda: M.PathClaim(0.0, 0, 0, 1e39, 0, 0, [0, 0]),
+    lambda: M.PathOptions(0.0, 0, (), (), 0, [0, 0]),  # a decision has at least one option
+    lambda: M.PathOptions(0.0, 0, (1, 2), (1.0,), 0, [0, 0]),
+    lambda: M.PathOptions(0.0, 0, tuple(range(9)), (1.0,) * 9, 0, [0, 0]),
+    lambda: M.PathOptions(0.0, 0, (M.NO_TARGET,), (1.0,), 0, [0, 0]),
+    lambda: M.PathOptions(0.0, 0, (1,), (1e39,), 0, [0, 0]),
+    lambda: M.PathOptions(0.0, 0, (1,), (1.0,), 0, [0, math.nan]),
     lambda: M.GimbalClaim(0.0, 0, 0.0, 0, 91.0, 0.0),
     lambda: M.GimbalClaim(0.0, 0, 0.0, 0, 0.0, 0.0, (1, 2), (1.0,)),
     lambda: M.GimbalClaim(0.0, 0, 0.0, 0, 0.0, 0.0, tuple(range(17)), (1.0,) * 17),

@@ -55,9 +55,29 @@ def test_tlogs_hold_both_trackers_estimates_and_commands(scenario, tmp_path):
         if msg.get_type() == "COMMAND_LONG":
             seen.add(("cmd", msg.command))
     conn.close()
-    assert {(1, "TARGET_ESTIMATE"), (2, "TARGET_ESTIMATE"), (1, "PATH_CLAIM"), (2, "GIMBAL_CLAIM")} <= seen
+    assert {(1, "TARGET_ESTIMATE"), (2, "TARGET_ESTIMATE"), (1, "PATH_OPTIONS"), (2, "GIMBAL_CLAIM")} <= seen
     assert ("cmd", 205) in seen  # MAV_CMD_DO_MOUNT_CONTROL
     assert (1, "COMMAND_INT") in seen  # MAV_CMD_DO_REPOSITION
+
+
+def test_path_options_and_path_claims_give_the_same_run_in_fewer_messages(scenario):
+    """The ranked path targets in one PATH_OPTIONS or one PATH_CLAIM each: the same auction, so
+    the same run, number for number; the link carries one path message per decision, not two."""
+    import dataclasses
+
+    claims = dataclasses.replace(scenario, tracker=dataclasses.replace(scenario.tracker, path_claim_message="PATH_CLAIM"))
+    by_options, by_claims = run_once(scenario, 3, "cooperative", 20.0), run_once(claims, 3, "cooperative", 20.0)
+    for name in ("own_abs_error_m", "team_abs_error_m", "own_nees", "own_gospa_m"):
+        np.testing.assert_array_equal(getattr(by_options, name), getattr(by_claims, name))
+    assert by_options.path_conflicts == by_claims.path_conflicts
+    options_sent = by_options.extra["team_link"]["bytes_sent"]
+    claims_sent = by_claims.extra["team_link"]["bytes_sent"]
+    assert "PATH_CLAIM" not in options_sent and "PATH_OPTIONS" not in claims_sent
+    decisions = 2 * 200  # two trackers, a decision every 0.1 s for 20 s (and the first at 0 s)
+    sent, rest = divmod(options_sent["PATH_OPTIONS"], 83)  # 83-byte frames
+    assert rest == 0 and decisions <= sent <= decisions + 2
+    # two options a decision, frames of 39-41 bytes (MAVLink 2 cuts a payload's trailing zeros)
+    assert 2 * 39 * sent <= claims_sent["PATH_CLAIM"] <= 2 * 41 * sent
 
 
 def test_unknown_method_is_refused(scenario):

@@ -8,8 +8,8 @@ from tools import cli
 def test_selfcheck_passes(capsys):
     assert cli.main(["selfcheck"]) == cli.EXIT_OK
     out = capsys.readouterr().out
-    assert "selfcheck: 15 passed, 0 failed" in out
-    assert out.count(" ok") == 15
+    assert "selfcheck: 17 passed, 0 failed" in out
+    assert out.count(" ok") == 17
 
 
 def test_dialect_installs_an_importable_module(tmp_path, capsys):
