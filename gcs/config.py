@@ -156,6 +156,10 @@ class TrackerSetup:
     association: str = "gnn"
     """How unnamed detections update the tracks, "gnn" or "jpda" (``[sensor_model] association``,
     :mod:`gcs.unnamed_detections`)."""
+    peer_observation_lag_s: float = 0.0
+    """How late a peer's observation of a track may reach this tracker on a working link, s
+    (:func:`peer_observation_lag_s`): the deletion of unseen tracks waits that much longer for
+    a peer's."""
     gimbal_protocol: GimbalProtocol = GimbalProtocol.MOUNT
     """How the gimbal is pointed: DO_MOUNT_CONTROL, or the gimbal protocol v2 (:mod:`gcs.gimbal_control`)."""
     ground_station_period_s: float = 1.0
@@ -241,7 +245,17 @@ def tracker_setup(
         gimbal_protocol=gimbal_protocol,
         detector_names=model.detector_names,
         association=model.association,
+        peer_observation_lag_s=peer_observation_lag_s(event_sharing),
     )
+
+
+def peer_observation_lag_s(events: EventSharingConfig | None) -> float:
+    """How late a peer's latest observation of a track may reach us, s: with event sharing two
+    refreshes (a peer that keeps observing a track sends it at least once a refresh, so what we
+    hold lags by up to one refresh, and by two when one send is lost); with periodic sharing,
+    nothing to speak of (0). Without it, one lost send would delete a track a peer still watches
+    (:meth:`gcs.unnamed_detections.DetectionNamer.stale`)."""
+    return 0.0 if events is None else 2.0 * events.refresh_s
 
 
 def _peer_estimate_max_age_s(tr: TrackerConfig, events: EventSharingConfig | None) -> float:

@@ -17,9 +17,10 @@ At a share instant it sends a target's estimate N(x, P) when
    the information the peers lack (a mean that moved, as at a turn, or a covariance the UAV's own
    fixes shrank), or the last send is older than ``refresh_s``.
 
-Two more events send: a track whose team label changed (:mod:`gcs.team_labels`; the claims
-of the team speak of it by the new label) is sent at once, and every observed track is sent
-again at the first share after a peer is heard for the first time or after
+Three more events send. A track whose team label changed (:mod:`gcs.team_labels`; the claims
+of the team speak of it by the new label) is sent at once; so is a track that turned lost or was
+found again (TARGET_ESTIMATE flag LOST: a peer pairs only located tracks). And every observed
+track is sent again at the first share after a peer is heard for the first time or after
 :data:`PEER_SILENCE_S` of silence (a restarted tracker, a radio back in range), at most once per
 refresh. A single lost share is repaired only by the next event of that target.
 
@@ -60,6 +61,7 @@ class _Sent:
     cov4: np.ndarray  # (4, 4)
     last_observed_s: float  # the own observation it carried
     label: int
+    lost: bool
 
 
 def kl_divergence(state: np.ndarray, cov4: np.ndarray, ref_state: np.ndarray, ref_cov4: np.ndarray) -> float:
@@ -106,20 +108,20 @@ class EventSharing:
                                      max(t_s, self._last_resend_s + self.config.refresh_s))
 
     def due(self, target_id: int, t_s: float, p_ne: np.ndarray, v_ne: np.ndarray, cov4: np.ndarray,
-            last_observed_s: float | None, label: int) -> bool:
+            last_observed_s: float | None, label: int, lost: bool = False) -> bool:
         """Whether the estimate (p_ne, v_ne, cov4) of ``target_id`` at ``t_s``, last observed by
-        this UAV at ``last_observed_s`` (None: never), team label ``label``, is to be sent; if
-        so it counts as sent."""
+        this UAV at ``last_observed_s`` (None: never), team label ``label``, lost or not, is to
+        be sent; if so it counts as sent."""
         if last_observed_s is None:
             return self._skip()  # nothing of its own to tell
         sent = self._sent.get(target_id)
         state = np.concatenate((p_ne, v_ne))
-        if sent is not None and sent.label == label:
+        if sent is not None and sent.label == label and sent.lost == lost:
             if last_observed_s <= sent.last_observed_s:
                 return self._skip()  # nothing of its own since the last send
             if t_s - sent.t_s < self.config.refresh_s and not self._diverged(sent, t_s, state, cov4):
                 return self._skip()
-        self._sent[target_id] = _Sent(t_s, state, np.array(cov4, dtype=float), last_observed_s, label)
+        self._sent[target_id] = _Sent(t_s, state, np.array(cov4, dtype=float), last_observed_s, label, lost)
         self.sends += 1
         return True
 

@@ -378,9 +378,12 @@ class TrackerNode:
 
     def _delete_unseen_tracks(self, now_s: float) -> None:
         """Delete the tracks started from detections that neither this UAV nor a peer has
-        observed for ``DELETE_UNSEEN_S`` (:mod:`gcs.unnamed_detections`): a false alarm's track
-        or a lost target's duplicate, not to be reported, shared or planned for any longer."""
-        for target_id in self.namer.stale(self.tracks.target_ids, self._team_last_observed_s, now_s):
+        observed for ``DELETE_UNSEEN_S`` (:mod:`gcs.unnamed_detections`; a peer's observation
+        for ``peer_observation_lag_s`` longer, the time its news may take to reach us): a false
+        alarm's track or a lost target's duplicate, not to be reported, shared or planned for any
+        longer."""
+        last_observed_s = partial(self._team_last_observed_s, peer_grace_s=self.setup.peer_observation_lag_s)
+        for target_id in self.namer.stale(self.tracks.target_ids, last_observed_s, now_s):
             self.tracks.delete(target_id)
             self.search.drop_target(target_id)
             self.team.forget_track(target_id)
@@ -425,7 +428,8 @@ class TrackerNode:
             events.begin_share(instant_s)
             filters, label_of = self.tracks.filters, self.labels.label_of
             rows = [(t, est) for t, est in rows
-                    if events.due(t, filters[t].t_s, *est, filters[t].last_observed_s, label_of(t))]
+                    if events.due(t, filters[t].t_s, *est, filters[t].last_observed_s, label_of(t),
+                                  track_is_lost(self.search, self.tracks, t))]
         return [Outgoing(Link.TEAM, self._estimate_message(target_id, est)) for target_id, est in rows]
 
     def _paper_decisions(self, pose: ReportedPose, knowledge, instant_s: float) -> list[Outgoing]:
@@ -495,12 +499,13 @@ class TrackerNode:
             since_seen_s=np.minimum(now - np.array(team_seen), now),  # never seen: since the start
         )
 
-    def _team_last_observed_s(self, target_id: int) -> float:
+    def _team_last_observed_s(self, target_id: int, peer_grace_s: float = 0.0) -> float:
         """When this UAV or a peer the guard does not ban last observed the target itself, s
-        (-inf: never); a peer's claim is taken no later than now."""
+        (-inf: never); a peer's claim is taken no later than now, and ``peer_grace_s`` later
+        (the deletion's allowance for its news to reach us)."""
         now = self.now_s
         own = self.tracks.filters[target_id].last_observed_s
-        times = [min(t, now) for sysid, t in self.team.peer_observations(target_id).items()
+        times = [min(t, now) + peer_grace_s for sysid, t in self.team.peer_observations(target_id).items()
                  if not self.guard.is_banned(sysid, now)]
         return max(times + ([own] if own is not None else []), default=-math.inf)
 

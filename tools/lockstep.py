@@ -101,6 +101,12 @@ def _search_starts(tracker: TrackerNode) -> dict[str, int]:
     return {"seeded": search.seeds, "reseeded": search.reseeds} if search.active else {}
 
 
+def _event_shares(tracker) -> dict[str, int]:
+    """How many estimates a tracker's event sharing sent and held back ({} without it)."""
+    events = tracker.event_sharing
+    return {} if events is None else {"sent": events.sends, "skipped": events.skips}
+
+
 TeamChannel = ChannelModel | Callable[[PositionOf], ChannelModel]
 """A channel for the team bus, or a factory that builds one from ``position_of(endpoint, t_s)``
 (the true NED position of UAV N for endpoint ``"tN"``), for channels that need the geometry."""
@@ -298,6 +304,7 @@ class LockstepRun:
             self.close()
         extra = {"filter_outcomes": [dict(u.tracker.tracks.outcomes) for u in self.uavs],
                  "search_starts": [_search_starts(u.tracker) for u in self.uavs],
+                 "event_shares": [_event_shares(u.tracker) for u in self.uavs],
                  "commands": [vars(u.tracker.client.stats).copy() for u in self.uavs],
                  "team_link": {"sent": self.team_bus.sent, "lost": self.team_bus.lost,
                                "delivered": self.team_bus.delivered, "bytes_sent": dict(self.team_bytes_sent)}}

@@ -391,16 +391,20 @@ def _mean_of_known(values: Sequence[float | None]) -> float | None:
 
 def tracker_events_per_uav_run(records: Sequence[RunRecord]) -> dict[str, float]:
     """Mean count per UAV and run of what the trackers did: each filter update outcome
-    (``filter.accepted``, ``filter.redetected``, ...) and each start of the road search
-    (``search.seeded``, ``search.reseeded``). Runs recorded without them are left out."""
+    (``filter.accepted``, ``filter.redetected``, ...), each start of the road search
+    (``search.seeded``, ``search.reseeded``) and, with event sharing, the estimates it sent and
+    held back (``event_share.sent``, ``event_share.skipped``). Runs recorded without them are
+    left out."""
     totals: dict[str, float] = {}
     uav_runs = 0
     for record in records:
         outcomes = record.extra.get("filter_outcomes", [])
         starts = record.extra.get("search_starts", [{}] * len(outcomes))
-        for filter_counts, search_counts in zip(outcomes, starts):
+        shares = record.extra.get("event_shares", [{}] * len(outcomes))
+        for filter_counts, search_counts, share_counts in zip(outcomes, starts, shares):
             uav_runs += 1
-            for prefix, counts in (("filter", filter_counts), ("search", search_counts)):
+            for prefix, counts in (("filter", filter_counts), ("search", search_counts),
+                                   ("event_share", share_counts)):
                 for name, count in counts.items():
                     key = f"{prefix}.{name.lower()}"  # filter outcomes are counted by enum name
                     totals[key] = totals.get(key, 0.0) + count

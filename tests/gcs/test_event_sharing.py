@@ -12,7 +12,7 @@ from gcs.fusion import constant_velocity_prediction
 from mission.scenario import ScenarioError, load_scenario, parse_scenario
 from protocol.codec import Codec
 from protocol.dialect import mavlink_module
-from protocol.messages import CooptrackMode
+from protocol.messages import CooptrackMode, EstimateFlags
 from tools.lockstep import LockstepRun
 from tools.simulated_mission import simulated_tracker_setup
 
@@ -111,14 +111,16 @@ def test_auto_shares_by_events_only_in_teams_larger_than_four():
     assert not _with_tracker(s, estimate_sharing="periodic").tracker.shares_by_events(32)
 
 
-def test_event_sharing_keeps_a_peer_estimate_four_refreshes():
+def test_event_sharing_keeps_a_peer_estimate_four_refreshes_and_waits_two_for_its_news():
     s = _with_tracker(load_scenario(), estimate_sharing="event", event_share_refresh_s=3.0)
     setup = simulated_tracker_setup(s, 1, 1, CooptrackMode.COOPERATIVE, mavlink_module())
     assert setup.sharing.events == EventSharingConfig(1.0, 3.0)
     assert setup.team_fusion.peer_estimate_max_age_s == 12.0
+    assert setup.peer_observation_lag_s == 6.0  # a peer's news may come two refreshes late
     periodic = simulated_tracker_setup(load_scenario(), 1, 1, CooptrackMode.COOPERATIVE, mavlink_module())
     assert periodic.sharing.events is None
     assert periodic.team_fusion.peer_estimate_max_age_s == PEER_ESTIMATE_MAX_AGE_S
+    assert periodic.peer_observation_lag_s == 0.0
 
 
 def test_bad_event_sharing_values_are_refused():
@@ -133,17 +135,18 @@ def test_bad_event_sharing_values_are_refused():
 
 def test_a_team_sharing_by_events_sends_only_estimates_with_news_of_its_own():
     """Two trackers, 20 s: every TARGET_ESTIMATE sent carries an own observation newer than the
-    sender's previous send of that target, and the team link carries far fewer of them than at
-    the paper's 10 Hz (5 targets x 2 UAVs x 10 Hz x 20 s = 2000)."""
+    sender's previous send of that target, or tells that the track turned lost or was found, and
+    the team link carries far fewer of them than at the paper's 10 Hz (5 targets x 2 UAVs x 10 Hz
+    x 20 s = 2000)."""
     run = LockstepRun(_with_tracker(load_scenario(), estimate_sharing="event"), 1, "cooperative")
-    sent = collections.defaultdict(list)  # (sender, target) -> last_observed_s of each send
+    sent = collections.defaultdict(list)  # (sender, target) -> (last_observed_s, lost) of each send
     send = run.team_bus.send
     decode = Codec(250, 191)  # a listener of its own
 
     def recording_send(src, dst, packet, t_s):
         if packet[7] | (packet[8] << 8) | (packet[9] << 16) == ESTIMATE:
             (msg,) = decode.feed(packet, end_of_packet=True)
-            sent[(src, msg.target_id)].append(msg.last_observed_usec)
+            sent[(src, msg.target_id)].append((msg.last_observed_usec, bool(msg.flags & EstimateFlags.LOST)))
         return send(src, dst, packet, t_s)
 
     run.team_bus.send = recording_send
@@ -152,8 +155,11 @@ def test_a_team_sharing_by_events_sends_only_estimates_with_news_of_its_own():
     run.close()
     total = sum(map(len, sent.values()))
     assert 0 < total < 2000 / 5
-    for observed in sent.values():
-        assert all(b > a for a, b in zip(observed, observed[1:]))
+    for sends in sent.values():
+        assert all(b[0] > a[0] or b[1] != a[1] for a, b in zip(sends, sends[1:]))
+    for uav in run.uavs:  # the counts a run reports (RunRecord.extra["event_shares"])
+        counted = sum(len(v) for (src, _), v in sent.items() if src == f"t{uav.tracker.sysid}")
+        assert uav.tracker.event_sharing.sends == counted and uav.tracker.event_sharing.skips > 5 * counted
 
 
 def test_a_new_team_label_is_sent_at_once():
@@ -163,6 +169,17 @@ def test_a_new_team_label_is_sent_at_once():
     assert not sharing.due(20101, 0.5, p + 2.5 * v / 5, v, P, last_observed_s=0.0, label=20101)
     assert sharing.due(20101, 0.5, p + 2.5 * v / 5, v, P, last_observed_s=0.0, label=20007)  # paired: new label
     assert not sharing.due(20101, 0.6, p + 3.0 * v / 5, v, P, last_observed_s=0.0, label=20007)
+
+
+def test_a_track_turning_lost_or_found_is_sent_at_once():
+    """The LOST flag changed, with no observation since the last send: sent, once each way."""
+    sharing = EventSharing(EventSharingConfig(threshold_nats=1.0, refresh_s=5.0), SIGMA_A)
+    p, v, P = _estimate()
+    assert sharing.due(4, 0.0, p, v, P, last_observed_s=0.0, label=4)
+    assert not sharing.due(4, 1.0, p + v, v, P, last_observed_s=0.0, label=4, lost=False)
+    assert sharing.due(4, 1.5, p + 1.5 * v, v, 4 * P, last_observed_s=0.0, label=4, lost=True)  # the search took it
+    assert not sharing.due(4, 1.6, p + 1.6 * v, v, 4 * P, last_observed_s=0.0, label=4, lost=True)
+    assert sharing.due(4, 2.0, p + 2 * v, v, P, last_observed_s=0.0, label=4, lost=False)  # found again
 
 
 def test_a_peer_heard_after_a_silence_gets_every_observed_track_again_once_per_refresh():

@@ -89,6 +89,11 @@ def test_tracker_events_are_averaged_per_uav_and_run():
     events = metrics.summarize_method([a, b])["tracker_events_per_uav_run"]
     assert events == {"filter.accepted": 25.0, "filter.redetected": 0.5,
                       "search.reseeded": 1.0, "search.seeded": 3.0}
+    # with event sharing, what it sent and held back (a run of periodic sharing records {})
+    a.extra.update(event_shares=[{"sent": 8, "skipped": 92}, {"sent": 4, "skipped": 96}])
+    b.extra.update(event_shares=[{}, {}])
+    events = metrics.summarize_method([a, b])["tracker_events_per_uav_run"]
+    assert (events["event_share.sent"], events["event_share.skipped"]) == (3.0, 47.0)
     # runs recorded without the counts (records built by hand) give no events, not an error
     assert metrics.summarize_method([_record("cooperative", own, team, nees)])["tracker_events_per_uav_run"] == {}
 
