@@ -189,7 +189,8 @@ def tracker_setup(
     sigma_gps = math.hypot(model.gps_white_ne_m, model.gps_bias_ne_m)
     filter_config = FilterConfig(sigma_accel_mps2=tr.process_accel_sigma_mps2,
                                  velocity_tau_s=VELOCITY_TAU_S)
-    event_sharing = (EventSharingConfig(tr.event_share_threshold_nats, tr.event_share_refresh_s)
+    event_sharing = (EventSharingConfig(tr.event_share_threshold_nats, tr.event_share_refresh_s,
+                                        tr.event_share_repeats)
                      if tr.shares_by_events(scenario.uavs.count) else None)
     fuser: Fuser = (
         CovarianceIntersectionFuser(tr.process_accel_sigma_mps2)

@@ -22,7 +22,9 @@ of the team speak of it by the new label) is sent at once; so is a track that tu
 found again (TARGET_ESTIMATE flag LOST: a peer pairs only located tracks). And every observed
 track is sent again at the first share after a peer is heard for the first time or after
 :data:`PEER_SILENCE_S` of silence (a restarted tracker, a radio back in range), at most once per
-refresh. A single lost share is repaired only by the next event of that target.
+refresh. A lost share is repaired by the next event of that target, or, with ``repeats``, by the
+repeats that follow each event (a link losing a fraction p of the packets then loses an event
+with probability p^(1 + repeats)).
 
 This is the trigger of G. Battistelli, L. Chisci, L. Gao and D. Selvi, "Event-triggered
 distributed Bayes filter", arXiv:1902.09825 (2019): a node transmits when the KL divergence between
@@ -52,6 +54,10 @@ class EventSharingConfig:
     by more than this (KL divergence, nats) ..."""
     refresh_s: float = 5.0
     """... or the last send is this old, s; either only after an own observation since."""
+    repeats: int = 0
+    """An event is sent again at this many following share instants (with the estimate of
+    each), news or not: on a radio that loses a share of the packets, a lost event is then
+    repaired at the next share instead of the next event."""
 
 
 @dataclass(frozen=True)
@@ -86,6 +92,7 @@ class EventSharing:
         self.config = config
         self.sigma_accel_mps2 = sigma_accel_mps2
         self._sent: dict[int, _Sent] = {}
+        self._repeats_left: dict[int, int] = {}  # target -> repeats of its last event still to send
         self._resend_due_s = math.inf  # when every observed track goes out again
         self._last_resend_s = -math.inf
         self.sends = 0
@@ -116,11 +123,13 @@ class EventSharing:
             return self._skip()  # nothing of its own to tell
         sent = self._sent.get(target_id)
         state = np.concatenate((p_ne, v_ne))
-        if sent is not None and sent.label == label and sent.lost == lost:
+        repeat = self._repeats_left.get(target_id, 0) > 0
+        if sent is not None and sent.label == label and sent.lost == lost and not repeat:
             if last_observed_s <= sent.last_observed_s:
                 return self._skip()  # nothing of its own since the last send
             if t_s - sent.t_s < self.config.refresh_s and not self._diverged(sent, t_s, state, cov4):
                 return self._skip()
+        self._repeats_left[target_id] = self._repeats_left[target_id] - 1 if repeat else self.config.repeats
         self._sent[target_id] = _Sent(t_s, state, np.array(cov4, dtype=float), last_observed_s, label, lost)
         self.sends += 1
         return True
@@ -139,3 +148,4 @@ class EventSharing:
     def forget(self, target_id: int) -> None:
         """A deleted track: nothing more is sent of it."""
         self._sent.pop(target_id, None)
+        self._repeats_left.pop(target_id, None)

@@ -211,6 +211,9 @@ class TrackerConfig:
     """"event" sharing: the KL divergence (nats) of the peers' prediction that triggers a send."""
     event_share_refresh_s: float = field(default=5.0, metadata=_rng(0.0, None, lo_open=True))
     """"event" sharing: an estimate observed since its last send is sent again after this long, s."""
+    event_share_repeats: int = field(default=0, metadata=_rng(0, 10))
+    """"event" sharing: each event is sent again at this many following share instants (a lossy
+    radio; 0: once)."""
     path_claim_message: PathClaimMessage = field(default="PATH_OPTIONS")
     """"PATH_OPTIONS": a decision's ranked path targets in one message; "PATH_CLAIM": one message
     each, as trackers before cooptrack 0.3 sent them (the same auction, more messages)."""

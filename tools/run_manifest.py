@@ -172,6 +172,7 @@ def _with_later_keys(text: str) -> str:
     added = "".join(line for key, line in (("estimate_sharing", 'estimate_sharing = "periodic"\n'),
                                            ("event_share_threshold_nats", "event_share_threshold_nats = 1.0\n"),
                                            ("event_share_refresh_s", "event_share_refresh_s = 5.0\n"),
+                                           ("event_share_repeats", "event_share_repeats = 0\n"),
                                            ("path_claim_message", 'path_claim_message = "PATH_CLAIM"\n'))
                     if key not in tracker)
     return text.replace("[tracker]\n", "[tracker]\n" + added, 1) if added else text

@@ -114,7 +114,7 @@ def test_auto_shares_by_events_only_in_teams_larger_than_four():
 def test_event_sharing_keeps_a_peer_estimate_four_refreshes_and_waits_two_for_its_news():
     s = _with_tracker(load_scenario(), estimate_sharing="event", event_share_refresh_s=3.0)
     setup = simulated_tracker_setup(s, 1, 1, CooptrackMode.COOPERATIVE, mavlink_module())
-    assert setup.sharing.events == EventSharingConfig(1.0, 3.0)
+    assert setup.sharing.events == EventSharingConfig(1.0, 3.0, 0)
     assert setup.team_fusion.peer_estimate_max_age_s == 12.0
     assert setup.peer_observation_lag_s == 6.0  # a peer's news may come two refreshes late
     periodic = simulated_tracker_setup(load_scenario(), 1, 1, CooptrackMode.COOPERATIVE, mavlink_module())
@@ -127,7 +127,9 @@ def test_bad_event_sharing_values_are_refused():
     base = open(load_scenario().source).read()
     for old, new in (('estimate_sharing = "auto"', 'estimate_sharing = "sometimes"'),
                      ("event_share_threshold_nats = 1.0", "event_share_threshold_nats = 0.0"),
-                     ("event_share_refresh_s = 5.0", "event_share_refresh_s = -1.0")):
+                     ("event_share_refresh_s = 5.0", "event_share_refresh_s = -1.0"),
+                     ("event_share_repeats = 0", "event_share_repeats = -1"),
+                     ("event_share_repeats = 0", "event_share_repeats = 0.5")):
         assert old in base
         with pytest.raises(ScenarioError):
             parse_scenario(base.replace(old, new))
@@ -180,6 +182,23 @@ def test_a_track_turning_lost_or_found_is_sent_at_once():
     assert sharing.due(4, 1.5, p + 1.5 * v, v, 4 * P, last_observed_s=0.0, label=4, lost=True)  # the search took it
     assert not sharing.due(4, 1.6, p + 1.6 * v, v, 4 * P, last_observed_s=0.0, label=4, lost=True)
     assert sharing.due(4, 2.0, p + 2 * v, v, P, last_observed_s=0.0, label=4, lost=False)  # found again
+
+
+def test_an_event_is_repeated_at_the_next_shares_news_or_not():
+    """With repeats = 2, an event goes out at the two share instants after it too, each with the
+    estimate of its instant, although nothing was observed since; then the trigger rules again."""
+    sharing = EventSharing(EventSharingConfig(threshold_nats=1.0, refresh_s=5.0, repeats=2), SIGMA_A)
+    p, v, P = _estimate()
+    assert sharing.due(3, 0.0, p, v, P, last_observed_s=0.0, label=3)  # the event
+    assert sharing.due(3, 0.1, p + 0.1 * v, v, P, last_observed_s=0.0, label=3)  # repeat 1
+    assert sharing.due(3, 0.2, p + 0.2 * v, v, P, last_observed_s=0.0, label=3)  # repeat 2
+    assert not sharing.due(3, 0.3, p + 0.3 * v, v, P, last_observed_s=0.0, label=3)  # no news: done
+    assert sharing.due(3, 0.4, p, np.array([0.0, 5.0]), P, last_observed_s=0.4, label=3)  # a new event ...
+    assert sharing.due(3, 0.5, p, np.array([0.0, 5.0]), P, last_observed_s=0.4, label=3)  # ... repeated
+    assert (sharing.sends, sharing.skips) == (5, 1)
+    once = EventSharing(EventSharingConfig(threshold_nats=1.0, refresh_s=5.0), SIGMA_A)  # the default: once
+    assert once.due(3, 0.0, p, v, P, last_observed_s=0.0, label=3)
+    assert not once.due(3, 0.1, p + 0.1 * v, v, P, last_observed_s=0.0, label=3)
 
 
 def test_a_peer_heard_after_a_silence_gets_every_observed_track_again_once_per_refresh():
