@@ -63,8 +63,6 @@ class CustodyConfig:
         viewpoint_period_s: how often the viewpoint is chosen anew (and whenever the group
             changes), s.
         max_lead_s: a target is predicted at most this far ahead for the viewpoint, s.
-        max_bids: a UAV bids for at most this many targets (:func:`bid_targets`): the ones it
-            keeps, then its smallest bids. One CUSTODY_BID a bid period, whatever the team.
     """
 
     reach_m: float = 170.0
@@ -78,7 +76,6 @@ class CustodyConfig:
     keep_margin: float = 0.1
     viewpoint_period_s: float = 1.0
     max_lead_s: float = 8.0
-    max_bids: int = 16
 
     def __post_init__(self) -> None:
         for name in ("reach_m", "bid_period_s", "bid_timeout_s", "staleness_scale_s", "viewpoint_period_s"):
@@ -86,8 +83,6 @@ class CustodyConfig:
                 raise ValueError(f"CustodyConfig.{name} must be > 0, got {getattr(self, name)}")
         if not 0.0 < self.keep_discount <= 1.0:
             raise ValueError(f"keep_discount must be in (0, 1], got {self.keep_discount}")
-        if not self.max_bids >= 1:
-            raise ValueError(f"CustodyConfig.max_bids must be >= 1, got {self.max_bids}")
         for name in ("keep_bonus_s", "staleness_power", "distance_cost_per_m", "keep_margin", "max_lead_s"):
             if not getattr(self, name) >= 0.0:
                 raise ValueError(f"CustodyConfig.{name} must be >= 0, got {getattr(self, name)}")
@@ -117,21 +112,6 @@ def custody_bids(
     kept = np.asarray(kept, bool)
     bids[kept] = bids[kept] * config.keep_discount - config.keep_bonus_s
     return bids
-
-
-def bid_targets(bids: np.ndarray, kept: Sequence[bool], max_bids: int) -> np.ndarray:
-    """The indices, in order, of the targets a UAV bids for: every target it keeps, then the
-    others by smallest bid (ties: the lower index), ``max_bids`` in all (more if it keeps more).
-
-    A UAV is given at most ``ceil(K / N)`` targets, and the assignment gives each to a UAV that
-    bids little for it, so a bid for a target many others are nearer changes nothing; without
-    the limit, every UAV's bids grew with the team's targets (16 to a message). In a team of
-    four targets per UAV, the 16 smallest bids are four times what a UAV can be given.
-    """
-    kept = np.asarray(kept, bool)
-    order = sorted(range(len(bids)), key=lambda k: (not kept[k], bids[k], k))
-    chosen = order[:max(int(max_bids), int(kept.sum()))]
-    return np.array(sorted(chosen), dtype=int)
 
 
 def allocate(target_ids: Sequence[int], bids: Mapping[int, Mapping[int, float]]) -> dict[int, int]:

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gcs.custody import CustodyConfig, allocate, bid_targets, choose_viewpoint, custody_bids
+from gcs.custody import CustodyConfig, allocate, choose_viewpoint, custody_bids
 from gcs.road_search import RoadNetwork
 
 LineOfSightMany = Callable[[np.ndarray, np.ndarray], np.ndarray]
@@ -139,8 +139,7 @@ class CustodyPlanner:
         bids = custody_bids(p_uav_ne_m, view.where_ne_m, kept, self.cruise_speed_mps, self.config)
         # as the peers receive them (float32), and kept until the next are sent: every tracker
         # allocates from the numbers the others hold
-        ids = view.target_ids
-        self.bids = {ids[k]: float(np.float32(bids[k])) for k in bid_targets(bids, kept, self.config.max_bids)}
+        self.bids = {t: float(np.float32(b)) for t, b in zip(view.target_ids, bids)}
 
     def _viewpoint(self, p_uav_ne_m: np.ndarray, group_p: np.ndarray, weight: np.ndarray) -> np.ndarray:
         """The loiter point for the group (:func:`gcs.custody.choose_viewpoint`) among the candidates

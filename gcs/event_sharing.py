@@ -18,11 +18,11 @@ At a share instant it sends a target's estimate N(x, P) when
    fixes shrank), or the last send is older than ``refresh_s``.
 
 Three more events send. A track whose team label changed (:mod:`gcs.team_labels`; the claims
-of the team speak of it by the new label) is sent at once; so is a track that turned lost or was
-found again (TARGET_ESTIMATE flag LOST: a peer pairs only located tracks). And every observed
-track is sent again at the first share after a peer is heard for the first time or after
-:data:`PEER_SILENCE_S` of silence (a restarted tracker, a radio back in range), at most once per
-refresh. A lost share is repaired by the next event of that target, or, with ``repeats``, by the
+of the team speak of it by the new label) is sent at once; so is a track that turned lost
+(TARGET_ESTIMATE flag LOST: a peer pairs only located tracks; found again, it is sent by the
+rules above, with its own observation). And every observed track is sent again at the first
+share after a peer is heard for the first time or after :data:`PEER_SILENCE_S` of silence (a
+restarted tracker, a radio back in range), at most once per refresh. A lost share is repaired by the next event of that target, or, with ``repeats``, by the
 repeats that follow each event (a link losing a fraction p of the packets then loses an event
 with probability p^(1 + repeats)).
 
@@ -121,18 +121,28 @@ class EventSharing:
         be sent; if so it counts as sent."""
         if last_observed_s is None:
             return self._skip()  # nothing of its own to tell
-        sent = self._sent.get(target_id)
         state = np.concatenate((p_ne, v_ne))
-        repeat = self._repeats_left.get(target_id, 0) > 0
-        if sent is not None and sent.label == label and sent.lost == lost and not repeat:
-            if last_observed_s <= sent.last_observed_s:
-                return self._skip()  # nothing of its own since the last send
-            if t_s - sent.t_s < self.config.refresh_s and not self._diverged(sent, t_s, state, cov4):
-                return self._skip()
-        self._repeats_left[target_id] = self._repeats_left[target_id] - 1 if repeat else self.config.repeats
+        if self._is_event(self._sent.get(target_id), t_s, state, cov4, last_observed_s, label, lost):
+            self._repeats_left[target_id] = self.config.repeats
+        elif self._repeats_left.get(target_id, 0) > 0:
+            self._repeats_left[target_id] -= 1  # a repeat of the last event
+        else:
+            return self._skip()
         self._sent[target_id] = _Sent(t_s, state, np.array(cov4, dtype=float), last_observed_s, label, lost)
         self.sends += 1
         return True
+
+    def _is_event(self, sent: _Sent | None, t_s: float, state: np.ndarray, cov4: np.ndarray,
+                  last_observed_s: float, label: int, lost: bool) -> bool:
+        """Whether the estimate is news to the peers (module docstring): never sent, a new label,
+        turned lost, or observed since the last send and diverged from it or due a refresh. A
+        track found again is news only by its own observation: found by a peer's estimate, it
+        would echo what the peers sent."""
+        if sent is None or sent.label != label or (lost and not sent.lost):
+            return True
+        if last_observed_s <= sent.last_observed_s:
+            return False  # nothing of its own since the last send
+        return t_s - sent.t_s >= self.config.refresh_s or self._diverged(sent, t_s, state, cov4)
 
     def _diverged(self, sent: _Sent, t_s: float, state: np.ndarray, cov4: np.ndarray) -> bool:
         """Whether the peers' prediction of ``sent`` to ``t_s`` is off from (state, cov4) by more

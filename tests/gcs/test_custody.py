@@ -13,7 +13,6 @@ import pytest
 from gcs.custody import (
     CustodyConfig,
     allocate,
-    bid_targets,
     choose_viewpoint,
     custody_bids,
     position_sigma_m,
@@ -80,22 +79,6 @@ def test_a_target_no_one_bids_for_is_left_out_and_a_lone_uav_keeps_all():
     assert allocate([1, 2], {1: {1: 0.0}}) == {1: 1}
     assert allocate([1, 2, 3], {4: {1: 5.0, 2: 1.0, 3: 0.0}}) == {1: 4, 2: 4, 3: 4}
     assert allocate([], {1: {}}) == {} and allocate([1], {}) == {}
-
-
-def test_a_uav_bids_for_the_targets_it_keeps_then_its_smallest_bids_up_to_the_limit():
-    rng = np.random.default_rng(11)
-    bids = rng.uniform(0.0, 100.0, 40)
-    bids[[3, 17]] = 5.0  # a tie: the lower index first
-    kept = np.zeros(40, bool)
-    kept[[8, 30]] = True  # kept, whatever their bids
-    bids[[8, 30]] = 500.0
-    chosen = bid_targets(bids, kept, 16)
-    others = sorted((k for k in range(40) if not kept[k]), key=lambda k: (bids[k], k))[:14]
-    assert chosen.tolist() == sorted([8, 30] + others)
-    assert bid_targets(bids[:5], kept[:5], 16).tolist() == [0, 1, 2, 3, 4]  # fewer targets: all
-    many = np.ones(40, bool)  # keeping more than the limit: every kept one
-    assert bid_targets(bids, many, 16).tolist() == list(range(40))
-    assert bid_targets(bids, kept, 1).tolist() == [8, 30]
 
 
 def test_viewpoint_covers_the_most_weight_within_range():

@@ -173,15 +173,18 @@ def test_a_new_team_label_is_sent_at_once():
     assert not sharing.due(20101, 0.6, p + 3.0 * v / 5, v, P, last_observed_s=0.0, label=20007)
 
 
-def test_a_track_turning_lost_or_found_is_sent_at_once():
-    """The LOST flag changed, with no observation since the last send: sent, once each way."""
+def test_a_track_turning_lost_is_sent_at_once_and_found_again_only_by_its_own_observation():
+    """Turned lost, with no observation since the last send: sent, once. Found again by a peer's
+    estimate (no own observation since): not sent, it would echo the peer; found by an own
+    observation: sent, by the divergence of its shrunk covariance."""
     sharing = EventSharing(EventSharingConfig(threshold_nats=1.0, refresh_s=5.0), SIGMA_A)
     p, v, P = _estimate()
     assert sharing.due(4, 0.0, p, v, P, last_observed_s=0.0, label=4)
     assert not sharing.due(4, 1.0, p + v, v, P, last_observed_s=0.0, label=4, lost=False)
     assert sharing.due(4, 1.5, p + 1.5 * v, v, 4 * P, last_observed_s=0.0, label=4, lost=True)  # the search took it
     assert not sharing.due(4, 1.6, p + 1.6 * v, v, 4 * P, last_observed_s=0.0, label=4, lost=True)
-    assert sharing.due(4, 2.0, p + 2 * v, v, P, last_observed_s=0.0, label=4, lost=False)  # found again
+    assert not sharing.due(4, 2.0, p + 2 * v, v, P, last_observed_s=0.0, label=4, lost=False)  # fused: an echo
+    assert sharing.due(4, 2.1, p + 2.1 * v, v, P / 4, last_observed_s=2.1, label=4, lost=False)  # its own fix
 
 
 def test_an_event_is_repeated_at_the_next_shares_news_or_not():
@@ -196,6 +199,11 @@ def test_an_event_is_repeated_at_the_next_shares_news_or_not():
     assert sharing.due(3, 0.4, p, np.array([0.0, 5.0]), P, last_observed_s=0.4, label=3)  # a new event ...
     assert sharing.due(3, 0.5, p, np.array([0.0, 5.0]), P, last_observed_s=0.4, label=3)  # ... repeated
     assert (sharing.sends, sharing.skips) == (5, 1)
+    # an event while repeats are pending starts its own repeats: a turn to lost at 0.6 s
+    assert sharing.due(3, 0.6, p, np.array([0.0, 5.0]), 4 * P, last_observed_s=0.4, label=3, lost=True)
+    assert sharing.due(3, 0.7, p, np.array([0.0, 5.0]), 4 * P, last_observed_s=0.4, label=3, lost=True)
+    assert sharing.due(3, 0.8, p, np.array([0.0, 5.0]), 4 * P, last_observed_s=0.4, label=3, lost=True)
+    assert not sharing.due(3, 0.9, p, np.array([0.0, 5.0]), 4 * P, last_observed_s=0.4, label=3, lost=True)
     once = EventSharing(EventSharingConfig(threshold_nats=1.0, refresh_s=5.0), SIGMA_A)  # the default: once
     assert once.due(3, 0.0, p, v, P, last_observed_s=0.0, label=3)
     assert not once.due(3, 0.1, p + 0.1 * v, v, P, last_observed_s=0.0, label=3)
