@@ -1,10 +1,11 @@
 """What capping Algorithm 2's shared path options at K costs: prints figures, asserts nothing.
 
-A tracker shares its best ``min(team, MAX_SHARED_PATH_OPTIONS)`` path targets (one PATH_CLAIM
-each, :func:`gcs.decisions.shared_path_options`), so a UAV's path claims double from 4 to 8 UAVs
-and are the largest part of its team link. This runs a scenario's cooperative method with the
-cap set to ``--cap`` (in this process and its workers only) and writes ``runs.csv`` and the
-team link per UAV, for ``cooptrack compare`` against the same seeds at the shipped cap.
+A tracker shares its best ``min(team, MAX_SHARED_PATH_OPTIONS)`` path targets
+(:func:`gcs.decisions.shared_path_options`): in one PATH_OPTIONS, or with ``path_claim_message =
+"PATH_CLAIM"`` one message each, when a UAV's path claims double from 4 to 8 UAVs. This runs a
+scenario's cooperative method with the cap set to CAP, 1 to 8 (a PATH_OPTIONS holds at most 8;
+in this process and its workers only) and writes ``runs.csv`` and the team link per UAV, for
+``cooptrack compare`` against the same seeds at the shipped cap.
 
 Usage: python bench/path_options.py SCENARIO RUNS CAP OUT
 """
@@ -22,6 +23,9 @@ def main(argv=None) -> int:
         print(__doc__.strip().splitlines()[-1], file=sys.stderr)
         return 2
     scenario_path, runs, cap, out = args[0], int(args[1]), int(args[2]), Path(args[3])
+    if not 1 <= cap <= 8:
+        print(f"CAP must be 1 to 8 (a PATH_OPTIONS holds at most 8 options), got {cap}", file=sys.stderr)
+        return 2
     from gcs import decisions
     from tools.experiment import RunSpec, execute, write_runs_csv
     from tools.metrics import team_link_kbps_per_uav

@@ -4,7 +4,8 @@ error, one point per experiment folder of one scenario (the same seeds, cooperat
 For each folder it prints the estimates' and the whole team link's kbit/s per UAV, Table II's
 own error (north / east, m) and its paired difference from the baseline folder (mean and 95 %
 interval over the seeds both ran, as ``cooptrack compare``); and it draws the error against the
-estimates' kbit/s (log scale), the baseline's paired interval as a band. Asserts nothing.
+estimates' kbit/s (log scale), each point with the 95 % interval of its paired difference as an
+error bar, the baseline's error as a dotted line. Asserts nothing.
 
 Usage: python bench/sharing_curve.py OUT.png BASELINE DIR [DIR ...]
 """
@@ -16,6 +17,8 @@ import sys
 from pathlib import Path
 
 METHOD = "cooperative"
+TOLERANCE_M, TOLERANCE_ANEES = 5.0, 0.35
+"""``cooptrack compare``'s default equivalence margins (only the intervals are used here)."""
 
 
 def point(folder: Path, baseline: dict) -> dict:
@@ -25,7 +28,7 @@ def point(folder: Path, baseline: dict) -> dict:
     summary = json.loads((folder / "summary.json").read_text())["methods"][METHOD]
     link = summary["team_link_kbps_per_uav"]
     runs = {key: value for key, value in read_runs(folder).items() if key[0] == METHOD}
-    paired = {c.metric: c for c in compare(baseline, runs, 1.0, 0.1)}
+    paired = {c.metric: c for c in compare(baseline, runs, TOLERANCE_M, TOLERANCE_ANEES)}
     return {"name": folder.name, "estimates_kbps": link["by_message"].get("TARGET_ESTIMATE", 0.0),
             "total_kbps": link["total"], "north": paired["mean_abs_north_m"], "east": paired["mean_abs_east_m"]}
 

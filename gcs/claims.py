@@ -3,7 +3,7 @@
 Source: the paper's section III (Algorithms 2 and 3). A *claim* is what one tracker tells the team
 about its options for one decision: its ranked path values (eq. 13) or its candidate gimbal poses
 (eq. 12), with the time it decided. :mod:`gcs.deconfliction` resolves the team's claims; the
-team protocol maps these types to and from PATH_CLAIM / GIMBAL_CLAIM messages. Shared here so that
+team protocol maps these types to and from PATH_OPTIONS (or PATH_CLAIM) / GIMBAL_CLAIM messages. Shared here so that
 both sides depend on plain data only. Everything is pure.
 """
 

@@ -42,8 +42,9 @@ can lose a target to one that later moves to another pose; once the loop ends, e
 chosen pose sees but nobody claims is handed to one UAV that sees it (same rule), which changes no
 pose and so keeps the result conflict-free.
 
-On the wire: PATH_CLAIM has a ``rank`` field, so a tracker sends one message per ranked first
-target each epoch (its best :func:`gcs.decisions.shared_path_options`). GIMBAL_CLAIM holds one
+On the wire: a tracker sends its ranked first targets of each epoch (its best
+:func:`gcs.decisions.shared_path_options`) in one PATH_OPTIONS, or one PATH_CLAIM each (its
+``rank`` field) as trackers before it did. GIMBAL_CLAIM holds one
 pose: send one per candidate with the same epoch (the receiver ranks them by cost). It has no
 per-target gains, so build the own options with ``GimbalOption.from_pose(pose,
 include_gains=False)`` too; every tracker then resolves from the same numbers. A peer heard with one option only is treated as having no other option.

@@ -31,7 +31,8 @@ Each tick:
 Method 1 (independent) is the same node with the team link off: nothing is sent to or taken from
 the team. The custody method (``setup.custody``, :mod:`gcs.custody_planner`) replaces step 2's
 path (eqs. 13-17, Algorithm 2) with the team's allocation of targets and a viewpoint over the
-UAV's own group, and sends CUSTODY_BIDs once a second instead of PATH_CLAIMs. The tracker speaks as its vehicle's sysid with component 191 (onboard computer).
+UAV's own group, and sends CUSTODY_BIDs once a second instead of path claims. The tracker speaks
+as its vehicle's sysid with component 191 (onboard computer).
 """
 
 from __future__ import annotations

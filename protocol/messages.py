@@ -279,7 +279,9 @@ class PathClaim(_Typed):
 @dataclass(frozen=True, eq=False)
 class PathOptions(_Typed):
     """PATH_OPTIONS: a decision epoch's ranked path targets and their eq. (13) values in one
-    message (Algorithm 2's bids), with the best option's second target and waypoint."""
+    message (Algorithm 2's bids), with the best option's second target and waypoint. Every option
+    is a target: an entry of NO_TARGET makes the whole message implausible (where a PATH_CLAIM of
+    no target is skipped). A target listed twice is held as two PATH_CLAIMs of it would be."""
 
     MSG_ID: ClassVar[int] = 61008
     time_s: float
