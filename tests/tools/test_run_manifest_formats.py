@@ -33,10 +33,10 @@ def _without_detector_keys(text):
 
 
 def _without_sharing_keys(text):
-    """A canonical scenario as written before [tracker] gained the event sharing's keys."""
-    text = re.sub(r"^(estimate_sharing|event_share_threshold_nats|event_share_refresh_s) = .*\n", "", text,
-                  flags=re.M)
-    assert "estimate_sharing" not in text and "event_share" not in text
+    """A canonical scenario as written before [tracker] gained the event sharing's keys (and the
+    path claims' message, which came after them)."""
+    text = re.sub(r"^(estimate_sharing|event_share_\w+|path_claim_message) = .*\n", "", text, flags=re.M)
+    assert "estimate_sharing" not in text and "event_share" not in text and "path_claim" not in text
     return text
 
 
@@ -52,7 +52,20 @@ def test_a_manifest_written_before_event_sharing_re_runs_sharing_periodically_wh
     document["scenario"].update(toml=text, sha256=hashlib.sha256(text.encode()).hexdigest())
     tracker = tracker_run(document, "older.tlog").scenario.tracker
     assert tracker.estimate_sharing == "periodic" and not tracker.shares_by_events(16)
-    assert tracker == dataclasses.replace(scenario.tracker, estimate_sharing="periodic")
+    assert tracker == dataclasses.replace(scenario.tracker, estimate_sharing="periodic", path_claim_message="PATH_CLAIM")
+
+
+def test_a_manifest_written_before_path_options_re_runs_sending_path_claims():
+    """A tracker of before PATH_OPTIONS sent one PATH_CLAIM per option: its re-run does too."""
+    import dataclasses
+
+    scenario = load_scenario()
+    document = TrackerRun(sysid=1, seed=3, method="cooperative", scenario=scenario, signed=False,
+                          runner="lockstep", version="0.3.0", cue=mission_cue(scenario, 3)).document()
+    text = re.sub(r"^path_claim_message = .*\n", "", document["scenario"]["toml"], flags=re.M)
+    document["scenario"].update(toml=text, sha256=hashlib.sha256(text.encode()).hexdigest())
+    tracker = tracker_run(document, "older.tlog").scenario.tracker
+    assert tracker == dataclasses.replace(scenario.tracker, path_claim_message="PATH_CLAIM")
 
 
 def test_a_format_2_manifest_written_before_the_detector_keys_re_runs_with_named_detections():
