@@ -22,9 +22,9 @@ of the team speak of it by the new label) is sent at once; so is a track that tu
 (TARGET_ESTIMATE flag LOST: a peer pairs only located tracks; found again, it is sent by the
 rules above, with its own observation). And every observed track is sent again at the first
 share after a peer is heard for the first time or after :data:`PEER_SILENCE_S` of silence (a
-restarted tracker, a radio back in range), at most once per refresh. A lost share is repaired by the next event of that target, or, with ``repeats``, by the
-repeats that follow each event (a link losing a fraction p of the packets then loses an event
-with probability p^(1 + repeats)).
+restarted tracker, a radio back in range), at most once per refresh. A lost share is repaired by
+the next event of that target, or, with ``repeats``, by the repeats that follow each event (a
+link losing a fraction p of the packets then loses an event with probability p^(1 + repeats)).
 
 This is the trigger of G. Battistelli, L. Chisci, L. Gao and D. Selvi, "Event-triggered
 distributed Bayes filter", arXiv:1902.09825 (2019): a node transmits when the KL divergence between

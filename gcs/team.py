@@ -185,22 +185,22 @@ class TeamState:
             self._last_observed_s[(sysid, own)] = last_observed_s
 
     def _on_path_claim(self, claim: messages.PathClaim, sysid: int) -> None:
-        if claim.target_id == messages.NO_TARGET:
-            return
-        own = self._resolve(sysid, claim.target_id)
-        if own is None:
-            self._untracked()
-            return
-        self._group(self._path, sysid, claim.epoch, claim.time_s, PathBid(own, claim.cost))
+        if claim.target_id != messages.NO_TARGET:
+            self._hold_path_bid(sysid, claim.epoch, claim.time_s, claim.target_id, claim.cost)
 
     def _on_path_options(self, options: messages.PathOptions, sysid: int) -> None:
         """A peer's ranked path targets: held as that many PATH_CLAIMs of its epoch would be."""
         for label, value in zip(options.target_ids, options.values):
-            own = self._resolve(sysid, label)
-            if own is None:
-                self._untracked()
-            else:
-                self._group(self._path, sysid, options.epoch, options.time_s, PathBid(own, value))
+            self._hold_path_bid(sysid, options.epoch, options.time_s, label, value)
+
+    def _hold_path_bid(self, sysid: int, epoch: int, time_s: float, label: int, value: float) -> None:
+        """One of a peer's ranked path targets (its team label) with its value, into the peer's
+        list of that epoch; a target this tracker does not track is counted and left out."""
+        own = self._resolve(sysid, label)
+        if own is None:
+            self._untracked()
+        else:
+            self._group(self._path, sysid, epoch, time_s, PathBid(own, value))
 
     def _on_gimbal_claim(self, claim: messages.GimbalClaim, sysid: int) -> None:
         """A peer's gimbal option; the targets this tracker does not track are left out of it."""

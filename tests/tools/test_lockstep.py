@@ -65,7 +65,8 @@ def test_path_options_and_path_claims_give_the_same_run_in_fewer_messages(scenar
     the same run, number for number; the link carries one path message per decision, not two."""
     import dataclasses
 
-    claims = dataclasses.replace(scenario, tracker=dataclasses.replace(scenario.tracker, path_claim_message="PATH_CLAIM"))
+    tracker = dataclasses.replace(scenario.tracker, path_claim_message="PATH_CLAIM")
+    claims = dataclasses.replace(scenario, tracker=tracker)
     by_options, by_claims = run_once(scenario, 3, "cooperative", 20.0), run_once(claims, 3, "cooperative", 20.0)
     for name in ("own_abs_error_m", "team_abs_error_m", "own_nees", "own_gospa_m"):
         np.testing.assert_array_equal(getattr(by_options, name), getattr(by_claims, name))
